@@ -1,0 +1,2 @@
+//! kmpc controller: the MPC formulations (arriving with the KMPC issue).
+#![warn(missing_docs)]

@@ -1,0 +1,38 @@
+//! `kmpc`: the command-line front end of the Koopman-MPC emergency-maneuver product.
+//!
+//! Each subcommand lives in its own module; `main` only parses the command line and reports
+//! errors (with a non-zero exit code).
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod output;
+mod simulate;
+
+/// Koopman-operator MPC for high-speed emergency maneuvers, proven on a real-time process pair.
+#[derive(Debug, Parser)]
+#[command(name = "kmpc", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Replay a control sequence open loop through the plant model (CSV in, CSV out).
+    Simulate(simulate::SimulateArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate(args) => simulate::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

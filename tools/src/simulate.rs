@@ -1,0 +1,202 @@
+//! `kmpc simulate`: open-loop replay of a control CSV through the plant model.
+
+use crate::output::write_atomically;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use kmpc_plant::replay::{replay, ControlSchedule, ReplayError, ReplayOptions};
+use kmpc_shared::integrate::DEFAULT_PLANT_DT;
+use kmpc_shared::params::Params;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::{State, Vehicle, PSI, R, U, V, X, Y};
+use std::path::{Path, PathBuf};
+
+/// Options of `kmpc simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Control CSV with header `t,a_x,delta_f`: piecewise-constant controls from each `t` on,
+    /// the first row at t = 0, times strictly increasing, values inside the actuator limits.
+    #[arg(long, value_name = "IN.csv")]
+    pub controls: PathBuf,
+    /// Output CSV (header `t,x,y,r,V,psi,U,alpha_f,alpha_r,Fyf,Fyr,Fzf,Fzr`); written only if the
+    /// whole replay succeeds.
+    #[arg(long, value_name = "OUT.csv")]
+    pub out: PathBuf,
+    /// Initial longitudinal speed U0 [m/s].
+    #[arg(long, default_value_t = 20.0)]
+    pub u0: f64,
+    /// Initial lateral speed V0 [m/s].
+    #[arg(long, default_value_t = 0.0)]
+    pub v0: f64,
+    /// Initial yaw rate r0 [rad/s].
+    #[arg(long, default_value_t = 0.0)]
+    pub r0: f64,
+    /// Initial yaw angle psi0 [rad].
+    #[arg(long, default_value_t = 0.0)]
+    pub psi0: f64,
+    /// Initial x position [m].
+    #[arg(long, default_value_t = 0.0)]
+    pub x0: f64,
+    /// Initial y position [m].
+    #[arg(long, default_value_t = 0.0)]
+    pub y0: f64,
+    /// End time [s].
+    #[arg(long, default_value_t = 7.0)]
+    pub t_end: f64,
+    /// Output sampling period [s]; a whole multiple of --dt.
+    #[arg(long, default_value_t = 0.01)]
+    pub sample_dt: f64,
+    /// RK4 integration step [s].
+    #[arg(long, default_value_t = DEFAULT_PLANT_DT)]
+    pub dt: f64,
+    /// Tire model of the plant: `ntf` (Pacejka) or `ltf` (linear).
+    #[arg(long, default_value = "ntf")]
+    pub tire: TireKind,
+    /// Parameter file (TOML); the built-in HMMWV set when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+}
+
+/// Header of the output CSV.
+pub const OUTPUT_HEADER: [&str; 13] = [
+    "t", "x", "y", "r", "V", "psi", "U", "alpha_f", "alpha_r", "Fyf", "Fyr", "Fzf", "Fzr",
+];
+
+/// Runs `kmpc simulate`.
+pub fn run(args: &SimulateArgs) -> Result<()> {
+    let params = match &args.params {
+        Some(path) => Params::load(path)?,
+        None => Params::hmmwv(),
+    };
+    let vehicle = Vehicle::new(params, args.tire);
+    let (rows, lines) = read_controls(&args.controls)?;
+    let at_line = |index: usize| format!("{}:{}", args.controls.display(), lines[index]);
+    let schedule = ControlSchedule::new(&rows).map_err(|e| explain(e, &at_line))?;
+    let mut xi0 = State::zeros();
+    for (i, v) in [
+        (X, args.x0),
+        (Y, args.y0),
+        (R, args.r0),
+        (V, args.v0),
+        (PSI, args.psi0),
+        (U, args.u0),
+    ] {
+        xi0[i] = v;
+    }
+    if !xi0.iter().all(|v| v.is_finite()) {
+        bail!("the initial state must be finite");
+    }
+    if args.u0 <= 0.0 {
+        bail!("--u0 {} m/s: the initial speed must be positive", args.u0);
+    }
+    let opts = ReplayOptions {
+        dt: args.dt,
+        sample_dt: args.sample_dt,
+        t_end: args.t_end,
+    };
+    let samples = replay(&vehicle, &schedule, xi0, opts).map_err(|e| explain(e, &at_line))?;
+    write_atomically(&args.out, |w| {
+        let mut csv = csv::Writer::from_writer(w);
+        csv.write_record(OUTPUT_HEADER)?;
+        for s in &samples {
+            let x = &s.state;
+            let tire = &s.tire;
+            let values = [
+                s.t,
+                x[X],
+                x[Y],
+                x[R],
+                x[V],
+                x[PSI],
+                x[U],
+                tire.alpha_f,
+                tire.alpha_r,
+                tire.fyf,
+                tire.fyr,
+                tire.fzf,
+                tire.fzr,
+            ];
+            csv.write_record(values.iter().map(|v| format!("{v}")))?;
+        }
+        csv.flush()?;
+        Ok(())
+    })?;
+    let last = samples
+        .last()
+        .expect("a replay has at least its initial sample");
+    println!(
+        "wrote {} samples to {} (t = 0..{} s, final x = {:.2} m, y = {:.3} m, U = {:.2} m/s)",
+        samples.len(),
+        args.out.display(),
+        last.t,
+        last.state[X],
+        last.state[Y],
+        last.state[U]
+    );
+    Ok(())
+}
+
+/// Turns a replay error into one that names the file and line of the schedule row.
+fn explain(err: ReplayError, at_line: &dyn Fn(usize) -> String) -> anyhow::Error {
+    let index = match &err {
+        ReplayError::FirstNotZero { index, .. }
+        | ReplayError::TimeNotIncreasing { index, .. }
+        | ReplayError::NotFinite { index, .. }
+        | ReplayError::OutOfLimits { index, .. } => Some(*index),
+        _ => None,
+    };
+    match index {
+        Some(i) => anyhow::anyhow!("{}: {}", at_line(i), strip_row(&err.to_string())),
+        None => anyhow::anyhow!(err),
+    }
+}
+
+fn strip_row(message: &str) -> &str {
+    message.split_once(": ").map_or(message, |(_, rest)| rest)
+}
+
+/// Reads `t,a_x,delta_f` rows; returns them with the file line of each.
+fn read_controls(path: &Path) -> Result<(Vec<(f64, f64, f64)>, Vec<u64>)> {
+    let name = path.display();
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .with_context(|| format!("cannot read control file {name}"))?;
+    let headers = reader
+        .headers()
+        .with_context(|| format!("{name}:1: cannot read the header"))?
+        .clone();
+    let column = |want: &str| -> Result<usize> {
+        headers.iter().position(|h| h == want).with_context(|| {
+            format!("{name}:1: missing column `{want}` (the header must be `t,a_x,delta_f`)")
+        })
+    };
+    let cols = [column("t")?, column("a_x")?, column("delta_f")?];
+    if let Some(extra) = headers
+        .iter()
+        .find(|h| !["t", "a_x", "delta_f"].contains(h))
+    {
+        bail!("{name}:1: unknown column `{extra}` (the header must be `t,a_x,delta_f`)");
+    }
+    let mut rows = Vec::new();
+    let mut lines = Vec::new();
+    for record in reader.records() {
+        let record = record.with_context(|| format!("{name}: malformed CSV"))?;
+        let line = record.position().map_or(0, |p| p.line());
+        let mut value = [0.0; 3];
+        for (k, &c) in cols.iter().enumerate() {
+            let text = record.get(c).unwrap_or("");
+            value[k] = text.parse::<f64>().map_err(|_| {
+                anyhow::anyhow!(
+                    "{name}:{line}: column `{}`: `{text}` is not a number",
+                    headers[c].to_string()
+                )
+            })?;
+        }
+        rows.push((value[0], value[1], value[2]));
+        lines.push(line);
+    }
+    if rows.is_empty() {
+        bail!("{name}: no control rows after the header");
+    }
+    Ok((rows, lines))
+}
