@@ -1,2 +1,14 @@
-//! kmpc controller: the MPC formulations (arriving with the KMPC issue).
+//! kmpc controller: the MPC formulations of Sec. IV on one shared optimal control problem.
+//!
+//! Data path: [`config`] (the OCP and solver settings) -> [`predict`] (a prediction model gives
+//! the linear output prediction) + [`ocp`] (state-dependent bounds and tube) -> [`qp`] (the
+//! semi-condensed QP, solved by Clarabel updated in place) -> [`mpc`] (the plan) ->
+//! [`closed_loop`] (plant + controller in one process, for experiments).
 #![warn(missing_docs)]
+
+pub mod closed_loop;
+pub mod config;
+pub mod mpc;
+pub mod ocp;
+pub mod predict;
+pub mod qp;

@@ -7,6 +7,7 @@
 
 pub mod integrate;
 pub mod params;
+pub mod plan;
 pub mod scenario;
 pub mod tire;
 pub mod vehicle;

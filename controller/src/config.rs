@@ -1,0 +1,254 @@
+//! MPC configuration: the optimal control problem shared by every formulation (Sec. IV,
+//! DESIGN.md section 5) and the QP solver settings, with documented defaults, read from TOML and
+//! validated once at start-up.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The shipped default configuration, compiled in (identical to `config/kmpc.toml`).
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../config/kmpc.toml");
+
+/// Why a configuration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read configuration file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating-system error.
+        source: std::io::Error,
+    },
+    /// Malformed TOML, unknown key or wrong type (the message names the key and line).
+    #[error("{origin}: {message}")]
+    Syntax {
+        /// File name or `<built-in>`.
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value that cannot work.
+    #[error("{origin}: key `{key}` = {value}: {reason}")]
+    Invalid {
+        /// File name or `<built-in>`.
+        origin: String,
+        /// Dotted key.
+        key: &'static str,
+        /// The value.
+        value: f64,
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+/// Weights of the cost (23); the cost is integrated as `dt` times the sum over steps 1..N.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// Steering weight w_delta.
+    pub delta: f64,
+    /// Acceleration weight w_ax.
+    pub ax: f64,
+    /// Lane-keeping weight w_y.
+    pub y: f64,
+    /// Heading weight w_psi.
+    pub psi: f64,
+    /// Quadratic tube-slack weight w_sy.
+    pub slack: f64,
+    /// Linear tube-slack weight: an exact penalty, so that the slack is zero whenever the tube is
+    /// feasible (a purely quadratic penalty always relaxes an active tube constraint a little).
+    pub slack_linear: f64,
+    /// Quadratic heading-slack weight (the heading bound (26) softened with an exact penalty, so
+    /// that the QP is always feasible).
+    pub heading_slack: f64,
+    /// Linear heading-slack weight.
+    pub heading_slack_linear: f64,
+}
+
+/// The optimal control problem of Sec. IV.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OcpConfig {
+    /// Prediction horizon T_p [s].
+    pub horizon: f64,
+    /// Prediction step dt [s]; the number of steps is horizon / dt.
+    pub dt: f64,
+    /// Execution horizon T_update [s]: how long each plan is followed before the next solve.
+    pub t_update: f64,
+    /// Heading bound |psi| <= psi_max, eq. (26) [rad].
+    pub psi_max: f64,
+    /// Lowest predicted speed allowed [m/s].
+    pub u_min: f64,
+    /// Inward margin of the drivable tube (27) on each gate band [m].
+    pub tube_margin: f64,
+    /// Widening of each gate's time window by this much travel on both sides [m].
+    pub window_padding: f64,
+    /// Cost weights.
+    pub weights: Weights,
+}
+
+/// Clarabel settings that matter for speed and accuracy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Interior-point iteration cap.
+    pub max_iter: u32,
+    /// Time limit per solve [s]; 0 means none.
+    pub time_limit: f64,
+    /// Absolute and relative duality-gap tolerance.
+    pub tol_gap: f64,
+    /// Feasibility tolerance.
+    pub tol_feas: f64,
+    /// Clarabel's iterative refinement of each KKT solve. It doubles the time per solve on this
+    /// QP; without it the solutions still meet the tolerances (see the QP reference test).
+    pub iterative_refinement: bool,
+}
+
+/// The whole controller configuration file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcConfig {
+    /// The optimal control problem.
+    pub ocp: OcpConfig,
+    /// QP solver settings.
+    pub solver: SolverConfig,
+}
+
+impl Default for MpcConfig {
+    fn default() -> Self {
+        Self::from_toml_str(DEFAULT_CONFIG_TOML, "<built-in>")
+            .expect("the shipped configuration is valid")
+    }
+}
+
+impl MpcConfig {
+    /// Parses and validates a configuration; `origin` names the source in error messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let config: MpcConfig = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        config.validate(origin)?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a configuration file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Number of prediction steps N = T_p / dt.
+    pub fn steps(&self) -> usize {
+        (self.ocp.horizon / self.ocp.dt).round() as usize
+    }
+
+    /// Number of prediction steps in one execution horizon, T_update / dt.
+    pub fn steps_per_update(&self) -> usize {
+        (self.ocp.t_update / self.ocp.dt).round() as usize
+    }
+
+    /// Checks every value.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let o = &self.ocp;
+        let w = &o.weights;
+        let s = &self.solver;
+        let bad = |key, value, reason| ConfigError::Invalid {
+            origin: origin.to_string(),
+            key,
+            value,
+            reason,
+        };
+        let values: [(&'static str, f64); 18] = [
+            ("ocp.horizon", o.horizon),
+            ("ocp.dt", o.dt),
+            ("ocp.t_update", o.t_update),
+            ("ocp.psi_max", o.psi_max),
+            ("ocp.u_min", o.u_min),
+            ("ocp.tube_margin", o.tube_margin),
+            ("ocp.window_padding", o.window_padding),
+            ("ocp.weights.delta", w.delta),
+            ("ocp.weights.ax", w.ax),
+            ("ocp.weights.y", w.y),
+            ("ocp.weights.psi", w.psi),
+            ("ocp.weights.slack", w.slack),
+            ("ocp.weights.slack_linear", w.slack_linear),
+            ("ocp.weights.heading_slack", w.heading_slack),
+            ("ocp.weights.heading_slack_linear", w.heading_slack_linear),
+            ("solver.time_limit", s.time_limit),
+            ("solver.tol_gap", s.tol_gap),
+            ("solver.tol_feas", s.tol_feas),
+        ];
+        for (key, value) in values {
+            if !value.is_finite() {
+                return Err(bad(key, value, "must be a finite number"));
+            }
+            if value < 0.0 {
+                return Err(bad(key, value, "must not be negative"));
+            }
+        }
+        for (key, value) in [
+            ("ocp.horizon", o.horizon),
+            ("ocp.dt", o.dt),
+            ("ocp.t_update", o.t_update),
+        ] {
+            if value <= 0.0 {
+                return Err(bad(key, value, "must be positive"));
+            }
+        }
+        for (key, value) in [
+            ("ocp.weights.delta", w.delta),
+            ("ocp.weights.ax", w.ax),
+            ("ocp.weights.slack", w.slack),
+            ("ocp.weights.heading_slack", w.heading_slack),
+        ] {
+            if value <= 0.0 {
+                return Err(bad(
+                    key,
+                    value,
+                    "must be positive (the QP must be strictly convex in it)",
+                ));
+            }
+        }
+        let n = o.horizon / o.dt;
+        if (n - n.round()).abs() > 1e-6 || n.round() < 1.0 {
+            return Err(bad(
+                "ocp.horizon",
+                o.horizon,
+                "must be a whole multiple of ocp.dt",
+            ));
+        }
+        if n.round() as usize > kmpc_shared::plan::MAX_PLAN_LEN {
+            return Err(bad(
+                "ocp.horizon",
+                o.horizon,
+                "has more steps than a plan can hold (64)",
+            ));
+        }
+        let k = o.t_update / o.dt;
+        if (k - k.round()).abs() > 1e-6 || k.round() < 1.0 || k.round() > n.round() {
+            return Err(bad(
+                "ocp.t_update",
+                o.t_update,
+                "must be a whole multiple of ocp.dt within the horizon",
+            ));
+        }
+        if o.psi_max <= 0.0 || o.psi_max >= std::f64::consts::FRAC_PI_2 {
+            return Err(bad("ocp.psi_max", o.psi_max, "must be in (0, pi/2)"));
+        }
+        if s.max_iter == 0 {
+            return Err(bad("solver.max_iter", 0.0, "must be at least 1"));
+        }
+        if s.tol_gap <= 0.0 || s.tol_feas <= 0.0 {
+            return Err(bad(
+                "solver.tol_gap",
+                s.tol_gap.min(s.tol_feas),
+                "tolerances must be positive",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,135 @@
+//! The MPC: one shared OCP and QP, a pluggable prediction model, and the [`Controller`] trait that
+//! the closed-loop harness and the controller process drive.
+
+use crate::config::MpcConfig;
+use crate::ocp::OcpBounds;
+use crate::predict::PredictionModel;
+use crate::qp::{QpData, QpOutcome, SemiCondensedQp};
+use kmpc_shared::params::ActuatorParams;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::vehicle::{Control, State};
+use std::time::Instant;
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum SolveStatus {
+    /// Solved to the configured tolerances.
+    Optimal = 0,
+    /// Solved to reduced accuracy; the plan is used.
+    Inaccurate = 1,
+    /// No usable solution (infeasible, iteration or time limit, numerical failure); the previous
+    /// plan stays in force, shifted.
+    Failed = 2,
+}
+
+/// What one solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveReport {
+    /// Plant time of the state the plan answers [s].
+    pub t: f64,
+    /// How it ended.
+    pub status: SolveStatus,
+    /// The QP solver's own status.
+    pub solver_status: clarabel::solver::SolverStatus,
+    /// Solver iterations.
+    pub iterations: u32,
+    /// Wall-clock time of the whole solve (model, QP fill, Clarabel) [s].
+    pub solve_time: f64,
+    /// Objective value.
+    pub objective: f64,
+    /// Tube slack of the solution [m].
+    pub slack: f64,
+    /// Heading slack of the solution [rad].
+    pub heading_slack: f64,
+}
+
+/// A controller: computes a plan from a measured state. Implemented by every MPC formulation.
+pub trait Controller {
+    /// Short name for reports.
+    fn name(&self) -> &str;
+
+    /// Computes a plan from the state `xi` measured at plant time `t`, with `u_applied` the control
+    /// in force then. On success `plan` is overwritten (starting at `t`); on failure it is left
+    /// as it was, so the previous plan goes on, shifted.
+    fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport;
+}
+
+/// A linear MPC: the shared OCP with a linear prediction model `M`, solved as a semi-condensed QP.
+pub struct LinearMpc<M> {
+    model: M,
+    bounds: OcpBounds,
+    qp: SemiCondensedQp,
+    data: QpData,
+}
+
+impl<M: PredictionModel> LinearMpc<M> {
+    /// Builds the QP and the solver once (everything is preallocated here).
+    pub fn new(
+        model: M,
+        config: &MpcConfig,
+        scenario: &DoubleLaneChange,
+        actuator: ActuatorParams,
+    ) -> Self {
+        let qp = SemiCondensedQp::new(config);
+        let data = QpData::new(qp.steps());
+        Self {
+            model,
+            bounds: OcpBounds::new(config.ocp, scenario, actuator),
+            qp,
+            data,
+        }
+    }
+
+    /// The QP of the last solve (for tests and diagnostics).
+    pub fn qp(&self) -> &SemiCondensedQp {
+        &self.qp
+    }
+
+    /// The QP data of the last solve.
+    pub fn data(&self) -> &QpData {
+        &self.data
+    }
+
+    /// The prediction model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+}
+
+impl<M: PredictionModel> Controller for LinearMpc<M> {
+    fn name(&self) -> &str {
+        self.model.name()
+    }
+
+    fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
+        let start = Instant::now();
+        self.model.predict(xi, u_applied, &mut self.data);
+        self.bounds.fill(xi, &mut self.data);
+        let outcome: QpOutcome = self.qp.solve(&self.data);
+        let status = match outcome.status {
+            clarabel::solver::SolverStatus::Solved => SolveStatus::Optimal,
+            clarabel::solver::SolverStatus::AlmostSolved => SolveStatus::Inaccurate,
+            _ => SolveStatus::Failed,
+        };
+        if status != SolveStatus::Failed {
+            plan.t_start = t;
+            plan.dt = self.qp.dt();
+            plan.len = self.qp.steps();
+            for k in 0..plan.len {
+                plan.controls[k] = self.qp.control(k);
+            }
+        }
+        SolveReport {
+            t,
+            status,
+            solver_status: outcome.status,
+            iterations: outcome.iterations,
+            solve_time: start.elapsed().as_secs_f64(),
+            objective: outcome.objective,
+            slack: self.qp.slack(),
+            heading_slack: self.qp.heading_slack(),
+        }
+    }
+}

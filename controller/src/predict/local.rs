@@ -1,0 +1,61 @@
+//! LL-MPC: Jacobian linearisation of the vehicle dynamics (3) at the current state and control,
+//! discretised exactly over the prediction step, re-done at every solve.
+
+use super::PredictionModel;
+use crate::qp::{QpData, OUT_PSI, OUT_Y};
+use kmpc_shared::vehicle::{Control, State, Vehicle, NU, NX, PSI, Y};
+use nalgebra::{Matrix2, SMatrix, SVector};
+
+/// Size of the augmented matrix `[[A, B, c], [0, 0, 0]]` used for the exact discretisation.
+const NAUG: usize = NX + NU + 1;
+
+/// Locally linearised prediction model (LL-MPC).
+#[derive(Debug, Clone)]
+pub struct LocalLinearModel {
+    vehicle: Vehicle,
+    dt: f64,
+}
+
+impl LocalLinearModel {
+    /// LL-MPC on `vehicle` (its tire model is the one linearised) with prediction step `dt`.
+    pub fn new(vehicle: Vehicle, dt: f64) -> Self {
+        Self { vehicle, dt }
+    }
+}
+
+impl PredictionModel for LocalLinearModel {
+    fn name(&self) -> &str {
+        "LL-MPC"
+    }
+
+    /// With `d = xi - xi_c`: `d' = A d + B u + c`, `c = f(xi_c, u_a) - B u_a`. The exponential of
+    /// the augmented matrix gives `d_{k+1} = Phi d_k + Gamma_B u_k + gamma_c` exactly for
+    /// piecewise-constant `u`; outputs `o_k = C (xi_c + d_k)` with C selecting y and psi.
+    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData) {
+        let (f0, a, b) = self.vehicle.jacobians(xi, u_applied);
+        let c = f0 - b * u_applied;
+        let mut m = SMatrix::<f64, NAUG, NAUG>::zeros();
+        m.fixed_view_mut::<NX, NX>(0, 0).copy_from(&a);
+        m.fixed_view_mut::<NX, NU>(0, NX).copy_from(&b);
+        m.fixed_view_mut::<NX, 1>(0, NX + NU).copy_from(&c);
+        let e = (m * self.dt).exp();
+        let phi: SMatrix<f64, NX, NX> = e.fixed_view::<NX, NX>(0, 0).into_owned();
+        let gamma_b: SMatrix<f64, NX, NU> = e.fixed_view::<NX, NU>(0, NX).into_owned();
+        let gamma_c: SVector<f64, NX> = e.fixed_view::<NX, 1>(0, NX + NU).into_owned();
+        // Markov parameters E_m = C Phi^m Gamma_B; free response h_k = C (xi_c + d_k(u = 0)).
+        let mut phi_m_gamma = gamma_b;
+        let mut d = SVector::<f64, NX>::zeros();
+        for k in 0..data.markov.len() {
+            data.markov[k] = Matrix2::new(
+                phi_m_gamma[(Y, 0)],
+                phi_m_gamma[(Y, 1)],
+                phi_m_gamma[(PSI, 0)],
+                phi_m_gamma[(PSI, 1)],
+            );
+            phi_m_gamma = phi * phi_m_gamma;
+            d = phi * d + gamma_c;
+            data.free[k][OUT_Y] = xi[Y] + d[Y];
+            data.free[k][OUT_PSI] = xi[PSI] + d[PSI];
+        }
+    }
+}

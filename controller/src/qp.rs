@@ -1,0 +1,362 @@
+//! The semi-condensed QP of the shared optimal control problem, built once and solved by a
+//! Clarabel solver that is updated in place.
+//!
+//! Variables `w = [u_0, .., u_{N-1}, o_1, .., o_N, s, s_psi, U_1, .., U_N]` with controls
+//! `u_k = [a_x, delta_f]`, predicted outputs `o_k = [y_k, psi_k]`, one tube slack `s` (27), one
+//! heading slack `s_psi` and the predicted speeds `U_k` (exact for every model, since U' = a_x).
+//! The heading bound (26) is meant hard; it is softened with an exact penalty (linear plus
+//! quadratic) so that the QP stays feasible when a prediction model cannot keep it, while the
+//! slack is zero whenever the bound can be met. The prediction enters only as
+//! the equality `o = G u + h`, with `G` block lower-triangular Toeplitz built from the Markov
+//! parameters `E_m` (`o_k = h_k + sum_{j<k} E_{k-1-j} u_j`). Keeping `o` as variables leaves `P`
+//! diagonal and `A` sparse (semi-condensed); condensing `o` out would make `P` a dense 60 x 60
+//! matrix and the tube rows dense, which measured about twice as slow with Clarabel.
+//!
+//! Clarabel's form: minimise `1/2 w'Pw + q'w` subject to `A w + z = b`, `z` in the cones.
+//! Rows, in order:
+//! - `2N` equalities `G u - o = -h` (zero cone);
+//! - `N` equalities `U_k - U_{k-1} - dt a_x,k-1 = 0` with `U_0 = U_c` (zero cone; a sparse chain
+//!   instead of dense rows `U_c + dt sum a_x`, which cost about 30% more time per solve);
+//! - `2N` upper and `2N` lower control bounds (24)-(25);
+//! - `2N` heading bounds (26): `psi_k - s_psi <= psi_max`, `-psi_k - s_psi <= psi_max`;
+//! - `2N` tube rows (27): `y_k - s <= y_hi,k` and `-y_k - s <= -y_lo,k`;
+//! - `2` rows `s >= 0`, `s_psi >= 0`;
+//! - `N` speed bounds `U_k >= u_min`.
+
+use crate::config::MpcConfig;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::Matrix2;
+
+/// Output index of y in `o_k`.
+pub const OUT_Y: usize = 0;
+/// Output index of psi in `o_k`.
+pub const OUT_PSI: usize = 1;
+
+/// Everything that changes between solves: filled by the prediction model and the OCP.
+#[derive(Debug, Clone)]
+pub struct QpData {
+    /// Markov parameters `E_m` (2 x 2: outputs x controls), `m = 0..N-1`.
+    pub markov: Vec<Matrix2<f64>>,
+    /// Free response `h_k` (outputs with zero control), `k = 1..N` stored at `k - 1`.
+    pub free: Vec<[f64; 2]>,
+    /// Control bounds `[a_x,min, delta_min]` and `[a_x,max, delta_max]` for the whole horizon.
+    pub u_lo: [f64; 2],
+    /// Upper control bounds.
+    pub u_hi: [f64; 2],
+    /// Tube band `[y_lo, y_hi]` at each step `k = 1..N` (an inactive step has a wide band).
+    pub tube: Vec<[f64; 2]>,
+    /// Current speed U_c [m/s].
+    pub speed: f64,
+}
+
+impl QpData {
+    /// Zeroed data for `n` steps.
+    pub fn new(n: usize) -> Self {
+        Self {
+            markov: vec![Matrix2::zeros(); n],
+            free: vec![[0.0; 2]; n],
+            u_lo: [0.0; 2],
+            u_hi: [0.0; 2],
+            tube: vec![[-TUBE_OFF, TUBE_OFF]; n],
+            speed: 0.0,
+        }
+    }
+}
+
+/// Half-width of the band used for steps outside every gate window [m]: never active.
+pub const TUBE_OFF: f64 = 1.0e3;
+
+/// Result of one QP solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpOutcome {
+    /// Clarabel's status.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Objective value (without the constant terms).
+    pub objective: f64,
+}
+
+impl QpOutcome {
+    /// True when the solution can be used (solved, possibly to reduced accuracy).
+    pub fn usable(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        )
+    }
+}
+
+/// The QP with its Clarabel solver; all buffers are sized in [`SemiCondensedQp::new`].
+pub struct SemiCondensedQp {
+    n: usize,
+    dt: f64,
+    u_min: f64,
+    psi_max: f64,
+    /// Non-zero values of A in CSC order (updated in place).
+    a_values: Vec<f64>,
+    /// Position in `a_values` of `G[(k, c_out), (j, c_in)]`, indexed by [`Self::g_slot`].
+    g_index: Vec<usize>,
+    b: Vec<f64>,
+    solver: DefaultSolver<f64>,
+}
+
+/// Index of control component `c` of `u_k`.
+fn u_var(k: usize, c: usize) -> usize {
+    2 * k + c
+}
+
+impl SemiCondensedQp {
+    /// Builds P, q, A, b and the cones for `config` and creates the solver (presolve off, so
+    /// that data updates are accepted).
+    pub fn new(config: &MpcConfig) -> Self {
+        let n = config.steps();
+        let ocp = &config.ocp;
+        let w = &ocp.weights;
+        let o_var = |k: usize, c: usize| 2 * n + 2 * (k - 1) + c; // k = 1..N
+        let s_var = 4 * n;
+        let s_psi_var = 4 * n + 1;
+        let speed_var = |k: usize| 4 * n + 2 + (k - 1); // k = 1..N
+        let nvar = 5 * n + 2;
+
+        // P: diagonal, 1/2 w'Pw = dt sum (w_ax a^2 + w_delta delta^2 + w_y y^2 + w_psi psi^2)
+        //    + T_p w_sy s^2 (the slack is constant over the horizon).
+        let mut p_diag = vec![0.0; nvar];
+        for k in 0..n {
+            p_diag[u_var(k, 0)] = 2.0 * ocp.dt * w.ax;
+            p_diag[u_var(k, 1)] = 2.0 * ocp.dt * w.delta;
+            p_diag[o_var(k + 1, OUT_Y)] = 2.0 * ocp.dt * w.y;
+            p_diag[o_var(k + 1, OUT_PSI)] = 2.0 * ocp.dt * w.psi;
+        }
+        p_diag[s_var] = 2.0 * ocp.horizon * w.slack;
+        p_diag[s_psi_var] = 2.0 * ocp.horizon * w.heading_slack;
+        let p = CscMatrix::new(
+            nvar,
+            nvar,
+            (0..=nvar).collect(),
+            (0..nvar).collect(),
+            p_diag,
+        );
+        let mut q = vec![0.0; nvar];
+        q[s_var] = w.slack_linear;
+        q[s_psi_var] = w.heading_slack_linear;
+
+        // A as triplets (row, col, value, G slot).
+        let mut triplets: Vec<(usize, usize, f64, Option<usize>)> = Vec::new();
+        let mut row = 0;
+        for k in 1..=n {
+            for c_out in 0..2 {
+                for j in 0..k {
+                    for c_in in 0..2 {
+                        let slot = Self::g_slot_of(k, j, c_out, c_in);
+                        triplets.push((row, u_var(j, c_in), 0.0, Some(slot)));
+                    }
+                }
+                triplets.push((row, o_var(k, c_out), -1.0, None));
+                row += 1;
+            }
+        }
+        for k in 1..=n {
+            triplets.push((row, speed_var(k), 1.0, None));
+            if k > 1 {
+                triplets.push((row, speed_var(k - 1), -1.0, None));
+            }
+            triplets.push((row, u_var(k - 1, 0), -ocp.dt, None));
+            row += 1;
+        }
+        let n_eq = row;
+        for sign in [1.0, -1.0] {
+            for k in 0..n {
+                for c in 0..2 {
+                    triplets.push((row, u_var(k, c), sign, None));
+                    row += 1;
+                }
+            }
+        }
+        for sign in [1.0, -1.0] {
+            for k in 1..=n {
+                triplets.push((row, o_var(k, OUT_PSI), sign, None));
+                triplets.push((row, s_psi_var, -1.0, None));
+                row += 1;
+            }
+        }
+        for sign in [1.0, -1.0] {
+            for k in 1..=n {
+                triplets.push((row, o_var(k, OUT_Y), sign, None));
+                triplets.push((row, s_var, -1.0, None));
+                row += 1;
+            }
+        }
+        for slack in [s_var, s_psi_var] {
+            triplets.push((row, slack, -1.0, None));
+            row += 1;
+        }
+        for k in 1..=n {
+            triplets.push((row, speed_var(k), -1.0, None));
+            row += 1;
+        }
+        let m = row;
+        triplets.sort_by_key(|t| (t.1, t.0));
+        let mut colptr = vec![0; nvar + 1];
+        let mut rowval = Vec::with_capacity(triplets.len());
+        let mut a_values = Vec::with_capacity(triplets.len());
+        let n_slots = Self::g_slot_of(n, n - 1, 1, 1) + 1;
+        let mut g_index = vec![usize::MAX; n_slots];
+        for (nz, &(r, c, v, slot)) in triplets.iter().enumerate() {
+            colptr[c + 1] += 1;
+            rowval.push(r);
+            a_values.push(v);
+            if let Some(s) = slot {
+                g_index[s] = nz;
+            }
+        }
+        for c in 0..nvar {
+            colptr[c + 1] += colptr[c];
+        }
+        let a = CscMatrix::new(m, nvar, colptr, rowval, a_values.clone());
+        let cones = [
+            SupportedConeT::ZeroConeT(n_eq),
+            SupportedConeT::NonnegativeConeT(m - n_eq),
+        ];
+        let b = vec![0.0; m];
+        let settings = Self::settings(config);
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+            .expect("the QP structure is valid");
+        Self {
+            n,
+            dt: ocp.dt,
+            u_min: ocp.u_min,
+            psi_max: ocp.psi_max,
+            a_values,
+            g_index,
+            b,
+            solver,
+        }
+    }
+
+    fn settings(config: &MpcConfig) -> DefaultSettings<f64> {
+        let s = &config.solver;
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .iterative_refinement_enable(s.iterative_refinement)
+            .input_sparse_dropzeros(false)
+            .max_iter(s.max_iter)
+            .time_limit(if s.time_limit > 0.0 {
+                s.time_limit
+            } else {
+                f64::INFINITY
+            })
+            .tol_gap_abs(s.tol_gap)
+            .tol_gap_rel(s.tol_gap)
+            .tol_feas(s.tol_feas)
+            .build()
+            .expect("validated solver settings")
+    }
+
+    /// Slot of `G[(k, c_out), (j, c_in)]` (k = 1..N, j < k) in the G index table.
+    fn g_slot_of(k: usize, j: usize, c_out: usize, c_in: usize) -> usize {
+        let block = (k - 1) * k / 2 + j; // blocks of rows 1..k-1 come first
+        4 * block + 2 * c_out + c_in
+    }
+
+    /// Number of prediction steps N.
+    pub fn steps(&self) -> usize {
+        self.n
+    }
+
+    /// Writes `data` into A and b and solves; no allocation in this code.
+    pub fn solve(&mut self, data: &QpData) -> QpOutcome {
+        let n = self.n;
+        for k in 1..=n {
+            for j in 0..k {
+                let e = &data.markov[k - 1 - j];
+                for c_out in 0..2 {
+                    for c_in in 0..2 {
+                        self.a_values[self.g_index[Self::g_slot_of(k, j, c_out, c_in)]] =
+                            e[(c_out, c_in)];
+                    }
+                }
+            }
+        }
+        let mut row = 0;
+        let b = &mut self.b;
+        for k in 0..n {
+            for c in 0..2 {
+                b[row] = -data.free[k][c];
+                row += 1;
+            }
+        }
+        for k in 0..n {
+            b[row] = if k == 0 { data.speed } else { 0.0 };
+            row += 1;
+        }
+        for bound in [data.u_hi, data.u_lo.map(|v| -v)] {
+            for _ in 0..n {
+                b[row] = bound[0];
+                b[row + 1] = bound[1];
+                row += 2;
+            }
+        }
+        for _ in 0..2 * n {
+            b[row] = self.psi_max;
+            row += 1;
+        }
+        for side in 0..2 {
+            for band in &data.tube {
+                b[row] = if side == 0 { band[1] } else { -band[0] };
+                row += 1;
+            }
+        }
+        b[row] = 0.0;
+        b[row + 1] = 0.0;
+        row += 2;
+        for _ in 0..n {
+            b[row] = -self.u_min;
+            row += 1;
+        }
+        debug_assert_eq!(row, b.len());
+        self.solver
+            .update_A(&self.a_values)
+            .expect("A keeps its sparsity");
+        self.solver.update_b(&self.b).expect("b keeps its length");
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        QpOutcome {
+            status: sol.status,
+            iterations: sol.iterations,
+            objective: sol.obj_val,
+        }
+    }
+
+    /// The optimal controls of the last solve, `u_k = [a_x, delta_f]`.
+    pub fn control(&self, k: usize) -> [f64; 2] {
+        let x = &self.solver.solution.x;
+        [x[u_var(k, 0)], x[u_var(k, 1)]]
+    }
+
+    /// The predicted outputs `o_k = [y_k, psi_k]` (k = 1..N) of the last solve.
+    pub fn output(&self, k: usize) -> [f64; 2] {
+        let x = &self.solver.solution.x;
+        let i = 2 * self.n + 2 * (k - 1);
+        [x[i], x[i + 1]]
+    }
+
+    /// The tube slack of the last solve.
+    pub fn slack(&self) -> f64 {
+        self.solver.solution.x[4 * self.n]
+    }
+
+    /// The heading slack of the last solve [rad].
+    pub fn heading_slack(&self) -> f64 {
+        self.solver.solution.x[4 * self.n + 1]
+    }
+
+    /// Prediction step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+}
