@@ -6,6 +6,7 @@
 #![warn(missing_docs)]
 
 pub mod integrate;
+pub mod koopman;
 pub mod params;
 pub mod scenario;
 pub mod tire;

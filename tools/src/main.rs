@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 mod output;
 mod simulate;
+mod train;
 
 /// Koopman-operator MPC for high-speed emergency maneuvers, proven on a real-time process pair.
 #[derive(Debug, Parser)]
@@ -21,12 +22,15 @@ struct Cli {
 enum Command {
     /// Replay a control sequence open loop through the plant model (CSV in, CSV out).
     Simulate(simulate::SimulateArgs),
+    /// Generate training data (OL1, OL2, LHS at a control range) and fit bilinear Koopman models.
+    Train(train::TrainArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
+        Command::Train(args) => train::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

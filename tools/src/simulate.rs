@@ -154,8 +154,11 @@ fn strip_row(message: &str) -> &str {
     message.split_once(": ").map_or(message, |(_, rest)| rest)
 }
 
+/// Control rows `(t, a_x, delta_f)` and their line numbers.
+type ControlRows = (Vec<(f64, f64, f64)>, Vec<u64>);
+
 /// Reads `t,a_x,delta_f` rows; returns them with the file line of each.
-fn read_controls(path: &Path) -> Result<(Vec<(f64, f64, f64)>, Vec<u64>)> {
+fn read_controls(path: &Path) -> Result<ControlRows> {
     let name = path.display();
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
@@ -188,7 +191,7 @@ fn read_controls(path: &Path) -> Result<(Vec<(f64, f64, f64)>, Vec<u64>)> {
             value[k] = text.parse::<f64>().map_err(|_| {
                 anyhow::anyhow!(
                     "{name}:{line}: column `{}`: `{text}` is not a number",
-                    headers[c].to_string()
+                    &headers[c]
                 )
             })?;
         }

@@ -1,0 +1,183 @@
+//! `kmpc train`: generate training snapshots (OL1, OL2, LHS at a control range CR, Table II and
+//! eq. (18)) and fit bilinear Koopman models by EDMD (eqs. (10)-(16)).
+
+use crate::output::write_atomically;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use kmpc_shared::koopman::{
+    self, file, KoopmanModel, Method, Snapshot, TrainSpec, TrainingBox, MODEL_EXT, STANDARD_NAMES,
+};
+use kmpc_shared::params::Params;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::Vehicle;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options of `kmpc train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Train the standard set (OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle, plus `ltf`:
+    /// LHS CR 100 % on the linear-tire vehicle) into --out-dir as <name>.kmodel.
+    #[arg(long, conflicts_with_all = ["method", "cr", "tire", "out", "export_data"])]
+    pub all: bool,
+    /// Data generation method: ol1 (random knots, cubic interpolation), ol2 (new random control
+    /// every step) or lhs (Latin hypercube of state and control).
+    #[arg(long, value_parser = parse_method, default_value = "lhs")]
+    pub method: Method,
+    /// Control range CR in percent of the actuator limits, eq. (18); in (0, 100].
+    #[arg(long, default_value_t = 100.0)]
+    pub cr: f64,
+    /// Number of snapshots.
+    #[arg(long, default_value_t = koopman::STANDARD_SAMPLES)]
+    pub samples: usize,
+    /// Seed of the ChaCha8 data generator (same seed, same model file bytes).
+    #[arg(long, default_value_t = koopman::STANDARD_SEED)]
+    pub seed: u64,
+    /// Tire model of the vehicle that generates the data: ntf (Pacejka) or ltf (linear).
+    #[arg(long, default_value = "ntf")]
+    pub tire: TireKind,
+    /// Ridge term added to the unit-diagonal scaled normal equations.
+    #[arg(long, default_value_t = koopman::STANDARD_RIDGE)]
+    pub ridge: f64,
+    /// Output model file (one model).
+    #[arg(long, value_name = "FILE.kmodel", required_unless_present = "all")]
+    pub out: Option<PathBuf>,
+    /// Output directory of --all.
+    #[arg(long, value_name = "DIR", default_value = "models")]
+    pub out_dir: PathBuf,
+    /// Also write the snapshot pairs (state, control, state derivative, alpha_f) as CSV.
+    #[arg(long, value_name = "FILE.csv")]
+    pub export_data: Option<PathBuf>,
+    /// Parameter file (TOML); the built-in HMMWV set when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+}
+
+/// Parses a method name for clap.
+pub fn parse_method(s: &str) -> Result<Method, String> {
+    match s {
+        "ol1" => Ok(Method::Ol1),
+        "ol2" => Ok(Method::Ol2),
+        "lhs" => Ok(Method::Lhs),
+        other => Err(format!(
+            "unknown method `{other}` (expected ol1, ol2 or lhs)"
+        )),
+    }
+}
+
+/// Runs `kmpc train`.
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let params = match &args.params {
+        Some(path) => Params::load(path)?,
+        None => Params::hmmwv(),
+    };
+    let jobs: Vec<(String, TrainSpec, PathBuf)> = if args.all {
+        std::fs::create_dir_all(&args.out_dir)
+            .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
+        STANDARD_NAMES
+            .iter()
+            .map(|name| {
+                let mut spec = TrainSpec::standard(name).expect("standard names have specs");
+                spec.samples = args.samples;
+                spec.seed = args.seed;
+                spec.ridge = args.ridge;
+                let path = args.out_dir.join(format!("{name}.{MODEL_EXT}"));
+                (name.to_string(), spec, path)
+            })
+            .collect()
+    } else {
+        let spec = TrainSpec {
+            method: args.method,
+            cr: args.cr,
+            samples: args.samples,
+            seed: args.seed,
+            tire: args.tire,
+            ridge: args.ridge,
+            training_box: TrainingBox::standard(),
+        };
+        let out = args.out.clone().expect("clap requires --out without --all");
+        let name = format!("{}-cr{}-{}", spec.method, spec.cr, spec.tire);
+        vec![(name, spec, out)]
+    };
+    for (name, spec, path) in &jobs {
+        if let Err(reason) = spec.validate() {
+            bail!("invalid training options for {name}: {reason}");
+        }
+        let started = Instant::now();
+        let snapshots = spec.snapshots(&params);
+        if let Some(csv) = &args.export_data {
+            export(csv, &Vehicle::new(params, spec.tire), &snapshots)?;
+        }
+        let model = fit_with_progress(name, spec, &snapshots)?;
+        let text = file::to_text(&model)?;
+        write_atomically(path, |w| Ok(w.write_all(text.as_bytes())?))?;
+        println!(
+            "{}",
+            summary(name, &model, started.elapsed().as_secs_f64(), path)
+        );
+    }
+    Ok(())
+}
+
+/// Fits one model with a progress bar over the snapshots folded into the normal equations.
+fn fit_with_progress(name: &str, spec: &TrainSpec, snapshots: &[Snapshot]) -> Result<KoopmanModel> {
+    let bar = ProgressBar::new(snapshots.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>10} fit {bar:40} {pos}/{len} snapshots {elapsed}")
+            .expect("valid template"),
+    );
+    bar.set_prefix(name.to_string());
+    let note = format!(
+        "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}",
+        spec.method, spec.cr, spec.samples, spec.seed, spec.tire, spec.ridge
+    );
+    let model = koopman::fit_spec(spec, snapshots, &note, &mut |done| {
+        bar.set_position(done as u64)
+    })
+    .with_context(|| format!("fitting {name}"))?;
+    bar.finish_and_clear();
+    Ok(model)
+}
+
+/// The one-line summary printed per model.
+fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
+    let r = &m.meta.fit_residual;
+    format!(
+        "{name}: {} CR {}% {} tire, {} snapshots, seed {}, cond {:.2e}, rel. residual r' {:.2e} V' {:.2e} x' {:.2e} y' {:.2e}, {seconds:.2} s -> {}",
+        m.meta.method,
+        m.meta.cr,
+        m.meta.tire,
+        m.meta.samples,
+        m.meta.seed,
+        m.meta.condition,
+        r[2],
+        r[3],
+        r[0],
+        r[1],
+        path.display()
+    )
+}
+
+/// Header of the exported snapshot CSV.
+pub const EXPORT_HEADER: &str = "x,y,r,V,psi,U,a_x,delta_f,dx,dy,dr,dV,dpsi,dU,alpha_f";
+
+/// Writes the snapshot pairs (state, control, exact state derivative) and alpha_f as CSV, with
+/// shortest round-trip floats.
+fn export(path: &Path, vehicle: &Vehicle, snapshots: &[Snapshot]) -> Result<()> {
+    write_atomically(path, |w| {
+        writeln!(w, "{EXPORT_HEADER}")?;
+        for s in snapshots {
+            let alpha = vehicle.tire_state(&s.xi, &s.u).alpha_f;
+            let fields: Vec<String> =
+                s.xi.iter()
+                    .chain(s.u.iter())
+                    .chain(s.xi_dot.iter())
+                    .chain(std::iter::once(&alpha))
+                    .map(|v| v.to_string())
+                    .collect();
+            writeln!(w, "{}", fields.join(","))?;
+        }
+        Ok(())
+    })
+}
