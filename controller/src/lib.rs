@@ -8,6 +8,7 @@
 
 pub mod closed_loop;
 pub mod config;
+pub mod methods;
 pub mod mpc;
 pub mod ocp;
 pub mod predict;

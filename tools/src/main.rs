@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 mod output;
 mod simulate;
+mod sweep;
 mod train;
 
 /// Koopman-operator MPC for high-speed emergency maneuvers, proven on a real-time process pair.
@@ -24,6 +25,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Generate training data (OL1, OL2, LHS at a control range) and fit bilinear Koopman models.
     Train(train::TrainArgs),
+    /// Closed-loop runs of MPC formulations over the scenario grid: success maps, solve times.
+    Sweep(sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +34,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

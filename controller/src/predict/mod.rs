@@ -2,6 +2,7 @@
 //! `o = G u + h` of the QP (Markov parameters and free response), the only place where the MPC
 //! formulations differ.
 
+pub mod koopman;
 pub mod local;
 
 use crate::qp::QpData;

@@ -1,0 +1,119 @@
+//! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`, `ll`), and
+//! their construction on the shared OCP.
+
+use crate::config::MpcConfig;
+use crate::mpc::{Controller, LinearMpc};
+use crate::predict::koopman::KoopmanPredictor;
+use crate::predict::local::LocalLinearModel;
+use kmpc_shared::koopman::{standard_model, KoopmanModel, ModelFileError, STANDARD_NAMES};
+use kmpc_shared::params::Params;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::Vehicle;
+use std::fmt;
+use std::str::FromStr;
+
+/// One MPC formulation of Sec. IV / V-B.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Formulation {
+    /// KMPC on a standard Koopman model: `ol1-cr40` .. `lhs-cr100` (OL1-, OL2-, LHS-MPC) or `ltf`
+    /// (LTF-MPC, the model trained on the linear-tire vehicle, ref. [11]).
+    Koopman(String),
+    /// LL-MPC: Jacobian linearisation of (3) at the current state and control.
+    LocalLinear,
+}
+
+impl Formulation {
+    /// The name used on the command line and in files.
+    pub fn name(&self) -> &str {
+        match self {
+            Formulation::Koopman(name) => name,
+            Formulation::LocalLinear => "ll",
+        }
+    }
+
+    /// The name the paper uses, e.g. `LHS-MPC (CR 100%)`, `LTF-MPC`, `LL-MPC`.
+    pub fn label(&self) -> String {
+        match self {
+            Formulation::LocalLinear => "LL-MPC".to_string(),
+            Formulation::Koopman(name) if name == "ltf" => "LTF-MPC".to_string(),
+            Formulation::Koopman(name) => match name.split_once("-cr") {
+                Some((method, cr)) => format!("{}-MPC (CR {cr}%)", method.to_uppercase()),
+                None => name.clone(),
+            },
+        }
+    }
+
+    /// The CR of the training data in percent (100 for LL-MPC, which has none).
+    pub fn cr(&self) -> f64 {
+        match self {
+            Formulation::Koopman(name) => name
+                .split_once("-cr")
+                .and_then(|(_, cr)| cr.parse().ok())
+                .unwrap_or(100.0),
+            Formulation::LocalLinear => 100.0,
+        }
+    }
+
+    /// Loads what the formulation needs once (the Koopman model file), to build many controllers.
+    pub fn prepare(&self) -> Result<Prepared, ModelFileError> {
+        Ok(match self {
+            Formulation::Koopman(name) => {
+                Prepared::Koopman(self.label(), Box::new(standard_model(name)?))
+            }
+            Formulation::LocalLinear => Prepared::LocalLinear,
+        })
+    }
+}
+
+impl fmt::Display for Formulation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Formulation {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "ll" | "ll-mpc" => Ok(Formulation::LocalLinear),
+            name if STANDARD_NAMES.contains(&name) => Ok(Formulation::Koopman(name.to_string())),
+            other => Err(format!(
+                "unknown method `{other}` (expected `ll` or a standard model: {})",
+                STANDARD_NAMES.join(", ")
+            )),
+        }
+    }
+}
+
+/// A formulation with its data loaded, ready to build controllers for any scenario.
+pub enum Prepared {
+    /// A KMPC formulation: its label and the Koopman model.
+    Koopman(String, Box<KoopmanModel>),
+    /// LL-MPC.
+    LocalLinear,
+}
+
+impl Prepared {
+    /// Builds a controller for `scenario` (setup allocates everything; the solves do not).
+    pub fn build(
+        &self,
+        config: &MpcConfig,
+        scenario: &DoubleLaneChange,
+        params: &Params,
+    ) -> Box<dyn Controller> {
+        let actuator = params.actuator;
+        match self {
+            Prepared::Koopman(label, model) => {
+                let predictor =
+                    KoopmanPredictor::new(label, (**model).clone(), config.ocp.dt, config.steps());
+                Box::new(LinearMpc::new(predictor, config, scenario, actuator))
+            }
+            Prepared::LocalLinear => {
+                let model =
+                    LocalLinearModel::new(Vehicle::new(*params, TireKind::Ntf), config.ocp.dt);
+                Box::new(LinearMpc::new(model, config, scenario, actuator))
+            }
+        }
+    }
+}

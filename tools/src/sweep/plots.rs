@@ -1,0 +1,145 @@
+//! SVG plots of a sweep: success maps in the style of Fig. 3 / Fig. 4 (green pass, red fail over
+//! U0 and L_OBS1) and the success rate across T_update of Fig. 3D.
+
+use super::report::SummaryEntry;
+use super::RunRow;
+use crate::output::write_atomically;
+use anyhow::{anyhow, Result};
+use kmpc_shared::scenario::GridKind;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Renders an SVG with `draw` into a string, then writes it atomically.
+fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<()>
+where
+    F: FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<()>,
+{
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        draw(&root)?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))
+}
+
+/// One cell per run: green pass, red fail, over U0 (x) and L_OBS1 (y).
+pub fn success_map(
+    path: &Path,
+    label: &str,
+    t_update: f64,
+    grid: GridKind,
+    cells: &[&RunRow],
+) -> Result<()> {
+    let ([l0, l1], [u0, u1]) = grid.ranges();
+    let mut ls: Vec<f64> = cells.iter().map(|r| r.l_obs1).collect();
+    let mut us: Vec<f64> = cells.iter().map(|r| r.u0).collect();
+    ls.sort_by(f64::total_cmp);
+    ls.dedup();
+    us.sort_by(f64::total_cmp);
+    us.dedup();
+    let half = |v: &[f64], lo: f64, hi: f64| {
+        if v.len() > 1 {
+            (hi - lo) / (v.len() - 1) as f64 / 2.0
+        } else {
+            1.0
+        }
+    };
+    let (hl, hu) = (half(&ls, l0, l1), half(&us, u0, u1));
+    let passes = cells.iter().filter(|r| r.verdict.passed()).count();
+    let title = format!(
+        "{label}, T_update = {t_update} s: {passes}/{} pass ({:.0}%)",
+        cells.len(),
+        100.0 * passes as f64 / cells.len().max(1) as f64
+    );
+    write_svg(path, (640, 520), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d((u0 - hu)..(u1 + hu), (l0 - hl)..(l1 + hl))
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("U0 [m/s]")
+            .y_desc("L_OBS1 [m]")
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(cells.iter().map(|r| {
+                let color = if r.verdict.passed() {
+                    RGBColor(60, 170, 80)
+                } else {
+                    RGBColor(210, 60, 50)
+                };
+                Rectangle::new(
+                    [
+                        (r.u0 - hu * 0.95, r.l_obs1 - hl * 0.95),
+                        (r.u0 + hu * 0.95, r.l_obs1 + hl * 0.95),
+                    ],
+                    color.filled(),
+                )
+            }))
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(())
+    })
+}
+
+/// Success rate against T_update, one line per formulation (Fig. 3D).
+pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<()> {
+    let t_min = summary.iter().map(|e| e.t_update).fold(f64::MAX, f64::min);
+    let t_max = summary.iter().map(|e| e.t_update).fold(f64::MIN, f64::max);
+    let (x0, x1) = if t_max > t_min {
+        (t_min - 0.02, t_max + 0.02)
+    } else {
+        (t_min - 0.05, t_min + 0.05)
+    };
+    let mut methods: Vec<&str> = summary.iter().map(|e| e.label.as_str()).collect();
+    methods.dedup();
+    write_svg(path, (720, 480), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "Success rate against the execution horizon",
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(x0..x1, 0.0..100.0)
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("T_update [s]")
+            .y_desc("success [%]")
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        for (i, m) in methods.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let pts: Vec<(f64, f64)> = summary
+                .iter()
+                .filter(|e| e.label == *m)
+                .map(|e| (e.t_update, e.success_rate))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(m.to_string())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(())
+    })
+}

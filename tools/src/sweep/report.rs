@@ -1,0 +1,273 @@
+//! Sweep reports: per-run CSV, success summary (with the paper's figures beside ours) and the
+//! Table IV style solve-time table.
+
+use super::RunRow;
+use anyhow::Result;
+use kmpc_controller::methods::Formulation;
+use kmpc_shared::scenario::{GridKind, Verdict};
+use serde::Serialize;
+use std::io::Write;
+
+/// Success rate the paper reports for a formulation at T_update = 0.1 s (Fig. 3, Fig. 4).
+pub fn paper_success_rate(method: &Formulation) -> Option<f64> {
+    match method.name() {
+        "lhs-cr100" => Some(63.0),
+        "ll" => Some(56.0),
+        "ltf" => Some(36.0),
+        "ol1-cr100" => Some(27.0),
+        "ol2-cr100" => Some(17.0),
+        _ => None,
+    }
+}
+
+/// Table IV of the paper: (difficulty, method label, mean, max, total) in seconds.
+pub const PAPER_TABLE_IV: [(&str, &str, f64, f64, f64); 6] = [
+    ("easy", "LL-MPC", 0.033, 0.077, 2.27),
+    ("easy", "LHS-MPC", 0.018, 0.066, 1.27),
+    ("easy", "NL-MPC", 0.107, 0.165, 7.35),
+    ("hard", "LL-MPC", 0.020, 0.066, 1.38),
+    ("hard", "LHS-MPC", 0.015, 0.034, 1.03),
+    ("hard", "NL-MPC", 0.124, 0.394, 8.59),
+];
+
+/// Success of one formulation at one T_update over the grid.
+#[derive(Debug, Clone, Serialize)]
+pub struct SummaryEntry {
+    /// Command-line name.
+    pub method: String,
+    /// The paper's name.
+    pub label: String,
+    /// Execution horizon [s].
+    pub t_update: f64,
+    /// Runs.
+    pub runs: usize,
+    /// Passed runs.
+    pub passes: usize,
+    /// Passed share [%].
+    pub success_rate: f64,
+    /// The paper's figure at T_update = 0.1 s [%], where it gives one.
+    pub paper_success_rate: Option<f64>,
+    /// Median solve time over all solves [ms].
+    pub solve_median_ms: f64,
+    /// Worst solve time [ms].
+    pub solve_max_ms: f64,
+}
+
+/// One line of the solve-time table.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolveTimeRow {
+    /// `easy` or `hard`.
+    pub difficulty: &'static str,
+    /// The paper's name.
+    pub label: String,
+    /// Scenario L_OBS1 [m].
+    pub l_obs1: f64,
+    /// Scenario U0 [m/s].
+    pub u0: f64,
+    /// Pass or fail of that run.
+    pub passed: bool,
+    /// Solves in the run.
+    pub solves: usize,
+    /// Mean solve time [s].
+    pub mean: f64,
+    /// Median [s].
+    pub p50: f64,
+    /// 99th percentile [s].
+    pub p99: f64,
+    /// Worst [s].
+    pub max: f64,
+    /// Sum over the run [s].
+    pub total: f64,
+}
+
+/// Sorted copy of `v`'s `q`-quantile (nearest rank); 0 for an empty slice.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let rank = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len());
+    s[rank - 1]
+}
+
+/// Writes one CSV row per run.
+pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
+    let mut csv = csv::Writer::from_writer(w);
+    csv.write_record([
+        "method",
+        "label",
+        "cr",
+        "t_update",
+        "l_obs1",
+        "u0",
+        "pass",
+        "failure",
+        "failure_detail",
+        "fail_t",
+        "fail_x",
+        "solves",
+        "solve_mean_ms",
+        "solve_max_ms",
+        "solve_total_ms",
+        "iterations_mean",
+        "iterations_max",
+        "failed_solves",
+    ])?;
+    for r in rows {
+        let (failure, detail, t, x) = match &r.verdict {
+            Verdict::Pass { .. } => (String::new(), String::new(), String::new(), String::new()),
+            Verdict::Fail(f) => (
+                f.tag().to_string(),
+                f.to_string(),
+                format!("{:.3}", f.t),
+                format!("{:.2}", f.x),
+            ),
+        };
+        let n = r.solve_times.len().max(1) as f64;
+        let total: f64 = r.solve_times.iter().sum();
+        let max = r.solve_times.iter().copied().fold(0.0, f64::max);
+        let it_mean = r.iterations.iter().map(|&i| i as f64).sum::<f64>() / n;
+        let it_max = r.iterations.iter().copied().max().unwrap_or(0);
+        csv.write_record([
+            r.method.name().to_string(),
+            r.method.label(),
+            format!("{}", r.method.cr()),
+            format!("{}", r.t_update),
+            format!("{}", r.l_obs1),
+            format!("{}", r.u0),
+            format!("{}", r.verdict.passed()),
+            failure,
+            detail,
+            t,
+            x,
+            format!("{}", r.solve_times.len()),
+            format!("{:.4}", total / n * 1e3),
+            format!("{:.4}", max * 1e3),
+            format!("{:.3}", total * 1e3),
+            format!("{it_mean:.2}"),
+            format!("{it_max}"),
+            format!("{}", r.failed_solves),
+        ])?;
+    }
+    csv.flush()?;
+    Ok(())
+}
+
+/// Success per formulation and T_update, in the order given.
+pub fn summarise(rows: &[RunRow], methods: &[Formulation], t_updates: &[f64]) -> Vec<SummaryEntry> {
+    let mut out = Vec::new();
+    for m in methods {
+        for &t in t_updates {
+            let sel: Vec<&RunRow> = rows
+                .iter()
+                .filter(|r| &r.method == m && r.t_update == t)
+                .collect();
+            let passes = sel.iter().filter(|r| r.verdict.passed()).count();
+            let times: Vec<f64> = sel
+                .iter()
+                .flat_map(|r| r.solve_times.iter().copied())
+                .collect();
+            out.push(SummaryEntry {
+                method: m.name().to_string(),
+                label: m.label(),
+                t_update: t,
+                runs: sel.len(),
+                passes,
+                success_rate: 100.0 * passes as f64 / sel.len().max(1) as f64,
+                paper_success_rate: if (t - 0.1).abs() < 1e-9 {
+                    paper_success_rate(m)
+                } else {
+                    None
+                },
+                solve_median_ms: quantile(&times, 0.5) * 1e3,
+                solve_max_ms: times.iter().copied().fold(0.0, f64::max) * 1e3,
+            });
+        }
+    }
+    out
+}
+
+/// The easy (longest distance, lowest speed) and hard (shortest distance, highest speed) points.
+pub fn easy_and_hard(points: &[(f64, f64)]) -> ((f64, f64), (f64, f64)) {
+    let l_max = points.iter().map(|p| p.0).fold(f64::MIN, f64::max);
+    let l_min = points.iter().map(|p| p.0).fold(f64::MAX, f64::min);
+    let u_max = points.iter().map(|p| p.1).fold(f64::MIN, f64::max);
+    let u_min = points.iter().map(|p| p.1).fold(f64::MAX, f64::min);
+    ((l_max, u_min), (l_min, u_max))
+}
+
+/// Table IV style statistics of the runs at the easy and hard points (first T_update only).
+pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> Vec<SolveTimeRow> {
+    let first_t = rows.first().map_or(0.0, |r| r.t_update);
+    let mut out = Vec::new();
+    for (difficulty, (l, u0)) in [("easy", easy), ("hard", hard)] {
+        for r in rows
+            .iter()
+            .filter(|r| r.t_update == first_t && r.l_obs1 == l && r.u0 == u0)
+        {
+            let t = &r.solve_times;
+            let total: f64 = t.iter().sum();
+            out.push(SolveTimeRow {
+                difficulty,
+                label: r.method.label(),
+                l_obs1: l,
+                u0,
+                passed: r.verdict.passed(),
+                solves: t.len(),
+                mean: total / t.len().max(1) as f64,
+                p50: quantile(t, 0.5),
+                p99: quantile(t, 0.99),
+                max: t.iter().copied().fold(0.0, f64::max),
+                total,
+            });
+        }
+    }
+    out
+}
+
+/// Writes the solve-time table as CSV.
+pub fn write_solve_time_csv(w: &mut dyn Write, table: &[SolveTimeRow]) -> Result<()> {
+    let mut csv = csv::Writer::from_writer(w);
+    for row in table {
+        csv.serialize(row)?;
+    }
+    csv.flush()?;
+    Ok(())
+}
+
+/// Prints the success summary and the solve-time table with the paper's figures beside ours.
+pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: GridKind) {
+    println!("success over the {grid:?} grid (ours | paper at T_update 0.1 s):");
+    for e in summary {
+        let paper = e
+            .paper_success_rate
+            .map_or("-".to_string(), |p| format!("{p:.0}%"));
+        println!(
+            "  {:<20} T_update {:.1} s: {:>5.1}% ({}/{}) | {:>4}   solve median {:.3} ms, max {:.3} ms",
+            e.label, e.t_update, e.success_rate, e.passes, e.runs, paper, e.solve_median_ms, e.solve_max_ms
+        );
+    }
+    println!("solve times per trajectory (Table IV style; ours in ms):");
+    for r in table {
+        println!(
+            "  {:<4} L {:>4.1} m U0 {:>4.1} m/s {:<20} mean {:>7.3} p50 {:>7.3} p99 {:>7.3} max {:>7.3} total {:>8.2} ({})",
+            r.difficulty,
+            r.l_obs1,
+            r.u0,
+            r.label,
+            r.mean * 1e3,
+            r.p50 * 1e3,
+            r.p99 * 1e3,
+            r.max * 1e3,
+            r.total * 1e3,
+            if r.passed { "pass" } else { "fail" }
+        );
+    }
+    println!(
+        "  paper (s): {}",
+        PAPER_TABLE_IV
+            .map(|(d, m, mean, max, tot)| format!("{d} {m} {mean}/{max}/{tot}"))
+            .join("; ")
+    );
+}
