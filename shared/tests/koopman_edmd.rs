@@ -76,7 +76,7 @@ fn edmd_recovers_an_exactly_representable_system() {
     let mut spec = TrainSpec::standard("lhs-cr100").unwrap();
     spec.method = Method::External;
     spec.tire = TireKind::Ntf;
-    let model = edmd::fit(&basis, &snapshots, 0.0, spec.meta("test"), &mut |_| {}).unwrap();
+    let model = edmd::fit(&basis, &snapshots, 0.0, spec.meta(), &mut |_| {}).unwrap();
     assert!(model.meta.condition.is_finite() && model.meta.condition > 1.0);
     // Rates at fresh points agree to near machine precision.
     for _ in 0..200 {
@@ -125,8 +125,8 @@ fn rank_deficient_data_are_refused() {
         xi_dot: State::zeros(),
     };
     let spec = TrainSpec::standard("lhs-cr100").unwrap();
-    let err = edmd::fit(&basis, &vec![s; 500], 0.0, spec.meta(""), &mut |_| {}).unwrap_err();
+    let err = edmd::fit(&basis, &vec![s; 500], 0.0, spec.meta(), &mut |_| {}).unwrap_err();
     assert!(matches!(err, edmd::FitError::Singular { .. }), "{err}");
-    let err = edmd::fit(&basis, &[], 0.0, spec.meta(""), &mut |_| {}).unwrap_err();
+    let err = edmd::fit(&basis, &[], 0.0, spec.meta(), &mut |_| {}).unwrap_err();
     assert_eq!(err, edmd::FitError::NoSamples);
 }

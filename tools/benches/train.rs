@@ -19,7 +19,7 @@ fn bench_train(c: &mut Criterion) {
     group.bench_function("lhs-100k-generate", |b| b.iter(|| spec.snapshots(&params)));
     let snapshots = spec.snapshots(&params);
     group.bench_function("lhs-100k-fit", |b| {
-        b.iter(|| koopman::fit_spec(&spec, &snapshots, "", &mut |_| {}).expect("fit"))
+        b.iter(|| koopman::fit_spec(&spec, &snapshots, &mut |_| {}).expect("fit"))
     });
     let mut worst = Duration::ZERO;
     group.bench_function("lhs-100k-generate-and-fit", |b| {

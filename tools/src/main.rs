@@ -6,7 +6,9 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod analyze;
 mod output;
+mod plot;
 mod simulate;
 mod train;
 
@@ -24,6 +26,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Generate training data (OL1, OL2, LHS at a control range) and fit bilinear Koopman models.
     Train(train::TrainArgs),
+    /// The modelling study of Fig. 2 (NRMSE vs alpha_f) and multi-step validation of the models.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +35,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Analyze(args) => analyze::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -128,14 +128,8 @@ fn fit_with_progress(name: &str, spec: &TrainSpec, snapshots: &[Snapshot]) -> Re
             .expect("valid template"),
     );
     bar.set_prefix(name.to_string());
-    let note = format!(
-        "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}",
-        spec.method, spec.cr, spec.samples, spec.seed, spec.tire, spec.ridge
-    );
-    let model = koopman::fit_spec(spec, snapshots, &note, &mut |done| {
-        bar.set_position(done as u64)
-    })
-    .with_context(|| format!("fitting {name}"))?;
+    let model = koopman::fit_spec(spec, snapshots, &mut |done| bar.set_position(done as u64))
+        .with_context(|| format!("fitting {name}"))?;
     bar.finish_and_clear();
     Ok(model)
 }

@@ -86,13 +86,14 @@ pub enum OpenLoop {
     EveryStep,
 }
 
-/// Unit-coordinate control profile of one trajectory, one entry per sampling period.
-fn profile(kind: OpenLoop, steps: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; 2]> {
+/// Unit-coordinate control profile of one trajectory, one entry per step of `step_dt` (knots
+/// of [`OpenLoop::Knots`] every [`OL1_KNOT_DT`]).
+pub fn profile(kind: OpenLoop, steps: usize, step_dt: f64, rng: &mut ChaCha8Rng) -> Vec<[f64; 2]> {
     let mut draw = || [rng.random::<f64>(), rng.random::<f64>()];
     match kind {
         OpenLoop::EveryStep => (0..steps).map(|_| draw()).collect(),
         OpenLoop::Knots => {
-            let per_knot = (OL1_KNOT_DT / OL_SAMPLE_DT).round() as usize;
+            let per_knot = ((OL1_KNOT_DT / step_dt).round() as usize).max(1);
             let n_knots = steps / per_knot + 2;
             // Knot 0 repeats at -1 so the spline starts with zero slope bias.
             let knots: Vec<[f64; 2]> = (0..n_knots + 1).map(|_| draw()).collect();
@@ -140,7 +141,7 @@ pub fn open_loop(
     while out.len() < n {
         let mut xi = State::zeros();
         xi[U] = rng.random_range(OL_U0[0]..OL_U0[1]);
-        for w in profile(kind, steps, &mut rng) {
+        for w in profile(kind, steps, OL_SAMPLE_DT, &mut rng) {
             if out.len() == n || !bx.contains(&xi) {
                 break;
             }

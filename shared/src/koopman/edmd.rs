@@ -5,9 +5,10 @@
 //! `[Phi (70), Phi[1..] a_x (69), Phi[1..] delta_f (69), a_x, delta_f]`, [`NP`] = 210.
 //! Targets q = dz/dt = [x', y', dPhi/dxi * f(xi, zeta)] (exact time derivatives, eq. (9)).
 //!
-//! The normal equations G k = c with G = P^T P, c = P^T Q are accumulated in a fixed order
-//! (plain loops, no threads, no CPU-dependent kernels) so that the same snapshots give the same
-//! bits on every run.
+//! The normal equations G k = c with G = P^T P, c = P^T Q are accumulated chunk by chunk in a
+//! fixed order on one thread, so the same snapshots give the same bits on every run on the same
+//! machine (the blocked matrix product picks its kernel by CPU features, and libm's sin/atan may
+//! differ between platforms, so bit-identity across different machines is not promised).
 
 use super::basis::{MonomialBasis, NPHI, NZ, PHI0};
 use super::model::{KoopmanModel, TrainingMeta, NU};
@@ -16,8 +17,8 @@ use nalgebra::{Cholesky, DMatrix, SymmetricEigen};
 
 /// Number of regressors: 70 + 69 + 69 + 2.
 pub const NP: usize = NPHI + 2 * (NPHI - 1) + NU;
-/// Samples folded into G per pass over it (one load of each row of G serves this many).
-const BATCH: usize = 8;
+/// Snapshots folded into G per matrix product.
+const CHUNK: usize = 512;
 
 /// One snapshot pair of eq. (10): state, control and the exact state derivative f(xi, zeta).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,29 +69,30 @@ pub fn regressors_into(phi: &[f64], u: &Control, p: &mut [f64]) {
     p[NP - 1] = delta;
 }
 
-/// Running sums of the normal equations: upper triangle of G = P^T P, c = P^T Q and the squared
-/// norms of the target rows.
+/// Running sums of the normal equations: G = P^T P, c = P^T Q and the squared norms of the
+/// target rows. Snapshots are buffered column-wise in chunks and folded in by matrix products
+/// (nalgebra's blocked dgemm); single-threaded, so the sums are reproducible on a given machine.
 #[derive(Debug, Clone)]
 pub struct Accumulator {
-    g: Vec<f64>,
-    c: Vec<f64>,
+    g: DMatrix<f64>,
+    c: DMatrix<f64>,
     qq: [f64; NZ],
     count: usize,
-    batch_p: Vec<f64>,
-    batch_q: Vec<f64>,
-    in_batch: usize,
+    pt: DMatrix<f64>,
+    qt: DMatrix<f64>,
+    in_chunk: usize,
 }
 
 impl Default for Accumulator {
     fn default() -> Self {
         Self {
-            g: vec![0.0; NP * NP],
-            c: vec![0.0; NP * NZ],
+            g: DMatrix::zeros(NP, NP),
+            c: DMatrix::zeros(NP, NZ),
             qq: [0.0; NZ],
             count: 0,
-            batch_p: vec![0.0; BATCH * NP],
-            batch_q: vec![0.0; BATCH * NZ],
-            in_batch: 0,
+            pt: DMatrix::zeros(NP, CHUNK),
+            qt: DMatrix::zeros(NZ, CHUNK),
+            in_chunk: 0,
         }
     }
 }
@@ -100,43 +102,32 @@ impl Accumulator {
     pub fn add(&mut self, basis: &MonomialBasis, s: &Snapshot) {
         let mut phi = [0.0; NPHI];
         basis.phi_into(&s.xi, &mut phi);
-        let b = self.in_batch;
-        regressors_into(&phi, &s.u, &mut self.batch_p[b * NP..(b + 1) * NP]);
-        basis.lift_derivative_into(&s.xi, &s.xi_dot, &mut self.batch_q[b * NZ..(b + 1) * NZ]);
-        self.in_batch += 1;
+        let k = self.in_chunk;
+        regressors_into(&phi, &s.u, self.pt.column_mut(k).as_mut_slice());
+        basis.lift_derivative_into(&s.xi, &s.xi_dot, self.qt.column_mut(k).as_mut_slice());
+        self.in_chunk += 1;
         self.count += 1;
-        if self.in_batch == BATCH {
+        if self.in_chunk == CHUNK {
             self.flush();
         }
     }
 
-    /// Folds the pending batch into the sums, in a fixed order.
+    /// Folds the pending chunk into the sums: G += P_c P_c^T, c += P_c Q_c^T.
     fn flush(&mut self) {
-        let nb = self.in_batch;
-        let (p, q) = (&self.batch_p, &self.batch_q);
-        for i in 0..NP {
-            let row = &mut self.g[i * NP + i..(i + 1) * NP];
-            for k in 0..nb {
-                let pk = &p[k * NP..(k + 1) * NP];
-                let pki = pk[i];
-                for (gij, pkj) in row.iter_mut().zip(&pk[i..]) {
-                    *gij += pki * pkj;
-                }
-            }
-            let crow = &mut self.c[i * NZ..(i + 1) * NZ];
-            for k in 0..nb {
-                let pki = p[k * NP + i];
-                for (cio, qko) in crow.iter_mut().zip(&q[k * NZ..(k + 1) * NZ]) {
-                    *cio += pki * qko;
-                }
+        let nb = self.in_chunk;
+        if nb == 0 {
+            return;
+        }
+        let p = self.pt.columns(0, nb);
+        let q = self.qt.columns(0, nb);
+        self.g.gemm(1.0, &p, &p.transpose(), 1.0);
+        self.c.gemm(1.0, &p, &q.transpose(), 1.0);
+        for col in q.column_iter() {
+            for (s, v) in self.qq.iter_mut().zip(col.iter()) {
+                *s += v * v;
             }
         }
-        for k in 0..nb {
-            for (s, qko) in self.qq.iter_mut().zip(&q[k * NZ..(k + 1) * NZ]) {
-                *s += qko * qko;
-            }
-        }
-        self.in_batch = 0;
+        self.in_chunk = 0;
     }
 
     /// Number of snapshots added.
@@ -192,11 +183,9 @@ pub fn solve(
     ridge: f64,
 ) -> Result<(DMatrix<f64>, FitReport), FitError> {
     acc.flush();
-    let g = DMatrix::from_fn(NP, NP, |i, j| {
-        let (lo, hi) = if i <= j { (i, j) } else { (j, i) };
-        acc.g[lo * NP + hi]
-    });
-    let c = DMatrix::from_fn(NP, NZ, |i, o| acc.c[i * NZ + o]);
+    // Symmetrise from the upper triangle (the product may round G_ij and G_ji differently).
+    let g = DMatrix::from_fn(NP, NP, |i, j| acc.g[(i.min(j), i.max(j))]);
+    let c = &acc.c;
     // Column scaling D = diag(1 / ||P_i||): D G D has a unit diagonal.
     let mut d = vec![0.0; NP];
     for (i, di) in d.iter_mut().enumerate() {

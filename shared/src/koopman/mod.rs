@@ -116,8 +116,16 @@ impl TrainSpec {
         }
     }
 
+    /// The `kmpc train` command that trains this spec (stored as the model's note).
+    pub fn command(&self) -> String {
+        format!(
+            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}",
+            self.method, self.cr, self.samples, self.seed, self.tire, self.ridge
+        )
+    }
+
     /// Metadata of a model trained from this spec (report fields filled in by the fit).
-    pub fn meta(&self, note: &str) -> TrainingMeta {
+    pub fn meta(&self) -> TrainingMeta {
         TrainingMeta {
             method: self.method,
             cr: self.cr,
@@ -128,7 +136,7 @@ impl TrainSpec {
             fit_residual: [0.0; 6],
             condition: 0.0,
             training_box: self.training_box,
-            note: note.to_string(),
+            note: self.command(),
         }
     }
 }
@@ -137,16 +145,15 @@ impl TrainSpec {
 pub fn fit_spec(
     spec: &TrainSpec,
     snapshots: &[Snapshot],
-    note: &str,
     progress: &mut dyn FnMut(usize),
 ) -> Result<KoopmanModel, FitError> {
     let basis = MonomialBasis::new(spec.training_box);
-    edmd::fit(&basis, snapshots, spec.ridge, spec.meta(note), progress)
+    edmd::fit(&basis, snapshots, spec.ridge, spec.meta(), progress)
 }
 
 /// Generates the data of `spec` and fits the model (eqs. (10)-(16)).
 pub fn train(spec: &TrainSpec, params: &Params) -> Result<KoopmanModel, FitError> {
-    fit_spec(spec, &spec.snapshots(params), "", &mut |_| {})
+    fit_spec(spec, &spec.snapshots(params), &mut |_| {})
 }
 
 /// Names of the shipped models: OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle and `ltf`

@@ -1,0 +1,476 @@
+//! `kmpc analyze`: the modelling study of Fig. 2 (alpha_f distributions of the training sets,
+//! NRMSE of eq. (28) binned by |alpha_f| on a common held-out test set, the alpha_f of the error
+//! minimum per CR, the interpolated model of eq. (29)) and a multi-step validation of the
+//! linearised bilinear model (17), discretised exactly, against the RK4 plant.
+
+use crate::output::write_atomically;
+use crate::plot::{line_plot, Axes, Series};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use kmpc_shared::integrate::rk4_span;
+use kmpc_shared::koopman::validate::{
+    alpha_of_minimum, binned_nrmse, model_rates, nrmse, predict_lbk, rate_ranges, Binned,
+};
+use kmpc_shared::koopman::{data, file, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES};
+use kmpc_shared::params::Params;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The paper's LHS error minima (Sec. V-A) for CR 40, 70, 100 %.
+const PAPER_LHS_MINIMA: [(f64, f64); 3] = [(40.0, 0.10), (70.0, 0.18), (100.0, 0.24)];
+
+/// Options of `kmpc analyze`.
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// Directory holding the standard models (<name>.kmodel).
+    #[arg(long, value_name = "DIR", default_value = "models")]
+    pub models_dir: PathBuf,
+    /// Output directory for the CSV and SVG files.
+    #[arg(long, value_name = "DIR", default_value = "out/analyze")]
+    pub out_dir: PathBuf,
+    /// Size of the held-out test set (one third each LHS, OL1 and OL2 at CR 100 %).
+    #[arg(long, default_value_t = 30_000)]
+    pub test_samples: usize,
+    /// Seed of the test set and of the multi-step starts (must differ from the training seed).
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+    /// Width of the |alpha_f| bins [rad].
+    #[arg(long, default_value_t = 0.02)]
+    pub bin_width: f64,
+    /// Largest |alpha_f| binned [rad].
+    #[arg(long, default_value_t = 0.6)]
+    pub alpha_max: f64,
+    /// Number of starting states of the multi-step validation.
+    #[arg(long, default_value_t = 200)]
+    pub starts: usize,
+    /// Parameter file (TOML); the built-in HMMWV set when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+}
+
+/// Runs `kmpc analyze`.
+pub fn run(args: &AnalyzeArgs) -> Result<()> {
+    if !(args.bin_width > 0.0 && args.alpha_max > args.bin_width) {
+        bail!("--bin-width must be > 0 and below --alpha-max");
+    }
+    if args.test_samples < 300 || args.starts == 0 {
+        bail!("--test-samples must be >= 300 and --starts >= 1");
+    }
+    let params = match &args.params {
+        Some(p) => Params::load(p)?,
+        None => Params::hmmwv(),
+    };
+    let models: Vec<(String, KoopmanModel)> = STANDARD_NAMES
+        .iter()
+        .map(|n| {
+            let path = args.models_dir.join(format!("{n}.kmodel"));
+            Ok((n.to_string(), file::load(&path)?))
+        })
+        .collect::<Result<_>>()
+        .context("kmpc analyze needs the standard models (ship them or run `kmpc train --all`)")?;
+    if models.iter().any(|(_, m)| m.meta.seed == args.seed) {
+        bail!(
+            "--seed {} equals a training seed; the test set must be held out",
+            args.seed
+        );
+    }
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
+    let ntf = Vehicle::new(params, TireKind::Ntf);
+    let bins = (args.alpha_max / args.bin_width).round() as usize;
+    let out = |name: &str| args.out_dir.join(name);
+
+    histograms(
+        &models,
+        &params,
+        args.bin_width,
+        &out("alpha_hist.csv"),
+        &args.out_dir,
+    )?;
+    let test = test_set(&params, args.test_samples, args.seed);
+    let abs_alpha: Vec<f64> = test
+        .iter()
+        .map(|s| ntf.tire_state(&s.xi, &s.u).alpha_f.abs())
+        .collect();
+    let ranges = rate_ranges(&test);
+    let mut curves: Vec<(String, Binned)> = models
+        .iter()
+        .map(|(n, m)| {
+            (
+                n.clone(),
+                binned_nrmse(m, &test, &abs_alpha, &ranges, bins, args.bin_width),
+            )
+        })
+        .collect();
+    let min_count = 30;
+    let minimum = |b: &Binned| alpha_of_minimum(&b.means(min_count), args.bin_width);
+    let find = |name: &str| {
+        curves
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, b)| b)
+            .expect("standard")
+    };
+    let (a_lo, a_hi) = (minimum(find("lhs-cr40")), minimum(find("lhs-cr100")));
+    if let (Some(a_lo), Some(a_hi)) = (a_lo, a_hi) {
+        if a_hi > a_lo {
+            curves.push((
+                "lhs-interpolated".into(),
+                interpolated(
+                    &models,
+                    &test,
+                    &abs_alpha,
+                    &ranges,
+                    (a_lo, a_hi),
+                    bins,
+                    args.bin_width,
+                ),
+            ));
+        }
+    }
+    write_nrmse(&curves, min_count, &out("nrmse.csv"))?;
+    let report = write_minima(
+        &models,
+        &curves,
+        &params,
+        min_count,
+        args.bin_width,
+        &out("minima.csv"),
+    )?;
+    print!("{report}");
+    plot_nrmse(&curves, min_count, &args.out_dir)?;
+    multistep(
+        &models,
+        &params,
+        args.starts,
+        args.seed,
+        &out("multistep.csv"),
+    )?;
+    println!("wrote {}", args.out_dir.display());
+    Ok(())
+}
+
+/// The common held-out test set: one third each LHS, OL1 and OL2 at CR 100 % on the ntf vehicle.
+fn test_set(params: &Params, n: usize, seed: u64) -> Vec<Snapshot> {
+    [Method::Lhs, Method::Ol1, Method::Ol2]
+        .iter()
+        .flat_map(|&method| {
+            let mut spec = TrainSpec::standard("lhs-cr100").expect("standard");
+            spec.method = method;
+            spec.samples = n / 3;
+            spec.seed = seed;
+            spec.snapshots(params)
+        })
+        .collect()
+}
+
+/// Fig. 2A-B: signed alpha_f histograms (probability density) of each model's training set,
+/// regenerated from its metadata.
+fn histograms(
+    models: &[(String, KoopmanModel)],
+    params: &Params,
+    width: f64,
+    csv: &Path,
+    dir: &Path,
+) -> Result<()> {
+    let half = (1.0 / width).round() as usize; // bins over [-1, 1] rad
+    let mut dens: Vec<(String, Vec<f64>)> = Vec::new();
+    for (name, m) in models {
+        let spec = TrainSpec {
+            method: m.meta.method,
+            cr: m.meta.cr,
+            samples: m.meta.samples,
+            seed: m.meta.seed,
+            tire: m.meta.tire,
+            ridge: m.meta.ridge,
+            training_box: m.meta.training_box,
+        };
+        let vehicle = Vehicle::new(*params, spec.tire);
+        let mut h = vec![0.0; 2 * half];
+        let snaps = spec.snapshots(params);
+        for s in &snaps {
+            let a = vehicle.tire_state(&s.xi, &s.u).alpha_f;
+            let i = ((a + 1.0) / width).floor();
+            if i >= 0.0 && (i as usize) < h.len() {
+                h[i as usize] += 1.0 / (snaps.len() as f64 * width);
+            }
+        }
+        dens.push((name.clone(), h));
+    }
+    let center = |i: usize| -1.0 + (i as f64 + 0.5) * width;
+    let mut text = String::from("alpha_f");
+    for (n, _) in &dens {
+        write!(text, ",{n}")?;
+    }
+    text.push('\n');
+    for i in 0..2 * half {
+        write!(text, "{:.4}", center(i))?;
+        for (_, h) in &dens {
+            write!(text, ",{}", h[i])?;
+        }
+        text.push('\n');
+    }
+    write_atomically(csv, |w| Ok(w.write_all(text.as_bytes())?))?;
+    for (file, prefix, title) in [
+        (
+            "fig2a_alpha_hist_ol.svg",
+            "ol",
+            "Fig. 2A: alpha_f distribution, OL1/OL2 training sets",
+        ),
+        (
+            "fig2b_alpha_hist_lhs.svg",
+            "lhs",
+            "Fig. 2B: alpha_f distribution, LHS training sets",
+        ),
+    ] {
+        let series: Vec<Series> = dens
+            .iter()
+            .filter(|(n, _)| n.starts_with(prefix))
+            .map(|(n, h)| Series {
+                label: n.clone(),
+                points: (0..h.len()).map(|i| (center(i), h[i])).collect(),
+            })
+            .collect();
+        let axes = Axes {
+            title,
+            x_label: "alpha_f [rad]",
+            y_label: "probability density [1/rad]",
+            log_y: false,
+        };
+        line_plot(&dir.join(file), &axes, &series)?;
+    }
+    Ok(())
+}
+
+/// The interpolated model of eq. (29) between lhs-cr40 (L) and lhs-cr100 (U): at each test
+/// point w = clamp((|alpha_f| - a_L) / (a_U - a_L), 0, 1). Since the rates are linear in K,
+/// the blended model's rates are the blend of the two models' rates.
+fn interpolated(
+    models: &[(String, KoopmanModel)],
+    test: &[Snapshot],
+    abs_alpha: &[f64],
+    ranges: &[f64; 6],
+    (a_lo, a_hi): (f64, f64),
+    bins: usize,
+    width: f64,
+) -> Binned {
+    let get = |name: &str| &models.iter().find(|(n, _)| n == name).expect("standard").1;
+    let (lo, hi) = (get("lhs-cr40"), get("lhs-cr100"));
+    let mut out = Binned::new(bins, width);
+    for (s, &a) in test.iter().zip(abs_alpha) {
+        let w = ((a - a_lo) / (a_hi - a_lo)).clamp(0.0, 1.0);
+        let rates = model_rates(lo, &s.xi, &s.u) * (1.0 - w) + model_rates(hi, &s.xi, &s.u) * w;
+        out.add(a, nrmse(s, &rates, ranges));
+    }
+    out
+}
+
+/// nrmse.csv: per |alpha_f| bin the test-point count and each model's mean NRMSE (28).
+fn write_nrmse(curves: &[(String, Binned)], min_count: usize, path: &Path) -> Result<()> {
+    let mut text = String::from("alpha_f,count");
+    for (n, _) in curves {
+        write!(text, ",{n}")?;
+    }
+    text.push('\n');
+    let first = &curves[0].1;
+    let means: Vec<Vec<Option<f64>>> = curves.iter().map(|(_, b)| b.means(min_count)).collect();
+    for i in 0..first.count.len() {
+        write!(text, "{:.4},{}", first.center(i), first.count[i])?;
+        for m in &means {
+            match m[i] {
+                Some(v) => write!(text, ",{v}")?,
+                None => text.push(','),
+            }
+        }
+        text.push('\n');
+    }
+    write_atomically(path, |w| Ok(w.write_all(text.as_bytes())?))
+}
+
+/// minima.csv and the printed table: alpha_f,mean (mean |alpha_f| of the training set) and
+/// alpha_f,min per model, beside the paper's LHS values.
+fn write_minima(
+    models: &[(String, KoopmanModel)],
+    curves: &[(String, Binned)],
+    params: &Params,
+    min_count: usize,
+    width: f64,
+    path: &Path,
+) -> Result<String> {
+    let mut csv = String::from(
+        "model,method,cr,alpha_f_mean_train,alpha_f_min,paper_alpha_f_min,min_nrmse\n",
+    );
+    let mut report = String::from("model        alpha_f,mean  alpha_f,min  paper   min NRMSE\n");
+    for (name, b) in curves {
+        let means = b.means(min_count);
+        let amin = alpha_of_minimum(&means, width);
+        let nmin = amin.and_then(|a| means[(a / width) as usize]);
+        let (method, cr, mean) = match models.iter().find(|(n, _)| n == name) {
+            Some((_, m)) => {
+                let spec = TrainSpec {
+                    method: m.meta.method,
+                    cr: m.meta.cr,
+                    samples: m.meta.samples.min(20_000),
+                    seed: m.meta.seed,
+                    tire: m.meta.tire,
+                    ridge: m.meta.ridge,
+                    training_box: m.meta.training_box,
+                };
+                let v = Vehicle::new(*params, spec.tire);
+                let s = spec.snapshots(params);
+                let mean = s
+                    .iter()
+                    .map(|p| v.tire_state(&p.xi, &p.u).alpha_f.abs())
+                    .sum::<f64>()
+                    / s.len() as f64;
+                (m.meta.method.to_string(), m.meta.cr.to_string(), Some(mean))
+            }
+            None => ("interpolated".into(), String::new(), None),
+        };
+        let paper = PAPER_LHS_MINIMA
+            .iter()
+            .find(|(c, _)| method == "lhs" && cr == c.to_string() && !name.starts_with("ltf"))
+            .map(|p| p.1);
+        let opt = |v: Option<f64>| v.map(|v| format!("{v:.4}")).unwrap_or_default();
+        writeln!(
+            csv,
+            "{name},{method},{cr},{},{},{},{}",
+            opt(mean),
+            opt(amin),
+            opt(paper),
+            opt(nmin)
+        )?;
+        writeln!(
+            report,
+            "{name:<14} {:>10} {:>11} {:>7} {:>11}",
+            opt(mean),
+            opt(amin),
+            opt(paper),
+            nmin.map(|v| format!("{v:.3e}")).unwrap_or_default()
+        )?;
+    }
+    write_atomically(path, |w| Ok(w.write_all(csv.as_bytes())?))?;
+    Ok(report)
+}
+
+/// Fig. 2C-D: NRMSE curves (log scale) for the open-loop and the LHS models.
+fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Result<()> {
+    let series = |pred: &dyn Fn(&str) -> bool| -> Vec<Series> {
+        curves
+            .iter()
+            .filter(|(n, _)| pred(n))
+            .map(|(n, b)| Series {
+                label: n.clone(),
+                points: b
+                    .means(min_count)
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, m)| m.map(|m| (b.center(i), m)))
+                    .collect(),
+            })
+            .collect()
+    };
+    let axes = |title| Axes {
+        title,
+        x_label: "|alpha_f| [rad]",
+        y_label: "NRMSE, eq. (28)",
+        log_y: true,
+    };
+    line_plot(
+        &dir.join("fig2c_nrmse_ol.svg"),
+        &axes("Fig. 2C: NRMSE vs |alpha_f|, OL1/OL2"),
+        &series(&|n| n.starts_with("ol")),
+    )?;
+    line_plot(
+        &dir.join("fig2d_nrmse_lhs.svg"),
+        &axes("Fig. 2D: NRMSE vs |alpha_f|, LHS and eq. (29)"),
+        &series(&|n| n.starts_with("lhs")),
+    )
+}
+
+/// Multi-step validation: from `starts` held-out starting states, 3 s of smooth random controls
+/// (OL1-type knots, held 0.1 s) at CR 5 % (|delta_f| <= 0.026 rad, the steering of the
+/// scenario's lane changes) and CR 20 % (|delta_f| <= 0.1 rad, near saturation); the LBK model (17) linearised once at the
+/// start and discretised exactly (dt = 0.1 s) against the RK4 plant (1 ms). Writes per model and
+/// CR the median and 95th percentile of the position, heading and speed errors at 3 s and the
+/// RMS position error over the horizon.
+fn multistep(
+    models: &[(String, KoopmanModel)],
+    params: &Params,
+    starts: usize,
+    seed: u64,
+    path: &Path,
+) -> Result<()> {
+    const DT: f64 = 0.1;
+    const STEPS: usize = 30;
+    let mut csv = String::from("model,cr,starts,pos_err_3s_median,pos_err_3s_p95,pos_rms_median,psi_err_3s_median,psi_err_3s_p95,V_err_3s_median,r_err_3s_median,U_err_3s_median\n");
+    let discrete: Vec<_> = models.iter().map(|(_, m)| m.discretize(DT)).collect();
+    for cr in [0.05, 0.2] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        let cases: Vec<(State, Vec<Control>)> = (0..starts)
+            .map(|_| {
+                let mut xi = State::zeros();
+                xi[U] = rng.random_range(15.0..30.0);
+                xi[V] = rng.random_range(-0.5..0.5);
+                xi[R] = rng.random_range(-0.1..0.1);
+                xi[PSI] = rng.random_range(-0.1..0.1);
+                let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
+                (
+                    xi,
+                    w.iter()
+                        .map(|w| {
+                            data::control_from_unit(
+                                &Vehicle::new(*params, TireKind::Ntf),
+                                cr,
+                                xi[U],
+                                w[0],
+                                w[1],
+                            )
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        for ((name, model), (ad, gamma)) in models.iter().zip(&discrete) {
+            let plant = Vehicle::new(*params, TireKind::Ntf);
+            let mut e: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(starts)).collect();
+            for (xi0, controls) in &cases {
+                let pred = predict_lbk(model, ad, gamma, xi0, controls);
+                let mut xi = *xi0;
+                let mut sq = 0.0;
+                for (u, p) in controls.iter().zip(&pred) {
+                    xi = rk4_span(&plant, &xi, u, DT, 1e-3);
+                    sq += (xi[X] - p[X]).powi(2) + (xi[Y] - p[Y]).powi(2);
+                }
+                let p = pred.last().expect("30 steps");
+                e[0].push(((xi[X] - p[X]).powi(2) + (xi[Y] - p[Y]).powi(2)).sqrt());
+                e[1].push((sq / STEPS as f64).sqrt());
+                e[2].push((xi[PSI] - p[PSI]).abs());
+                e[3].push((xi[V] - p[V]).abs());
+                e[4].push((xi[R] - p[R]).abs());
+                e[5].push((xi[U] - p[U]).abs());
+            }
+            let q = |v: &mut Vec<f64>, f: f64| {
+                v.sort_by(f64::total_cmp);
+                v[((v.len() - 1) as f64 * f).round() as usize]
+            };
+            let (p0m, p0p) = (q(&mut e[0], 0.5), q(&mut e[0], 0.95));
+            let (psim, psip) = (q(&mut e[2], 0.5), q(&mut e[2], 0.95));
+            writeln!(
+                csv,
+                "{name},{},{starts},{p0m},{p0p},{},{psim},{psip},{},{},{}",
+                cr * 100.0,
+                q(&mut e[1], 0.5),
+                q(&mut e[3], 0.5),
+                q(&mut e[4], 0.5),
+                q(&mut e[5], 0.5)
+            )?;
+            println!("multistep {name:<10} CR {:>3}%: position error at 3 s median {p0m:.3} m, p95 {p0p:.3} m; heading median {psim:.4} rad", cr * 100.0);
+        }
+    }
+    write_atomically(path, |w| Ok(w.write_all(csv.as_bytes())?))
+}

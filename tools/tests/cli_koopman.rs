@@ -1,0 +1,137 @@
+//! `kmpc train` and `kmpc analyze` from the command line: outputs, reproducibility, refusals.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn kmpc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kmpc"))
+        .args(args)
+        .output()
+        .expect("run kmpc")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn train_small(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "train",
+        "--method",
+        "lhs",
+        "--cr",
+        "70",
+        "--samples",
+        "600",
+        "--seed",
+        "3",
+    ];
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    kmpc(&args)
+}
+
+#[test]
+fn train_writes_a_loadable_model_and_the_snapshot_csv_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, csv) = (
+        dir.path().join("a.kmodel"),
+        dir.path().join("b.kmodel"),
+        dir.path().join("a.csv"),
+    );
+    let o = train_small(&a, &["--export-data", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        summary.contains("600 snapshots") && summary.contains("cond"),
+        "{summary}"
+    );
+    let model = kmpc_shared::koopman::file::load(&a).unwrap();
+    assert_eq!(model.meta.samples, 600);
+    assert_eq!(model.meta.cr, 70.0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "x,y,r,V,psi,U,a_x,delta_f,dx,dy,dr,dV,dpsi,dU,alpha_f"
+    );
+    assert_eq!(lines.count(), 600);
+    assert!(train_small(&b, &[]).status.success());
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn bad_options_fail_without_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.kmodel");
+    let o = kmpc(&[
+        "train",
+        "--cr",
+        "0",
+        "--samples",
+        "600",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("CR = 0"), "{}", stderr(&o));
+    let o = kmpc(&["train", "--samples", "10", "--out", out.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("10 samples"),
+        "{}",
+        stderr(&o)
+    );
+    let o = kmpc(&["train", "--method", "ol3", "--out", out.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("unknown method `ol3`"),
+        "{}",
+        stderr(&o)
+    );
+    let o = kmpc(&["train", "--all", "--method", "lhs"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("cannot be used with"),
+        "{}",
+        stderr(&o)
+    );
+    let o = kmpc(&["train", "--samples", "600"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--out"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "no temporary left behind"
+    );
+}
+
+#[test]
+fn analyze_refuses_a_damaged_model_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().join("models");
+    std::fs::create_dir(&models).unwrap();
+    for name in kmpc_shared::koopman::STANDARD_NAMES {
+        std::fs::write(
+            models.join(format!("{name}.kmodel")),
+            "kmpc-koopman-model 1 bytes=3 sha256=00\nabc",
+        )
+        .unwrap();
+    }
+    let out = dir.path().join("out");
+    let o = kmpc(&[
+        "analyze",
+        "--models-dir",
+        models.to_str().unwrap(),
+        "--out-dir",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(
+        err.contains("ol1-cr40.kmodel") && err.contains("SHA-256"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
