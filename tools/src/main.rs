@@ -6,7 +6,9 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod analyze;
 mod output;
+mod plot;
 mod simulate;
 mod sweep;
 mod train;
@@ -27,6 +29,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Closed-loop runs of MPC formulations over the scenario grid: success maps, solve times.
     Sweep(sweep::SweepArgs),
+    /// The modelling study of Fig. 2 (NRMSE vs alpha_f) and multi-step validation of the models.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +39,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Analyze(args) => analyze::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
