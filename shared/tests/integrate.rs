@@ -72,7 +72,10 @@ fn rk4_span_equals_equal_substeps() {
         manual = rk4_step(&vehicle, &manual, &zeta, 0.0105 / 11.0);
     }
     let spanned = rk4_span(&vehicle, &xi, &zeta, 0.0105, 0.001);
-    assert!(error(&spanned, &manual) < 1e-14, "{spanned:?} vs {manual:?}");
+    assert!(
+        error(&spanned, &manual) < 1e-14,
+        "{spanned:?} vs {manual:?}"
+    );
     // A whole number of steps is not rounded up to one more.
     let mut manual = xi;
     for _ in 0..10 {

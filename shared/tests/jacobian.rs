@@ -48,7 +48,10 @@ fn worst_mismatch(reference: &Vehicle, ad: &Vehicle, xi: &State, zeta: &Control)
     // Dual arithmetic may order the operations differently: agree to a few ulps.
     for row in 0..NX {
         let (x, y) = (f[row], f_direct[row]);
-        assert!((x - y).abs() <= 1e-13 * (1.0 + y.abs()), "jacobians().0 = {f:?}, f = {f_direct:?}");
+        assert!(
+            (x - y).abs() <= 1e-13 * (1.0 + y.abs()),
+            "jacobians().0 = {f:?}, f = {f_direct:?}"
+        );
     }
     let (fa, fb) = finite_difference(reference, xi, zeta);
     let mut worst: f64 = 0.0;
@@ -122,7 +125,11 @@ fn load_transfer_shows_in_the_control_jacobian() {
     let zeta = Control::new(-2.0, 0.05);
     let (_, _, b_ntf) = Vehicle::new(Params::hmmwv(), TireKind::Ntf).jacobians(&xi, &zeta);
     let (_, _, b_ltf) = Vehicle::new(Params::hmmwv(), TireKind::Ltf).jacobians(&xi, &zeta);
-    assert!(b_ntf[(2, 0)].abs() > 1e-3, "ntf d r'/d a_x = {}", b_ntf[(2, 0)]);
+    assert!(
+        b_ntf[(2, 0)].abs() > 1e-3,
+        "ntf d r'/d a_x = {}",
+        b_ntf[(2, 0)]
+    );
     assert_eq!(b_ltf[(2, 0)], 0.0);
     assert_eq!(b_ntf[(5, 0)], 1.0);
 }

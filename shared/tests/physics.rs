@@ -58,7 +58,10 @@ fn zero_steer_drift_is_small_and_explained() {
     let y1 = traj[(t1 / DT).round() as usize][Y];
     let y1_pred = 0.5 * ay0 * t1 * t1;
     eprintln!("a_y(0) = {ay0:.4} m/s^2; y(20 ms) = {y1:.4e} m, predicted {y1_pred:.4e} m");
-    assert!((y1 / y1_pred - 1.0).abs() < 0.05, "y(20 ms) {y1} vs {y1_pred}");
+    assert!(
+        (y1 / y1_pred - 1.0).abs() < 0.05,
+        "y(20 ms) {y1} vs {y1_pred}"
+    );
 
     // Steady state of the linearised tires with offsets: Fy = Fy0 + C alpha, alpha_f =
     // (V + la r)/U, alpha_r = (V - lb r)/U, with V' = 0 and r' = 0:
@@ -85,8 +88,16 @@ fn zero_steer_drift_is_small_and_explained() {
          psi = {:.5} rad, y = {:.4} m",
         end[V], end[R], end[PSI], end[Y]
     );
-    assert!((end[V] - v_ss).abs() < 0.05 * v_ss.abs() + 1e-4, "V {} vs {v_ss}", end[V]);
-    assert!((end[R] - r_ss).abs() < 0.05 * r_ss.abs() + 1e-5, "r {} vs {r_ss}", end[R]);
+    assert!(
+        (end[V] - v_ss).abs() < 0.05 * v_ss.abs() + 1e-4,
+        "V {} vs {v_ss}",
+        end[V]
+    );
+    assert!(
+        (end[R] - r_ss).abs() < 0.05 * r_ss.abs() + 1e-5,
+        "r {} vs {r_ss}",
+        end[R]
+    );
     // Bound the drift: |y(3 s)| is below the steady curve's worst case, |V_ss| T + U |r_ss| T^2/2
     // (the steady values are approached from zero), and small against the 0.5 m band of gate 1.
     let t = 3.0;
@@ -95,7 +106,12 @@ fn zero_steer_drift_is_small_and_explained() {
     assert!(end[Y].abs() <= bound, "y {} bound {bound}", end[Y]);
     assert!(end[Y].abs() < 0.25, "drift {} m", end[Y]);
     // With the linear tires (no offsets) there is no drift at all.
-    let ltf = run(&Vehicle::new(p, TireKind::Ltf), straight(u0), Control::zeros(), 3.0);
+    let ltf = run(
+        &Vehicle::new(p, TireKind::Ltf),
+        straight(u0),
+        Control::zeros(),
+        3.0,
+    );
     assert_eq!(ltf.last().unwrap()[Y], 0.0);
 }
 
@@ -118,7 +134,12 @@ fn low_speed_steady_yaw_rate_is_kinematic() {
             let traj = run(&vehicle, straight(u0), Control::new(0.0, d), 10.0);
             let (a, b) = (traj[traj.len() - 1001], traj[traj.len() - 1]);
             // Converged: r changes by less than 1e-6 rad/s over the last second.
-            assert!((a[R] - b[R]).abs() < 1e-6, "{tire}: r not steady: {} -> {}", a[R], b[R]);
+            assert!(
+                (a[R] - b[R]).abs() < 1e-6,
+                "{tire}: r not steady: {} -> {}",
+                a[R],
+                b[R]
+            );
             assert_eq!(b[U], u0);
             b[R]
         };
@@ -129,8 +150,14 @@ fn low_speed_steady_yaw_rate_is_kinematic() {
              antisymmetric {odd:.6}, kinematic {kinematic:.6} rad/s ({:+.3} %)",
             100.0 * (odd / kinematic - 1.0)
         );
-        assert!((odd / kinematic - 1.0).abs() < 0.005, "{tire}: {odd} vs {kinematic}");
-        assert!((plus / kinematic - 1.0).abs() < 0.01, "{tire}: {plus} vs {kinematic}");
+        assert!(
+            (odd / kinematic - 1.0).abs() < 0.005,
+            "{tire}: {odd} vs {kinematic}"
+        );
+        assert!(
+            (plus / kinematic - 1.0).abs() < 0.01,
+            "{tire}: {plus} vs {kinematic}"
+        );
         // Understeer: the car turns a little less than the kinematic rate, never more.
         assert!(odd < kinematic);
     }
