@@ -15,8 +15,8 @@ pub fn rk4_step(vehicle: &Vehicle, xi: &State, zeta: &Control, h: f64) -> State 
     xi + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
-/// Integrates from `xi` over `duration` with constant `zeta`, in steps of at most `h` (the last
-/// step is shortened so that the end time is hit exactly).
+/// Integrates from `xi` over `duration` with constant `zeta` in `ceil(duration / h)` equal steps
+/// of at most `h`, so that the end time is hit exactly.
 pub fn rk4_span(vehicle: &Vehicle, xi: &State, zeta: &Control, duration: f64, h: f64) -> State {
     let steps = (duration / h - 1e-9).ceil().max(1.0) as usize;
     let step = duration / steps as f64;

@@ -154,7 +154,6 @@ impl Vehicle {
             f[row] = d.re;
             let grad = d
                 .eps
-                .clone()
                 .unwrap_generic(nalgebra::Const::<{ NX + NU }>, nalgebra::U1);
             for col in 0..NX {
                 a[(row, col)] = grad[col];

@@ -37,7 +37,8 @@ fn shipped_file_equals_the_compiled_in_set() {
         (35000.0, -10.289, -0.010365)
     );
     assert_eq!((p.linear_tire.caf, p.linear_tire.car), (-84138.0, -78126.0));
-    assert_eq!(p.actuator.delta_max, 0.5236);
+    // DESIGN.md gives the rounded value, not pi/6 itself.
+    assert_eq!(p.actuator.delta_max.to_string(), "0.5236");
     assert_eq!(p.actuator.ax_min_coeffs[3], -3.55886697370079);
 }
 

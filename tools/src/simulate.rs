@@ -22,22 +22,22 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "OUT.csv")]
     pub out: PathBuf,
     /// Initial longitudinal speed U0 [m/s].
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub u0: f64,
     /// Initial lateral speed V0 [m/s].
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub v0: f64,
     /// Initial yaw rate r0 [rad/s].
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub r0: f64,
     /// Initial yaw angle psi0 [rad].
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub psi0: f64,
     /// Initial x position [m].
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub x0: f64,
     /// Initial y position [m].
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub y0: f64,
     /// End time [s].
     #[arg(long, default_value_t = 7.0)]
@@ -154,8 +154,11 @@ fn strip_row(message: &str) -> &str {
     message.split_once(": ").map_or(message, |(_, rest)| rest)
 }
 
+/// Control rows `(t, a_x, delta_f)` and the file line each came from.
+type ControlRows = (Vec<(f64, f64, f64)>, Vec<u64>);
+
 /// Reads `t,a_x,delta_f` rows; returns them with the file line of each.
-fn read_controls(path: &Path) -> Result<(Vec<(f64, f64, f64)>, Vec<u64>)> {
+fn read_controls(path: &Path) -> Result<ControlRows> {
     let name = path.display();
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
@@ -188,7 +191,7 @@ fn read_controls(path: &Path) -> Result<(Vec<(f64, f64, f64)>, Vec<u64>)> {
             value[k] = text.parse::<f64>().map_err(|_| {
                 anyhow::anyhow!(
                     "{name}:{line}: column `{}`: `{text}` is not a number",
-                    headers[c].to_string()
+                    &headers[c]
                 )
             })?;
         }

@@ -272,3 +272,22 @@ fn shipped_example_runs() {
     assert_eq!(header, HEADER);
     assert_eq!(rows.len(), 701);
 }
+
+#[test]
+fn negative_initial_values_are_accepted_as_values() {
+    // `--y0 -1` must be the value -1, not an unknown flag `-1`.
+    let case = Case::new("t,a_x,delta_f\n0,0,0\n");
+    let args = [
+        "--y0", "-1", "--psi0", "-0.1", "--v0", "-0.2", "--r0", "-0.05", "--x0", "-3",
+    ];
+    let out = case.run(&[&args[..], &["--t-end", "0.1"]].concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, rows) = parse(&case.out());
+    assert_eq!(&rows[0][1..7], &[-3.0, -1.0, -0.05, -0.2, -0.1, 20.0]);
+    // A negative speed parses, then is refused by kmpc with a reason.
+    Case::new("t,a_x,delta_f\n0,0,0\n").refused(&["--u0", "-5"], &["--u0 -5", "must be positive"]);
+}
