@@ -63,29 +63,42 @@ fn actuator_limits_match_design_values() {
 #[test]
 fn unknown_key_is_refused() {
     let msg = refused(&edited("kzx", "kzx = 806.0\nwheelbase = 3.3"));
-    assert!(
-        msg.contains("test.toml") && msg.contains("wheelbase"),
-        "{msg}"
-    );
+    assert!(msg.starts_with("test.toml: "), "{msg}");
+    assert!(msg.contains("unknown field `wheelbase`"), "{msg}");
     let msg = refused(&format!("{HMMWV_TOML}\n[aero]\ncd = 0.4\n"));
-    assert!(msg.contains("aero"), "{msg}");
+    assert!(msg.contains("unknown field `aero`"), "{msg}");
 }
 
 #[test]
 fn missing_key_is_refused() {
+    // The parser names the missing key and shows the table it is missing from.
     let msg = refused(&edited("izz", ""));
-    assert!(msg.contains("test.toml") && msg.contains("izz"), "{msg}");
+    assert!(msg.starts_with("test.toml: "), "{msg}");
+    assert!(
+        msg.contains("missing field `izz`") && msg.contains("[vehicle]"),
+        "{msg}"
+    );
     let msg = refused(&edited("pvy2", ""));
-    assert!(msg.contains("pvy2"), "{msg}");
+    assert!(
+        msg.contains("missing field `pvy2`") && msg.contains("[pacejka]"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn wrong_type_is_refused() {
+    // The parser quotes the offending line, which names the key.
     let msg = refused(&edited("m =", "m = \"heavy\""));
-    assert!(msg.contains("test.toml") && msg.contains("m"), "{msg}");
-    assert!(msg.contains("heavy") || msg.contains("string"), "{msg}");
+    assert!(msg.starts_with("test.toml: "), "{msg}");
+    assert!(
+        msg.contains("m = \"heavy\"") && msg.contains("invalid type: string"),
+        "{msg}"
+    );
     let msg = refused(&edited("delta_max", "delta_max = [0.5]"));
-    assert!(msg.contains("delta_max"), "{msg}");
+    assert!(
+        msg.contains("delta_max = [0.5]") && msg.contains("invalid type"),
+        "{msg}"
+    );
 }
 
 #[test]
