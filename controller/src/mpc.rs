@@ -96,6 +96,14 @@ impl<M: PredictionModel> LinearMpc<M> {
     pub fn model(&self) -> &M {
         &self.model
     }
+
+    /// The state-dependent part of a solve, before Clarabel runs: prediction (model), bounds and
+    /// tube (OCP), and the in-place update of the solver's A and b. Allocation-free.
+    pub fn prepare(&mut self, xi: &State, u_applied: &Control) {
+        self.model.predict(xi, u_applied, &mut self.data);
+        self.bounds.fill(xi, &mut self.data);
+        self.qp.update(&self.data);
+    }
 }
 
 impl<M: PredictionModel> Controller for LinearMpc<M> {
@@ -105,9 +113,8 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
 
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
         let start = Instant::now();
-        self.model.predict(xi, u_applied, &mut self.data);
-        self.bounds.fill(xi, &mut self.data);
-        let outcome: QpOutcome = self.qp.solve(&self.data);
+        self.prepare(xi, u_applied);
+        let outcome: QpOutcome = self.qp.solve_updated();
         let status = match outcome.status {
             clarabel::solver::SolverStatus::Solved => SolveStatus::Optimal,
             clarabel::solver::SolverStatus::AlmostSolved => SolveStatus::Inaccurate,

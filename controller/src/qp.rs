@@ -268,8 +268,14 @@ impl SemiCondensedQp {
         self.n
     }
 
-    /// Writes `data` into A and b and solves; no allocation in this code.
+    /// Writes `data` into A and b and solves (see [`Self::update`] and [`Self::solve_updated`]).
     pub fn solve(&mut self, data: &QpData) -> QpOutcome {
+        self.update(data);
+        self.solve_updated()
+    }
+
+    /// Writes `data` into the solver's A and b in place; no allocation.
+    pub fn update(&mut self, data: &QpData) {
         let n = self.n;
         for k in 1..=n {
             for j in 0..k {
@@ -323,6 +329,10 @@ impl SemiCondensedQp {
             .update_A(&self.a_values)
             .expect("A keeps its sparsity");
         self.solver.update_b(&self.b).expect("b keeps its length");
+    }
+
+    /// Runs Clarabel on the data of the last [`Self::update`].
+    pub fn solve_updated(&mut self) -> QpOutcome {
         self.solver.solve();
         let sol = &self.solver.solution;
         QpOutcome {

@@ -1,0 +1,101 @@
+//! Real-time discipline: after set-up, a solve makes no heap allocation in this project's code.
+//! A counting global allocator counts every allocation of this test binary; each test runs the
+//! real controller code (KMPC on the shipped LHS model, LL-MPC) on states from a closed-loop run.
+
+use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::mpc::{Controller, LinearMpc};
+use kmpc_controller::predict::koopman::KoopmanPredictor;
+use kmpc_controller::predict::local::LocalLinearModel;
+use kmpc_controller::predict::PredictionModel;
+use kmpc_shared::koopman::standard_model;
+use kmpc_shared::params::Params;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::{Control, State, Vehicle};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+/// The counter is process-wide, so the tests of this file take turns.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    f();
+    ALLOCATIONS.load(Ordering::SeqCst) - before
+}
+
+/// States (with the control in force) from a real closed-loop run of `mpc` on `scenario`.
+fn closed_loop_states(mpc: &mut dyn Controller, scenario: &DoubleLaneChange) -> Vec<(f64, State, Control)> {
+    let plant = Vehicle::new(Params::hmmwv(), TireKind::Ntf);
+    let opts = ClosedLoopOptions { plant_dt: 1e-3, t_update: 0.1, record_every: 100 };
+    let run = run_closed_loop(&plant, mpc, scenario, opts);
+    run.trajectory.iter().map(|p| (p.t, p.state, p.control)).collect()
+}
+
+/// Asserts that preparing a solve never allocates, and that whole solves allocate no more than
+/// Clarabel does on its own; returns the allocations counted in the whole solves.
+fn check<M: PredictionModel>(mut mpc: LinearMpc<M>, scenario: &DoubleLaneChange) -> usize {
+    let states = closed_loop_states(&mut mpc, scenario);
+    assert!(states.len() > 20, "the closed-loop run produced states");
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    let ours = allocations_during(|| {
+        for (_, xi, u) in &states {
+            mpc.prepare(xi, u);
+        }
+    });
+    assert_eq!(ours, 0, "prediction, bounds and QP update allocated {ours} times");
+    allocations_during(|| {
+        for (t, xi, u) in &states {
+            mpc.solve(*t, xi, u, &mut plan);
+        }
+    })
+}
+
+#[test]
+fn kmpc_steady_state_solve_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let model = standard_model("lhs-cr100").expect("the shipped LHS model loads");
+    let predictor = KoopmanPredictor::new("LHS-MPC", model, config.ocp.dt, config.steps());
+    let whole = check(LinearMpc::new(predictor, &config, &scenario, params.actuator), &scenario);
+    println!("KMPC: Clarabel allocated {whole} times in the solves");
+    assert_eq!(whole, 0, "a whole KMPC solve (Clarabel included) allocated {whole} times");
+}
+
+#[test]
+fn ll_mpc_steady_state_solve_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
+    let whole = check(LinearMpc::new(model, &config, &scenario, params.actuator), &scenario);
+    println!("LL-MPC: Clarabel allocated {whole} times in the solves");
+    assert_eq!(whole, 0, "a whole LL-MPC solve (Clarabel included) allocated {whole} times");
+}

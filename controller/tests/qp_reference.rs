@@ -1,0 +1,198 @@
+//! The semi-condensed QP against an independent dense reference of the same problem.
+//!
+//! A linear test plant stands in for the prediction model. The test assembles the condensed QP
+//! densely from the OCP's definition (cost (23), bounds (24)-(26), tube (27), speed floor), takes
+//! the constraints active at Clarabel's solution and solves the equality-constrained KKT system
+//! of that active set with a dense LU. The two solutions must agree to 1e-6, every multiplier
+//! must be non-negative and every constraint must hold: the KKT conditions of the dense QP.
+
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::mpc::{Controller, LinearMpc, SolveStatus};
+use kmpc_controller::predict::PredictionModel;
+use kmpc_controller::qp::QpData;
+use kmpc_shared::params::Params;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::vehicle::{Control, State, U, X, Y};
+use nalgebra::{DMatrix, DVector, Matrix2};
+
+/// A linear plant: heading integrates the steering, lateral position integrates the heading, and
+/// acceleration couples weakly into both; the free response is a constant offset `y_free`.
+struct LinearPlant {
+    dt: f64,
+    y_free: f64,
+}
+
+impl PredictionModel for LinearPlant {
+    fn name(&self) -> &str {
+        "linear test plant"
+    }
+
+    fn predict(&mut self, xi: &State, _u: &Control, data: &mut QpData) {
+        let (dt, speed) = (self.dt, xi[U]);
+        for (m, e) in data.markov.iter_mut().enumerate() {
+            let steps = m as f64 + 0.5;
+            *e = Matrix2::new(0.002 * dt, 0.8 * speed * dt * dt * steps, 0.001 * dt, 0.8 * dt);
+        }
+        for (k, h) in data.free.iter_mut().enumerate() {
+            *h = [self.y_free + 0.01 * k as f64 * dt, 0.02];
+        }
+    }
+}
+
+/// Dense condensed QP: minimise 1/2 w'Hw + f'w subject to C w <= d, w = [u, s, s_psi].
+struct DenseQp {
+    h: DMatrix<f64>,
+    f: DVector<f64>,
+    c: DMatrix<f64>,
+    d: DVector<f64>,
+}
+
+fn dense_qp(config: &MpcConfig, data: &QpData) -> DenseQp {
+    let n = config.steps();
+    let ocp = &config.ocp;
+    let w = &ocp.weights;
+    let (nu, s, sp) = (2 * n, 2 * n, 2 * n + 1);
+    let nw = 2 * n + 2;
+    // Outputs o = G u + hvec, rows 2(k-1) + c.
+    let mut g = DMatrix::zeros(2 * n, nu);
+    let mut hvec = DVector::zeros(2 * n);
+    for k in 1..=n {
+        for j in 0..k {
+            let e = data.markov[k - 1 - j];
+            for co in 0..2 {
+                for ci in 0..2 {
+                    g[(2 * (k - 1) + co, 2 * j + ci)] = e[(co, ci)];
+                }
+            }
+        }
+        hvec[2 * (k - 1)] = data.free[k - 1][0];
+        hvec[2 * (k - 1) + 1] = data.free[k - 1][1];
+    }
+    let q_out = DMatrix::from_fn(2 * n, 2 * n, |i, j| {
+        if i != j {
+            0.0
+        } else if i % 2 == 0 {
+            2.0 * ocp.dt * w.y
+        } else {
+            2.0 * ocp.dt * w.psi
+        }
+    });
+    let mut h = DMatrix::zeros(nw, nw);
+    let huu = g.transpose() * &q_out * &g;
+    h.view_mut((0, 0), (nu, nu)).copy_from(&huu);
+    for k in 0..n {
+        h[(2 * k, 2 * k)] += 2.0 * ocp.dt * w.ax;
+        h[(2 * k + 1, 2 * k + 1)] += 2.0 * ocp.dt * w.delta;
+    }
+    h[(s, s)] = 2.0 * ocp.horizon * w.slack;
+    h[(sp, sp)] = 2.0 * ocp.horizon * w.heading_slack;
+    let mut f = DVector::zeros(nw);
+    f.rows_mut(0, nu).copy_from(&(g.transpose() * &q_out * &hvec));
+    f[s] = w.slack_linear;
+    f[sp] = w.heading_slack_linear;
+
+    let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
+    let unit = |i: usize, v: f64| {
+        let mut r = DVector::zeros(nw);
+        r[i] = v;
+        r
+    };
+    for k in 0..n {
+        for c in 0..2 {
+            rows.push((unit(2 * k + c, 1.0), data.u_hi[c]));
+            rows.push((unit(2 * k + c, -1.0), -data.u_lo[c]));
+        }
+    }
+    for k in 1..=n {
+        for (sign, out, slack) in [(1.0, 1, sp), (-1.0, 1, sp), (1.0, 0, s), (-1.0, 0, s)] {
+            let i = 2 * (k - 1) + out;
+            let mut r = DVector::zeros(nw);
+            r.rows_mut(0, nu).copy_from(&(g.row(i).transpose() * sign));
+            r[slack] = -1.0;
+            let bound = if out == 1 {
+                ocp.psi_max
+            } else if sign > 0.0 {
+                data.tube[k - 1][1]
+            } else {
+                -data.tube[k - 1][0]
+            };
+            rows.push((r, bound - sign * hvec[i]));
+        }
+        let mut r = DVector::zeros(nw);
+        for j in 0..k {
+            r[2 * j] = -ocp.dt;
+        }
+        rows.push((r, data.speed - ocp.u_min));
+    }
+    rows.push((unit(s, -1.0), 0.0));
+    rows.push((unit(sp, -1.0), 0.0));
+    let c = DMatrix::from_fn(rows.len(), nw, |i, j| rows[i].0[j]);
+    let d = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
+    DenseQp { h, f, c, d }
+}
+
+/// Solves the QP with the controller, then checks it against the dense active-set KKT solution.
+/// Returns the tube slack.
+fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(20.0, 20.0);
+    let plant = LinearPlant { dt: config.ocp.dt, y_free };
+    let mut mpc = LinearMpc::new(plant, &config, &scenario, params.actuator);
+    let mut xi = scenario.initial_state();
+    xi[X] = x_c;
+    xi[Y] = y_free;
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
+
+    let n = config.steps();
+    let qp = dense_qp(&config, mpc.data());
+    let mut w = DVector::zeros(2 * n + 2);
+    for k in 0..n {
+        let u = mpc.qp().control(k);
+        w[2 * k] = u[0];
+        w[2 * k + 1] = u[1];
+    }
+    w[2 * n] = mpc.qp().slack();
+    w[2 * n + 1] = mpc.qp().heading_slack();
+    let residual = &qp.c * &w - &qp.d;
+    let worst = residual.max();
+    assert!(worst < 1e-6, "a constraint is violated by {worst}");
+    let active: Vec<usize> = (0..qp.d.len()).filter(|&i| residual[i] > -1e-6).collect();
+    assert!(!active.is_empty(), "the test case has active constraints");
+    let (nw, na) = (w.len(), active.len());
+    let mut kkt = DMatrix::zeros(nw + na, nw + na);
+    kkt.view_mut((0, 0), (nw, nw)).copy_from(&qp.h);
+    let mut rhs = DVector::zeros(nw + na);
+    rhs.rows_mut(0, nw).copy_from(&(-&qp.f));
+    for (a, &i) in active.iter().enumerate() {
+        for j in 0..nw {
+            kkt[(nw + a, j)] = qp.c[(i, j)];
+            kkt[(j, nw + a)] = qp.c[(i, j)];
+        }
+        rhs[nw + a] = qp.d[i];
+    }
+    let sol = kkt.lu().solve(&rhs).expect("the active-set KKT system is regular");
+    let w_ref = sol.rows(0, nw);
+    let diff = (&w_ref - &w).amax();
+    assert!(diff < 1e-6, "Clarabel and the dense KKT reference differ by {diff}");
+    let min_multiplier = sol.rows(nw, na).min();
+    assert!(min_multiplier > -1e-6, "a multiplier of the active set is negative: {min_multiplier}");
+    w[2 * n]
+}
+
+#[test]
+fn feasible_tube_matches_dense_reference_with_zero_slack() {
+    // Gate 1 (x 20..30 m) lies inside the horizon; the free response sits below its band.
+    let slack = check_against_reference(-0.2, 0.0);
+    assert!(slack.abs() < 1e-6, "the tube is feasible but the slack is {slack}");
+}
+
+#[test]
+fn infeasible_tube_uses_the_slack_and_still_matches_the_reference() {
+    // Inside gate 1 already, 1 m below its band: the first steps cannot reach it.
+    let slack = check_against_reference(-1.0, 19.0);
+    assert!(slack > 0.5, "the tube cannot be met, so the slack must open (got {slack})");
+}
