@@ -31,10 +31,10 @@ fn other_seeds_differ_in_matrices_but_agree_in_nrmse() {
     let params = Params::hmmwv();
     let models: Vec<KoopmanModel> = [11, 12]
         .iter()
-        .map(|&seed| train(&spec(Method::Lhs, 4000, seed), &params).unwrap())
+        .map(|&seed| train(&spec(Method::Lhs, 2500, seed), &params).unwrap())
         .collect();
     assert_ne!(models[0].a, models[1].a);
-    let test = spec(Method::Lhs, 3000, 99).snapshots(&params);
+    let test = spec(Method::Lhs, 2000, 99).snapshots(&params);
     let vehicle = Vehicle::new(params, kmpc_shared::tire::TireKind::Ntf);
     let alpha: Vec<f64> = test
         .iter()

@@ -13,7 +13,7 @@
 use super::basis::{MonomialBasis, NPHI, NZ, PHI0};
 use super::model::{KoopmanModel, TrainingMeta, NU};
 use crate::vehicle::{Control, State, AX, DELTA};
-use nalgebra::{Cholesky, DMatrix, SymmetricEigen};
+use nalgebra::{Cholesky, DMatrix};
 
 /// Number of regressors: 70 + 69 + 69 + 2.
 pub const NP: usize = NPHI + 2 * (NPHI - 1) + NU;
@@ -198,7 +198,7 @@ pub fn solve(
     for i in 0..NP {
         gs[(i, i)] += ridge;
     }
-    let eig = SymmetricEigen::new(gs.clone()).eigenvalues;
+    let eig = gs.symmetric_eigenvalues();
     let (lmin, lmax) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| {
         (lo.min(l), hi.max(l))
     });
