@@ -342,7 +342,7 @@ fn write_minima(
             opt(mean),
             opt(amin),
             opt(paper),
-            opt(nmin)
+            nmin.map(|v| format!("{v:.4e}")).unwrap_or_default()
         )?;
         writeln!(
             report,
