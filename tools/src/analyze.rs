@@ -47,9 +47,95 @@ pub struct AnalyzeArgs {
     /// Number of starting states of the multi-step validation.
     #[arg(long, default_value_t = 200)]
     pub starts: usize,
+    /// CR values [%] of the extra LHS models trained for Fig. 2E (alpha_f,mean and alpha_f,min
+    /// against CR).
+    #[arg(long, value_delimiter = ',', default_values_t = [20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0])]
+    pub sweep_cr: Vec<f64>,
+    /// Snapshots per extra LHS model of the Fig. 2E sweep.
+    #[arg(long, default_value_t = 30_000)]
+    pub sweep_samples: usize,
     /// Parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+}
+
+/// The "intersection" curve of Fig. 2D: per bin the lowest mean NRMSE of the given curves
+/// (switching to the best model for each |alpha_f|). All curves share the test set's counts.
+fn intersection(curves: &[&Binned]) -> Binned {
+    let mut out = curves[0].clone();
+    for i in 0..out.count.len() {
+        let best = curves
+            .iter()
+            .map(|b| b.sum[i])
+            .fold(f64::INFINITY, f64::min);
+        out.sum[i] = best;
+    }
+    out
+}
+
+/// Fig. 2E: LHS models at the CR values of `--sweep-cr`, trained on the fly; alpha_f,mean of
+/// each training set and alpha_f,min of its NRMSE curve on the common test set.
+fn cr_sweep(
+    args: &AnalyzeArgs,
+    params: &Params,
+    test: &[Snapshot],
+    abs_alpha: &[f64],
+    ranges: &[f64; 6],
+    bins: usize,
+) -> Result<()> {
+    let mut csv = String::from("cr,alpha_f_mean_train,alpha_f_min\n");
+    let (mut means, mut minima) = (Vec::new(), Vec::new());
+    for &cr in &args.sweep_cr {
+        let mut spec = TrainSpec::standard("lhs-cr100").expect("standard");
+        spec.cr = cr;
+        spec.samples = args.sweep_samples;
+        if let Err(reason) = spec.validate() {
+            bail!("--sweep-cr {cr}: {reason}");
+        }
+        let snaps = spec.snapshots(params);
+        let vehicle = Vehicle::new(*params, spec.tire);
+        let mean = snaps
+            .iter()
+            .map(|s| vehicle.tire_state(&s.xi, &s.u).alpha_f.abs())
+            .sum::<f64>()
+            / snaps.len() as f64;
+        let model = kmpc_shared::koopman::fit_spec(&spec, &snaps, &mut |_| {})?;
+        let curve = binned_nrmse(&model, test, abs_alpha, ranges, bins, args.bin_width);
+        let amin = alpha_of_minimum(&curve.means(30), args.bin_width);
+        writeln!(
+            csv,
+            "{cr},{mean:.4},{}",
+            amin.map(|a| format!("{a:.4}")).unwrap_or_default()
+        )?;
+        means.push((cr, mean));
+        if let Some(a) = amin {
+            minima.push((cr, a));
+        }
+    }
+    write_atomically(&args.out_dir.join("fig2e_alpha_vs_cr.csv"), |w| {
+        Ok(w.write_all(csv.as_bytes())?)
+    })?;
+    let mut series = vec![
+        Series {
+            label: "alpha_f,mean (training set)".into(),
+            points: means,
+        },
+        Series {
+            label: "alpha_f,min (NRMSE minimum)".into(),
+            points: minima,
+        },
+    ];
+    series.push(Series {
+        label: "paper alpha_f,min".into(),
+        points: PAPER_LHS_MINIMA.to_vec(),
+    });
+    let axes = Axes {
+        title: "Fig. 2E: alpha_f,mean and alpha_f,min of LHS models vs CR",
+        x_label: "CR [%]",
+        y_label: "|alpha_f| [rad]",
+        log_y: false,
+    };
+    line_plot(&args.out_dir.join("fig2e_alpha_vs_cr.svg"), &axes, &series)
 }
 
 /// Runs `kmpc analyze`.
@@ -115,6 +201,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             .map(|(_, b)| b)
             .expect("standard")
     };
+    let intersection = intersection(&["lhs-cr40", "lhs-cr70", "lhs-cr100"].map(find));
     let (a_lo, a_hi) = (minimum(find("lhs-cr40")), minimum(find("lhs-cr100")));
     if let (Some(a_lo), Some(a_hi)) = (a_lo, a_hi) {
         if a_hi > a_lo {
@@ -132,6 +219,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             ));
         }
     }
+    curves.push(("lhs-intersection".into(), intersection));
     write_nrmse(&curves, min_count, &out("nrmse.csv"))?;
     let report = write_minima(
         &models,
@@ -143,6 +231,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     )?;
     print!("{report}");
     plot_nrmse(&curves, min_count, &args.out_dir)?;
+    cr_sweep(args, &params, &test, &abs_alpha, &ranges, bins)?;
     multistep(
         &models,
         &params,
