@@ -15,7 +15,11 @@ use std::sync::OnceLock;
 
 fn lhs() -> &'static Prepared {
     static LHS: OnceLock<Prepared> = OnceLock::new();
-    LHS.get_or_init(|| Formulation::Koopman("lhs-cr100".into()).prepare().expect("shipped model"))
+    LHS.get_or_init(|| {
+        Formulation::Koopman("lhs-cr100".into())
+            .prepare()
+            .expect("shipped model")
+    })
 }
 
 fn run(prepared: &Prepared, l: f64, u0: f64) -> ClosedLoopResult {
@@ -24,7 +28,11 @@ fn run(prepared: &Prepared, l: f64, u0: f64) -> ClosedLoopResult {
     let scenario = DoubleLaneChange::new(l, u0);
     let mut controller = prepared.build(&config, &scenario, &params);
     let plant = Vehicle::new(params, TireKind::Ntf);
-    let opts = ClosedLoopOptions { plant_dt: 1e-3, t_update: config.ocp.t_update, record_every: 1 };
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: config.ocp.t_update,
+        record_every: 1,
+    };
     run_closed_loop(&plant, controller.as_mut(), &scenario, opts)
 }
 
@@ -37,7 +45,12 @@ fn harness_is_deterministic_bit_for_bit() {
         for (p, q) in a.trajectory.iter().zip(&b.trajectory) {
             assert_eq!(p.t.to_bits(), q.t.to_bits());
             for i in 0..6 {
-                assert_eq!(p.state[i].to_bits(), q.state[i].to_bits(), "state {i} at t = {}", p.t);
+                assert_eq!(
+                    p.state[i].to_bits(),
+                    q.state[i].to_bits(),
+                    "state {i} at t = {}",
+                    p.t
+                );
             }
             assert_eq!(p.control, q.control);
         }
@@ -55,7 +68,10 @@ fn lhs_mpc_regression_on_fixed_grid_points() {
     }
     for (l, u0) in [(20.0, 30.0), (10.0, 40.0)] {
         let r = run(lhs(), l, u0);
-        assert!(!r.verdict.passed(), "L {l} U0 {u0} was expected to fail but passed");
+        assert!(
+            !r.verdict.passed(),
+            "L {l} U0 {u0} was expected to fail but passed"
+        );
     }
 }
 

@@ -48,11 +48,21 @@ fn allocations_during(f: impl FnOnce()) -> usize {
 }
 
 /// States (with the control in force) from a real closed-loop run of `mpc` on `scenario`.
-fn closed_loop_states(mpc: &mut dyn Controller, scenario: &DoubleLaneChange) -> Vec<(f64, State, Control)> {
+fn closed_loop_states(
+    mpc: &mut dyn Controller,
+    scenario: &DoubleLaneChange,
+) -> Vec<(f64, State, Control)> {
     let plant = Vehicle::new(Params::hmmwv(), TireKind::Ntf);
-    let opts = ClosedLoopOptions { plant_dt: 1e-3, t_update: 0.1, record_every: 100 };
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: 0.1,
+        record_every: 100,
+    };
     let run = run_closed_loop(&plant, mpc, scenario, opts);
-    run.trajectory.iter().map(|p| (p.t, p.state, p.control)).collect()
+    run.trajectory
+        .iter()
+        .map(|p| (p.t, p.state, p.control))
+        .collect()
 }
 
 /// Asserts that preparing a solve never allocates, and that whole solves allocate no more than
@@ -67,7 +77,10 @@ fn check<M: PredictionModel>(mut mpc: LinearMpc<M>, scenario: &DoubleLaneChange)
             mpc.prepare(xi, u);
         }
     });
-    assert_eq!(ours, 0, "prediction, bounds and QP update allocated {ours} times");
+    assert_eq!(
+        ours, 0,
+        "prediction, bounds and QP update allocated {ours} times"
+    );
     allocations_during(|| {
         for (t, xi, u) in &states {
             mpc.solve(*t, xi, u, &mut plan);
@@ -83,9 +96,15 @@ fn kmpc_steady_state_solve_does_not_allocate() {
     let scenario = DoubleLaneChange::new(30.0, 22.0);
     let model = standard_model("lhs-cr100").expect("the shipped LHS model loads");
     let predictor = KoopmanPredictor::new("LHS-MPC", model, config.ocp.dt, config.steps());
-    let whole = check(LinearMpc::new(predictor, &config, &scenario, params.actuator), &scenario);
+    let whole = check(
+        LinearMpc::new(predictor, &config, &scenario, params.actuator),
+        &scenario,
+    );
     println!("KMPC: Clarabel allocated {whole} times in the solves");
-    assert_eq!(whole, 0, "a whole KMPC solve (Clarabel included) allocated {whole} times");
+    assert_eq!(
+        whole, 0,
+        "a whole KMPC solve (Clarabel included) allocated {whole} times"
+    );
 }
 
 #[test]
@@ -95,7 +114,13 @@ fn ll_mpc_steady_state_solve_does_not_allocate() {
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(30.0, 22.0);
     let model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
-    let whole = check(LinearMpc::new(model, &config, &scenario, params.actuator), &scenario);
+    let whole = check(
+        LinearMpc::new(model, &config, &scenario, params.actuator),
+        &scenario,
+    );
     println!("LL-MPC: Clarabel allocated {whole} times in the solves");
-    assert_eq!(whole, 0, "a whole LL-MPC solve (Clarabel included) allocated {whole} times");
+    assert_eq!(
+        whole, 0,
+        "a whole LL-MPC solve (Clarabel included) allocated {whole} times"
+    );
 }

@@ -32,7 +32,12 @@ impl PredictionModel for LinearPlant {
         let (dt, speed) = (self.dt, xi[U]);
         for (m, e) in data.markov.iter_mut().enumerate() {
             let steps = m as f64 + 0.5;
-            *e = Matrix2::new(0.002 * dt, 0.8 * speed * dt * dt * steps, 0.001 * dt, 0.8 * dt);
+            *e = Matrix2::new(
+                0.002 * dt,
+                0.8 * speed * dt * dt * steps,
+                0.001 * dt,
+                0.8 * dt,
+            );
         }
         for (k, h) in data.free.iter_mut().enumerate() {
             *h = [self.y_free + 0.01 * k as f64 * dt, 0.02];
@@ -88,7 +93,8 @@ fn dense_qp(config: &MpcConfig, data: &QpData) -> DenseQp {
     h[(s, s)] = 2.0 * ocp.horizon * w.slack;
     h[(sp, sp)] = 2.0 * ocp.horizon * w.heading_slack;
     let mut f = DVector::zeros(nw);
-    f.rows_mut(0, nu).copy_from(&(g.transpose() * &q_out * &hvec));
+    f.rows_mut(0, nu)
+        .copy_from(&(g.transpose() * &q_out * &hvec));
     f[s] = w.slack_linear;
     f[sp] = w.heading_slack_linear;
 
@@ -138,7 +144,10 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(20.0, 20.0);
-    let plant = LinearPlant { dt: config.ocp.dt, y_free };
+    let plant = LinearPlant {
+        dt: config.ocp.dt,
+        y_free,
+    };
     let mut mpc = LinearMpc::new(plant, &config, &scenario, params.actuator);
     let mut xi = scenario.initial_state();
     xi[X] = x_c;
@@ -174,12 +183,21 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
         }
         rhs[nw + a] = qp.d[i];
     }
-    let sol = kkt.lu().solve(&rhs).expect("the active-set KKT system is regular");
+    let sol = kkt
+        .lu()
+        .solve(&rhs)
+        .expect("the active-set KKT system is regular");
     let w_ref = sol.rows(0, nw);
     let diff = (&w_ref - &w).amax();
-    assert!(diff < 1e-6, "Clarabel and the dense KKT reference differ by {diff}");
+    assert!(
+        diff < 1e-6,
+        "Clarabel and the dense KKT reference differ by {diff}"
+    );
     let min_multiplier = sol.rows(nw, na).min();
-    assert!(min_multiplier > -1e-6, "a multiplier of the active set is negative: {min_multiplier}");
+    assert!(
+        min_multiplier > -1e-6,
+        "a multiplier of the active set is negative: {min_multiplier}"
+    );
     w[2 * n]
 }
 
@@ -187,12 +205,18 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
 fn feasible_tube_matches_dense_reference_with_zero_slack() {
     // Gate 1 (x 20..30 m) lies inside the horizon; the free response sits below its band.
     let slack = check_against_reference(-0.2, 0.0);
-    assert!(slack.abs() < 1e-6, "the tube is feasible but the slack is {slack}");
+    assert!(
+        slack.abs() < 1e-6,
+        "the tube is feasible but the slack is {slack}"
+    );
 }
 
 #[test]
 fn infeasible_tube_uses_the_slack_and_still_matches_the_reference() {
     // Inside gate 1 already, 1 m below its band: the first steps cannot reach it.
     let slack = check_against_reference(-1.0, 19.0);
-    assert!(slack > 0.5, "the tube cannot be met, so the slack must open (got {slack})");
+    assert!(
+        slack > 0.5,
+        "the tube cannot be met, so the slack must open (got {slack})"
+    );
 }
