@@ -140,8 +140,13 @@ fn dense_qp(config: &MpcConfig, data: &QpData) -> DenseQp {
 
 /// Solves the QP with the controller, then checks it against the dense active-set KKT solution.
 /// Returns the tube slack.
-fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
-    let config = MpcConfig::default();
+fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
+    // The comparison is about the QP, so Clarabel solves it tightly here (the controller's own
+    // tolerances are looser: with them the infeasible case agrees to about 3e-4 only).
+    let mut config = MpcConfig::default();
+    config.solver.tol_gap = 1e-10;
+    config.solver.tol_feas = 1e-10;
+    config.solver.iterative_refinement = true;
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(20.0, 20.0);
     let plant = LinearPlant {
@@ -188,9 +193,9 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
         .solve(&rhs)
         .expect("the active-set KKT system is regular");
     let w_ref = sol.rows(0, nw);
-    let diff = (&w_ref - &w).amax();
+    let diff = (w_ref - &w).amax();
     assert!(
-        diff < 1e-6,
+        diff < tol,
         "Clarabel and the dense KKT reference differ by {diff}"
     );
     let min_multiplier = sol.rows(nw, na).min();
@@ -204,7 +209,7 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
 #[test]
 fn feasible_tube_matches_dense_reference_with_zero_slack() {
     // Gate 1 (x 20..30 m) lies inside the horizon; the free response sits below its band.
-    let slack = check_against_reference(-0.2, 0.0);
+    let slack = check_against_reference(-0.2, 0.0, 1e-6);
     assert!(
         slack.abs() < 1e-6,
         "the tube is feasible but the slack is {slack}"
@@ -214,7 +219,9 @@ fn feasible_tube_matches_dense_reference_with_zero_slack() {
 #[test]
 fn infeasible_tube_uses_the_slack_and_still_matches_the_reference() {
     // Inside gate 1 already, 1 m below its band: the first steps cannot reach it.
-    let slack = check_against_reference(-1.0, 19.0);
+    // With the slack open, its weight (6e4) and the control weights (2e-3) are 3e7 apart; the
+    // interior-point solution is then accurate to a few 1e-6 (measured 6.6e-6) at tolerance 1e-10.
+    let slack = check_against_reference(-1.0, 19.0, 2e-5);
     assert!(
         slack > 0.5,
         "the tube cannot be met, so the slack must open (got {slack})"

@@ -7,9 +7,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod analyze;
+mod bench;
 mod output;
 mod plot;
 mod simulate;
+mod stats;
 mod sweep;
 mod train;
 
@@ -29,6 +31,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Closed-loop runs of MPC formulations over the scenario grid: success maps, solve times.
     Sweep(sweep::SweepArgs),
+    /// Solve-time distribution per formulation on fixed states from closed-loop runs, pinned.
+    Bench(bench::BenchArgs),
     /// The modelling study of Fig. 2 (NRMSE vs alpha_f) and multi-step validation of the models.
     Analyze(analyze::AnalyzeArgs),
 }
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Bench(args) => bench::run(&args),
         Command::Analyze(args) => analyze::run(&args),
     };
     match result {

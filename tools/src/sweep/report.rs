@@ -2,6 +2,7 @@
 //! Table IV style solve-time table.
 
 use super::RunRow;
+use crate::stats::quantile;
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
 use kmpc_shared::scenario::{GridKind, Verdict};
@@ -78,17 +79,6 @@ pub struct SolveTimeRow {
     pub max: f64,
     /// Sum over the run [s].
     pub total: f64,
-}
-
-/// Sorted copy of `v`'s `q`-quantile (nearest rank); 0 for an empty slice.
-pub fn quantile(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let rank = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len());
-    s[rank - 1]
 }
 
 /// Writes one CSV row per run.

@@ -1,0 +1,218 @@
+//! `kmpc bench`: solve-time distribution per formulation on one fixed set of states taken from
+//! real closed-loop runs, on one pinned core. Every formulation solves the same states, so the
+//! ratios between them are measured in one run on the same machine.
+
+use crate::output::write_atomically;
+use crate::stats::{mean, quantile};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::Formulation;
+use kmpc_shared::integrate::DEFAULT_PLANT_DT;
+use kmpc_shared::params::Params;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::{Control, State, Vehicle};
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Options of `kmpc bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Comma-separated formulations to time (see `kmpc sweep --help`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lhs-cr100,ll,ltf,ol1-cr100,ol2-cr100"
+    )]
+    pub methods: Vec<Formulation>,
+    /// Formulation whose closed-loop runs provide the states.
+    #[arg(long, default_value = "lhs-cr100")]
+    pub reference: Formulation,
+    /// Scenario points `L:U0` the states come from (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "45:15,30:22,20:30")]
+    pub scenarios: Vec<String>,
+    /// Times each state is solved per formulation.
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Core to pin the benchmark to (`none` to leave it unpinned).
+    #[arg(long, default_value = "1")]
+    pub core: String,
+    /// Output directory for `bench.csv` and `bench.json`.
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Controller configuration (TOML); the built-in defaults when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+}
+
+/// Solve-time statistics of one formulation over all states and repeats.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// Command-line name.
+    pub method: String,
+    /// The paper's name.
+    pub label: String,
+    /// Solves timed.
+    pub solves: usize,
+    /// Mean [ms].
+    pub mean_ms: f64,
+    /// Median [ms].
+    pub p50_ms: f64,
+    /// 90th percentile [ms].
+    pub p90_ms: f64,
+    /// 99th percentile [ms].
+    pub p99_ms: f64,
+    /// Worst [ms].
+    pub max_ms: f64,
+    /// Mean interior-point iterations.
+    pub iterations_mean: f64,
+    /// Solves without a usable solution.
+    pub failed: usize,
+    /// Median relative to the first formulation's median.
+    pub p50_ratio: f64,
+}
+
+fn parse_point(text: &str) -> Result<(f64, f64)> {
+    let bad = || format!("--scenarios: `{text}` is not L:U0 (e.g. 30:22)");
+    let (l, u) = text.split_once(':').with_context(bad)?;
+    let (l, u): (f64, f64) = (
+        l.trim().parse().with_context(bad)?,
+        u.trim().parse().with_context(bad)?,
+    );
+    if !(l > 0.0 && u > 0.0 && l.is_finite() && u.is_finite()) {
+        bail!("--scenarios: `{text}` needs a positive L and U0");
+    }
+    Ok((l, u))
+}
+
+/// Runs `kmpc bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let config = match &args.config {
+        Some(path) => MpcConfig::load(path)?,
+        None => MpcConfig::default(),
+    };
+    if args.repeats == 0 {
+        bail!("--repeats must be at least 1");
+    }
+    let points: Vec<(f64, f64)> = args
+        .scenarios
+        .iter()
+        .map(|s| parse_point(s))
+        .collect::<Result<_>>()?;
+    if args.core != "none" {
+        let index: usize = args
+            .core
+            .parse()
+            .with_context(|| format!("--core `{}`: a core number or `none`", args.core))?;
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        let core = cores
+            .get(index)
+            .with_context(|| format!("--core {index}: this machine has {} cores", cores.len()))?;
+        if !core_affinity::set_for_current(*core) {
+            bail!("--core {index}: the system refused to pin this thread");
+        }
+    }
+    let params = Params::hmmwv();
+    let plant = Vehicle::new(params, TireKind::Ntf);
+    // The fixed states: every solve instant of the reference formulation's closed-loop runs.
+    let reference = args
+        .reference
+        .prepare()
+        .with_context(|| format!("reference `{}`", args.reference))?;
+    let mut states: Vec<(DoubleLaneChange, f64, State, Control)> = Vec::new();
+    for &(l, u0) in &points {
+        let scenario = DoubleLaneChange::new(l, u0);
+        let mut controller = reference.build(&config, &scenario, &params);
+        let opts = ClosedLoopOptions {
+            plant_dt: DEFAULT_PLANT_DT,
+            t_update: config.ocp.t_update,
+            record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
+        };
+        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+        states.extend(
+            run.trajectory
+                .iter()
+                .map(|p| (scenario, p.t, p.state, p.control)),
+        );
+    }
+    let total = (args.methods.len() * states.len() * args.repeats) as u64;
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solves {msg}")
+            .expect("valid template"),
+    );
+    let mut rows: Vec<BenchRow> = Vec::new();
+    for method in &args.methods {
+        bar.set_message(method.label());
+        let prepared = method
+            .prepare()
+            .with_context(|| format!("method `{method}`"))?;
+        let (mut times, mut iterations, mut failed) = (Vec::new(), Vec::new(), 0);
+        let mut current: Option<(DoubleLaneChange, Box<dyn kmpc_controller::mpc::Controller>)> =
+            None;
+        for (scenario, t, xi, u) in &states {
+            if current.as_ref().is_none_or(|(s, _)| s != scenario) {
+                current = Some((*scenario, prepared.build(&config, scenario, &params)));
+            }
+            let controller = &mut current.as_mut().expect("just built").1;
+            let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
+            for _ in 0..args.repeats {
+                let report = controller.solve(*t, xi, u, &mut plan);
+                times.push(report.solve_time * 1e3);
+                iterations.push(f64::from(report.iterations));
+                failed += usize::from(report.status == kmpc_controller::mpc::SolveStatus::Failed);
+                bar.inc(1);
+            }
+        }
+        rows.push(BenchRow {
+            method: method.name().to_string(),
+            label: method.label(),
+            solves: times.len(),
+            mean_ms: mean(&times),
+            p50_ms: quantile(&times, 0.5),
+            p90_ms: quantile(&times, 0.9),
+            p99_ms: quantile(&times, 0.99),
+            max_ms: quantile(&times, 1.0),
+            iterations_mean: mean(&iterations),
+            failed,
+            p50_ratio: 0.0,
+        });
+    }
+    bar.finish_and_clear();
+    let base = rows.first().map_or(1.0, |r| r.p50_ms);
+    for r in &mut rows {
+        r.p50_ratio = r.p50_ms / base;
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    write_atomically(&args.out.join("bench.csv"), |w| {
+        let mut csv = csv::Writer::from_writer(w);
+        for r in &rows {
+            csv.serialize(r)?;
+        }
+        csv.flush()?;
+        Ok(())
+    })?;
+    write_atomically(&args.out.join("bench.json"), |w| {
+        Ok(serde_json::to_writer_pretty(w, &rows)?)
+    })?;
+    println!(
+        "{} states from {} closed-loop runs of {}, {} repeats, core {}:",
+        states.len(),
+        points.len(),
+        args.reference.label(),
+        args.repeats,
+        args.core
+    );
+    for r in &rows {
+        println!(
+            "  {:<20} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.1}  failed {:>3}  p50 x{:.2}",
+            r.label, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.failed, r.p50_ratio
+        );
+    }
+    Ok(())
+}
