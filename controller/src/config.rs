@@ -2,44 +2,15 @@
 //! DESIGN.md section 5) and the QP solver settings, with documented defaults, read from TOML and
 //! validated once at start-up.
 
+use kmpc_shared::config_file::{self, ConfigFileError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The shipped default configuration, compiled in (identical to `config/kmpc.toml`).
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../config/kmpc.toml");
 
-/// Why a configuration was refused.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read configuration file {path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The operating-system error.
-        source: std::io::Error,
-    },
-    /// Malformed TOML, unknown key or wrong type (the message names the key and line).
-    #[error("{origin}: {message}")]
-    Syntax {
-        /// File name or `<built-in>`.
-        origin: String,
-        /// The parser's message.
-        message: String,
-    },
-    /// A value that cannot work.
-    #[error("{origin}: key `{key}` = {value}: {reason}")]
-    Invalid {
-        /// File name or `<built-in>`.
-        origin: String,
-        /// Dotted key.
-        key: &'static str,
-        /// The value.
-        value: f64,
-        /// What is wrong.
-        reason: &'static str,
-    },
-}
+/// Why a configuration was refused (the shared configuration-file error).
+pub type ConfigError = ConfigFileError;
 
 /// Weights of the cost (23); the cost is integrated as `dt` times the sum over steps 1..N.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -124,21 +95,16 @@ impl Default for MpcConfig {
 impl MpcConfig {
     /// Parses and validates a configuration; `origin` names the source in error messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let config: MpcConfig = toml::from_str(text).map_err(|e| ConfigError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let config: MpcConfig = config_file::parse(text, origin)?;
         config.validate(origin)?;
         Ok(config)
     }
 
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let (config, origin): (MpcConfig, String) = config_file::load(path)?;
+        config.validate(&origin)?;
+        Ok(config)
     }
 
     /// Number of prediction steps N = T_p / dt.
@@ -156,11 +122,8 @@ impl MpcConfig {
         let o = &self.ocp;
         let w = &o.weights;
         let s = &self.solver;
-        let bad = |key, value, reason| ConfigError::Invalid {
-            origin: origin.to_string(),
-            key,
-            value,
-            reason,
+        let bad = |key: &str, value: f64, reason: &str| {
+            ConfigFileError::invalid(origin, key, value, reason)
         };
         let values: [(&'static str, f64); 18] = [
             ("ocp.horizon", o.horizon),

@@ -5,6 +5,7 @@
 //! check).
 #![warn(missing_docs)]
 
+pub mod config_file;
 pub mod integrate;
 pub mod koopman;
 pub mod params;

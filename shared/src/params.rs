@@ -4,44 +4,15 @@
 //! needed. Loading refuses unknown keys, missing keys, non-finite numbers and physically impossible
 //! values with a [`ParamError`] that names the key.
 
+use crate::config_file::{self, ConfigFileError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The shipped HMMWV parameter file, compiled in.
 pub const HMMWV_TOML: &str = include_str!("../../params/hmmwv.toml");
 
-/// Why a parameter set was refused.
-#[derive(Debug, thiserror::Error)]
-pub enum ParamError {
-    /// The file could not be read.
-    #[error("cannot read parameter file {path}: {source}")]
-    Io {
-        /// The file that was asked for.
-        path: String,
-        /// The operating-system error.
-        source: std::io::Error,
-    },
-    /// The TOML text is malformed, has an unknown or missing key, or a value of the wrong type.
-    #[error("{origin}: {message}")]
-    Syntax {
-        /// The file name, or `<built-in>`.
-        origin: String,
-        /// The TOML parser's message, which names the key and the line.
-        message: String,
-    },
-    /// A value parsed but is not physically possible.
-    #[error("{origin}: key `{key}` = {value}: {reason}")]
-    Invalid {
-        /// The file name, or `<built-in>`.
-        origin: String,
-        /// Dotted key, e.g. `vehicle.m`.
-        key: String,
-        /// The offending value.
-        value: f64,
-        /// What is wrong with it.
-        reason: String,
-    },
-}
+/// Why a parameter set was refused (the shared configuration-file error).
+pub type ParamError = ConfigFileError;
 
 /// Rigid-body and load-transfer parameters of the single-track model.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -170,30 +141,22 @@ impl Params {
 
     /// Parses and validates a parameter set; `origin` names the source in error messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ParamError> {
-        let params: Params = toml::from_str(text).map_err(|e| ParamError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let params: Params = config_file::parse(text, origin)?;
         params.validate(origin)?;
         Ok(params)
     }
 
     /// Reads, parses and validates a parameter file.
     pub fn load(path: &Path) -> Result<Self, ParamError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let (params, origin): (Params, String) = config_file::load(path)?;
+        params.validate(&origin)?;
+        Ok(params)
     }
 
     /// Checks every value for finiteness and physical sense.
     pub fn validate(&self, origin: &str) -> Result<(), ParamError> {
-        let bad = |key: &str, value: f64, reason: &str| ParamError::Invalid {
-            origin: origin.to_string(),
-            key: key.to_string(),
-            value,
-            reason: reason.to_string(),
+        let bad = |key: &str, value: f64, reason: &str| {
+            ConfigFileError::invalid(origin, key, value, reason)
         };
         let v = &self.vehicle;
         let p = &self.pacejka;

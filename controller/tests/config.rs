@@ -1,0 +1,69 @@
+//! The controller configuration: the shipped file is the default, and bad values are refused with
+//! a message that names the key.
+
+use kmpc_controller::config::{MpcConfig, DEFAULT_CONFIG_TOML};
+
+fn refused(edit: (&str, &str)) -> String {
+    let text = DEFAULT_CONFIG_TOML.replacen(edit.0, edit.1, 1);
+    assert_ne!(
+        text, DEFAULT_CONFIG_TOML,
+        "the edit {edit:?} must change the file"
+    );
+    MpcConfig::from_toml_str(&text, "test.toml")
+        .expect_err("must be refused")
+        .to_string()
+}
+
+#[test]
+fn shipped_file_is_the_default_and_matches_design() {
+    let on_disk =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/kmpc.toml"))
+            .unwrap();
+    assert_eq!(
+        MpcConfig::from_toml_str(&on_disk, "config/kmpc.toml").unwrap(),
+        MpcConfig::default()
+    );
+    let c = MpcConfig::default();
+    assert_eq!((c.steps(), c.steps_per_update()), (30, 1));
+    let w = c.ocp.weights;
+    assert_eq!(
+        (w.delta, w.ax, w.y, w.psi, w.slack),
+        (1.0, 0.01, 0.1, 1.0, 1e4)
+    );
+    assert_eq!(
+        (c.ocp.psi_max, c.ocp.tube_margin, c.ocp.window_padding),
+        (0.5, 0.05, 3.0)
+    );
+}
+
+#[test]
+fn bad_values_are_refused_with_the_key() {
+    let cases = [
+        (("dt = 0.1 ", "dt = 0.07 "), "key `ocp.horizon`"),
+        (
+            ("t_update = 0.1 ", "t_update = 0.15 "),
+            "key `ocp.t_update`",
+        ),
+        (("t_update = 0.1 ", "t_update = 4.0 "), "key `ocp.t_update`"),
+        (("psi_max = 0.5 ", "psi_max = 2.0 "), "key `ocp.psi_max`"),
+        (("delta = 1.0 ", "delta = 0.0 "), "key `ocp.weights.delta`"),
+        (("y = 0.1 ", "y = -0.1 "), "key `ocp.weights.y`"),
+        (("horizon = 3.0 ", "horizon = nan "), "key `ocp.horizon`"),
+        (("max_iter = 50 ", "max_iter = 0 "), "key `solver.max_iter`"),
+    ];
+    for (edit, key) in cases {
+        let message = refused(edit);
+        assert!(
+            message.starts_with("test.toml: ") && message.contains(key),
+            "{edit:?}: {message}"
+        );
+    }
+}
+
+#[test]
+fn unknown_and_missing_keys_are_refused() {
+    let message = refused(("[solver]", "[solver]\nwarm_start = true"));
+    assert!(message.contains("unknown field `warm_start`"), "{message}");
+    let message = refused(("u_min = 1.0 ", "# u_min removed "));
+    assert!(message.contains("missing field `u_min`"), "{message}");
+}
