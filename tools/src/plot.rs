@@ -48,11 +48,8 @@ pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
         fold(f64::max, f64::NEG_INFINITY, |p| p.1),
     );
     let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        let mut builder = ChartBuilder::on(&root);
+    write_svg(path, (900, 600), |root| {
+        let mut builder = ChartBuilder::on(root);
         builder
             .caption(axes.title, ("sans-serif", 22))
             .margin(15)
@@ -98,6 +95,20 @@ pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
                 .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
                 .map_err(|e| anyhow!("{e}"))?);
         }
+        Ok(())
+    })
+}
+
+/// Renders an SVG of `size` pixels on a white background with `draw`, then writes it atomically.
+pub fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<()>
+where
+    F: FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<()>,
+{
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        draw(&root)?;
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
     write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))

@@ -3,26 +3,11 @@
 
 use super::report::SummaryEntry;
 use super::RunRow;
-use crate::output::write_atomically;
+use crate::plot::{line_plot, write_svg, Axes, Series};
 use anyhow::{anyhow, Result};
 use kmpc_shared::scenario::GridKind;
 use plotters::prelude::*;
 use std::path::Path;
-
-/// Renders an SVG with `draw` into a string, then writes it atomically.
-fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<()>
-where
-    F: FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<()>,
-{
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        draw(&root)?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
-    }
-    write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))
-}
 
 /// One cell per run: green pass, red fail, over U0 (x) and L_OBS1 (y).
 pub fn success_map(
@@ -90,56 +75,20 @@ pub fn success_map(
 
 /// Success rate against T_update, one line per formulation (Fig. 3D).
 pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<()> {
-    let t_min = summary.iter().map(|e| e.t_update).fold(f64::MAX, f64::min);
-    let t_max = summary.iter().map(|e| e.t_update).fold(f64::MIN, f64::max);
-    let (x0, x1) = if t_max > t_min {
-        (t_min - 0.02, t_max + 0.02)
-    } else {
-        (t_min - 0.05, t_min + 0.05)
+    let mut labels: Vec<&str> = summary.iter().map(|e| e.label.as_str()).collect();
+    labels.dedup();
+    let series: Vec<Series> = labels
+        .iter()
+        .map(|label| Series {
+            label: label.to_string(),
+            points: summary.iter().filter(|e| e.label == *label).map(|e| (e.t_update, e.success_rate)).collect(),
+        })
+        .collect();
+    let axes = Axes {
+        title: "Success rate against the execution horizon (Fig. 3D)",
+        x_label: "T_update [s]",
+        y_label: "success [%]",
+        log_y: false,
     };
-    let mut methods: Vec<&str> = summary.iter().map(|e| e.label.as_str()).collect();
-    methods.dedup();
-    write_svg(path, (720, 480), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Success rate against the execution horizon",
-                ("sans-serif", 20),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(x0..x1, 0.0..100.0)
-            .map_err(|e| anyhow!("{e}"))?;
-        chart
-            .configure_mesh()
-            .x_desc("T_update [s]")
-            .y_desc("success [%]")
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        for (i, m) in methods.iter().enumerate() {
-            let color = Palette99::pick(i).to_rgba();
-            let pts: Vec<(f64, f64)> = summary
-                .iter()
-                .filter(|e| e.label == *m)
-                .map(|e| (e.t_update, e.success_rate))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                .map_err(|e| anyhow!("{e}"))?
-                .label(m.to_string())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(|e| anyhow!("{e}"))?;
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        Ok(())
-    })
+    line_plot(path, &axes, &series)
 }
