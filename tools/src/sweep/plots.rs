@@ -81,7 +81,11 @@ pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<()> 
         .iter()
         .map(|label| Series {
             label: label.to_string(),
-            points: summary.iter().filter(|e| e.label == *label).map(|e| (e.t_update, e.success_rate)).collect(),
+            points: summary
+                .iter()
+                .filter(|e| e.label == *label)
+                .map(|e| (e.t_update, e.success_rate))
+                .collect(),
         })
         .collect();
     let axes = Axes {

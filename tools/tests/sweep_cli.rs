@@ -1,0 +1,152 @@
+//! `kmpc sweep` and `kmpc bench` end to end on tiny grids, and their refusals of bad input.
+
+use std::path::Path;
+use std::process::Command;
+
+fn kmpc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_kmpc"))
+        .args(args)
+        .output()
+        .expect("kmpc runs")
+}
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn sweep_writes_runs_maps_summary_and_solve_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("sweep");
+    let out = kmpc(&[
+        "sweep",
+        "--methods",
+        "lhs-cr100",
+        "--t-update",
+        "0.1,0.2",
+        "--resolution",
+        "2x2",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let runs = std::fs::read_to_string(out_dir.join("runs.csv")).unwrap();
+    let lines: Vec<&str> = runs.lines().collect();
+    assert!(lines[0].starts_with("method,label,cr,t_update,l_obs1,u0,pass,failure"));
+    assert_eq!(
+        lines.len(),
+        1 + 2 * 4,
+        "one row per T_update and grid point"
+    );
+    // The easy corner passes (L = 45 m at 15 m/s) and the hard corner (20 m at 30 m/s) fails.
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("lhs-cr100,") && l.contains(",0.1,45,15,true,")),
+        "{runs}"
+    );
+    assert!(
+        lines.iter().any(|l| l.contains(",0.1,20,30,false,")),
+        "{runs}"
+    );
+    for f in [
+        "map-lhs-cr100-tu0.1.svg",
+        "map-lhs-cr100-tu0.2.svg",
+        "success-vs-tupdate.svg",
+    ] {
+        let svg = std::fs::read_to_string(out_dir.join(f)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("LHS-MPC"), "{f}");
+    }
+    let summary = std::fs::read_to_string(out_dir.join("summary.json")).unwrap();
+    assert!(
+        summary.contains("\"success_rate\"") && summary.contains("\"paper_success_rate\": 63.0")
+    );
+    let table = std::fs::read_to_string(out_dir.join("solve-times.csv")).unwrap();
+    assert_eq!(table.lines().count(), 3, "header, easy and hard");
+}
+
+#[test]
+fn sweep_refuses_bad_input_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let o = out.to_str().unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["sweep", "--methods", "lhs-cr55", "--out", o],
+            "unknown method `lhs-cr55`",
+        ),
+        (
+            &["sweep", "--resolution", "3by3", "--out", o],
+            "--resolution `3by3`",
+        ),
+        (
+            &[
+                "sweep",
+                "--t-update",
+                "0.15",
+                "--resolution",
+                "1x1",
+                "--out",
+                o,
+            ],
+            "key `ocp.t_update`",
+        ),
+        (
+            &["sweep", "--config", "/nonexistent.toml", "--out", o],
+            "cannot read /nonexistent.toml",
+        ),
+    ];
+    for (args, want) in cases {
+        let r = kmpc(args);
+        assert!(!r.status.success(), "{args:?} must fail");
+        assert!(stderr(&r).contains(want), "{args:?}: {}", stderr(&r));
+    }
+    assert!(
+        !Path::new(&out).exists(),
+        "nothing is written for refused input"
+    );
+}
+
+#[test]
+fn bench_times_every_method_on_the_same_states() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("bench");
+    let out = kmpc(&[
+        "bench",
+        "--methods",
+        "lhs-cr100,ll",
+        "--scenarios",
+        "30:22",
+        "--repeats",
+        "1",
+        "--core",
+        "none",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(out_dir.join("bench.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    let solves = |row: &str| row.split(',').nth(2).unwrap().parse::<usize>().unwrap();
+    assert!(solves(rows[1]) > 10);
+    assert_eq!(
+        solves(rows[1]),
+        solves(rows[2]),
+        "both methods solve the same states"
+    );
+    let bad = kmpc(&[
+        "bench",
+        "--scenarios",
+        "30-22",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(
+        !bad.status.success() && stderr(&bad).contains("`30-22` is not L:U0"),
+        "{}",
+        stderr(&bad)
+    );
+}
