@@ -64,7 +64,16 @@ fn sweep_writes_runs_maps_summary_and_solve_times() {
         summary.contains("\"success_rate\"") && summary.contains("\"paper_success_rate\": 63.0")
     );
     let table = std::fs::read_to_string(out_dir.join("solve-times.csv")).unwrap();
-    assert_eq!(table.lines().count(), 3, "header, easy and hard");
+    let rows: Vec<&str> = table.lines().collect();
+    assert_eq!(rows.len(), 3, "header, easy and hard: {table}");
+    assert!(
+        rows[1].starts_with("easy,LHS-MPC (CR 100%),45.0,15.0,true"),
+        "{table}"
+    );
+    assert!(
+        rows[2].starts_with("hard,") && rows[2].contains(",true,"),
+        "the hard point is a passed run: {table}"
+    );
 }
 
 #[test]

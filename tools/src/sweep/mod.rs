@@ -216,7 +216,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
     })?;
-    let (easy, hard) = report::easy_and_hard(&points);
+    let (easy, hard) = report::easy_and_hard(&points, &rows);
     let table = report::solve_time_table(&rows, easy, hard);
     write_atomically(&out.join("solve-times.csv"), |w| {
         report::write_solve_time_csv(w, &table)

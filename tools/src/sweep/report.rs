@@ -178,13 +178,23 @@ pub fn summarise(rows: &[RunRow], methods: &[Formulation], t_updates: &[f64]) ->
     out
 }
 
-/// The easy (longest distance, lowest speed) and hard (shortest distance, highest speed) points.
-pub fn easy_and_hard(points: &[(f64, f64)]) -> ((f64, f64), (f64, f64)) {
+/// The easy point (longest distance, lowest speed) and the hard point: the shortest
+/// time-to-gate L_OBS1 / U0 that the first formulation still passes at the first T_update (a
+/// failed run stops early, so its solve times would not describe a whole maneuver); the hardest
+/// corner when it passes nowhere.
+pub fn easy_and_hard(points: &[(f64, f64)], rows: &[RunRow]) -> ((f64, f64), (f64, f64)) {
     let l_max = points.iter().map(|p| p.0).fold(f64::MIN, f64::max);
     let l_min = points.iter().map(|p| p.0).fold(f64::MAX, f64::min);
     let u_max = points.iter().map(|p| p.1).fold(f64::MIN, f64::max);
     let u_min = points.iter().map(|p| p.1).fold(f64::MAX, f64::min);
-    ((l_max, u_min), (l_min, u_max))
+    let first = rows.first().map(|r| (r.method.clone(), r.t_update));
+    let hard = rows
+        .iter()
+        .filter(|r| Some((r.method.clone(), r.t_update)) == first && r.verdict.passed())
+        .map(|r| (r.l_obs1, r.u0))
+        .min_by(|a, b| (a.0 / a.1).total_cmp(&(b.0 / b.1)))
+        .unwrap_or((l_min, u_max));
+    ((l_max, u_min), hard)
 }
 
 /// Table IV style statistics of the runs at the easy and hard points (first T_update only).
