@@ -73,6 +73,9 @@ pub struct SolverConfig {
     /// Clarabel's iterative refinement of each KKT solve. It doubles the time per solve on this
     /// QP; without it the solutions still meet the tolerances (see the QP reference test).
     pub iterative_refinement: bool,
+    /// Clarabel's Ruiz equilibration of the problem data (done once at start-up and re-applied to
+    /// every data update).
+    pub equilibrate: bool,
 }
 
 /// The whole controller configuration file.

@@ -243,6 +243,7 @@ impl SemiCondensedQp {
             .verbose(false)
             .presolve_enable(false)
             .iterative_refinement_enable(s.iterative_refinement)
+            .equilibrate_enable(s.equilibrate)
             .input_sparse_dropzeros(false)
             .max_iter(s.max_iter)
             .time_limit(if s.time_limit > 0.0 {
