@@ -211,7 +211,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
 
     let out = &args.out;
     write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, &rows))?;
-    let summary = report::summarise(&rows, &args.methods, &args.t_update);
+    let summary = report::summarise(&rows, &args.methods, &args.t_update, grid);
     write_atomically(&out.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())

@@ -145,7 +145,13 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
 }
 
 /// Success per formulation and T_update, in the order given.
-pub fn summarise(rows: &[RunRow], methods: &[Formulation], t_updates: &[f64]) -> Vec<SummaryEntry> {
+/// The paper's figures are given beside ours only on the paper grid, where the paper measured them.
+pub fn summarise(
+    rows: &[RunRow],
+    methods: &[Formulation],
+    t_updates: &[f64],
+    grid: GridKind,
+) -> Vec<SummaryEntry> {
     let mut out = Vec::new();
     for m in methods {
         for &t in t_updates {
@@ -238,7 +244,7 @@ pub fn write_solve_time_csv(w: &mut dyn Write, table: &[SolveTimeRow]) -> Result
 
 /// Prints the success summary and the solve-time table with the paper's figures beside ours.
 pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: GridKind) {
-    println!("success over the {grid:?} grid (ours | paper at T_update 0.1 s):");
+    println!("success over the {grid:?} grid (ours | paper, Table III grid at T_update 0.1 s):");
     for e in summary {
         let paper = e
             .paper_success_rate
