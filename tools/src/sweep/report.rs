@@ -171,7 +171,7 @@ pub fn summarise(
                 runs: sel.len(),
                 passes,
                 success_rate: 100.0 * passes as f64 / sel.len().max(1) as f64,
-                paper_success_rate: if (t - 0.1).abs() < 1e-9 {
+                paper_success_rate: if (t - 0.1).abs() < 1e-9 && grid == GridKind::Paper {
                     paper_success_rate(m)
                 } else {
                     None
