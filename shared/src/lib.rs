@@ -10,6 +10,7 @@ pub mod integrate;
 pub mod koopman;
 pub mod params;
 pub mod plan;
+pub mod sample;
 pub mod scenario;
 pub mod tire;
 pub mod vehicle;

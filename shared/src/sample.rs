@@ -1,0 +1,122 @@
+//! The fixed-size samples the plant and the controller exchange over iceoryx2 shared memory.
+//!
+//! One definition for both binaries: `#[repr(C)]`, `Copy`, no pointers, and an explicit
+//! `type_name` that carries the layout version (the default name includes the module path, so two
+//! binaries could disagree). Change a field, bump [`LAYOUT_VERSION`] and the names.
+
+use crate::plan::{Plan, MAX_PLAN_LEN};
+use crate::vehicle::{Control, State, NU, NX};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the sample layout; also part of each type name.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// The plant's measurement: published every control period.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("kmpc.StateSample.v1")]
+pub struct StateSample {
+    /// [`LAYOUT_VERSION`] of the writer.
+    pub layout_version: u32,
+    /// Explicit padding (kept zero).
+    pub reserved: u32,
+    /// Sequence number, +1 per sample.
+    pub sequence: u64,
+    /// Plant time of the state [s].
+    pub plant_time: f64,
+    /// The state `[x, y, r, V, psi, U]`.
+    pub state: [f64; NX],
+    /// The control in force when the state was measured `[a_x, delta_f]`.
+    pub applied_control: [f64; NU],
+    /// Plant wall-clock stamp at publication (monotonic clock) [ns].
+    pub published_ns: u64,
+}
+
+impl StateSample {
+    /// A sample of `state` at `plant_time` with the control in force then.
+    pub fn new(
+        sequence: u64,
+        plant_time: f64,
+        state: &State,
+        applied: &Control,
+        published_ns: u64,
+    ) -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            reserved: 0,
+            sequence,
+            plant_time,
+            state: std::array::from_fn(|i| state[i]),
+            applied_control: [applied[0], applied[1]],
+            published_ns,
+        }
+    }
+
+    /// The state as a vector.
+    pub fn state(&self) -> State {
+        State::from(self.state)
+    }
+
+    /// The applied control as a vector.
+    pub fn applied_control(&self) -> Control {
+        Control::from(self.applied_control)
+    }
+}
+
+/// The controller's answer: a plan computed from one state sample.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("kmpc.PlanSample.v1")]
+pub struct PlanSample {
+    /// [`LAYOUT_VERSION`] of the writer.
+    pub layout_version: u32,
+    /// Solve status (0 optimal, 1 inaccurate, 2 failed: the controller's `SolveStatus`).
+    pub status: u32,
+    /// Sequence number, +1 per plan.
+    pub sequence: u64,
+    /// Sequence number of the state sample the plan answers.
+    pub answers: u64,
+    /// Plant time the first control starts at [s].
+    pub t_start: f64,
+    /// Duration of each control [s].
+    pub dt: f64,
+    /// Number of valid controls.
+    pub len: u32,
+    /// Explicit padding (kept zero).
+    pub reserved: u32,
+    /// The controls `[a_x, delta_f]`; entries past `len` are zero.
+    pub controls: [[f64; NU]; MAX_PLAN_LEN],
+    /// Wall-clock solve time [s].
+    pub solve_time: f64,
+}
+
+impl PlanSample {
+    /// The sample carrying `plan`, computed from state sample `answers`.
+    pub fn new(sequence: u64, answers: u64, plan: &Plan, status: u32, solve_time: f64) -> Self {
+        let len = plan.len.min(MAX_PLAN_LEN);
+        let mut controls = [[0.0; NU]; MAX_PLAN_LEN];
+        controls[..len].copy_from_slice(&plan.controls[..len]);
+        Self {
+            layout_version: LAYOUT_VERSION,
+            status,
+            sequence,
+            answers,
+            t_start: plan.t_start,
+            dt: plan.dt,
+            len: len as u32,
+            reserved: 0,
+            controls,
+            solve_time,
+        }
+    }
+
+    /// The plan it carries (the length clamped to the capacity).
+    pub fn plan(&self) -> Plan {
+        Plan {
+            t_start: self.t_start,
+            dt: self.dt,
+            len: (self.len as usize).min(MAX_PLAN_LEN),
+            controls: self.controls,
+        }
+    }
+}
