@@ -1,10 +1,11 @@
-//! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`, `ll`), and
+//! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`, `ll`,
+//! `ll-u`), and
 //! their construction on the shared OCP.
 
 use crate::config::MpcConfig;
 use crate::mpc::{Controller, LinearMpc};
 use crate::predict::koopman::KoopmanPredictor;
-use crate::predict::local::LocalLinearModel;
+use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use kmpc_shared::koopman::{standard_model, KoopmanModel, ModelFileError, STANDARD_NAMES};
 use kmpc_shared::params::Params;
 use kmpc_shared::scenario::DoubleLaneChange;
@@ -19,8 +20,11 @@ pub enum Formulation {
     /// KMPC on a standard Koopman model: `ol1-cr40` .. `lhs-cr100` (OL1-, OL2-, LHS-MPC) or `ltf`
     /// (LTF-MPC, the model trained on the linear-tire vehicle, ref. [11]).
     Koopman(String),
-    /// LL-MPC: Jacobian linearisation of (3) at the current state and control.
+    /// LL-MPC: Jacobian linearisation of (3) at the current state (and zero control), `ll`.
     LocalLinear,
+    /// LL-MPC linearised at the current state and the control in force, `ll-u` (a variant:
+    /// see [`LinearisationPoint::AppliedControl`]).
+    LocalLinearApplied,
 }
 
 impl Formulation {
@@ -29,6 +33,7 @@ impl Formulation {
         match self {
             Formulation::Koopman(name) => name,
             Formulation::LocalLinear => "ll",
+            Formulation::LocalLinearApplied => "ll-u",
         }
     }
 
@@ -36,6 +41,7 @@ impl Formulation {
     pub fn label(&self) -> String {
         match self {
             Formulation::LocalLinear => "LL-MPC".to_string(),
+            Formulation::LocalLinearApplied => "LL-MPC (at u applied)".to_string(),
             Formulation::Koopman(name) if name == "ltf" => "LTF-MPC".to_string(),
             Formulation::Koopman(name) => match name.split_once("-cr") {
                 Some((method, cr)) => format!("{}-MPC (CR {cr}%)", method.to_uppercase()),
@@ -51,7 +57,7 @@ impl Formulation {
                 .split_once("-cr")
                 .and_then(|(_, cr)| cr.parse().ok())
                 .unwrap_or(100.0),
-            Formulation::LocalLinear => 100.0,
+            Formulation::LocalLinear | Formulation::LocalLinearApplied => 100.0,
         }
     }
 
@@ -62,6 +68,7 @@ impl Formulation {
                 Prepared::Koopman(self.label(), Box::new(standard_model(name)?))
             }
             Formulation::LocalLinear => Prepared::LocalLinear,
+            Formulation::LocalLinearApplied => Prepared::LocalLinearApplied,
         })
     }
 }
@@ -77,9 +84,10 @@ impl FromStr for Formulation {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "ll" | "ll-mpc" => Ok(Formulation::LocalLinear),
+            "ll-u" => Ok(Formulation::LocalLinearApplied),
             name if STANDARD_NAMES.contains(&name) => Ok(Formulation::Koopman(name.to_string())),
             other => Err(format!(
-                "unknown method `{other}` (expected `ll` or a standard model: {})",
+                "unknown method `{other}` (expected `ll`, `ll-u` or a standard model: {})",
                 STANDARD_NAMES.join(", ")
             )),
         }
@@ -90,8 +98,10 @@ impl FromStr for Formulation {
 pub enum Prepared {
     /// A KMPC formulation: its label and the Koopman model.
     Koopman(String, Box<KoopmanModel>),
-    /// LL-MPC.
+    /// LL-MPC (at zero control).
     LocalLinear,
+    /// LL-MPC at the applied control.
+    LocalLinearApplied,
 }
 
 impl Prepared {
@@ -109,9 +119,13 @@ impl Prepared {
                     KoopmanPredictor::new(label, (**model).clone(), config.ocp.dt, config.steps());
                 Box::new(LinearMpc::new(predictor, config, scenario, actuator))
             }
-            Prepared::LocalLinear => {
-                let model =
-                    LocalLinearModel::new(Vehicle::new(*params, TireKind::Ntf), config.ocp.dt);
+            Prepared::LocalLinear | Prepared::LocalLinearApplied => {
+                let point = match self {
+                    Prepared::LocalLinearApplied => LinearisationPoint::AppliedControl,
+                    _ => LinearisationPoint::ZeroControl,
+                };
+                let vehicle = Vehicle::new(*params, TireKind::Ntf);
+                let model = LocalLinearModel::with_point(vehicle, config.ocp.dt, point);
                 Box::new(LinearMpc::new(model, config, scenario, actuator))
             }
         }
