@@ -188,7 +188,7 @@ fn check_against_reference(y_free: f64, x_c: f64) -> f64 {
         .solve(&rhs)
         .expect("the active-set KKT system is regular");
     let w_ref = sol.rows(0, nw);
-    let diff = (&w_ref - &w).amax();
+    let diff = (w_ref - &w).amax();
     assert!(
         diff < 1e-6,
         "Clarabel and the dense KKT reference differ by {diff}"
