@@ -2,16 +2,15 @@
 //! real closed-loop runs, on one pinned core. Every formulation solves the same states, so the
 //! ratios between them are measured in one run on the same machine.
 
+use crate::controller_args::ControllerArgs;
 use crate::output::write_atomically;
 use crate::stats::{mean, quantile};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::params::Params;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::scenario::DoubleLaneChange;
 use kmpc_shared::tire::TireKind;
@@ -22,13 +21,9 @@ use std::path::PathBuf;
 /// Options of `kmpc bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Comma-separated formulations to time (see `kmpc sweep --help`).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "lhs-cr100,ll,ltf,ol1-cr100,ol2-cr100"
-    )]
-    pub methods: Vec<Formulation>,
+    /// Formulations, controller configuration and vehicle parameters.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
     /// Formulation whose closed-loop runs provide the states.
     #[arg(long, default_value = "lhs-cr100")]
     pub reference: Formulation,
@@ -44,9 +39,6 @@ pub struct BenchArgs {
     /// Output directory for `bench.csv` and `bench.json`.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
-    /// Controller configuration (TOML); the built-in defaults when absent.
-    #[arg(long, value_name = "FILE.toml")]
-    pub config: Option<PathBuf>,
 }
 
 /// Solve-time statistics of one formulation over all states and repeats.
@@ -91,10 +83,7 @@ fn parse_point(text: &str) -> Result<(f64, f64)> {
 
 /// Runs `kmpc bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
-    let config = match &args.config {
-        Some(path) => MpcConfig::load(path)?,
-        None => MpcConfig::default(),
-    };
+    let (config, params) = args.controller.load()?;
     if args.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
@@ -116,7 +105,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             bail!("--core {index}: the system refused to pin this thread");
         }
     }
-    let params = Params::hmmwv();
     let plant = Vehicle::new(params, TireKind::Ntf);
     // The fixed states: every solve instant of the reference formulation's closed-loop runs.
     let reference = args
@@ -139,14 +127,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 .map(|p| (scenario, p.t, p.state, p.control)),
         );
     }
-    let total = (args.methods.len() * states.len() * args.repeats) as u64;
+    let total = (args.controller.methods.len() * states.len() * args.repeats) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solves {msg}")
             .expect("valid template"),
     );
     let mut rows: Vec<BenchRow> = Vec::new();
-    for method in &args.methods {
+    for method in &args.controller.methods {
         bar.set_message(method.label());
         let prepared = method
             .prepare()

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 mod analyze;
 mod bench;
+mod controller_args;
 mod output;
 mod plot;
 mod simulate;

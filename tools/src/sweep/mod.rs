@@ -5,16 +5,15 @@
 mod plots;
 mod report;
 
+use crate::controller_args::ControllerArgs;
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_controller::mpc::SolveStatus;
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::params::Params;
 use kmpc_shared::scenario::{DoubleLaneChange, GridKind, Verdict};
 use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::Vehicle;
@@ -25,14 +24,9 @@ use std::sync::Mutex;
 /// Options of `kmpc sweep`.
 #[derive(Debug, Args)]
 pub struct SweepArgs {
-    /// Comma-separated formulations: `ll` (LL-MPC), `ltf` (LTF-MPC) or a Koopman model
-    /// `ol1|ol2|lhs-cr40|70|100`.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "lhs-cr100,ll,ltf,ol1-cr100,ol2-cr100"
-    )]
-    pub methods: Vec<Formulation>,
+    /// Formulations, controller configuration and vehicle parameters.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
     /// Comma-separated execution horizons T_update [s] (whole multiples of the prediction step).
     #[arg(long, value_delimiter = ',', default_value = "0.1")]
     pub t_update: Vec<f64>,
@@ -48,12 +42,6 @@ pub struct SweepArgs {
     /// Worker threads (one per core by default), each pinned to its own core.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
-    /// Controller configuration (TOML); the built-in defaults when absent.
-    #[arg(long, value_name = "FILE.toml")]
-    pub config: Option<PathBuf>,
-    /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
-    #[arg(long, value_name = "FILE.toml")]
-    pub params: Option<PathBuf>,
 }
 
 /// The scenario grid, as a command-line value.
@@ -109,18 +97,8 @@ pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
 
 /// Runs `kmpc sweep`.
 pub fn run(args: &SweepArgs) -> Result<()> {
-    let config = match &args.config {
-        Some(path) => MpcConfig::load(path)?,
-        None => MpcConfig::default(),
-    };
-    let params = match &args.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let (config, params) = args.controller.load()?;
     let (n_l, n_u) = parse_resolution(&args.resolution)?;
-    if args.methods.is_empty() {
-        bail!("--methods: name at least one formulation");
-    }
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
@@ -133,6 +111,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         configs.push(c);
     }
     let prepared: Vec<Prepared> = args
+        .controller
         .methods
         .iter()
         .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
@@ -140,7 +119,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let grid = GridKind::from(args.grid);
     let points = grid.points(n_l, n_u);
     let mut jobs = Vec::new();
-    for (mi, _) in args.methods.iter().enumerate() {
+    for (mi, _) in args.controller.methods.iter().enumerate() {
         for (ci, _) in configs.iter().enumerate() {
             for &(l, u0) in &points {
                 jobs.push((mi, ci, l, u0));
@@ -185,7 +164,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
                     };
                     let result = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
                     let row = RunRow {
-                        method: args.methods[mi].clone(),
+                        method: args.controller.methods[mi].clone(),
                         t_update: config.ocp.t_update,
                         l_obs1: l,
                         u0,
@@ -211,7 +190,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
 
     let out = &args.out;
     write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, &rows))?;
-    let summary = report::summarise(&rows, &args.methods, &args.t_update, grid);
+    let summary = report::summarise(&rows, &args.controller.methods, &args.t_update, grid);
     write_atomically(&out.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
@@ -221,7 +200,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     write_atomically(&out.join("solve-times.csv"), |w| {
         report::write_solve_time_csv(w, &table)
     })?;
-    for m in &args.methods {
+    for m in &args.controller.methods {
         for &t in &args.t_update {
             let name = format!("map-{}-tu{t}.svg", m.name());
             let cells: Vec<_> = rows

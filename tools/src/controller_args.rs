@@ -1,0 +1,45 @@
+//! Command-line options shared by the subcommands that run controllers (`sweep`, `bench`).
+
+use anyhow::{bail, Result};
+use clap::Args;
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::Formulation;
+use kmpc_shared::params::Params;
+use std::path::PathBuf;
+
+/// The formulations to run, the controller configuration and the vehicle parameters.
+#[derive(Debug, Args)]
+pub struct ControllerArgs {
+    /// Comma-separated formulations: `ll` (LL-MPC), `ll-u` (LL-MPC at the applied control), `ltf`
+    /// (LTF-MPC) or a Koopman model `ol1|ol2|lhs-cr40|70|100`.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lhs-cr100,ll,ltf,ol1-cr100,ol2-cr100"
+    )]
+    pub methods: Vec<Formulation>,
+    /// Controller configuration (TOML); the built-in defaults (`config/kmpc.toml`) when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+}
+
+impl ControllerArgs {
+    /// Loads and validates the configuration and the parameters; refuses an empty method list.
+    pub fn load(&self) -> Result<(MpcConfig, Params)> {
+        if self.methods.is_empty() {
+            bail!("--methods: name at least one formulation");
+        }
+        let config = match &self.config {
+            Some(path) => MpcConfig::load(path)?,
+            None => MpcConfig::default(),
+        };
+        let params = match &self.params {
+            Some(path) => Params::load(path)?,
+            None => Params::hmmwv(),
+        };
+        Ok((config, params))
+    }
+}
