@@ -13,6 +13,7 @@ use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::Vehicle;
 use std::fmt;
 use std::str::FromStr;
+use std::sync::OnceLock;
 
 /// One MPC formulation of Sec. IV / V-B.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -64,9 +65,11 @@ impl Formulation {
     /// Loads what the formulation needs once (the Koopman model file), to build many controllers.
     pub fn prepare(&self) -> Result<Prepared, ModelFileError> {
         Ok(match self {
-            Formulation::Koopman(name) => {
-                Prepared::Koopman(self.label(), Box::new(standard_model(name)?))
-            }
+            Formulation::Koopman(name) => Prepared::Koopman {
+                label: self.label(),
+                model: Box::new(standard_model(name)?),
+                offline: Box::default(),
+            },
             Formulation::LocalLinear => Prepared::LocalLinear,
             Formulation::LocalLinearApplied => Prepared::LocalLinearApplied,
         })
@@ -96,8 +99,16 @@ impl FromStr for Formulation {
 
 /// A formulation with its data loaded, ready to build controllers for any scenario.
 pub enum Prepared {
-    /// A KMPC formulation: its label and the Koopman model.
-    Koopman(String, Box<KoopmanModel>),
+    /// A KMPC formulation.
+    Koopman {
+        /// Its name in reports.
+        label: String,
+        /// The Koopman model.
+        model: Box<KoopmanModel>,
+        /// The predictor with its offline maps (A_d, Gamma, output maps), computed for the first
+        /// controller built and cloned for the next ones with the same prediction step and horizon.
+        offline: Box<OnceLock<KoopmanPredictor>>,
+    },
     /// LL-MPC (at zero control).
     LocalLinear,
     /// LL-MPC at the applied control.
@@ -114,9 +125,19 @@ impl Prepared {
     ) -> Box<dyn Controller> {
         let actuator = params.actuator;
         match self {
-            Prepared::Koopman(label, model) => {
-                let predictor =
-                    KoopmanPredictor::new(label, (**model).clone(), config.ocp.dt, config.steps());
+            Prepared::Koopman {
+                label,
+                model,
+                offline,
+            } => {
+                let (dt, steps) = (config.ocp.dt, config.steps());
+                let fresh = || KoopmanPredictor::new(label, (**model).clone(), dt, steps);
+                let cached = offline.get_or_init(fresh);
+                let predictor = if cached.fits(dt, steps) {
+                    cached.clone()
+                } else {
+                    fresh()
+                };
                 Box::new(LinearMpc::new(predictor, config, scenario, actuator))
             }
             Prepared::LocalLinear | Prepared::LocalLinearApplied => {

@@ -89,7 +89,7 @@ proptest! {
         let config = MpcConfig::default();
         let params = Params::hmmwv();
         let scenario = DoubleLaneChange::new(25.0, 20.0);
-        let Prepared::Koopman(label, model) = lhs() else { unreachable!() };
+        let Prepared::Koopman { label, model, .. } = lhs() else { unreachable!() };
         let predictor = kmpc_controller::predict::koopman::KoopmanPredictor::new(label, (**model).clone(), config.ocp.dt, config.steps());
         let mut mpc = kmpc_controller::mpc::LinearMpc::new(predictor, &config, &scenario, params.actuator);
         let mut xi = State::zeros();

@@ -17,8 +17,10 @@ use nalgebra::{DMatrix, DVector, Matrix2};
 const LIFTED_PSI: usize = 2;
 
 /// Linearised bilinear Koopman prediction (LBK, eq. (17)) with offline-initialised maps.
+#[derive(Debug, Clone)]
 pub struct KoopmanPredictor {
     name: String,
+    dt: f64,
     model: KoopmanModel,
     /// Rows `2(k-1) + c` hold output `c` of `M_k = C A_d^k`.
     free_maps: DMatrix<f64>,
@@ -54,6 +56,7 @@ impl KoopmanPredictor {
         }
         Self {
             name: name.to_string(),
+            dt,
             model,
             free_maps,
             markov_maps,
@@ -63,6 +66,11 @@ impl KoopmanPredictor {
             free: DVector::zeros(2 * steps),
             markov: DMatrix::zeros(2 * steps, NU),
         }
+    }
+
+    /// True when the offline maps were computed for prediction step `dt` and `steps` steps.
+    pub fn fits(&self, dt: f64, steps: usize) -> bool {
+        self.dt == dt && self.free.len() == 2 * steps
     }
 
     /// The Koopman model.
