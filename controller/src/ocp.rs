@@ -42,12 +42,13 @@ impl OcpBounds {
         data.speed = xi[U];
         let pad = self.ocp.window_padding;
         let margin = self.ocp.tube_margin;
+        let windows = self
+            .gates
+            .map(|g| ((g.x_lo - pad - xi[X]) / u_c, (g.x_hi + pad - xi[X]) / u_c));
         for (k, band) in data.tube.iter_mut().enumerate() {
             let t = (k + 1) as f64 * self.ocp.dt;
             *band = [-TUBE_OFF, TUBE_OFF];
-            for g in &self.gates {
-                let t_lo = (g.x_lo - pad - xi[X]) / u_c;
-                let t_hi = (g.x_hi + pad - xi[X]) / u_c;
+            for (g, &(t_lo, t_hi)) in self.gates.iter().zip(&windows) {
                 if t >= t_lo && t <= t_hi {
                     band[0] = band[0].max(g.y_lo + margin);
                     band[1] = band[1].min(g.y_hi - margin);
