@@ -9,7 +9,7 @@ use kmpc_shared::params::ActuatorParams;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::scenario::DoubleLaneChange;
 use kmpc_shared::vehicle::{Control, State};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// How a solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -19,9 +19,19 @@ pub enum SolveStatus {
     Optimal = 0,
     /// Solved to reduced accuracy; the plan is used.
     Inaccurate = 1,
-    /// No usable solution (infeasible, iteration or time limit, numerical failure); the previous
-    /// plan stays in force, shifted.
+    /// No usable solution (infeasible, iteration limit, numerical failure); the previous plan
+    /// stays in force, shifted.
     Failed = 2,
+    /// Stopped by the time budget ([`Controller::set_budget`]) without a usable solution; the
+    /// previous plan stays in force, shifted.
+    OverBudget = 3,
+}
+
+impl SolveStatus {
+    /// True when the solve produced a new plan.
+    pub fn has_plan(self) -> bool {
+        matches!(self, SolveStatus::Optimal | SolveStatus::Inaccurate)
+    }
 }
 
 /// What one solve did.
@@ -49,6 +59,12 @@ pub struct SolveReport {
 pub trait Controller {
     /// Short name for reports.
     fn name(&self) -> &str;
+
+    /// Limits the wall-clock time of every following solve to `budget` (`None`: unbounded, solved
+    /// to the configured tolerances). A solve that reaches the budget stops; it returns a plan
+    /// only if what it has by then is usable (status [`SolveStatus::Inaccurate`]), and
+    /// [`SolveStatus::OverBudget`] otherwise. Called at set-up, not in the control loop.
+    fn set_budget(&mut self, budget: Option<Duration>);
 
     /// Computes a plan from the state `xi` measured at plant time `t`, with `u_applied` the control
     /// in force then. On success `plan` is overwritten (starting at `t`); on failure it is left
@@ -111,6 +127,10 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
         self.model.name()
     }
 
+    fn set_budget(&mut self, budget: Option<Duration>) {
+        self.qp.set_budget(budget);
+    }
+
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
         let start = Instant::now();
         self.prepare(xi, u_applied);
@@ -118,9 +138,10 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
         let status = match outcome.status {
             clarabel::solver::SolverStatus::Solved => SolveStatus::Optimal,
             clarabel::solver::SolverStatus::AlmostSolved => SolveStatus::Inaccurate,
+            clarabel::solver::SolverStatus::MaxTime => SolveStatus::OverBudget,
             _ => SolveStatus::Failed,
         };
-        if status != SolveStatus::Failed {
+        if status.has_plan() {
             plan.t_start = t;
             plan.dt = self.qp.dt();
             plan.len = self.qp.steps();

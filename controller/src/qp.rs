@@ -93,6 +93,8 @@ impl QpOutcome {
 /// The QP with its Clarabel solver; all buffers are sized in [`SemiCondensedQp::new`].
 pub struct SemiCondensedQp {
     n: usize,
+    /// The configured per-solve time limit [s] (infinite for none).
+    configured_time_limit: f64,
     dt: f64,
     u_min: f64,
     psi_max: f64,
@@ -227,6 +229,7 @@ impl SemiCondensedQp {
             .expect("the QP structure is valid");
         Self {
             n,
+            configured_time_limit: solver.settings().time_limit,
             dt: ocp.dt,
             u_min: ocp.u_min,
             psi_max: ocp.psi_max,
@@ -256,6 +259,18 @@ impl SemiCondensedQp {
             .tol_feas(s.tol_feas)
             .build()
             .expect("validated solver settings")
+    }
+
+    /// Limits each solve to `budget` of wall-clock time (`None`: only the configured
+    /// `time_limit`), the tighter of the two winning. A solve stopped by it ends with Clarabel's
+    /// `MaxTime` status. Call it at set-up, not per solve (the settings are copied).
+    pub fn set_budget(&mut self, budget: Option<std::time::Duration>) {
+        let limit = budget.map_or(f64::INFINITY, |b| b.as_secs_f64());
+        let mut settings = self.solver.settings().clone();
+        settings.time_limit = limit.min(self.configured_time_limit);
+        self.solver
+            .update_settings(settings)
+            .expect("a time limit is a valid settings update");
     }
 
     /// Slot of `G[(k, c_out), (j, c_in)]` (k = 1..N, j < k) in the G index table.

@@ -64,7 +64,7 @@ fn lhs_mpc_regression_on_fixed_grid_points() {
     for (l, u0) in [(45.0, 15.0), (30.0, 22.0), (25.0, 27.0)] {
         let r = run(lhs(), l, u0);
         assert!(r.verdict.passed(), "L {l} U0 {u0}: {}", r.verdict);
-        assert!(r.solves.iter().all(|s| s.status != SolveStatus::Failed));
+        assert!(r.solves.iter().all(|s| s.status.has_plan()));
     }
     for (l, u0) in [(20.0, 30.0), (10.0, 40.0)] {
         let r = run(lhs(), l, u0);
@@ -96,7 +96,7 @@ proptest! {
         (xi[X], xi[Y], xi[R], xi[V], xi[PSI], xi[U]) = (x, y, r, v, psi, u);
         let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
         let report = kmpc_controller::mpc::Controller::solve(&mut mpc, 0.0, &xi, &Control::zeros(), &mut plan);
-        prop_assert!(report.status != SolveStatus::Failed, "{:?}", report);
+        prop_assert!(report.status.has_plan(), "{:?}", report);
         let a = &params.actuator;
         let tol = 1e-6;
         for k in 0..plan.len {

@@ -152,7 +152,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 let report = controller.solve(*t, xi, u, &mut plan);
                 times.push(report.solve_time * 1e3);
                 iterations.push(f64::from(report.iterations));
-                failed += usize::from(report.status == kmpc_controller::mpc::SolveStatus::Failed);
+                failed += usize::from(!report.status.has_plan());
                 bar.inc(1);
             }
         }

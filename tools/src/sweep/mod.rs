@@ -12,7 +12,6 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::methods::{Formulation, Prepared};
-use kmpc_controller::mpc::SolveStatus;
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::scenario::{DoubleLaneChange, GridKind, Verdict};
 use kmpc_shared::tire::TireKind;
@@ -174,7 +173,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
                         failed_solves: result
                             .solves
                             .iter()
-                            .filter(|s| s.status == SolveStatus::Failed)
+                            .filter(|s| !s.status.has_plan())
                             .count(),
                     };
                     rows.lock().expect("no worker panicked").push((i, row));
