@@ -133,6 +133,7 @@ fn cr_sweep(
         title: "Fig. 2E: alpha_f,mean and alpha_f,min of LHS models vs CR",
         x_label: "CR [%]",
         y_label: "|alpha_f| [rad]",
+        log_x: false,
         log_y: false,
     };
     line_plot(&args.out_dir.join("fig2e_alpha_vs_cr.svg"), &axes, &series)
@@ -328,6 +329,7 @@ fn histograms(
             title,
             x_label: "alpha_f [rad]",
             y_label: "probability density [1/rad]",
+            log_x: false,
             log_y: false,
         };
         line_plot(&dir.join(file), &axes, &series)?;
@@ -467,6 +469,7 @@ fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Resu
         title,
         x_label: "|alpha_f| [rad]",
         y_label: "NRMSE, eq. (28)",
+        log_x: false,
         log_y: true,
     };
     line_plot(

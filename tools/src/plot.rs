@@ -9,7 +9,8 @@ use std::path::Path;
 pub struct Series {
     /// Legend label.
     pub label: String,
-    /// Points (x, y); non-finite and (for log axes) non-positive values are skipped.
+    /// Points (x, y); non-finite and (for log axes) non-positive values are skipped. Curves of
+    /// a few points are drawn with a marker on each point.
     pub points: Vec<(f64, f64)>,
 }
 
@@ -21,20 +22,51 @@ pub struct Axes<'a> {
     pub x_label: &'a str,
     /// Label of the y axis.
     pub y_label: &'a str,
+    /// Logarithmic x axis.
+    pub log_x: bool,
     /// Logarithmic y axis.
     pub log_y: bool,
 }
 
+/// Curves with at most this many points also get a marker on each point.
+const MAX_MARKED_POINTS: usize = 30;
+
 /// Writes `series` as an SVG line plot to `path`.
 pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
-    let keep = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!axes.log_y || y > 0.0);
+    line_plot_panels(path, &[(axes, series)])
+}
+
+/// Writes several line plots side by side into one SVG at `path`.
+pub fn line_plot_panels(path: &Path, panels: &[(&Axes, &[Series])]) -> Result<()> {
+    let width = 900 * panels.len().max(1) as u32;
+    write_svg(path, (width, 600), |root| {
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (area, (axes, series)) in areas.iter().zip(panels) {
+            draw_line_chart(area, axes, series).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        }
+        Ok(())
+    })
+}
+
+/// Draws one line chart on `area`; the axis ranges fit the data.
+fn draw_line_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    axes: &Axes,
+    series: &[Series],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let keep = |&(x, y): &(f64, f64)| {
+        x.is_finite() && y.is_finite() && (!axes.log_y || y > 0.0) && (!axes.log_x || x > 0.0)
+    };
     let all: Vec<(f64, f64)> = series
         .iter()
         .flat_map(|s| s.points.iter().copied())
         .filter(keep)
         .collect();
     if all.is_empty() {
-        return Err(anyhow!("nothing to plot in {}", path.display()));
+        return Err(anyhow!("nothing to plot in `{}`", axes.title));
     }
     let fold = |f: fn(f64, f64) -> f64, init: f64, pick: fn(&(f64, f64)) -> f64| {
         all.iter().map(pick).fold(init, f)
@@ -47,56 +79,68 @@ pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
         fold(f64::min, f64::INFINITY, |p| p.1),
         fold(f64::max, f64::NEG_INFINITY, |p| p.1),
     );
-    let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
-    write_svg(path, (900, 600), |root| {
-        let mut builder = ChartBuilder::on(root);
-        builder
-            .caption(axes.title, ("sans-serif", 22))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70);
-        let palette = |i: usize| Palette99::pick(i).to_rgba();
-        macro_rules! draw {
-            ($chart:expr) => {{
-                let mut chart = $chart;
+    let (x0, x1) = match (axes.log_x, x1 > x0) {
+        (_, true) => (x0, x1),
+        (true, false) => (x0 / 2.0, x0 * 2.0),
+        (false, false) => (x0, x0 + 1.0),
+    };
+    let (y0, y1) = if axes.log_y {
+        (y0 * 0.8, if y1 > y0 { y1 * 1.25 } else { y0 * 10.0 })
+    } else {
+        let pad = 0.05 * (y1 - y0).max(1e-12);
+        (y0 - pad, y1 + pad)
+    };
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(axes.title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70);
+    let palette = |i: usize| Palette99::pick(i).to_rgba();
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
+            chart
+                .configure_mesh()
+                .x_desc(axes.x_label)
+                .y_desc(axes.y_label)
+                .draw()
+                .map_err(|e| anyhow!("{e}"))?;
+            for (i, s) in series.iter().enumerate() {
+                let color = palette(i);
+                let points: Vec<(f64, f64)> = s.points.iter().copied().filter(keep).collect();
                 chart
-                    .configure_mesh()
-                    .x_desc(axes.x_label)
-                    .y_desc(axes.y_label)
-                    .draw()
-                    .map_err(|e| anyhow!("{e}"))?;
-                for (i, s) in series.iter().enumerate() {
-                    let color = palette(i);
+                    .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
+                    .map_err(|e| anyhow!("{e}"))?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+                if points.len() <= MAX_MARKED_POINTS {
                     chart
-                        .draw_series(LineSeries::new(
-                            s.points.iter().copied().filter(keep),
-                            color.stroke_width(2),
-                        ))
-                        .map_err(|e| anyhow!("{e}"))?
-                        .label(s.label.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+                        .draw_series(
+                            points
+                                .into_iter()
+                                .map(|p| Circle::new(p, 3, color.filled())),
+                        )
+                        .map_err(|e| anyhow!("{e}"))?;
                 }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(|e| anyhow!("{e}"))?;
-            }};
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| anyhow!("{e}"))?;
+        }};
+    }
+    match (axes.log_x, axes.log_y) {
+        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)),
+        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
+        (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)),
+        (true, true) => {
+            draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale()))
         }
-        if axes.log_y {
-            let (lo, hi) = (y0 * 0.8, if y1 > y0 { y1 * 1.25 } else { y0 * 10.0 });
-            draw!(builder
-                .build_cartesian_2d(x0..x1, (lo..hi).log_scale())
-                .map_err(|e| anyhow!("{e}"))?);
-        } else {
-            let pad = 0.05 * (y1 - y0).max(1e-12);
-            draw!(builder
-                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-                .map_err(|e| anyhow!("{e}"))?);
-        }
-        Ok(())
-    })
+    }
+    Ok(())
 }
 
 /// Renders an SVG of `size` pixels on a white background with `draw`, then writes it atomically.

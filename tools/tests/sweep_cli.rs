@@ -34,7 +34,7 @@ fn sweep_writes_runs_maps_summary_and_solve_times() {
     assert!(out.status.success(), "{}", stderr(&out));
     let runs = std::fs::read_to_string(out_dir.join("runs.csv")).unwrap();
     let lines: Vec<&str> = runs.lines().collect();
-    assert!(lines[0].starts_with("method,label,cr,t_update,l_obs1,u0,pass,failure"));
+    assert!(lines[0].starts_with("method,label,cr,t_update,budget_ms,l_obs1,u0,pass,failure"));
     assert_eq!(
         lines.len(),
         1 + 2 * 4,
@@ -44,11 +44,11 @@ fn sweep_writes_runs_maps_summary_and_solve_times() {
     assert!(
         lines
             .iter()
-            .any(|l| l.starts_with("lhs-cr100,") && l.contains(",0.1,45,15,true,")),
+            .any(|l| l.starts_with("lhs-cr100,") && l.contains(",0.1,inf,45,15,true,")),
         "{runs}"
     );
     assert!(
-        lines.iter().any(|l| l.contains(",0.1,20,30,false,")),
+        lines.iter().any(|l| l.contains(",0.1,inf,20,30,false,")),
         "{runs}"
     );
     for f in [
@@ -81,7 +81,11 @@ fn sweep_refuses_bad_input_with_the_reason() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("never");
     let o = out.to_str().unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["sweep", "--budget-ms", "5,-1", "--out", o],
+            "`-1` is not a budget",
+        ),
         (
             &["sweep", "--methods", "lhs-cr55", "--out", o],
             "unknown method `lhs-cr55`",
@@ -158,4 +162,70 @@ fn bench_times_every_method_on_the_same_states() {
         "{}",
         stderr(&bad)
     );
+}
+
+#[test]
+fn budget_study_at_an_unbounded_budget_reproduces_the_plain_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = |name: &str, extra: &[&str]| {
+        let out_dir = dir.path().join(name);
+        let mut args = vec![
+            "sweep",
+            "--methods",
+            "lhs-cr100,ll",
+            "--resolution",
+            "2x2",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = kmpc(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        out_dir
+    };
+    let plain = sweep("plain", &[]);
+    let study = sweep("study", &["--budget-ms", "0.001,inf"]);
+    // Per-run rows without the timing columns (solve times differ from run to run).
+    let outcome = |dir: &Path, budget: &str| -> Vec<Vec<String>> {
+        let mut reader = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
+        let header = reader.headers().unwrap().clone();
+        let keep = [
+            "method", "t_update", "l_obs1", "u0", "pass", "failure", "fail_t", "solves",
+        ];
+        reader
+            .records()
+            .map(|r| r.unwrap())
+            .filter(|r| &r[4] == budget)
+            .map(|r| {
+                header
+                    .iter()
+                    .zip(r.iter())
+                    .filter(|(h, _)| keep.contains(h))
+                    .map(|(h, v)| format!("{h}={v}"))
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(outcome(&plain, "inf").len(), 8);
+    assert_eq!(outcome(&plain, "inf"), outcome(&study, "inf"));
+    let csv = std::fs::read_to_string(study.join("budget-study.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        lines[0],
+        "method,label,t_update,budget_ms,runs,passes,success_rate,solves,deadline_misses,deadline_miss_rate"
+    );
+    assert_eq!(lines.len(), 1 + 2 * 2, "{csv}");
+    for line in &lines[1..] {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[3] == "inf" {
+            assert_eq!(f[8], "0", "no deadline without a budget: {line}");
+        } else {
+            // A 1 us budget stops every solve: each one is a miss and no run passes.
+            assert_eq!(f[5], "0", "{line}");
+            assert_eq!(f[7], f[8], "every solve missed: {line}");
+            assert_eq!(f[9], "100.0", "{line}");
+        }
+    }
+    let svg = std::fs::read_to_string(study.join("budget-study.svg")).unwrap();
+    assert!(svg.contains("Deadline misses") && svg.contains("LL-MPC"));
 }

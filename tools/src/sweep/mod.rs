@@ -2,6 +2,7 @@
 //! the frontier grid), on both cores, with success maps (Fig. 3, Fig. 4), the success rate across
 //! T_update (Fig. 3D) and a solve-time table (Table IV).
 
+mod budget;
 mod plots;
 mod report;
 
@@ -10,7 +11,9 @@ use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+use kmpc_controller::closed_loop::{
+    run_closed_loop, run_closed_loop_with_budget, ClosedLoopOptions,
+};
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::scenario::{DoubleLaneChange, GridKind, Verdict};
@@ -19,6 +22,7 @@ use kmpc_shared::vehicle::Vehicle;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+use std::time::Duration;
 
 /// Options of `kmpc sweep`.
 #[derive(Debug, Args)]
@@ -38,6 +42,12 @@ pub struct SweepArgs {
     /// Output directory (created if missing).
     #[arg(long, default_value = "sweep-out")]
     pub out: PathBuf,
+    /// Real-time budget study: comma-separated per-solve budgets [ms] (`inf` for unbounded).
+    /// Under a budget, a plan takes effect only after its measured solve time, a solve is stopped
+    /// at the budget and counts as a deadline miss; `inf` is the plain sweep (plans take effect
+    /// at once). Writes budget-study.csv and budget-study.svg besides the per-run rows.
+    #[arg(long, value_delimiter = ',', value_parser = budget::parse_budget_ms)]
+    pub budget_ms: Vec<f64>,
     /// Worker threads (one per core by default), each pinned to its own core.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
@@ -68,6 +78,10 @@ pub struct RunRow {
     pub method: Formulation,
     /// Execution horizon [s].
     pub t_update: f64,
+    /// Per-solve budget [ms] (infinite: unbounded, plans take effect at once).
+    pub budget_ms: f64,
+    /// Solves that missed the budget.
+    pub deadline_misses: usize,
     /// L_OBS1 [m].
     pub l_obs1: f64,
     /// U0 [m/s].
@@ -117,11 +131,18 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         .collect::<Result<_>>()?;
     let grid = GridKind::from(args.grid);
     let points = grid.points(n_l, n_u);
+    let budgets = if args.budget_ms.is_empty() {
+        vec![f64::INFINITY]
+    } else {
+        args.budget_ms.clone()
+    };
     let mut jobs = Vec::new();
     for (mi, _) in args.controller.methods.iter().enumerate() {
         for (ci, _) in configs.iter().enumerate() {
-            for &(l, u0) in &points {
-                jobs.push((mi, ci, l, u0));
+            for &budget_ms in &budgets {
+                for &(l, u0) in &points {
+                    jobs.push((mi, ci, budget_ms, l, u0));
+                }
             }
         }
     }
@@ -150,7 +171,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
                 }
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(mi, ci, l, u0)) = jobs.get(i) else {
+                    let Some(&(mi, ci, budget_ms, l, u0)) = jobs.get(i) else {
                         break;
                     };
                     let config = &configs[ci];
@@ -161,10 +182,23 @@ pub fn run(args: &SweepArgs) -> Result<()> {
                         t_update: config.ocp.t_update,
                         record_every: usize::MAX,
                     };
-                    let result = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+                    let result = if budget_ms.is_finite() {
+                        let budget = Duration::from_secs_f64(budget_ms * 1e-3);
+                        run_closed_loop_with_budget(
+                            &plant,
+                            controller.as_mut(),
+                            &scenario,
+                            opts,
+                            budget,
+                        )
+                    } else {
+                        run_closed_loop(&plant, controller.as_mut(), &scenario, opts)
+                    };
                     let row = RunRow {
                         method: args.controller.methods[mi].clone(),
                         t_update: config.ocp.t_update,
+                        budget_ms,
+                        deadline_misses: result.deadline_misses(),
                         l_obs1: l,
                         u0,
                         verdict: result.verdict,
@@ -189,6 +223,23 @@ pub fn run(args: &SweepArgs) -> Result<()> {
 
     let out = &args.out;
     write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, &rows))?;
+    if !args.budget_ms.is_empty() {
+        let study = budget::summarise(&rows, &args.controller.methods, &args.t_update, &budgets);
+        write_atomically(&out.join("budget-study.csv"), |w| {
+            budget::write_csv(w, &study)
+        })?;
+        budget::plot(&out.join("budget-study.svg"), &study)?;
+        budget::print(&study);
+    }
+    // The plain outputs describe the unbounded runs (all of them without --budget-ms).
+    let rows: Vec<RunRow> = rows
+        .into_iter()
+        .filter(|r| r.budget_ms.is_infinite())
+        .collect();
+    if rows.is_empty() {
+        println!("wrote the budget study to {}", out.display());
+        return Ok(());
+    }
     let summary = report::summarise(&rows, &args.controller.methods, &args.t_update, grid);
     write_atomically(&out.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;

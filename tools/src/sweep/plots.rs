@@ -92,6 +92,7 @@ pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<()> 
         title: "Success rate against the execution horizon (Fig. 3D)",
         x_label: "T_update [s]",
         y_label: "success [%]",
+        log_x: false,
         log_y: false,
     };
     line_plot(path, &axes, &series)

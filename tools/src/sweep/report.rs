@@ -89,6 +89,7 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
         "label",
         "cr",
         "t_update",
+        "budget_ms",
         "l_obs1",
         "u0",
         "pass",
@@ -103,6 +104,7 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
         "iterations_mean",
         "iterations_max",
         "failed_solves",
+        "deadline_misses",
     ])?;
     for r in rows {
         let (failure, detail, t, x) = match &r.verdict {
@@ -124,6 +126,7 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
             r.method.label(),
             format!("{}", r.method.cr()),
             format!("{}", r.t_update),
+            format!("{}", r.budget_ms),
             format!("{}", r.l_obs1),
             format!("{}", r.u0),
             format!("{}", r.verdict.passed()),
@@ -138,6 +141,7 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
             format!("{it_mean:.2}"),
             format!("{it_max}"),
             format!("{}", r.failed_solves),
+            format!("{}", r.deadline_misses),
         ])?;
     }
     csv.flush()?;
