@@ -21,15 +21,23 @@ pub fn paper_success_rate(method: &Formulation) -> Option<f64> {
     }
 }
 
-/// Table IV of the paper: (difficulty, method label, mean, max, total) in seconds.
+/// Table IV of the paper: (difficulty, our method name, mean, max, total) in seconds.
 pub const PAPER_TABLE_IV: [(&str, &str, f64, f64, f64); 6] = [
-    ("easy", "LL-MPC", 0.033, 0.077, 2.27),
-    ("easy", "LHS-MPC", 0.018, 0.066, 1.27),
-    ("easy", "NL-MPC", 0.107, 0.165, 7.35),
-    ("hard", "LL-MPC", 0.020, 0.066, 1.38),
-    ("hard", "LHS-MPC", 0.015, 0.034, 1.03),
-    ("hard", "NL-MPC", 0.124, 0.394, 8.59),
+    ("easy", "ll", 0.033, 0.077, 2.27),
+    ("easy", "lhs-cr100", 0.018, 0.066, 1.27),
+    ("easy", "nl", 0.107, 0.165, 7.35),
+    ("hard", "ll", 0.020, 0.066, 1.38),
+    ("hard", "lhs-cr100", 0.015, 0.034, 1.03),
+    ("hard", "nl", 0.124, 0.394, 8.59),
 ];
+
+/// The paper's Table IV (mean, max, total) [s] for `method` at `difficulty`, if it has one.
+pub fn paper_table_iv(difficulty: &str, method: &str) -> Option<(f64, f64, f64)> {
+    PAPER_TABLE_IV
+        .iter()
+        .find(|row| row.0 == difficulty && row.1 == method)
+        .map(|row| (row.2, row.3, row.4))
+}
 
 /// Success of one formulation at one T_update over the grid.
 #[derive(Debug, Clone, Serialize)]
@@ -59,6 +67,8 @@ pub struct SummaryEntry {
 pub struct SolveTimeRow {
     /// `easy` or `hard`.
     pub difficulty: &'static str,
+    /// Command-line name.
+    pub method: String,
     /// The paper's name.
     pub label: String,
     /// Scenario L_OBS1 [m].
@@ -79,6 +89,15 @@ pub struct SolveTimeRow {
     pub max: f64,
     /// Sum over the run [s].
     pub total: f64,
+    /// Mean solve time relative to the first KMPC formulation's at the same point (e.g. the
+    /// NL-MPC / KMPC ratio); absent when the sweep has no KMPC formulation.
+    pub mean_vs_kmpc: Option<f64>,
+    /// The paper's mean (Table IV) [s], where it gives one.
+    pub paper_mean: Option<f64>,
+    /// The paper's worst [s].
+    pub paper_max: Option<f64>,
+    /// The paper's total per trajectory [s].
+    pub paper_total: Option<f64>,
 }
 
 /// Writes one CSV row per run.
@@ -218,8 +237,10 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
         {
             let t = &r.solve_times;
             let total: f64 = t.iter().sum();
+            let paper = paper_table_iv(difficulty, r.method.name());
             out.push(SolveTimeRow {
                 difficulty,
+                method: r.method.name().to_string(),
                 label: r.method.label(),
                 l_obs1: l,
                 u0,
@@ -230,8 +251,25 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
                 p99: quantile(t, 0.99),
                 max: t.iter().copied().fold(0.0, f64::max),
                 total,
+                mean_vs_kmpc: None,
+                paper_mean: paper.map(|p| p.0),
+                paper_max: paper.map(|p| p.1),
+                paper_total: paper.map(|p| p.2),
             });
         }
+    }
+    let kmpc_mean = |difficulty: &str| {
+        rows.iter()
+            .find(|r| matches!(r.method, Formulation::Koopman(_)))
+            .and_then(|k| {
+                out.iter()
+                    .find(|o| o.difficulty == difficulty && o.method == k.method.name())
+            })
+            .map(|o| o.mean)
+    };
+    let reference: Vec<Option<f64>> = out.iter().map(|o| kmpc_mean(o.difficulty)).collect();
+    for (row, kmpc) in out.iter_mut().zip(reference) {
+        row.mean_vs_kmpc = kmpc.filter(|&k| k > 0.0).map(|k| row.mean / k);
     }
     out
 }
@@ -258,10 +296,22 @@ pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: Gri
             e.label, e.t_update, e.success_rate, e.passes, e.runs, paper, e.solve_median_ms, e.solve_max_ms
         );
     }
-    println!("solve times per trajectory (Table IV style; ours in ms):");
+    println!("solve times per trajectory (Table IV style; ours in ms, the paper's in brackets):");
     for r in table {
+        let ratio = r
+            .mean_vs_kmpc
+            .map_or(String::new(), |x| format!(" {x:>5.1}x KMPC"));
+        let paper = match (r.paper_mean, r.paper_max, r.paper_total) {
+            (Some(mean), Some(max), Some(total)) => format!(
+                " [paper mean {:.0} max {:.0} total {:.0}]",
+                mean * 1e3,
+                max * 1e3,
+                total * 1e3
+            ),
+            _ => String::new(),
+        };
         println!(
-            "  {:<4} L {:>4.1} m U0 {:>4.1} m/s {:<20} mean {:>7.3} p50 {:>7.3} p99 {:>7.3} max {:>7.3} total {:>8.2} ({})",
+            "  {:<4} L {:>4.1} m U0 {:>4.1} m/s {:<20} mean {:>7.3} p50 {:>7.3} p99 {:>7.3} max {:>7.3} total {:>8.2} ({}){ratio}{paper}",
             r.difficulty,
             r.l_obs1,
             r.u0,
@@ -274,10 +324,4 @@ pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: Gri
             if r.passed { "pass" } else { "fail" }
         );
     }
-    println!(
-        "  paper (s): {}",
-        PAPER_TABLE_IV
-            .map(|(d, m, mean, max, tot)| format!("{d} {m} {mean}/{max}/{tot}"))
-            .join("; ")
-    );
 }
