@@ -2,4 +2,5 @@
 //! process-pair issue; open-loop replay lives in [`replay`]).
 #![warn(missing_docs)]
 
+pub mod control_csv;
 pub mod replay;

@@ -3,12 +3,13 @@
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use kmpc_plant::control_csv::{read_control_rows, ControlRows};
 use kmpc_plant::replay::{replay, ControlSchedule, ReplayError, ReplayOptions};
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::params::Params;
 use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::{State, Vehicle, PSI, R, U, V, X, Y};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Options of `kmpc simulate`.
 #[derive(Debug, Args)]
@@ -68,7 +69,10 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         None => Params::hmmwv(),
     };
     let vehicle = Vehicle::new(params, args.tire);
-    let (rows, lines) = read_controls(&args.controls)?;
+    let name = args.controls.display().to_string();
+    let file = std::fs::File::open(&args.controls)
+        .with_context(|| format!("cannot read control file {name}"))?;
+    let ControlRows { rows, lines } = read_control_rows(std::io::BufReader::new(file), &name)?;
     let at_line = |index: usize| format!("{}:{}", args.controls.display(), lines[index]);
     let schedule = ControlSchedule::new(&rows).map_err(|e| explain(e, &at_line))?;
     let mut xi0 = State::zeros();
@@ -152,54 +156,4 @@ fn explain(err: ReplayError, at_line: &dyn Fn(usize) -> String) -> anyhow::Error
 
 fn strip_row(message: &str) -> &str {
     message.split_once(": ").map_or(message, |(_, rest)| rest)
-}
-
-/// Control rows `(t, a_x, delta_f)` and the file line each came from.
-type ControlRows = (Vec<(f64, f64, f64)>, Vec<u64>);
-
-/// Reads `t,a_x,delta_f` rows; returns them with the file line of each.
-fn read_controls(path: &Path) -> Result<ControlRows> {
-    let name = path.display();
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("cannot read control file {name}"))?;
-    let headers = reader
-        .headers()
-        .with_context(|| format!("{name}:1: cannot read the header"))?
-        .clone();
-    let column = |want: &str| -> Result<usize> {
-        headers.iter().position(|h| h == want).with_context(|| {
-            format!("{name}:1: missing column `{want}` (the header must be `t,a_x,delta_f`)")
-        })
-    };
-    let cols = [column("t")?, column("a_x")?, column("delta_f")?];
-    if let Some(extra) = headers
-        .iter()
-        .find(|h| !["t", "a_x", "delta_f"].contains(h))
-    {
-        bail!("{name}:1: unknown column `{extra}` (the header must be `t,a_x,delta_f`)");
-    }
-    let mut rows = Vec::new();
-    let mut lines = Vec::new();
-    for record in reader.records() {
-        let record = record.with_context(|| format!("{name}: malformed CSV"))?;
-        let line = record.position().map_or(0, |p| p.line());
-        let mut value = [0.0; 3];
-        for (k, &c) in cols.iter().enumerate() {
-            let text = record.get(c).unwrap_or("");
-            value[k] = text.parse::<f64>().map_err(|_| {
-                anyhow::anyhow!(
-                    "{name}:{line}: column `{}`: `{text}` is not a number",
-                    &headers[c]
-                )
-            })?;
-        }
-        rows.push((value[0], value[1], value[2]));
-        lines.push(line);
-    }
-    if rows.is_empty() {
-        bail!("{name}: no control rows after the header");
-    }
-    Ok((rows, lines))
 }
