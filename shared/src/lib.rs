@@ -11,6 +11,7 @@ pub mod koopman;
 pub mod params;
 pub mod plan;
 pub mod sample;
+pub mod sample_check;
 pub mod scenario;
 pub mod tire;
 pub mod vehicle;

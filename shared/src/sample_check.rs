@@ -1,0 +1,332 @@
+//! Validation of every received sample before it is acted on: layout version, finite and
+//! in-range values, sequence numbers and time. A rejected sample is counted by reason and never
+//! used; the plant treats a rejected plan like a missing one. Allocation-free, for the loops.
+
+use crate::params::ActuatorParams;
+use crate::plan::MAX_PLAN_LEN;
+use crate::sample::{PlanSample, StateSample, LAYOUT_VERSION};
+use std::fmt;
+
+/// Why a received sample was rejected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rejection {
+    /// Written with another sample layout.
+    LayoutVersion {
+        /// The writer's version.
+        found: u32,
+    },
+    /// A field is NaN or infinite.
+    NotFinite {
+        /// Which field.
+        field: &'static str,
+    },
+    /// A field is outside the range this product can produce.
+    OutOfRange {
+        /// Which field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The sequence number is not after the last accepted one (replayed or out of order).
+    SequenceNotIncreasing {
+        /// The sample's sequence number.
+        sequence: u64,
+        /// The last accepted one.
+        last: u64,
+    },
+    /// The sequence number skipped ahead: samples were lost in between. The sample is rejected
+    /// and the check resynchronises on it, so the next one in order is accepted again.
+    SequenceGap {
+        /// The sample's sequence number.
+        sequence: u64,
+        /// The last accepted one.
+        last: u64,
+    },
+    /// Plant time went backwards.
+    TimeBackwards {
+        /// The sample's time [s].
+        t: f64,
+        /// The last accepted time [s].
+        last: f64,
+    },
+    /// A plan answers a state sample that was never published.
+    AnswersUnknownState {
+        /// The state sequence it claims to answer.
+        answers: u64,
+        /// The last state sequence published.
+        published: u64,
+    },
+}
+
+/// Tags of the rejection kinds, by [`Rejection::index`].
+const TAGS: [&str; Rejection::KINDS] = [
+    "layout",
+    "nonfinite",
+    "range",
+    "sequence",
+    "gap",
+    "time",
+    "answers",
+];
+
+impl Rejection {
+    /// Number of rejection kinds ([`Rejection::index`] is below it).
+    pub const KINDS: usize = 7;
+
+    /// Short tag for reports and counters.
+    pub fn tag(&self) -> &'static str {
+        TAGS[self.index()]
+    }
+
+    /// Position of the kind in [`RejectionCounts`].
+    pub fn index(&self) -> usize {
+        match self {
+            Rejection::LayoutVersion { .. } => 0,
+            Rejection::NotFinite { .. } => 1,
+            Rejection::OutOfRange { .. } => 2,
+            Rejection::SequenceNotIncreasing { .. } => 3,
+            Rejection::SequenceGap { .. } => 4,
+            Rejection::TimeBackwards { .. } => 5,
+            Rejection::AnswersUnknownState { .. } => 6,
+        }
+    }
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Rejection::LayoutVersion { found } => write!(
+                f,
+                "sample layout version {found}, this build reads {LAYOUT_VERSION}"
+            ),
+            Rejection::NotFinite { field } => write!(f, "{field} is not finite"),
+            Rejection::OutOfRange { field, value } => {
+                write!(f, "{field} = {value} is out of range")
+            }
+            Rejection::SequenceNotIncreasing { sequence, last } => write!(
+                f,
+                "sequence {sequence} is not after {last} (replayed or out of order)"
+            ),
+            Rejection::SequenceGap { sequence, last } => write!(
+                f,
+                "sequence {sequence} after {last}: {} samples lost",
+                sequence - last - 1
+            ),
+            Rejection::TimeBackwards { t, last } => {
+                write!(f, "time {t} s is before the previous {last} s")
+            }
+            Rejection::AnswersUnknownState { answers, published } => write!(
+                f,
+                "answers state {answers}, but the last state published is {published}"
+            ),
+        }
+    }
+}
+
+/// Rejected samples counted by kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectionCounts {
+    /// Count per [`Rejection::index`].
+    pub by_kind: [u64; Rejection::KINDS],
+}
+
+impl RejectionCounts {
+    /// All rejections.
+    pub fn total(&self) -> u64 {
+        self.by_kind.iter().sum()
+    }
+
+    /// `(tag, count)` for every kind.
+    pub fn tagged(&self) -> [(&'static str, u64); Rejection::KINDS] {
+        std::array::from_fn(|i| (TAGS[i], self.by_kind[i]))
+    }
+}
+
+/// Largest magnitudes a state can take in this product's maneuvers (far beyond any real run,
+/// so only corrupt data trips them): x, y [m], r [rad/s], V [m/s], psi [rad], U [m/s].
+pub const STATE_LIMITS: [(&str, f64); 6] = [
+    ("x", 1.0e4),
+    ("y", 1.0e3),
+    ("r", 10.0),
+    ("V", 100.0),
+    ("psi", 100.0),
+    ("U", 100.0),
+];
+
+/// Largest plant time accepted [s].
+pub const MAX_PLANT_TIME: f64 = 1.0e6;
+
+fn finite_in(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Rejection> {
+    if !value.is_finite() {
+        Err(Rejection::NotFinite { field })
+    } else if value < lo || value > hi {
+        Err(Rejection::OutOfRange { field, value })
+    } else {
+        Ok(())
+    }
+}
+
+/// Sequence continuity: the first sample sets the start; afterwards exactly +1.
+#[derive(Debug, Clone, Copy, Default)]
+struct SequenceTrack {
+    last: Option<u64>,
+}
+
+impl SequenceTrack {
+    fn check(&self, sequence: u64) -> Result<(), Rejection> {
+        match self.last {
+            Some(last) if sequence <= last => {
+                Err(Rejection::SequenceNotIncreasing { sequence, last })
+            }
+            Some(last) if sequence > last + 1 => Err(Rejection::SequenceGap { sequence, last }),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The controller's check of the plant's state samples.
+#[derive(Debug, Clone, Default)]
+pub struct StateSampleCheck {
+    sequence: SequenceTrack,
+    last_time: Option<f64>,
+    /// Rejections so far.
+    pub rejected: RejectionCounts,
+    /// Samples lost in sequence gaps.
+    pub lost: u64,
+}
+
+impl StateSampleCheck {
+    /// A check that has seen nothing yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Accepts `sample` (then it may be acted on) or says why not, counting the rejection.
+    pub fn accept(&mut self, sample: &StateSample) -> Result<(), Rejection> {
+        let verdict = self.check(sample);
+        match verdict {
+            Ok(()) => {
+                self.sequence.last = Some(sample.sequence);
+                self.last_time = Some(sample.plant_time);
+            }
+            Err(r) => {
+                self.rejected.by_kind[r.index()] += 1;
+                if let Rejection::SequenceGap { sequence, last } = r {
+                    self.lost += sequence - last - 1;
+                    self.sequence.last = Some(sequence);
+                    self.last_time = Some(sample.plant_time);
+                }
+            }
+        }
+        verdict
+    }
+
+    fn check(&self, s: &StateSample) -> Result<(), Rejection> {
+        if s.layout_version != LAYOUT_VERSION {
+            return Err(Rejection::LayoutVersion {
+                found: s.layout_version,
+            });
+        }
+        finite_in("plant_time", s.plant_time, 0.0, MAX_PLANT_TIME)?;
+        for (value, (field, limit)) in s.state.iter().zip(STATE_LIMITS) {
+            finite_in(field, *value, -limit, limit)?;
+        }
+        finite_in("U", s.state[5], 0.0, STATE_LIMITS[5].1)?;
+        finite_in("applied a_x", s.applied_control[0], -100.0, 100.0)?;
+        finite_in("applied delta_f", s.applied_control[1], -1.5, 1.5)?;
+        // The sequence first: a replayed sample is a sequence fault even if its time also is.
+        self.sequence.check(s.sequence)?;
+        match self.last_time {
+            Some(last) if s.plant_time < last => Err(Rejection::TimeBackwards {
+                t: s.plant_time,
+                last,
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The plant's check of the controller's plans: controls within the actuator limits (at any
+/// speed of the limits' range), a plan answering a state that was published.
+#[derive(Debug, Clone)]
+pub struct PlanSampleCheck {
+    actuator: ActuatorParams,
+    ax_bounds: [f64; 2],
+    sequence: SequenceTrack,
+    last_start: Option<f64>,
+    /// Rejections so far.
+    pub rejected: RejectionCounts,
+    /// Plans lost in sequence gaps.
+    pub lost: u64,
+}
+
+impl PlanSampleCheck {
+    /// A check against the actuator limits of `actuator`.
+    pub fn new(actuator: ActuatorParams) -> Self {
+        // The widest a_x range over the limits' speed range, sampled finely (cubic limits).
+        let [u_lo, u_hi] = actuator.speed_range;
+        let mut bounds = [f64::INFINITY, f64::NEG_INFINITY];
+        for i in 0..=1000 {
+            let u = u_lo + (u_hi - u_lo) * i as f64 / 1000.0;
+            bounds[0] = bounds[0].min(actuator.ax_min(u));
+            bounds[1] = bounds[1].max(actuator.ax_max(u));
+        }
+        Self {
+            actuator,
+            ax_bounds: bounds,
+            sequence: SequenceTrack::default(),
+            last_start: None,
+            rejected: RejectionCounts::default(),
+            lost: 0,
+        }
+    }
+
+    /// Accepts `plan` or says why not, counting the rejection; `published` is the sequence of
+    /// the last state sample the plant published.
+    pub fn accept(&mut self, plan: &PlanSample, published: u64) -> Result<(), Rejection> {
+        let verdict = self.check(plan, published);
+        match verdict {
+            Ok(()) => {
+                self.sequence.last = Some(plan.sequence);
+                self.last_start = Some(plan.t_start);
+            }
+            Err(r) => {
+                self.rejected.by_kind[r.index()] += 1;
+                if let Rejection::SequenceGap { sequence, last } = r {
+                    self.lost += sequence - last - 1;
+                    self.sequence.last = Some(sequence);
+                }
+            }
+        }
+        verdict
+    }
+
+    fn check(&self, p: &PlanSample, published: u64) -> Result<(), Rejection> {
+        if p.layout_version != LAYOUT_VERSION {
+            return Err(Rejection::LayoutVersion {
+                found: p.layout_version,
+            });
+        }
+        finite_in("status", p.status as f64, 0.0, 3.0)?;
+        finite_in("t_start", p.t_start, 0.0, MAX_PLANT_TIME)?;
+        finite_in("dt", p.dt, 1e-4, 10.0)?;
+        finite_in("len", p.len as f64, 1.0, MAX_PLAN_LEN as f64)?;
+        finite_in("solve_time", p.solve_time, 0.0, 1.0e3)?;
+        let delta_max = self.actuator.delta_max;
+        for control in &p.controls[..p.len as usize] {
+            finite_in("a_x", control[0], self.ax_bounds[0], self.ax_bounds[1])?;
+            finite_in("delta_f", control[1], -delta_max, delta_max)?;
+        }
+        if p.answers > published {
+            return Err(Rejection::AnswersUnknownState {
+                answers: p.answers,
+                published,
+            });
+        }
+        self.sequence.check(p.sequence)?;
+        match self.last_start {
+            Some(last) if p.t_start < last => Err(Rejection::TimeBackwards { t: p.t_start, last }),
+            _ => Ok(()),
+        }
+    }
+}

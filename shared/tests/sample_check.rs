@@ -1,0 +1,170 @@
+//! Received-sample validation: valid streams pass, every kind of bad sample (NaN, infinity, huge
+//! values, replayed or out-of-order sequence numbers, a wrong layout version, time going
+//! backwards, a plan answering an unpublished state) is rejected and counted, and a sequence gap
+//! is counted as lost samples and resynchronised.
+
+use kmpc_shared::params::Params;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::sample::{PlanSample, StateSample, LAYOUT_VERSION};
+use kmpc_shared::sample_check::{PlanSampleCheck, Rejection, StateSampleCheck};
+use kmpc_shared::vehicle::{Control, State};
+use proptest::prelude::*;
+
+fn state(seq: u64, t: f64) -> StateSample {
+    let xi = State::from([10.0 * t, 0.3, 0.1, -0.2, 0.05, 20.0]);
+    StateSample::new(seq, t, &xi, &Control::new(-1.0, 0.02), 0)
+}
+
+/// A 30-step plan at `t` (braking and steering within the limits).
+fn plan(seq: u64, answers: u64, t: f64) -> PlanSample {
+    let mut p = Plan::constant(t, 0.1, Control::new(-2.0, 0.1));
+    p.len = 30;
+    for k in 0..30 {
+        p.controls[k] = [-2.0 + 0.05 * k as f64, 0.1 - 0.01 * k as f64];
+    }
+    PlanSample::new(seq, answers, &p, 0, 1e-3)
+}
+
+fn plan_check() -> PlanSampleCheck {
+    PlanSampleCheck::new(Params::hmmwv().actuator)
+}
+
+proptest! {
+    #[test]
+    fn valid_streams_pass(start in 0u64..1000, n in 1usize..200, dt in 1e-3f64..0.5) {
+        let mut states = StateSampleCheck::new();
+        let mut plans = plan_check();
+        for i in 0..n as u64 {
+            let t = i as f64 * dt;
+            prop_assert_eq!(states.accept(&state(start + i, t)), Ok(()));
+            prop_assert_eq!(plans.accept(&plan(start + i, start + i, t), start + i), Ok(()));
+        }
+        prop_assert_eq!(states.rejected.total() + plans.rejected.total(), 0);
+    }
+
+    #[test]
+    fn any_non_finite_or_huge_state_value_is_rejected(
+        field in 0usize..6,
+        bad in prop_oneof![
+            Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), Just(1e300), Just(-1e12)
+        ],
+    ) {
+        let mut check = StateSampleCheck::new();
+        check.accept(&state(1, 0.0)).unwrap();
+        let mut s = state(2, 0.1);
+        s.state[field] = bad;
+        let err = check.accept(&s).unwrap_err();
+        prop_assert!(matches!(err, Rejection::NotFinite { .. } | Rejection::OutOfRange { .. }), "{err}");
+        prop_assert_eq!(check.rejected.total(), 1);
+        // A rejected sample is not taken as the last one: sequence 2 is still accepted.
+        prop_assert_eq!(check.accept(&state(2, 0.1)), Ok(()));
+    }
+
+    #[test]
+    fn any_bad_plan_control_is_rejected(
+        k in 0usize..30,
+        column in 0usize..2,
+        bad in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(1e9), Just(-50.0), Just(0.9)],
+    ) {
+        let mut check = plan_check();
+        let mut p = plan(1, 1, 0.0);
+        p.controls[k][column] = bad;
+        // delta 0.9 rad is past the steering limit; a_x 0.9 is fine, so skip that one.
+        prop_assume!(!(column == 0 && bad == 0.9));
+        prop_assert!(check.accept(&p, 1).is_err());
+        prop_assert_eq!(check.rejected.total(), 1);
+        // Entries past `len` are not part of the plan and are not looked at.
+        let mut short = plan(1, 1, 0.0);
+        short.len = k as u32;
+        short.controls[k][column] = bad;
+        prop_assume!(k >= 1);
+        prop_assert_eq!(check.accept(&short, 1), Ok(()));
+    }
+}
+
+#[test]
+fn replayed_out_of_order_and_gapped_sequences() {
+    let mut check = StateSampleCheck::new();
+    for i in 1..=5 {
+        check.accept(&state(i, i as f64 * 0.1)).unwrap();
+    }
+    assert_eq!(
+        check.accept(&state(5, 0.5)),
+        Err(Rejection::SequenceNotIncreasing {
+            sequence: 5,
+            last: 5
+        })
+    );
+    assert_eq!(
+        check.accept(&state(3, 0.3)),
+        Err(Rejection::SequenceNotIncreasing {
+            sequence: 3,
+            last: 5
+        })
+    );
+    let gap = check.accept(&state(9, 0.9)).unwrap_err();
+    assert_eq!(
+        gap,
+        Rejection::SequenceGap {
+            sequence: 9,
+            last: 5
+        }
+    );
+    assert_eq!(gap.to_string(), "sequence 9 after 5: 3 samples lost");
+    assert_eq!(check.lost, 3);
+    check.accept(&state(10, 1.0)).unwrap();
+    let counts = check.rejected.tagged();
+    assert_eq!(counts[3], ("sequence", 2));
+    assert_eq!(counts[4], ("gap", 1));
+    assert_eq!(check.rejected.total(), 3);
+}
+
+#[test]
+fn wrong_version_time_backwards_and_unknown_answers() {
+    let mut states = StateSampleCheck::new();
+    let mut s = state(1, 0.0);
+    s.layout_version = LAYOUT_VERSION + 1;
+    let err = states.accept(&s).unwrap_err();
+    assert_eq!(
+        err,
+        Rejection::LayoutVersion {
+            found: LAYOUT_VERSION + 1
+        }
+    );
+    assert!(err.to_string().contains("this build reads"));
+    states.accept(&state(1, 0.5)).unwrap();
+    assert!(matches!(
+        states.accept(&state(2, 0.4)),
+        Err(Rejection::TimeBackwards { .. })
+    ));
+    let mut speed = state(2, 0.6);
+    speed.state[5] = -1.0;
+    assert!(matches!(
+        states.accept(&speed),
+        Err(Rejection::OutOfRange { field: "U", .. })
+    ));
+
+    let mut plans = plan_check();
+    assert_eq!(
+        plans.accept(&plan(1, 7, 0.0), 6),
+        Err(Rejection::AnswersUnknownState {
+            answers: 7,
+            published: 6
+        })
+    );
+    let mut long = plan(1, 1, 0.0);
+    long.len = 1000;
+    assert!(matches!(
+        plans.accept(&long, 1),
+        Err(Rejection::OutOfRange { field: "len", .. })
+    ));
+    let mut status = plan(1, 1, 0.0);
+    status.status = 9;
+    assert!(plans.accept(&status, 1).is_err());
+    plans.accept(&plan(1, 1, 0.5), 1).unwrap();
+    assert!(matches!(
+        plans.accept(&plan(2, 2, 0.4), 2),
+        Err(Rejection::TimeBackwards { .. })
+    ));
+    assert_eq!(plans.rejected.total(), 4);
+}
