@@ -166,33 +166,67 @@ fn finite_in(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Re
     }
 }
 
-/// Sequence continuity: the first sample sets the start; afterwards exactly +1.
+/// Order of a stream of samples: sequence numbers exactly +1 (the first sets the start), time
+/// never going back; with the rejections counted.
 #[derive(Debug, Clone, Copy, Default)]
-struct SequenceTrack {
-    last: Option<u64>,
+pub struct StreamOrder {
+    last_sequence: Option<u64>,
+    last_time: Option<f64>,
+    /// Rejections so far.
+    pub rejected: RejectionCounts,
+    /// Samples lost in sequence gaps.
+    pub lost: u64,
 }
 
-impl SequenceTrack {
-    fn check(&self, sequence: u64) -> Result<(), Rejection> {
-        match self.last {
+impl StreamOrder {
+    /// Checks the sequence first (a replayed sample is a sequence fault even if its time also
+    /// is), then the time.
+    fn check(&self, sequence: u64, t: f64) -> Result<(), Rejection> {
+        match self.last_sequence {
             Some(last) if sequence <= last => {
-                Err(Rejection::SequenceNotIncreasing { sequence, last })
+                return Err(Rejection::SequenceNotIncreasing { sequence, last })
             }
-            Some(last) if sequence > last + 1 => Err(Rejection::SequenceGap { sequence, last }),
+            Some(last) if sequence > last + 1 => {
+                return Err(Rejection::SequenceGap { sequence, last })
+            }
+            _ => {}
+        }
+        match self.last_time {
+            Some(last) if t < last => Err(Rejection::TimeBackwards { t, last }),
             _ => Ok(()),
         }
+    }
+
+    /// Records the verdict on the sample (`sequence`, `t`): an accepted sample, or a gap (its
+    /// lost samples counted, the stream resynchronised on it), becomes the last one.
+    fn settle(
+        &mut self,
+        verdict: Result<(), Rejection>,
+        sequence: u64,
+        t: f64,
+    ) -> Result<(), Rejection> {
+        if let Err(r) = verdict {
+            self.rejected.by_kind[r.index()] += 1;
+        }
+        match verdict {
+            Ok(()) | Err(Rejection::SequenceGap { .. }) => {
+                if let Err(Rejection::SequenceGap { sequence, last }) = verdict {
+                    self.lost += sequence - last - 1;
+                }
+                self.last_sequence = Some(sequence);
+                self.last_time = Some(t);
+            }
+            Err(_) => {}
+        }
+        verdict
     }
 }
 
 /// The controller's check of the plant's state samples.
 #[derive(Debug, Clone, Default)]
 pub struct StateSampleCheck {
-    sequence: SequenceTrack,
-    last_time: Option<f64>,
-    /// Rejections so far.
-    pub rejected: RejectionCounts,
-    /// Samples lost in sequence gaps.
-    pub lost: u64,
+    /// Sequence and time order, and the rejection counts.
+    pub order: StreamOrder,
 }
 
 impl StateSampleCheck {
@@ -203,25 +237,13 @@ impl StateSampleCheck {
 
     /// Accepts `sample` (then it may be acted on) or says why not, counting the rejection.
     pub fn accept(&mut self, sample: &StateSample) -> Result<(), Rejection> {
-        let verdict = self.check(sample);
-        match verdict {
-            Ok(()) => {
-                self.sequence.last = Some(sample.sequence);
-                self.last_time = Some(sample.plant_time);
-            }
-            Err(r) => {
-                self.rejected.by_kind[r.index()] += 1;
-                if let Rejection::SequenceGap { sequence, last } = r {
-                    self.lost += sequence - last - 1;
-                    self.sequence.last = Some(sequence);
-                    self.last_time = Some(sample.plant_time);
-                }
-            }
-        }
-        verdict
+        let verdict = Self::check_values(sample)
+            .and_then(|()| self.order.check(sample.sequence, sample.plant_time));
+        self.order
+            .settle(verdict, sample.sequence, sample.plant_time)
     }
 
-    fn check(&self, s: &StateSample) -> Result<(), Rejection> {
+    fn check_values(s: &StateSample) -> Result<(), Rejection> {
         if s.layout_version != LAYOUT_VERSION {
             return Err(Rejection::LayoutVersion {
                 found: s.layout_version,
@@ -233,16 +255,7 @@ impl StateSampleCheck {
         }
         finite_in("U", s.state[5], 0.0, STATE_LIMITS[5].1)?;
         finite_in("applied a_x", s.applied_control[0], -100.0, 100.0)?;
-        finite_in("applied delta_f", s.applied_control[1], -1.5, 1.5)?;
-        // The sequence first: a replayed sample is a sequence fault even if its time also is.
-        self.sequence.check(s.sequence)?;
-        match self.last_time {
-            Some(last) if s.plant_time < last => Err(Rejection::TimeBackwards {
-                t: s.plant_time,
-                last,
-            }),
-            _ => Ok(()),
-        }
+        finite_in("applied delta_f", s.applied_control[1], -1.5, 1.5)
     }
 }
 
@@ -252,12 +265,8 @@ impl StateSampleCheck {
 pub struct PlanSampleCheck {
     actuator: ActuatorParams,
     ax_bounds: [f64; 2],
-    sequence: SequenceTrack,
-    last_start: Option<f64>,
-    /// Rejections so far.
-    pub rejected: RejectionCounts,
-    /// Plans lost in sequence gaps.
-    pub lost: u64,
+    /// Sequence and start-time order, and the rejection counts.
+    pub order: StreamOrder,
 }
 
 impl PlanSampleCheck {
@@ -274,34 +283,20 @@ impl PlanSampleCheck {
         Self {
             actuator,
             ax_bounds: bounds,
-            sequence: SequenceTrack::default(),
-            last_start: None,
-            rejected: RejectionCounts::default(),
-            lost: 0,
+            order: StreamOrder::default(),
         }
     }
 
     /// Accepts `plan` or says why not, counting the rejection; `published` is the sequence of
     /// the last state sample the plant published.
     pub fn accept(&mut self, plan: &PlanSample, published: u64) -> Result<(), Rejection> {
-        let verdict = self.check(plan, published);
-        match verdict {
-            Ok(()) => {
-                self.sequence.last = Some(plan.sequence);
-                self.last_start = Some(plan.t_start);
-            }
-            Err(r) => {
-                self.rejected.by_kind[r.index()] += 1;
-                if let Rejection::SequenceGap { sequence, last } = r {
-                    self.lost += sequence - last - 1;
-                    self.sequence.last = Some(sequence);
-                }
-            }
-        }
-        verdict
+        let verdict = self
+            .check_values(plan, published)
+            .and_then(|()| self.order.check(plan.sequence, plan.t_start));
+        self.order.settle(verdict, plan.sequence, plan.t_start)
     }
 
-    fn check(&self, p: &PlanSample, published: u64) -> Result<(), Rejection> {
+    fn check_values(&self, p: &PlanSample, published: u64) -> Result<(), Rejection> {
         if p.layout_version != LAYOUT_VERSION {
             return Err(Rejection::LayoutVersion {
                 found: p.layout_version,
@@ -323,10 +318,6 @@ impl PlanSampleCheck {
                 published,
             });
         }
-        self.sequence.check(p.sequence)?;
-        match self.last_start {
-            Some(last) if p.t_start < last => Err(Rejection::TimeBackwards { t: p.t_start, last }),
-            _ => Ok(()),
-        }
+        Ok(())
     }
 }

@@ -39,7 +39,7 @@ proptest! {
             prop_assert_eq!(states.accept(&state(start + i, t)), Ok(()));
             prop_assert_eq!(plans.accept(&plan(start + i, start + i, t), start + i), Ok(()));
         }
-        prop_assert_eq!(states.rejected.total() + plans.rejected.total(), 0);
+        prop_assert_eq!(states.order.rejected.total() + plans.order.rejected.total(), 0);
     }
 
     #[test]
@@ -55,7 +55,7 @@ proptest! {
         s.state[field] = bad;
         let err = check.accept(&s).unwrap_err();
         prop_assert!(matches!(err, Rejection::NotFinite { .. } | Rejection::OutOfRange { .. }), "{err}");
-        prop_assert_eq!(check.rejected.total(), 1);
+        prop_assert_eq!(check.order.rejected.total(), 1);
         // A rejected sample is not taken as the last one: sequence 2 is still accepted.
         prop_assert_eq!(check.accept(&state(2, 0.1)), Ok(()));
     }
@@ -72,7 +72,7 @@ proptest! {
         // delta 0.9 rad is past the steering limit; a_x 0.9 is fine, so skip that one.
         prop_assume!(!(column == 0 && bad == 0.9));
         prop_assert!(check.accept(&p, 1).is_err());
-        prop_assert_eq!(check.rejected.total(), 1);
+        prop_assert_eq!(check.order.rejected.total(), 1);
         // Entries past `len` are not part of the plan and are not looked at.
         let mut short = plan(1, 1, 0.0);
         short.len = k as u32;
@@ -111,12 +111,12 @@ fn replayed_out_of_order_and_gapped_sequences() {
         }
     );
     assert_eq!(gap.to_string(), "sequence 9 after 5: 3 samples lost");
-    assert_eq!(check.lost, 3);
+    assert_eq!(check.order.lost, 3);
     check.accept(&state(10, 1.0)).unwrap();
-    let counts = check.rejected.tagged();
+    let counts = check.order.rejected.tagged();
     assert_eq!(counts[3], ("sequence", 2));
     assert_eq!(counts[4], ("gap", 1));
-    assert_eq!(check.rejected.total(), 3);
+    assert_eq!(check.order.rejected.total(), 3);
 }
 
 #[test]
@@ -166,5 +166,5 @@ fn wrong_version_time_backwards_and_unknown_answers() {
         plans.accept(&plan(2, 2, 0.4), 2),
         Err(Rejection::TimeBackwards { .. })
     ));
-    assert_eq!(plans.rejected.total(), 4);
+    assert_eq!(plans.order.rejected.total(), 4);
 }
