@@ -78,6 +78,35 @@ pub struct SolverConfig {
     pub equilibrate: bool,
 }
 
+/// The Hessian of NL-MPC's QP subproblems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HessianKind {
+    /// The exact Hessian of the Lagrangian (dynamics curvature weighted by the multipliers),
+    /// each stage block projected onto the positive semidefinite matrices.
+    Exact,
+    /// Gauss-Newton: the cost Hessian alone (constant).
+    GaussNewton,
+}
+
+/// Settings of NL-MPC's sequential quadratic programming (the QP subproblems use [`SolverConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SqpConfig {
+    /// RK4 substeps per prediction step of the shooting map.
+    pub rk4_substeps: u32,
+    /// Hessian of the QP subproblems.
+    pub hessian: HessianKind,
+    /// SQP iteration cap (QP subproblems per solve).
+    pub max_iterations: u32,
+    /// Convergence: the KKT residual (largest of stationarity, shooting defect, bound violation
+    /// and complementarity, infinity norms) at most this.
+    pub kkt_tol: f64,
+    /// A solve stopped before convergence (budget, iteration cap) still returns its last iterate
+    /// as a plan when its largest shooting defect is at most this (and it keeps every bound).
+    pub usable_defect: f64,
+}
+
 /// The whole controller configuration file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -86,6 +115,8 @@ pub struct MpcConfig {
     pub ocp: OcpConfig,
     /// QP solver settings.
     pub solver: SolverConfig,
+    /// NL-MPC (SQP) settings.
+    pub sqp: SqpConfig,
 }
 
 impl Default for MpcConfig {
@@ -128,7 +159,8 @@ impl MpcConfig {
         let bad = |key: &str, value: f64, reason: &str| {
             ConfigFileError::invalid(origin, key, value, reason)
         };
-        let values: [(&'static str, f64); 18] = [
+        let q = &self.sqp;
+        let values: [(&'static str, f64); 20] = [
             ("ocp.horizon", o.horizon),
             ("ocp.dt", o.dt),
             ("ocp.t_update", o.t_update),
@@ -147,6 +179,8 @@ impl MpcConfig {
             ("solver.time_limit", s.time_limit),
             ("solver.tol_gap", s.tol_gap),
             ("solver.tol_feas", s.tol_feas),
+            ("sqp.kkt_tol", q.kkt_tol),
+            ("sqp.usable_defect", q.usable_defect),
         ];
         for (key, value) in values {
             if !value.is_finite() {
@@ -214,6 +248,15 @@ impl MpcConfig {
                 s.tol_gap.min(s.tol_feas),
                 "tolerances must be positive",
             ));
+        }
+        if q.rk4_substeps == 0 {
+            return Err(bad("sqp.rk4_substeps", 0.0, "must be at least 1"));
+        }
+        if q.max_iterations == 0 {
+            return Err(bad("sqp.max_iterations", 0.0, "must be at least 1"));
+        }
+        if q.kkt_tol <= 0.0 {
+            return Err(bad("sqp.kkt_tol", q.kkt_tol, "must be positive"));
         }
         Ok(())
     }

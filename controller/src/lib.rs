@@ -3,13 +3,15 @@
 //! Data path: [`config`] (the OCP and solver settings) -> [`predict`] (a prediction model gives
 //! the linear output prediction) + [`ocp`] (state-dependent bounds and tube) -> [`qp`] (the
 //! semi-condensed QP, solved by Clarabel updated in place) -> [`mpc`] (the plan) ->
-//! [`closed_loop`] (plant + controller in one process, for experiments).
+//! [`closed_loop`] (plant + controller in one process, for experiments). NL-MPC ([`nlmpc`]) solves
+//! the same OCP on the nonlinear model by SQP, its QP subproblems on Clarabel too.
 #![warn(missing_docs)]
 
 pub mod closed_loop;
 pub mod config;
 pub mod methods;
 pub mod mpc;
+pub mod nlmpc;
 pub mod ocp;
 pub mod predict;
 pub mod qp;

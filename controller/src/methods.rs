@@ -1,9 +1,10 @@
 //! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`, `ll`,
-//! `ll-u`), and
+//! `ll-u`, `nl`), and
 //! their construction on the shared OCP.
 
 use crate::config::MpcConfig;
 use crate::mpc::{Controller, LinearMpc};
+use crate::nlmpc::NonlinearMpc;
 use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use kmpc_shared::koopman::{standard_model, KoopmanModel, ModelFileError, STANDARD_NAMES};
@@ -26,6 +27,8 @@ pub enum Formulation {
     /// LL-MPC linearised at the current state and the control in force, `ll-u` (a variant:
     /// see [`LinearisationPoint::AppliedControl`]).
     LocalLinearApplied,
+    /// NL-MPC: the full nonlinear model (3) by multiple shooting and SQP, `nl`.
+    Nonlinear,
 }
 
 impl Formulation {
@@ -35,6 +38,7 @@ impl Formulation {
             Formulation::Koopman(name) => name,
             Formulation::LocalLinear => "ll",
             Formulation::LocalLinearApplied => "ll-u",
+            Formulation::Nonlinear => "nl",
         }
     }
 
@@ -43,6 +47,7 @@ impl Formulation {
         match self {
             Formulation::LocalLinear => "LL-MPC".to_string(),
             Formulation::LocalLinearApplied => "LL-MPC (at u applied)".to_string(),
+            Formulation::Nonlinear => "NL-MPC".to_string(),
             Formulation::Koopman(name) if name == "ltf" => "LTF-MPC".to_string(),
             Formulation::Koopman(name) => match name.split_once("-cr") {
                 Some((method, cr)) => format!("{}-MPC (CR {cr}%)", method.to_uppercase()),
@@ -51,14 +56,16 @@ impl Formulation {
         }
     }
 
-    /// The CR of the training data in percent (100 for LL-MPC, which has none).
+    /// The CR of the training data in percent (100 for LL- and NL-MPC, which have none).
     pub fn cr(&self) -> f64 {
         match self {
             Formulation::Koopman(name) => name
                 .split_once("-cr")
                 .and_then(|(_, cr)| cr.parse().ok())
                 .unwrap_or(100.0),
-            Formulation::LocalLinear | Formulation::LocalLinearApplied => 100.0,
+            Formulation::LocalLinear
+            | Formulation::LocalLinearApplied
+            | Formulation::Nonlinear => 100.0,
         }
     }
 
@@ -72,6 +79,7 @@ impl Formulation {
             },
             Formulation::LocalLinear => Prepared::LocalLinear,
             Formulation::LocalLinearApplied => Prepared::LocalLinearApplied,
+            Formulation::Nonlinear => Prepared::Nonlinear,
         })
     }
 }
@@ -88,9 +96,10 @@ impl FromStr for Formulation {
         match s {
             "ll" | "ll-mpc" => Ok(Formulation::LocalLinear),
             "ll-u" => Ok(Formulation::LocalLinearApplied),
+            "nl" | "nl-mpc" => Ok(Formulation::Nonlinear),
             name if STANDARD_NAMES.contains(&name) => Ok(Formulation::Koopman(name.to_string())),
             other => Err(format!(
-                "unknown method `{other}` (expected `ll`, `ll-u` or a standard model: {})",
+                "unknown method `{other}` (expected `ll`, `ll-u`, `nl` or a standard model: {})",
                 STANDARD_NAMES.join(", ")
             )),
         }
@@ -113,6 +122,8 @@ pub enum Prepared {
     LocalLinear,
     /// LL-MPC at the applied control.
     LocalLinearApplied,
+    /// NL-MPC.
+    Nonlinear,
 }
 
 impl Prepared {
@@ -149,6 +160,7 @@ impl Prepared {
                 let model = LocalLinearModel::with_point(vehicle, config.ocp.dt, point);
                 Box::new(LinearMpc::new(model, config, scenario, actuator))
             }
+            Prepared::Nonlinear => Box::new(NonlinearMpc::new(config, scenario, params)),
         }
     }
 }

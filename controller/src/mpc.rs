@@ -43,8 +43,15 @@ pub struct SolveReport {
     pub status: SolveStatus,
     /// The QP solver's own status.
     pub solver_status: clarabel::solver::SolverStatus,
-    /// Solver iterations.
+    /// Solver iterations: interior-point iterations for the linear MPCs, SQP iterations (QP
+    /// subproblems) for NL-MPC.
     pub iterations: u32,
+    /// Interior-point iterations over all QPs of the solve (equal to `iterations` for the linear
+    /// MPCs).
+    pub qp_iterations: u32,
+    /// KKT residual of the returned solution: Clarabel's largest scaled primal/dual residual for
+    /// the linear MPCs (their QP is the whole problem), the NLP's KKT residual for NL-MPC.
+    pub kkt_residual: f64,
     /// Wall-clock time of the whole solve (model, QP fill, Clarabel) [s].
     pub solve_time: f64,
     /// Objective value.
@@ -154,6 +161,8 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             status,
             solver_status: outcome.status,
             iterations: outcome.iterations,
+            qp_iterations: outcome.iterations,
+            kkt_residual: outcome.residual,
             solve_time: start.elapsed().as_secs_f64(),
             objective: outcome.objective,
             slack: self.qp.slack(),

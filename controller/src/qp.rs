@@ -78,6 +78,8 @@ pub struct QpOutcome {
     pub iterations: u32,
     /// Objective value (without the constant terms).
     pub objective: f64,
+    /// Largest of Clarabel's primal and dual residuals at the solution.
+    pub residual: f64,
 }
 
 impl QpOutcome {
@@ -355,6 +357,7 @@ impl SemiCondensedQp {
             status: sol.status,
             iterations: sol.iterations,
             objective: sol.obj_val,
+            residual: sol.r_prim.max(sol.r_dual),
         }
     }
 

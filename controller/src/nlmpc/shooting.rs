@@ -1,0 +1,150 @@
+//! The shooting map of NL-MPC: the full nonlinear model (3) integrated over one prediction step by
+//! RK4 with a fixed number of substeps, on the reduced state `z = [y, r, V, psi, U]`, with its
+//! exact Jacobian by forward-mode automatic differentiation through the whole step.
+//!
+//! The global x position is dropped from the shooting state: no right-hand side of (3) depends
+//! on it and the OCP does not use it (the tube windows are timed from the current x and U), so
+//! leaving it out is an exact elimination, not an approximation.
+
+use kmpc_shared::Real;
+use kmpc_shared::vehicle::{Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y};
+use nalgebra::{SMatrix, SVector};
+use num_dual::{Dual2SVec64, DualSVec64};
+
+/// Size of the shooting state `z = [y, r, V, psi, U]`.
+pub const NZ: usize = 5;
+/// Position of y in `z`.
+pub const Z_Y: usize = 0;
+/// Position of psi in `z`.
+pub const Z_PSI: usize = 3;
+/// Position of U in `z`.
+pub const Z_U: usize = 4;
+/// The full-state index of each entry of `z`.
+pub const Z_OF_STATE: [usize; NZ] = [Y, R, V, PSI, U];
+
+/// A shooting state `[y, r, V, psi, U]`.
+pub type ShootState = SVector<f64, NZ>;
+/// Jacobian of the shooting map with respect to the state.
+pub type ShootStateJacobian = SMatrix<f64, NZ, NZ>;
+/// Jacobian of the shooting map with respect to the control.
+pub type ShootControlJacobian = SMatrix<f64, NZ, NU>;
+
+/// Number of inputs of the shooting map, `(z, u)`.
+pub const NZU: usize = NZ + NU;
+/// Hessian over the inputs `(z, u)` of the shooting map (z first).
+pub type StageHessian = SMatrix<f64, NZU, NZU>;
+
+/// The shooting state of a full vehicle state.
+pub fn reduce(xi: &State) -> ShootState {
+    ShootState::from_fn(|i, _| xi[Z_OF_STATE[i]])
+}
+
+/// The full vehicle state of a shooting state, with global position `x`.
+pub fn expand(z: &ShootState, x: f64) -> State {
+    let mut xi = State::zeros();
+    xi[X] = x;
+    for (i, &s) in Z_OF_STATE.iter().enumerate() {
+        xi[s] = z[i];
+    }
+    xi
+}
+
+/// The discrete dynamics `z_{k+1} = F(z_k, u_k)`: RK4 over one prediction step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShootingMap {
+    vehicle: Vehicle,
+    /// Prediction step [s].
+    dt: f64,
+    /// RK4 substeps per prediction step.
+    substeps: u32,
+}
+
+impl ShootingMap {
+    /// The map of `vehicle` over `dt` with `substeps` RK4 substeps.
+    pub fn new(vehicle: Vehicle, dt: f64, substeps: u32) -> Self {
+        Self {
+            vehicle,
+            dt,
+            substeps: substeps.max(1),
+        }
+    }
+
+    /// Prediction step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// RK4 over one prediction step in any [`Real`]; `z` and `u` as arrays.
+    fn step_generic<T: Real>(&self, z: [T; NZ], u: [T; NU]) -> [T; NZ] {
+        let h = self.dt / f64::from(self.substeps);
+        let mut xi: [T; NX] = [T::from(0.0); NX];
+        for (i, &s) in Z_OF_STATE.iter().enumerate() {
+            xi[s] = z[i];
+        }
+        let f = |xi: &[T; NX]| self.vehicle.derivative_generic(xi, &u);
+        let axpy = |xi: &[T; NX], k: &[T; NX], a: f64| -> [T; NX] {
+            std::array::from_fn(|i| xi[i] + k[i] * a)
+        };
+        for _ in 0..self.substeps {
+            let k1 = f(&xi);
+            let k2 = f(&axpy(&xi, &k1, 0.5 * h));
+            let k3 = f(&axpy(&xi, &k2, 0.5 * h));
+            let k4 = f(&axpy(&xi, &k3, h));
+            xi = std::array::from_fn(|i| {
+                xi[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * (h / 6.0)
+            });
+        }
+        std::array::from_fn(|i| xi[Z_OF_STATE[i]])
+    }
+
+    /// `F(z, u)`.
+    pub fn step(&self, z: &ShootState, u: &Control) -> ShootState {
+        ShootState::from(self.step_generic(z.data.0[0], u.data.0[0]))
+    }
+
+    /// `F(z, u)` with its exact Jacobians `dF/dz` and `dF/du`: one pass of the RK4 step in dual
+    /// numbers seeded on all seven inputs (the chain rule through every stage and substep is done
+    /// by the arithmetic itself). No heap allocation.
+    pub fn step_with_jacobians(
+        &self,
+        z: &ShootState,
+        u: &Control,
+    ) -> (ShootState, ShootStateJacobian, ShootControlJacobian) {
+        type D = DualSVec64<{ NZ + NU }>;
+        let seed = |value: f64, i: usize| D::from_re(value).derivative(i);
+        let zd: [D; NZ] = std::array::from_fn(|i| seed(z[i], i));
+        let ud: [D; NU] = std::array::from_fn(|i| seed(u[i], NZ + i));
+        let out = self.step_generic(zd, ud);
+        let mut f = ShootState::zeros();
+        let mut a = ShootStateJacobian::zeros();
+        let mut b = ShootControlJacobian::zeros();
+        for (row, d) in out.iter().enumerate() {
+            f[row] = d.re;
+            let grad = d
+                .eps
+                .unwrap_generic(nalgebra::Const::<{ NZ + NU }>, nalgebra::U1);
+            for col in 0..NZ {
+                a[(row, col)] = grad[col];
+            }
+            for col in 0..NU {
+                b[(row, col)] = grad[NZ + col];
+            }
+        }
+        (f, a, b)
+    }
+
+    /// The Hessian over `(z, u)` of `lambda' F(z, u)` (second-order dual numbers through the
+    /// whole RK4 step): the dynamics' part of the Lagrangian Hessian of a stage.
+    pub fn weighted_hessian(&self, z: &ShootState, u: &Control, lambda: &ShootState) -> StageHessian {
+        type D2 = Dual2SVec64<NZU>;
+        let zd: [D2; NZ] = std::array::from_fn(|i| D2::from_re(z[i]).derivative(i));
+        let ud: [D2; NU] = std::array::from_fn(|i| D2::from_re(u[i]).derivative(NZ + i));
+        let out = self.step_generic(zd, ud);
+        let mut sum = D2::from_re(0.0);
+        for (o, &l) in out.iter().zip(lambda.iter()) {
+            sum += *o * l;
+        }
+        sum.v2
+            .unwrap_generic(nalgebra::Const::<NZU>, nalgebra::Const::<NZU>)
+    }
+}

@@ -1,0 +1,376 @@
+//! Sequential quadratic programming on the multiple-shooting NLP, in the structure acados uses
+//! with an external QP solver: linearise the shooting constraints at the iterate (exact
+//! Jacobians), solve the QP subproblem ([`super::subproblem`], Clarabel), then a backtracking
+//! line search on the exact l1 merit function, until the KKT residual is small.
+//!
+//! Hessian: Gauss-Newton, i.e. the cost Hessian `P`. The cost (23) is quadratic in the variables,
+//! so this drops only the curvature of the dynamics weighted by their multipliers. It is
+//! constant and positive semidefinite (positive definite on the controls and slacks), so the QP
+//! is convex without regularisation, nothing in the Hessian is recomputed, and Clarabel's
+//! factorisation pattern never changes. The price: convergence is quadratic when the optimal
+//! multipliers of the dynamics vanish (zero-residual problems) and linear otherwise, with a
+//! rate set by the neglected curvature; with the warm start a few iterations suffice.
+//!
+//! Globalisation: a filter line search ([`super::filter`]) on the cost and the l1 norm of the
+//! shooting defects `c`. The inequalities are linear and every iterate keeps them: the start is
+//! made to satisfy them, every QP solution does, and the line search moves on segments between
+//! the two.
+//!
+//! Termination: the KKT residual of the NLP at the iterate, with the multipliers of the QPs
+//! (updated with the accepted step length), is the largest of the stationarity residual
+//! `||Pw + q + J(w)'y||_inf`, the largest shooting defect, the largest bound violation and the
+//! largest complementarity product. The solve is converged when it is at most `sqp.kkt_tol`
+//! (after at least one QP, so that the multipliers are the QP's); it stops otherwise at the
+//! iteration cap, a deadline, a failed QP or a failed line search, and says which.
+
+use super::filter::{Filter, LineSearchPoint};
+use super::shooting::{
+    ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap, StageHessian, NZ, NZU,
+};
+use super::subproblem::{Layout, ShootingQp};
+use crate::config::{HessianKind, MpcConfig, SqpConfig};
+use nalgebra::SymmetricEigen;
+use crate::qp::QpData;
+use clarabel::solver::SolverStatus;
+use kmpc_shared::vehicle::Control;
+use std::time::Instant;
+
+/// Smallest step length tried before the line search gives up.
+const MIN_STEP: f64 = 1e-8;
+
+/// Why an SQP solve stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SqpExit {
+    /// The KKT residual reached `sqp.kkt_tol`.
+    Converged,
+    /// `sqp.max_iterations` QPs were solved without convergence.
+    IterationCap,
+    /// The deadline passed (between iterations or inside a QP).
+    Budget,
+    /// A QP subproblem had no usable solution (e.g. `PrimalInfeasible`: the linearised
+    /// constraints cannot be met, as from a state below the speed bound that cannot accelerate
+    /// back above it in one step).
+    QpFailed(SolverStatus),
+    /// No step length down to 1e-8 was acceptable to the filter.
+    LineSearch,
+}
+
+/// What one SQP solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpSummary {
+    /// Why it stopped.
+    pub exit: SqpExit,
+    /// SQP iterations (QP subproblems solved).
+    pub iterations: u32,
+    /// Interior-point iterations over all QPs.
+    pub qp_iterations: u32,
+    /// KKT residual of the final iterate.
+    pub kkt_residual: f64,
+    /// Largest shooting defect of the final iterate.
+    pub defect: f64,
+    /// Largest bound violation of the final iterate.
+    pub bound_violation: f64,
+    /// Cost (23) of the final iterate.
+    pub objective: f64,
+    /// Status of the last QP solved (`Unsolved` when none was).
+    pub last_qp_status: SolverStatus,
+    /// The final iterate can be used as a plan: converged, or keeps every bound with shooting
+    /// defects at most `sqp.usable_defect`.
+    pub usable: bool,
+}
+
+/// One entry of the iteration history: the KKT residual at an iterate and the step length that
+/// led to it (0 for the start).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationRecord {
+    /// KKT residual at the iterate.
+    pub kkt_residual: f64,
+    /// Step length of the line search that produced it.
+    pub step: f64,
+}
+
+/// The SQP solver with its iterate and every buffer, sized at construction.
+pub struct Sqp {
+    map: ShootingMap,
+    qp: ShootingQp,
+    settings: SqpConfig,
+    /// The iterate `w` (layout of [`Layout`]).
+    w: Vec<f64>,
+    /// Multiplier estimates, one per QP row.
+    y: Vec<f64>,
+    trial: Vec<f64>,
+    direction: Vec<f64>,
+    f: Vec<ShootState>,
+    jac_z: Vec<ShootStateJacobian>,
+    jac_u: Vec<ShootControlJacobian>,
+    hess: Vec<StageHessian>,
+    history: Vec<IterationRecord>,
+    filter: Filter,
+    /// The last iterate of the running solve that keeps the bounds with small defects.
+    usable: Vec<f64>,
+}
+
+impl Sqp {
+    /// Builds the solver for `config` on `map`; `z_ref` is a representative state (the
+    /// scenario's start), whose zero-control rollout provides the Jacobians Clarabel's
+    /// equilibration is computed from and the first iterate.
+    pub fn new(config: &MpcConfig, map: ShootingMap, z_ref: &ShootState) -> Self {
+        let n = config.steps();
+        let layout = Layout { n };
+        let mut w = vec![0.0; layout.vars()];
+        let mut f = vec![ShootState::zeros(); n];
+        let mut jac_z = vec![ShootStateJacobian::zeros(); n];
+        let mut jac_u = vec![ShootControlJacobian::zeros(); n];
+        let mut z = *z_ref;
+        for k in 0..n {
+            (f[k], jac_z[k], jac_u[k]) = map.step_with_jacobians(&z, &Control::zeros());
+            z = f[k];
+            for i in 0..NZ {
+                w[layout.z(k + 1, i)] = z[i];
+            }
+        }
+        let qp = ShootingQp::new(config, &jac_z, &jac_u);
+        Self {
+            map,
+            qp,
+            settings: config.sqp,
+            trial: vec![0.0; w.len()],
+            direction: vec![0.0; w.len()],
+            w,
+            y: vec![0.0; layout.rows()],
+            f,
+            jac_z,
+            jac_u,
+            hess: vec![StageHessian::zeros(); n],
+            history: Vec::with_capacity(config.sqp.max_iterations as usize + 1),
+            filter: Filter::with_capacity(config.sqp.max_iterations as usize + 1),
+            usable: vec![0.0; layout.vars()],
+        }
+    }
+
+    /// The variable layout.
+    pub fn layout(&self) -> Layout {
+        self.qp.layout()
+    }
+
+    /// The shooting map.
+    pub fn map(&self) -> &ShootingMap {
+        &self.map
+    }
+
+    /// The current iterate (the solution after a converged [`Self::solve`]).
+    pub fn iterate(&self) -> &[f64] {
+        &self.w
+    }
+
+    /// The iterate, to set a starting point before [`Self::solve`].
+    pub fn iterate_mut(&mut self) -> &mut [f64] {
+        &mut self.w
+    }
+
+    /// KKT residual and step length of every iterate of the last solve (the start first).
+    pub fn history(&self) -> &[IterationRecord] {
+        &self.history
+    }
+
+    /// The cost (23) of `w`.
+    pub fn cost(&self, w: &[f64]) -> f64 {
+        self.qp.cost(w)
+    }
+
+    /// Shooting defects `z_{k+1} - F(z_k, u_k)` of `w` from state `z0`: returns the largest
+    /// absolute value and the l1 norm.
+    pub fn defects(&self, z0: &ShootState, w: &[f64]) -> (f64, f64) {
+        let l = self.layout();
+        let (mut worst, mut sum): (f64, f64) = (0.0, 0.0);
+        let mut z = *z0;
+        for k in 0..l.n {
+            let u = Control::new(w[l.u(k, 0)], w[l.u(k, 1)]);
+            let next = self.map.step(&z, &u);
+            for i in 0..NZ {
+                z[i] = w[l.z(k + 1, i)];
+                let c = (z[i] - next[i]).abs();
+                worst = worst.max(c);
+                sum += c;
+            }
+        }
+        (worst, sum)
+    }
+
+    /// Linearises at the iterate and pushes the QP data; returns the largest defect and the l1
+    /// norm of the defects.
+    fn linearise(&mut self, z0: &ShootState) -> (f64, f64) {
+        let l = self.layout();
+        let (mut worst, mut sum): (f64, f64) = (0.0, 0.0);
+        for k in 0..l.n {
+            let z = if k == 0 {
+                *z0
+            } else {
+                ShootState::from_fn(|i, _| self.w[l.z(k, i)])
+            };
+            let u = Control::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
+            (self.f[k], self.jac_z[k], self.jac_u[k]) = self.map.step_with_jacobians(&z, &u);
+            for i in 0..NZ {
+                let c = (self.w[l.z(k + 1, i)] - self.f[k][i]).abs();
+                worst = worst.max(c);
+                sum += c;
+            }
+        }
+        self.qp
+            .update_dynamics(&self.w, &self.f, &self.jac_z, &self.jac_u);
+        (worst, sum)
+    }
+
+    /// Writes the QP's Hessian at the iterate and multipliers: per stage, the cost Hessian minus
+    /// the Hessian of `y_k' F(z_k, u_k)` (the Lagrangian's, with Clarabel's sign convention),
+    /// projected onto the positive semidefinite matrices by clipping negative eigenvalues to zero
+    /// (exact when the block is already semidefinite); the cost Hessian alone for Gauss-Newton.
+    fn update_hessian(&mut self, z0: &ShootState) {
+        let l = self.layout();
+        let exact = self.settings.hessian == HessianKind::Exact;
+        for k in 0..l.n {
+            let mut h = StageHessian::from_fn(|a, c| self.qp.cost_hessian(k, a, c));
+            if exact {
+                let z = if k == 0 {
+                    *z0
+                } else {
+                    ShootState::from_fn(|i, _| self.w[l.z(k, i)])
+                };
+                let u = Control::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
+                let lambda = ShootState::from_fn(|i, _| self.y[NZ * k + i]);
+                h -= self.map.weighted_hessian(&z, &u, &lambda);
+                if k == 0 {
+                    // z_0 is the fixed current state, not a variable: only the u_0 block counts.
+                    for a in 0..NZ {
+                        for c in 0..NZU {
+                            h[(a, c)] = 0.0;
+                            h[(c, a)] = 0.0;
+                        }
+                    }
+                }
+                let mut eig = SymmetricEigen::new(h);
+                eig.eigenvalues.apply(|v| *v = v.max(0.0));
+                h = eig.recompose();
+            }
+            self.hess[k] = h;
+        }
+        self.qp.update_hessian(&self.w, &self.hess);
+    }
+
+    /// Solves the NLP from state `z0` with the bounds and tube of `data`, starting from the
+    /// current iterate (which should keep the linear bounds: see [`super::NonlinearMpc`]); stops
+    /// at `deadline` if given. Ends with the final iterate in [`Self::iterate`], or, when that is
+    /// not usable but an earlier one was, with the last usable one. No allocation.
+    pub fn solve(&mut self, z0: &ShootState, data: &QpData, deadline: Option<Instant>) -> SqpSummary {
+        self.qp.set_bounds(data);
+        self.qp.set_deadline(deadline);
+        self.y.fill(0.0);
+        self.history.clear();
+        let (mut iterations, mut qp_iterations) = (0, 0);
+        let mut last_qp_status = SolverStatus::Unsolved;
+        let (mut defect, mut theta) = self.linearise(z0);
+        self.filter.reset(theta);
+        let mut step = 0.0;
+        let mut saved: Option<(f64, f64, f64)> = None;
+        let exit = loop {
+            let (violation, dual_violation, complementarity) =
+                self.qp.inequality_residual(&self.w, &self.y);
+            let stationarity = self.qp.stationarity(&self.w, &self.y);
+            let kkt = stationarity
+                .max(defect)
+                .max(violation)
+                .max(dual_violation)
+                .max(complementarity);
+            self.history.push(IterationRecord {
+                kkt_residual: kkt,
+                step,
+            });
+            if violation <= self.settings.kkt_tol && defect <= self.settings.usable_defect {
+                self.usable.copy_from_slice(&self.w);
+                saved = Some((kkt, defect, violation));
+            }
+            if iterations > 0 && kkt <= self.settings.kkt_tol {
+                break SqpExit::Converged;
+            }
+            if iterations >= self.settings.max_iterations {
+                break SqpExit::IterationCap;
+            }
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break SqpExit::Budget;
+            }
+            self.update_hessian(z0);
+            let outcome = self.qp.solve();
+            qp_iterations += outcome.iterations;
+            last_qp_status = outcome.status;
+            if !outcome.usable() {
+                break match outcome.status {
+                    SolverStatus::CallbackTerminated | SolverStatus::MaxTime => SqpExit::Budget,
+                    status => SqpExit::QpFailed(status),
+                };
+            }
+            iterations += 1;
+            for (d, (&xq, &wi)) in self
+                .direction
+                .iter_mut()
+                .zip(self.qp.primal().iter().zip(&self.w))
+            {
+                *d = xq - wi;
+            }
+            let current = LineSearchPoint {
+                theta,
+                f: self.qp.cost(&self.w),
+                slope: self.qp.cost_slope(&self.w, &self.direction),
+            };
+            step = 1.0;
+            let accepted = loop {
+                for ((t, &wi), &d) in self.trial.iter_mut().zip(&self.w).zip(&self.direction) {
+                    *t = wi + step * d;
+                }
+                let (_, trial_theta) = self.defects(z0, &self.trial);
+                let trial_f = self.qp.cost(&self.trial);
+                if let Some(augment) = self.filter.accept(&current, step, trial_theta, trial_f) {
+                    break Some(augment);
+                }
+                step *= 0.5;
+                if step < MIN_STEP {
+                    break None;
+                }
+            };
+            let Some(augment) = accepted else {
+                break SqpExit::LineSearch;
+            };
+            if augment {
+                self.filter.augment(&current);
+            }
+            std::mem::swap(&mut self.w, &mut self.trial);
+            for (yi, &yq) in self.y.iter_mut().zip(self.qp.dual()) {
+                *yi += step * (yq - *yi);
+            }
+            (defect, theta) = self.linearise(z0);
+        };
+        let (mut bound_violation, _, _) = self.qp.inequality_residual(&self.w, &self.y);
+        let mut kkt_residual = self.history.last().map_or(f64::INFINITY, |r| r.kkt_residual);
+        let usable = match saved {
+            Some(_) if exit == SqpExit::Converged => true,
+            Some((kkt, saved_defect, violation)) => {
+                if self.usable != self.w {
+                    self.w.copy_from_slice(&self.usable);
+                    (kkt_residual, defect, bound_violation) = (kkt, saved_defect, violation);
+                }
+                true
+            }
+            None => false,
+        };
+        SqpSummary {
+            exit,
+            iterations,
+            qp_iterations,
+            kkt_residual,
+            defect,
+            bound_violation,
+            objective: self.qp.cost(&self.w),
+            last_qp_status,
+            usable,
+        }
+    }
+}
