@@ -31,7 +31,12 @@ impl Controller for Traced {
             .sqp()
             .history()
             .iter()
-            .map(|h| format!("{:.1e}@{}", h.kkt_residual, h.step))
+            .map(|h| {
+                format!(
+                    "{:.1e}@{} (s{:.0e} d{:.0e} v{:.0e} c{:.0e})",
+                    h.kkt_residual, h.step, h.stationarity, h.defect, h.violation, h.complementarity
+                )
+            })
             .collect();
         println!(
             "t {t:5.2} x {:6.2} {:?} {:?} it {} qp {} kkt {:.2e} def {:.1e} obj {:.4} s {:.2e} {:.2} ms  [{}]",

@@ -89,6 +89,16 @@ pub enum HessianKind {
     GaussNewton,
 }
 
+/// The line search of NL-MPC's SQP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Globalisation {
+    /// Armijo backtracking on the exact l1 merit function.
+    Merit,
+    /// Filter line search (cost versus l1 defect), without a restoration phase.
+    Filter,
+}
+
 /// Settings of NL-MPC's sequential quadratic programming (the QP subproblems use [`SolverConfig`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -97,6 +107,8 @@ pub struct SqpConfig {
     pub rk4_substeps: u32,
     /// Hessian of the QP subproblems.
     pub hessian: HessianKind,
+    /// Line search.
+    pub globalisation: Globalisation,
     /// SQP iteration cap (QP subproblems per solve).
     pub max_iterations: u32,
     /// Convergence: the KKT residual (largest of stationarity, shooting defect, bound violation

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 /// The formulations to run, the controller configuration and the vehicle parameters.
 #[derive(Debug, Args)]
 pub struct ControllerArgs {
-    /// Comma-separated formulations: `ll` (LL-MPC), `ll-u` (LL-MPC at the applied control), `ltf`
+    /// Comma-separated formulations: `ll` (LL-MPC), `ll-u` (LL-MPC at the applied control), `nl` (NL-MPC), `ltf`
     /// (LTF-MPC) or a Koopman model `ol1|ol2|lhs-cr40|70|100`.
     #[arg(
         long,

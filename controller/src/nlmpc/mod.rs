@@ -13,9 +13,10 @@
 //! linear bounds (controls clipped to the new bounds (24)-(25), speeds to `u_min`, slacks set to
 //! the tube and heading violations), so that every iterate keeps them. The first solve, and the
 //! one after a solve without a plan, start from the rollout of zero controls from the current
-//! state.
+//! state. The multiplier estimates of the shooting constraints are shifted the same way (they
+//! only enter the first QP's Hessian; a cold start begins with the Gauss-Newton Hessian).
 
-pub mod filter;
+pub mod globalisation;
 pub mod shooting;
 pub mod sqp;
 pub mod subproblem;
@@ -154,6 +155,8 @@ impl Controller for NonlinearMpc {
         let z0 = reduce(xi);
         self.bounds.fill(xi, &mut self.data);
         self.start_from(&z0);
+        self.sqp
+            .start_multipliers(self.warm.then_some(self.shift));
         let summary = self.sqp.solve(&z0, &self.data, deadline);
         let status = match summary.exit {
             SqpExit::Converged => SolveStatus::Optimal,

@@ -134,17 +134,32 @@ impl ShootingMap {
     }
 
     /// The Hessian over `(z, u)` of `lambda' F(z, u)` (second-order dual numbers through the
-    /// whole RK4 step): the dynamics' part of the Lagrangian Hessian of a stage.
+    /// whole RK4 step): the dynamics' part of the Lagrangian Hessian of a stage. The row and
+    /// column of y are zero (no right-hand side of (3) depends on y, and `F` is linear in it), so
+    /// only the other six inputs are differentiated.
     pub fn weighted_hessian(&self, z: &ShootState, u: &Control, lambda: &ShootState) -> StageHessian {
-        type D2 = Dual2SVec64<NZU>;
-        let zd: [D2; NZ] = std::array::from_fn(|i| D2::from_re(z[i]).derivative(i));
-        let ud: [D2; NU] = std::array::from_fn(|i| D2::from_re(u[i]).derivative(NZ + i));
+        const NH: usize = NZU - 1;
+        type D2 = Dual2SVec64<NH>;
+        // Input a >= 1 of (z, u) is seeded as direction a - 1; y (a = 0) is a constant.
+        let zd: [D2; NZ] = std::array::from_fn(|i| {
+            let d = D2::from_re(z[i]);
+            if i == Z_Y {
+                d
+            } else {
+                d.derivative(i - 1)
+            }
+        });
+        let ud: [D2; NU] = std::array::from_fn(|i| D2::from_re(u[i]).derivative(NZ - 1 + i));
         let out = self.step_generic(zd, ud);
         let mut sum = D2::from_re(0.0);
         for (o, &l) in out.iter().zip(lambda.iter()) {
-            sum += *o * l;
+            sum += o.clone() * l;
         }
-        sum.v2
-            .unwrap_generic(nalgebra::Const::<NZU>, nalgebra::Const::<NZU>)
+        let h = sum
+            .v2
+            .unwrap_generic(nalgebra::Const::<NH>, nalgebra::Const::<NH>);
+        let mut full = StageHessian::zeros();
+        full.fixed_view_mut::<NH, NH>(1, 1).copy_from(&h);
+        full
     }
 }

@@ -23,12 +23,12 @@
 //! (after at least one QP, so that the multipliers are the QP's); it stops otherwise at the
 //! iteration cap, a deadline, a failed QP or a failed line search, and says which.
 
-use super::filter::{Filter, LineSearchPoint};
+use super::globalisation::{Filter, LineSearchPoint, Merit};
 use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap, StageHessian, NZ, NZU,
 };
 use super::subproblem::{Layout, ShootingQp};
-use crate::config::{HessianKind, MpcConfig, SqpConfig};
+use crate::config::{Globalisation, HessianKind, MpcConfig, SqpConfig};
 use nalgebra::SymmetricEigen;
 use crate::qp::QpData;
 use clarabel::solver::SolverStatus;
@@ -51,7 +51,7 @@ pub enum SqpExit {
     /// constraints cannot be met, as from a state below the speed bound that cannot accelerate
     /// back above it in one step).
     QpFailed(SolverStatus),
-    /// No step length down to 1e-8 was acceptable to the filter.
+    /// No step length down to 1e-8 was accepted by the line search.
     LineSearch,
 }
 
@@ -83,8 +83,16 @@ pub struct SqpSummary {
 /// led to it (0 for the start).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IterationRecord {
-    /// KKT residual at the iterate.
+    /// KKT residual at the iterate (the largest of the four parts below).
     pub kkt_residual: f64,
+    /// Stationarity residual `||Pw + q + J'y||_inf`.
+    pub stationarity: f64,
+    /// Largest shooting defect.
+    pub defect: f64,
+    /// Largest bound violation or negative inequality multiplier.
+    pub violation: f64,
+    /// Largest complementarity product.
+    pub complementarity: f64,
     /// Step length of the line search that produced it.
     pub step: f64,
 }
@@ -106,6 +114,7 @@ pub struct Sqp {
     hess: Vec<StageHessian>,
     history: Vec<IterationRecord>,
     filter: Filter,
+    merit: Merit,
     /// The last iterate of the running solve that keeps the bounds with small defects.
     usable: Vec<f64>,
 }
@@ -144,6 +153,7 @@ impl Sqp {
             hess: vec![StageHessian::zeros(); n],
             history: Vec::with_capacity(config.sqp.max_iterations as usize + 1),
             filter: Filter::with_capacity(config.sqp.max_iterations as usize + 1),
+            merit: Merit::new(),
             usable: vec![0.0; layout.vars()],
         }
     }
@@ -166,6 +176,25 @@ impl Sqp {
     /// The iterate, to set a starting point before [`Self::solve`].
     pub fn iterate_mut(&mut self) -> &mut [f64] {
         &mut self.w
+    }
+
+    /// Sets the multiplier estimates for the next solve: the previous solve's shooting
+    /// multipliers shifted by `shift` stages (the tail repeats the last stage's), or zero when
+    /// `shift` is `None` (cold start: the first QP then has the Gauss-Newton Hessian). The
+    /// inequality multipliers start at zero.
+    pub fn start_multipliers(&mut self, shift: Option<usize>) {
+        let n = self.layout().n;
+        let n_eq = self.layout().equalities();
+        match shift {
+            Some(s) if s < n => {
+                self.y.copy_within(NZ * s..n_eq, 0);
+                for k in n - s..n {
+                    self.y.copy_within(NZ * (n - s - 1)..NZ * (n - s), NZ * k);
+                }
+                self.y[n_eq..].fill(0.0);
+            }
+            _ => self.y.fill(0.0),
+        }
     }
 
     /// KKT residual and step length of every iterate of the last solve (the start first).
@@ -238,7 +267,9 @@ impl Sqp {
                 };
                 let u = Control::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
                 let lambda = ShootState::from_fn(|i, _| self.y[NZ * k + i]);
-                h -= self.map.weighted_hessian(&z, &u, &lambda);
+                if lambda != ShootState::zeros() {
+                    h -= self.map.weighted_hessian(&z, &u, &lambda);
+                }
                 if k == 0 {
                     // z_0 is the fixed current state, not a variable: only the u_0 block counts.
                     for a in 0..NZ {
@@ -264,12 +295,13 @@ impl Sqp {
     pub fn solve(&mut self, z0: &ShootState, data: &QpData, deadline: Option<Instant>) -> SqpSummary {
         self.qp.set_bounds(data);
         self.qp.set_deadline(deadline);
-        self.y.fill(0.0);
         self.history.clear();
         let (mut iterations, mut qp_iterations) = (0, 0);
         let mut last_qp_status = SolverStatus::Unsolved;
         let (mut defect, mut theta) = self.linearise(z0);
         self.filter.reset(theta);
+        self.merit.reset();
+        let use_filter = self.settings.globalisation == Globalisation::Filter;
         let mut step = 0.0;
         let mut saved: Option<(f64, f64, f64)> = None;
         let exit = loop {
@@ -283,6 +315,10 @@ impl Sqp {
                 .max(complementarity);
             self.history.push(IterationRecord {
                 kkt_residual: kkt,
+                stationarity,
+                defect,
+                violation: violation.max(dual_violation),
+                complementarity,
                 step,
             });
             if violation <= self.settings.kkt_tol && defect <= self.settings.usable_defect {
@@ -316,6 +352,11 @@ impl Sqp {
             {
                 *d = xq - wi;
             }
+            let n_eq = self.layout().equalities();
+            let y_eq_max = self.qp.dual()[..n_eq]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            self.merit.update_penalty(y_eq_max);
             let current = LineSearchPoint {
                 theta,
                 f: self.qp.cost(&self.w),
@@ -328,8 +369,13 @@ impl Sqp {
                 }
                 let (_, trial_theta) = self.defects(z0, &self.trial);
                 let trial_f = self.qp.cost(&self.trial);
-                if let Some(augment) = self.filter.accept(&current, step, trial_theta, trial_f) {
-                    break Some(augment);
+                if use_filter {
+                    if let Some(augment) = self.filter.accept(&current, step, trial_theta, trial_f)
+                    {
+                        break Some(augment);
+                    }
+                } else if self.merit.accept(&current, step, trial_theta, trial_f) {
+                    break Some(false);
                 }
                 step *= 0.5;
                 if step < MIN_STEP {

@@ -1,14 +1,21 @@
-//! The filter line search of the SQP (Fletcher-Leyffer, in the form of Waechter and Biegler's
+//! The line searches of the SQP: on the exact l1 merit function ([`Merit`]) or by a filter
+//! ([`Filter`]), chosen by `sqp.globalisation`.
+//!
+//! Merit: `phi(w) = f(w) + mu ||c(w)||_1` with `c` the shooting defects; `mu` is raised to 1.1
+//! times the largest shooting multiplier of the QP when needed, which makes every QP direction
+//! (convex QP, PSD Hessian) a descent direction of `phi`; Armijo backtracking picks the step.
+//!
+//! Filter: the filter line search of the SQP (Fletcher-Leyffer, in the form of Waechter and Biegler's
 //! IPOPT, without a restoration phase): a trial point is accepted when it improves the
 //! infeasibility `theta` (l1 norm of the shooting defects) or the cost `f` enough relative to
 //! the current iterate and to every point in the filter; near feasibility, on a descent
 //! direction, it must instead decrease the cost by the Armijo rule (the switching condition).
 //!
-//! Why not an l1 merit function: the Gauss-Newton direction of this OCP often moves the
-//! uncosted states of the horizon's tail (yaw rate, lateral speed) a lot, and the defect it
-//! leaves there is priced by the penalty at many times the cost decrease, so the merit backtracks
-//! to tiny steps for many iterations (measured: 20-50 iterations per solve at steps of 1/32),
-//! where the filter takes the full step and lets the next iterations remove the defect.
+//! Measured on this OCP (see the module doc of [`super::sqp`]): with the Gauss-Newton Hessian
+//! the merit backtracks to tiny steps for many iterations (the direction moves the uncosted tail
+//! states a lot and the defect this leaves is priced above the cost decrease), while the filter
+//! takes full steps that diverge; with the exact Hessian the merit converges in a few iterations
+//! and the filter may wander to large defects it then cannot leave (no restoration phase).
 
 /// Margin on the infeasibility in the acceptance tests.
 const GAMMA_THETA: f64 = 1e-5;
@@ -121,5 +128,47 @@ impl Filter {
         {
             *worst = entry;
         }
+    }
+}
+
+/// The l1 merit line search state of one solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Merit {
+    mu: f64,
+}
+
+impl Default for Merit {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Merit {
+    /// Penalty zero: it is set from the first QP's multipliers.
+    pub fn new() -> Self {
+        Self { mu: 0.0 }
+    }
+
+    /// Resets the penalty for a new solve.
+    pub fn reset(&mut self) {
+        self.mu = 0.0;
+    }
+
+    /// The penalty parameter.
+    pub fn penalty(&self) -> f64 {
+        self.mu
+    }
+
+    /// Raises the penalty to 1.1 times `multiplier_max` (the largest absolute shooting
+    /// multiplier of the QP) when it is below.
+    pub fn update_penalty(&mut self, multiplier_max: f64) {
+        self.mu = self.mu.max(1.1 * multiplier_max);
+    }
+
+    /// Armijo test of a trial point `(theta, f)` reached with step length `step` from `current`.
+    pub fn accept(&self, current: &LineSearchPoint, step: f64, theta: f64, f: f64) -> bool {
+        let phi0 = current.f + self.mu * current.theta;
+        let slope = current.slope - self.mu * current.theta;
+        f + self.mu * theta <= phi0 + ARMIJO * step * slope.min(0.0)
     }
 }
