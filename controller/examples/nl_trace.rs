@@ -34,7 +34,12 @@ impl Controller for Traced {
             .map(|h| {
                 format!(
                     "{:.1e}@{} (s{:.0e} d{:.0e} v{:.0e} c{:.0e})",
-                    h.kkt_residual, h.step, h.stationarity, h.defect, h.violation, h.complementarity
+                    h.kkt_residual,
+                    h.step,
+                    h.stationarity,
+                    h.defect,
+                    h.violation,
+                    h.complementarity
                 )
             })
             .collect();
@@ -103,7 +108,10 @@ fn timing() {
     for _ in 0..3000 {
         acc += map.step_with_jacobians(&z, &u).1[(1, 1)];
     }
-    println!("jacobians {:.2} us", t.elapsed().as_secs_f64() / 3000.0 * 1e6);
+    println!(
+        "jacobians {:.2} us",
+        t.elapsed().as_secs_f64() / 3000.0 * 1e6
+    );
     let t = std::time::Instant::now();
     for _ in 0..3000 {
         acc += map.weighted_hessian(&z, &u, &z)[(1, 1)];
@@ -113,5 +121,8 @@ fn timing() {
     for _ in 0..3000 {
         acc += map.step(&z, &u)[1];
     }
-    println!("step {:.2} us ({acc})", t.elapsed().as_secs_f64() / 3000.0 * 1e6);
+    println!(
+        "step {:.2} us ({acc})",
+        t.elapsed().as_secs_f64() / 3000.0 * 1e6
+    );
 }

@@ -63,9 +63,9 @@ impl Formulation {
                 .split_once("-cr")
                 .and_then(|(_, cr)| cr.parse().ok())
                 .unwrap_or(100.0),
-            Formulation::LocalLinear
-            | Formulation::LocalLinearApplied
-            | Formulation::Nonlinear => 100.0,
+            Formulation::LocalLinear | Formulation::LocalLinearApplied | Formulation::Nonlinear => {
+                100.0
+            }
         }
     }
 

@@ -91,13 +91,7 @@ impl Filter {
     /// Decides a trial point `(theta, f)` reached with step length `step` from `current`.
     /// Returns `Some(augment)` when it is accepted, `augment` saying whether `current` must be
     /// added to the filter (see [`Self::augment`]); `None` when it is rejected.
-    pub fn accept(
-        &self,
-        current: &LineSearchPoint,
-        step: f64,
-        theta: f64,
-        f: f64,
-    ) -> Option<bool> {
+    pub fn accept(&self, current: &LineSearchPoint, step: f64, theta: f64, f: f64) -> Option<bool> {
         if theta > self.theta_max || self.entries.iter().any(|&(t, g)| theta >= t && f >= g) {
             return None;
         }
@@ -121,11 +115,7 @@ impl Filter {
         self.entries.retain(|&(t, g)| t < entry.0 || g < entry.1);
         if self.entries.len() < self.entries.capacity() {
             self.entries.push(entry);
-        } else if let Some(worst) = self
-            .entries
-            .iter_mut()
-            .max_by(|a, b| a.0.total_cmp(&b.0))
-        {
+        } else if let Some(worst) = self.entries.iter_mut().max_by(|a, b| a.0.total_cmp(&b.0)) {
             *worst = entry;
         }
     }

@@ -155,8 +155,7 @@ impl Controller for NonlinearMpc {
         let z0 = reduce(xi);
         self.bounds.fill(xi, &mut self.data);
         self.start_from(&z0);
-        self.sqp
-            .start_multipliers(self.warm.then_some(self.shift));
+        self.sqp.start_multipliers(self.warm.then_some(self.shift));
         let summary = self.sqp.solve(&z0, &self.data, deadline);
         let status = match summary.exit {
             SqpExit::Converged => SolveStatus::Optimal,

@@ -6,8 +6,8 @@
 //! on it and the OCP does not use it (the tube windows are timed from the current x and U), so
 //! leaving it out is an exact elimination, not an approximation.
 
-use kmpc_shared::Real;
 use kmpc_shared::vehicle::{Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y};
+use kmpc_shared::Real;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Dual2SVec64, DualSVec64};
 
@@ -137,7 +137,12 @@ impl ShootingMap {
     /// whole RK4 step): the dynamics' part of the Lagrangian Hessian of a stage. The row and
     /// column of y are zero (no right-hand side of (3) depends on y, and `F` is linear in it), so
     /// only the other six inputs are differentiated.
-    pub fn weighted_hessian(&self, z: &ShootState, u: &Control, lambda: &ShootState) -> StageHessian {
+    pub fn weighted_hessian(
+        &self,
+        z: &ShootState,
+        u: &Control,
+        lambda: &ShootState,
+    ) -> StageHessian {
         const NH: usize = NZU - 1;
         type D2 = Dual2SVec64<NH>;
         // Input a >= 1 of (z, u) is seeded as direction a - 1; y (a = 0) is a constant.
@@ -153,7 +158,7 @@ impl ShootingMap {
         let out = self.step_generic(zd, ud);
         let mut sum = D2::from_re(0.0);
         for (o, &l) in out.iter().zip(lambda.iter()) {
-            sum += o.clone() * l;
+            sum += *o * l;
         }
         let h = sum
             .v2

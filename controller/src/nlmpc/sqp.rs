@@ -1,20 +1,28 @@
 //! Sequential quadratic programming on the multiple-shooting NLP, in the structure acados uses
 //! with an external QP solver: linearise the shooting constraints at the iterate (exact
-//! Jacobians), solve the QP subproblem ([`super::subproblem`], Clarabel), then a backtracking
-//! line search on the exact l1 merit function, until the KKT residual is small.
+//! Jacobians) and build the Hessian, solve the QP subproblem ([`super::subproblem`], Clarabel),
+//! then a backtracking line search, until the KKT residual is small.
 //!
-//! Hessian: Gauss-Newton, i.e. the cost Hessian `P`. The cost (23) is quadratic in the variables,
-//! so this drops only the curvature of the dynamics weighted by their multipliers. It is
-//! constant and positive semidefinite (positive definite on the controls and slacks), so the QP
-//! is convex without regularisation, nothing in the Hessian is recomputed, and Clarabel's
-//! factorisation pattern never changes. The price: convergence is quadratic when the optimal
-//! multipliers of the dynamics vanish (zero-residual problems) and linear otherwise, with a
-//! rate set by the neglected curvature; with the warm start a few iterations suffice.
+//! Hessian (`sqp.hessian`): by default the exact Hessian of the Lagrangian, i.e. the cost
+//! Hessian minus, per stage, the Hessian of `y_k' F(z_k, u_k)` over `(z_k, u_k)` (second-order
+//! dual numbers through the RK4 step, with the multiplier estimates `y_k` of the shooting
+//! constraints). It is block diagonal over the stages; each 7 x 7 block is projected onto the
+//! positive semidefinite matrices (negative eigenvalues clipped to zero) so that the QP stays
+//! convex for Clarabel. Why not Gauss-Newton (the cost Hessian alone, constant, since the cost
+//! is quadratic): measured on this OCP, its full steps diverge near the solution (the neglected
+//! curvature of the tire forces weighted by the multipliers of the active tube is larger than
+//! the cost's, in particular the tiny `2 dt w_ax` on a_x), and damped by a merit line search it
+//! needed 20-50 iterations per solve. With the exact Hessian the iterations converge fast until
+//! the projection matters (the blocks have small negative eigenvalues in the uncosted
+//! yaw-rate / lateral-speed / speed directions), after which the rate is linear, about 0.5; the
+//! default `kkt_tol` of 1e-5 stops there. The Gauss-Newton variant is kept as an option.
 //!
-//! Globalisation: a filter line search ([`super::filter`]) on the cost and the l1 norm of the
-//! shooting defects `c`. The inequalities are linear and every iterate keeps them: the start is
-//! made to satisfy them, every QP solution does, and the line search moves on segments between
-//! the two.
+//! Globalisation (`sqp.globalisation`, [`super::globalisation`]): a filter line search (default)
+//! or an l1 merit line search, on the cost and the l1 norm of the shooting defects `c`. The
+//! inequalities are linear and every iterate keeps them: the start is made to satisfy them, every
+//! QP solution does, and the line search moves on segments between the two. Measured on a 6 x 6
+//! sample of the paper grid: filter 36/36 passed, merit 35/36 (it backtracks to steps of 1/64 for
+//! tens of iterations on the hardest points).
 //!
 //! Termination: the KKT residual of the NLP at the iterate, with the multipliers of the QPs
 //! (updated with the accepted step length), is the largest of the stationarity residual
@@ -29,10 +37,10 @@ use super::shooting::{
 };
 use super::subproblem::{Layout, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, SqpConfig};
-use nalgebra::SymmetricEigen;
 use crate::qp::QpData;
 use clarabel::solver::SolverStatus;
 use kmpc_shared::vehicle::Control;
+use nalgebra::SymmetricEigen;
 use std::time::Instant;
 
 /// Smallest step length tried before the line search gives up.
@@ -292,7 +300,12 @@ impl Sqp {
     /// current iterate (which should keep the linear bounds: see [`super::NonlinearMpc`]); stops
     /// at `deadline` if given. Ends with the final iterate in [`Self::iterate`], or, when that is
     /// not usable but an earlier one was, with the last usable one. No allocation.
-    pub fn solve(&mut self, z0: &ShootState, data: &QpData, deadline: Option<Instant>) -> SqpSummary {
+    pub fn solve(
+        &mut self,
+        z0: &ShootState,
+        data: &QpData,
+        deadline: Option<Instant>,
+    ) -> SqpSummary {
         self.qp.set_bounds(data);
         self.qp.set_deadline(deadline);
         self.history.clear();
@@ -395,7 +408,10 @@ impl Sqp {
             (defect, theta) = self.linearise(z0);
         };
         let (mut bound_violation, _, _) = self.qp.inequality_residual(&self.w, &self.y);
-        let mut kkt_residual = self.history.last().map_or(f64::INFINITY, |r| r.kkt_residual);
+        let mut kkt_residual = self
+            .history
+            .last()
+            .map_or(f64::INFINITY, |r| r.kkt_residual);
         let usable = match saved {
             Some(_) if exit == SqpExit::Converged => true,
             Some((kkt, saved_defect, violation)) => {

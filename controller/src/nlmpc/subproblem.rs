@@ -205,7 +205,8 @@ impl ShootingQp {
 
         // A as triplets (row, col, value, slot): slot Some((true, i)) is a_slot[i], (false, i)
         // b_slot[i].
-        let mut triplets: Vec<(usize, usize, f64, Option<(bool, usize)>)> = Vec::new();
+        type Triplet = (usize, usize, f64, Option<(bool, usize)>);
+        let mut triplets: Vec<Triplet> = Vec::new();
         let mut row = 0;
         for k in 0..n {
             for i in 0..NZ {
@@ -452,7 +453,9 @@ impl ShootingQp {
         self.solver
             .update_P(&self.p_values)
             .expect("P keeps its sparsity");
-        self.solver.update_q(&self.q_qp).expect("q keeps its length");
+        self.solver
+            .update_q(&self.q_qp)
+            .expect("q keeps its length");
     }
 
     /// The cost Hessian's entry for stage `k`'s inputs `a`, `c` (diagonal).
@@ -488,8 +491,8 @@ impl ShootingQp {
     /// Jacobian at the iterate it was linearised at).
     pub fn stationarity(&self, w: &[f64], y: &[f64]) -> f64 {
         let mut worst: f64 = 0.0;
-        for col in 0..w.len() {
-            let mut g = self.p_diag[col] * w[col] + self.q[col];
+        for (col, &wc) in w.iter().enumerate() {
+            let mut g = self.p_diag[col] * wc + self.q[col];
             for nz in self.colptr[col]..self.colptr[col + 1] {
                 g += self.a_values[nz] * y[self.rowval[nz]];
             }
