@@ -5,6 +5,7 @@
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::mpc::{Controller, LinearMpc};
+use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::local::LocalLinearModel;
 use kmpc_controller::predict::PredictionModel;
@@ -128,4 +129,29 @@ fn ll_mpc_solve_allocates_nothing_outside_clarabel() {
         &scenario,
     );
     assert_clarabel_bounded("LL-MPC", counts);
+}
+
+#[test]
+fn nl_mpc_solve_allocates_only_inside_clarabel() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let mut mpc = NonlinearMpc::new(&config, &scenario, &params);
+    let states = closed_loop_states(&mut mpc, &scenario);
+    assert!(states.len() > 20, "the closed-loop run produced states");
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    let mut qps = 0;
+    let whole = allocations_during(|| {
+        for (t, xi, u) in &states {
+            qps += mpc.solve(*t, xi, u, &mut plan).iterations as usize;
+        }
+    });
+    // Everything of ours (shooting map and its derivatives, Hessian projection, QP updates,
+    // KKT residuals, line search, warm start) is preallocated; what remains is Clarabel's
+    // per-solve() allocation (its timer maps): one per QP, measured.
+    println!("NL-MPC: {whole} allocations in {} solves with {qps} QPs", states.len());
+    assert!(qps >= states.len(), "every solve ran a QP");
+    assert!(whole <= qps, "NL-MPC: {whole} allocations for {qps} QPs");
 }

@@ -5,11 +5,12 @@
 //! Variables (absolute, not steps) `w = [u_0, .., u_{N-1}, z_1, .., z_N, s, s_psi]` with controls
 //! `u_k = [a_x, delta_f]`, shooting states `z_k = [y, r, V, psi, U]` and the tube and heading
 //! slacks. The cost (23) and every inequality are the same as in the linear MPCs' QP
-//! ([`crate::qp`]): `1/2 w'Pw + q'w` with `P` diagonal (`2 dt w` on a_x, delta_f, y, psi; `2 T_p w_sy`
-//! and `2 T_p w_spsi` on the slacks; zero on r, V, U) and `q` the linear exact-penalty weights
-//! of the slacks. Since the cost is quadratic in `w`, the Gauss-Newton Hessian is `P` itself,
-//! constant over the iterations; writing the QP in absolute variables keeps `q` constant too, so
-//! an iteration updates only the Jacobian blocks of `A` and the right-hand side of the dynamics.
+//! ([`crate::qp`]): `1/2 w'Dw + q'w` with `D` diagonal (`2 dt w` on a_x, delta_f, y, psi;
+//! `2 T_p w_sy` and `2 T_p w_spsi` on the slacks; zero on r, V, U) and `q` the linear
+//! exact-penalty weights of the slacks. The QP's `P` is the Hessian model of the SQP
+//! ([`super::sqp`]): block diagonal over the stages' inputs `(z_k, u_k)` (fixed sparsity, values
+//! updated each iteration); with Gauss-Newton it is `D`. Its linear term `q + (D - P) wb` centres
+//! the model at the iterate `wb`, so the QP's objective has the cost's gradient there.
 //!
 //! Rows (`A w + s = b`, `s` in the cones), in order:
 //! - `5N` equalities (zero cone), the linearised shooting constraints
