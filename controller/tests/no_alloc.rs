@@ -151,7 +151,10 @@ fn nl_mpc_solve_allocates_only_inside_clarabel() {
     // Everything of ours (shooting map and its derivatives, Hessian projection, QP updates,
     // KKT residuals, line search, warm start) is preallocated; what remains is Clarabel's
     // per-solve() allocation (its timer maps): one per QP, measured.
-    println!("NL-MPC: {whole} allocations in {} solves with {qps} QPs", states.len());
+    println!(
+        "NL-MPC: {whole} allocations in {} solves with {qps} QPs",
+        states.len()
+    );
     assert!(qps >= states.len(), "every solve ran a QP");
     assert!(whole <= qps, "NL-MPC: {whole} allocations for {qps} QPs");
 }
