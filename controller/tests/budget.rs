@@ -53,6 +53,8 @@ impl Controller for Sleeper {
             status,
             solver_status: clarabel::solver::SolverStatus::Solved,
             iterations: 1,
+            qp_iterations: 1,
+            kkt_residual: 0.0,
             solve_time: start.elapsed().as_secs_f64(),
             objective: 0.0,
             slack: 0.0,
