@@ -3,9 +3,11 @@
 //! Offline (in [`KoopmanPredictor::new`]): `A_d = exp(A dt)`, `Gamma = int_0^dt exp(A s) ds`, the
 //! free-response maps `M_k = C A_d^k` (k = 1..N) and the forced-response maps
 //! `L_m = C A_d^m Gamma` (m = 0..N-1), with `C` reading y and psi off the lifted state.
-//! Online (in [`PredictionModel::predict`]): lift `z0`, form `B_lin = B + sum_j z0_j N_j`, then the
-//! Markov parameters `E_m = L_m B_lin` (so `B_d = Gamma B_lin` is never formed separately) and the
-//! free response `h_k = M_k z0`: two small matrix products into preallocated buffers.
+//! Online (in [`PredictionModel::predict`]): lift `z0`; with `B_lin = B + sum_j z0_j N_j` the
+//! Markov parameters are `E_m = L_m B_lin = L_m B + sum_j z0_j (L_m N_j)`, linear in `[1, z0]`, and
+//! so is the free response `h_k = M_k z0`. Both come from one precomputed map applied to
+//! `[1, z0]`: a single matrix-vector product into a preallocated buffer (`B_lin` and
+//! `B_d = Gamma B_lin` are never formed; this halves the prediction's arithmetic).
 
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
@@ -22,16 +24,15 @@ pub struct KoopmanPredictor {
     name: String,
     dt: f64,
     model: KoopmanModel,
-    /// Rows `2(k-1) + c` hold output `c` of `M_k = C A_d^k`.
-    free_maps: DMatrix<f64>,
-    /// Rows `2m + c` hold output `c` of `L_m = C A_d^m Gamma`.
-    markov_maps: DMatrix<f64>,
+    /// The prediction map applied to `[1, z0]`: row `4m + 2c_out + c_in` gives entry
+    /// `(c_out, c_in)` of `E_m`, row `4N + 2(k-1) + c` output `c` of `h_k` (without the offset).
+    map: DMatrix<f64>,
     /// Constant part of the outputs (psi is stored scaled and shifted in the basis).
     offset: [f64; 2],
-    z0: DVector<f64>,
-    b_lin: DMatrix<f64>,
-    free: DVector<f64>,
-    markov: DMatrix<f64>,
+    /// `[1, z0]`.
+    one_z0: DVector<f64>,
+    /// `map * [1, z0]`.
+    stacked: DVector<f64>,
 }
 
 impl KoopmanPredictor {
@@ -47,30 +48,41 @@ impl KoopmanPredictor {
         let mut c_pow = DMatrix::zeros(2, nz);
         c_pow[(OUT_Y, Y)] = 1.0;
         c_pow[(OUT_PSI, psi_row)] = psi_scale;
-        let mut free_maps = DMatrix::zeros(2 * steps, nz);
-        let mut markov_maps = DMatrix::zeros(2 * steps, nz);
+        // Column 0 multiplies the 1, column 1 + j multiplies z0_j.
+        let mut map = DMatrix::zeros(6 * steps, 1 + nz);
         for m in 0..steps {
-            markov_maps.rows_mut(2 * m, 2).copy_from(&(&c_pow * &gamma));
+            let l_m = &c_pow * &gamma;
+            for (col, input_map) in std::iter::once(&model.b).chain(&model.n).enumerate() {
+                let e = &l_m * input_map; // 2 x 2: L_m B or L_m N_j
+                for c_out in 0..2 {
+                    for c_in in 0..NU {
+                        map[(4 * m + 2 * c_out + c_in, col)] = e[(c_out, c_in)];
+                    }
+                }
+            }
             c_pow = &c_pow * &a_d;
-            free_maps.rows_mut(2 * m, 2).copy_from(&c_pow);
+            for c in 0..2 {
+                for j in 0..nz {
+                    map[(4 * steps + 2 * m + c, 1 + j)] = c_pow[(c, j)];
+                }
+            }
         }
+        let mut one_z0 = DVector::zeros(1 + nz);
+        one_z0[0] = 1.0;
         Self {
             name: name.to_string(),
             dt,
             model,
-            free_maps,
-            markov_maps,
+            map,
             offset,
-            z0: DVector::zeros(nz),
-            b_lin: DMatrix::zeros(nz, NU),
-            free: DVector::zeros(2 * steps),
-            markov: DMatrix::zeros(2 * steps, NU),
+            one_z0,
+            stacked: DVector::zeros(6 * steps),
         }
     }
 
     /// True when the offline maps were computed for prediction step `dt` and `steps` steps.
     pub fn fits(&self, dt: f64, steps: usize) -> bool {
-        self.dt == dt && self.free.len() == 2 * steps
+        self.dt == dt && self.stacked.len() == 6 * steps
     }
 
     /// The Koopman model.
@@ -85,19 +97,20 @@ impl PredictionModel for KoopmanPredictor {
     }
 
     fn predict(&mut self, xi: &State, _u_applied: &Control, data: &mut QpData) {
-        self.model.basis.lift_into(xi, self.z0.as_mut_slice());
-        self.model.b_lin_into(self.z0.as_slice(), &mut self.b_lin);
-        self.markov_maps.mul_to(&self.b_lin, &mut self.markov);
-        self.free_maps.mul_to(&self.z0, &mut self.free);
-        for (k, (e, h)) in data.markov.iter_mut().zip(data.free.iter_mut()).enumerate() {
-            *e = Matrix2::new(
-                self.markov[(2 * k, 0)],
-                self.markov[(2 * k, 1)],
-                self.markov[(2 * k + 1, 0)],
-                self.markov[(2 * k + 1, 1)],
-            );
-            h[OUT_Y] = self.free[2 * k] + self.offset[OUT_Y];
-            h[OUT_PSI] = self.free[2 * k + 1] + self.offset[OUT_PSI];
+        self.model
+            .basis
+            .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);
+        self.map.mul_to(&self.one_z0, &mut self.stacked);
+        let (markov, free) = self.stacked.as_slice().split_at(4 * data.markov.len());
+        for ((e, h), (em, hk)) in data
+            .markov
+            .iter_mut()
+            .zip(data.free.iter_mut())
+            .zip(markov.chunks_exact(4).zip(free.chunks_exact(2)))
+        {
+            *e = Matrix2::new(em[0], em[1], em[2], em[3]);
+            h[OUT_Y] = hk[0] + self.offset[OUT_Y];
+            h[OUT_PSI] = hk[1] + self.offset[OUT_PSI];
         }
     }
 }
