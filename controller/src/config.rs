@@ -54,6 +54,10 @@ pub struct OcpConfig {
     pub tube_margin: f64,
     /// Widening of each gate's time window by this much travel on both sides [m].
     pub window_padding: f64,
+    /// Prediction steps per free control move: 1 (the default, the paper's OCP) leaves every
+    /// step's control free; b > 1 holds each control for b steps (move blocking), which changes
+    /// the OCP and shrinks the QP (see README, Performance).
+    pub move_block: usize,
     /// Cost weights.
     pub weights: Weights,
 }
@@ -204,6 +208,13 @@ impl MpcConfig {
         }
         if o.psi_max <= 0.0 || o.psi_max >= std::f64::consts::FRAC_PI_2 {
             return Err(bad("ocp.psi_max", o.psi_max, "must be in (0, pi/2)"));
+        }
+        if o.move_block == 0 || o.move_block > n.round() as usize {
+            return Err(bad(
+                "ocp.move_block",
+                o.move_block as f64,
+                "must be at least 1 and at most the number of steps",
+            ));
         }
         if s.max_iter == 0 {
             return Err(bad("solver.max_iter", 0.0, "must be at least 1"));

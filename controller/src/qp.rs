@@ -1,14 +1,15 @@
 //! The semi-condensed QP of the shared optimal control problem, built once and solved by a
 //! Clarabel solver that is updated in place.
 //!
-//! Variables `w = [u_0, .., u_{N-1}, o_1, .., o_N, s, s_psi, U_1, .., U_N]` with controls
-//! `u_k = [a_x, delta_f]`, predicted outputs `o_k = [y_k, psi_k]`, one tube slack `s` (27), one
+//! Variables `w = [u_0, .., u_{M-1}, o_1, .., o_N, s, s_psi, U_1, .., U_N]` with control moves
+//! `u_m = [a_x, delta_f]` (`M = N` by default: one free control per prediction step; with move
+//! blocking, `ocp.move_block` = b > 1, move `m` holds steps `m b .. m b + b - 1`, `M = ceil(N/b)`), predicted outputs `o_k = [y_k, psi_k]`, one tube slack `s` (27), one
 //! heading slack `s_psi` and the predicted speeds `U_k` (exact for every model, since U' = a_x).
 //! The heading bound (26) is meant hard; it is softened with an exact penalty (linear plus
 //! quadratic) so that the QP stays feasible when a prediction model cannot keep it, while the
 //! slack is zero whenever the bound can be met. The prediction enters only as
 //! the equality `o = G u + h`, with `G` block lower-triangular Toeplitz built from the Markov
-//! parameters `E_m` (`o_k = h_k + sum_{j<k} E_{k-1-j} u_j`). Keeping `o` as variables leaves `P`
+//! parameters `E_m` (`o_k = h_k + sum_{j<k} E_{k-1-j} u_{move(j)}`). Keeping `o` as variables leaves `P`
 //! diagonal and `A` sparse (semi-condensed); condensing `o` out would make `P` a dense 60 x 60
 //! matrix and the tube rows dense, which measured about twice as slow with Clarabel.
 //!
@@ -17,16 +18,21 @@
 //! - `2N` equalities `G u - o = -h` (zero cone);
 //! - `N` equalities `U_k - U_{k-1} - dt a_x,k-1 = 0` with `U_0 = U_c` (zero cone; a sparse chain
 //!   instead of dense rows `U_c + dt sum a_x`, which cost about 30% more time per solve);
-//! - `2N` upper and `2N` lower control bounds (24)-(25);
+//! - `2M` upper and `2M` lower control bounds (24)-(25);
 //! - `2N` heading bounds (26): `psi_k - s_psi <= psi_max`, `-psi_k - s_psi <= psi_max`;
-//! - `2N` tube rows (27): `y_k - s <= y_hi,k` and `-y_k - s <= -y_lo,k`;
+//! - `2N` tube rows (27): `y_k - s <= y_hi,k` and `-y_k - s <= -y_lo,k` inside a gate window;
+//!   outside every window (band [`TUBE_OFF`] wide) the row's `y_k` coefficient is set to 0 and its
+//!   bound to [`TUBE_REST`], i.e. `-s <= 1`, implied by `s >= 0`: the sparsity stays fixed, the
+//!   row has no effect, and its slack stays of order 1 (a bound of 1000 on `y_k` instead, never
+//!   active either, cost 11% more iterations);
 //! - `2` rows `s >= 0`, `s_psi >= 0`;
 //! - `N` speed bounds `U_k >= u_min`.
 
 use crate::config::MpcConfig;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    DefaultInfo, DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
+    SupportedConeT,
 };
 use nalgebra::Matrix2;
 
@@ -66,8 +72,12 @@ impl QpData {
     }
 }
 
-/// Half-width of the band used for steps outside every gate window [m]: never active.
+/// Half-width of the band that marks a step outside every gate window [m]: a band side at or
+/// beyond it has no tube row in the QP (see [`TUBE_REST`]).
 pub const TUBE_OFF: f64 = 1.0e3;
+
+/// Bound of a tube row outside every gate window, whose `y_k` coefficient is zero: `-s <= 1`.
+pub const TUBE_REST: f64 = 1.0;
 
 /// Result of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,46 +102,71 @@ impl QpOutcome {
 
 /// The QP with its Clarabel solver; all buffers are sized in [`SemiCondensedQp::new`].
 pub struct SemiCondensedQp {
-    n: usize,
     /// The configured per-solve time limit [s] (infinite for none).
     configured_time_limit: f64,
     dt: f64,
+    arrays: QpArrays,
+    solver: DefaultSolver<f64>,
+}
+
+/// Our copies of the changing problem data (A's values, b), written from [`QpData`].
+struct QpArrays {
+    /// Prediction steps N.
+    n: usize,
+    /// Steps per control move b.
+    block: usize,
     u_min: f64,
     psi_max: f64,
     /// Non-zero values of A in CSC order (updated in place).
     a_values: Vec<f64>,
-    /// Position in `a_values` of `G[(k, c_out), (j, c_in)]`, indexed by [`Self::g_slot`].
-    g_index: Vec<usize>,
+    /// Position in `a_values` of `G[(k, c_out), (m, c_in)]` (slot `g_row_start[k - 1] + 4 m +
+    /// 2 c_out + c_in`), then of the tube rows' `y_k` coefficients (slot `tube_start + side N +
+    /// k - 1`).
+    slot_index: Vec<usize>,
+    /// First G slot of output row block `k` (k = 1..N at `k - 1`), and the slot count at `N`.
+    g_row_start: Vec<usize>,
     b: Vec<f64>,
-    solver: DefaultSolver<f64>,
 }
 
-/// Index of control component `c` of `u_k`.
-fn u_var(k: usize, c: usize) -> usize {
-    2 * k + c
+/// Index of control component `c` of move `m`.
+fn u_var(m: usize, c: usize) -> usize {
+    2 * m + c
 }
 
 impl SemiCondensedQp {
     /// Builds P, q, A, b and the cones for `config` and creates the solver (presolve off, so
     /// that data updates are accepted).
     pub fn new(config: &MpcConfig) -> Self {
+        Self::with_settings(config, Self::settings(config))
+    }
+
+    /// As [`Self::new`] with explicit Clarabel settings (for solver experiments; presolve must
+    /// stay off so that data updates are accepted).
+    pub fn with_settings(config: &MpcConfig, settings: DefaultSettings<f64>) -> Self {
         let n = config.steps();
+        let block = config.ocp.move_block;
+        let moves = n.div_ceil(block);
         let ocp = &config.ocp;
         let w = &ocp.weights;
-        let o_var = |k: usize, c: usize| 2 * n + 2 * (k - 1) + c; // k = 1..N
-        let s_var = 4 * n;
-        let s_psi_var = 4 * n + 1;
-        let speed_var = |k: usize| 4 * n + 2 + (k - 1); // k = 1..N
-        let nvar = 5 * n + 2;
+        let nu = 2 * moves;
+        let o_var = |k: usize, c: usize| nu + 2 * (k - 1) + c; // k = 1..N
+        let s_var = nu + 2 * n;
+        let s_psi_var = s_var + 1;
+        let speed_var = |k: usize| s_var + 2 + (k - 1); // k = 1..N
+        let nvar = nu + 3 * n + 2;
 
-        // P: diagonal, 1/2 w'Pw = dt sum (w_ax a^2 + w_delta delta^2 + w_y y^2 + w_psi psi^2)
-        //    + T_p w_sy s^2 (the slack is constant over the horizon).
+        // P: diagonal, 1/2 w'Pw = dt sum_k (w_ax a_k^2 + w_delta delta_k^2 + w_y y_k^2
+        //    + w_psi psi_k^2) + T_p w_sy s^2 (the slack is constant over the horizon); a move
+        //    counts once per step it holds.
         let mut p_diag = vec![0.0; nvar];
-        for k in 0..n {
-            p_diag[u_var(k, 0)] = 2.0 * ocp.dt * w.ax;
-            p_diag[u_var(k, 1)] = 2.0 * ocp.dt * w.delta;
-            p_diag[o_var(k + 1, OUT_Y)] = 2.0 * ocp.dt * w.y;
-            p_diag[o_var(k + 1, OUT_PSI)] = 2.0 * ocp.dt * w.psi;
+        for m in 0..moves {
+            let held = ((m + 1) * block).min(n) - m * block;
+            p_diag[u_var(m, 0)] = 2.0 * ocp.dt * w.ax * held as f64;
+            p_diag[u_var(m, 1)] = 2.0 * ocp.dt * w.delta * held as f64;
+        }
+        for k in 1..=n {
+            p_diag[o_var(k, OUT_Y)] = 2.0 * ocp.dt * w.y;
+            p_diag[o_var(k, OUT_PSI)] = 2.0 * ocp.dt * w.psi;
         }
         p_diag[s_var] = 2.0 * ocp.horizon * w.slack;
         p_diag[s_psi_var] = 2.0 * ocp.horizon * w.heading_slack;
@@ -146,15 +181,22 @@ impl SemiCondensedQp {
         q[s_var] = w.slack_linear;
         q[s_psi_var] = w.heading_slack_linear;
 
-        // A as triplets (row, col, value, G slot).
+        // G slots: output row block k depends on the moves that start before step k.
+        let mut g_row_start = vec![0; n + 1];
+        for k in 1..=n {
+            g_row_start[k] = g_row_start[k - 1] + 4 * moves_before(k, block);
+        }
+        let tube_start = g_row_start[n];
+
+        // A as triplets (row, col, value, slot).
         let mut triplets: Vec<(usize, usize, f64, Option<usize>)> = Vec::new();
         let mut row = 0;
         for k in 1..=n {
             for c_out in 0..2 {
-                for j in 0..k {
+                for m in 0..moves_before(k, block) {
                     for c_in in 0..2 {
-                        let slot = Self::g_slot_of(k, j, c_out, c_in);
-                        triplets.push((row, u_var(j, c_in), 0.0, Some(slot)));
+                        let slot = g_row_start[k - 1] + 4 * m + 2 * c_out + c_in;
+                        triplets.push((row, u_var(m, c_in), 0.0, Some(slot)));
                     }
                 }
                 triplets.push((row, o_var(k, c_out), -1.0, None));
@@ -166,14 +208,14 @@ impl SemiCondensedQp {
             if k > 1 {
                 triplets.push((row, speed_var(k - 1), -1.0, None));
             }
-            triplets.push((row, u_var(k - 1, 0), -ocp.dt, None));
+            triplets.push((row, u_var((k - 1) / block, 0), -ocp.dt, None));
             row += 1;
         }
         let n_eq = row;
         for sign in [1.0, -1.0] {
-            for k in 0..n {
+            for m in 0..moves {
                 for c in 0..2 {
-                    triplets.push((row, u_var(k, c), sign, None));
+                    triplets.push((row, u_var(m, c), sign, None));
                     row += 1;
                 }
             }
@@ -185,9 +227,10 @@ impl SemiCondensedQp {
                 row += 1;
             }
         }
-        for sign in [1.0, -1.0] {
+        for (side, sign) in [1.0, -1.0].into_iter().enumerate() {
             for k in 1..=n {
-                triplets.push((row, o_var(k, OUT_Y), sign, None));
+                let slot = tube_start + side * n + (k - 1);
+                triplets.push((row, o_var(k, OUT_Y), sign, Some(slot)));
                 triplets.push((row, s_var, -1.0, None));
                 row += 1;
             }
@@ -205,14 +248,13 @@ impl SemiCondensedQp {
         let mut colptr = vec![0; nvar + 1];
         let mut rowval = Vec::with_capacity(triplets.len());
         let mut a_values = Vec::with_capacity(triplets.len());
-        let n_slots = Self::g_slot_of(n, n - 1, 1, 1) + 1;
-        let mut g_index = vec![usize::MAX; n_slots];
+        let mut slot_index = vec![usize::MAX; tube_start + 2 * n];
         for (nz, &(r, c, v, slot)) in triplets.iter().enumerate() {
             colptr[c + 1] += 1;
             rowval.push(r);
             a_values.push(v);
             if let Some(s) = slot {
-                g_index[s] = nz;
+                slot_index[s] = nz;
             }
         }
         for c in 0..nvar {
@@ -224,23 +266,27 @@ impl SemiCondensedQp {
             SupportedConeT::NonnegativeConeT(m - n_eq),
         ];
         let b = vec![0.0; m];
-        let settings = Self::settings(config);
         let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
             .expect("the QP structure is valid");
         Self {
-            n,
             configured_time_limit: solver.settings().time_limit,
             dt: ocp.dt,
-            u_min: ocp.u_min,
-            psi_max: ocp.psi_max,
-            a_values,
-            g_index,
-            b,
+            arrays: QpArrays {
+                n,
+                block,
+                u_min: ocp.u_min,
+                psi_max: ocp.psi_max,
+                a_values,
+                slot_index,
+                g_row_start,
+                b,
+            },
             solver,
         }
     }
 
-    fn settings(config: &MpcConfig) -> DefaultSettings<f64> {
+    /// The Clarabel settings of `config` (presolve off, so that data updates are accepted).
+    pub fn settings(config: &MpcConfig) -> DefaultSettings<f64> {
         let s = &config.solver;
         DefaultSettingsBuilder::default()
             .verbose(false)
@@ -273,15 +319,9 @@ impl SemiCondensedQp {
             .expect("a time limit is a valid settings update");
     }
 
-    /// Slot of `G[(k, c_out), (j, c_in)]` (k = 1..N, j < k) in the G index table.
-    fn g_slot_of(k: usize, j: usize, c_out: usize, c_in: usize) -> usize {
-        let block = (k - 1) * k / 2 + j; // blocks of rows 1..k-1 come first
-        4 * block + 2 * c_out + c_in
-    }
-
     /// Number of prediction steps N.
     pub fn steps(&self) -> usize {
-        self.n
+        self.arrays.n
     }
 
     /// Writes `data` into A and b and solves (see [`Self::update`] and [`Self::solve_updated`]).
@@ -292,59 +332,13 @@ impl SemiCondensedQp {
 
     /// Writes `data` into the solver's A and b in place; no allocation.
     pub fn update(&mut self, data: &QpData) {
-        let n = self.n;
-        for k in 1..=n {
-            for j in 0..k {
-                let e = &data.markov[k - 1 - j];
-                for c_out in 0..2 {
-                    for c_in in 0..2 {
-                        self.a_values[self.g_index[Self::g_slot_of(k, j, c_out, c_in)]] =
-                            e[(c_out, c_in)];
-                    }
-                }
-            }
-        }
-        let mut row = 0;
-        let b = &mut self.b;
-        for k in 0..n {
-            for c in 0..2 {
-                b[row] = -data.free[k][c];
-                row += 1;
-            }
-        }
-        for k in 0..n {
-            b[row] = if k == 0 { data.speed } else { 0.0 };
-            row += 1;
-        }
-        for bound in [data.u_hi, data.u_lo.map(|v| -v)] {
-            for _ in 0..n {
-                b[row] = bound[0];
-                b[row + 1] = bound[1];
-                row += 2;
-            }
-        }
-        for _ in 0..2 * n {
-            b[row] = self.psi_max;
-            row += 1;
-        }
-        for side in 0..2 {
-            for band in &data.tube {
-                b[row] = if side == 0 { band[1] } else { -band[0] };
-                row += 1;
-            }
-        }
-        b[row] = 0.0;
-        b[row + 1] = 0.0;
-        row += 2;
-        for _ in 0..n {
-            b[row] = -self.u_min;
-            row += 1;
-        }
-        debug_assert_eq!(row, b.len());
+        self.arrays.write(data);
         self.solver
-            .update_A(&self.a_values)
+            .update_A(&self.arrays.a_values)
             .expect("A keeps its sparsity");
-        self.solver.update_b(&self.b).expect("b keeps its length");
+        self.solver
+            .update_b(&self.arrays.b)
+            .expect("b keeps its length");
     }
 
     /// Runs Clarabel on the data of the last [`Self::update`].
@@ -358,31 +352,114 @@ impl SemiCondensedQp {
         }
     }
 
-    /// The optimal controls of the last solve, `u_k = [a_x, delta_f]`.
+    /// The optimal control of step `k` (k = 0..N-1) of the last solve, `[a_x, delta_f]`.
     pub fn control(&self, k: usize) -> [f64; 2] {
         let x = &self.solver.solution.x;
-        [x[u_var(k, 0)], x[u_var(k, 1)]]
+        let m = k / self.arrays.block;
+        [x[u_var(m, 0)], x[u_var(m, 1)]]
     }
 
     /// The predicted outputs `o_k = [y_k, psi_k]` (k = 1..N) of the last solve.
     pub fn output(&self, k: usize) -> [f64; 2] {
         let x = &self.solver.solution.x;
-        let i = 2 * self.n + 2 * (k - 1);
+        let i = self.arrays.o_start() + 2 * (k - 1);
         [x[i], x[i + 1]]
     }
 
     /// The tube slack of the last solve.
     pub fn slack(&self) -> f64 {
-        self.solver.solution.x[4 * self.n]
+        self.solver.solution.x[self.arrays.o_start() + 2 * self.arrays.n]
     }
 
     /// The heading slack of the last solve [rad].
     pub fn heading_slack(&self) -> f64 {
-        self.solver.solution.x[4 * self.n + 1]
+        self.solver.solution.x[self.arrays.o_start() + 2 * self.arrays.n + 1]
+    }
+
+    /// Clarabel's information on the last solve (iterations, residuals, the KKT factor's size).
+    pub fn solver_info(&self) -> &DefaultInfo<f64> {
+        &self.solver.info
     }
 
     /// Prediction step [s].
     pub fn dt(&self) -> f64 {
         self.dt
+    }
+}
+
+/// Number of moves that start before step `k` (k = 1..N), those `o_k` depends on.
+fn moves_before(k: usize, block: usize) -> usize {
+    (k - 1) / block + 1
+}
+
+impl QpArrays {
+    /// Index of the first output variable (after the 2M move variables).
+    fn o_start(&self) -> usize {
+        2 * self.n.div_ceil(self.block)
+    }
+
+    /// Writes `data` into A's values and b; no allocation.
+    fn write(&mut self, data: &QpData) {
+        let (n, block) = (self.n, self.block);
+        for k in 1..=n {
+            for m in 0..moves_before(k, block) {
+                // Steps j < k held by move m act on o_k through E_{k-1-j}.
+                let mut e = Matrix2::zeros();
+                for j in m * block..((m + 1) * block).min(k) {
+                    e += data.markov[k - 1 - j];
+                }
+                let start = self.g_row_start[k - 1] + 4 * m;
+                for c_out in 0..2 {
+                    for c_in in 0..2 {
+                        self.a_values[self.slot_index[start + 2 * c_out + c_in]] = e[(c_out, c_in)];
+                    }
+                }
+            }
+        }
+        let b = &mut self.b;
+        let mut row = 0;
+        for h in &data.free {
+            for c in 0..2 {
+                b[row] = -h[c];
+                row += 1;
+            }
+        }
+        for k in 0..n {
+            b[row] = if k == 0 { data.speed } else { 0.0 };
+            row += 1;
+        }
+        for bound in [data.u_hi, data.u_lo.map(|v| -v)] {
+            for _ in 0..n.div_ceil(block) {
+                b[row] = bound[0];
+                b[row + 1] = bound[1];
+                row += 2;
+            }
+        }
+        for _ in 0..2 * n {
+            b[row] = self.psi_max;
+            row += 1;
+        }
+        let tube_start = self.g_row_start[n];
+        for side in 0..2 {
+            for (k, band) in data.tube.iter().enumerate() {
+                let (coefficient, bound) = match side {
+                    0 if band[1] >= TUBE_OFF => (0.0, TUBE_REST),
+                    0 => (1.0, band[1]),
+                    _ if band[0] <= -TUBE_OFF => (0.0, TUBE_REST),
+                    _ => (-1.0, -band[0]),
+                };
+                self.a_values[self.slot_index[tube_start + side * n + k]] = coefficient;
+                b[row] = bound;
+                row += 1;
+            }
+        }
+        b[row] = 0.0;
+        b[row + 1] = 0.0;
+        row += 2;
+        for _ in 0..n {
+            b[row] = -self.u_min;
+            row += 1;
+        }
+        debug_assert_eq!(row, b.len());
     }
 }

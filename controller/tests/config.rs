@@ -31,8 +31,13 @@ fn shipped_file_is_the_default_and_matches_design() {
         (1.0, 0.01, 0.1, 1.0, 1e4)
     );
     assert_eq!(
-        (c.ocp.psi_max, c.ocp.tube_margin, c.ocp.window_padding),
-        (0.5, 0.05, 3.0)
+        (
+            c.ocp.psi_max,
+            c.ocp.tube_margin,
+            c.ocp.window_padding,
+            c.ocp.move_block
+        ),
+        (0.5, 0.05, 3.0, 1)
     );
 }
 
@@ -50,6 +55,14 @@ fn bad_values_are_refused_with_the_key() {
         (("y = 0.1 ", "y = -0.1 "), "key `ocp.weights.y`"),
         (("horizon = 3.0 ", "horizon = nan "), "key `ocp.horizon`"),
         (("max_iter = 50 ", "max_iter = 0 "), "key `solver.max_iter`"),
+        (
+            ("move_block = 1 ", "move_block = 0 "),
+            "key `ocp.move_block`",
+        ),
+        (
+            ("move_block = 1 ", "move_block = 31 "),
+            "key `ocp.move_block`",
+        ),
     ];
     for (edit, key) in cases {
         let message = refused(edit);

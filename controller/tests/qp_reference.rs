@@ -138,15 +138,52 @@ fn dense_qp(config: &MpcConfig, data: &QpData) -> DenseQp {
     DenseQp { h, f, c, d }
 }
 
+impl DenseQp {
+    /// The same QP with each control held for `block` steps (move blocking): `u = T v` with `v`
+    /// the moves, so `H -> T'HT`, `f -> T'f`, `C -> CT`; the per-step control bounds of one move
+    /// become identical rows, kept once (the active-set KKT system needs independent rows).
+    fn blocked(self, n: usize, block: usize) -> DenseQp {
+        let moves = n.div_ceil(block);
+        let mut t = DMatrix::zeros(2 * n + 2, 2 * moves + 2);
+        for k in 0..n {
+            for c in 0..2 {
+                t[(2 * k + c, 2 * (k / block) + c)] = 1.0;
+            }
+        }
+        t[(2 * n, 2 * moves)] = 1.0;
+        t[(2 * n + 1, 2 * moves + 1)] = 1.0;
+        let c = &self.c * &t;
+        let mut keep: Vec<usize> = Vec::new();
+        for i in 0..c.nrows() {
+            let same = |&j: &usize| c.row(j) == c.row(i) && self.d[j] == self.d[i];
+            if !keep.iter().any(same) {
+                keep.push(i);
+            }
+        }
+        DenseQp {
+            h: t.transpose() * &self.h * &t,
+            f: t.transpose() * &self.f,
+            c: c.select_rows(&keep),
+            d: self.d.select_rows(&keep),
+        }
+    }
+}
+
 /// Solves the QP with the controller, then checks it against the dense active-set KKT solution.
 /// Returns the tube slack.
 fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
+    check_blocked_against_reference(y_free, x_c, tol, 1)
+}
+
+/// As [`check_against_reference`] with `block` prediction steps per control move.
+fn check_blocked_against_reference(y_free: f64, x_c: f64, tol: f64, block: usize) -> f64 {
     // The comparison is about the QP, so Clarabel solves it tightly here (the controller's own
     // tolerances are looser: with them the infeasible case agrees to about 3e-4 only).
     let mut config = MpcConfig::default();
     config.solver.tol_gap = 1e-10;
     config.solver.tol_feas = 1e-10;
     config.solver.iterative_refinement = true;
+    config.ocp.move_block = block;
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(20.0, 20.0);
     let plant = LinearPlant {
@@ -162,15 +199,23 @@ fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
 
     let n = config.steps();
-    let qp = dense_qp(&config, mpc.data());
-    let mut w = DVector::zeros(2 * n + 2);
+    let qp = dense_qp(&config, mpc.data()).blocked(n, block);
+    let moves = n.div_ceil(block);
     for k in 0..n {
-        let u = mpc.qp().control(k);
-        w[2 * k] = u[0];
-        w[2 * k + 1] = u[1];
+        assert_eq!(
+            mpc.qp().control(k),
+            mpc.qp().control(k / block * block),
+            "step {k} holds its move's control"
+        );
     }
-    w[2 * n] = mpc.qp().slack();
-    w[2 * n + 1] = mpc.qp().heading_slack();
+    let mut w = DVector::zeros(2 * moves + 2);
+    for m in 0..moves {
+        let u = mpc.qp().control(m * block);
+        w[2 * m] = u[0];
+        w[2 * m + 1] = u[1];
+    }
+    w[2 * moves] = mpc.qp().slack();
+    w[2 * moves + 1] = mpc.qp().heading_slack();
     let residual = &qp.c * &w - &qp.d;
     let worst = residual.max();
     assert!(worst < 1e-6, "a constraint is violated by {worst}");
@@ -203,7 +248,7 @@ fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
         min_multiplier > -1e-6,
         "a multiplier of the active set is negative: {min_multiplier}"
     );
-    w[2 * n]
+    w[2 * moves]
 }
 
 #[test]
@@ -226,4 +271,13 @@ fn infeasible_tube_uses_the_slack_and_still_matches_the_reference() {
         slack > 0.5,
         "the tube cannot be met, so the slack must open (got {slack})"
     );
+}
+
+#[test]
+fn move_blocking_matches_the_blocked_dense_reference() {
+    // Blocks of 4 steps (30 steps: 8 moves, the last one 2 steps long), feasible and infeasible.
+    let slack = check_blocked_against_reference(-0.2, 0.0, 1e-6, 4);
+    assert!(slack.abs() < 1e-6, "feasible tube, slack {slack}");
+    let slack = check_blocked_against_reference(-1.0, 19.0, 2e-5, 4);
+    assert!(slack > 0.5, "infeasible tube, slack {slack}");
 }
