@@ -22,11 +22,13 @@
 //! - `2N` heading bounds (26): `psi_k - s_psi <= psi_max`, `-psi_k - s_psi <= psi_max`;
 //! - `2N` tube rows (27): `y_k - s <= y_hi,k` and `-y_k - s <= -y_lo,k` inside a gate window;
 //!   outside every window (band [`TUBE_OFF`] wide) the row's `y_k` coefficient is set to 0 and its
-//!   bound to [`TUBE_REST`], i.e. `-s <= 1`, implied by `s >= 0`: the sparsity stays fixed, the
+//!   bound to [`DROPPED_ROW_BOUND`], i.e. `-s <= 1`, implied by `s >= 0`: the sparsity stays fixed, the
 //!   row has no effect, and its slack stays of order 1 (a bound of 1000 on `y_k` instead, never
 //!   active either, cost 11% more iterations);
 //! - `2` rows `s >= 0`, `s_psi >= 0`;
-//! - `N` speed bounds `U_k >= u_min`.
+//! - `N` speed bounds `U_k >= u_min`; a row the control bounds already imply
+//!   (`U_c + k dt a_x,min >= u_min`, since `U_k >= U_c + k dt a_x,min`) is dropped the same way
+//!   (`0 <= 1`), which saves iterations too.
 
 use crate::config::MpcConfig;
 use clarabel::algebra::CscMatrix;
@@ -73,11 +75,12 @@ impl QpData {
 }
 
 /// Half-width of the band that marks a step outside every gate window [m]: a band side at or
-/// beyond it has no tube row in the QP (see [`TUBE_REST`]).
+/// beyond it has no tube row in the QP (see [`DROPPED_ROW_BOUND`]).
 pub const TUBE_OFF: f64 = 1.0e3;
 
-/// Bound of a tube row outside every gate window, whose `y_k` coefficient is zero: `-s <= 1`.
-pub const TUBE_REST: f64 = 1.0;
+/// Bound of a dropped row (its variable's coefficient set to zero): a tube row outside every
+/// gate window becomes `-s <= 1`, an implied speed bound `0 <= 1`.
+pub const DROPPED_ROW_BOUND: f64 = 1.0;
 
 /// Result of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,12 +118,15 @@ struct QpArrays {
     n: usize,
     /// Steps per control move b.
     block: usize,
+    /// Prediction step [s].
+    dt: f64,
     u_min: f64,
     psi_max: f64,
     /// Non-zero values of A in CSC order (updated in place).
     a_values: Vec<f64>,
     /// Position in `a_values` of `G[(k, c_out), (m, c_in)]` (slot `g_row_start[k - 1] + 4 m +
     /// 2 c_out + c_in`), then of the tube rows' `y_k` coefficients (slot `tube_start + side N +
+    /// k - 1`, `tube_start = g_row_start[N]`), then of the speed rows' (slot `tube_start + 2N +
     /// k - 1`).
     slot_index: Vec<usize>,
     /// First G slot of output row block `k` (k = 1..N at `k - 1`), and the slot count at `N`.
@@ -239,8 +245,9 @@ impl SemiCondensedQp {
             triplets.push((row, slack, -1.0, None));
             row += 1;
         }
+        let speed_start = tube_start + 2 * n;
         for k in 1..=n {
-            triplets.push((row, speed_var(k), -1.0, None));
+            triplets.push((row, speed_var(k), -1.0, Some(speed_start + k - 1)));
             row += 1;
         }
         let m = row;
@@ -248,7 +255,7 @@ impl SemiCondensedQp {
         let mut colptr = vec![0; nvar + 1];
         let mut rowval = Vec::with_capacity(triplets.len());
         let mut a_values = Vec::with_capacity(triplets.len());
-        let mut slot_index = vec![usize::MAX; tube_start + 2 * n];
+        let mut slot_index = vec![usize::MAX; tube_start + 3 * n];
         for (nz, &(r, c, v, slot)) in triplets.iter().enumerate() {
             colptr[c + 1] += 1;
             rowval.push(r);
@@ -274,6 +281,7 @@ impl SemiCondensedQp {
             arrays: QpArrays {
                 n,
                 block,
+                dt: ocp.dt,
                 u_min: ocp.u_min,
                 psi_max: ocp.psi_max,
                 a_values,
@@ -443,9 +451,9 @@ impl QpArrays {
         for side in 0..2 {
             for (k, band) in data.tube.iter().enumerate() {
                 let (coefficient, bound) = match side {
-                    0 if band[1] >= TUBE_OFF => (0.0, TUBE_REST),
+                    0 if band[1] >= TUBE_OFF => (0.0, DROPPED_ROW_BOUND),
                     0 => (1.0, band[1]),
-                    _ if band[0] <= -TUBE_OFF => (0.0, TUBE_REST),
+                    _ if band[0] <= -TUBE_OFF => (0.0, DROPPED_ROW_BOUND),
                     _ => (-1.0, -band[0]),
                 };
                 self.a_values[self.slot_index[tube_start + side * n + k]] = coefficient;
@@ -456,8 +464,16 @@ impl QpArrays {
         b[row] = 0.0;
         b[row + 1] = 0.0;
         row += 2;
-        for _ in 0..n {
-            b[row] = -self.u_min;
+        let speed_start = tube_start + 2 * n;
+        for k in 1..=n {
+            let implied = data.speed + k as f64 * self.dt * data.u_lo[0] >= self.u_min;
+            let (coefficient, bound) = if implied {
+                (0.0, DROPPED_ROW_BOUND)
+            } else {
+                (-1.0, -self.u_min)
+            };
+            self.a_values[self.slot_index[speed_start + k - 1]] = coefficient;
+            b[row] = bound;
             row += 1;
         }
         debug_assert_eq!(row, b.len());
