@@ -426,11 +426,9 @@ impl QpArrays {
         }
         let b = &mut self.b;
         let mut row = 0;
-        for h in &data.free {
-            for c in 0..2 {
-                b[row] = -h[c];
-                row += 1;
-            }
+        for h in data.free.iter().flatten() {
+            b[row] = -h;
+            row += 1;
         }
         for k in 0..n {
             b[row] = if k == 0 { data.speed } else { 0.0 };

@@ -62,6 +62,10 @@ pub struct BenchRow {
     pub max_ms: f64,
     /// Mean interior-point iterations.
     pub iterations_mean: f64,
+    /// Median interior-point iterations.
+    pub iterations_p50: f64,
+    /// Most interior-point iterations of one solve.
+    pub iterations_max: f64,
     /// Solves without a usable solution.
     pub failed: usize,
     /// Median relative to the first formulation's median.
@@ -166,6 +170,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             p99_ms: quantile(&times, 0.99),
             max_ms: quantile(&times, 1.0),
             iterations_mean: mean(&iterations),
+            iterations_p50: quantile(&iterations, 0.5),
+            iterations_max: quantile(&iterations, 1.0),
             failed,
             p50_ratio: 0.0,
         });
@@ -198,8 +204,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
     for r in &rows {
         println!(
-            "  {:<20} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.1}  failed {:>3}  p50 x{:.2}",
-            r.label, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.failed, r.p50_ratio
+            "  {:<20} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.2} (max {:>2})  failed {:>3}  p50 x{:.2}",
+            r.label, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.iterations_max, r.failed, r.p50_ratio
         );
     }
     Ok(())
