@@ -103,7 +103,8 @@ pub enum Globalisation {
     Filter,
 }
 
-/// Settings of NL-MPC's sequential quadratic programming (the QP subproblems use [`SolverConfig`]).
+/// Settings of NL-MPC's sequential quadratic programming (the QP subproblems use [`SolverConfig`]
+/// with their own tolerance `qp_tol`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SqpConfig {
@@ -118,6 +119,9 @@ pub struct SqpConfig {
     /// Convergence: the KKT residual (largest of stationarity, shooting defect, bound violation
     /// and complementarity, infinity norms) at most this.
     pub kkt_tol: f64,
+    /// Clarabel's gap and feasibility tolerance for the QP subproblems: the KKT residual cannot
+    /// fall below the QPs' accuracy, so this must be well below `kkt_tol`.
+    pub qp_tol: f64,
     /// A solve stopped before convergence (budget, iteration cap) still returns its last iterate
     /// as a plan when its largest shooting defect is at most this (and it keeps every bound).
     pub usable_defect: f64,
@@ -176,7 +180,7 @@ impl MpcConfig {
             ConfigFileError::invalid(origin, key, value, reason)
         };
         let q = &self.sqp;
-        let values: [(&'static str, f64); 20] = [
+        let values: [(&'static str, f64); 21] = [
             ("ocp.horizon", o.horizon),
             ("ocp.dt", o.dt),
             ("ocp.t_update", o.t_update),
@@ -196,6 +200,7 @@ impl MpcConfig {
             ("solver.tol_gap", s.tol_gap),
             ("solver.tol_feas", s.tol_feas),
             ("sqp.kkt_tol", q.kkt_tol),
+            ("sqp.qp_tol", q.qp_tol),
             ("sqp.usable_defect", q.usable_defect),
         ];
         for (key, value) in values {
@@ -280,6 +285,13 @@ impl MpcConfig {
         }
         if q.kkt_tol <= 0.0 {
             return Err(bad("sqp.kkt_tol", q.kkt_tol, "must be positive"));
+        }
+        if q.qp_tol <= 0.0 || q.qp_tol > q.kkt_tol {
+            return Err(bad(
+                "sqp.qp_tol",
+                q.qp_tol,
+                "must be positive and at most sqp.kkt_tol",
+            ));
         }
         Ok(())
     }

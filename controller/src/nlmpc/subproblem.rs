@@ -29,11 +29,9 @@ use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU, Z_PSI, Z_U, Z_Y,
 };
 use crate::config::MpcConfig;
-use crate::qp::QpData;
+use crate::qp::{QpData, SemiCondensedQp};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use kmpc_shared::vehicle::NU;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -278,24 +276,11 @@ impl ShootingQp {
             SupportedConeT::NonnegativeConeT(m - n_eq),
         ];
         let b = vec![0.0; m];
-        let s = &config.solver;
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .iterative_refinement_enable(s.iterative_refinement)
-            .equilibrate_enable(s.equilibrate)
-            .input_sparse_dropzeros(false)
-            .max_iter(s.max_iter)
-            .time_limit(if s.time_limit > 0.0 {
-                s.time_limit
-            } else {
-                f64::INFINITY
-            })
-            .tol_gap_abs(s.tol_gap)
-            .tol_gap_rel(s.tol_gap)
-            .tol_feas(s.tol_feas)
-            .build()
-            .expect("validated solver settings");
+        let mut settings = SemiCondensedQp::settings(config);
+        let qp_tol = config.sqp.qp_tol;
+        settings.tol_gap_abs = qp_tol;
+        settings.tol_gap_rel = qp_tol;
+        settings.tol_feas = qp_tol;
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
             .expect("the QP structure is valid");
         let deadline = Arc::new(AtomicU64::new(u64::MAX));
