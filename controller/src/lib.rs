@@ -3,7 +3,8 @@
 //! Data path: [`config`] (the OCP and solver settings) -> [`predict`] (a prediction model gives
 //! the linear output prediction) + [`ocp`] (state-dependent bounds and tube) -> [`qp`] (the
 //! semi-condensed QP, solved by Clarabel updated in place) -> [`mpc`] (the plan) ->
-//! [`closed_loop`] (plant + controller in one process, for experiments).
+//! [`closed_loop`] (plant + controller in one process, for experiments) or [`pair`] and
+//! [`process`] (the `kmpc-controller` process of the real-time pair).
 #![warn(missing_docs)]
 
 pub mod closed_loop;
@@ -11,5 +12,7 @@ pub mod config;
 pub mod methods;
 pub mod mpc;
 pub mod ocp;
+pub mod pair;
 pub mod predict;
+pub mod process;
 pub mod qp;

@@ -1,5 +1,12 @@
-//! kmpc plant: integrates the vehicle and applies plans (the process pair arrives with the
-//! process-pair issue; open-loop replay lives in [`replay`]).
+//! kmpc plant: the vehicle integrated at the plant step under a zero-order-hold plan.
+//!
+//! [`maneuver`] (one double lane change stepped like the in-process harness) -> [`pair`] (the
+//! plant's control loop in the process pair, lockstep or real-time clock) -> [`process`] (the
+//! `kmpc-plant` process: set-up and reports). Open-loop replay of control schedules lives in
+//! [`replay`].
 #![warn(missing_docs)]
 
+pub mod maneuver;
+pub mod pair;
+pub mod process;
 pub mod replay;

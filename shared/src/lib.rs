@@ -7,9 +7,14 @@
 
 pub mod config_file;
 pub mod integrate;
+pub mod ipc;
 pub mod koopman;
+pub mod latency;
+pub mod pair_args;
 pub mod params;
 pub mod plan;
+pub mod ring;
+pub mod rt;
 pub mod sample;
 pub mod scenario;
 pub mod tire;

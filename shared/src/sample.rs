@@ -9,17 +9,17 @@ use crate::vehicle::{Control, State, NU, NX};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the sample layout; also part of each type name.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// The plant's measurement: published every control period.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.StateSample.v1")]
+#[type_name("kmpc.StateSample.v2")]
 pub struct StateSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
-    /// Explicit padding (kept zero).
-    pub reserved: u32,
+    /// Flags: [`StateSample::FINAL`] or 0.
+    pub flags: u32,
     /// Sequence number, +1 per sample.
     pub sequence: u64,
     /// Plant time of the state [s].
@@ -33,6 +33,15 @@ pub struct StateSample {
 }
 
 impl StateSample {
+    /// Flag of the last sample of a run: the maneuver is decided, no plan is expected; the
+    /// controller stops.
+    pub const FINAL: u32 = 1;
+
+    /// True for the last sample of a run.
+    pub fn is_final(&self) -> bool {
+        self.flags & Self::FINAL != 0
+    }
+
     /// A sample of `state` at `plant_time` with the control in force then.
     pub fn new(
         sequence: u64,
@@ -43,7 +52,7 @@ impl StateSample {
     ) -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
-            reserved: 0,
+            flags: 0,
             sequence,
             plant_time,
             state: std::array::from_fn(|i| state[i]),
@@ -66,11 +75,12 @@ impl StateSample {
 /// The controller's answer: a plan computed from one state sample.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.PlanSample.v1")]
+#[type_name("kmpc.PlanSample.v2")]
 pub struct PlanSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
-    /// Solve status (0 optimal, 1 inaccurate, 2 failed: the controller's `SolveStatus`).
+    /// Solve status (the controller's `SolveStatus`: 0 optimal, 1 inaccurate, 2 failed,
+    /// 3 over budget; on 2 and 3 the plan is the previous one, unchanged).
     pub status: u32,
     /// Sequence number, +1 per plan.
     pub sequence: u64,
@@ -82,16 +92,31 @@ pub struct PlanSample {
     pub dt: f64,
     /// Number of valid controls.
     pub len: u32,
-    /// Explicit padding (kept zero).
-    pub reserved: u32,
+    /// Flags: [`PlanSample::DEADLINE_MISSED`] or 0.
+    pub flags: u32,
     /// The controls `[a_x, delta_f]`; entries past `len` are zero.
     pub controls: [[f64; NU]; MAX_PLAN_LEN],
     /// Wall-clock solve time [s].
     pub solve_time: f64,
+    /// `published_ns` of the state sample it answers (monotonic clock) [ns].
+    pub state_published_ns: u64,
+    /// When the controller received that state sample (monotonic clock) [ns].
+    pub state_received_ns: u64,
+    /// Controller wall-clock stamp at publication (monotonic clock) [ns].
+    pub published_ns: u64,
 }
 
 impl PlanSample {
-    /// The sample carrying `plan`, computed from state sample `answers`.
+    /// Flag of a plan published after its deadline (see the controller's deadline monitor).
+    pub const DEADLINE_MISSED: u32 = 1;
+
+    /// True when the plan was published after its deadline.
+    pub fn deadline_missed(&self) -> bool {
+        self.flags & Self::DEADLINE_MISSED != 0
+    }
+
+    /// The sample carrying `plan`, computed from state sample `answers`; the flags and stamps
+    /// start at zero.
     pub fn new(sequence: u64, answers: u64, plan: &Plan, status: u32, solve_time: f64) -> Self {
         let len = plan.len.min(MAX_PLAN_LEN);
         let mut controls = [[0.0; NU]; MAX_PLAN_LEN];
@@ -104,9 +129,12 @@ impl PlanSample {
             t_start: plan.t_start,
             dt: plan.dt,
             len: len as u32,
-            reserved: 0,
+            flags: 0,
             controls,
             solve_time,
+            state_published_ns: 0,
+            state_received_ns: 0,
+            published_ns: 0,
         }
     }
 

@@ -18,8 +18,8 @@ fn type_names_carry_the_layout_version_and_no_module_path() {
 fn layouts_are_fixed_and_free_of_implicit_padding() {
     // 4 + 4 + 8 + 8 + 6*8 + 2*8 + 8 bytes.
     assert_eq!(size_of::<StateSample>(), 96);
-    // 4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + 64*2*8 + 8 bytes.
-    assert_eq!(size_of::<PlanSample>(), 56 + 16 * MAX_PLAN_LEN);
+    // 4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + 64*2*8 + 8 + 3*8 bytes.
+    assert_eq!(size_of::<PlanSample>(), 80 + 16 * MAX_PLAN_LEN);
     assert_eq!(
         (align_of::<StateSample>(), align_of::<PlanSample>()),
         (8, 8)
@@ -36,6 +36,12 @@ fn samples_round_trip_states_and_plans() {
         (7, 1.25, 123_456, LAYOUT_VERSION)
     );
     assert_eq!((s.state(), s.applied_control()), (xi, u));
+    assert!(!s.is_final());
+    let last = StateSample {
+        flags: StateSample::FINAL,
+        ..s
+    };
+    assert!(last.is_final());
 
     let mut plan = Plan::constant(1.2, 0.1, Control::zeros());
     plan.len = 30;
@@ -44,6 +50,12 @@ fn samples_round_trip_states_and_plans() {
     }
     let p = PlanSample::new(3, 7, &plan, 0, 0.0011);
     assert_eq!((p.sequence, p.answers, p.len, p.status), (3, 7, 30, 0));
+    assert!(!p.deadline_missed());
+    assert!(PlanSample {
+        flags: PlanSample::DEADLINE_MISSED,
+        ..p
+    }
+    .deadline_missed());
     let back = p.plan();
     assert_eq!((back.t_start, back.dt, back.len), (1.2, 0.1, 30));
     assert_eq!(&back.controls[..30], &plan.controls[..30]);

@@ -1,0 +1,23 @@
+//! `kmpc-controller`: the controller process of the kmpc pair (see `kmpc_controller::process`).
+
+use clap::Parser;
+use kmpc_controller::process::{run, ControllerArgs};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = ControllerArgs::parse();
+    match run(&args) {
+        Ok(report) => {
+            let d = &report.deadline;
+            eprintln!(
+                "kmpc-controller: {} cycles, {} deadline misses",
+                d.cycles, d.misses
+            );
+            ExitCode::SUCCESS
+        }
+        Err(err) => {
+            eprintln!("kmpc-controller: error: {err}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,264 @@
+//! The controller's loop in the process pair: wakes on a state sample, solves with any
+//! [`Controller`] (the same code as the in-process harness), publishes the plan, and monitors
+//! the deadline.
+//!
+//! Deadline monitor: a cycle's response time runs from the plant's publication stamp of the state
+//! to the controller's publication of the plan (IPC + wake-up + solve). A cycle misses when the
+//! response time exceeds the deadline (default T_update). Miss policy: the late plan is still
+//! published, flagged [`PlanSample::DEADLINE_MISSED`], counted and listed; the plant keeps
+//! following its previous plan (shifted: its controls are indexed by plant time) until the late
+//! one arrives, and applies that one from its arrival. When several states queued up during a
+//! long solve, the controller answers only the newest and counts the others as skipped.
+//!
+//! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/no_alloc.rs`), no
+//! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
+
+use crate::mpc::Controller;
+use kmpc_shared::ipc::{ControllerEndpoint, IpcError, Received, Wake};
+use kmpc_shared::latency::LatencyHistogram;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::ring::Producer;
+use kmpc_shared::rt::monotonic_ns;
+use kmpc_shared::sample::PlanSample;
+use kmpc_shared::vehicle::Control;
+use serde::Serialize;
+use std::time::Duration;
+
+/// A deliberately slow controller, for tests and diagnostics: every `every`-th solve (the
+/// `every`-th, `2 every`-th, ...) takes `delay` longer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InjectedDelay {
+    /// Added time.
+    pub delay: Duration,
+    /// Period in solves (at least 1).
+    pub every: u64,
+}
+
+/// One missed deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DeadlineMiss {
+    /// Sequence number of the state the late plan answers (the cycle).
+    pub cycle: u64,
+    /// Plant time of that state [s].
+    pub t: f64,
+    /// Its response time [ms].
+    pub response_ms: f64,
+    /// Response time minus the deadline [ms].
+    pub overrun_ms: f64,
+}
+
+/// One controller cycle, as logged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// State sequence number answered.
+    pub cycle: u64,
+    /// Plant time of the state [s].
+    pub t: f64,
+    /// State published -> received [ns].
+    pub ipc_ns: u64,
+    /// Solve wall time (with any injected delay) [ns].
+    pub solve_ns: u64,
+    /// State published -> plan published [ns].
+    pub response_ns: u64,
+    /// Solve status (`SolveStatus as u8`).
+    pub status: u8,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Past the deadline.
+    pub missed: bool,
+    /// Older states skipped to answer this one.
+    pub skipped: u64,
+}
+
+/// Why the controller loop stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerLoopError {
+    /// The link failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// No state arrived within the peer timeout.
+    #[error("no state sample within {0:?}: the plant stopped?")]
+    PlantSilent(Duration),
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerEnd {
+    /// The plant sent its final sample.
+    PlantFinished,
+    /// SIGINT/SIGTERM.
+    Interrupted,
+}
+
+/// Counters, histograms and the miss list of one controller run.
+#[derive(Debug, Clone)]
+pub struct ControllerStats {
+    /// Plans published.
+    pub solves: u64,
+    /// Solves per status (optimal, inaccurate, failed, over budget).
+    pub statuses: [u64; 4],
+    /// States skipped because a newer one was waiting.
+    pub skipped_states: u64,
+    /// Deadline misses, in order (preallocated for every possible cycle).
+    pub misses: Vec<DeadlineMiss>,
+    /// Misses beyond the preallocated list (counted, not listed; 0 in a normal run).
+    pub misses_unlisted: u64,
+    /// Solve wall time.
+    pub solve: LatencyHistogram,
+    /// IPC one way: state published -> received by the controller.
+    pub ipc: LatencyHistogram,
+    /// Response time: state published -> plan published.
+    pub response: LatencyHistogram,
+}
+
+impl ControllerStats {
+    /// All deadline misses (listed and unlisted).
+    pub fn miss_count(&self) -> u64 {
+        self.misses.len() as u64 + self.misses_unlisted
+    }
+}
+
+/// The controller's loop with everything it needs allocated.
+pub struct ControllerLoop {
+    endpoint: ControllerEndpoint,
+    controller: Box<dyn Controller>,
+    plan: Plan,
+    wake: Wake,
+    deadline_ns: u64,
+    peer_timeout: Duration,
+    inject: Option<InjectedDelay>,
+    cycles: Producer<CycleRecord>,
+    sequence: u64,
+    stats: ControllerStats,
+}
+
+impl ControllerLoop {
+    /// A loop driving `controller` on a connected `endpoint`. `t_update` sets the initial plan
+    /// (as in the in-process harness); `max_cycles` bounds the preallocated miss list.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        endpoint: ControllerEndpoint,
+        controller: Box<dyn Controller>,
+        t_update: f64,
+        deadline: Duration,
+        wake: Wake,
+        peer_timeout: Duration,
+        inject: Option<InjectedDelay>,
+        max_cycles: usize,
+        cycles: Producer<CycleRecord>,
+    ) -> Self {
+        Self {
+            endpoint,
+            controller,
+            plan: Plan::constant(0.0, t_update, Control::zeros()),
+            wake,
+            deadline_ns: deadline.as_nanos() as u64,
+            peer_timeout,
+            inject,
+            cycles,
+            sequence: 0,
+            stats: ControllerStats {
+                solves: 0,
+                statuses: [0; 4],
+                skipped_states: 0,
+                misses: Vec::with_capacity(max_cycles),
+                misses_unlisted: 0,
+                solve: LatencyHistogram::new("solve"),
+                ipc: LatencyHistogram::new("ipc"),
+                response: LatencyHistogram::new("response"),
+            },
+        }
+    }
+
+    /// Answers states until the plant's final sample or a termination request.
+    /// Allocation-free outside `Controller::solve`.
+    pub fn run(&mut self) -> Result<ControllerEnd, ControllerLoopError> {
+        loop {
+            let (state, skipped) = match self.endpoint.wait_latest(self.wake, self.peer_timeout)? {
+                Received::Sample(s, skipped) => (s, skipped),
+                Received::Terminated => return Ok(ControllerEnd::Interrupted),
+                Received::Timeout => {
+                    return Err(ControllerLoopError::PlantSilent(self.peer_timeout))
+                }
+            };
+            let received = monotonic_ns();
+            if state.is_final() {
+                return Ok(ControllerEnd::PlantFinished);
+            }
+            let ipc_ns = received.saturating_sub(state.published_ns);
+            let solve_start = monotonic_ns();
+            if let Some(inject) = self.inject {
+                if (self.stats.solves + 1) % inject.every.max(1) == 0 {
+                    std::thread::sleep(inject.delay);
+                }
+            }
+            let report = self.controller.solve(
+                state.plant_time,
+                &state.state(),
+                &state.applied_control(),
+                &mut self.plan,
+            );
+            let solve_ns = monotonic_ns() - solve_start;
+            let mut plan = PlanSample::new(
+                self.sequence,
+                state.sequence,
+                &self.plan,
+                report.status as u32,
+                solve_ns as f64 * 1e-9,
+            );
+            plan.state_published_ns = state.published_ns;
+            plan.state_received_ns = received;
+            plan.published_ns = monotonic_ns();
+            let response_ns = plan.published_ns.saturating_sub(state.published_ns);
+            let missed = response_ns > self.deadline_ns;
+            if missed {
+                plan.flags |= PlanSample::DEADLINE_MISSED;
+            }
+            self.endpoint.publish(plan)?;
+            self.sequence += 1;
+
+            let s = &mut self.stats;
+            s.solves += 1;
+            s.statuses[(report.status as usize).min(3)] += 1;
+            s.skipped_states += skipped;
+            s.solve.record_ns(solve_ns);
+            s.ipc.record_ns(ipc_ns);
+            s.response.record_ns(response_ns);
+            if missed {
+                let miss = DeadlineMiss {
+                    cycle: state.sequence,
+                    t: state.plant_time,
+                    response_ms: response_ns as f64 * 1e-6,
+                    overrun_ms: (response_ns - self.deadline_ns) as f64 * 1e-6,
+                };
+                if s.misses.len() < s.misses.capacity() {
+                    s.misses.push(miss);
+                } else {
+                    s.misses_unlisted += 1;
+                }
+            }
+            self.cycles.push(CycleRecord {
+                cycle: state.sequence,
+                t: state.plant_time,
+                ipc_ns,
+                solve_ns,
+                response_ns,
+                status: report.status as u8,
+                iterations: report.iterations,
+                missed,
+                skipped,
+            });
+        }
+    }
+
+    /// Counters, histograms and misses so far.
+    pub fn stats(&self) -> &ControllerStats {
+        &self.stats
+    }
+
+    /// The controller's name.
+    pub fn controller_name(&self) -> &str {
+        self.controller.name()
+    }
+}

@@ -1,0 +1,328 @@
+//! The plant's control loop in the process pair: steps the [`Maneuver`], publishes a state sample
+//! every control period and applies the plans that come back, on one of two clocks.
+//!
+//! - [`Clock::Lockstep`]: after publishing a state the plant waits for the plan answering it,
+//!   then goes on. Deterministic: the trajectory equals the in-process harness's bit for bit.
+//! - [`Clock::RealTime`]: plant step k runs at wall time t0 + k * plant_dt (absolute sleeps). At
+//!   each step the newest plan that arrived is applied; a late plan is applied from its arrival
+//!   (its controls start at the state's time, so `control_at(t)` skips the elapsed part) and
+//!   until then the previous plan goes on, shifted.
+//!
+//! Steady state: no allocation, no lock, no I/O: trajectory rows and plan events go into
+//! preallocated rings drained by a writer thread; histograms are preallocated.
+
+use crate::maneuver::Maneuver;
+use kmpc_shared::ipc::{IpcError, PlantEndpoint, Received, Wake};
+use kmpc_shared::latency::LatencyHistogram;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::ring::Producer;
+use kmpc_shared::rt::{monotonic_ns, sleep_until_ns, termination_requested};
+use kmpc_shared::sample::{PlanSample, StateSample};
+use kmpc_shared::scenario::Verdict;
+use kmpc_shared::vehicle::{Control, NU, NX};
+use std::time::Duration;
+
+/// The plant's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Clock {
+    /// Wait for the plan answering each state (deterministic, for experiments).
+    Lockstep,
+    /// Run on the wall clock; a late plan is applied late.
+    RealTime,
+}
+
+/// One plant step as recorded in the trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryRow {
+    /// Plant time [s].
+    pub t: f64,
+    /// State `[x, y, r, V, psi, U]`.
+    pub state: [f64; NX],
+    /// Control applied from `t` on `[a_x, delta_f]`.
+    pub control: [f64; NU],
+}
+
+/// One plan the plant received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanEvent {
+    /// Plant time when it was applied [s].
+    pub t_applied: f64,
+    /// The plan sample's sequence number.
+    pub sequence: u64,
+    /// The state sequence it answers.
+    pub answers: u64,
+    /// Solve status.
+    pub status: u32,
+    /// The controller flagged a deadline miss.
+    pub deadline_missed: bool,
+    /// State published -> plan received back at the plant [ns].
+    pub end_to_end_ns: u64,
+    /// Plan published -> received at the plant [ns].
+    pub plan_ipc_ns: u64,
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantEnd {
+    /// The success check decided.
+    Decided(Verdict),
+    /// SIGINT/SIGTERM stopped the maneuver at plant time `t`.
+    Interrupted {
+        /// Plant time [s].
+        t: f64,
+    },
+}
+
+/// Why the plant loop failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantLoopError {
+    /// The link failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// In lockstep, no plan answered state `sequence` in time.
+    #[error("no plan answered state {sequence} within {timeout:?}: the controller stopped?")]
+    NoAnswer {
+        /// The state's sequence number.
+        sequence: u64,
+        /// The wait.
+        timeout: Duration,
+    },
+}
+
+/// Counters and histograms of one plant run.
+#[derive(Debug, Clone)]
+pub struct PlantStats {
+    /// State samples published (without the final one).
+    pub states_published: u64,
+    /// Plans received.
+    pub plans_received: u64,
+    /// Plans skipped because a newer one arrived in the same step.
+    pub plans_skipped: u64,
+    /// Control periods that started before the plan answering the previous state arrived.
+    pub plans_late: u64,
+    /// Plans flagged by the controller as past their deadline.
+    pub plans_flagged_late: u64,
+    /// Real time: plant steps that started more than one plant step late.
+    pub step_overruns: u64,
+    /// State published -> plan received back at the plant (real time: seen at the next step).
+    pub end_to_end: LatencyHistogram,
+    /// Plan published -> plan received at the plant.
+    pub plan_ipc: LatencyHistogram,
+    /// Real time: wake-up latency of the plant's periodic step (woke - scheduled), as cyclictest
+    /// reports it.
+    pub wakeup_jitter: LatencyHistogram,
+}
+
+/// The plant's loop with everything it needs allocated.
+pub struct PlantLoop {
+    endpoint: PlantEndpoint,
+    maneuver: Maneuver,
+    plan: Plan,
+    clock: Clock,
+    wake: Wake,
+    spin_ns: u64,
+    peer_timeout: Duration,
+    record_every: usize,
+    rows: Producer<TrajectoryRow>,
+    events: Producer<PlanEvent>,
+    sequence: u64,
+    last_answered: Option<u64>,
+    stats: PlantStats,
+}
+
+/// Timing settings of the plant loop.
+#[derive(Debug, Clone, Copy)]
+pub struct PlantTiming {
+    /// The clock.
+    pub clock: Clock,
+    /// How to wait for plans in lockstep.
+    pub wake: Wake,
+    /// Real time: spin this long before each step instead of sleeping [ns] (0: sleep only).
+    pub spin_ns: u64,
+    /// Longest wait for a plan in lockstep.
+    pub peer_timeout: Duration,
+    /// Record every `record_every`-th step (1: all).
+    pub record_every: usize,
+}
+
+impl PlantLoop {
+    /// A loop over `maneuver` on a connected `endpoint`, writing into `rows` and `events`.
+    pub fn new(
+        endpoint: PlantEndpoint,
+        maneuver: Maneuver,
+        t_update: f64,
+        timing: PlantTiming,
+        rows: Producer<TrajectoryRow>,
+        events: Producer<PlanEvent>,
+    ) -> Self {
+        Self {
+            endpoint,
+            maneuver,
+            // The same initial plan as the in-process harness.
+            plan: Plan::constant(0.0, t_update, Control::zeros()),
+            clock: timing.clock,
+            wake: timing.wake,
+            spin_ns: timing.spin_ns,
+            peer_timeout: timing.peer_timeout,
+            record_every: timing.record_every.max(1),
+            rows,
+            events,
+            sequence: 0,
+            last_answered: None,
+            stats: PlantStats {
+                states_published: 0,
+                plans_received: 0,
+                plans_skipped: 0,
+                plans_late: 0,
+                plans_flagged_late: 0,
+                step_overruns: 0,
+                end_to_end: LatencyHistogram::new("end_to_end"),
+                plan_ipc: LatencyHistogram::new("plan_ipc"),
+                wakeup_jitter: LatencyHistogram::new("wakeup_jitter"),
+            },
+        }
+    }
+
+    /// Runs the maneuver to its verdict (or an interruption), then publishes the final state
+    /// sample that stops the controller. Allocation-free.
+    pub fn run(&mut self) -> Result<PlantEnd, PlantLoopError> {
+        let end = self.steps();
+        let xi = self.maneuver.state();
+        let last = StateSample {
+            flags: StateSample::FINAL,
+            ..StateSample::new(
+                self.sequence,
+                self.maneuver.t(),
+                xi,
+                self.maneuver.control(),
+                monotonic_ns(),
+            )
+        };
+        self.endpoint.publish(last)?;
+        end
+    }
+
+    fn steps(&mut self) -> Result<PlantEnd, PlantLoopError> {
+        let dt_ns = (self.maneuver.plant_dt() * 1e9).round() as u64;
+        // Real time: plant time 0 is one step from now.
+        let t0 = monotonic_ns() + dt_ns;
+        loop {
+            if self.clock == Clock::RealTime {
+                let scheduled = t0 + self.maneuver.step() as u64 * dt_ns;
+                sleep_until_ns(scheduled, self.spin_ns);
+                let woke = monotonic_ns();
+                let late = woke.saturating_sub(scheduled);
+                self.stats.wakeup_jitter.record_ns(late);
+                if late > dt_ns {
+                    self.stats.step_overruns += 1;
+                }
+                if let Some((plan, skipped)) = self.endpoint.try_receive_latest()? {
+                    self.stats.plans_skipped += skipped;
+                    self.adopt(&plan, woke);
+                }
+            }
+            if termination_requested() {
+                return Ok(PlantEnd::Interrupted {
+                    t: self.maneuver.t(),
+                });
+            }
+            if self.maneuver.is_update_step() {
+                self.publish_state()?;
+                if self.clock == Clock::Lockstep && !self.await_answer()? {
+                    return Ok(PlantEnd::Interrupted {
+                        t: self.maneuver.t(),
+                    });
+                }
+            }
+            let verdict = self.maneuver.apply(&self.plan);
+            if self.maneuver.step() % self.record_every == 0 {
+                let (xi, u) = (self.maneuver.state(), self.maneuver.control());
+                self.rows.push(TrajectoryRow {
+                    t: self.maneuver.t(),
+                    state: std::array::from_fn(|i| xi[i]),
+                    control: [u[0], u[1]],
+                });
+            }
+            if let Some(v) = verdict.or_else(|| self.maneuver.advance()) {
+                return Ok(PlantEnd::Decided(v));
+            }
+        }
+    }
+
+    fn publish_state(&mut self) -> Result<(), PlantLoopError> {
+        if self.sequence > 0 && self.last_answered != Some(self.sequence - 1) {
+            self.stats.plans_late += 1;
+        }
+        let sample = StateSample::new(
+            self.sequence,
+            self.maneuver.t(),
+            self.maneuver.state(),
+            self.maneuver.control(),
+            monotonic_ns(),
+        );
+        self.endpoint.publish(sample)?;
+        self.sequence += 1;
+        self.stats.states_published += 1;
+        Ok(())
+    }
+
+    /// Lockstep: waits for the plan answering the state just published. False on interruption.
+    fn await_answer(&mut self) -> Result<bool, PlantLoopError> {
+        let wanted = self.sequence - 1;
+        loop {
+            match self.endpoint.wait_latest(self.wake, self.peer_timeout)? {
+                Received::Sample(plan, skipped) => {
+                    self.stats.plans_skipped += skipped;
+                    let now = monotonic_ns();
+                    self.adopt(&plan, now);
+                    if plan.answers == wanted {
+                        return Ok(true);
+                    }
+                }
+                Received::Terminated => return Ok(false),
+                Received::Timeout => {
+                    return Err(PlantLoopError::NoAnswer {
+                        sequence: wanted,
+                        timeout: self.peer_timeout,
+                    })
+                }
+            }
+        }
+    }
+
+    fn adopt(&mut self, sample: &PlanSample, received_ns: u64) {
+        if self.last_answered.is_some_and(|a| sample.answers <= a) {
+            return; // an older plan than the one in force
+        }
+        self.plan = sample.plan();
+        self.last_answered = Some(sample.answers);
+        let end_to_end_ns = received_ns.saturating_sub(sample.state_published_ns);
+        let plan_ipc_ns = received_ns.saturating_sub(sample.published_ns);
+        self.stats.plans_received += 1;
+        self.stats.end_to_end.record_ns(end_to_end_ns);
+        self.stats.plan_ipc.record_ns(plan_ipc_ns);
+        if sample.deadline_missed() {
+            self.stats.plans_flagged_late += 1;
+        }
+        self.events.push(PlanEvent {
+            t_applied: self.maneuver.t(),
+            sequence: sample.sequence,
+            answers: sample.answers,
+            status: sample.status,
+            deadline_missed: sample.deadline_missed(),
+            end_to_end_ns,
+            plan_ipc_ns,
+        });
+    }
+
+    /// Counters and histograms so far.
+    pub fn stats(&self) -> &PlantStats {
+        &self.stats
+    }
+
+    /// Steps integrated so far.
+    pub fn steps_done(&self) -> usize {
+        self.maneuver.step()
+    }
+}

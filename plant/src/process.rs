@@ -1,0 +1,259 @@
+//! The `kmpc-plant` process: options, set-up (run directory, ring writers, link, pinning,
+//! SCHED_FIFO, mlockall), the [`PlantLoop`], and the report files it leaves in the run
+//! directory: `trajectory.csv`, `plant-plans.csv`, `plant.json` and one `.hgrm` per histogram.
+
+use crate::maneuver::Maneuver;
+use crate::pair::{Clock, PlanEvent, PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
+use kmpc_shared::integrate::DEFAULT_PLANT_DT;
+use kmpc_shared::ipc::{PlantEndpoint, Side};
+use kmpc_shared::latency::{write_histogram_files, LatencySummary};
+use kmpc_shared::pair_args::PairArgs;
+use kmpc_shared::ring::{ring, spawn_writer};
+use kmpc_shared::rt::{install_termination_handler, RtStatus};
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::Vehicle;
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::time::Duration;
+
+/// Options of `kmpc-plant`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "kmpc-plant",
+    version,
+    about = "The plant process of the kmpc pair: integrates the ntf vehicle at the plant step, \
+             publishes a state every control period over iceoryx2, applies the controller's plans \
+             by zero-order hold, writes the trajectory. Normally started by `kmpc run`."
+)]
+pub struct PlantArgs {
+    /// Options shared with the controller process.
+    #[command(flatten)]
+    pub pair: PairArgs,
+    /// Clock: `lockstep` (wait for the plan answering each state; deterministic) or `real-time`
+    /// (wall clock; a late plan is applied late).
+    #[arg(long, value_enum, default_value = "real-time")]
+    pub clock: Clock,
+    /// Control period T_update [s] (the controller configuration's `ocp.t_update`).
+    #[arg(long, default_value_t = 0.1)]
+    pub t_update: f64,
+    /// Plant integration step [s].
+    #[arg(long, default_value_t = DEFAULT_PLANT_DT)]
+    pub plant_dt: f64,
+    /// Real time: spin this many microseconds before each step instead of sleeping through it
+    /// (lower wake-up jitter, more CPU).
+    #[arg(long, default_value_t = 0)]
+    pub spin_us: u64,
+    /// Write every N-th plant step to the trajectory (1: every step).
+    #[arg(long, default_value_t = 1)]
+    pub record_every: usize,
+}
+
+/// `plant.json`: what the plant did.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlantReport {
+    /// Run id.
+    pub run_id: String,
+    /// Clock.
+    pub clock: Clock,
+    /// Scenario L_OBS1 [m].
+    pub l_obs1: f64,
+    /// Scenario U0 [m/s].
+    pub u0: f64,
+    /// True when the maneuver passed.
+    pub passed: bool,
+    /// The verdict, in words.
+    pub verdict: String,
+    /// Interrupted by SIGINT/SIGTERM before the verdict.
+    pub interrupted: bool,
+    /// Plant time at the end [s].
+    pub t_end: f64,
+    /// Plant steps integrated.
+    pub steps: usize,
+    /// State samples published.
+    pub states_published: u64,
+    /// Plans received.
+    pub plans_received: u64,
+    /// Plans overtaken by a newer one before the plant saw them.
+    pub plans_skipped: u64,
+    /// Control periods that began before the previous state's plan had arrived.
+    pub plans_late: u64,
+    /// Plans the controller flagged as past the deadline.
+    pub plans_flagged_late: u64,
+    /// Real-time plant steps that began more than one plant step late.
+    pub step_overruns: u64,
+    /// Trajectory rows lost to a full ring (0 unless the writer stalled).
+    pub rows_dropped: u64,
+    /// What the system granted of pinning, SCHED_FIFO and mlockall.
+    pub rt: RtStatus,
+    /// Latency summaries (end-to-end, plan IPC, wake-up jitter).
+    pub latency: Vec<LatencySummary>,
+}
+
+/// Failure of the plant process.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantProcessError {
+    /// A bad option.
+    #[error(transparent)]
+    Args(#[from] kmpc_shared::pair_args::PairArgError),
+    /// A bad parameter file.
+    #[error(transparent)]
+    Params(#[from] kmpc_shared::config_file::ConfigFileError),
+    /// The link could not be set up.
+    #[error(transparent)]
+    Ipc(#[from] kmpc_shared::ipc::IpcError),
+    /// The loop failed.
+    #[error(transparent)]
+    Loop(#[from] crate::pair::PlantLoopError),
+    /// A file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A bad value.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> PlantProcessError + '_ {
+    move |source| PlantProcessError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+fn write_row(w: &mut BufWriter<File>, r: &TrajectoryRow) -> std::io::Result<()> {
+    // `{}` prints the shortest text that parses back to the same f64: the CSV is exact.
+    write!(w, "{}", r.t)?;
+    for v in r.state.iter().chain(r.control.iter()) {
+        write!(w, ",{v}")?;
+    }
+    writeln!(w)
+}
+
+fn write_event(w: &mut BufWriter<File>, e: &PlanEvent) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "{},{},{},{},{},{},{}",
+        e.t_applied,
+        e.sequence,
+        e.answers,
+        e.status,
+        u8::from(e.deadline_missed),
+        e.end_to_end_ns,
+        e.plan_ipc_ns
+    )
+}
+
+/// Header of `trajectory.csv`.
+pub const TRAJECTORY_HEADER: &str = "t,x,y,r,V,psi,U,a_x,delta_f";
+
+/// Runs the plant process; returns its report (also written as `plant.json`).
+pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
+    args.pair.validate()?;
+    let dt_ok = |v: f64| v.is_finite() && v > 0.0;
+    if !dt_ok(args.t_update) || !dt_ok(args.plant_dt) || args.plant_dt > args.t_update {
+        return Err(PlantProcessError::Invalid(format!(
+            "--t-update {} and --plant-dt {} must be positive with plant-dt <= t-update",
+            args.t_update, args.plant_dt
+        )));
+    }
+    let scenario = args.pair.scenario()?;
+    let params = args.pair.params()?;
+    let dir = &args.pair.run_dir;
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    install_termination_handler();
+
+    let maneuver = Maneuver::new(
+        Vehicle::new(params, TireKind::Ntf),
+        &scenario,
+        args.plant_dt,
+        args.t_update,
+    );
+    let traj_path = dir.join("trajectory.csv");
+    let mut traj = BufWriter::new(File::create(&traj_path).map_err(io_err(&traj_path))?);
+    writeln!(traj, "{TRAJECTORY_HEADER}").map_err(io_err(&traj_path))?;
+    let plans_path = dir.join("plant-plans.csv");
+    let mut plans = BufWriter::new(File::create(&plans_path).map_err(io_err(&plans_path))?);
+    writeln!(
+        plans,
+        "t_applied,sequence,answers,status,deadline_missed,end_to_end_ns,plan_ipc_ns"
+    )
+    .map_err(io_err(&plans_path))?;
+    // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
+    let period = Duration::from_millis(10);
+    let (rows_tx, rows_rx) = ring(8192);
+    let (events_tx, events_rx) = ring(1024);
+    let rows_writer = spawn_writer(rows_rx, traj, period, write_row);
+    let events_writer = spawn_writer(events_rx, plans, period, write_event);
+
+    let endpoint =
+        PlantEndpoint::connect(Side::Plant, &args.pair.run_id, args.pair.peer_timeout())?;
+    let rt = args.pair.rt_request(0).apply("kmpc-plant");
+    let timing = PlantTiming {
+        clock: args.clock,
+        wake: args.pair.wake,
+        spin_ns: args.spin_us * 1000,
+        peer_timeout: args.pair.peer_timeout(),
+        record_every: args.record_every,
+    };
+    let mut plant = PlantLoop::new(
+        endpoint,
+        maneuver,
+        args.t_update,
+        timing,
+        rows_tx,
+        events_tx,
+    );
+    let end = plant.run();
+
+    let finish = |w: kmpc_shared::ring::Writer<BufWriter<File>>, path: &std::path::Path| {
+        let (mut sink, written, dropped) = w.finish();
+        written
+            .and_then(|_| sink.flush())
+            .map_err(io_err(path))
+            .map(|()| dropped)
+    };
+    let rows_dropped = finish(rows_writer, &traj_path)?;
+    finish(events_writer, &plans_path)?;
+    let end = end?;
+    let stats = plant.stats();
+    let (passed, verdict, interrupted, t_end) = match end {
+        PlantEnd::Decided(v) => (
+            v.passed(),
+            v.to_string(),
+            false,
+            plant.steps_done() as f64 * args.plant_dt,
+        ),
+        PlantEnd::Interrupted { t } => (false, "interrupted".to_string(), true, t),
+    };
+    let hists = [&stats.end_to_end, &stats.plan_ipc, &stats.wakeup_jitter];
+    write_histogram_files(dir, "plant", &hists).map_err(io_err(dir))?;
+    let report = PlantReport {
+        run_id: args.pair.run_id.clone(),
+        clock: args.clock,
+        l_obs1: scenario.l_obs1,
+        u0: scenario.u0,
+        passed,
+        verdict,
+        interrupted,
+        t_end,
+        steps: plant.steps_done(),
+        states_published: stats.states_published,
+        plans_received: stats.plans_received,
+        plans_skipped: stats.plans_skipped,
+        plans_late: stats.plans_late,
+        plans_flagged_late: stats.plans_flagged_late,
+        step_overruns: stats.step_overruns,
+        rows_dropped,
+        rt,
+        latency: hists.iter().map(|h| h.summary()).collect(),
+    };
+    let json_path = dir.join("plant.json");
+    let text = serde_json::to_string_pretty(&report).expect("the report serialises");
+    std::fs::write(&json_path, text + "\n").map_err(io_err(&json_path))?;
+    Ok(report)
+}

@@ -1,0 +1,177 @@
+//! Real-time process set-up and clocks: pinning to a core, SCHED_FIFO, mlockall, the monotonic
+//! clock both processes stamp samples with, absolute-time sleeps, and a termination flag set by
+//! SIGINT/SIGTERM that a control loop can poll without a lock or a system call.
+
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Nanoseconds on `CLOCK_MONOTONIC`: one clock for every process of the machine, so a stamp
+/// taken by the plant can be compared with one taken by the controller. vDSO, no system call.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until `deadline_ns` on [`monotonic_ns`]'s clock (`clock_nanosleep` with
+/// `TIMER_ABSTIME`: no drift from the time spent awake), then spins for the last `spin_ns`
+/// (0: none) to cut the wake-up latency. Returns early on a signal.
+pub fn sleep_until_ns(deadline_ns: u64, spin_ns: u64) {
+    let sleep_to = deadline_ns.saturating_sub(spin_ns);
+    if monotonic_ns() < sleep_to {
+        let ts = libc::timespec {
+            tv_sec: (sleep_to / 1_000_000_000) as libc::time_t,
+            tv_nsec: (sleep_to % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: `ts` is valid; a null remainder is allowed with TIMER_ABSTIME.
+        unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+    }
+    while spin_ns > 0 && monotonic_ns() < deadline_ns && !termination_requested() {
+        std::hint::spin_loop();
+    }
+}
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_termination_signal(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Installs SIGINT and SIGTERM handlers that only set the flag [`termination_requested`] reads
+/// (async-signal-safe; without `SA_RESTART`, so a blocking wait returns early).
+pub fn install_termination_handler() {
+    // SAFETY: the handler only stores to an atomic; `sigaction` is given valid pointers.
+    unsafe {
+        let mut action: libc::sigaction = std::mem::zeroed();
+        action.sa_sigaction = on_termination_signal as *const () as usize;
+        libc::sigemptyset(&mut action.sa_mask);
+        libc::sigaction(libc::SIGINT, &action, std::ptr::null_mut());
+        libc::sigaction(libc::SIGTERM, &action, std::ptr::null_mut());
+    }
+}
+
+/// True once SIGINT or SIGTERM arrived (after [`install_termination_handler`]). One atomic load.
+pub fn termination_requested() -> bool {
+    TERMINATE.load(Ordering::Relaxed)
+}
+
+/// What a process asks of the system before its control loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RtRequest {
+    /// Core to pin the calling thread to (`None`: not pinned).
+    pub core: Option<usize>,
+    /// SCHED_FIFO priority 1..=99 for the calling thread (`None`: the default scheduler).
+    pub fifo_priority: Option<i32>,
+    /// Lock all current and future pages in memory (`mlockall`), so no page fault stalls the loop.
+    pub lock_memory: bool,
+}
+
+/// What the system granted, for the report: each entry is `"ok"`, `"not requested"` or the
+/// refusal with its reason.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RtStatus {
+    /// Pinning.
+    pub pinned: String,
+    /// SCHED_FIFO.
+    pub fifo: String,
+    /// mlockall.
+    pub mlock: String,
+}
+
+impl RtStatus {
+    /// True when everything requested was granted.
+    pub fn all_granted(&self) -> bool {
+        [&self.pinned, &self.fifo, &self.mlock]
+            .iter()
+            .all(|s| s.starts_with("ok") || s.as_str() == NOT_REQUESTED)
+    }
+}
+
+const NOT_REQUESTED: &str = "not requested";
+
+fn os_error() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+/// Pins the calling thread to core `index` (by the order `core_affinity` lists the cores).
+pub fn pin_to_core(index: usize) -> Result<(), String> {
+    let cores = core_affinity::get_core_ids().unwrap_or_default();
+    let core = cores
+        .get(index)
+        .ok_or_else(|| format!("core {index} does not exist ({} cores)", cores.len()))?;
+    if core_affinity::set_for_current(*core) {
+        Ok(())
+    } else {
+        Err(format!("sched_setaffinity failed: {}", os_error()))
+    }
+}
+
+/// Switches the calling thread to SCHED_FIFO at `priority`.
+pub fn set_fifo(priority: i32) -> Result<(), String> {
+    if !(1..=99).contains(&priority) {
+        return Err(format!("priority {priority} is outside 1..=99"));
+    }
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: pid 0 is the calling thread; `param` is valid.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+        Ok(())
+    } else {
+        Err(format!("sched_setscheduler failed: {}", os_error()))
+    }
+}
+
+/// Locks all current and future pages of the process in memory.
+pub fn lock_memory() -> Result<(), String> {
+    // SAFETY: plain system call with constant flags.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+        Ok(())
+    } else {
+        Err(format!("mlockall failed: {}", os_error()))
+    }
+}
+
+impl RtRequest {
+    /// Applies the request to the calling thread and process. A refusal does not stop the
+    /// process: it is printed on stderr as `<who>: ... REFUSED ...` with the system's reason and
+    /// recorded in the returned status.
+    pub fn apply(&self, who: &str) -> RtStatus {
+        let report = |what: &str, result: Option<Result<(), String>>| match result {
+            None => NOT_REQUESTED.to_string(),
+            Some(Ok(())) => {
+                eprintln!("{who}: {what}: ok");
+                "ok".to_string()
+            }
+            Some(Err(reason)) => {
+                eprintln!(
+                    "{who}: {what} REFUSED by the system: {reason}; continuing without it, \
+                     timing is not guaranteed"
+                );
+                format!("refused: {reason}")
+            }
+        };
+        RtStatus {
+            pinned: report(
+                &format!("pin to core {}", self.core.unwrap_or(0)),
+                self.core.map(pin_to_core),
+            ),
+            fifo: report(
+                &format!("SCHED_FIFO priority {}", self.fifo_priority.unwrap_or(0)),
+                self.fifo_priority.map(set_fifo),
+            ),
+            mlock: report("mlockall", self.lock_memory.then(lock_memory)),
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! The process pair end to end: `kmpc-plant` and `kmpc-controller` as two processes over
+//! iceoryx2, in both clocks; lockstep against the in-process harness bit for bit; the deadline
+//! monitor against a deliberately slow controller.
+
+use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::Formulation;
+use kmpc_shared::params::Params;
+use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::Vehicle;
+use kmpc_tests::{read_json, read_trajectory, run_id, run_pair};
+use std::time::Instant;
+
+fn harness(method: &str, l: f64, u0: f64) -> ClosedLoopResult {
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(l, u0);
+    let method: Formulation = method.parse().unwrap();
+    let mut controller = method.prepare().unwrap().build(&config, &scenario, &params);
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: config.ocp.t_update,
+        record_every: 1,
+    };
+    run_closed_loop(
+        &Vehicle::new(params, TireKind::Ntf),
+        controller.as_mut(),
+        &scenario,
+        opts,
+    )
+}
+
+/// Asserts that the pair's trajectory equals the harness's, every number bit for bit.
+fn assert_same_trajectory(pair: &[[f64; 9]], reference: &ClosedLoopResult) {
+    assert_eq!(
+        pair.len(),
+        reference.trajectory.len(),
+        "number of plant steps"
+    );
+    for (i, (row, p)) in pair.iter().zip(&reference.trajectory).enumerate() {
+        let mut expected = vec![p.t];
+        expected.extend(p.state.iter());
+        expected.extend(p.control.iter());
+        let same = row
+            .iter()
+            .zip(&expected)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "step {i}: pair {row:?} vs harness {expected:?}");
+    }
+}
+
+#[test]
+fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
+    for (method, l, u0) in [("lhs-cr100", 30.0, 22.0), ("ll", 25.0, 30.0)] {
+        let dir = tempfile::tempdir().unwrap();
+        let scenario = format!("{l}:{u0}");
+        let id = run_id(&format!("lockstep-{method}"));
+        let common = ["--scenario", &scenario, "--wake", "event"];
+        let plant: Vec<&str> = common
+            .iter()
+            .copied()
+            .chain(["--clock", "lockstep"])
+            .collect();
+        let controller: Vec<&str> = common.iter().copied().chain(["--method", method]).collect();
+        run_pair(&id, dir.path(), &plant, &controller);
+
+        let reference = harness(method, l, u0);
+        assert_same_trajectory(
+            &read_trajectory(&dir.path().join("trajectory.csv")),
+            &reference,
+        );
+        let plant = read_json(&dir.path().join("plant.json"));
+        let controller = read_json(&dir.path().join("controller.json"));
+        assert_eq!(plant["passed"], reference.verdict.passed(), "{method}");
+        assert_eq!(plant["verdict"], reference.verdict.to_string(), "{method}");
+        let solves = reference.solves.len() as u64;
+        assert_eq!(controller["deadline"]["cycles"], solves, "{method}");
+        assert_eq!(plant["states_published"], solves);
+        assert_eq!(plant["plans_received"], solves);
+        assert_eq!(plant["plans_late"], 0);
+        assert_eq!(controller["end"], "plant_finished");
+    }
+}
+
+#[test]
+fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let id = run_id("real-time");
+    let start = Instant::now();
+    let common = ["--scenario", "25:30"];
+    let plant: Vec<&str> = common
+        .iter()
+        .copied()
+        .chain(["--clock", "real-time"])
+        .collect();
+    run_pair(&id, dir.path(), &plant, &common);
+    let wall = start.elapsed().as_secs_f64();
+
+    let plant = read_json(&dir.path().join("plant.json"));
+    let controller = read_json(&dir.path().join("controller.json"));
+    let t_end = plant["t_end"].as_f64().unwrap();
+    // The plant runs on the wall clock: the run lasts at least the maneuver's plant time.
+    assert!(wall >= t_end, "wall {wall:.3} s < plant time {t_end:.3} s");
+    assert!(t_end > 3.0, "the maneuver ran ({t_end} s)");
+    let trajectory = read_trajectory(&dir.path().join("trajectory.csv"));
+    assert_eq!(trajectory.len() as f64, (t_end / 1e-3).round() + 1.0);
+    assert!(
+        trajectory
+            .windows(2)
+            .all(|w| (w[1][0] - w[0][0] - 1e-3).abs() < 1e-9),
+        "one row per 1 ms plant step"
+    );
+    let published = plant["states_published"].as_u64().unwrap();
+    assert_eq!(published, (t_end / 0.1).floor() as u64 + 1);
+    // Every state gets a plan (the last one may still be in flight when the verdict falls).
+    let received = plant["plans_received"].as_u64().unwrap();
+    assert!(
+        received + 1 >= published,
+        "{received} plans for {published} states"
+    );
+    let cycles = controller["deadline"]["cycles"].as_u64().unwrap();
+    assert!(
+        (received..=published).contains(&cycles),
+        "{cycles} controller cycles, {received} plans received, {published} states"
+    );
+    // The plant's wake-up jitter was measured at every step.
+    let jitter = &plant["latency"][2];
+    assert_eq!(jitter["name"], "wakeup_jitter");
+    assert_eq!(jitter["count"].as_u64().unwrap(), trajectory.len() as u64);
+}
+
+#[test]
+fn a_slow_controller_misses_exactly_the_injected_deadlines() {
+    let dir = tempfile::tempdir().unwrap();
+    let id = run_id("slow");
+    let common = ["--scenario", "30:22"];
+    let plant: Vec<&str> = common
+        .iter()
+        .copied()
+        .chain(["--clock", "lockstep"])
+        .collect();
+    let controller: Vec<&str> = common
+        .iter()
+        .copied()
+        .chain(["--inject-delay-ms", "150", "--inject-every", "5"])
+        .collect();
+    run_pair(&id, dir.path(), &plant, &controller);
+
+    let report = read_json(&dir.path().join("controller.json"));
+    let deadline = &report["deadline"];
+    let cycles = deadline["cycles"].as_u64().unwrap();
+    // The lockstep trajectory does not depend on timing: the harness's solve count.
+    assert_eq!(cycles, harness("lhs-cr100", 30.0, 22.0).solves.len() as u64);
+    // Solves 5, 10, 15, ... (cycles 4, 9, 14, ...) take 150 ms more: past the 100 ms deadline.
+    let expected: Vec<u64> = (0..cycles).filter(|k| (k + 1) % 5 == 0).collect();
+    let missed: Vec<u64> = deadline["missed_cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["cycle"].as_u64().unwrap())
+        .collect();
+    assert_eq!(missed, expected);
+    assert_eq!(deadline["misses"].as_u64().unwrap(), expected.len() as u64);
+    assert_eq!(deadline["deadline_ms"].as_f64().unwrap(), 100.0);
+    let rate = deadline["miss_rate"].as_f64().unwrap();
+    assert!((rate - expected.len() as f64 / cycles as f64).abs() < 1e-12);
+    let worst = deadline["worst_overrun_ms"].as_f64().unwrap();
+    assert!((50.0..100.0).contains(&worst), "worst overrun {worst} ms");
+    for m in deadline["missed_cycles"].as_array().unwrap() {
+        let (response, overrun) = (
+            m["response_ms"].as_f64().unwrap(),
+            m["overrun_ms"].as_f64().unwrap(),
+        );
+        assert!(response >= 150.0 && (response - 100.0 - overrun).abs() < 1e-9);
+    }
+    // The plant saw every late plan flagged.
+    let plant = read_json(&dir.path().join("plant.json"));
+    assert_eq!(
+        plant["plans_flagged_late"].as_u64().unwrap(),
+        expected.len() as u64
+    );
+}
