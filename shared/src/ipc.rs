@@ -17,6 +17,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
@@ -262,12 +263,28 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             .listener_builder()
             .create()
             .map_err(setup(format!("listener on {in_event_name}")))?;
-        while out_service.dynamic_config().number_of_subscribers() < 1 {
+        while out_service.dynamic_config().number_of_subscribers() < 1
+            || in_service.dynamic_config().number_of_publishers() < 1
+            || out_event.dynamic_config().number_of_listeners() < 1
+        {
             if expired() || termination_requested() {
                 return Err(missing());
             }
             std::thread::sleep(poll);
         }
+        // Establish both connections now: the first send or receive would otherwise map the
+        // peer's segment (and allocate) inside the control loop.
+        publisher
+            .update_connections()
+            .map_err(setup(format!("connect publisher on {out_name}")))?;
+        subscriber
+            .update_connections()
+            .map_err(setup(format!("connect subscriber on {in_name}")))?;
+        // The notifier connects to the peer's listener on its first notification: send it now
+        // (the peer's first wait wakes, finds no sample, and waits on).
+        notifier
+            .notify()
+            .map_err(setup(format!("connect notifier on {out_event_name}")))?;
         Ok(Self {
             publisher,
             notifier,
@@ -278,7 +295,9 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         })
     }
 
-    /// Publishes `sample` and notifies the peer. Allocation-free.
+    /// Publishes `sample` and notifies the peer. No allocation of ours; iceoryx2 0.10's
+    /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
+    /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
         let slot = self.publisher.loan_uninit().map_err(IpcError::Loan)?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;

@@ -1,0 +1,254 @@
+//! Real-time discipline of the process pair: the plant's and the controller's steady-state loops
+//! (`PlantLoop::run`, `ControllerLoop::run`, the real code of both binaries) make no heap
+//! allocation of their own. A counting global allocator counts, per thread, the allocations made
+//! while that thread's loop runs; the two loops run in two threads linked over iceoryx2 as in the
+//! pair.
+//!
+//! Two allocations are not ours and are pinned down exactly instead: iceoryx2 0.10's
+//! `Publisher::loan_uninit` allocates one `Rc` per published sample (its `ChunkMutSharedState`;
+//! freed when the sample is sent), so a loop's count must equal its number of publications, no
+//! more; and Clarabel's `solve` refills its timer maps (see `controller/tests/no_alloc.rs`),
+//! counted apart and bounded.
+
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::Formulation;
+use kmpc_controller::mpc::{Controller, SolveReport};
+use kmpc_controller::pair::{ControllerEnd, ControllerLoop, InjectedDelay};
+use kmpc_plant::maneuver::Maneuver;
+use kmpc_plant::pair::{Clock, PlantEnd, PlantLoop, PlantTiming};
+use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Side, Wake};
+use kmpc_shared::params::Params;
+use kmpc_shared::plan::Plan;
+use kmpc_shared::ring::{ring, spawn_writer};
+use kmpc_shared::scenario::{DoubleLaneChange, ScenarioConfig};
+use kmpc_shared::tire::TireKind;
+use kmpc_shared::vehicle::{Control, State, Vehicle};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::time::Duration;
+
+struct Counting;
+
+thread_local! {
+    /// Which counter this thread's allocations go to.
+    static MODE: Cell<Mode> = const { Cell::new(Mode::Off) };
+    static LOOP_ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static SOLVER_ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    Off,
+    Loop,
+    Solver,
+}
+
+fn count() {
+    let _ = MODE.try_with(|m| match m.get() {
+        Mode::Off => {}
+        Mode::Loop => {
+            let _ = LOOP_ALLOCS.try_with(|c| c.set(c.get() + 1));
+        }
+        Mode::Solver => {
+            let _ = SOLVER_ALLOCS.try_with(|c| c.set(c.get() + 1));
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Runs `f` with this thread's allocations counted; returns its value and the count.
+fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    LOOP_ALLOCS.with(|c| c.set(0));
+    MODE.with(|m| m.set(Mode::Loop));
+    let r = f();
+    MODE.with(|m| m.set(Mode::Off));
+    (r, LOOP_ALLOCS.with(|c| c.get()))
+}
+
+/// The real controller, with the allocations inside its `solve` (Clarabel's) counted apart.
+struct SolverCountedApart(Box<dyn Controller>);
+
+impl Controller for SolverCountedApart {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn set_budget(&mut self, budget: Option<Duration>) {
+        self.0.set_budget(budget);
+    }
+    fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
+        let outer = MODE.with(|m| m.replace(Mode::Solver));
+        let report = self.0.solve(t, xi, u, plan);
+        MODE.with(|m| m.set(outer));
+        report
+    }
+}
+
+struct Counts {
+    plant_loop: u64,
+    plant_publishes: u64,
+    controller_loop: u64,
+    solver: u64,
+    solves: u64,
+    rows: u64,
+    plant_steps: usize,
+}
+
+fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake: Wake) -> Counts {
+    let run_id = format!("noalloc-{tag}-{}", std::process::id());
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let t_update = config.ocp.t_update;
+    let timeout = Duration::from_secs(20);
+    std::thread::scope(|s| {
+        let id = run_id.as_str();
+        let controller = s.spawn(move || {
+            let method: Formulation = "lhs-cr100".parse().unwrap();
+            let inner = method.prepare().unwrap().build(&config, &scenario, &params);
+            let (cycles_tx, cycles_rx) = ring(1024);
+            let writer = spawn_writer(cycles_rx, 0u64, Duration::from_millis(5), |n, _| {
+                *n += 1;
+                Ok(())
+            });
+            let endpoint = ControllerEndpoint::connect(Side::Controller, id, timeout).unwrap();
+            let mut lp = ControllerLoop::new(
+                endpoint,
+                Box::new(SolverCountedApart(inner)),
+                t_update,
+                Duration::from_secs_f64(t_update),
+                wake,
+                timeout,
+                // The deadline monitor's miss path runs too (every 7th solve 1 ms slower).
+                Some(InjectedDelay {
+                    delay: Duration::from_millis(1),
+                    every: 7,
+                }),
+                200,
+                cycles_tx,
+            );
+            SOLVER_ALLOCS.with(|c| c.set(0));
+            let (end, allocs) = counting(|| lp.run());
+            assert_eq!(end.unwrap(), ControllerEnd::PlantFinished);
+            let (logged, written, _) = writer.finish();
+            written.unwrap();
+            assert_eq!(logged, lp.stats().solves, "every cycle was logged");
+            (allocs, SOLVER_ALLOCS.with(|c| c.get()), lp.stats().solves)
+        });
+        let plant = s.spawn(move || {
+            let maneuver = Maneuver::new(
+                Vehicle::new(params, TireKind::Ntf),
+                &scenario,
+                1e-3,
+                t_update,
+            );
+            let (rows_tx, rows_rx) = ring(8192);
+            let (events_tx, events_rx) = ring(1024);
+            let rows = spawn_writer(rows_rx, 0u64, Duration::from_millis(5), |n, _| {
+                *n += 1;
+                Ok(())
+            });
+            let events = spawn_writer(events_rx, (), Duration::from_millis(5), |_, _| Ok(()));
+            let endpoint = PlantEndpoint::connect(Side::Plant, id, timeout).unwrap();
+            let timing = PlantTiming {
+                clock,
+                wake,
+                spin_ns: 20_000,
+                peer_timeout: timeout,
+                record_every: 1,
+            };
+            let mut lp = PlantLoop::new(endpoint, maneuver, t_update, timing, rows_tx, events_tx);
+            let (end, allocs) = counting(|| lp.run());
+            assert!(matches!(end.unwrap(), PlantEnd::Decided(_)));
+            let (rows, written, dropped) = rows.finish();
+            written.unwrap();
+            assert_eq!(dropped, 0);
+            events.finish().1.unwrap();
+            // The states, and the final sample that stops the controller.
+            let publishes = lp.stats().states_published + 1;
+            (allocs, publishes, rows, lp.steps_done())
+        });
+        let (plant_loop, plant_publishes, rows, plant_steps) = plant.join().unwrap();
+        let (controller_loop, solver, solves) = controller.join().unwrap();
+        Counts {
+            plant_loop,
+            plant_publishes,
+            controller_loop,
+            solver,
+            solves,
+            rows,
+            plant_steps,
+        }
+    })
+}
+
+fn assert_allocation_free(name: &str, c: &Counts) {
+    println!(
+        "{name}: plant loop {} allocations over {} steps and {} publications, controller loop {} \
+         over {} solves and publications (+{} inside Clarabel's solve)",
+        c.plant_loop, c.plant_steps, c.plant_publishes, c.controller_loop, c.solves, c.solver
+    );
+    assert!(c.solves > 5 && c.plant_steps > 500, "{name}: the loops ran");
+    // Steps 0..=n are recorded; a time-limit verdict comes after integrating the last one.
+    assert!(
+        (c.plant_steps..=c.plant_steps + 1).contains(&(c.rows as usize)),
+        "{name}: {} rows for {} steps",
+        c.rows,
+        c.plant_steps
+    );
+    assert_eq!(
+        c.plant_loop, c.plant_publishes,
+        "{name}: the plant loop allocated beyond iceoryx2's one per publication"
+    );
+    assert_eq!(
+        c.controller_loop, c.solves,
+        "{name}: the controller loop allocated beyond iceoryx2's one per publication"
+    );
+    assert!(
+        c.solver <= 2 * c.solves,
+        "{name}: Clarabel allocated {} times in {} solves",
+        c.solver,
+        c.solves
+    );
+}
+
+#[test]
+fn lockstep_loops_allocate_nothing_but_the_iceoryx2_loans() {
+    let counts = run_pair_in_threads(
+        "lockstep",
+        Clock::Lockstep,
+        DoubleLaneChange::new(30.0, 22.0),
+        Wake::Event,
+    );
+    assert_allocation_free("lockstep, event wake-ups", &counts);
+}
+
+#[test]
+fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
+    // 1.5 s of wall clock: the maneuver ends on the (shortened) time limit.
+    let config = ScenarioConfig {
+        time_limit: 1.5,
+        ..ScenarioConfig::default()
+    };
+    let counts = run_pair_in_threads(
+        "real-time",
+        Clock::RealTime,
+        DoubleLaneChange::with_config(30.0, 22.0, config),
+        Wake::Poll,
+    );
+    assert_allocation_free("real time, busy-poll", &counts);
+}
