@@ -14,7 +14,7 @@
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
 use crate::mpc::Controller;
-use kmpc_shared::ipc::{ControllerEndpoint, IpcError, Received, Wake};
+use kmpc_shared::ipc::{ControllerEndpoint, IpcError, Received};
 use kmpc_shared::latency::LatencyHistogram;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
@@ -124,7 +124,6 @@ pub struct ControllerLoop {
     endpoint: ControllerEndpoint,
     controller: Box<dyn Controller>,
     plan: Plan,
-    wake: Wake,
     deadline_ns: u64,
     peer_timeout: Duration,
     inject: Option<InjectedDelay>,
@@ -142,7 +141,6 @@ impl ControllerLoop {
         controller: Box<dyn Controller>,
         t_update: f64,
         deadline: Duration,
-        wake: Wake,
         peer_timeout: Duration,
         inject: Option<InjectedDelay>,
         max_cycles: usize,
@@ -152,7 +150,6 @@ impl ControllerLoop {
             endpoint,
             controller,
             plan: Plan::constant(0.0, t_update, Control::zeros()),
-            wake,
             deadline_ns: deadline.as_nanos() as u64,
             peer_timeout,
             inject,
@@ -175,7 +172,7 @@ impl ControllerLoop {
     /// Allocation-free outside `Controller::solve`.
     pub fn run(&mut self) -> Result<ControllerEnd, ControllerLoopError> {
         loop {
-            let (state, skipped) = match self.endpoint.wait_latest(self.wake, self.peer_timeout)? {
+            let (state, skipped) = match self.endpoint.wait_latest(self.peer_timeout)? {
                 Received::Sample(s, skipped) => (s, skipped),
                 Received::Terminated => return Ok(ControllerEnd::Interrupted),
                 Received::Timeout => {

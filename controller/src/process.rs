@@ -215,6 +215,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
     let endpoint = ControllerEndpoint::connect(
         Side::Controller,
         &args.pair.run_id,
+        args.pair.wake,
         args.pair.peer_timeout(),
     )?;
     let rt = args.pair.rt_request(1).apply("kmpc-controller");
@@ -223,7 +224,6 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         controller,
         t_update,
         Duration::from_secs_f64(deadline_ms * 1e-3),
-        args.pair.wake,
         args.pair.peer_timeout(),
         inject,
         max_cycles(scenario.config.time_limit, t_update),

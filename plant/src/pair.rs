@@ -12,7 +12,7 @@
 //! preallocated rings drained by a writer thread; histograms are preallocated.
 
 use crate::maneuver::Maneuver;
-use kmpc_shared::ipc::{IpcError, PlantEndpoint, Received, Wake};
+use kmpc_shared::ipc::{IpcError, PlantEndpoint, Received};
 use kmpc_shared::latency::LatencyHistogram;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
@@ -120,7 +120,6 @@ pub struct PlantLoop {
     maneuver: Maneuver,
     plan: Plan,
     clock: Clock,
-    wake: Wake,
     spin_ns: u64,
     peer_timeout: Duration,
     record_every: usize,
@@ -136,8 +135,6 @@ pub struct PlantLoop {
 pub struct PlantTiming {
     /// The clock.
     pub clock: Clock,
-    /// How to wait for plans in lockstep.
-    pub wake: Wake,
     /// Real time: spin this long before each step instead of sleeping [ns] (0: sleep only).
     pub spin_ns: u64,
     /// Longest wait for a plan in lockstep.
@@ -162,7 +159,6 @@ impl PlantLoop {
             // The same initial plan as the in-process harness.
             plan: Plan::constant(0.0, t_update, Control::zeros()),
             clock: timing.clock,
-            wake: timing.wake,
             spin_ns: timing.spin_ns,
             peer_timeout: timing.peer_timeout,
             record_every: timing.record_every.max(1),
@@ -271,7 +267,7 @@ impl PlantLoop {
     fn await_answer(&mut self) -> Result<bool, PlantLoopError> {
         let wanted = self.sequence - 1;
         loop {
-            match self.endpoint.wait_latest(self.wake, self.peer_timeout)? {
+            match self.endpoint.wait_latest(self.peer_timeout)? {
                 Received::Sample(plan, skipped) => {
                     self.stats.plans_skipped += skipped;
                     let now = monotonic_ns();

@@ -190,12 +190,15 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
     let rows_writer = spawn_writer(rows_rx, traj, period, write_row);
     let events_writer = spawn_writer(events_rx, plans, period, write_event);
 
-    let endpoint =
-        PlantEndpoint::connect(Side::Plant, &args.pair.run_id, args.pair.peer_timeout())?;
+    let endpoint = PlantEndpoint::connect(
+        Side::Plant,
+        &args.pair.run_id,
+        args.pair.wake,
+        args.pair.peer_timeout(),
+    )?;
     let rt = args.pair.rt_request(0).apply("kmpc-plant");
     let timing = PlantTiming {
         clock: args.clock,
-        wake: args.pair.wake,
         spin_ns: args.spin_us * 1000,
         peer_timeout: args.pair.peer_timeout(),
         record_every: args.record_every,

@@ -13,7 +13,7 @@
 
 use crate::rt::{monotonic_ns, termination_requested};
 use crate::sample::{PlanSample, StateSample};
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -93,7 +93,7 @@ pub enum IpcError {
     Receive(iceoryx2::port::ReceiveError),
     /// Waiting on the wake-up event failed.
     #[error("waiting for the peer's event failed: {0:?}")]
-    Wait(iceoryx2::port::listener::ListenerWaitError),
+    Wait(ListenerWaitError),
 }
 
 fn setup<E: Debug>(step: impl Into<String>) -> impl FnOnce(E) -> IpcError {
@@ -120,6 +120,15 @@ pub enum Received<T> {
     Terminated,
 }
 
+/// A wait that a signal interrupted counts as a wake-up (the caller then checks for a termination
+/// request); other failures are errors.
+fn interruptible(result: Result<u64, ListenerWaitError>) -> Result<(), IpcError> {
+    match result {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(IpcError::Wait(e)),
+    }
+}
+
 /// One side of the link: publishes `Out`, receives `In`.
 pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + 'static>
 {
@@ -127,6 +136,7 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     notifier: Notifier<ipc::Service>,
     subscriber: Subscriber<ipc::Service, In, ()>,
     listener: Listener<ipc::Service>,
+    wake: Wake,
     // The services outlive the ports; the node outlives everything.
     _services: (
         PubSubService<ipc::Service, Out, ()>,
@@ -202,7 +212,15 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// Connects `side` of run `run_id`: creates the service this side publishes, opens the peer's
     /// (retrying until `timeout`), then waits until the peer subscribed to ours. Fails if the
     /// run id is in use (a service of that name exists) or the peer does not come.
-    pub fn connect(side: Side, run_id: &str, timeout: Duration) -> Result<Self, IpcError> {
+    ///
+    /// Both sides must use the same `wake`: with [`Wake::Poll`] samples are sent without an
+    /// event notification (no system call on either side).
+    pub fn connect(
+        side: Side,
+        run_id: &str,
+        wake: Wake,
+        timeout: Duration,
+    ) -> Result<Self, IpcError> {
         let (out_topic, in_topic) = side.topics();
         let peer = match side {
             Side::Plant => "controller",
@@ -290,18 +308,21 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             notifier,
             subscriber,
             listener,
+            wake,
             _services: (out_service, in_service, out_event, in_event),
             node,
         })
     }
 
-    /// Publishes `sample` and notifies the peer. No allocation of ours; iceoryx2 0.10's
+    /// Publishes `sample` and (with [`Wake::Event`]) notifies the peer. No allocation of ours; iceoryx2 0.10's
     /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
     /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
         let slot = self.publisher.loan_uninit().map_err(IpcError::Loan)?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
-        self.notifier.notify().map_err(IpcError::Notify)?;
+        if self.wake == Wake::Event {
+            self.notifier.notify().map_err(IpcError::Notify)?;
+        }
         Ok(())
     }
 
@@ -318,10 +339,12 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         Ok(latest.map(|s| (s, skipped)))
     }
 
-    /// Waits up to `timeout` for a sample (by `wake`) and returns the newest one. The event is
-    /// level-triggered: its pending notifications are drained before the subscriber is, so a
-    /// sample that arrives meanwhile still wakes the next wait. Returns early on SIGINT/SIGTERM.
-    pub fn wait_latest(&self, wake: Wake, timeout: Duration) -> Result<Received<In>, IpcError> {
+    /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
+    /// sleeps on the peer's notifications; the event is level-triggered, so its pending
+    /// notifications are drained before the subscriber is, and a sample that arrives meanwhile
+    /// still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber. Returns early
+    /// on SIGINT/SIGTERM.
+    pub fn wait_latest(&self, timeout: Duration) -> Result<Received<In>, IpcError> {
         let start = monotonic_ns();
         let timeout_ns = timeout.as_nanos() as u64;
         // Wake-up slices short enough to notice a termination request promptly.
@@ -330,7 +353,9 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             if termination_requested() {
                 return Ok(Received::Terminated);
             }
-            self.listener.try_wait(|_| {}).map_err(IpcError::Wait)?;
+            if self.wake == Wake::Event {
+                interruptible(self.listener.try_wait(|_| {}))?;
+            }
             if let Some((sample, skipped)) = self.try_receive_latest()? {
                 return Ok(Received::Sample(sample, skipped));
             }
@@ -338,12 +363,10 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             if waited >= timeout_ns {
                 return Ok(Received::Timeout);
             }
-            match wake {
+            match self.wake {
                 Wake::Event => {
                     let left = Duration::from_nanos(timeout_ns - waited).min(slice);
-                    self.listener
-                        .timed_wait(|_| {}, left)
-                        .map_err(IpcError::Wait)?;
+                    interruptible(self.listener.timed_wait(|_| {}, left))?;
                 }
                 Wake::Poll => {
                     while !self.subscriber.has_samples().unwrap_or(true)

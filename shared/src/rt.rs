@@ -104,13 +104,18 @@ fn os_error() -> String {
     std::io::Error::last_os_error().to_string()
 }
 
-/// Pins the calling thread to core `index` (by the order `core_affinity` lists the cores).
+/// Pins the calling thread to CPU `index` (the kernel's CPU number). Checked against the CPUs
+/// online, not the caller's current affinity, so a process started by a pinned parent can still
+/// move to another core.
 pub fn pin_to_core(index: usize) -> Result<(), String> {
-    let cores = core_affinity::get_core_ids().unwrap_or_default();
-    let core = cores
-        .get(index)
-        .ok_or_else(|| format!("core {index} does not exist ({} cores)", cores.len()))?;
-    if core_affinity::set_for_current(*core) {
+    // SAFETY: plain sysconf query.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+    if index >= online {
+        return Err(format!(
+            "core {index} does not exist ({online} cores online)"
+        ));
+    }
+    if core_affinity::set_for_current(core_affinity::CoreId { id: index }) {
         Ok(())
     } else {
         Err(format!("sched_setaffinity failed: {}", os_error()))

@@ -125,13 +125,13 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
                 *n += 1;
                 Ok(())
             });
-            let endpoint = ControllerEndpoint::connect(Side::Controller, id, timeout).unwrap();
+            let endpoint =
+                ControllerEndpoint::connect(Side::Controller, id, wake, timeout).unwrap();
             let mut lp = ControllerLoop::new(
                 endpoint,
                 Box::new(SolverCountedApart(inner)),
                 t_update,
                 Duration::from_secs_f64(t_update),
-                wake,
                 timeout,
                 // The deadline monitor's miss path runs too (every 7th solve 1 ms slower).
                 Some(InjectedDelay {
@@ -163,10 +163,9 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
                 Ok(())
             });
             let events = spawn_writer(events_rx, (), Duration::from_millis(5), |_, _| Ok(()));
-            let endpoint = PlantEndpoint::connect(Side::Plant, id, timeout).unwrap();
+            let endpoint = PlantEndpoint::connect(Side::Plant, id, wake, timeout).unwrap();
             let timing = PlantTiming {
                 clock,
-                wake,
                 spin_ns: 20_000,
                 peer_timeout: timeout,
                 record_every: 1,

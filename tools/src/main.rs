@@ -8,9 +8,11 @@ use std::process::ExitCode;
 
 mod analyze;
 mod bench;
+mod bench_ipc;
 mod controller_args;
 mod output;
 mod plot;
+mod run;
 mod simulate;
 mod stats;
 mod sweep;
@@ -26,6 +28,13 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The real-time pair: plant and controller as two pinned processes over iceoryx2 shared
+    /// memory, one double lane change (or a grid); pass/fail, deadline misses, latencies.
+    Run(run::RunArgs),
+    /// The plant process of the pair (what `kmpc-plant` runs; started by `kmpc run`).
+    Plant(kmpc_plant::process::PlantArgs),
+    /// The controller process of the pair (what `kmpc-controller` runs; started by `kmpc run`).
+    Controller(kmpc_controller::process::ControllerArgs),
     /// Replay a control sequence open loop through the plant model (CSV in, CSV out).
     Simulate(simulate::SimulateArgs),
     /// Generate training data (OL1, OL2, LHS at a control range) and fit bilinear Koopman models.
@@ -34,6 +43,8 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Solve-time distribution per formulation on fixed states from closed-loop runs, pinned.
     Bench(bench::BenchArgs),
+    /// One-way latency of the pair's iceoryx2 link across the two cores, per wake-up mode.
+    BenchIpc(bench_ipc::BenchIpcArgs),
     /// The modelling study of Fig. 2 (NRMSE vs alpha_f) and multi-step validation of the models.
     Analyze(analyze::AnalyzeArgs),
 }
@@ -41,10 +52,18 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => run::run(&args),
+        Command::Plant(args) => kmpc_plant::process::run(&args)
+            .map(|r| eprintln!("kmpc plant: {}", r.verdict))
+            .map_err(Into::into),
+        Command::Controller(args) => kmpc_controller::process::run(&args)
+            .map(|r| eprintln!("kmpc controller: {} deadline misses", r.deadline.misses))
+            .map_err(Into::into),
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Sweep(args) => sweep::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::BenchIpc(args) => bench_ipc::run(&args),
         Command::Analyze(args) => analyze::run(&args),
     };
     match result {

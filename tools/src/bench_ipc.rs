@@ -1,0 +1,194 @@
+//! `kmpc bench-ipc`: one-way latency of the pair's iceoryx2 link between two processes on two
+//! cores, for each wake-up mode. The parent plays the plant (publishes a state sample every
+//! period), a child `kmpc bench-ipc --echo` plays the controller (answers each at once, stamping
+//! when it received it). Both use the pair's own link (`kmpc_shared::ipc`).
+
+use crate::output::write_atomically;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Received, Side, Wake};
+use kmpc_shared::latency::{write_histogram_files, LatencyHistogram};
+use kmpc_shared::plan::Plan;
+use kmpc_shared::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
+use kmpc_shared::sample::{PlanSample, StateSample};
+use kmpc_shared::vehicle::{Control, State};
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+/// Options of `kmpc bench-ipc`.
+#[derive(Debug, Args)]
+pub struct BenchIpcArgs {
+    /// Wake-up modes to measure, one after the other (`event`, `poll`).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "event,poll")]
+    pub wake: Vec<Wake>,
+    /// Samples per mode.
+    #[arg(long, default_value_t = 5000)]
+    pub samples: u64,
+    /// Period between samples [us] (the plant's rhythm; 0 = back to back).
+    #[arg(long, default_value_t = 1000)]
+    pub period_us: u64,
+    /// Core of the sending process.
+    #[arg(long, default_value_t = 0)]
+    pub sender_core: usize,
+    /// Core of the echoing process.
+    #[arg(long, default_value_t = 1)]
+    pub echo_core: usize,
+    /// SCHED_FIFO priority for both processes (see `kmpc run --help` on busy-poll under FIFO).
+    #[arg(long, value_name = "PRIORITY")]
+    pub fifo: Option<i32>,
+    /// Output directory for `ipc-latency.json` and the `.hgrm` files.
+    #[arg(long, default_value = "bench-ipc-out")]
+    pub out: PathBuf,
+    /// Internal: run as the echoing child of run `--run-id`.
+    #[arg(long, hide = true)]
+    pub echo: bool,
+    /// Internal: the run id the child connects to.
+    #[arg(long, hide = true)]
+    pub run_id: Option<String>,
+}
+
+fn rt(core: usize, fifo: Option<i32>) -> RtRequest {
+    RtRequest {
+        core: Some(core),
+        fifo_priority: fifo,
+        lock_memory: fifo.is_some(),
+    }
+}
+
+/// The child: answers every state sample with a plan sample carrying the receive stamp.
+fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
+    let timeout = Duration::from_secs(10);
+    let endpoint = ControllerEndpoint::connect(Side::Controller, run_id, wake, timeout)?;
+    rt(args.echo_core, args.fifo).apply("kmpc bench-ipc echo");
+    let plan = Plan::constant(0.0, 0.1, Control::zeros());
+    loop {
+        let state = match endpoint.wait_latest(timeout)? {
+            Received::Sample(s, _) => s,
+            Received::Terminated => return Ok(()),
+            Received::Timeout => bail!("the sender went silent"),
+        };
+        let received = monotonic_ns();
+        if state.is_final() {
+            return Ok(());
+        }
+        let mut reply = PlanSample::new(state.sequence, state.sequence, &plan, 0, 0.0);
+        reply.state_published_ns = state.published_ns;
+        reply.state_received_ns = received;
+        reply.published_ns = monotonic_ns();
+        endpoint.publish(reply)?;
+    }
+}
+
+/// One mode: spawns the echo, sends `samples` states, returns (state one way, plan one way,
+/// round trip).
+fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
+    let run_id = format!("bench-ipc-{}-{:?}", std::process::id(), wake).to_lowercase();
+    let me = std::env::current_exe().context("cannot find the kmpc executable")?;
+    let mut cmd = Command::new(me);
+    cmd.args(["bench-ipc", "--echo", "--run-id", &run_id, "--wake"])
+        .arg(format!("{wake:?}").to_lowercase())
+        .args(["--echo-core", &args.echo_core.to_string()]);
+    if let Some(p) = args.fifo {
+        cmd.args(["--fifo", &p.to_string()]);
+    }
+    let mut child = cmd.spawn().context("cannot start the echo process")?;
+    let result = (|| -> Result<[LatencyHistogram; 3]> {
+        let timeout = Duration::from_secs(10);
+        let endpoint = PlantEndpoint::connect(Side::Plant, &run_id, wake, timeout)?;
+        rt(args.sender_core, args.fifo).apply("kmpc bench-ipc");
+        let mut hists = [
+            LatencyHistogram::new("state_one_way"),
+            LatencyHistogram::new("plan_one_way"),
+            LatencyHistogram::new("round_trip"),
+        ];
+        let period = args.period_us * 1000;
+        let mut next = monotonic_ns() + period;
+        for seq in 0..args.samples {
+            sleep_until_ns(next, 0);
+            next += period;
+            let published = monotonic_ns();
+            let state = StateSample::new(seq, 0.0, &State::zeros(), &Control::zeros(), published);
+            endpoint.publish(state)?;
+            let reply = loop {
+                match endpoint.wait_latest(timeout)? {
+                    Received::Sample(p, _) if p.answers == seq => break p,
+                    Received::Sample(..) => continue,
+                    Received::Terminated => bail!("interrupted"),
+                    Received::Timeout => bail!("no echo of sample {seq} within {timeout:?}"),
+                }
+            };
+            let back = monotonic_ns();
+            hists[0].record_ns(reply.state_received_ns.saturating_sub(published));
+            hists[1].record_ns(back.saturating_sub(reply.published_ns));
+            hists[2].record_ns(back - published);
+        }
+        let last = StateSample {
+            flags: StateSample::FINAL,
+            ..StateSample::new(args.samples, 0.0, &State::zeros(), &Control::zeros(), 0)
+        };
+        endpoint.publish(last)?;
+        Ok(hists)
+    })();
+    if result.is_err() {
+        let _ = child.kill();
+    }
+    let status = child.wait().context("cannot reap the echo process")?;
+    let hists = result?;
+    if !status.success() {
+        bail!("the echo process failed ({status})");
+    }
+    Ok(hists)
+}
+
+/// Runs `kmpc bench-ipc`.
+pub fn run(args: &BenchIpcArgs) -> Result<()> {
+    install_termination_handler();
+    if args.echo {
+        let run_id = args.run_id.as_deref().context("--echo needs --run-id")?;
+        let wake = *args.wake.first().context("--echo needs --wake")?;
+        return echo(args, run_id, wake);
+    }
+    if args.samples == 0 {
+        bail!("--samples must be at least 1");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut results = Vec::new();
+    println!(
+        "{:<8} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
+        "wake", "latency [us]", "p50", "p90", "p99", "p99.9", "max", "count"
+    );
+    for &wake in &args.wake {
+        let hists = measure(args, wake)?;
+        let name = format!("{wake:?}").to_lowercase();
+        let refs: Vec<&LatencyHistogram> = hists.iter().collect();
+        write_histogram_files(&args.out, &name, &refs)
+            .with_context(|| format!("cannot write histograms to {}", args.out.display()))?;
+        for h in &hists {
+            let s = h.summary();
+            println!(
+                "{name:<8} {:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7}",
+                s.name, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us, s.count
+            );
+            results.push(serde_json::json!({ "wake": name, "summary": s }));
+        }
+    }
+    let report = serde_json::json!({
+        "samples": args.samples,
+        "period_us": args.period_us,
+        "sender_core": args.sender_core,
+        "echo_core": args.echo_core,
+        "fifo": args.fifo,
+        "results": results,
+    });
+    write_atomically(&args.out.join("ipc-latency.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &report)?;
+        Ok(())
+    })?;
+    println!(
+        "wrote {}/ipc-latency.json and the .hgrm files",
+        args.out.display()
+    );
+    Ok(())
+}

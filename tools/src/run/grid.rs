@@ -1,0 +1,150 @@
+//! `kmpc run --grid`: the pair over every point of a scenario grid, one run after the other, and
+//! the deadline misses over all of them (`grid.csv`, `grid.json`).
+
+use super::launch::Programs;
+use super::{run_one, RunArgs};
+use crate::output::write_atomically;
+use crate::sweep::parse_resolution;
+use anyhow::Result;
+use indicatif::{ProgressBar, ProgressStyle};
+use kmpc_controller::config::MpcConfig;
+use kmpc_shared::scenario::GridKind;
+use serde::Serialize;
+
+/// One grid point's run.
+#[derive(Debug, Clone, Serialize)]
+pub struct GridRow {
+    /// L_OBS1 [m].
+    pub l_obs1: f64,
+    /// U0 [m/s].
+    pub u0: f64,
+    /// Maneuver passed.
+    pub passed: bool,
+    /// Controller cycles.
+    pub cycles: u64,
+    /// Deadline misses.
+    pub misses: u64,
+    /// Worst response time (state published -> plan published) [ms].
+    pub worst_response_ms: f64,
+    /// 99th percentile of the response time [ms].
+    pub p99_response_ms: f64,
+    /// Worst solve time [ms].
+    pub worst_solve_ms: f64,
+    /// Real-time plant steps that began more than one step late.
+    pub step_overruns: u64,
+}
+
+/// Runs the grid; prints and writes the totals.
+pub fn run_grid(
+    args: &RunArgs,
+    programs: &Programs,
+    config: &MpcConfig,
+    run_id: &str,
+    grid: GridKind,
+) -> Result<()> {
+    let (n_l, n_u) = parse_resolution(&args.resolution)?;
+    let points = grid.points(n_l, n_u);
+    let root = args.out.join(run_id);
+    let bar = ProgressBar::new(points.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs ({eta} left) {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let mut rows = Vec::with_capacity(points.len());
+    for (i, &(l, u0)) in points.iter().enumerate() {
+        let id = format!("{run_id}-{i}");
+        let scenario = format!("{l}:{u0}");
+        let dir = root.join(format!("{i:03}-L{l}-U{u0}"));
+        let Some(report) = bar.suspend(|| run_one(args, programs, config, &id, &scenario, &dir))?
+        else {
+            bar.abandon_with_message("interrupted");
+            eprintln!("kmpc run --grid: interrupted after {i} runs");
+            std::process::exit(130);
+        };
+        let ms = |name: &str, key: &str| {
+            report
+                .latency(name)
+                .and_then(|h| h[key].as_f64())
+                .unwrap_or(0.0)
+                / 1e3
+        };
+        let row = GridRow {
+            l_obs1: l,
+            u0,
+            passed: report.passed(),
+            cycles: report.cycles(),
+            misses: report.misses(),
+            worst_response_ms: ms("response", "max_us"),
+            p99_response_ms: ms("response", "p99_us"),
+            worst_solve_ms: ms("solve", "max_us"),
+            step_overruns: report.json["plant"]["step_overruns"].as_u64().unwrap_or(0),
+        };
+        bar.set_message(format!(
+            "{} misses so far",
+            rows.iter().map(|r: &GridRow| r.misses).sum::<u64>() + row.misses
+        ));
+        rows.push(row);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    write_atomically(&root.join("grid.csv"), |w| {
+        writeln!(
+            w,
+            "l_obs1,u0,passed,cycles,misses,worst_response_ms,p99_response_ms,worst_solve_ms,step_overruns"
+        )?;
+        for r in &rows {
+            writeln!(
+                w,
+                "{},{},{},{},{},{:.4},{:.4},{:.4},{}",
+                r.l_obs1,
+                r.u0,
+                r.passed,
+                r.cycles,
+                r.misses,
+                r.worst_response_ms,
+                r.p99_response_ms,
+                r.worst_solve_ms,
+                r.step_overruns
+            )?;
+        }
+        Ok(())
+    })?;
+    let cycles: u64 = rows.iter().map(|r| r.cycles).sum();
+    let misses: u64 = rows.iter().map(|r| r.misses).sum();
+    let passed = rows.iter().filter(|r| r.passed).count();
+    let worst = rows.iter().map(|r| r.worst_response_ms).fold(0.0, f64::max);
+    let worst_solve = rows.iter().map(|r| r.worst_solve_ms).fold(0.0, f64::max);
+    let overruns: u64 = rows.iter().map(|r| r.step_overruns).sum();
+    let deadline = args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3);
+    let summary = serde_json::json!({
+        "method": args.method.to_string(),
+        "t_update": config.ocp.t_update,
+        "deadline_ms": deadline,
+        "runs": rows.len(),
+        "passed": passed,
+        "cycles": cycles,
+        "misses": misses,
+        "worst_response_ms": worst,
+        "worst_solve_ms": worst_solve,
+        "plant_step_overruns": overruns,
+        "rows": rows,
+    });
+    write_atomically(&root.join("grid.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary)?;
+        Ok(())
+    })?;
+    println!(
+        "kmpc run --grid: {} on {} points, T_update {} s, deadline {deadline} ms",
+        args.method.label(),
+        rows.len(),
+        config.ocp.t_update
+    );
+    println!("  passed {passed}/{}", rows.len());
+    println!("  deadline misses: {misses} in {cycles} cycles");
+    println!("  worst response {worst:.3} ms, worst solve {worst_solve:.3} ms, plant step overruns {overruns}");
+    println!("  wrote {}/grid.csv and grid.json", root.display());
+    Ok(())
+}

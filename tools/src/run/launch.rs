@@ -1,0 +1,147 @@
+//! Starting the two processes of the pair as children and waiting for them: finding the
+//! binaries, forwarding Ctrl-C, stopping the survivor when one fails.
+
+use anyhow::{bail, Context, Result};
+use kmpc_shared::rt::termination_requested;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+/// How much older than `kmpc` the sibling binaries may be and still count as the same build.
+pub const STALE_AFTER: Duration = Duration::from_secs(120);
+
+/// How each process of the pair is started.
+#[derive(Debug, Clone)]
+pub struct Programs {
+    /// Program and leading arguments of the plant.
+    pub plant: (PathBuf, Vec<String>),
+    /// Program and leading arguments of the controller.
+    pub controller: (PathBuf, Vec<String>),
+}
+
+impl Programs {
+    /// `kmpc-plant` and `kmpc-controller` next to this executable (as `cargo build` leaves them);
+    /// when they are not there, or older than this executable by more than [`STALE_AFTER`] (a
+    /// `cargo run -p kmpc-tools` after a change rebuilds only `kmpc`), this executable's own `plant` and `controller`
+    /// subcommands, which run the same library code.
+    pub fn locate() -> Result<Self> {
+        let me = std::env::current_exe().context("cannot find the kmpc executable")?;
+        let dir = me.parent().unwrap_or(Path::new("."));
+        let (plant, controller) = (dir.join("kmpc-plant"), dir.join("kmpc-controller"));
+        let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        // One `cargo build` links the three within a minute or two of each other.
+        let fresh = |p: &Path| match (modified(p), modified(&me)) {
+            (Some(bin), Some(kmpc)) => bin + STALE_AFTER >= kmpc,
+            _ => false,
+        };
+        if fresh(&plant) && fresh(&controller) {
+            return Ok(Self {
+                plant: (plant, Vec::new()),
+                controller: (controller, Vec::new()),
+            });
+        }
+        Ok(Self {
+            plant: (me.clone(), vec!["plant".to_string()]),
+            controller: (me, vec!["controller".to_string()]),
+        })
+    }
+
+    /// The programs, for messages.
+    pub fn describe(&self) -> String {
+        let show = |(p, a): &(PathBuf, Vec<String>)| format!("{} {}", p.display(), a.join(" "));
+        format!(
+            "{}, {}",
+            show(&self.plant).trim(),
+            show(&self.controller).trim()
+        )
+    }
+}
+
+/// How the pair ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairExit {
+    /// Both exited successfully.
+    Done,
+    /// Ctrl-C (or SIGTERM) stopped the run; both children were stopped and reaped.
+    Interrupted,
+}
+
+fn signal(child: &Child, sig: libc::c_int) {
+    // SAFETY: plain kill(2) on our own child's pid (it is not reaped yet, so the pid is ours).
+    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+}
+
+/// Starts both processes with their arguments and waits for both. On Ctrl-C both get SIGINT
+/// (they stop their loops and write their reports); if one fails, the other gets SIGTERM. Both
+/// are always reaped, so iceoryx2 sees them gone.
+pub fn run_pair(
+    programs: &Programs,
+    plant_args: &[String],
+    controller_args: &[String],
+) -> Result<PairExit> {
+    let spawn = |(program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str| {
+        Command::new(program)
+            .args(lead)
+            .args(args)
+            .spawn()
+            .with_context(|| format!("cannot start the {name} ({})", program.display()))
+    };
+    let mut plant = spawn(&programs.plant, plant_args, "plant")?;
+    let mut controller = match spawn(&programs.controller, controller_args, "controller") {
+        Ok(c) => c,
+        Err(e) => {
+            signal(&plant, libc::SIGTERM);
+            let _ = plant.wait();
+            return Err(e);
+        }
+    };
+    let mut status: [Option<ExitStatus>; 2] = [None, None];
+    let mut interrupted = false;
+    let mut stop_sent: Option<Instant> = None;
+    loop {
+        for (i, child) in [&mut plant, &mut controller].into_iter().enumerate() {
+            if status[i].is_none() {
+                status[i] = child.try_wait().context("cannot wait for a child")?;
+            }
+        }
+        if status.iter().all(Option::is_some) {
+            break;
+        }
+        let failed = status.iter().flatten().any(|s| !s.success());
+        if (termination_requested() || failed) && stop_sent.is_none() {
+            interrupted |= termination_requested();
+            let sig = if interrupted {
+                libc::SIGINT
+            } else {
+                libc::SIGTERM
+            };
+            for (i, child) in [&plant, &controller].into_iter().enumerate() {
+                if status[i].is_none() {
+                    signal(child, sig);
+                }
+            }
+            stop_sent = Some(Instant::now());
+        }
+        if stop_sent.is_some_and(|t| t.elapsed() > Duration::from_secs(5)) {
+            for (i, child) in [&mut plant, &mut controller].into_iter().enumerate() {
+                if status[i].is_none() {
+                    let _ = child.kill();
+                    status[i] = Some(child.wait().context("cannot reap a child")?);
+                }
+            }
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if interrupted {
+        return Ok(PairExit::Interrupted);
+    }
+    let names = ["kmpc-plant", "kmpc-controller"];
+    for (name, s) in names.iter().zip(&status) {
+        let s = s.expect("both reaped");
+        if !s.success() {
+            bail!("{name} failed ({s}); see its message above");
+        }
+    }
+    Ok(PairExit::Done)
+}

@@ -1,0 +1,294 @@
+//! `kmpc run`: the plant and the controller as two processes pinned to the two cores, exchanging
+//! samples over iceoryx2 shared memory; one double lane change (or a whole grid of them), with
+//! pass/fail, the deadline-miss report, latency histograms and a run directory.
+
+mod grid;
+mod launch;
+mod plots;
+mod report;
+
+use crate::output::write_atomically;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::Formulation;
+use kmpc_plant::pair::Clock;
+use kmpc_shared::ipc::Wake;
+use kmpc_shared::pair_args::parse_scenario_point;
+use kmpc_shared::scenario::{DoubleLaneChange, ScenarioConfig};
+use launch::{PairExit, Programs};
+use report::RunReport;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+/// Options of `kmpc run`.
+///
+/// Runs the binaries `kmpc-plant` and `kmpc-controller` next to `kmpc` (`cargo build --release`
+/// builds all three into target/release/); when they are missing, or more than 2 minutes older
+/// than `kmpc` (stale), it runs the same code as `kmpc plant` and `kmpc controller` instead, so
+/// `cargo run --release -p kmpc-tools -- run` works on a fresh clone too. report.json names the
+/// programs that ran.
+///
+/// Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; `--wake poll`
+/// spins, which cuts the one-way latency from about 10 us to about 1 us but burns both cores on
+/// this 2-core machine, and under `--fifo` the kernel's real-time throttling
+/// (sched_rt_runtime_us = 950000) stalls a thread that spins more than 0.95 s of every second for
+/// about 50 ms: use poll without `--fifo`, or only for short runs.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// MPC formulation: `lhs-cr100` (LHS-KMPC), `ll` (LL-MPC), `ltf`, `ol1-cr70`, ...
+    #[arg(long, default_value = "lhs-cr100")]
+    pub method: Formulation,
+    /// Scenario `L_OBS1:U0` [m:m/s].
+    #[arg(long, default_value = "30:22")]
+    pub scenario: String,
+    /// Clock: `real-time` (the plant runs on the wall clock; a late plan is applied late) or
+    /// `lockstep` (the plant waits for each plan: deterministic, equals `kmpc sweep`'s harness).
+    #[arg(long, value_enum, default_value = "real-time")]
+    pub clock: Clock,
+    /// Execution horizon T_update [s] (overrides the configuration's `ocp.t_update`).
+    #[arg(long)]
+    pub t_update: Option<f64>,
+    /// Deadline of a controller cycle, state published -> plan published [ms]; default T_update.
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// How both processes wait for the peer's samples: `event` or `poll` (see above).
+    #[arg(long, value_enum, default_value = "event")]
+    pub wake: Wake,
+    /// Core of the plant process.
+    #[arg(long, default_value_t = 0)]
+    pub plant_core: usize,
+    /// Core of the controller process.
+    #[arg(long, default_value_t = 1)]
+    pub controller_core: usize,
+    /// Do not pin the processes.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// Run both control loops under SCHED_FIFO at this priority (1..=99; needs root or
+    /// CAP_SYS_NICE; a refusal is reported and the run goes on).
+    #[arg(long, value_name = "PRIORITY")]
+    pub fifo: Option<i32>,
+    /// Lock both processes' memory (mlockall); a refusal is reported.
+    #[arg(long)]
+    pub mlock: bool,
+    /// Plant: spin this many microseconds before each step instead of sleeping through it.
+    #[arg(long, default_value_t = 0)]
+    pub spin_us: u64,
+    /// Override of the scenario's time limit [s].
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Controller configuration (TOML); the built-in defaults when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+    /// Directory the run directories go into.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Run id (part of the service names and the run directory's name); a fresh one by default.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Instead of one scenario, run every point of a grid (`paper` or `frontier`) one after the
+    /// other and report the deadline misses over all of them.
+    #[arg(long, value_enum)]
+    pub grid: Option<crate::sweep::GridArg>,
+    /// Grid resolution `N_LxN_U` for `--grid`.
+    #[arg(long, default_value = "11x11")]
+    pub resolution: String,
+    /// Test/diagnostic: add this delay [ms] to every `--inject-every`-th solve.
+    #[arg(long, default_value_t = 0.0)]
+    pub inject_delay_ms: f64,
+    /// Test/diagnostic: period of the injected delay in solves.
+    #[arg(long, default_value_t = 1)]
+    pub inject_every: u64,
+}
+
+/// A fresh run id: `run-<unix seconds>-<pid>`.
+fn fresh_run_id() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    format!("run-{secs}-{}", std::process::id())
+}
+
+/// The effective controller configuration (the file or the defaults, T_update overridden).
+fn load_config(args: &RunArgs) -> Result<MpcConfig> {
+    let mut config = match &args.config {
+        Some(path) => MpcConfig::load(path)?,
+        None => MpcConfig::default(),
+    };
+    if let Some(t) = args.t_update {
+        config.ocp.t_update = t;
+        config.validate("--t-update")?;
+    }
+    Ok(config)
+}
+
+/// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`; returns the merged report.
+fn run_one(
+    args: &RunArgs,
+    programs: &Programs,
+    config: &MpcConfig,
+    run_id: &str,
+    scenario: &str,
+    dir: &Path,
+) -> Result<Option<RunReport>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let config_path = dir.join("controller.toml");
+    let text = toml::to_string(config).context("cannot write the configuration")?;
+    write_atomically(&config_path, |w| Ok(w.write_all(text.as_bytes())?))?;
+    let mut common: Vec<String> = vec![
+        "--run-id".into(),
+        run_id.into(),
+        "--run-dir".into(),
+        dir.display().to_string(),
+        "--scenario".into(),
+        scenario.into(),
+        "--wake".into(),
+        match args.wake {
+            Wake::Event => "event",
+            Wake::Poll => "poll",
+        }
+        .into(),
+    ];
+    let mut opt = |flag: &str, value: Option<String>| {
+        if let Some(v) = value {
+            common.push(flag.into());
+            common.push(v);
+        }
+    };
+    opt("--time-limit", args.time_limit.map(|t| t.to_string()));
+    opt(
+        "--params",
+        args.params.as_ref().map(|p| p.display().to_string()),
+    );
+    opt("--fifo", args.fifo.map(|p| p.to_string()));
+    if args.mlock {
+        common.push("--mlock".into());
+    }
+    let with_core = |core: usize| -> Vec<String> {
+        let mut v = common.clone();
+        if args.no_pin {
+            v.push("--no-pin".into());
+        } else {
+            v.extend(["--core".into(), core.to_string()]);
+        }
+        v
+    };
+    let mut plant = with_core(args.plant_core);
+    plant.extend([
+        "--clock".into(),
+        match args.clock {
+            Clock::Lockstep => "lockstep",
+            Clock::RealTime => "real-time",
+        }
+        .into(),
+        "--t-update".into(),
+        config.ocp.t_update.to_string(),
+        "--spin-us".into(),
+        args.spin_us.to_string(),
+    ]);
+    let mut controller = with_core(args.controller_core);
+    controller.extend([
+        "--method".into(),
+        args.method.to_string(),
+        "--config".into(),
+        config_path.display().to_string(),
+        "--inject-delay-ms".into(),
+        args.inject_delay_ms.to_string(),
+        "--inject-every".into(),
+        args.inject_every.to_string(),
+    ]);
+    if let Some(d) = args.deadline_ms {
+        controller.extend(["--deadline-ms".into(), d.to_string()]);
+    }
+    if launch::run_pair(programs, &plant, &controller)? == PairExit::Interrupted {
+        return Ok(None);
+    }
+    let (l, u0) = parse_scenario_point(scenario)?;
+    let settings = json!({
+        "run_id": run_id,
+        "method": args.method.to_string(),
+        "l_obs1": l,
+        "u0": u0,
+        "clock": match args.clock { Clock::Lockstep => "lockstep", Clock::RealTime => "real-time" },
+        "wake": match args.wake { Wake::Event => "event", Wake::Poll => "poll" },
+        "t_update": config.ocp.t_update,
+        "plant_core": (!args.no_pin).then_some(args.plant_core),
+        "controller_core": (!args.no_pin).then_some(args.controller_core),
+        "fifo": args.fifo,
+        "mlock": args.mlock,
+        "programs": programs.describe(),
+    });
+    let report = RunReport::merge(dir, settings)?;
+    write_atomically(&dir.join("report.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &report.json)?;
+        Ok(())
+    })?;
+    Ok(Some(report))
+}
+
+/// The plots of one run directory.
+fn plot_run(dir: &Path, title: &str, scenario: &DoubleLaneChange) -> Result<()> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv"))
+        .with_context(|| format!("cannot read {}/trajectory.csv", dir.display()))?;
+    let xy: Vec<(f64, f64)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',').skip(1);
+            Some((f.next()?.parse().ok()?, f.next()?.parse().ok()?))
+        })
+        .collect();
+    plots::trajectory_with_gates(&dir.join("trajectory.svg"), title, scenario, &xy)?;
+    let files = [
+        ("solve time", "controller-solve.hgrm"),
+        ("IPC one way (state)", "controller-ipc.hgrm"),
+        ("response (state -> plan sent)", "controller-response.hgrm"),
+        ("IPC one way (plan)", "plant-plan_ipc.hgrm"),
+        ("end to end", "plant-end_to_end.hgrm"),
+        ("plant wake-up jitter", "plant-wakeup_jitter.hgrm"),
+    ];
+    let paths: Vec<(&str, PathBuf)> = files.iter().map(|(l, f)| (*l, dir.join(f))).collect();
+    let refs: Vec<(&str, &Path)> = paths.iter().map(|(l, p)| (*l, p.as_path())).collect();
+    plots::latency_percentiles(&dir.join("latency.svg"), title, &refs)
+}
+
+/// Runs `kmpc run`.
+pub fn run(args: &RunArgs) -> Result<()> {
+    kmpc_shared::rt::install_termination_handler();
+    let config = load_config(args)?;
+    let programs = Programs::locate()?;
+    let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
+    if let Some(grid) = args.grid {
+        return grid::run_grid(args, &programs, &config, &run_id, grid.into());
+    }
+    let (l, u0) = parse_scenario_point(&args.scenario)?;
+    let dir = args.out.join(&run_id);
+    let Some(report) = run_one(args, &programs, &config, &run_id, &args.scenario, &dir)? else {
+        eprintln!("kmpc run: interrupted; both processes stopped");
+        std::process::exit(130);
+    };
+    let mut scenario_config = ScenarioConfig::default();
+    if let Some(t) = args.time_limit {
+        scenario_config.time_limit = t;
+    }
+    let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
+    let title = format!(
+        "{} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
+        args.method.label(),
+        if report.passed() { "pass" } else { "fail" }
+    );
+    plot_run(&dir, &title, &scenario)?;
+    print!("{}", report.summary());
+    println!(
+        "run directory: {} (report.json, trajectory.csv, trajectory.svg, latency.svg, *.hgrm)",
+        dir.display()
+    );
+    if !report.passed() {
+        bail!("the maneuver failed");
+    }
+    Ok(())
+}

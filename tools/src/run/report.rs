@@ -1,0 +1,167 @@
+//! The run report: the two processes' reports merged into `report.json`, and the summary printed
+//! after a run (pass/fail, the deadline-miss report, the latency percentiles).
+
+use anyhow::{Context, Result};
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// Reads a JSON file a process wrote.
+pub fn read_json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read {} (did the process finish?)", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
+}
+
+/// The merged report of one run.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// `report.json`'s content.
+    pub json: Value,
+}
+
+impl RunReport {
+    /// Merges the reports `plant.json` and `controller.json` of `dir` with the run's `settings`.
+    pub fn merge(dir: &Path, settings: Value) -> Result<Self> {
+        let plant = read_json(&dir.join("plant.json"))?;
+        let controller = read_json(&dir.join("controller.json"))?;
+        let mut latency = Vec::new();
+        for (who, v) in [("controller", &controller), ("plant", &plant)] {
+            for s in v["latency"].as_array().into_iter().flatten() {
+                let mut s = s.clone();
+                s["measured_by"] = json!(who);
+                latency.push(s);
+            }
+        }
+        let json = json!({
+            "settings": settings,
+            "passed": plant["passed"],
+            "verdict": plant["verdict"],
+            "interrupted": plant["interrupted"],
+            "deadline": controller["deadline"],
+            "latency": latency,
+            "plant": plant,
+            "controller": controller,
+        });
+        Ok(Self { json })
+    }
+
+    /// True when the maneuver passed.
+    pub fn passed(&self) -> bool {
+        self.json["passed"].as_bool().unwrap_or(false)
+    }
+
+    /// Deadline misses.
+    pub fn misses(&self) -> u64 {
+        self.json["deadline"]["misses"].as_u64().unwrap_or(0)
+    }
+
+    /// Controller cycles.
+    pub fn cycles(&self) -> u64 {
+        self.json["deadline"]["cycles"].as_u64().unwrap_or(0)
+    }
+
+    /// A latency summary by name (`solve`, `ipc`, `response`, `end_to_end`, `plan_ipc`,
+    /// `wakeup_jitter`).
+    pub fn latency(&self, name: &str) -> Option<&Value> {
+        self.json["latency"]
+            .as_array()?
+            .iter()
+            .find(|s| s["name"] == name)
+    }
+
+    /// The summary printed after a run.
+    pub fn summary(&self) -> String {
+        let j = &self.json;
+        let s = &j["settings"];
+        let mut out = String::new();
+        let mut line = |t: String| {
+            out.push_str(&t);
+            out.push('\n');
+        };
+        line(format!(
+            "kmpc run {}: {} on L_OBS1 = {} m, U0 = {} m/s, {} clock, {} wake-ups",
+            s["run_id"].as_str().unwrap_or("?"),
+            j["controller"]["label"].as_str().unwrap_or("?"),
+            s["l_obs1"],
+            s["u0"],
+            s["clock"].as_str().unwrap_or("?"),
+            s["wake"].as_str().unwrap_or("?"),
+        ));
+        let verdict = j["verdict"].as_str().unwrap_or("?");
+        let verdict = verdict
+            .replacen("pass", "PASS", 1)
+            .replacen("fail", "FAIL", 1);
+        line(format!("result: {verdict}"));
+        let d = &j["deadline"];
+        line(format!(
+            "deadline {} ms: {} misses in {} cycles (rate {:.4}), worst overrun {:.3} ms",
+            d["deadline_ms"],
+            self.misses(),
+            self.cycles(),
+            d["miss_rate"].as_f64().unwrap_or(0.0),
+            d["worst_overrun_ms"].as_f64().unwrap_or(0.0)
+        ));
+        let missed = d["missed_cycles"].as_array().cloned().unwrap_or_default();
+        for m in missed.iter().take(10) {
+            line(format!(
+                "  missed cycle {} (t = {:.3} s): response {:.3} ms, overrun {:.3} ms",
+                m["cycle"],
+                m["t"].as_f64().unwrap_or(0.0),
+                m["response_ms"].as_f64().unwrap_or(0.0),
+                m["overrun_ms"].as_f64().unwrap_or(0.0)
+            ));
+        }
+        if missed.len() > 10 {
+            line(format!("  ... {} more in report.json", missed.len() - 10));
+        }
+        let p = &j["plant"];
+        line(format!(
+            "plant: {} states, {} plans received, {} periods began before their plan, {} step overruns",
+            p["states_published"], p["plans_received"], p["plans_late"], p["step_overruns"]
+        ));
+        line(format!(
+            "{:<34} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
+            "latency [us]", "p50", "p90", "p99", "p99.9", "max", "count"
+        ));
+        let names = [
+            ("solve", "solve time"),
+            ("ipc", "IPC one way (state -> controller)"),
+            ("response", "response (state -> plan sent)"),
+            ("plan_ipc", "IPC one way (plan -> plant) *"),
+            ("end_to_end", "end to end (state -> plan back)"),
+            ("wakeup_jitter", "plant wake-up jitter"),
+        ];
+        for (name, label) in names {
+            let Some(h) = self.latency(name) else {
+                continue;
+            };
+            if h["count"].as_u64().unwrap_or(0) == 0 {
+                line(format!("{label:<34} (not measured with this clock)"));
+                continue;
+            }
+            let f = |k: &str| h[k].as_f64().unwrap_or(0.0);
+            line(format!(
+                "{label:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7}",
+                f("p50_us"),
+                f("p90_us"),
+                f("p99_us"),
+                f("p999_us"),
+                f("max_us"),
+                h["count"]
+            ));
+        }
+        if s["clock"] == "real-time" {
+            line("* real time: seen by the plant at its next 1 ms step".to_string());
+        }
+        for who in ["plant", "controller"] {
+            let rt = &j[who]["rt"];
+            line(format!(
+                "{who}: pinning {}, SCHED_FIFO {}, mlockall {}",
+                rt["pinned"].as_str().unwrap_or("?"),
+                rt["fifo"].as_str().unwrap_or("?"),
+                rt["mlock"].as_str().unwrap_or("?")
+            ));
+        }
+        out
+    }
+}
