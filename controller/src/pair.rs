@@ -186,7 +186,7 @@ impl ControllerLoop {
             let ipc_ns = received.saturating_sub(state.published_ns);
             let solve_start = monotonic_ns();
             if let Some(inject) = self.inject {
-                if (self.stats.solves + 1) % inject.every.max(1) == 0 {
+                if (self.stats.solves + 1).is_multiple_of(inject.every.max(1)) {
                     std::thread::sleep(inject.delay);
                 }
             }

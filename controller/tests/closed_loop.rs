@@ -4,7 +4,6 @@
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::{Formulation, Prepared};
-use kmpc_controller::mpc::SolveStatus;
 use kmpc_shared::params::Params;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::scenario::DoubleLaneChange;

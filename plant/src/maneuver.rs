@@ -76,7 +76,7 @@ impl Maneuver {
 
     /// True at the start of a control period: the state is published and a new plan is due.
     pub fn is_update_step(&self) -> bool {
-        self.step % self.steps_per_update == 0
+        self.step.is_multiple_of(self.steps_per_update)
     }
 
     /// The current state.

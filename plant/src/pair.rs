@@ -232,7 +232,7 @@ impl PlantLoop {
                 }
             }
             let verdict = self.maneuver.apply(&self.plan);
-            if self.maneuver.step() % self.record_every == 0 {
+            if self.maneuver.step().is_multiple_of(self.record_every) {
                 let (xi, u) = (self.maneuver.state(), self.maneuver.control());
                 self.rows.push(TrajectoryRow {
                     t: self.maneuver.t(),

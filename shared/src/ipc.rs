@@ -138,12 +138,9 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     listener: Listener<ipc::Service>,
     wake: Wake,
     // The services outlive the ports; the node outlives everything.
-    _services: (
-        PubSubService<ipc::Service, Out, ()>,
-        PubSubService<ipc::Service, In, ()>,
-        EventService<ipc::Service>,
-        EventService<ipc::Service>,
-    ),
+    _out_service: PubSubService<ipc::Service, Out, ()>,
+    _in_service: PubSubService<ipc::Service, In, ()>,
+    _events: [EventService<ipc::Service>; 2],
     node: Node<ipc::Service>,
 }
 
@@ -309,7 +306,9 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             subscriber,
             listener,
             wake,
-            _services: (out_service, in_service, out_event, in_event),
+            _out_service: out_service,
+            _in_service: in_service,
+            _events: [out_event, in_event],
             node,
         })
     }
