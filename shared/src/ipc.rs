@@ -31,12 +31,14 @@ pub const SUBSCRIBER_BUFFER: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Wake {
-    /// Sleep on the iceoryx2 event the sender notifies after each sample (about 10 us one way
-    /// across cores here; the core is free while waiting).
+    /// Sleep on the iceoryx2 event the sender notifies after each sample (one way p50 about
+    /// 30 us, p99 50-80 us across the two cores of this loaded machine, `kmpc bench-ipc`; the
+    /// core is free while waiting).
     Event,
-    /// Spin on the subscriber (about 1 us one way; burns the whole core: under SCHED_FIFO the
-    /// kernel's real-time throttling stalls a thread that spins more than 0.95 s per second for
-    /// about 50 ms, so use it without SCHED_FIFO or only for short runs).
+    /// Spin on the subscriber, no notification (one way p50 about 4 us, p99 about 7 us here;
+    /// burns the whole core: under SCHED_FIFO the kernel's real-time throttling stalls a thread
+    /// that spins more than 0.95 s per second for about 50 ms, so use it without SCHED_FIFO or
+    /// only for short runs).
     Poll,
 }
 

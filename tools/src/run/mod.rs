@@ -21,20 +21,30 @@ use report::RunReport;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// Options of `kmpc run`.
-///
-/// Runs the binaries `kmpc-plant` and `kmpc-controller` next to `kmpc` (`cargo build --release`
-/// builds all three into target/release/); when they are missing, or more than 2 minutes older
-/// than `kmpc` (stale), it runs the same code as `kmpc plant` and `kmpc controller` instead, so
-/// `cargo run --release -p kmpc-tools -- run` works on a fresh clone too. report.json names the
-/// programs that ran.
-///
-/// Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; `--wake poll`
-/// spins, which cuts the one-way latency from about 10 us to about 1 us but burns both cores on
-/// this 2-core machine, and under `--fifo` the kernel's real-time throttling
-/// (sched_rt_runtime_us = 950000) stalls a thread that spins more than 0.95 s of every second for
-/// about 50 ms: use poll without `--fifo`, or only for short runs.
+/// Notes printed under `kmpc run --help`.
+const RUN_NOTES: &str = "\
+Programs: runs the binaries kmpc-plant and kmpc-controller next to kmpc (`cargo build --release` \
+builds all three into target/release/); when they are missing, or more than 2 minutes older than \
+kmpc (stale), it runs the same code as `kmpc plant` and `kmpc controller` instead, so \
+`cargo run --release -p kmpc-tools -- run` works on a fresh clone too. report.json names the \
+programs that ran.
+
+Real time: plant on core 0, controller on core 1 by default; add `--fifo 80 --mlock` for \
+SCHED_FIFO and locked memory (refusals are reported and the run goes on).
+
+Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; `--wake poll` \
+spins, which cuts the one-way latency from tens of microseconds to a few, but burns both cores of \
+this 2-core machine, and under --fifo the kernel's real-time throttling (sched_rt_runtime_us = \
+950000) stalls a thread that spins more than 0.95 s of every second for about 50 ms: use poll \
+without --fifo, or only for short runs.
+
+Output: <out>/<run-id>/ with report.json (merged reports, deadline misses, latency percentiles), \
+trajectory.csv, trajectory.svg (path and gates), latency.svg, one .hgrm percentile distribution \
+per histogram, the processes' own reports and logs. Ctrl-C stops both processes cleanly.";
+
+/// Options of `kmpc run` (see [`RUN_NOTES`]).
 #[derive(Debug, Clone, Args)]
+#[command(after_long_help = RUN_NOTES)]
 pub struct RunArgs {
     /// MPC formulation: `lhs-cr100` (LHS-KMPC), `ll` (LL-MPC), `ltf`, `ol1-cr70`, ...
     #[arg(long, default_value = "lhs-cr100")]
