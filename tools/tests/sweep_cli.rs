@@ -67,7 +67,7 @@ fn sweep_writes_runs_maps_summary_and_solve_times() {
     let rows: Vec<&str> = table.lines().collect();
     assert_eq!(rows.len(), 3, "header, easy and hard: {table}");
     assert!(
-        rows[1].starts_with("easy,LHS-MPC (CR 100%),45.0,15.0,true"),
+        rows[1].starts_with("easy,lhs-cr100,LHS-MPC (CR 100%),45.0,15.0,true"),
         "{table}"
     );
     assert!(
