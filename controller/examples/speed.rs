@@ -53,6 +53,7 @@ fn apply(spec: &str) -> Variant {
             "heading_slack" => config.ocp.weights.heading_slack = f(),
             "heading_slack_linear" => config.ocp.weights.heading_slack_linear = f(),
             "move_block" => config.ocp.move_block = f() as usize,
+            "free_moves" => config.ocp.free_moves = f() as usize,
             _ => {}
         }
     }
@@ -67,7 +68,8 @@ fn apply(spec: &str) -> Variant {
             | "slack_linear"
             | "heading_slack"
             | "heading_slack_linear"
-            | "move_block" => {}
+            | "move_block"
+            | "free_moves" => {}
             "tol_gap_abs" => settings.tol_gap_abs = f(),
             "tol_gap_rel" => settings.tol_gap_rel = f(),
             "tol_feas" => settings.tol_feas = f(),

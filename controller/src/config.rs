@@ -58,6 +58,9 @@ pub struct OcpConfig {
     /// step's control free; b > 1 holds each control for b steps (move blocking), which changes
     /// the OCP and shrinks the QP (see README, Performance).
     pub move_block: usize,
+    /// With `move_block` > 1: this many leading steps keep one free move each before the
+    /// blocks of `move_block` steps start (partial move blocking; 0 blocks the whole horizon).
+    pub free_moves: usize,
     /// Cost weights.
     pub weights: Weights,
 }
@@ -265,6 +268,13 @@ impl MpcConfig {
                 "ocp.move_block",
                 o.move_block as f64,
                 "must be at least 1 and at most the number of steps",
+            ));
+        }
+        if o.free_moves > n.round() as usize {
+            return Err(bad(
+                "ocp.free_moves",
+                o.free_moves as f64,
+                "must be at most the number of steps",
             ));
         }
         if s.max_iter == 0 {

@@ -11,6 +11,7 @@
 pub mod closed_loop;
 pub mod config;
 pub mod methods;
+pub mod moves;
 pub mod mpc;
 pub mod nlmpc;
 pub mod ocp;

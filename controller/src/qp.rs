@@ -3,7 +3,8 @@
 //!
 //! Variables `w = [u_0, .., u_{M-1}, o_1, .., o_N, s, s_psi, U_1, .., U_N]` with control moves
 //! `u_m = [a_x, delta_f]` (`M = N` by default: one free control per prediction step; with move
-//! blocking, `ocp.move_block` = b > 1, move `m` holds steps `m b .. m b + b - 1`, `M = ceil(N/b)`), predicted outputs `o_k = [y_k, psi_k]`, one tube slack `s` (27), one
+//! blocking, [`crate::moves`], a move holds several steps and `M < N`), predicted outputs
+//! `o_k = [y_k, psi_k]`, one tube slack `s` (27), one
 //! heading slack `s_psi` and the predicted speeds `U_k` (exact for every model, since U' = a_x).
 //! The heading bound (26) is meant hard; it is softened with an exact penalty (linear plus
 //! quadratic) so that the QP stays feasible when a prediction model cannot keep it, while the
@@ -31,6 +32,7 @@
 //!   (`0 <= 1`), which saves iterations too.
 
 use crate::config::MpcConfig;
+use crate::moves::MoveBlocking;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultInfo, DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
@@ -118,8 +120,8 @@ pub struct SemiCondensedQp {
 struct QpArrays {
     /// Prediction steps N.
     n: usize,
-    /// Steps per control move b.
-    block: usize,
+    /// Which step applies which control move.
+    blocking: MoveBlocking,
     /// Prediction step [s].
     dt: f64,
     u_min: f64,
@@ -152,8 +154,8 @@ impl SemiCondensedQp {
     /// stay off so that data updates are accepted).
     pub fn with_settings(config: &MpcConfig, settings: DefaultSettings<f64>) -> Self {
         let n = config.steps();
-        let block = config.ocp.move_block;
-        let moves = n.div_ceil(block);
+        let blocking = MoveBlocking::new(&config.ocp, n);
+        let moves = blocking.moves();
         let ocp = &config.ocp;
         let w = &ocp.weights;
         let nu = 2 * moves;
@@ -168,7 +170,7 @@ impl SemiCondensedQp {
         //    counts once per step it holds.
         let mut p_diag = vec![0.0; nvar];
         for m in 0..moves {
-            let held = ((m + 1) * block).min(n) - m * block;
+            let held = blocking.steps_of(m).len();
             p_diag[u_var(m, 0)] = 2.0 * ocp.dt * w.ax * held as f64;
             p_diag[u_var(m, 1)] = 2.0 * ocp.dt * w.delta * held as f64;
         }
@@ -192,7 +194,7 @@ impl SemiCondensedQp {
         // G slots: output row block k depends on the moves that start before step k.
         let mut g_row_start = vec![0; n + 1];
         for k in 1..=n {
-            g_row_start[k] = g_row_start[k - 1] + 4 * moves_before(k, block);
+            g_row_start[k] = g_row_start[k - 1] + 4 * blocking.moves_before(k);
         }
         let tube_start = g_row_start[n];
 
@@ -201,7 +203,7 @@ impl SemiCondensedQp {
         let mut row = 0;
         for k in 1..=n {
             for c_out in 0..2 {
-                for m in 0..moves_before(k, block) {
+                for m in 0..blocking.moves_before(k) {
                     for c_in in 0..2 {
                         let slot = g_row_start[k - 1] + 4 * m + 2 * c_out + c_in;
                         triplets.push((row, u_var(m, c_in), 0.0, Some(slot)));
@@ -216,7 +218,7 @@ impl SemiCondensedQp {
             if k > 1 {
                 triplets.push((row, speed_var(k - 1), -1.0, None));
             }
-            triplets.push((row, u_var((k - 1) / block, 0), -ocp.dt, None));
+            triplets.push((row, u_var(blocking.move_of(k - 1), 0), -ocp.dt, None));
             row += 1;
         }
         let n_eq = row;
@@ -282,7 +284,7 @@ impl SemiCondensedQp {
             dt: ocp.dt,
             arrays: QpArrays {
                 n,
-                block,
+                blocking,
                 dt: ocp.dt,
                 u_min: ocp.u_min,
                 psi_max: ocp.psi_max,
@@ -366,7 +368,7 @@ impl SemiCondensedQp {
     /// The optimal control of step `k` (k = 0..N-1) of the last solve, `[a_x, delta_f]`.
     pub fn control(&self, k: usize) -> [f64; 2] {
         let x = &self.solver.solution.x;
-        let m = k / self.arrays.block;
+        let m = self.arrays.blocking.move_of(k);
         [x[u_var(m, 0)], x[u_var(m, 1)]]
     }
 
@@ -398,25 +400,20 @@ impl SemiCondensedQp {
     }
 }
 
-/// Number of moves that start before step `k` (k = 1..N), those `o_k` depends on.
-fn moves_before(k: usize, block: usize) -> usize {
-    (k - 1) / block + 1
-}
-
 impl QpArrays {
     /// Index of the first output variable (after the 2M move variables).
     fn o_start(&self) -> usize {
-        2 * self.n.div_ceil(self.block)
+        2 * self.blocking.moves()
     }
 
     /// Writes `data` into A's values and b; no allocation.
     fn write(&mut self, data: &QpData) {
-        let (n, block) = (self.n, self.block);
+        let (n, blocking) = (self.n, self.blocking);
         for k in 1..=n {
-            for m in 0..moves_before(k, block) {
+            for m in 0..blocking.moves_before(k) {
                 // Steps j < k held by move m act on o_k through E_{k-1-j}.
                 let mut e = Matrix2::zeros();
-                for j in m * block..((m + 1) * block).min(k) {
+                for j in blocking.steps_of(m).take_while(|&j| j < k) {
                     e += data.markov[k - 1 - j];
                 }
                 let start = self.g_row_start[k - 1] + 4 * m;
@@ -438,7 +435,7 @@ impl QpArrays {
             row += 1;
         }
         for bound in [data.u_hi, data.u_lo.map(|v| -v)] {
-            for _ in 0..n.div_ceil(block) {
+            for _ in 0..blocking.moves() {
                 b[row] = bound[0];
                 b[row + 1] = bound[1];
                 row += 2;

@@ -63,6 +63,10 @@ fn bad_values_are_refused_with_the_key() {
             ("move_block = 1 ", "move_block = 31 "),
             "key `ocp.move_block`",
         ),
+        (
+            ("free_moves = 0 ", "free_moves = 31 "),
+            "key `ocp.free_moves`",
+        ),
     ];
     for (edit, key) in cases {
         let message = refused(edit);

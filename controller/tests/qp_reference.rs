@@ -7,6 +7,7 @@
 //! must be non-negative and every constraint must hold: the KKT conditions of the dense QP.
 
 use kmpc_controller::config::MpcConfig;
+use kmpc_controller::moves::MoveBlocking;
 use kmpc_controller::mpc::{Controller, LinearMpc, SolveStatus};
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::QpData;
@@ -139,15 +140,15 @@ fn dense_qp(config: &MpcConfig, data: &QpData) -> DenseQp {
 }
 
 impl DenseQp {
-    /// The same QP with each control held for `block` steps (move blocking): `u = T v` with `v`
-    /// the moves, so `H -> T'HT`, `f -> T'f`, `C -> CT`; the per-step control bounds of one move
+    /// The same QP with each step's control taken from its move of `blocking` (move blocking):
+    /// `u = T v` with `v` the moves, so `H -> T'HT`, `f -> T'f`, `C -> CT`; the per-step control bounds of one move
     /// become identical rows, kept once (the active-set KKT system needs independent rows).
-    fn blocked(self, n: usize, block: usize) -> DenseQp {
-        let moves = n.div_ceil(block);
+    fn blocked(self, blocking: MoveBlocking) -> DenseQp {
+        let (n, moves) = (blocking.steps(), blocking.moves());
         let mut t = DMatrix::zeros(2 * n + 2, 2 * moves + 2);
         for k in 0..n {
             for c in 0..2 {
-                t[(2 * k + c, 2 * (k / block) + c)] = 1.0;
+                t[(2 * k + c, 2 * blocking.move_of(k) + c)] = 1.0;
             }
         }
         t[(2 * n, 2 * moves)] = 1.0;
@@ -172,11 +173,17 @@ impl DenseQp {
 /// Solves the QP with the controller, then checks it against the dense active-set KKT solution.
 /// Returns the tube slack.
 fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
-    check_blocked_against_reference(y_free, x_c, tol, 1)
+    check_blocked_against_reference(y_free, x_c, tol, 0, 1)
 }
 
-/// As [`check_against_reference`] with `block` prediction steps per control move.
-fn check_blocked_against_reference(y_free: f64, x_c: f64, tol: f64, block: usize) -> f64 {
+/// As [`check_against_reference`] with `free` single-step moves, then moves of `block` steps.
+fn check_blocked_against_reference(
+    y_free: f64,
+    x_c: f64,
+    tol: f64,
+    free: usize,
+    block: usize,
+) -> f64 {
     // The comparison is about the QP, so Clarabel solves it tightly here (the controller's own
     // tolerances are looser: with them the infeasible case agrees to about 3e-4 only).
     let mut config = MpcConfig::default();
@@ -184,6 +191,7 @@ fn check_blocked_against_reference(y_free: f64, x_c: f64, tol: f64, block: usize
     config.solver.tol_feas = 1e-10;
     config.solver.iterative_refinement = true;
     config.ocp.move_block = block;
+    config.ocp.free_moves = free;
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(20.0, 20.0);
     let plant = LinearPlant {
@@ -199,18 +207,20 @@ fn check_blocked_against_reference(y_free: f64, x_c: f64, tol: f64, block: usize
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
 
     let n = config.steps();
-    let qp = dense_qp(&config, mpc.data()).blocked(n, block);
-    let moves = n.div_ceil(block);
+    let blocking = MoveBlocking::with(n, free, block);
+    let qp = dense_qp(&config, mpc.data()).blocked(blocking);
+    let moves = blocking.moves();
     for k in 0..n {
+        let first = blocking.steps_of(blocking.move_of(k)).start;
         assert_eq!(
             mpc.qp().control(k),
-            mpc.qp().control(k / block * block),
+            mpc.qp().control(first),
             "step {k} holds its move's control"
         );
     }
     let mut w = DVector::zeros(2 * moves + 2);
     for m in 0..moves {
-        let u = mpc.qp().control(m * block);
+        let u = mpc.qp().control(blocking.steps_of(m).start);
         w[2 * m] = u[0];
         w[2 * m + 1] = u[1];
     }
@@ -276,8 +286,40 @@ fn infeasible_tube_uses_the_slack_and_still_matches_the_reference() {
 #[test]
 fn move_blocking_matches_the_blocked_dense_reference() {
     // Blocks of 4 steps (30 steps: 8 moves, the last one 2 steps long), feasible and infeasible.
-    let slack = check_blocked_against_reference(-0.2, 0.0, 1e-6, 4);
+    let slack = check_blocked_against_reference(-0.2, 0.0, 1e-6, 0, 4);
     assert!(slack.abs() < 1e-6, "feasible tube, slack {slack}");
-    let slack = check_blocked_against_reference(-1.0, 19.0, 2e-5, 4);
+    let slack = check_blocked_against_reference(-1.0, 19.0, 2e-5, 0, 4);
     assert!(slack > 0.5, "infeasible tube, slack {slack}");
+}
+
+#[test]
+fn partial_move_blocking_matches_the_blocked_dense_reference() {
+    // 7 free moves, then blocks of 3 steps (30 steps: 7 + 8 moves, the last one 2 steps long).
+    let slack = check_blocked_against_reference(-0.2, 0.0, 1e-6, 7, 3);
+    assert!(slack.abs() < 1e-6, "feasible tube, slack {slack}");
+    let slack = check_blocked_against_reference(-1.0, 19.0, 2e-5, 7, 3);
+    assert!(slack > 0.5, "infeasible tube, slack {slack}");
+}
+
+#[test]
+fn move_blocking_maps_steps_to_moves() {
+    let partial = MoveBlocking::with(30, 7, 3);
+    assert_eq!(partial.moves(), 15);
+    let moves: Vec<usize> = (0..30).map(|j| partial.move_of(j)).collect();
+    let mut expected: Vec<usize> = (0..7).collect();
+    expected.extend((7..30).map(|j| 7 + (j - 7) / 3));
+    assert_eq!(moves, expected);
+    assert_eq!(partial.steps_of(14), 28..30, "the last move is shorter");
+    for m in 0..partial.moves() {
+        for j in partial.steps_of(m) {
+            assert_eq!(partial.move_of(j), m, "move {m} holds step {j}");
+        }
+    }
+    assert_eq!(
+        MoveBlocking::with(30, 7, 1).moves(),
+        30,
+        "block 1 leaves every step free"
+    );
+    assert_eq!(MoveBlocking::with(30, 0, 2).moves(), 15, "uniform blocking");
+    assert_eq!(MoveBlocking::with(30, 30, 2).moves(), 30, "all steps free");
 }
