@@ -78,6 +78,8 @@ fn apply(spec: &str) -> Variant {
             "eq_min" => settings.equilibrate_min_scaling = f(),
             "eq_max" => settings.equilibrate_max_scaling = f(),
             "max_step" => settings.max_step_fraction = f(),
+            "backtrack" => settings.linesearch_backtrack_step = f(),
+            "min_switch" => settings.min_switch_step_length = f(),
             "static_reg" => settings.static_regularization_enable = v == "1",
             "static_c" => settings.static_regularization_constant = f(),
             "dyn_reg" => settings.dynamic_regularization_enable = v == "1",
