@@ -46,6 +46,11 @@ pub struct PairArgs {
     /// Lock the process's memory (mlockall) before the loop; a refusal is reported.
     #[arg(long)]
     pub mlock: bool,
+    /// Keep the pinned core from idling with a `SCHED_IDLE` spinner thread, which cuts the
+    /// event wake-up latency on this virtual machine from p99 about 300 us to about 35 us (an
+    /// idle vCPU halts and is slow to wake); the core then shows 100 % busy.
+    #[arg(long)]
+    pub keep_awake: bool,
     /// How long to wait for the peer at start-up and for each answer [s].
     #[arg(long, default_value_t = 10.0)]
     pub peer_timeout: f64,
@@ -145,6 +150,7 @@ impl PairArgs {
             },
             fifo_priority: self.fifo,
             lock_memory: self.mlock,
+            keep_awake: self.keep_awake,
         }
     }
 

@@ -75,6 +75,9 @@ pub struct RtRequest {
     pub fifo_priority: Option<i32>,
     /// Lock all current and future pages in memory (`mlockall`), so no page fault stalls the loop.
     pub lock_memory: bool,
+    /// Keep the pinned core from idling: a `SCHED_IDLE` thread on the same core spins whenever
+    /// nothing else runs (see [`keep_core_awake`]).
+    pub keep_awake: bool,
 }
 
 /// What the system granted, for the report: each entry is `"ok"`, `"not requested"` or the
@@ -87,12 +90,14 @@ pub struct RtStatus {
     pub fifo: String,
     /// mlockall.
     pub mlock: String,
+    /// The keep-awake spinner on the pinned core.
+    pub keep_awake: String,
 }
 
 impl RtStatus {
     /// True when everything requested was granted.
     pub fn all_granted(&self) -> bool {
-        [&self.pinned, &self.fifo, &self.mlock]
+        [&self.pinned, &self.fifo, &self.mlock, &self.keep_awake]
             .iter()
             .all(|s| s.starts_with("ok") || s.as_str() == NOT_REQUESTED)
     }
@@ -148,6 +153,43 @@ pub fn lock_memory() -> Result<(), String> {
     }
 }
 
+/// Starts a detached thread pinned to CPU `core` under `SCHED_IDLE` that spins until the process
+/// exits, so that the core never halts.
+///
+/// Why: on this virtual machine an idle vCPU halts (no cpuidle driver, `HLT` exits to the host),
+/// and waking it for an event or a timer costs tens of microseconds: iceoryx2 event wake-ups
+/// across the two cores measured one way p50 53 us, p99 250-310 us on the quiet machine, and
+/// p50 13 us, p99 33 us with this spinner on both cores (`kmpc bench-ipc --keep-awake`). It is
+/// the `idle=poll` kernel option for one core, without a reboot. Cost: the core shows 100 % busy
+/// and draws full power; the spinner only runs when nothing else wants the core (`SCHED_IDLE`
+/// yields to every normal and real-time thread at once), and it is not a real-time thread, so
+/// the kernel's real-time throttling does not apply to it.
+pub fn keep_core_awake(core: usize) -> Result<(), String> {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name(format!("keep-awake-{core}"))
+        .spawn(move || {
+            let set_up = pin_to_core(core).and_then(|()| {
+                let param = libc::sched_param { sched_priority: 0 };
+                // SAFETY: pid 0 is the calling thread; `param` is valid.
+                if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0 {
+                    Ok(())
+                } else {
+                    Err(format!("sched_setscheduler(SCHED_IDLE) failed: {}", os_error()))
+                }
+            });
+            let ok = set_up.is_ok();
+            let _ = ready_tx.send(set_up);
+            while ok {
+                std::hint::spin_loop();
+            }
+        })
+        .map_err(|e| format!("cannot start the spinner thread: {e}"))?;
+    ready_rx
+        .recv()
+        .map_err(|_| "the spinner thread died at start-up".to_string())?
+}
+
 impl RtRequest {
     /// Applies the request to the calling thread and process. A refusal does not stop the
     /// process: it is printed on stderr as `<who>: ... REFUSED ...` with the system's reason and
@@ -177,6 +219,17 @@ impl RtRequest {
                 self.fifo_priority.map(set_fifo),
             ),
             mlock: report("mlockall", self.lock_memory.then(lock_memory)),
+            keep_awake: match (self.keep_awake, self.core) {
+                (false, _) => NOT_REQUESTED.to_string(),
+                (true, None) => report(
+                    "keep-awake spinner",
+                    Some(Err("the loop is not pinned to a core".to_string())),
+                ),
+                (true, Some(core)) => report(
+                    &format!("keep-awake spinner on core {core}"),
+                    Some(keep_core_awake(core)),
+                ),
+            },
         }
     }
 }

@@ -37,6 +37,10 @@ pub struct BenchIpcArgs {
     /// SCHED_FIFO priority for both processes (see `kmpc run --help` on busy-poll under FIFO).
     #[arg(long, value_name = "PRIORITY")]
     pub fifo: Option<i32>,
+    /// Keep both cores from idling with a `SCHED_IDLE` spinner each (see `kmpc run --help`):
+    /// an idle vCPU of this virtual machine is slow to wake for an event.
+    #[arg(long)]
+    pub keep_awake: bool,
     /// Output directory for `ipc-latency.json` and the `.hgrm` files.
     #[arg(long, default_value = "bench-ipc-out")]
     pub out: PathBuf,
@@ -48,11 +52,12 @@ pub struct BenchIpcArgs {
     pub run_id: Option<String>,
 }
 
-fn rt(core: usize, fifo: Option<i32>) -> RtRequest {
+fn rt(core: usize, args: &BenchIpcArgs) -> RtRequest {
     RtRequest {
         core: Some(core),
-        fifo_priority: fifo,
-        lock_memory: fifo.is_some(),
+        fifo_priority: args.fifo,
+        lock_memory: args.fifo.is_some(),
+        keep_awake: args.keep_awake,
     }
 }
 
@@ -60,7 +65,7 @@ fn rt(core: usize, fifo: Option<i32>) -> RtRequest {
 fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
     let timeout = Duration::from_secs(10);
     let endpoint = ControllerEndpoint::connect(Side::Controller, run_id, wake, timeout)?;
-    rt(args.echo_core, args.fifo).apply("kmpc bench-ipc echo");
+    rt(args.echo_core, args).apply("kmpc bench-ipc echo");
     let plan = Plan::constant(0.0, 0.1, Control::zeros());
     loop {
         let state = match endpoint.wait_latest(timeout)? {
@@ -92,11 +97,14 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
     if let Some(p) = args.fifo {
         cmd.args(["--fifo", &p.to_string()]);
     }
+    if args.keep_awake {
+        cmd.arg("--keep-awake");
+    }
     let mut child = cmd.spawn().context("cannot start the echo process")?;
     let result = (|| -> Result<[LatencyHistogram; 3]> {
         let timeout = Duration::from_secs(10);
         let endpoint = PlantEndpoint::connect(Side::Plant, &run_id, wake, timeout)?;
-        rt(args.sender_core, args.fifo).apply("kmpc bench-ipc");
+        rt(args.sender_core, args).apply("kmpc bench-ipc");
         let mut hists = [
             LatencyHistogram::new("state_one_way"),
             LatencyHistogram::new("plan_one_way"),

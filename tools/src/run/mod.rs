@@ -30,7 +30,8 @@ kmpc (stale), it runs the same code as `kmpc plant` and `kmpc controller` instea
 programs that ran.
 
 Real time: plant on core 0, controller on core 1 by default; add `--fifo 80 --mlock` for \
-SCHED_FIFO and locked memory (refusals are reported and the run goes on).
+SCHED_FIFO and locked memory (refusals are reported and the run goes on), and `--keep-awake` \
+for event wake-ups in tens rather than hundreds of microseconds on this virtual machine.
 
 Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; `--wake poll` \
 spins, which cuts the one-way latency from tens of microseconds to a few, but burns both cores of \
@@ -81,6 +82,12 @@ pub struct RunArgs {
     /// Lock both processes' memory (mlockall); a refusal is reported.
     #[arg(long)]
     pub mlock: bool,
+    /// Keep both pinned cores from idling (a `SCHED_IDLE` spinner thread in each process): an
+    /// idle vCPU of this virtual machine halts and takes tens of microseconds to wake, so event
+    /// wake-ups measured one way p99 about 300 us without it and about 35 us with it
+    /// (`kmpc bench-ipc [--keep-awake]`). Both cores then show 100 % busy.
+    #[arg(long)]
+    pub keep_awake: bool,
     /// Plant: spin this many microseconds before each step instead of sleeping through it.
     #[arg(long, default_value_t = 0)]
     pub spin_us: u64,
@@ -178,6 +185,9 @@ fn run_one(
     if args.mlock {
         common.push("--mlock".into());
     }
+    if args.keep_awake {
+        common.push("--keep-awake".into());
+    }
     let with_core = |core: usize| -> Vec<String> {
         let mut v = common.clone();
         if args.no_pin {
@@ -230,6 +240,7 @@ fn run_one(
         "controller_core": (!args.no_pin).then_some(args.controller_core),
         "fifo": args.fifo,
         "mlock": args.mlock,
+        "keep_awake": args.keep_awake,
         "programs": programs.describe(),
     });
     let report = RunReport::merge(dir, settings)?;
