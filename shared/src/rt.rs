@@ -183,8 +183,10 @@ pub fn keep_core_awake(core: usize) -> Result<(), String> {
             });
             let ok = set_up.is_ok();
             let _ = ready_tx.send(set_up);
-            while ok {
-                std::hint::spin_loop();
+            if ok {
+                loop {
+                    std::hint::spin_loop();
+                }
             }
         })
         .map_err(|e| format!("cannot start the spinner thread: {e}"))?;
