@@ -4,9 +4,17 @@
 //! `kmpc/<run>/state` ([`StateSample`], published by the plant) and `kmpc/<run>/plan`
 //! ([`PlanSample`], published by the controller), each with `max_publishers(1)`,
 //! `max_subscribers(1)`, no history, and an event service beside it (`.../state-ready`,
-//! `.../plan-ready`) whose notification wakes the receiver. Each side creates the service it
-//! publishes and opens the peer's, then waits until the peer subscribed to its own: after
+//! `.../plan-ready`) whose notification wakes the receiver. Each side opens or creates the
+//! service it publishes (open: a restarted controller finds its plan service still held by the
+//! running plant) and opens the peer's, then waits until the peer subscribed to its own: after
 //! [`Endpoint::connect`] returns on both sides no sample can be lost.
+//!
+//! Who may join: one publisher, subscriber, notifier and listener per service, so a second
+//! process of the same side and run id is refused ([`IpcError::Occupied`]); a process of another
+//! run id looks for other service names and never meets this run ([`IpcError::PeerMissing`]).
+//! Ports of a killed process stay registered until a node removes the dead node's resources:
+//! [`Endpoint::connect`] does that first, and retries a full port slot for [`DEAD_NODE_GRACE`]
+//! while a just-killed peer is being recognised as dead.
 //!
 //! iceoryx2's own signal handling is disabled (it takes a lock on every check); the processes use
 //! [`crate::rt::termination_requested`] instead.
@@ -26,6 +34,11 @@ use std::time::Duration;
 
 /// Samples a subscriber buffers before the oldest is overwritten.
 pub const SUBSCRIBER_BUFFER: usize = 8;
+
+/// How long [`Endpoint::connect`] retries a port slot that is taken, cleaning up dead nodes
+/// between tries, before it refuses ([`IpcError::Occupied`]): a peer killed a moment ago holds
+/// its slot until iceoryx2 sees its node dead (its parent must have reaped it).
+pub const DEAD_NODE_GRACE: Duration = Duration::from_secs(1);
 
 /// How a receiver waits for the next sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -70,6 +83,22 @@ pub enum IpcError {
         step: String,
         /// The iceoryx2 error.
         reason: String,
+    },
+    /// The service already has its one port of this kind: another process of the same side
+    /// and run id is connected.
+    #[error(
+        "{service} already has its {port} (one is allowed): another {side} of run id `{run_id}` \
+         is connected, so this one is refused"
+    )]
+    Occupied {
+        /// The service name.
+        service: String,
+        /// `publisher`, `subscriber`, `notifier` or `listener`.
+        port: &'static str,
+        /// `plant` or `controller`: who holds it.
+        side: &'static str,
+        /// The run id.
+        run_id: String,
     },
     /// The peer did not appear in time.
     #[error("the {peer} did not connect within {timeout:?} (run id `{run_id}`): is it running?")]
@@ -139,6 +168,8 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     subscriber: Subscriber<ipc::Service, In, ()>,
     listener: Listener<ipc::Service>,
     wake: Wake,
+    // The publisher of the last received sample: a new one starts a new sequence stream.
+    last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
     _out_service: PubSubService<ipc::Service, Out, ()>,
     _in_service: PubSubService<ipc::Service, In, ()>,
@@ -154,7 +185,7 @@ pub type ControllerEndpoint = Endpoint<StateSample, PlanSample>;
 fn pubsub<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
-    create: bool,
+    own: bool,
 ) -> Result<Option<PubSubService<ipc::Service, T, ()>>, IpcError> {
     let service_name: ServiceName = name
         .try_into()
@@ -166,11 +197,11 @@ fn pubsub<T: Debug + ZeroCopySend + 'static>(
         .max_subscribers(1)
         .history_size(0)
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER);
-    if create {
+    if own {
         builder
-            .create()
+            .open_or_create()
             .map(Some)
-            .map_err(setup(format!("create service {name}")))
+            .map_err(setup(format!("open or create service {name}")))
     } else {
         match builder.open() {
             Ok(s) => Ok(Some(s)),
@@ -183,19 +214,19 @@ fn pubsub<T: Debug + ZeroCopySend + 'static>(
 fn event(
     node: &Node<ipc::Service>,
     name: &str,
-    create: bool,
+    own: bool,
 ) -> Result<Option<EventService<ipc::Service>>, IpcError> {
     let service_name: ServiceName = name
         .try_into()
         .map_err(setup(format!("service name `{name}`")))?;
     let builder = node.service_builder(&service_name).event();
-    if create {
+    if own {
         builder
             .max_notifiers(1)
             .max_listeners(1)
-            .create()
+            .open_or_create()
             .map(Some)
-            .map_err(setup(format!("create event {name}")))
+            .map_err(setup(format!("open or create event {name}")))
     } else {
         match builder.open() {
             Ok(s) => Ok(Some(s)),
@@ -205,12 +236,54 @@ fn event(
     }
 }
 
+/// Who wants a port: for [`IpcError::Occupied`].
+struct Claim<'a> {
+    node: &'a Node<ipc::Service>,
+    run_id: &'a str,
+}
+
+impl Claim<'_> {
+    /// Creates a port with `create`; while its slot is taken (`full`), removes dead nodes and
+    /// retries for [`DEAD_NODE_GRACE`], then refuses with [`IpcError::Occupied`].
+    fn port<T, E: Debug>(
+        &self,
+        service: &str,
+        port: &'static str,
+        side: &'static str,
+        full: impl Fn(&E) -> bool,
+        mut create: impl FnMut() -> Result<T, E>,
+    ) -> Result<T, IpcError> {
+        let start = monotonic_ns();
+        loop {
+            match create() {
+                Ok(p) => return Ok(p),
+                Err(e) if full(&e) => {
+                    if monotonic_ns() - start > DEAD_NODE_GRACE.as_nanos() as u64 {
+                        return Err(IpcError::Occupied {
+                            service: service.to_string(),
+                            port,
+                            side,
+                            run_id: self.run_id.to_string(),
+                        });
+                    }
+                    let _ = self.node.try_cleanup_dead_nodes();
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                Err(e) => return Err(setup(format!("{port} on {service}"))(e)),
+            }
+        }
+    }
+}
+
 impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy + 'static>
     Endpoint<In, Out>
 {
-    /// Connects `side` of run `run_id`: creates the service this side publishes, opens the peer's
-    /// (retrying until `timeout`), then waits until the peer subscribed to ours. Fails if the
-    /// run id is in use (a service of that name exists) or the peer does not come.
+    /// Connects `side` of run `run_id`: opens or creates the service this side publishes, opens
+    /// the peer's (retrying until `timeout`), then waits until the peer subscribed to ours. Fails
+    /// with [`IpcError::Occupied`] if this side of the run is already connected (a live process
+    /// holds the publisher, subscriber, notifier or listener), with [`IpcError::PeerMissing`] if
+    /// the peer does not come. A restarted side rejoins a running peer: the dead predecessor's
+    /// ports are removed first (dead-node cleanup).
     ///
     /// Both sides must use the same `wake`: with [`Wake::Poll`] samples are sent without an
     /// event notification (no system call on either side).
@@ -221,9 +294,9 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         timeout: Duration,
     ) -> Result<Self, IpcError> {
         let (out_topic, in_topic) = side.topics();
-        let peer = match side {
-            Side::Plant => "controller",
-            Side::Controller => "plant",
+        let (me, peer) = match side {
+            Side::Plant => ("plant", "controller"),
+            Side::Controller => ("controller", "plant"),
         };
         let missing = || IpcError::PeerMissing {
             peer,
@@ -240,16 +313,30 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         let _ = node.try_cleanup_dead_nodes();
         let out_name = service_name(run_id, out_topic);
         let out_event_name = service_name(run_id, &format!("{out_topic}-ready"));
-        let out_service = pubsub::<Out>(&node, &out_name, true)?.expect("created");
-        let out_event = event(&node, &out_event_name, true)?.expect("created");
-        let publisher = out_service
-            .publisher_builder()
-            .create()
-            .map_err(setup(format!("publisher on {out_name}")))?;
-        let notifier = out_event
-            .notifier_builder()
-            .create()
-            .map_err(setup(format!("notifier on {out_event_name}")))?;
+        let claim = Claim {
+            node: &node,
+            run_id,
+        };
+        use iceoryx2::port::listener::ListenerCreateError as ListenerFull;
+        use iceoryx2::port::notifier::NotifierCreateError as NotifierFull;
+        use iceoryx2::port::publisher::PublisherCreateError as PublisherFull;
+        use iceoryx2::port::subscriber::SubscriberCreateError as SubscriberFull;
+        let out_service = pubsub::<Out>(&node, &out_name, true)?.expect("opened or created");
+        let out_event = event(&node, &out_event_name, true)?.expect("opened or created");
+        let publisher = claim.port(
+            &out_name,
+            "publisher",
+            me,
+            |e| matches!(e, PublisherFull::ExceedsMaxSupportedPublishers),
+            || out_service.publisher_builder().create(),
+        )?;
+        let notifier = claim.port(
+            &out_event_name,
+            "notifier",
+            me,
+            |e| matches!(e, NotifierFull::ExceedsMaxSupportedNotifiers),
+            || out_event.notifier_builder().create(),
+        )?;
 
         let in_name = service_name(run_id, in_topic);
         let in_event_name = service_name(run_id, &format!("{in_topic}-ready"));
@@ -271,15 +358,25 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             }
             std::thread::sleep(poll);
         };
-        let subscriber = in_service
-            .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
-            .create()
-            .map_err(setup(format!("subscriber on {in_name}")))?;
-        let listener = in_event
-            .listener_builder()
-            .create()
-            .map_err(setup(format!("listener on {in_event_name}")))?;
+        let subscriber = claim.port(
+            &in_name,
+            "subscriber",
+            me,
+            |e| matches!(e, SubscriberFull::ExceedsMaxSupportedSubscribers),
+            || {
+                in_service
+                    .subscriber_builder()
+                    .buffer_size(SUBSCRIBER_BUFFER)
+                    .create()
+            },
+        )?;
+        let listener = claim.port(
+            &in_event_name,
+            "listener",
+            me,
+            |e| matches!(e, ListenerFull::ExceedsMaxSupportedListeners),
+            || in_event.listener_builder().create(),
+        )?;
         while out_service.dynamic_config().number_of_subscribers() < 1
             || in_service.dynamic_config().number_of_publishers() < 1
             || out_event.dynamic_config().number_of_listeners() < 1
@@ -308,6 +405,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             subscriber,
             listener,
             wake,
+            last_origin: std::cell::Cell::new(None),
             _out_service: out_service,
             _in_service: in_service,
             _events: [out_event, in_event],
@@ -329,15 +427,54 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
 
     /// The newest pending sample and how many older pending ones it skipped, without waiting.
     pub fn try_receive_latest(&self) -> Result<Option<(In, u64)>, IpcError> {
+        self.try_receive_accepted(&mut |_, _| true)
+    }
+
+    /// Offers every pending sample, oldest first, to `accept` (the receiver's validation, which
+    /// counts what it rejects) and returns the newest accepted one with the number of older
+    /// accepted ones it skipped; without waiting. `accept`'s second argument is true for the
+    /// first sample of a new publisher (a restarted peer: its sequence numbers start again).
+    /// Allocation-free.
+    pub fn try_receive_accepted(
+        &self,
+        accept: &mut impl FnMut(&In, bool) -> bool,
+    ) -> Result<Option<(In, u64)>, IpcError> {
         let mut latest = None;
         let mut skipped = 0u64;
         while let Some(sample) = self.subscriber.receive().map_err(IpcError::Receive)? {
+            let s = *sample.payload();
+            let origin = Some(sample.origin());
+            let new_publisher = self.last_origin.replace(origin) != origin;
+            if !accept(&s, new_publisher) {
+                continue;
+            }
             if latest.is_some() {
                 skipped += 1;
             }
-            latest = Some(*sample.payload());
+            latest = Some(s);
         }
         Ok(latest.map(|s| (s, skipped)))
+    }
+
+    /// Re-reads who is connected to both services and their events, so a restarted peer's new
+    /// ports are connected now rather than inside the next send or receive. Cheap when nothing
+    /// changed; when something did, iceoryx2 maps the new peer's data segment and allocates its
+    /// connection records (a few small allocations): call it outside the steady state (the plant
+    /// does, while its watchdog is active).
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        // The step names are formatted only on failure.
+        let fail = |what: &'static str| move |e| setup(format!("update the {what}'s connections"))(e);
+        self.publisher.update_connections().map_err(fail("publisher"))?;
+        self.subscriber
+            .update_connections()
+            .map_err(fail("subscriber"))?;
+        self.notifier.update_connections().map_err(fail("notifier"))
+    }
+
+    /// Number of publishers on the service this endpoint receives from (0 while the peer is
+    /// gone and cleaned up, 1 with a live or not yet cleaned-up peer).
+    pub fn peer_publishers(&self) -> usize {
+        self._in_service.dynamic_config().number_of_publishers()
     }
 
     /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
@@ -346,6 +483,17 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber. Returns early
     /// on SIGINT/SIGTERM.
     pub fn wait_latest(&self, timeout: Duration) -> Result<Received<In>, IpcError> {
+        self.wait_accepted(timeout, &mut |_, _| true)
+    }
+
+    /// [`Endpoint::wait_latest`] that offers every sample to `accept` first (see
+    /// [`Endpoint::try_receive_accepted`]): rejected samples neither end the wait nor count as
+    /// skipped.
+    pub fn wait_accepted(
+        &self,
+        timeout: Duration,
+        accept: &mut impl FnMut(&In, bool) -> bool,
+    ) -> Result<Received<In>, IpcError> {
         let start = monotonic_ns();
         let timeout_ns = timeout.as_nanos() as u64;
         // Wake-up slices short enough to notice a termination request promptly.
@@ -357,7 +505,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             if self.wake == Wake::Event {
                 interruptible(self.listener.try_wait(|_| {}))?;
             }
-            if let Some((sample, skipped)) = self.try_receive_latest()? {
+            if let Some((sample, skipped)) = self.try_receive_accepted(accept)? {
                 return Ok(Received::Sample(sample, skipped));
             }
             let waited = monotonic_ns() - start;

@@ -179,6 +179,13 @@ pub struct StreamOrder {
 }
 
 impl StreamOrder {
+    /// Starts a new stream (a restarted publisher numbers from its own start): the next sample
+    /// sets the sequence and time again; the counts are kept.
+    pub fn restart(&mut self) {
+        self.last_sequence = None;
+        self.last_time = None;
+    }
+
     /// Checks the sequence first (a replayed sample is a sequence fault even if its time also
     /// is), then the time.
     fn check(&self, sequence: u64, t: f64) -> Result<(), Rejection> {
