@@ -10,6 +10,13 @@
 //! one arrives, and applies that one from its arrival. When several states queued up during a
 //! long solve, the controller answers only the newest and counts the others as skipped.
 //!
+//! Validation: every received state is checked ([`StateSampleCheck`]); a rejected one is
+//! counted and never solved on. A new plant publisher starts a new sequence stream.
+//!
+//! Plant death: after the first state, the controller waits at most the plant-silence bound
+//! ([`ControllerLoop::plant_silence`], default the peer timeout; `kmpc-controller` sets 1 s)
+//! for the next valid one, then stops with [`ControllerLoopError::PlantSilent`].
+//!
 //! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/no_alloc.rs`), no
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
@@ -20,6 +27,7 @@ use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
 use kmpc_shared::rt::monotonic_ns;
 use kmpc_shared::sample::PlanSample;
+use kmpc_shared::sample_check::StateSampleCheck;
 use kmpc_shared::vehicle::Control;
 use serde::Serialize;
 use std::time::Duration;
@@ -76,9 +84,18 @@ pub enum ControllerLoopError {
     /// The link failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    /// No state arrived within the peer timeout.
-    #[error("no state sample within {0:?}: the plant stopped?")]
-    PlantSilent(Duration),
+    /// No valid state arrived within the bound (the peer timeout for the first one, the
+    /// plant-silence bound after it).
+    #[error(
+        "no valid state sample from the plant for {waited:?} (last accepted: {last:?}): \
+         the plant died or stopped"
+    )]
+    PlantSilent {
+        /// How long the controller waited.
+        waited: Duration,
+        /// Sequence number of the last accepted state, if any.
+        last: Option<u64>,
+    },
 }
 
 /// How the loop ended.
@@ -126,6 +143,9 @@ pub struct ControllerLoop {
     plan: Plan,
     deadline_ns: u64,
     peer_timeout: Duration,
+    silence: Duration,
+    check: StateSampleCheck,
+    last_accepted: Option<u64>,
     inject: Option<InjectedDelay>,
     cycles: Producer<CycleRecord>,
     sequence: u64,
@@ -152,6 +172,9 @@ impl ControllerLoop {
             plan: Plan::constant(0.0, t_update, Control::zeros()),
             deadline_ns: deadline.as_nanos() as u64,
             peer_timeout,
+            silence: peer_timeout,
+            check: StateSampleCheck::new(),
+            last_accepted: None,
             inject,
             cycles,
             sequence: 0,
@@ -168,17 +191,39 @@ impl ControllerLoop {
         }
     }
 
+    /// Sets the plant-silence bound: after the first state, the longest wait for the next valid
+    /// one before the loop stops with [`ControllerLoopError::PlantSilent`].
+    pub fn plant_silence(mut self, bound: Duration) -> Self {
+        self.silence = bound;
+        self
+    }
+
     /// Answers states until the plant's final sample or a termination request.
     /// Allocation-free outside `Controller::solve`.
     pub fn run(&mut self) -> Result<ControllerEnd, ControllerLoopError> {
         loop {
-            let (state, skipped) = match self.endpoint.wait_latest(self.peer_timeout)? {
+            let wait = match self.last_accepted {
+                None => self.peer_timeout,
+                Some(_) => self.silence,
+            };
+            let check = &mut self.check;
+            let received = self.endpoint.wait_accepted(wait, &mut |s, new_publisher| {
+                if new_publisher {
+                    check.order.restart();
+                }
+                check.accept(s).is_ok()
+            })?;
+            let (state, skipped) = match received {
                 Received::Sample(s, skipped) => (s, skipped),
                 Received::Terminated => return Ok(ControllerEnd::Interrupted),
                 Received::Timeout => {
-                    return Err(ControllerLoopError::PlantSilent(self.peer_timeout))
+                    return Err(ControllerLoopError::PlantSilent {
+                        waited: wait,
+                        last: self.last_accepted,
+                    })
                 }
             };
+            self.last_accepted = Some(state.sequence);
             let received = monotonic_ns();
             if state.is_final() {
                 return Ok(ControllerEnd::PlantFinished);
@@ -252,6 +297,11 @@ impl ControllerLoop {
     /// Counters, histograms and misses so far.
     pub fn stats(&self) -> &ControllerStats {
         &self.stats
+    }
+
+    /// The state check with its rejection counts.
+    pub fn state_check(&self) -> &StateSampleCheck {
+        &self.check
     }
 
     /// The controller's name.

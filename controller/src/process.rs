@@ -10,6 +10,7 @@ use kmpc_shared::latency::{write_histogram_files, LatencySummary};
 use kmpc_shared::pair_args::PairArgs;
 use kmpc_shared::ring::{ring, spawn_writer};
 use kmpc_shared::rt::{install_termination_handler, RtStatus};
+use kmpc_shared::sample_check::ValidationReport;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -46,6 +47,10 @@ pub struct ControllerArgs {
     /// Test/diagnostic: period of the injected delay in solves (the N-th, 2N-th, ... solve).
     #[arg(long, default_value_t = 1)]
     pub inject_every: u64,
+    /// Plant death: after the first state, exit with an error (code 1) when no valid state came
+    /// for this long [ms]. Must exceed T_update.
+    #[arg(long, value_name = "MS", default_value_t = 1000.0)]
+    pub plant_silence_ms: f64,
 }
 
 /// The deadline-miss report.
@@ -88,6 +93,8 @@ pub struct ControllerReport {
     pub over_budget: u64,
     /// States skipped because a newer one was waiting.
     pub skipped_states: u64,
+    /// States rejected by validation (never solved on).
+    pub state_validation: ValidationReport,
     /// Injected delay [ms] and its period, if any.
     pub injected_delay: Option<(f64, u64)>,
     /// The deadline monitor's report.
@@ -121,6 +128,19 @@ pub enum ControllerProcessError {
     /// The loop failed.
     #[error(transparent)]
     Loop(#[from] crate::pair::ControllerLoopError),
+    /// The plant went silent mid-run (died or stopped).
+    #[error(
+        "the plant of run `{run_id}` sent no valid state for {waited_ms} ms (--plant-silence-ms; \
+         last accepted state {last}): it died or stopped, so the controller exits"
+    )]
+    PlantGone {
+        /// The run id.
+        run_id: String,
+        /// How long the controller waited [ms].
+        waited_ms: f64,
+        /// The last accepted state's sequence number, or `none`.
+        last: String,
+    },
     /// A file could not be written.
     #[error("{path}: {source}")]
     Io {
@@ -179,6 +199,13 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
             "--deadline-ms {deadline_ms}: must be positive"
         )));
     }
+    if !(args.plant_silence_ms.is_finite() && args.plant_silence_ms > t_update * 1e3) {
+        return Err(ControllerProcessError::Invalid(format!(
+            "--plant-silence-ms {}: must exceed T_update ({} ms)",
+            args.plant_silence_ms,
+            t_update * 1e3
+        )));
+    }
     if !(args.inject_delay_ms.is_finite() && args.inject_delay_ms >= 0.0) || args.inject_every == 0
     {
         return Err(ControllerProcessError::Invalid(format!(
@@ -228,13 +255,24 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         inject,
         max_cycles(scenario.config.time_limit, t_update),
         cycles_tx,
-    );
+    )
+    .plant_silence(Duration::from_secs_f64(args.plant_silence_ms * 1e-3));
     let end = lp.run();
     let (mut sink, written, _) = writer.finish();
     written
         .and_then(|_| sink.flush())
         .map_err(io_err(&cycles_path))?;
-    let end = end?;
+    let end = end.map_err(|e| match e {
+        crate::pair::ControllerLoopError::PlantSilent {
+            waited,
+            last: Some(last),
+        } => ControllerProcessError::PlantGone {
+            run_id: args.pair.run_id.clone(),
+            waited_ms: waited.as_secs_f64() * 1e3,
+            last: last.to_string(),
+        },
+        e => e.into(),
+    })?;
 
     let s = lp.stats();
     let hists = [&s.solve, &s.ipc, &s.response];
@@ -251,6 +289,10 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         failed: s.statuses[2],
         over_budget: s.statuses[3],
         skipped_states: s.skipped_states,
+        state_validation: ValidationReport::new(
+            &lp.state_check().order.rejected,
+            lp.state_check().order.lost,
+        ),
         injected_delay: inject.map(|i| (i.delay.as_secs_f64() * 1e3, i.every)),
         deadline: DeadlineReport {
             deadline_ms,

@@ -92,9 +92,19 @@ impl Maneuver {
     /// Sets the control for the current step from `plan` (zero-order hold, `plan.control_at(t)`)
     /// and checks the current state; returns the verdict once it is decided.
     pub fn apply(&mut self, plan: &Plan) -> Option<Verdict> {
-        let t = self.t();
-        self.u = plan.control_at(t);
-        self.checker.observe(t, &self.xi)
+        self.apply_control(plan.control_at(self.t()))
+    }
+
+    /// Sets the control `u` for the current step (the watchdog's fallback) and checks the current
+    /// state, as [`Maneuver::apply`] does.
+    pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
+        self.u = u;
+        self.checker.observe(self.t(), &self.xi)
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
     }
 
     /// Integrates one plant step with the control in force. Returns the time-limit verdict when

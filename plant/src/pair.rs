@@ -6,18 +6,31 @@
 //! - [`Clock::RealTime`]: plant step k runs at wall time t0 + k * plant_dt (absolute sleeps). At
 //!   each step the newest plan that arrived is applied; a late plan is applied from its arrival
 //!   (its controls start at the state's time, so `control_at(t)` skips the elapsed part) and
-//!   until then the previous plan goes on, shifted.
+//!   until then the previous plan goes on, shifted. The [`crate::watchdog`] applies: no valid
+//!   plan for `timeout` -> the rest of the last plan -> the safe fallback law; a valid plan
+//!   resumes normal control. While the watchdog is active the plant also re-reads the link's
+//!   connections at each control period, so a restarted controller is connected there (its
+//!   allocations happen in that stretch, not in the steady state).
+//!
+//! Lockstep has no watchdog: it waits for the plan answering each state up to the peer timeout
+//! and then fails with [`PlantLoopError::NoAnswer`] (an experiment, not a car: a fallback would
+//! make the run depend on timing). In both clocks every received plan is validated
+//! ([`PlanSampleCheck`]); a rejected plan is counted and never applied (real time: it counts as
+//! missing for the watchdog; lockstep: the wait goes on). A new controller (a new publisher)
+//! starts a new sequence stream.
 //!
 //! Steady state: no allocation, no lock, no I/O: trajectory rows and plan events go into
 //! preallocated rings drained by a writer thread; histograms are preallocated.
 
 use crate::maneuver::Maneuver;
+use crate::watchdog::{FallbackLaw, Mode, Watchdog, WatchdogConfig};
 use kmpc_shared::ipc::{IpcError, PlantEndpoint, Received};
 use kmpc_shared::latency::LatencyHistogram;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
 use kmpc_shared::rt::{monotonic_ns, sleep_until_ns, termination_requested};
 use kmpc_shared::sample::{PlanSample, StateSample};
+use kmpc_shared::sample_check::PlanSampleCheck;
 use kmpc_shared::scenario::Verdict;
 use kmpc_shared::vehicle::{Control, NU, NX};
 use std::time::Duration;
@@ -41,6 +54,8 @@ pub struct TrajectoryRow {
     pub state: [f64; NX],
     /// Control applied from `t` on `[a_x, delta_f]`.
     pub control: [f64; NU],
+    /// Watchdog mode at `t` ([`Mode::code`]: 0 normal, 1 stale plan, 2 fallback).
+    pub watchdog: u8,
 }
 
 /// One plan the plant received.
@@ -119,6 +134,9 @@ pub struct PlantLoop {
     endpoint: PlantEndpoint,
     maneuver: Maneuver,
     plan: Plan,
+    check: PlanSampleCheck,
+    watchdog: Watchdog,
+    fallback: FallbackLaw,
     clock: Clock,
     spin_ns: u64,
     peer_timeout: Duration,
@@ -141,10 +159,16 @@ pub struct PlantTiming {
     pub peer_timeout: Duration,
     /// Record every `record_every`-th step (1: all).
     pub record_every: usize,
+    /// Real time: the watchdog's settings.
+    pub watchdog: WatchdogConfig,
 }
 
+/// Watchdog intervals the plant lists (more are counted).
+pub const MAX_WATCHDOG_INTERVALS: usize = 256;
+
 impl PlantLoop {
-    /// A loop over `maneuver` on a connected `endpoint`, writing into `rows` and `events`.
+    /// A loop over `maneuver` on a connected `endpoint`, writing into `rows` and `events`; plans
+    /// are checked against the actuator limits of the maneuver's vehicle.
     pub fn new(
         endpoint: PlantEndpoint,
         maneuver: Maneuver,
@@ -155,9 +179,12 @@ impl PlantLoop {
     ) -> Self {
         Self {
             endpoint,
-            maneuver,
             // The same initial plan as the in-process harness.
             plan: Plan::constant(0.0, t_update, Control::zeros()),
+            check: PlanSampleCheck::new(maneuver.vehicle().params.actuator),
+            watchdog: Watchdog::new(timing.watchdog, MAX_WATCHDOG_INTERVALS),
+            fallback: FallbackLaw::new(&maneuver.vehicle().params),
+            maneuver,
             clock: timing.clock,
             spin_ns: timing.spin_ns,
             peer_timeout: timing.peer_timeout,
@@ -213,17 +240,25 @@ impl PlantLoop {
                 if late > dt_ns {
                     self.stats.step_overruns += 1;
                 }
-                if let Some((plan, skipped)) = self.endpoint.try_receive_latest()? {
+                if let Some((plan, skipped)) = self.receive_plans()? {
                     self.stats.plans_skipped += skipped;
                     self.adopt(&plan, woke);
                 }
             }
+            let mode = match self.clock {
+                Clock::RealTime => self.watchdog.mode(self.maneuver.t(), &self.plan),
+                Clock::Lockstep => Mode::Normal,
+            };
             if termination_requested() {
                 return Ok(PlantEnd::Interrupted {
                     t: self.maneuver.t(),
                 });
             }
             if self.maneuver.is_update_step() {
+                if mode != Mode::Normal {
+                    // A restarted controller's ports get connected here, not in the steady state.
+                    self.endpoint.update_connections()?;
+                }
                 self.publish_state()?;
                 if self.clock == Clock::Lockstep && !self.await_answer()? {
                     return Ok(PlantEnd::Interrupted {
@@ -231,13 +266,28 @@ impl PlantLoop {
                     });
                 }
             }
-            let verdict = self.maneuver.apply(&self.plan);
+            let verdict = if mode == Mode::Fallback {
+                let xi = *self.maneuver.state();
+                let lane = self.watchdog.lane(&self.fallback, &xi);
+                let params = &self.maneuver.vehicle().params;
+                let u = self.fallback.control(
+                    params,
+                    &xi,
+                    lane,
+                    self.maneuver.control(),
+                    self.maneuver.plant_dt(),
+                );
+                self.maneuver.apply_control(u)
+            } else {
+                self.maneuver.apply(&self.plan)
+            };
             if self.maneuver.step().is_multiple_of(self.record_every) {
                 let (xi, u) = (self.maneuver.state(), self.maneuver.control());
                 self.rows.push(TrajectoryRow {
                     t: self.maneuver.t(),
                     state: std::array::from_fn(|i| xi[i]),
                     control: [u[0], u[1]],
+                    watchdog: mode.code(),
                 });
             }
             if let Some(v) = verdict.or_else(|| self.maneuver.advance()) {
@@ -263,11 +313,26 @@ impl PlantLoop {
         Ok(())
     }
 
+    /// Validates every pending plan (counting rejections, telling the watchdog) and returns the
+    /// newest valid one with the number of valid ones it skipped.
+    fn receive_plans(&mut self) -> Result<Option<(PlanSample, u64)>, IpcError> {
+        let published = self.sequence.saturating_sub(1);
+        let (check, watchdog) = (&mut self.check, &mut self.watchdog);
+        self.endpoint
+            .try_receive_accepted(&mut |plan, new_publisher| {
+                accept_plan(check, watchdog, plan, new_publisher, published)
+            })
+    }
+
     /// Lockstep: waits for the plan answering the state just published. False on interruption.
     fn await_answer(&mut self) -> Result<bool, PlantLoopError> {
         let wanted = self.sequence - 1;
         loop {
-            match self.endpoint.wait_latest(self.peer_timeout)? {
+            let (check, watchdog) = (&mut self.check, &mut self.watchdog);
+            let received = self.endpoint.wait_accepted(self.peer_timeout, &mut |plan, new| {
+                accept_plan(check, watchdog, plan, new, wanted)
+            })?;
+            match received {
                 Received::Sample(plan, skipped) => {
                     self.stats.plans_skipped += skipped;
                     let now = monotonic_ns();
@@ -293,6 +358,7 @@ impl PlantLoop {
         }
         self.plan = sample.plan();
         self.last_answered = Some(sample.answers);
+        self.watchdog.plan_accepted(self.maneuver.t());
         let end_to_end_ns = received_ns.saturating_sub(sample.state_published_ns);
         let plan_ipc_ns = received_ns.saturating_sub(sample.published_ns);
         self.stats.plans_received += 1;
@@ -317,8 +383,37 @@ impl PlantLoop {
         &self.stats
     }
 
+    /// The plan check with its rejection counts.
+    pub fn plan_check(&self) -> &PlanSampleCheck {
+        &self.check
+    }
+
+    /// The watchdog with its intervals.
+    pub fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
     /// Steps integrated so far.
     pub fn steps_done(&self) -> usize {
         self.maneuver.step()
     }
+}
+
+/// The plant's verdict on one received plan: a new publisher (a restarted controller) starts a
+/// new sequence stream; a rejected plan is counted by the check and reported to the watchdog.
+fn accept_plan(
+    check: &mut PlanSampleCheck,
+    watchdog: &mut Watchdog,
+    plan: &PlanSample,
+    new_publisher: bool,
+    published: u64,
+) -> bool {
+    if new_publisher {
+        check.order.restart();
+    }
+    let ok = check.accept(plan, published).is_ok();
+    if !ok {
+        watchdog.plan_rejected();
+    }
+    ok
 }

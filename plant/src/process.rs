@@ -4,6 +4,8 @@
 
 use crate::maneuver::Maneuver;
 use crate::pair::{Clock, PlanEvent, PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
+use crate::watchdog::{WatchdogConfig, WatchdogInterval};
+use kmpc_shared::sample_check::ValidationReport;
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::ipc::{PlantEndpoint, Side};
 use kmpc_shared::latency::{write_histogram_files, LatencySummary};
@@ -47,7 +49,38 @@ pub struct PlantArgs {
     /// Write every N-th plant step to the trajectory (1: every step).
     #[arg(long, default_value_t = 1)]
     pub record_every: usize,
+    /// Real time: the watchdog trips when no valid plan came for this long [ms]; default
+    /// 2 x T_update. Then the plant follows the rest of the last plan, then the safe fallback
+    /// (maximum braking, lane-holding steering; see the README's Faults section).
+    #[arg(long, value_name = "MS")]
+    pub watchdog_ms: Option<f64>,
+    /// Real time: longest time the plant follows the rest of the last plan after the watchdog
+    /// tripped, before the fallback takes over [ms] (the plan's end comes first if sooner).
+    #[arg(long, value_name = "MS", default_value_t = 1000.0)]
+    pub open_loop_max_ms: f64,
 }
+
+/// The watchdog's part of `plant.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct WatchdogReport {
+    /// Trip time without a valid plan [ms].
+    pub timeout_ms: f64,
+    /// Longest open-loop stretch on the last plan [ms].
+    pub open_loop_max_ms: f64,
+    /// Times the watchdog tripped.
+    pub trips: u64,
+    /// Trips in which the fallback law took over.
+    pub fallbacks: u64,
+    /// Plant time spent out of normal control [s].
+    pub time_tripped_s: f64,
+    /// Plant time spent in the fallback law [s].
+    pub time_in_fallback_s: f64,
+    /// The intervals (an interval still open at the end has no `end`).
+    pub intervals: Vec<WatchdogInterval>,
+    /// Intervals beyond the listed ones.
+    pub unlisted: u64,
+}
+
 
 /// `plant.json`: what the plant did.
 #[derive(Debug, Clone, Serialize)]
@@ -84,6 +117,10 @@ pub struct PlantReport {
     pub step_overruns: u64,
     /// Trajectory rows lost to a full ring (0 unless the writer stalled).
     pub rows_dropped: u64,
+    /// Plans rejected by validation (never applied).
+    pub plan_validation: ValidationReport,
+    /// The watchdog (real time).
+    pub watchdog: WatchdogReport,
     /// What the system granted of pinning, SCHED_FIFO and mlockall.
     pub rt: RtStatus,
     /// Latency summaries (end-to-end, plan IPC, wake-up jitter).
@@ -131,7 +168,7 @@ fn write_row(w: &mut BufWriter<File>, r: &TrajectoryRow) -> std::io::Result<()> 
     for v in r.state.iter().chain(r.control.iter()) {
         write!(w, ",{v}")?;
     }
-    writeln!(w)
+    writeln!(w, ",{}", r.watchdog)
 }
 
 fn write_event(w: &mut BufWriter<File>, e: &PlanEvent) -> std::io::Result<()> {
@@ -149,7 +186,8 @@ fn write_event(w: &mut BufWriter<File>, e: &PlanEvent) -> std::io::Result<()> {
 }
 
 /// Header of `trajectory.csv`.
-pub const TRAJECTORY_HEADER: &str = "t,x,y,r,V,psi,U,a_x,delta_f";
+/// (`watchdog`: 0 normal, 1 following the rest of the last plan, 2 fallback law).
+pub const TRAJECTORY_HEADER: &str = "t,x,y,r,V,psi,U,a_x,delta_f,watchdog";
 
 /// Runs the plant process; returns its report (also written as `plant.json`).
 pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
@@ -161,6 +199,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
             args.t_update, args.plant_dt
         )));
     }
+    let watchdog = watchdog_config(args)?;
     let scenario = args.pair.scenario()?;
     let params = args.pair.params()?;
     let dir = &args.pair.run_dir;
@@ -202,6 +241,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         spin_ns: args.spin_us * 1000,
         peer_timeout: args.pair.peer_timeout(),
         record_every: args.record_every,
+        watchdog,
     };
     let mut plant = PlantLoop::new(
         endpoint,
@@ -252,6 +292,11 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         plans_flagged_late: stats.plans_flagged_late,
         step_overruns: stats.step_overruns,
         rows_dropped,
+        plan_validation: ValidationReport::new(
+            &plant.plan_check().order.rejected,
+            plant.plan_check().order.lost,
+        ),
+        watchdog: watchdog_report(&watchdog, plant.watchdog(), t_end),
         rt,
         latency: hists.iter().map(|h| h.summary()).collect(),
     };
@@ -259,4 +304,46 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
     let text = serde_json::to_string_pretty(&report).expect("the report serialises");
     std::fs::write(&json_path, text + "\n").map_err(io_err(&json_path))?;
     Ok(report)
+}
+
+/// The watchdog settings from the options (defaults: 2 x T_update, 1 s open loop).
+fn watchdog_config(args: &PlantArgs) -> Result<WatchdogConfig, PlantProcessError> {
+    let mut config = WatchdogConfig::for_t_update(args.t_update);
+    if let Some(ms) = args.watchdog_ms {
+        config.timeout = ms * 1e-3;
+    }
+    config.open_loop_max = args.open_loop_max_ms * 1e-3;
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(config.timeout) || !(config.open_loop_max.is_finite() && config.open_loop_max >= 0.0)
+    {
+        return Err(PlantProcessError::Invalid(format!(
+            "--watchdog-ms {:?} must be positive and --open-loop-max-ms {} at least 0",
+            args.watchdog_ms, args.open_loop_max_ms
+        )));
+    }
+    Ok(config)
+}
+
+/// The watchdog's report; an interval still open counts up to `t_end`.
+fn watchdog_report(
+    config: &WatchdogConfig,
+    watchdog: &crate::watchdog::Watchdog,
+    t_end: f64,
+) -> WatchdogReport {
+    let (intervals, unlisted) = watchdog.all_intervals();
+    let tripped = |i: &WatchdogInterval| i.end.unwrap_or(t_end) - i.start;
+    let fallback = |i: &WatchdogInterval| {
+        i.fallback_start
+            .map_or(0.0, |f| i.end.unwrap_or(t_end) - f)
+    };
+    WatchdogReport {
+        timeout_ms: config.timeout * 1e3,
+        open_loop_max_ms: config.open_loop_max * 1e3,
+        trips: intervals.len() as u64 + unlisted,
+        fallbacks: intervals.iter().filter(|i| i.fallback_start.is_some()).count() as u64,
+        time_tripped_s: intervals.iter().map(tripped).sum(),
+        time_in_fallback_s: intervals.iter().map(fallback).sum(),
+        intervals,
+        unlisted,
+    }
 }

@@ -5,6 +5,7 @@
 use crate::params::ActuatorParams;
 use crate::plan::MAX_PLAN_LEN;
 use crate::sample::{PlanSample, StateSample, LAYOUT_VERSION};
+use std::collections::BTreeMap;
 use std::fmt;
 
 /// Why a received sample was rejected.
@@ -139,6 +140,28 @@ impl RejectionCounts {
     /// `(tag, count)` for every kind.
     pub fn tagged(&self) -> [(&'static str, u64); Rejection::KINDS] {
         std::array::from_fn(|i| (TAGS[i], self.by_kind[i]))
+    }
+}
+
+/// Received-sample validation for a report: rejections by kind and lost samples.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ValidationReport {
+    /// All rejected samples.
+    pub rejected: u64,
+    /// Rejections by kind (`layout`, `nonfinite`, `range`, `sequence`, `gap`, `time`, `answers`).
+    pub by_kind: BTreeMap<&'static str, u64>,
+    /// Samples lost in sequence gaps.
+    pub lost: u64,
+}
+
+impl ValidationReport {
+    /// The report of `counts` with `lost` samples.
+    pub fn new(counts: &RejectionCounts, lost: u64) -> Self {
+        Self {
+            rejected: counts.total(),
+            by_kind: counts.tagged().into_iter().collect(),
+            lost,
+        }
     }
 }
 

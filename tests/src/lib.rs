@@ -66,15 +66,29 @@ pub fn run_pair(run_id: &str, dir: &Path, plant: &[&str], controller: &[&str]) -
     (p, c)
 }
 
-/// The rows of a `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f`) as numbers.
+/// The rows of a `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f,watchdog`) as numbers:
+/// the first nine columns (the watchdog mode: [`read_watchdog_modes`]).
 pub fn read_trajectory(path: &Path) -> Vec<[f64; 9]> {
+    read_rows(path)
+        .into_iter()
+        .map(|v| v[..9].try_into().expect("9 columns"))
+        .collect()
+}
+
+/// The `watchdog` column of a `trajectory.csv` (0 normal, 1 stale plan, 2 fallback).
+pub fn read_watchdog_modes(path: &Path) -> Vec<u8> {
+    read_rows(path).into_iter().map(|v| v[9] as u8).collect()
+}
+
+fn read_rows(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).expect("the trajectory exists");
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,x,y,r,V,psi,U,a_x,delta_f"));
+    assert_eq!(lines.next(), Some("t,x,y,r,V,psi,U,a_x,delta_f,watchdog"));
     lines
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("a number")).collect();
-            v.try_into().expect("9 columns")
+            assert_eq!(v.len(), 10, "10 columns: {l}");
+            v
         })
         .collect()
 }

@@ -16,6 +16,7 @@ use kmpc_controller::mpc::{Controller, SolveReport};
 use kmpc_controller::pair::{ControllerEnd, ControllerLoop, InjectedDelay};
 use kmpc_plant::maneuver::Maneuver;
 use kmpc_plant::pair::{Clock, PlantEnd, PlantLoop, PlantTiming};
+use kmpc_plant::watchdog::WatchdogConfig;
 use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Side, Wake};
 use kmpc_shared::params::Params;
 use kmpc_shared::plan::Plan;
@@ -169,6 +170,7 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
                 spin_ns: 20_000,
                 peer_timeout: timeout,
                 record_every: 1,
+                watchdog: WatchdogConfig::for_t_update(t_update),
             };
             let mut lp = PlantLoop::new(endpoint, maneuver, t_update, timing, rows_tx, events_tx);
             let (end, allocs) = counting(|| lp.run());
