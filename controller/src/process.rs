@@ -289,10 +289,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         failed: s.statuses[2],
         over_budget: s.statuses[3],
         skipped_states: s.skipped_states,
-        state_validation: ValidationReport::new(
-            &lp.state_check().order.rejected,
-            lp.state_check().order.lost,
-        ),
+        state_validation: ValidationReport::new(&lp.state_check().order),
         injected_delay: inject.map(|i| (i.delay.as_secs_f64() * 1e3, i.every)),
         deadline: DeadlineReport {
             deadline_ms,

@@ -292,10 +292,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         plans_flagged_late: stats.plans_flagged_late,
         step_overruns: stats.step_overruns,
         rows_dropped,
-        plan_validation: ValidationReport::new(
-            &plant.plan_check().order.rejected,
-            plant.plan_check().order.lost,
-        ),
+        plan_validation: ValidationReport::new(&plant.plan_check().order),
         watchdog: watchdog_report(&watchdog, plant.watchdog(), t_end),
         rt,
         latency: hists.iter().map(|h| h.summary()).collect(),

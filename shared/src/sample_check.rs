@@ -152,15 +152,18 @@ pub struct ValidationReport {
     pub by_kind: BTreeMap<&'static str, u64>,
     /// Samples lost in sequence gaps.
     pub lost: u64,
+    /// The last rejection, in words.
+    pub last: Option<String>,
 }
 
 impl ValidationReport {
-    /// The report of `counts` with `lost` samples.
-    pub fn new(counts: &RejectionCounts, lost: u64) -> Self {
+    /// The report of `order`'s counts.
+    pub fn new(order: &StreamOrder) -> Self {
         Self {
-            rejected: counts.total(),
-            by_kind: counts.tagged().into_iter().collect(),
-            lost,
+            rejected: order.rejected.total(),
+            by_kind: order.rejected.tagged().into_iter().collect(),
+            lost: order.lost,
+            last: order.last_rejection.map(|r| r.to_string()),
         }
     }
 }
@@ -199,6 +202,8 @@ pub struct StreamOrder {
     pub rejected: RejectionCounts,
     /// Samples lost in sequence gaps.
     pub lost: u64,
+    /// The last rejection.
+    pub last_rejection: Option<Rejection>,
 }
 
 impl StreamOrder {
@@ -228,7 +233,8 @@ impl StreamOrder {
     }
 
     /// Records the verdict on the sample (`sequence`, `t`): an accepted sample, or a gap (its
-    /// lost samples counted, the stream resynchronised on it), becomes the last one.
+    /// lost samples counted, the stream resynchronised on it), becomes the last one; a sample
+    /// rejected for its values that came in order uses up its sequence number.
     fn settle(
         &mut self,
         verdict: Result<(), Rejection>,
@@ -237,6 +243,7 @@ impl StreamOrder {
     ) -> Result<(), Rejection> {
         if let Err(r) = verdict {
             self.rejected.by_kind[r.index()] += 1;
+            self.last_rejection = Some(r);
         }
         match verdict {
             Ok(()) | Err(Rejection::SequenceGap { .. }) => {
@@ -245,6 +252,16 @@ impl StreamOrder {
                 }
                 self.last_sequence = Some(sequence);
                 self.last_time = Some(t);
+            }
+            // A sample of the right layout whose values are bad, arriving in order, was received
+            // (not lost): its sequence number is used up, so the next one is not a gap. Its time
+            // is not trusted.
+            Err(Rejection::NotFinite { .. }
+            | Rejection::OutOfRange { .. }
+            | Rejection::AnswersUnknownState { .. })
+                if self.last_sequence.is_none_or(|last| sequence == last + 1) =>
+            {
+                self.last_sequence = Some(sequence);
             }
             Err(_) => {}
         }

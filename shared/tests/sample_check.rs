@@ -56,8 +56,16 @@ proptest! {
         let err = check.accept(&s).unwrap_err();
         prop_assert!(matches!(err, Rejection::NotFinite { .. } | Rejection::OutOfRange { .. }), "{err}");
         prop_assert_eq!(check.order.rejected.total(), 1);
-        // A rejected sample is not taken as the last one: sequence 2 is still accepted.
-        prop_assert_eq!(check.accept(&state(2, 0.1)), Ok(()));
+        // It came in order, so it used up sequence 2: sequence 3 follows without a gap, and a
+        // second sample numbered 2 is a replay.
+        prop_assert_eq!(check.accept(&state(3, 0.2)), Ok(()));
+        let replay = check.accept(&state(2, 0.1));
+        prop_assert!(
+            matches!(replay, Err(Rejection::SequenceNotIncreasing { .. })),
+            "{:?}",
+            replay
+        );
+        prop_assert_eq!(check.order.lost, 0);
     }
 
     #[test]
@@ -74,7 +82,8 @@ proptest! {
         prop_assert!(check.accept(&p, 1).is_err());
         prop_assert_eq!(check.order.rejected.total(), 1);
         // Entries past `len` are not part of the plan and are not looked at.
-        let mut short = plan(1, 1, 0.0);
+        // (The rejected plan used up sequence 1, so this one is number 2.)
+        let mut short = plan(2, 1, 0.0);
         short.len = k as u32;
         short.controls[k][column] = bad;
         prop_assume!(k >= 1);
@@ -161,9 +170,10 @@ fn wrong_version_time_backwards_and_unknown_answers() {
     let mut status = plan(1, 1, 0.0);
     status.status = 9;
     assert!(plans.accept(&status, 1).is_err());
-    plans.accept(&plan(1, 1, 0.5), 1).unwrap();
+    // The first rejected plan used up sequence 1 (the others were not in order).
+    plans.accept(&plan(2, 1, 0.5), 1).unwrap();
     assert!(matches!(
-        plans.accept(&plan(2, 2, 0.4), 2),
+        plans.accept(&plan(3, 2, 0.4), 2),
         Err(Rejection::TimeBackwards { .. })
     ));
     assert_eq!(plans.order.rejected.total(), 4);
