@@ -131,9 +131,11 @@ pub enum ControllerProcessError {
     /// The plant went silent mid-run (died or stopped).
     #[error(
         "the plant of run `{run_id}` sent no valid state for {waited_ms} ms (--plant-silence-ms; \
-         last accepted state {last}): it died or stopped, so the controller exits"
+         last accepted state {last}; {rejected}): it died or stopped, so the controller exits"
     )]
     PlantGone {
+        /// Rejected states so far, with the last reason.
+        rejected: String,
         /// The run id.
         run_id: String,
         /// How long the controller waited [ms].
@@ -262,6 +264,14 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
     written
         .and_then(|_| sink.flush())
         .map_err(io_err(&cycles_path))?;
+    let order = &lp.state_check().order;
+    let rejected = format!(
+        "{} states rejected, last: {}",
+        order.rejected.total(),
+        order
+            .last_rejection
+            .map_or("none".to_string(), |r| r.to_string())
+    );
     let end = end.map_err(|e| match e {
         crate::pair::ControllerLoopError::PlantSilent {
             waited,
@@ -270,6 +280,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
             run_id: args.pair.run_id.clone(),
             waited_ms: waited.as_secs_f64() * 1e3,
             last: last.to_string(),
+            rejected,
         },
         e => e.into(),
     })?;

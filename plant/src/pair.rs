@@ -329,9 +329,11 @@ impl PlantLoop {
         let wanted = self.sequence - 1;
         loop {
             let (check, watchdog) = (&mut self.check, &mut self.watchdog);
-            let received = self.endpoint.wait_accepted(self.peer_timeout, &mut |plan, new| {
-                accept_plan(check, watchdog, plan, new, wanted)
-            })?;
+            let received = self
+                .endpoint
+                .wait_accepted(self.peer_timeout, &mut |plan, new| {
+                    accept_plan(check, watchdog, plan, new, wanted)
+                })?;
             match received {
                 Received::Sample(plan, skipped) => {
                     self.stats.plans_skipped += skipped;

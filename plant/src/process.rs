@@ -5,13 +5,13 @@
 use crate::maneuver::Maneuver;
 use crate::pair::{Clock, PlanEvent, PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
 use crate::watchdog::{WatchdogConfig, WatchdogInterval};
-use kmpc_shared::sample_check::ValidationReport;
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::ipc::{PlantEndpoint, Side};
 use kmpc_shared::latency::{write_histogram_files, LatencySummary};
 use kmpc_shared::pair_args::PairArgs;
 use kmpc_shared::ring::{ring, spawn_writer};
 use kmpc_shared::rt::{install_termination_handler, RtStatus};
+use kmpc_shared::sample_check::ValidationReport;
 use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::Vehicle;
 use serde::Serialize;
@@ -80,7 +80,6 @@ pub struct WatchdogReport {
     /// Intervals beyond the listed ones.
     pub unlisted: u64,
 }
-
 
 /// `plant.json`: what the plant did.
 #[derive(Debug, Clone, Serialize)]
@@ -311,7 +310,8 @@ fn watchdog_config(args: &PlantArgs) -> Result<WatchdogConfig, PlantProcessError
     }
     config.open_loop_max = args.open_loop_max_ms * 1e-3;
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !positive(config.timeout) || !(config.open_loop_max.is_finite() && config.open_loop_max >= 0.0)
+    if !positive(config.timeout)
+        || !(config.open_loop_max.is_finite() && config.open_loop_max >= 0.0)
     {
         return Err(PlantProcessError::Invalid(format!(
             "--watchdog-ms {:?} must be positive and --open-loop-max-ms {} at least 0",
@@ -329,15 +329,16 @@ fn watchdog_report(
 ) -> WatchdogReport {
     let (intervals, unlisted) = watchdog.all_intervals();
     let tripped = |i: &WatchdogInterval| i.end.unwrap_or(t_end) - i.start;
-    let fallback = |i: &WatchdogInterval| {
-        i.fallback_start
-            .map_or(0.0, |f| i.end.unwrap_or(t_end) - f)
-    };
+    let fallback =
+        |i: &WatchdogInterval| i.fallback_start.map_or(0.0, |f| i.end.unwrap_or(t_end) - f);
     WatchdogReport {
         timeout_ms: config.timeout * 1e3,
         open_loop_max_ms: config.open_loop_max * 1e3,
         trips: intervals.len() as u64 + unlisted,
-        fallbacks: intervals.iter().filter(|i| i.fallback_start.is_some()).count() as u64,
+        fallbacks: intervals
+            .iter()
+            .filter(|i| i.fallback_start.is_some())
+            .count() as u64,
         time_tripped_s: intervals.iter().map(tripped).sum(),
         time_in_fallback_s: intervals.iter().map(fallback).sum(),
         intervals,

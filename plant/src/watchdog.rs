@@ -285,10 +285,11 @@ impl FallbackLaw {
         let r_ref = (self.k_psi * (psi_ref - psi)).clamp(-r_lim, r_lim);
         let delta_cmd = self.wheelbase * r_ref / u + self.k_r * (r_ref - r);
         // Rate limits from the control in force, then the position limits.
-        let step = |prev: f64, cmd: f64, rate: f64| prev + (cmd - prev).clamp(-rate * dt, rate * dt);
+        let step =
+            |prev: f64, cmd: f64, rate: f64| prev + (cmd - prev).clamp(-rate * dt, rate * dt);
         let a_x = step(previous[0], ax_cmd, self.jerk_max).clamp(act.ax_min(u), act.ax_max(u));
-        let delta = step(previous[1], delta_cmd, self.steer_rate_max)
-            .clamp(-act.delta_max, act.delta_max);
+        let delta =
+            step(previous[1], delta_cmd, self.steer_rate_max).clamp(-act.delta_max, act.delta_max);
         Control::new(a_x, delta)
     }
 }
@@ -391,7 +392,10 @@ mod tests {
                 );
                 assert!(u[1].abs() <= act.delta_max + 1e-12);
                 assert!(u[0] >= act.ax_min(xi[5]) - 1e-12 && u[0] <= act.ax_max(xi[5]) + 1e-12);
-                assert!((u[1] - prev[1]).abs() <= 2.0e-3 + 1e-12, "steering rate at {t}");
+                assert!(
+                    (u[1] - prev[1]).abs() <= 2.0e-3 + 1e-12,
+                    "steering rate at {t}"
+                );
                 assert!((u[0] - prev[0]).abs() <= 20.0e-3 + 1e-12, "jerk at {t}");
                 prev = *u;
             }

@@ -463,8 +463,11 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// does, while its watchdog is active).
     pub fn update_connections(&self) -> Result<(), IpcError> {
         // The step names are formatted only on failure.
-        let fail = |what: &'static str| move |e| setup(format!("update the {what}'s connections"))(e);
-        self.publisher.update_connections().map_err(fail("publisher"))?;
+        let fail =
+            |what: &'static str| move |e| setup(format!("update the {what}'s connections"))(e);
+        self.publisher
+            .update_connections()
+            .map_err(fail("publisher"))?;
         self.subscriber
             .update_connections()
             .map_err(fail("subscriber"))?;

@@ -256,11 +256,11 @@ impl StreamOrder {
             // A sample of the right layout whose values are bad, arriving in order, was received
             // (not lost): its sequence number is used up, so the next one is not a gap. Its time
             // is not trusted.
-            Err(Rejection::NotFinite { .. }
-            | Rejection::OutOfRange { .. }
-            | Rejection::AnswersUnknownState { .. })
-                if self.last_sequence.is_none_or(|last| sequence == last + 1) =>
-            {
+            Err(
+                Rejection::NotFinite { .. }
+                | Rejection::OutOfRange { .. }
+                | Rejection::AnswersUnknownState { .. },
+            ) if self.last_sequence.is_none_or(|last| sequence == last + 1) => {
                 self.last_sequence = Some(sequence);
             }
             Err(_) => {}

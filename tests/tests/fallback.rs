@@ -16,12 +16,7 @@ use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::{Control, State, Vehicle};
 
 /// Flies the fallback from `xi` with `u` in force for `seconds`; the first violation, if any.
-fn fallback_violation(
-    vehicle: &Vehicle,
-    xi: State,
-    u: Control,
-    seconds: f64,
-) -> Option<String> {
+fn fallback_violation(vehicle: &Vehicle, xi: State, u: Control, seconds: f64) -> Option<String> {
     let law = FallbackLaw::new(&vehicle.params);
     let lane = law.choose_lane(&xi);
     let (mut xi, mut u) = (xi, u);
@@ -49,7 +44,13 @@ fn the_fallback_keeps_the_lane_from_every_moment_of_real_maneuvers() {
     let mut failures = Vec::new();
     let mut tried = 0;
     let mut near_straight_failures = 0;
-    for (l, u0) in [(30.0, 22.0), (20.0, 15.0), (45.0, 30.0), (25.0, 30.0), (20.0, 30.0)] {
+    for (l, u0) in [
+        (30.0, 22.0),
+        (20.0, 15.0),
+        (45.0, 30.0),
+        (25.0, 30.0),
+        (20.0, 30.0),
+    ] {
         let scenario = DoubleLaneChange::new(l, u0);
         let mut controller = method.prepare().unwrap().build(&config, &scenario, &params);
         let opts = ClosedLoopOptions {
@@ -80,6 +81,13 @@ fn the_fallback_keeps_the_lane_from_every_moment_of_real_maneuvers() {
     // Measured: every take-over of the gentle points holds; the losses are mid-swing at 22-30 m/s
     // with large side slip (see the README's Faults section). The test pins that down: no
     // take-over from a near-straight state fails, and the losses stay below a quarter.
-    assert_eq!(near_straight_failures, 0, "a near-straight take-over failed");
-    assert!(failures.len() * 4 < tried, "{} of {tried} take-overs failed", failures.len());
+    assert_eq!(
+        near_straight_failures, 0,
+        "a near-straight take-over failed"
+    );
+    assert!(
+        failures.len() * 4 < tried,
+        "{} of {tried} take-overs failed",
+        failures.len()
+    );
 }

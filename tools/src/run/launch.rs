@@ -1,8 +1,12 @@
 //! Starting the two processes of the pair as children and waiting for them: finding the
-//! binaries, forwarding Ctrl-C, stopping the survivor when one fails.
+//! binaries, forwarding Ctrl-C, stopping the survivor when one fails, and the controller's
+//! crash policy: a controller killed by a signal (kill -9, a crash) is reported, the plant is
+//! left running in its watchdog's safe behaviour, and the controller is restarted up to
+//! `restarts` times (it rejoins the running plant).
 
 use anyhow::{bail, Context, Result};
 use kmpc_shared::rt::termination_requested;
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
@@ -64,6 +68,9 @@ pub enum PairExit {
     Done,
     /// Ctrl-C (or SIGTERM) stopped the run; both children were stopped and reaped.
     Interrupted,
+    /// The controller was killed by a signal (no restarts left); the plant finished the run on
+    /// its own (its report says what the watchdog did).
+    ControllerCrashed,
 }
 
 fn signal(child: &Child, sig: libc::c_int) {
@@ -72,12 +79,16 @@ fn signal(child: &Child, sig: libc::c_int) {
 }
 
 /// Starts both processes with their arguments and waits for both. On Ctrl-C both get SIGINT
-/// (they stop their loops and write their reports); if one fails, the other gets SIGTERM. Both
-/// are always reaped, so iceoryx2 sees them gone.
+/// (they stop their loops and write their reports). If the controller is killed by a signal while
+/// the plant runs, that is reported and the plant goes on (its watchdog holds the car safe);
+/// the controller is restarted up to `restarts` times (it is reaped first, so iceoryx2 sees it
+/// dead and its successor can take its ports). Any other failure stops the survivor with
+/// SIGTERM. Both are always reaped.
 pub fn run_pair(
     programs: &Programs,
     plant_args: &[String],
     controller_args: &[String],
+    restarts: u32,
 ) -> Result<PairExit> {
     let spawn = |(program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str| {
         Command::new(program)
@@ -98,16 +109,44 @@ pub fn run_pair(
     let mut status: [Option<ExitStatus>; 2] = [None, None];
     let mut interrupted = false;
     let mut stop_sent: Option<Instant> = None;
+    let mut restarts_left = restarts;
+    let mut crashed = false;
+    let started = Instant::now();
     loop {
         for (i, child) in [&mut plant, &mut controller].into_iter().enumerate() {
             if status[i].is_none() {
                 status[i] = child.try_wait().context("cannot wait for a child")?;
             }
         }
+        // The controller crashed (killed by a signal) while the plant runs.
+        if let (None, Some(s)) = (status[0], status[1]) {
+            if let Some(sig) = s.signal().filter(|_| !termination_requested()) {
+                let at = started.elapsed().as_secs_f64();
+                eprintln!(
+                    "kmpc run: kmpc-controller died (signal {sig}) {at:.3} s after the start; \
+                     the plant keeps the car in its watchdog's safe behaviour"
+                );
+                if restarts_left > 0 {
+                    restarts_left -= 1;
+                    controller = spawn(&programs.controller, controller_args, "controller")?;
+                    status[1] = None;
+                    eprintln!(
+                        "kmpc run: restarted kmpc-controller ({} restarts left); it rejoins the \
+                         running plant",
+                        restarts_left
+                    );
+                    continue;
+                }
+                // No restart: the plant finishes on its own; the run reports the crash.
+                status[1] = Some(ExitStatus::from_raw(1 << 8));
+                crashed = true;
+            }
+        }
         if status.iter().all(Option::is_some) {
             break;
         }
-        let failed = status.iter().flatten().any(|s| !s.success());
+        let failed = status[0].is_some_and(|s| !s.success())
+            || (!crashed && status[1].is_some_and(|s| !s.success()));
         if (termination_requested() || failed) && stop_sent.is_none() {
             interrupted |= termination_requested();
             let sig = if interrupted {
@@ -139,9 +178,12 @@ pub fn run_pair(
     let names = ["kmpc-plant", "kmpc-controller"];
     for (name, s) in names.iter().zip(&status) {
         let s = s.expect("both reaped");
-        if !s.success() {
+        if !s.success() && !(crashed && *name == "kmpc-controller") {
             bail!("{name} failed ({s}); see its message above");
         }
+    }
+    if crashed {
+        return Ok(PairExit::ControllerCrashed);
     }
     Ok(PairExit::Done)
 }

@@ -112,6 +112,17 @@ pub struct RunArgs {
     /// Test/diagnostic: period of the injected delay in solves.
     #[arg(long, default_value_t = 1)]
     pub inject_every: u64,
+    /// Plant watchdog: trip when no valid plan came for this long [ms] (real-time clock);
+    /// default 2 x T_update. Then the rest of the last plan (at most 1 s), then the safe fallback.
+    #[arg(long, value_name = "MS")]
+    pub watchdog_ms: Option<f64>,
+    /// Controller: exit with an error when the plant sent no valid state for this long [ms].
+    #[arg(long, value_name = "MS", default_value_t = 1000.0)]
+    pub plant_silence_ms: f64,
+    /// Restart a controller killed by a signal up to this many times (it rejoins the running
+    /// plant); 0: report the crash and let the plant finish in its safe behaviour.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub restart_controller: u32,
 }
 
 /// A fresh run id: `run-<unix seconds>-<pid>`.
@@ -200,6 +211,9 @@ fn run_one(
         "--spin-us".into(),
         args.spin_us.to_string(),
     ]);
+    if let Some(ms) = args.watchdog_ms {
+        plant.extend(["--watchdog-ms".into(), ms.to_string()]);
+    }
     let mut controller = with_core(args.controller_core);
     controller.extend([
         "--method".into(),
@@ -210,11 +224,14 @@ fn run_one(
         args.inject_delay_ms.to_string(),
         "--inject-every".into(),
         args.inject_every.to_string(),
+        "--plant-silence-ms".into(),
+        args.plant_silence_ms.to_string(),
     ]);
     if let Some(d) = args.deadline_ms {
         controller.extend(["--deadline-ms".into(), d.to_string()]);
     }
-    if launch::run_pair(programs, &plant, &controller)? == PairExit::Interrupted {
+    let exit = launch::run_pair(programs, &plant, &controller, args.restart_controller)?;
+    if exit == PairExit::Interrupted {
         return Ok(None);
     }
     let (l, u0) = parse_scenario_point(scenario)?;
@@ -231,6 +248,8 @@ fn run_one(
         "fifo": args.fifo,
         "mlock": args.mlock,
         "programs": programs.describe(),
+        "controller_crashed": exit == PairExit::ControllerCrashed,
+        "restart_controller": args.restart_controller,
     });
     let report = RunReport::merge(dir, settings)?;
     write_atomically(&dir.join("report.json"), |w| {
@@ -297,6 +316,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         "run directory: {} (report.json, trajectory.csv, trajectory.svg, latency.svg, *.hgrm)",
         dir.display()
     );
+    if report.json["settings"]["controller_crashed"] == true {
+        bail!("the controller was killed mid-run (see above); the plant finished on its own");
+    }
     if !report.passed() {
         bail!("the maneuver failed");
     }

@@ -23,7 +23,13 @@ impl RunReport {
     /// Merges the reports `plant.json` and `controller.json` of `dir` with the run's `settings`.
     pub fn merge(dir: &Path, settings: Value) -> Result<Self> {
         let plant = read_json(&dir.join("plant.json"))?;
-        let controller = read_json(&dir.join("controller.json"))?;
+        // A controller killed mid-run (and not restarted) leaves no report.
+        let controller_path = dir.join("controller.json");
+        let controller = if controller_path.exists() {
+            read_json(&controller_path)?
+        } else {
+            json!({ "missing": "kmpc-controller did not finish (killed), so it wrote no report" })
+        };
         let mut latency = Vec::new();
         for (who, v) in [("controller", &controller), ("plant", &plant)] {
             for s in v["latency"].as_array().into_iter().flatten() {
@@ -119,6 +125,35 @@ impl RunReport {
             "plant: {} states, {} plans received, {} periods began before their plan, {} step overruns",
             p["states_published"], p["plans_received"], p["plans_late"], p["step_overruns"]
         ));
+        line(validation_line("plant", "plans", &p["plan_validation"]));
+        if let Some(missing) = j["controller"]["missing"].as_str() {
+            line(format!("controller: {missing}"));
+        } else {
+            line(validation_line(
+                "controller",
+                "states",
+                &j["controller"]["state_validation"],
+            ));
+        }
+        let w = &p["watchdog"];
+        line(format!(
+            "watchdog (timeout {} ms): {} trips, {:.3} s without a fresh plan, {:.3} s in the fallback law",
+            w["timeout_ms"],
+            w["trips"],
+            w["time_tripped_s"].as_f64().unwrap_or(0.0),
+            w["time_in_fallback_s"].as_f64().unwrap_or(0.0)
+        ));
+        let intervals = w["intervals"].as_array().cloned().unwrap_or_default();
+        for i in intervals.iter().take(5) {
+            let t = |k: &str| i[k].as_f64().map_or("-".to_string(), |v| format!("{v:.3}"));
+            line(format!(
+                "  tripped at t = {} s ({}), fallback from {} s, resumed at {} s",
+                t("start"),
+                i["reason"].as_str().unwrap_or("?"),
+                t("fallback_start"),
+                t("end")
+            ));
+        }
         line(format!(
             "{:<34} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
             "latency [us]", "p50", "p90", "p99", "p99.9", "max", "count"
@@ -164,4 +199,29 @@ impl RunReport {
         }
         out
     }
+}
+
+/// One line of received-sample validation: rejections by kind and lost samples.
+fn validation_line(who: &str, what: &str, v: &Value) -> String {
+    let kinds: Vec<String> = v["by_kind"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(_, n)| n.as_u64().unwrap_or(0) > 0)
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+    let detail = if kinds.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({}; last: {})",
+            kinds.join(", "),
+            v["last"].as_str().unwrap_or("-")
+        )
+    };
+    format!(
+        "{who}: {} {what} rejected{detail}, {} lost",
+        v["rejected"].as_u64().unwrap_or(0),
+        v["lost"].as_u64().unwrap_or(0)
+    )
 }
