@@ -98,3 +98,87 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).expect("valid JSON")
 }
+
+/// A child process that is killed (SIGKILL) and reaped when dropped, so a failing test leaves
+/// no process behind; its stderr goes to `<dir>/<name>.stderr`.
+pub struct Proc {
+    /// The child.
+    pub child: std::process::Child,
+    /// Where its stderr goes.
+    pub stderr: PathBuf,
+}
+
+impl Proc {
+    /// Starts workspace binary `bin` with `args`, stderr into `dir/<name>.stderr`.
+    pub fn start(bin: &str, name: &str, dir: &Path, args: &[&str]) -> Self {
+        std::fs::create_dir_all(dir).expect("the test directory");
+        let stderr = dir.join(format!("{name}.stderr"));
+        let file = std::fs::File::create(&stderr).expect("a stderr file");
+        let child = Command::new(workspace_bin(bin))
+            .args(args)
+            .stdout(std::process::Stdio::null())
+            .stderr(file)
+            .spawn()
+            .unwrap_or_else(|e| panic!("{bin} starts: {e}"));
+        Self { child, stderr }
+    }
+
+    /// SIGKILL, then reap (so iceoryx2 sees the process dead).
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Waits up to `timeout` for the exit; `None` if it is still running.
+    pub fn wait_for(&mut self, timeout: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let start = std::time::Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().expect("try_wait") {
+                return Some(s);
+            }
+            if start.elapsed() > timeout {
+                return None;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+
+    /// Its stderr so far.
+    pub fn stderr_text(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            self.kill9();
+        }
+    }
+}
+
+/// The common options of a pair process of run `run_id` writing into `dir`.
+pub fn pair_options(run_id: &str, dir: &Path) -> Vec<String> {
+    vec![
+        "--run-id".into(),
+        run_id.into(),
+        "--run-dir".into(),
+        dir.display().to_string(),
+    ]
+}
+
+/// Waits up to `timeout` until `file` has at least `lines` lines (a running plant's trajectory
+/// grows as its writer flushes); false on timeout.
+pub fn wait_for_lines(file: &Path, lines: usize, timeout: std::time::Duration) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < timeout {
+        let n = std::fs::read(file)
+            .map(|b| b.iter().filter(|&&c| c == b'\n').count())
+            .unwrap_or(0);
+        if n >= lines {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    false
+}

@@ -138,7 +138,7 @@ impl RunReport {
         let w = &p["watchdog"];
         line(format!(
             "watchdog (timeout {} ms): {} trips, {:.3} s without a fresh plan, {:.3} s in the fallback law",
-            w["timeout_ms"],
+            w["timeout_ms"].as_f64().unwrap_or(0.0),
             w["trips"],
             w["time_tripped_s"].as_f64().unwrap_or(0.0),
             w["time_in_fallback_s"].as_f64().unwrap_or(0.0)
