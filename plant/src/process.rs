@@ -310,9 +310,8 @@ fn watchdog_config(args: &PlantArgs) -> Result<WatchdogConfig, PlantProcessError
     }
     config.open_loop_max = args.open_loop_max_ms * 1e-3;
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !positive(config.timeout)
-        || !(config.open_loop_max.is_finite() && config.open_loop_max >= 0.0)
-    {
+    let open_loop_ok = config.open_loop_max.is_finite() && config.open_loop_max >= 0.0;
+    if !(positive(config.timeout) && open_loop_ok) {
         return Err(PlantProcessError::Invalid(format!(
             "--watchdog-ms {:?} must be positive and --open-loop-max-ms {} at least 0",
             args.watchdog_ms, args.open_loop_max_ms

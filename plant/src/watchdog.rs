@@ -354,7 +354,7 @@ mod tests {
     /// Flies the fallback law from `xi` for `seconds` at 1 ms; returns the states and controls.
     fn fly(xi: State, u0: Control, seconds: f64) -> Vec<(State, Control)> {
         let params = Params::hmmwv();
-        let vehicle = Vehicle::new(params.clone(), TireKind::Ntf);
+        let vehicle = Vehicle::new(params, TireKind::Ntf);
         let law = FallbackLaw::new(&params);
         let lane = law.choose_lane(&xi);
         let (mut xi, mut u) = (xi, u0);

@@ -38,7 +38,7 @@ fn fallback_violation(vehicle: &Vehicle, xi: State, u: Control, seconds: f64) ->
 #[test]
 fn the_fallback_keeps_the_lane_from_every_moment_of_real_maneuvers() {
     let params = Params::hmmwv();
-    let vehicle = Vehicle::new(params.clone(), TireKind::Ntf);
+    let vehicle = Vehicle::new(params, TireKind::Ntf);
     let config = MpcConfig::default();
     let method: Formulation = "lhs-cr100".parse().unwrap();
     let mut failures = Vec::new();

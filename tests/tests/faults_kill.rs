@@ -49,7 +49,7 @@ fn assert_on_road_or_explained(dir: &Path) -> bool {
     let modes = read_watchdog_modes(&dir.join("trajectory.csv"));
     for row in &rows {
         assert!(
-            row[7].is_finite() && row[8].abs() <= 0.5236 + 1e-9,
+            row[7].is_finite() && row[8].abs() <= delta_max() + 1e-9,
             "{row:?}"
         );
     }
@@ -317,4 +317,9 @@ fn kmpc_run_reports_a_killed_controller_and_restarts_it() {
 extern "C" {
     #[link_name = "kill"]
     fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+/// The steering limit of the HMMWV set [rad].
+fn delta_max() -> f64 {
+    kmpc_shared::params::Params::hmmwv().actuator.delta_max
 }

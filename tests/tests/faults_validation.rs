@@ -61,7 +61,7 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
 
     let good = [-0.3, 0.0];
     let mark = [MARK_AX, MARK_DELTA];
-    let (mut next, mut last_good_seq, mut last_good_t) = (0u64, 0u64, 0.0f64);
+    let mut next = 0u64;
     let mut expected = [0u64; 7];
     let mut expected_lost = 0;
     let mut nan_phase = 0u64;
@@ -82,7 +82,7 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
             continue;
         }
         link.publish(plan(next, k, t, good)).unwrap();
-        (last_good_seq, last_good_t) = (next, t);
+        let (last_good_seq, last_good_t) = (next, t);
         next += 1;
         std::thread::sleep(Duration::from_millis(10));
         // One crafted plan after the good one, by state (kind index as in the report).
@@ -137,7 +137,7 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
             "a rejected plan was applied: {r:?}"
         );
         assert!(r[7].is_finite() && (-5.0..=3.5).contains(&r[7]), "{r:?}");
-        assert!(r[8].is_finite() && r[8].abs() <= 0.5236, "{r:?}");
+        assert!(r[8].is_finite() && r[8].abs() <= delta_max(), "{r:?}");
     }
     // The rejected stretch tripped the watchdog once, reason `rejected`; valid plans ended it.
     let w = &report["watchdog"];
@@ -259,4 +259,9 @@ fn the_controller_rejects_and_counts_every_bad_state_and_never_solves_on_one() {
     assert_eq!(report["deadline"]["cycles"].as_u64().unwrap(), good);
     assert_eq!(report["end"], "plant_finished");
     println!("controller rejections {v}");
+}
+
+/// The steering limit of the HMMWV set [rad].
+fn delta_max() -> f64 {
+    kmpc_shared::params::Params::hmmwv().actuator.delta_max
 }

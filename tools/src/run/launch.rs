@@ -178,7 +178,9 @@ pub fn run_pair(
     let names = ["kmpc-plant", "kmpc-controller"];
     for (name, s) in names.iter().zip(&status) {
         let s = s.expect("both reaped");
-        if !s.success() && !(crashed && *name == "kmpc-controller") {
+        // A crashed controller was reported when it died; the plant's verdict tells the rest.
+        let excused = crashed && *name == "kmpc-controller";
+        if !(s.success() || excused) {
             bail!("{name} failed ({s}); see its message above");
         }
     }
