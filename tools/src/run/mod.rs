@@ -39,6 +39,14 @@ this 2-core machine, and under --fifo the kernel's real-time throttling (sched_r
 950000) stalls a thread that spins more than 0.95 s of every second for about 50 ms: use poll \
 without --fifo, or only for short runs.
 
+Faults: in real time the plant's watchdog trips when no valid plan came for --watchdog-ms \
+(default 2 x T_update): it follows the rest of the last plan for at most 1 s, then a safe \
+fallback (maximum braking, lane-holding steering) until valid plans return. Every received \
+sample is validated; rejections are counted in the summary. A controller killed by a signal is \
+reported and the plant finishes in its safe behaviour; --restart-controller N restarts it (it \
+rejoins the running plant). The controller exits with an error when the plant is silent for \
+--plant-silence-ms. See the README's Faults section.
+
 Output: <out>/<run-id>/ with report.json (merged reports, deadline misses, latency percentiles), \
 trajectory.csv, trajectory.svg (path and gates), latency.svg, one .hgrm percentile distribution \
 per histogram, the processes' own reports and logs. Ctrl-C stops both processes cleanly.";
