@@ -5,6 +5,7 @@
 use crate::params::ActuatorParams;
 use crate::plan::MAX_PLAN_LEN;
 use crate::sample::{PlanSample, StateSample, LAYOUT_VERSION};
+use std::collections::BTreeMap;
 use std::fmt;
 
 /// Why a received sample was rejected.
@@ -142,6 +143,31 @@ impl RejectionCounts {
     }
 }
 
+/// Received-sample validation for a report: rejections by kind and lost samples.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ValidationReport {
+    /// All rejected samples.
+    pub rejected: u64,
+    /// Rejections by kind (`layout`, `nonfinite`, `range`, `sequence`, `gap`, `time`, `answers`).
+    pub by_kind: BTreeMap<&'static str, u64>,
+    /// Samples lost in sequence gaps.
+    pub lost: u64,
+    /// The last rejection, in words.
+    pub last: Option<String>,
+}
+
+impl ValidationReport {
+    /// The report of `order`'s counts.
+    pub fn new(order: &StreamOrder) -> Self {
+        Self {
+            rejected: order.rejected.total(),
+            by_kind: order.rejected.tagged().into_iter().collect(),
+            lost: order.lost,
+            last: order.last_rejection.map(|r| r.to_string()),
+        }
+    }
+}
+
 /// Largest magnitudes a state can take in this product's maneuvers (far beyond any real run,
 /// so only corrupt data trips them): x, y [m], r [rad/s], V [m/s], psi [rad], U [m/s].
 pub const STATE_LIMITS: [(&str, f64); 6] = [
@@ -176,9 +202,18 @@ pub struct StreamOrder {
     pub rejected: RejectionCounts,
     /// Samples lost in sequence gaps.
     pub lost: u64,
+    /// The last rejection.
+    pub last_rejection: Option<Rejection>,
 }
 
 impl StreamOrder {
+    /// Starts a new stream (a restarted publisher numbers from its own start): the next sample
+    /// sets the sequence and time again; the counts are kept.
+    pub fn restart(&mut self) {
+        self.last_sequence = None;
+        self.last_time = None;
+    }
+
     /// Checks the sequence first (a replayed sample is a sequence fault even if its time also
     /// is), then the time.
     fn check(&self, sequence: u64, t: f64) -> Result<(), Rejection> {
@@ -198,7 +233,8 @@ impl StreamOrder {
     }
 
     /// Records the verdict on the sample (`sequence`, `t`): an accepted sample, or a gap (its
-    /// lost samples counted, the stream resynchronised on it), becomes the last one.
+    /// lost samples counted, the stream resynchronised on it), becomes the last one; a sample
+    /// rejected for its values that came in order uses up its sequence number.
     fn settle(
         &mut self,
         verdict: Result<(), Rejection>,
@@ -207,6 +243,7 @@ impl StreamOrder {
     ) -> Result<(), Rejection> {
         if let Err(r) = verdict {
             self.rejected.by_kind[r.index()] += 1;
+            self.last_rejection = Some(r);
         }
         match verdict {
             Ok(()) | Err(Rejection::SequenceGap { .. }) => {
@@ -215,6 +252,16 @@ impl StreamOrder {
                 }
                 self.last_sequence = Some(sequence);
                 self.last_time = Some(t);
+            }
+            // A sample of the right layout whose values are bad, arriving in order, was received
+            // (not lost): its sequence number is used up, so the next one is not a gap. Its time
+            // is not trusted.
+            Err(
+                Rejection::NotFinite { .. }
+                | Rejection::OutOfRange { .. }
+                | Rejection::AnswersUnknownState { .. },
+            ) if self.last_sequence.is_none_or(|last| sequence == last + 1) => {
+                self.last_sequence = Some(sequence);
             }
             Err(_) => {}
         }
