@@ -9,20 +9,26 @@ use crate::vehicle::{Control, State, NU, NX};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the sample layout; also part of each type name.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// The plant's measurement: published every control period.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.StateSample.v2")]
+#[type_name("kmpc.StateSample.v3")]
 pub struct StateSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
     /// Flags: [`StateSample::FINAL`] or 0.
     pub flags: u32,
-    /// Sequence number, +1 per sample.
+    /// Sequence number, +1 per sample (continuing across maneuvers).
     pub sequence: u64,
-    /// Plant time of the state [s].
+    /// Index of the maneuver in the plant's sequence (0 for a single run; the soak flies many
+    /// back to back on one link). Plant time restarts at 0 with each maneuver.
+    pub maneuver: u64,
+    /// The maneuver's scenario `[L_OBS1 [m], U0 [m/s]]`: the controller sets its bounds from it
+    /// when the maneuver index changes.
+    pub scenario: [f64; 2],
+    /// Plant time of the state [s], from the start of the maneuver.
     pub plant_time: f64,
     /// The state `[x, y, r, V, psi, U]`.
     pub state: [f64; NX],
@@ -42,7 +48,8 @@ impl StateSample {
         self.flags & Self::FINAL != 0
     }
 
-    /// A sample of `state` at `plant_time` with the control in force then.
+    /// A sample of `state` at `plant_time` with the control in force then, in maneuver 0 with
+    /// no scenario attached (see [`StateSample::in_maneuver`]).
     pub fn new(
         sequence: u64,
         plant_time: f64,
@@ -54,10 +61,21 @@ impl StateSample {
             layout_version: LAYOUT_VERSION,
             flags: 0,
             sequence,
+            maneuver: 0,
+            scenario: [0.0; 2],
             plant_time,
             state: std::array::from_fn(|i| state[i]),
             applied_control: [applied[0], applied[1]],
             published_ns,
+        }
+    }
+
+    /// The same sample tagged with maneuver `index` of scenario `[L_OBS1, U0]`.
+    pub fn in_maneuver(self, index: u64, scenario: [f64; 2]) -> Self {
+        Self {
+            maneuver: index,
+            scenario,
+            ..self
         }
     }
 
@@ -75,7 +93,7 @@ impl StateSample {
 /// The controller's answer: a plan computed from one state sample.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.PlanSample.v2")]
+#[type_name("kmpc.PlanSample.v3")]
 pub struct PlanSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
@@ -86,6 +104,8 @@ pub struct PlanSample {
     pub sequence: u64,
     /// Sequence number of the state sample the plan answers.
     pub answers: u64,
+    /// Maneuver index of that state sample: the plant ignores a plan of another maneuver.
+    pub maneuver: u64,
     /// Plant time the first control starts at [s].
     pub t_start: f64,
     /// Duration of each control [s].
@@ -115,8 +135,8 @@ impl PlanSample {
         self.flags & Self::DEADLINE_MISSED != 0
     }
 
-    /// The sample carrying `plan`, computed from state sample `answers`; the flags and stamps
-    /// start at zero.
+    /// The sample carrying `plan`, computed from state sample `answers` (of maneuver 0; set
+    /// [`PlanSample::maneuver`] for others); the flags and stamps start at zero.
     pub fn new(sequence: u64, answers: u64, plan: &Plan, status: u32, solve_time: f64) -> Self {
         let len = plan.len.min(MAX_PLAN_LEN);
         let mut controls = [[0.0; NU]; MAX_PLAN_LEN];
@@ -126,6 +146,7 @@ impl PlanSample {
             status,
             sequence,
             answers,
+            maneuver: 0,
             t_start: plan.t_start,
             dt: plan.dt,
             len: len as u32,

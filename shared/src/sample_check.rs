@@ -1,5 +1,6 @@
 //! Validation of every received sample before it is acted on: layout version, finite and
-//! in-range values, sequence numbers and time. A rejected sample is counted by reason and never
+//! in-range values, sequence numbers, maneuver index and time (plant time restarts at 0 with
+//! each new maneuver of a sequence, as in the soak). A rejected sample is counted by reason and never
 //! used; the plant treats a rejected plan like a missing one. Allocation-free, for the loops.
 
 use crate::params::ActuatorParams;
@@ -42,7 +43,14 @@ pub enum Rejection {
         /// The last accepted one.
         last: u64,
     },
-    /// Plant time went backwards.
+    /// The maneuver index went backwards.
+    ManeuverBackwards {
+        /// The sample's maneuver index.
+        maneuver: u64,
+        /// The last accepted one.
+        last: u64,
+    },
+    /// Plant time went backwards within one maneuver.
     TimeBackwards {
         /// The sample's time [s].
         t: f64,
@@ -67,11 +75,12 @@ const TAGS: [&str; Rejection::KINDS] = [
     "gap",
     "time",
     "answers",
+    "maneuver",
 ];
 
 impl Rejection {
     /// Number of rejection kinds ([`Rejection::index`] is below it).
-    pub const KINDS: usize = 7;
+    pub const KINDS: usize = 8;
 
     /// Short tag for reports and counters.
     pub fn tag(&self) -> &'static str {
@@ -88,6 +97,7 @@ impl Rejection {
             Rejection::SequenceGap { .. } => 4,
             Rejection::TimeBackwards { .. } => 5,
             Rejection::AnswersUnknownState { .. } => 6,
+            Rejection::ManeuverBackwards { .. } => 7,
         }
     }
 }
@@ -112,6 +122,9 @@ impl fmt::Display for Rejection {
                 "sequence {sequence} after {last}: {} samples lost",
                 sequence - last - 1
             ),
+            Rejection::ManeuverBackwards { maneuver, last } => {
+                write!(f, "maneuver {maneuver} is before the previous {last}")
+            }
             Rejection::TimeBackwards { t, last } => {
                 write!(f, "time {t} s is before the previous {last} s")
             }
@@ -166,12 +179,14 @@ fn finite_in(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Re
     }
 }
 
-/// Order of a stream of samples: sequence numbers exactly +1 (the first sets the start), time
-/// never going back; with the rejections counted.
+/// Order of a stream of samples: sequence numbers exactly +1 (the first sets the start), the
+/// maneuver index never going back, time never going back within a maneuver (a new maneuver
+/// restarts it); with the rejections counted.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StreamOrder {
     last_sequence: Option<u64>,
-    last_time: Option<f64>,
+    /// `(maneuver, time)` of the last accepted sample.
+    last_time: Option<(u64, f64)>,
     /// Rejections so far.
     pub rejected: RejectionCounts,
     /// Samples lost in sequence gaps.
@@ -180,8 +195,8 @@ pub struct StreamOrder {
 
 impl StreamOrder {
     /// Checks the sequence first (a replayed sample is a sequence fault even if its time also
-    /// is), then the time.
-    fn check(&self, sequence: u64, t: f64) -> Result<(), Rejection> {
+    /// is), then the maneuver index and the time.
+    fn check(&self, sequence: u64, maneuver: u64, t: f64) -> Result<(), Rejection> {
         match self.last_sequence {
             Some(last) if sequence <= last => {
                 return Err(Rejection::SequenceNotIncreasing { sequence, last })
@@ -192,17 +207,23 @@ impl StreamOrder {
             _ => {}
         }
         match self.last_time {
-            Some(last) if t < last => Err(Rejection::TimeBackwards { t, last }),
+            Some((last, _)) if maneuver < last => {
+                Err(Rejection::ManeuverBackwards { maneuver, last })
+            }
+            Some((last_maneuver, last)) if maneuver == last_maneuver && t < last => {
+                Err(Rejection::TimeBackwards { t, last })
+            }
             _ => Ok(()),
         }
     }
 
-    /// Records the verdict on the sample (`sequence`, `t`): an accepted sample, or a gap (its
-    /// lost samples counted, the stream resynchronised on it), becomes the last one.
+    /// Records the verdict on the sample (`sequence`, `maneuver`, `t`): an accepted sample, or a
+    /// gap (its lost samples counted, the stream resynchronised on it), becomes the last one.
     fn settle(
         &mut self,
         verdict: Result<(), Rejection>,
         sequence: u64,
+        maneuver: u64,
         t: f64,
     ) -> Result<(), Rejection> {
         if let Err(r) = verdict {
@@ -214,7 +235,7 @@ impl StreamOrder {
                     self.lost += sequence - last - 1;
                 }
                 self.last_sequence = Some(sequence);
-                self.last_time = Some(t);
+                self.last_time = Some((maneuver, t));
             }
             Err(_) => {}
         }
@@ -237,10 +258,10 @@ impl StateSampleCheck {
 
     /// Accepts `sample` (then it may be acted on) or says why not, counting the rejection.
     pub fn accept(&mut self, sample: &StateSample) -> Result<(), Rejection> {
-        let verdict = Self::check_values(sample)
-            .and_then(|()| self.order.check(sample.sequence, sample.plant_time));
-        self.order
-            .settle(verdict, sample.sequence, sample.plant_time)
+        let (sequence, maneuver, t) = (sample.sequence, sample.maneuver, sample.plant_time);
+        let verdict =
+            Self::check_values(sample).and_then(|()| self.order.check(sequence, maneuver, t));
+        self.order.settle(verdict, sequence, maneuver, t)
     }
 
     fn check_values(s: &StateSample) -> Result<(), Rejection> {
@@ -250,6 +271,8 @@ impl StateSampleCheck {
             });
         }
         finite_in("plant_time", s.plant_time, 0.0, MAX_PLANT_TIME)?;
+        finite_in("L_OBS1", s.scenario[0], 0.0, STATE_LIMITS[0].1)?;
+        finite_in("U0", s.scenario[1], 0.0, STATE_LIMITS[5].1)?;
         for (value, (field, limit)) in s.state.iter().zip(STATE_LIMITS) {
             finite_in(field, *value, -limit, limit)?;
         }
@@ -290,10 +313,11 @@ impl PlanSampleCheck {
     /// Accepts `plan` or says why not, counting the rejection; `published` is the sequence of
     /// the last state sample the plant published.
     pub fn accept(&mut self, plan: &PlanSample, published: u64) -> Result<(), Rejection> {
+        let (sequence, maneuver, t) = (plan.sequence, plan.maneuver, plan.t_start);
         let verdict = self
             .check_values(plan, published)
-            .and_then(|()| self.order.check(plan.sequence, plan.t_start));
-        self.order.settle(verdict, plan.sequence, plan.t_start)
+            .and_then(|()| self.order.check(sequence, maneuver, t));
+        self.order.settle(verdict, sequence, maneuver, t)
     }
 
     fn check_values(&self, p: &PlanSample, published: u64) -> Result<(), Rejection> {

@@ -16,10 +16,10 @@ fn type_names_carry_the_layout_version_and_no_module_path() {
 
 #[test]
 fn layouts_are_fixed_and_free_of_implicit_padding() {
-    // 4 + 4 + 8 + 8 + 6*8 + 2*8 + 8 bytes.
-    assert_eq!(size_of::<StateSample>(), 96);
-    // 4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + 64*2*8 + 8 + 3*8 bytes.
-    assert_eq!(size_of::<PlanSample>(), 80 + 16 * MAX_PLAN_LEN);
+    // 4 + 4 + 8 + 8 + 2*8 + 8 + 6*8 + 2*8 + 8 bytes.
+    assert_eq!(size_of::<StateSample>(), 120);
+    // 4 + 4 + 8 + 8 + 8 + 8 + 8 + 4 + 4 + 64*2*8 + 8 + 3*8 bytes.
+    assert_eq!(size_of::<PlanSample>(), 88 + 16 * MAX_PLAN_LEN);
     assert_eq!(
         (align_of::<StateSample>(), align_of::<PlanSample>()),
         (8, 8)
@@ -42,6 +42,9 @@ fn samples_round_trip_states_and_plans() {
         ..s
     };
     assert!(last.is_final());
+    let tagged = s.in_maneuver(4, [25.0, 18.0]);
+    assert_eq!((tagged.maneuver, tagged.scenario), (4, [25.0, 18.0]));
+    assert_eq!((s.maneuver, tagged.sequence), (0, 7));
 
     let mut plan = Plan::constant(1.2, 0.1, Control::zeros());
     plan.len = 30;

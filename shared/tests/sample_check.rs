@@ -1,7 +1,8 @@
 //! Received-sample validation: valid streams pass, every kind of bad sample (NaN, infinity, huge
 //! values, replayed or out-of-order sequence numbers, a wrong layout version, time going
 //! backwards, a plan answering an unpublished state) is rejected and counted, and a sequence gap
-//! is counted as lost samples and resynchronised.
+//! is counted as lost samples and resynchronised; a new maneuver may restart plant time, an old
+//! one may not come back.
 
 use kmpc_shared::params::Params;
 use kmpc_shared::plan::Plan;
@@ -167,4 +168,61 @@ fn wrong_version_time_backwards_and_unknown_answers() {
         Err(Rejection::TimeBackwards { .. })
     ));
     assert_eq!(plans.order.rejected.total(), 4);
+}
+
+#[test]
+fn a_new_maneuver_restarts_time_and_an_old_one_is_rejected() {
+    let mut states = StateSampleCheck::new();
+    let mut plans = plan_check();
+    let in_maneuver =
+        |seq: u64, t: f64, m: u64| state(seq, t).in_maneuver(m, [20.0, 15.0 + m as f64]);
+    let plan_in = |seq: u64, t: f64, m: u64| PlanSample {
+        maneuver: m,
+        ..plan(seq, seq, t)
+    };
+    // Maneuver 0 runs to 4.9 s, maneuver 1 starts again at 0 s: nothing rejected, nothing lost.
+    for (i, (t, m)) in [(4.8, 0), (4.9, 0), (0.0, 1), (0.1, 1), (0.0, 2)]
+        .into_iter()
+        .enumerate()
+    {
+        let seq = 10 + i as u64;
+        assert_eq!(
+            states.accept(&in_maneuver(seq, t, m)),
+            Ok(()),
+            "state {seq}"
+        );
+        assert_eq!(plans.accept(&plan_in(seq, t, m), seq), Ok(()), "plan {seq}");
+    }
+    // Within a maneuver time still may not go back.
+    assert_eq!(states.accept(&in_maneuver(15, 3.0, 2)), Ok(()));
+    assert!(matches!(
+        states.accept(&in_maneuver(16, 2.0, 2)),
+        Err(Rejection::TimeBackwards { .. })
+    ));
+    // A sample of an earlier maneuver (in sequence order) is rejected and counted.
+    let back = states.accept(&in_maneuver(16, 5.0, 1)).unwrap_err();
+    assert_eq!(
+        back,
+        Rejection::ManeuverBackwards {
+            maneuver: 1,
+            last: 2
+        }
+    );
+    assert_eq!(back.tag(), "maneuver");
+    assert_eq!(
+        plans.accept(&plan_in(15, 0.2, 1), 15),
+        Err(Rejection::ManeuverBackwards {
+            maneuver: 1,
+            last: 2
+        })
+    );
+    assert_eq!((states.order.rejected.total(), states.order.lost), (2, 0));
+    assert_eq!(states.order.rejected.tagged()[7], ("maneuver", 1));
+    // A corrupt scenario in the sample is rejected like any other value.
+    let mut bad = in_maneuver(16, 3.5, 2);
+    bad.scenario[1] = f64::NAN;
+    assert_eq!(
+        states.accept(&bad),
+        Err(Rejection::NotFinite { field: "U0" })
+    );
 }
