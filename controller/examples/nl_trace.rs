@@ -23,6 +23,9 @@ impl Controller for Traced {
     fn set_budget(&mut self, budget: Option<std::time::Duration>) {
         self.0.set_budget(budget);
     }
+    fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
+        self.0.start_maneuver(scenario);
+    }
     fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
         let r = self.0.solve(t, xi, u, plan);
         let s = self.0.last_summary().expect("solved");

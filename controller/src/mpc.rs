@@ -73,6 +73,12 @@ pub trait Controller {
     /// [`SolveStatus::OverBudget`] otherwise. Called at set-up, not in the control loop.
     fn set_budget(&mut self, budget: Option<Duration>);
 
+    /// Starts a new maneuver on `scenario`: the scenario-dependent parts (the gates of the tube
+    /// (27)) are set for it and any warm start from the previous maneuver is forgotten, so the
+    /// controller behaves as one built for `scenario`. Allocation-free: a process flies many
+    /// maneuvers back to back (the soak) with one controller.
+    fn start_maneuver(&mut self, scenario: &DoubleLaneChange);
+
     /// Computes a plan from the state `xi` measured at plant time `t`, with `u_applied` the control
     /// in force then. On success `plan` is overwritten (starting at `t`); on failure it is left
     /// as it was, so the previous plan goes on, shifted.
@@ -136,6 +142,11 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
 
     fn set_budget(&mut self, budget: Option<Duration>) {
         self.qp.set_budget(budget);
+    }
+
+    fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
+        // The QP keeps no warm start between solves: only the bounds depend on the scenario.
+        self.bounds.set_scenario(scenario);
     }
 
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {

@@ -26,6 +26,11 @@ impl OcpBounds {
         }
     }
 
+    /// Switches to the gates of `scenario` (the rest does not depend on it).
+    pub fn set_scenario(&mut self, scenario: &DoubleLaneChange) {
+        self.gates = scenario.gates();
+    }
+
     /// Fills the control bounds, the tube bands and the current speed of `data` from `xi`.
     ///
     /// Control bounds: `|delta_f| <= delta_max` (24) and `a_x,min(U_c) <= a_x <= a_x,max(U_c)`

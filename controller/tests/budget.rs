@@ -34,6 +34,10 @@ impl Controller for Sleeper {
         self.budget = budget;
     }
 
+    fn start_maneuver(&mut self, _scenario: &DoubleLaneChange) {
+        self.calls = 0;
+    }
+
     fn solve(&mut self, t: f64, _xi: &State, _u: &Control, plan: &mut Plan) -> SolveReport {
         let start = Instant::now();
         let wanted =

@@ -35,6 +35,38 @@ fn run(prepared: &Prepared, l: f64, u0: f64) -> ClosedLoopResult {
     run_closed_loop(&plant, controller.as_mut(), &scenario, opts)
 }
 
+/// One controller reused for a second maneuver (`Controller::start_maneuver`, as the soak's
+/// controller process does) flies it exactly like a controller built for it.
+#[test]
+fn a_reused_controller_equals_a_fresh_one() {
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let plant = Vehicle::new(params, TireKind::Ntf);
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: config.ocp.t_update,
+        record_every: 1,
+    };
+    let (first, second) = (
+        DoubleLaneChange::new(40.0, 16.0),
+        DoubleLaneChange::new(25.0, 26.0),
+    );
+    for prepared in [lhs(), &Prepared::LocalLinear] {
+        let mut reused = prepared.build(&config, &first, &params);
+        run_closed_loop(&plant, reused.as_mut(), &first, opts);
+        reused.start_maneuver(&second);
+        let again = run_closed_loop(&plant, reused.as_mut(), &second, opts);
+        let fresh = run(prepared, 25.0, 26.0);
+        assert_eq!(again.verdict, fresh.verdict);
+        assert_eq!(again.trajectory.len(), fresh.trajectory.len());
+        for (p, q) in again.trajectory.iter().zip(&fresh.trajectory) {
+            for i in 0..6 {
+                assert_eq!(p.state[i].to_bits(), q.state[i].to_bits(), "t = {}", p.t);
+            }
+        }
+    }
+}
+
 #[test]
 fn harness_is_deterministic_bit_for_bit() {
     for prepared in [lhs(), &Prepared::LocalLinear] {

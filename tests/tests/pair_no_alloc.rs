@@ -91,6 +91,9 @@ impl Controller for SolverCountedApart {
     fn set_budget(&mut self, budget: Option<Duration>) {
         self.0.set_budget(budget);
     }
+    fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
+        self.0.start_maneuver(scenario);
+    }
     fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
         let outer = MODE.with(|m| m.replace(Mode::Solver));
         let report = self.0.solve(t, xi, u, plan);

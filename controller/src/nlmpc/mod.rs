@@ -149,6 +149,13 @@ impl Controller for NonlinearMpc {
         self.budget = budget;
     }
 
+    fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
+        // The gates change and the warm start is forgotten; Clarabel's equilibration, computed
+        // once from the first scenario's start rollout, is kept (it only scales the subproblem).
+        self.bounds.set_scenario(scenario);
+        self.reset();
+    }
+
     fn solve(&mut self, t: f64, xi: &State, _u_applied: &Control, plan: &mut Plan) -> SolveReport {
         let start = Instant::now();
         let deadline = self.budget.map(|b| start + b);
