@@ -10,6 +10,11 @@
 //! one arrives, and applies that one from its arrival. When several states queued up during a
 //! long solve, the controller answers only the newest and counts the others as skipped.
 //!
+//! Maneuvers: every state sample carries its maneuver's index and scenario; when the index
+//! changes (the plant flies many maneuvers back to back, as in the soak) the controller starts
+//! the new maneuver ([`Controller::start_maneuver`]) from the initial plan, as the in-process
+//! harness does, without allocating.
+//!
 //! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/no_alloc.rs`), no
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
@@ -19,7 +24,8 @@ use kmpc_shared::latency::LatencyHistogram;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
 use kmpc_shared::rt::monotonic_ns;
-use kmpc_shared::sample::PlanSample;
+use kmpc_shared::sample::{PlanSample, StateSample};
+use kmpc_shared::scenario::{DoubleLaneChange, ScenarioConfig};
 use kmpc_shared::vehicle::Control;
 use serde::Serialize;
 use std::time::Duration;
@@ -37,6 +43,8 @@ pub struct InjectedDelay {
 /// One missed deadline.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DeadlineMiss {
+    /// Maneuver index of the cycle.
+    pub maneuver: u64,
     /// Sequence number of the state the late plan answers (the cycle).
     pub cycle: u64,
     /// Plant time of that state [s].
@@ -50,8 +58,12 @@ pub struct DeadlineMiss {
 /// One controller cycle, as logged.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleRecord {
+    /// Maneuver index of the state.
+    pub maneuver: u64,
     /// State sequence number answered.
     pub cycle: u64,
+    /// When the plan was published (monotonic clock) [ns].
+    pub published_ns: u64,
     /// Plant time of the state [s].
     pub t: f64,
     /// State published -> received [ns].
@@ -100,6 +112,8 @@ pub struct ControllerStats {
     pub statuses: [u64; 4],
     /// States skipped because a newer one was waiting.
     pub skipped_states: u64,
+    /// Maneuvers started (1 for a single run).
+    pub maneuvers: u64,
     /// Deadline misses, in order (preallocated for every possible cycle).
     pub misses: Vec<DeadlineMiss>,
     /// Misses beyond the preallocated list (counted, not listed; 0 in a normal run).
@@ -124,6 +138,9 @@ pub struct ControllerLoop {
     endpoint: ControllerEndpoint,
     controller: Box<dyn Controller>,
     plan: Plan,
+    t_update: f64,
+    maneuver: u64,
+    scenario_config: ScenarioConfig,
     deadline_ns: u64,
     peer_timeout: Duration,
     inject: Option<InjectedDelay>,
@@ -150,6 +167,9 @@ impl ControllerLoop {
             endpoint,
             controller,
             plan: Plan::constant(0.0, t_update, Control::zeros()),
+            t_update,
+            maneuver: 0,
+            scenario_config: ScenarioConfig::default(),
             deadline_ns: deadline.as_nanos() as u64,
             peer_timeout,
             inject,
@@ -159,6 +179,7 @@ impl ControllerLoop {
                 solves: 0,
                 statuses: [0; 4],
                 skipped_states: 0,
+                maneuvers: 1,
                 misses: Vec::with_capacity(max_cycles),
                 misses_unlisted: 0,
                 solve: LatencyHistogram::new("solve"),
@@ -166,6 +187,26 @@ impl ControllerLoop {
                 response: LatencyHistogram::new("response"),
             },
         }
+    }
+
+    /// The geometry later maneuvers are built with (their L_OBS1 and U0 come in the state
+    /// samples); the default geometry otherwise.
+    pub fn with_scenario_config(mut self, config: ScenarioConfig) -> Self {
+        self.scenario_config = config;
+        self
+    }
+
+    /// Starts the maneuver of `state` when it is a new one. Allocation-free.
+    fn follow_maneuver(&mut self, state: &StateSample) {
+        if state.maneuver == self.maneuver {
+            return;
+        }
+        self.maneuver = state.maneuver;
+        let [l_obs1, u0] = state.scenario;
+        let scenario = DoubleLaneChange::with_config(l_obs1, u0, self.scenario_config);
+        self.controller.start_maneuver(&scenario);
+        self.plan = Plan::constant(0.0, self.t_update, Control::zeros());
+        self.stats.maneuvers += 1;
     }
 
     /// Answers states until the plant's final sample or a termination request.
@@ -183,6 +224,7 @@ impl ControllerLoop {
             if state.is_final() {
                 return Ok(ControllerEnd::PlantFinished);
             }
+            self.follow_maneuver(&state);
             let ipc_ns = received.saturating_sub(state.published_ns);
             let solve_start = monotonic_ns();
             if let Some(inject) = self.inject {
@@ -204,6 +246,7 @@ impl ControllerLoop {
                 report.status as u32,
                 solve_ns as f64 * 1e-9,
             );
+            plan.maneuver = state.maneuver;
             plan.state_published_ns = state.published_ns;
             plan.state_received_ns = received;
             plan.published_ns = monotonic_ns();
@@ -224,6 +267,7 @@ impl ControllerLoop {
             s.response.record_ns(response_ns);
             if missed {
                 let miss = DeadlineMiss {
+                    maneuver: state.maneuver,
                     cycle: state.sequence,
                     t: state.plant_time,
                     response_ms: response_ns as f64 * 1e-6,
@@ -236,7 +280,9 @@ impl ControllerLoop {
                 }
             }
             self.cycles.push(CycleRecord {
+                maneuver: state.maneuver,
                 cycle: state.sequence,
+                published_ns: plan.published_ns,
                 t: state.plant_time,
                 ipc_ns,
                 solve_ns,

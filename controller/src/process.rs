@@ -88,6 +88,8 @@ pub struct ControllerReport {
     pub over_budget: u64,
     /// States skipped because a newer one was waiting.
     pub skipped_states: u64,
+    /// Maneuvers flown (more than 1 when the plant flies a sequence, as in the soak).
+    pub maneuvers: u64,
     /// Injected delay [ms] and its period, if any.
     pub injected_delay: Option<(f64, u64)>,
     /// The deadline monitor's report.
@@ -141,11 +143,17 @@ fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ControllerPr
     }
 }
 
+/// Header of `controller-cycles.csv`.
+pub const CYCLES_HEADER: &str =
+    "maneuver,cycle,published_ns,t,ipc_ns,solve_ns,response_ns,status,iterations,missed,skipped";
+
 fn write_cycle(w: &mut BufWriter<File>, c: &CycleRecord) -> std::io::Result<()> {
     writeln!(
         w,
-        "{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{}",
+        c.maneuver,
         c.cycle,
+        c.published_ns,
         c.t,
         c.ipc_ns,
         c.solve_ns,
@@ -204,11 +212,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
 
     let cycles_path = dir.join("controller-cycles.csv");
     let mut cycles = BufWriter::new(File::create(&cycles_path).map_err(io_err(&cycles_path))?);
-    writeln!(
-        cycles,
-        "cycle,t,ipc_ns,solve_ns,response_ns,status,iterations,missed,skipped"
-    )
-    .map_err(io_err(&cycles_path))?;
+    writeln!(cycles, "{CYCLES_HEADER}").map_err(io_err(&cycles_path))?;
     let (cycles_tx, cycles_rx) = ring(1024);
     let writer = spawn_writer(cycles_rx, cycles, Duration::from_millis(10), write_cycle);
 
@@ -228,7 +232,8 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         inject,
         max_cycles(scenario.config.time_limit, t_update),
         cycles_tx,
-    );
+    )
+    .with_scenario_config(scenario.config);
     let end = lp.run();
     let (mut sink, written, _) = writer.finish();
     written
@@ -251,6 +256,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         failed: s.statuses[2],
         over_budget: s.statuses[3],
         skipped_states: s.skipped_states,
+        maneuvers: s.maneuvers,
         injected_delay: inject.map(|i| (i.delay.as_secs_f64() * 1e3, i.every)),
         deadline: DeadlineReport {
             deadline_ms,

@@ -2,7 +2,8 @@
 //!
 //! [`maneuver`] (one double lane change stepped like the in-process harness) -> [`pair`] (the
 //! plant's control loop in the process pair, lockstep or real-time clock) -> [`process`] (the
-//! `kmpc-plant` process: set-up and reports). Open-loop replay of control schedules lives in
+//! `kmpc-plant` process: set-up and reports); [`sequence`] flies many maneuvers back to back on
+//! one link (the soak). Open-loop replay of control schedules lives in
 //! [`replay`].
 #![warn(missing_docs)]
 
@@ -11,3 +12,4 @@ pub mod maneuver;
 pub mod pair;
 pub mod process;
 pub mod replay;
+pub mod sequence;

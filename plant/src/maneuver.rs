@@ -12,6 +12,7 @@ use kmpc_shared::vehicle::{Control, State, Vehicle};
 #[derive(Debug, Clone)]
 pub struct Maneuver {
     vehicle: Vehicle,
+    point: [f64; 2],
     checker: SuccessChecker,
     time_limit: f64,
     plant_dt: f64,
@@ -33,6 +34,7 @@ impl Maneuver {
     ) -> Self {
         Self {
             vehicle,
+            point: [scenario.l_obs1, scenario.u0],
             checker: scenario.checker(),
             time_limit: scenario.config.time_limit,
             plant_dt,
@@ -42,6 +44,11 @@ impl Maneuver {
             xi: scenario.initial_state(),
             u: Control::zeros(),
         }
+    }
+
+    /// The scenario point `[L_OBS1 [m], U0 [m/s]]`.
+    pub fn scenario_point(&self) -> [f64; 2] {
+        self.point
     }
 
     /// Plant steps so far.

@@ -8,6 +8,11 @@
 //!   (its controls start at the state's time, so `control_at(t)` skips the elapsed part) and
 //!   until then the previous plan goes on, shifted.
 //!
+//! Maneuvers: the loop flies one [`Maneuver`] ([`PlantLoop::run`]) or many back to back on the
+//! same link ([`PlantLoop::run_maneuver`], [`PlantLoop::start_maneuver`], [`PlantLoop::finish`];
+//! `crate::sequence` drives them for the soak). Every state sample carries the maneuver's index
+//! and scenario; a plan answering a state of another maneuver is ignored.
+//!
 //! Steady state: no allocation, no lock, no I/O: trajectory rows and plan events go into
 //! preallocated rings drained by a writer thread; histograms are preallocated.
 
@@ -46,6 +51,10 @@ pub struct TrajectoryRow {
 /// One plan the plant received.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanEvent {
+    /// Maneuver index.
+    pub maneuver: u64,
+    /// When the plant took it (monotonic clock) [ns].
+    pub received_ns: u64,
     /// Plant time when it was applied [s].
     pub t_applied: f64,
     /// The plan sample's sequence number.
@@ -103,6 +112,8 @@ pub struct PlantStats {
     pub plans_late: u64,
     /// Plans flagged by the controller as past their deadline.
     pub plans_flagged_late: u64,
+    /// Plans of an earlier maneuver that arrived after the next one had started (ignored).
+    pub plans_stale: u64,
     /// Real time: plant steps that started more than one plant step late.
     pub step_overruns: u64,
     /// State published -> plan received back at the plant (real time: seen at the next step).
@@ -118,6 +129,8 @@ pub struct PlantStats {
 pub struct PlantLoop {
     endpoint: PlantEndpoint,
     maneuver: Maneuver,
+    maneuver_index: u64,
+    t_update: f64,
     plan: Plan,
     clock: Clock,
     spin_ns: u64,
@@ -156,6 +169,8 @@ impl PlantLoop {
         Self {
             endpoint,
             maneuver,
+            maneuver_index: 0,
+            t_update,
             // The same initial plan as the in-process harness.
             plan: Plan::constant(0.0, t_update, Control::zeros()),
             clock: timing.clock,
@@ -172,6 +187,7 @@ impl PlantLoop {
                 plans_skipped: 0,
                 plans_late: 0,
                 plans_flagged_late: 0,
+                plans_stale: 0,
                 step_overruns: 0,
                 end_to_end: LatencyHistogram::new("end_to_end"),
                 plan_ipc: LatencyHistogram::new("plan_ipc"),
@@ -183,20 +199,55 @@ impl PlantLoop {
     /// Runs the maneuver to its verdict (or an interruption), then publishes the final state
     /// sample that stops the controller. Allocation-free.
     pub fn run(&mut self) -> Result<PlantEnd, PlantLoopError> {
-        let end = self.steps();
-        let xi = self.maneuver.state();
+        let end = self.run_maneuver();
+        self.finish()?;
+        end
+    }
+
+    /// Runs the current maneuver to its verdict (or an interruption); the link stays open for
+    /// the next one. Allocation-free.
+    pub fn run_maneuver(&mut self) -> Result<PlantEnd, PlantLoopError> {
+        self.steps()
+    }
+
+    /// Replaces the finished maneuver by `next` (index + 1) with the initial plan of a new
+    /// maneuver; sequence numbers and statistics go on. Allocation-free.
+    pub fn start_maneuver(&mut self, next: Maneuver) {
+        self.maneuver = next;
+        self.maneuver_index += 1;
+        self.plan = Plan::constant(0.0, self.t_update, Control::zeros());
+    }
+
+    /// Publishes the final state sample that stops the controller.
+    pub fn finish(&mut self) -> Result<(), PlantLoopError> {
         let last = StateSample {
             flags: StateSample::FINAL,
-            ..StateSample::new(
-                self.sequence,
-                self.maneuver.t(),
-                xi,
-                self.maneuver.control(),
-                monotonic_ns(),
-            )
+            ..self.state_sample()
         };
         self.endpoint.publish(last)?;
-        end
+        Ok(())
+    }
+
+    /// Index of the current maneuver (0 for the first).
+    pub fn maneuver_index(&self) -> u64 {
+        self.maneuver_index
+    }
+
+    /// The current maneuver.
+    pub fn maneuver(&self) -> &Maneuver {
+        &self.maneuver
+    }
+
+    /// The state sample of the current state, tagged with the maneuver.
+    fn state_sample(&self) -> StateSample {
+        StateSample::new(
+            self.sequence,
+            self.maneuver.t(),
+            self.maneuver.state(),
+            self.maneuver.control(),
+            monotonic_ns(),
+        )
+        .in_maneuver(self.maneuver_index, self.maneuver.scenario_point())
     }
 
     fn steps(&mut self) -> Result<PlantEnd, PlantLoopError> {
@@ -250,13 +301,7 @@ impl PlantLoop {
         if self.sequence > 0 && self.last_answered != Some(self.sequence - 1) {
             self.stats.plans_late += 1;
         }
-        let sample = StateSample::new(
-            self.sequence,
-            self.maneuver.t(),
-            self.maneuver.state(),
-            self.maneuver.control(),
-            monotonic_ns(),
-        );
+        let sample = self.state_sample();
         self.endpoint.publish(sample)?;
         self.sequence += 1;
         self.stats.states_published += 1;
@@ -288,6 +333,10 @@ impl PlantLoop {
     }
 
     fn adopt(&mut self, sample: &PlanSample, received_ns: u64) {
+        if sample.maneuver != self.maneuver_index {
+            self.stats.plans_stale += 1;
+            return; // answers a state of another maneuver
+        }
         if self.last_answered.is_some_and(|a| sample.answers <= a) {
             return; // an older plan than the one in force
         }
@@ -302,6 +351,8 @@ impl PlantLoop {
             self.stats.plans_flagged_late += 1;
         }
         self.events.push(PlanEvent {
+            maneuver: self.maneuver_index,
+            received_ns,
             t_applied: self.maneuver.t(),
             sequence: sample.sequence,
             answers: sample.answers,

@@ -1,15 +1,17 @@
 //! The `kmpc-plant` process: options, set-up (run directory, ring writers, link, pinning,
 //! SCHED_FIFO, mlockall), the [`PlantLoop`], and the report files it leaves in the run
-//! directory: `trajectory.csv`, `plant-plans.csv`, `plant.json` and one `.hgrm` per histogram.
+//! directory: `trajectory.csv`, `plant-plans.csv`, `maneuvers.csv`, `plant.json` and one `.hgrm`
+//! per histogram. With `--scenarios` it flies many maneuvers back to back on one link.
 
-use crate::maneuver::Maneuver;
 use crate::pair::{Clock, PlanEvent, PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
+use crate::sequence::{ManeuverResult, ManeuverSequence};
 use kmpc_shared::integrate::DEFAULT_PLANT_DT;
 use kmpc_shared::ipc::{PlantEndpoint, Side};
 use kmpc_shared::latency::{write_histogram_files, LatencySummary};
-use kmpc_shared::pair_args::PairArgs;
+use kmpc_shared::pair_args::{parse_scenario_point, PairArgs};
 use kmpc_shared::ring::{ring, spawn_writer};
-use kmpc_shared::rt::{install_termination_handler, RtStatus};
+use kmpc_shared::rt::{install_termination_handler, monotonic_ns, RtStatus};
+use kmpc_shared::scenario::DoubleLaneChange;
 use kmpc_shared::tire::TireKind;
 use kmpc_shared::vehicle::Vehicle;
 use serde::Serialize;
@@ -47,6 +49,15 @@ pub struct PlantArgs {
     /// Write every N-th plant step to the trajectory (1: every step).
     #[arg(long, default_value_t = 1)]
     pub record_every: usize,
+    /// Fly these scenarios `L:U0,L:U0,...` back to back on one link instead of `--scenario`
+    /// (the first should equal the controller's `--scenario`; later ones reach it in the state
+    /// samples). Used by `kmpc soak`.
+    #[arg(long, value_name = "L:U0,...")]
+    pub scenarios: Option<String>,
+    /// With `--scenarios`: cycle through them until this many seconds have passed (the
+    /// maneuver in progress then finishes); 0 flies each once.
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    pub repeat_for: f64,
 }
 
 /// `plant.json`: what the plant did.
@@ -60,10 +71,14 @@ pub struct PlantReport {
     pub l_obs1: f64,
     /// Scenario U0 [m/s].
     pub u0: f64,
-    /// True when the maneuver passed.
+    /// True when every maneuver passed.
     pub passed: bool,
-    /// The verdict, in words.
+    /// The verdict of the last maneuver, in words.
     pub verdict: String,
+    /// Maneuvers flown (1 without `--scenarios`); each one's result is in `maneuvers.csv`.
+    pub maneuvers: u64,
+    /// Maneuvers that passed.
+    pub maneuvers_passed: u64,
     /// Interrupted by SIGINT/SIGTERM before the verdict.
     pub interrupted: bool,
     /// Plant time at the end [s].
@@ -80,6 +95,8 @@ pub struct PlantReport {
     pub plans_late: u64,
     /// Plans the controller flagged as past the deadline.
     pub plans_flagged_late: u64,
+    /// Plans of an earlier maneuver that arrived after the next had started (ignored).
+    pub plans_stale: u64,
     /// Real-time plant steps that began more than one plant step late.
     pub step_overruns: u64,
     /// Trajectory rows lost to a full ring (0 unless the writer stalled).
@@ -137,7 +154,9 @@ fn write_row(w: &mut BufWriter<File>, r: &TrajectoryRow) -> std::io::Result<()> 
 fn write_event(w: &mut BufWriter<File>, e: &PlanEvent) -> std::io::Result<()> {
     writeln!(
         w,
-        "{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{}",
+        e.maneuver,
+        e.received_ns,
         e.t_applied,
         e.sequence,
         e.answers,
@@ -146,6 +165,53 @@ fn write_event(w: &mut BufWriter<File>, e: &PlanEvent) -> std::io::Result<()> {
         e.end_to_end_ns,
         e.plan_ipc_ns
     )
+}
+
+fn write_result(w: &mut BufWriter<File>, r: &ManeuverResult) -> std::io::Result<()> {
+    let (passed, verdict) = match &r.verdict {
+        Some(v) => (v.passed(), v.to_string()),
+        None => (false, "interrupted".to_string()),
+    };
+    writeln!(
+        w,
+        "{},{},{},{},{},{},{},\"{}\"",
+        r.index,
+        r.l_obs1,
+        r.u0,
+        u8::from(passed),
+        r.t_end,
+        r.wall_ns[0],
+        r.wall_ns[1],
+        verdict.replace('"', "'")
+    )
+}
+
+/// Header of `maneuvers.csv`: one row per maneuver (wall times on the monotonic clock).
+pub const MANEUVERS_HEADER: &str = "maneuver,l_obs1,u0,passed,t_end,start_ns,end_ns,verdict";
+
+/// Header of `plant-plans.csv`.
+pub const PLANS_HEADER: &str =
+    "maneuver,received_ns,t_applied,sequence,answers,status,deadline_missed,end_to_end_ns,plan_ipc_ns";
+
+/// The scenarios to fly: `--scenarios` or the one `--scenario`, with the shared geometry.
+fn scenarios(args: &PlantArgs) -> Result<Vec<DoubleLaneChange>, PlantProcessError> {
+    let base = args.pair.scenario()?;
+    let Some(list) = &args.scenarios else {
+        return Ok(vec![base]);
+    };
+    let points = list
+        .split(',')
+        .map(|p| {
+            parse_scenario_point(p).map(|(l, u0)| DoubleLaneChange::with_config(l, u0, base.config))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if !(args.repeat_for.is_finite() && args.repeat_for >= 0.0) {
+        return Err(PlantProcessError::Invalid(format!(
+            "--repeat-for {}: must be a number of seconds >= 0",
+            args.repeat_for
+        )));
+    }
+    Ok(points)
 }
 
 /// Header of `trajectory.csv`.
@@ -161,34 +227,37 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
             args.t_update, args.plant_dt
         )));
     }
-    let scenario = args.pair.scenario()?;
+    let scenarios = scenarios(args)?;
+    let scenario = scenarios[0];
     let params = args.pair.params()?;
     let dir = &args.pair.run_dir;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     install_termination_handler();
 
-    let maneuver = Maneuver::new(
-        Vehicle::new(params, TireKind::Ntf),
-        &scenario,
-        args.plant_dt,
-        args.t_update,
-    );
+    let mut sequence = ManeuverSequence {
+        scenarios,
+        vehicle: Vehicle::new(params, TireKind::Ntf),
+        plant_dt: args.plant_dt,
+        t_update: args.t_update,
+        until_ns: None,
+    };
     let traj_path = dir.join("trajectory.csv");
     let mut traj = BufWriter::new(File::create(&traj_path).map_err(io_err(&traj_path))?);
     writeln!(traj, "{TRAJECTORY_HEADER}").map_err(io_err(&traj_path))?;
     let plans_path = dir.join("plant-plans.csv");
     let mut plans = BufWriter::new(File::create(&plans_path).map_err(io_err(&plans_path))?);
-    writeln!(
-        plans,
-        "t_applied,sequence,answers,status,deadline_missed,end_to_end_ns,plan_ipc_ns"
-    )
-    .map_err(io_err(&plans_path))?;
+    writeln!(plans, "{PLANS_HEADER}").map_err(io_err(&plans_path))?;
+    let results_path = dir.join("maneuvers.csv");
+    let mut results = BufWriter::new(File::create(&results_path).map_err(io_err(&results_path))?);
+    writeln!(results, "{MANEUVERS_HEADER}").map_err(io_err(&results_path))?;
     // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
     let period = Duration::from_millis(10);
     let (rows_tx, rows_rx) = ring(8192);
     let (events_tx, events_rx) = ring(1024);
     let rows_writer = spawn_writer(rows_rx, traj, period, write_row);
     let events_writer = spawn_writer(events_rx, plans, period, write_event);
+    let (mut results_tx, results_rx) = ring(256);
+    let results_writer = spawn_writer(results_rx, results, period, write_result);
 
     let endpoint = PlantEndpoint::connect(
         Side::Plant,
@@ -205,13 +274,18 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
     };
     let mut plant = PlantLoop::new(
         endpoint,
-        maneuver,
+        sequence.first(),
         args.t_update,
         timing,
         rows_tx,
         events_tx,
     );
-    let end = plant.run();
+    if args.scenarios.is_some() && args.repeat_for > 0.0 {
+        sequence.until_ns = Some(monotonic_ns() + (args.repeat_for * 1e9) as u64);
+    }
+    let end = sequence
+        .run(&mut plant, &mut results_tx)
+        .and_then(|end| plant.finish().map(|()| end));
 
     let finish = |w: kmpc_shared::ring::Writer<BufWriter<File>>, path: &std::path::Path| {
         let (mut sink, written, dropped) = w.finish();
@@ -222,11 +296,13 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
     };
     let rows_dropped = finish(rows_writer, &traj_path)?;
     finish(events_writer, &plans_path)?;
+    finish(results_writer, &results_path)?;
     let end = end?;
     let stats = plant.stats();
-    let (passed, verdict, interrupted, t_end) = match end {
+    let all_passed = end.passed == end.maneuvers;
+    let (passed, verdict, interrupted, t_end) = match end.last {
         PlantEnd::Decided(v) => (
-            v.passed(),
+            all_passed,
             v.to_string(),
             false,
             plant.steps_done() as f64 * args.plant_dt,
@@ -242,6 +318,8 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         u0: scenario.u0,
         passed,
         verdict,
+        maneuvers: end.maneuvers,
+        maneuvers_passed: end.passed,
         interrupted,
         t_end,
         steps: plant.steps_done(),
@@ -250,6 +328,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         plans_skipped: stats.plans_skipped,
         plans_late: stats.plans_late,
         plans_flagged_late: stats.plans_flagged_late,
+        plans_stale: stats.plans_stale,
         step_overruns: stats.step_overruns,
         rows_dropped,
         rt,

@@ -1,0 +1,108 @@
+//! A sequence of maneuvers flown back to back by one [`PlantLoop`] on one link: a list of
+//! scenarios, cycled until a wall-clock end (the soak) or flown once. Each maneuver's result goes
+//! into a preallocated ring; the switch from one maneuver to the next allocates nothing.
+
+use crate::maneuver::Maneuver;
+use crate::pair::{PlantEnd, PlantLoop, PlantLoopError};
+use kmpc_shared::ring::Producer;
+use kmpc_shared::rt::monotonic_ns;
+use kmpc_shared::scenario::{DoubleLaneChange, Verdict};
+use kmpc_shared::vehicle::Vehicle;
+
+/// The result of one maneuver of a sequence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManeuverResult {
+    /// Index in the sequence (0 for the first).
+    pub index: u64,
+    /// Scenario L_OBS1 [m].
+    pub l_obs1: f64,
+    /// Scenario U0 [m/s].
+    pub u0: f64,
+    /// The verdict; `None` when the maneuver was interrupted.
+    pub verdict: Option<Verdict>,
+    /// Plant time at the end [s].
+    pub t_end: f64,
+    /// Wall-clock start and end (monotonic clock) [ns].
+    pub wall_ns: [u64; 2],
+}
+
+/// How a sequence ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SequenceEnd {
+    /// How the last maneuver ended.
+    pub last: PlantEnd,
+    /// Maneuvers flown (the last one included, also when interrupted).
+    pub maneuvers: u64,
+    /// Maneuvers that passed.
+    pub passed: u64,
+}
+
+/// The scenarios to fly and when to stop.
+#[derive(Debug, Clone)]
+pub struct ManeuverSequence {
+    /// The scenarios, in order (at least one).
+    pub scenarios: Vec<DoubleLaneChange>,
+    /// The plant vehicle.
+    pub vehicle: Vehicle,
+    /// Plant integration step [s].
+    pub plant_dt: f64,
+    /// Control period T_update [s].
+    pub t_update: f64,
+    /// `Some(t)`: cycle through the scenarios and start no maneuver after the monotonic time
+    /// `t` [ns] (the one in progress finishes); `None`: fly each scenario once.
+    pub until_ns: Option<u64>,
+}
+
+impl ManeuverSequence {
+    /// The first maneuver, to build the [`PlantLoop`] with.
+    pub fn first(&self) -> Maneuver {
+        self.maneuver(0)
+    }
+
+    fn maneuver(&self, index: u64) -> Maneuver {
+        let scenario = &self.scenarios[index as usize % self.scenarios.len()];
+        Maneuver::new(self.vehicle, scenario, self.plant_dt, self.t_update)
+    }
+
+    /// Flies the sequence on `plant` (built with [`ManeuverSequence::first`]), pushing each
+    /// result into `results`; does not publish the final sample ([`PlantLoop::finish`]).
+    /// Allocation-free.
+    pub fn run(
+        &self,
+        plant: &mut PlantLoop,
+        results: &mut Producer<ManeuverResult>,
+    ) -> Result<SequenceEnd, PlantLoopError> {
+        let mut passed = 0;
+        loop {
+            let start = monotonic_ns();
+            let end = plant.run_maneuver()?;
+            let [l_obs1, u0] = plant.maneuver().scenario_point();
+            let (verdict, t_end) = match end {
+                PlantEnd::Decided(v) => (Some(v), plant.maneuver().t()),
+                PlantEnd::Interrupted { t } => (None, t),
+            };
+            passed += u64::from(verdict.is_some_and(|v| v.passed()));
+            let index = plant.maneuver_index();
+            results.push(ManeuverResult {
+                index,
+                l_obs1,
+                u0,
+                verdict,
+                t_end,
+                wall_ns: [start, monotonic_ns()],
+            });
+            let more = match self.until_ns {
+                Some(until) => monotonic_ns() < until,
+                None => (index + 1) < self.scenarios.len() as u64,
+            };
+            if verdict.is_none() || !more {
+                return Ok(SequenceEnd {
+                    last: end,
+                    maneuvers: index + 1,
+                    passed,
+                });
+            }
+            plant.start_maneuver(self.maneuver(index + 1));
+        }
+    }
+}
