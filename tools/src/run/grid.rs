@@ -118,9 +118,9 @@ pub fn run_grid(
     let worst = rows.iter().map(|r| r.worst_response_ms).fold(0.0, f64::max);
     let worst_solve = rows.iter().map(|r| r.worst_solve_ms).fold(0.0, f64::max);
     let overruns: u64 = rows.iter().map(|r| r.step_overruns).sum();
-    let deadline = args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3);
+    let deadline = args.pair.deadline_ms.unwrap_or(config.ocp.t_update * 1e3);
     let summary = serde_json::json!({
-        "method": args.method.to_string(),
+        "method": args.pair.method.to_string(),
         "t_update": config.ocp.t_update,
         "deadline_ms": deadline,
         "runs": rows.len(),
@@ -138,7 +138,7 @@ pub fn run_grid(
     })?;
     println!(
         "kmpc run --grid: {} on {} points, T_update {} s, deadline {deadline} ms",
-        args.method.label(),
+        args.pair.method.label(),
         rows.len(),
         config.ocp.t_update
     );

@@ -79,6 +79,17 @@ pub fn run_pair(
     plant_args: &[String],
     controller_args: &[String],
 ) -> Result<PairExit> {
+    run_pair_watched(programs, plant_args, controller_args, &mut |_| {})
+}
+
+/// [`run_pair`], calling `watch([plant pid, controller pid])` about every 10 ms while both
+/// run (`kmpc soak` samples their resident memory from it).
+pub fn run_pair_watched(
+    programs: &Programs,
+    plant_args: &[String],
+    controller_args: &[String],
+    watch: &mut dyn FnMut([u32; 2]),
+) -> Result<PairExit> {
     let spawn = |(program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str| {
         Command::new(program)
             .args(lead)
@@ -106,6 +117,9 @@ pub fn run_pair(
         }
         if status.iter().all(Option::is_some) {
             break;
+        }
+        if status.iter().all(Option::is_none) {
+            watch([plant.id(), controller.id()]);
         }
         let failed = status.iter().flatten().any(|s| !s.success());
         if (termination_requested() || failed) && stop_sent.is_none() {

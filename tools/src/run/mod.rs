@@ -3,7 +3,7 @@
 //! pass/fail, the deadline-miss report, latency histograms and a run directory.
 
 mod grid;
-mod launch;
+pub(crate) mod launch;
 mod plots;
 mod report;
 
@@ -42,16 +42,13 @@ Output: <out>/<run-id>/ with report.json (merged reports, deadline misses, laten
 trajectory.csv, trajectory.svg (path and gates), latency.svg, one .hgrm percentile distribution \
 per histogram, the processes' own reports and logs. Ctrl-C stops both processes cleanly.";
 
-/// Options of `kmpc run` (see [`RUN_NOTES`]).
+/// Options of the pair that `kmpc run` and `kmpc soak` share: the formulation, the clock and
+/// timing, the cores and scheduling, the configuration files.
 #[derive(Debug, Clone, Args)]
-#[command(after_long_help = RUN_NOTES)]
-pub struct RunArgs {
+pub struct PairOptions {
     /// MPC formulation: `lhs-cr100` (LHS-KMPC), `ll` (LL-MPC), `ltf`, `ol1-cr70`, ...
     #[arg(long, default_value = "lhs-cr100")]
     pub method: Formulation,
-    /// Scenario `L_OBS1:U0` [m:m/s].
-    #[arg(long, default_value = "30:22")]
-    pub scenario: String,
     /// Clock: `real-time` (the plant runs on the wall clock; a late plan is applied late) or
     /// `lockstep` (the plant waits for each plan: deterministic, equals `kmpc sweep`'s harness).
     #[arg(long, value_enum, default_value = "real-time")]
@@ -62,7 +59,7 @@ pub struct RunArgs {
     /// Deadline of a controller cycle, state published -> plan published [ms]; default T_update.
     #[arg(long)]
     pub deadline_ms: Option<f64>,
-    /// How both processes wait for the peer's samples: `event` or `poll` (see above).
+    /// How both processes wait for the peer's samples: `event` or `poll` (see `kmpc run --help`).
     #[arg(long, value_enum, default_value = "event")]
     pub wake: Wake,
     /// Core of the plant process.
@@ -93,6 +90,24 @@ pub struct RunArgs {
     /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// Test/diagnostic: add this delay [ms] to every `--inject-every`-th solve.
+    #[arg(long, default_value_t = 0.0)]
+    pub inject_delay_ms: f64,
+    /// Test/diagnostic: period of the injected delay in solves.
+    #[arg(long, default_value_t = 1)]
+    pub inject_every: u64,
+}
+
+/// Options of `kmpc run` (see [`RUN_NOTES`]).
+#[derive(Debug, Clone, Args)]
+#[command(after_long_help = RUN_NOTES)]
+pub struct RunArgs {
+    /// Options of the pair.
+    #[command(flatten)]
+    pub pair: PairOptions,
+    /// Scenario `L_OBS1:U0` [m:m/s].
+    #[arg(long, default_value = "30:22")]
+    pub scenario: String,
     /// Directory the run directories go into.
     #[arg(long, default_value = "runs")]
     pub out: PathBuf,
@@ -106,25 +121,19 @@ pub struct RunArgs {
     /// Grid resolution `N_LxN_U` for `--grid`.
     #[arg(long, default_value = "11x11")]
     pub resolution: String,
-    /// Test/diagnostic: add this delay [ms] to every `--inject-every`-th solve.
-    #[arg(long, default_value_t = 0.0)]
-    pub inject_delay_ms: f64,
-    /// Test/diagnostic: period of the injected delay in solves.
-    #[arg(long, default_value_t = 1)]
-    pub inject_every: u64,
 }
 
-/// A fresh run id: `run-<unix seconds>-<pid>`.
-fn fresh_run_id() -> String {
+/// A fresh run id: `<prefix>-<unix seconds>-<pid>`.
+pub(crate) fn fresh_run_id(prefix: &str) -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    format!("run-{secs}-{}", std::process::id())
+    format!("{prefix}-{secs}-{}", std::process::id())
 }
 
 /// The effective controller configuration (the file or the defaults, T_update overridden).
-fn load_config(args: &RunArgs) -> Result<MpcConfig> {
+pub(crate) fn load_config(args: &PairOptions) -> Result<MpcConfig> {
     let mut config = match &args.config {
         Some(path) => MpcConfig::load(path)?,
         None => MpcConfig::default(),
@@ -136,15 +145,16 @@ fn load_config(args: &RunArgs) -> Result<MpcConfig> {
     Ok(config)
 }
 
-/// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`; returns the merged report.
-fn run_one(
-    args: &RunArgs,
-    programs: &Programs,
+/// The command lines of both processes for one pair run of `scenario` (`L:U0`) into `dir` with
+/// run id `run_id`: `(plant, controller)`. Writes the effective configuration to
+/// `dir/controller.toml`, which the controller reads.
+pub(crate) fn pair_arguments(
+    args: &PairOptions,
     config: &MpcConfig,
     run_id: &str,
     scenario: &str,
     dir: &Path,
-) -> Result<Option<RunReport>> {
+) -> Result<(Vec<String>, Vec<String>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let config_path = dir.join("controller.toml");
     let text = toml::to_string(config).context("cannot write the configuration")?;
@@ -214,24 +224,48 @@ fn run_one(
     if let Some(d) = args.deadline_ms {
         controller.extend(["--deadline-ms".into(), d.to_string()]);
     }
-    if launch::run_pair(programs, &plant, &controller)? == PairExit::Interrupted {
-        return Ok(None);
-    }
-    let (l, u0) = parse_scenario_point(scenario)?;
-    let settings = json!({
+    Ok((plant, controller))
+}
+
+/// The run's settings as written into `report.json`.
+pub(crate) fn settings_json(
+    args: &PairOptions,
+    config: &MpcConfig,
+    run_id: &str,
+    programs: &Programs,
+) -> serde_json::Value {
+    json!({
         "run_id": run_id,
         "method": args.method.to_string(),
-        "l_obs1": l,
-        "u0": u0,
         "clock": match args.clock { Clock::Lockstep => "lockstep", Clock::RealTime => "real-time" },
         "wake": match args.wake { Wake::Event => "event", Wake::Poll => "poll" },
         "t_update": config.ocp.t_update,
+        "deadline_ms": args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3),
         "plant_core": (!args.no_pin).then_some(args.plant_core),
         "controller_core": (!args.no_pin).then_some(args.controller_core),
         "fifo": args.fifo,
         "mlock": args.mlock,
         "programs": programs.describe(),
-    });
+    })
+}
+
+/// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`; returns the merged report.
+fn run_one(
+    args: &RunArgs,
+    programs: &Programs,
+    config: &MpcConfig,
+    run_id: &str,
+    scenario: &str,
+    dir: &Path,
+) -> Result<Option<RunReport>> {
+    let (plant, controller) = pair_arguments(&args.pair, config, run_id, scenario, dir)?;
+    if launch::run_pair(programs, &plant, &controller)? == PairExit::Interrupted {
+        return Ok(None);
+    }
+    let (l, u0) = parse_scenario_point(scenario)?;
+    let mut settings = settings_json(&args.pair, config, run_id, programs);
+    settings["l_obs1"] = json!(l);
+    settings["u0"] = json!(u0);
     let report = RunReport::merge(dir, settings)?;
     write_atomically(&dir.join("report.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &report.json)?;
@@ -269,9 +303,9 @@ fn plot_run(dir: &Path, title: &str, scenario: &DoubleLaneChange) -> Result<()> 
 /// Runs `kmpc run`.
 pub fn run(args: &RunArgs) -> Result<()> {
     kmpc_shared::rt::install_termination_handler();
-    let config = load_config(args)?;
+    let config = load_config(&args.pair)?;
     let programs = Programs::locate()?;
-    let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
+    let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id("run"));
     if let Some(grid) = args.grid {
         return grid::run_grid(args, &programs, &config, &run_id, grid.into());
     }
@@ -282,13 +316,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         std::process::exit(130);
     };
     let mut scenario_config = ScenarioConfig::default();
-    if let Some(t) = args.time_limit {
+    if let Some(t) = args.pair.time_limit {
         scenario_config.time_limit = t;
     }
     let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
     let title = format!(
         "{} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
-        args.method.label(),
+        args.pair.method.label(),
         if report.passed() { "pass" } else { "fail" }
     );
     plot_run(&dir, &title, &scenario)?;
