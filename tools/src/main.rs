@@ -14,6 +14,7 @@ mod output;
 mod plot;
 mod run;
 mod simulate;
+mod soak;
 mod stats;
 mod sweep;
 mod train;
@@ -35,6 +36,9 @@ enum Command {
     Plant(kmpc_plant::process::PlantArgs),
     /// The controller process of the pair (what `kmpc-controller` runs; started by `kmpc run`).
     Controller(kmpc_controller::process::ControllerArgs),
+    /// Soak test: one plant and one controller process fly the scenario grid back to back for
+    /// a duration; per-minute latency, memory, lost samples, misses, and a PASS/FAIL verdict.
+    Soak(soak::SoakArgs),
     /// Replay a control sequence open loop through the plant model (CSV in, CSV out).
     Simulate(simulate::SimulateArgs),
     /// Generate training data (OL1, OL2, LHS at a control range) and fit bilinear Koopman models.
@@ -59,6 +63,7 @@ fn main() -> ExitCode {
         Command::Controller(args) => kmpc_controller::process::run(&args)
             .map(|r| eprintln!("kmpc controller: {} deadline misses", r.deadline.misses))
             .map_err(Into::into),
+        Command::Soak(args) => soak::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Sweep(args) => sweep::run(&args),

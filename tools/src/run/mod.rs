@@ -5,7 +5,7 @@
 mod grid;
 pub(crate) mod launch;
 mod plots;
-mod report;
+pub(crate) mod report;
 
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};

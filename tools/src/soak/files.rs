@@ -1,0 +1,251 @@
+//! The soak's report files: `soak.csv` (per minute), `rss.csv`, `maneuver-results.csv`,
+//! `soak.json` (settings, totals, verdict) and `soak.svg`; and the printed summary.
+
+use super::minutes::{per_minute, MinuteRow, CSV_HEADER};
+use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, RssSample};
+use super::verdict::{judge, Criteria};
+use crate::output::write_atomically;
+use crate::plot::{line_plot_panels, Axes, Series};
+use crate::run::report::read_json;
+use anyhow::Result;
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// A finished soak, to be reported.
+pub struct Soak<'a> {
+    /// Run directory.
+    pub dir: &'a Path,
+    /// Settings for `soak.json`.
+    pub settings: Value,
+    /// Verdict limits.
+    pub criteria: Criteria,
+    /// Start (monotonic clock) [ns].
+    pub start_ns: u64,
+    /// Length [s].
+    pub elapsed_s: f64,
+    /// Stopped by Ctrl-C.
+    pub interrupted: bool,
+    /// Memory samples.
+    pub rss: &'a [RssSample],
+}
+
+/// What the caller prints and decides on.
+pub struct SoakReport {
+    /// Totals, several lines.
+    pub summary: String,
+    /// `kmpc soak: PASS ...` or `kmpc soak: FAIL: ...`.
+    pub verdict_line: String,
+    /// True on PASS.
+    pub pass: bool,
+}
+
+/// Each maneuver's verdict with its cycles, misses and worst response time.
+fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
+    let mut per: Vec<(u64, u64, u64)> = vec![(0, 0, 0); maneuvers.len()];
+    for c in cycles {
+        if let Some(p) = per.get_mut(c.maneuver as usize) {
+            p.0 += 1;
+            p.1 += u64::from(c.missed);
+            p.2 = p.2.max(c.response_ns);
+        }
+    }
+    maneuvers
+        .iter()
+        .zip(per)
+        .map(|(m, (n, misses, worst))| {
+            json!({
+                "maneuver": m.index, "l_obs1": m.l_obs1, "u0": m.u0, "passed": m.passed,
+                "verdict": m.verdict, "cycles": n, "deadline_misses": misses,
+                "worst_response_ms": worst as f64 / 1e6,
+            })
+        })
+        .collect()
+}
+
+fn write_csv(path: &Path, header: &str, lines: impl Iterator<Item = String>) -> Result<()> {
+    write_atomically(path, |w| {
+        writeln!(w, "{header}")?;
+        for l in lines {
+            writeln!(w, "{l}")?;
+        }
+        Ok(())
+    })
+}
+
+fn plot(path: &Path, minutes: &[MinuteRow], rss: &[RssSample], title: &str) -> Result<()> {
+    let per_minute = |name: &str, f: fn(&MinuteRow) -> f64| Series {
+        label: name.to_string(),
+        points: minutes
+            .iter()
+            .filter(|m| m.cycles > 0)
+            .map(|m| (m.minute as f64, f(m)))
+            .collect(),
+    };
+    let p99 = [
+        per_minute("response", |m| m.response_ms[1]),
+        per_minute("solve", |m| m.solve_ms[1]),
+        per_minute("end to end", |m| m.end_to_end_ms[1]),
+        per_minute("IPC one way", |m| m.ipc_ms[1]),
+    ];
+    let memory = ["plant", "controller"].map(|who| Series {
+        label: format!("{who} VmRSS"),
+        points: rss
+            .iter()
+            .map(|s| {
+                let kib = if who == "plant" {
+                    s.rss_kib[0]
+                } else {
+                    s.rss_kib[1]
+                };
+                (s.t_s / 60.0, kib as f64 / 1024.0)
+            })
+            .collect(),
+    });
+    let title_p99 = format!("{title}: p99 per minute");
+    let title_rss = format!("{title}: resident memory");
+    let a = Axes {
+        title: &title_p99,
+        x_label: "minute",
+        y_label: "p99 [ms]",
+        log_x: false,
+        log_y: true,
+    };
+    let b = Axes {
+        title: &title_rss,
+        x_label: "time [min]",
+        y_label: "VmRSS [MiB]",
+        log_x: false,
+        log_y: false,
+    };
+    line_plot_panels(path, &[(&a, &p99), (&b, &memory)])
+}
+
+impl Soak<'_> {
+    /// Reads the records, writes the files, judges.
+    pub fn write(self) -> Result<SoakReport> {
+        let dir = self.dir;
+        let cycles = read_cycles(dir)?;
+        let plans = read_plans(dir)?;
+        let maneuvers = read_maneuvers(dir)?;
+        let minutes = per_minute(
+            self.start_ns,
+            self.elapsed_s,
+            &cycles,
+            &plans,
+            &maneuvers,
+            self.rss,
+        );
+        let lost: u64 = minutes.iter().map(|m| m.lost).sum();
+        let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
+        let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
+        let done: Vec<&ManeuverRow> = maneuvers
+            .iter()
+            .filter(|m| m.verdict != "interrupted")
+            .collect();
+        let successes = done.iter().filter(|m| m.passed).count();
+        let rate = successes as f64 / done.len().max(1) as f64;
+        let plant = read_json(&dir.join("plant.json")).unwrap_or(Value::Null);
+        let controller = read_json(&dir.join("controller.json")).unwrap_or(Value::Null);
+
+        write_csv(
+            &dir.join("soak.csv"),
+            CSV_HEADER,
+            minutes.iter().map(MinuteRow::csv_line),
+        )?;
+        write_csv(
+            &dir.join("rss.csv"),
+            "t_s,rss_plant_kib,rss_controller_kib,hwm_plant_kib,hwm_controller_kib",
+            self.rss.iter().map(|s| {
+                format!(
+                    "{:.3},{},{},{},{}",
+                    s.t_s, s.rss_kib[0], s.rss_kib[1], s.hwm_kib[0], s.hwm_kib[1]
+                )
+            }),
+        )?;
+        let results = maneuver_results(&maneuvers, &cycles);
+        write_csv(
+            &dir.join("maneuver-results.csv"),
+            "maneuver,l_obs1,u0,passed,cycles,deadline_misses,worst_response_ms,verdict",
+            results.iter().map(|r| {
+                format!(
+                    "{},{},{},{},{},{},{:.4},\"{}\"",
+                    r["maneuver"],
+                    r["l_obs1"],
+                    r["u0"],
+                    r["passed"],
+                    r["cycles"],
+                    r["deadline_misses"],
+                    r["worst_response_ms"].as_f64().unwrap_or(0.0),
+                    r["verdict"].as_str().unwrap_or("")
+                )
+            }),
+        )?;
+        let failed: Vec<&Value> = results.iter().filter(|r| r["passed"] == false).collect();
+        let verdict_line = if verdict.pass {
+            format!(
+                "kmpc soak: PASS ({} maneuvers, {} cycles in {:.0} s: no lost sample, no deadline \
+                 miss, memory growth {} / {} KiB, p99 drift {:.2}x)",
+                done.len(),
+                cycles.len(),
+                self.elapsed_s,
+                verdict.rss[0].growth_kib,
+                verdict.rss[1].growth_kib,
+                verdict.drift.map_or(1.0, |d| d.ratio)
+            )
+        } else {
+            format!("kmpc soak: FAIL: {}", verdict.reasons.join("; "))
+        };
+        let summary = json!({
+            "settings": self.settings,
+            "interrupted": self.interrupted,
+            "elapsed_s": self.elapsed_s,
+            "minutes": minutes.len(),
+            "maneuvers": done.len(),
+            "successes": successes,
+            "success_rate": rate,
+            "failed_maneuvers": failed,
+            "cycles": cycles.len(),
+            "deadline_misses": misses,
+            "lost_samples": lost,
+            "plans_stale": plant["plans_stale"],
+            "skipped_states": controller["skipped_states"],
+            "plant_step_overruns": plant["step_overruns"],
+            "rss": { "plant": verdict.rss[0], "controller": verdict.rss[1] },
+            "p99_drift": verdict.drift,
+            "verdict": if verdict.pass { "PASS" } else { "FAIL" },
+            "reasons": verdict.reasons,
+            "verdict_line": verdict_line,
+            "per_minute": minutes,
+        });
+        write_atomically(&dir.join("soak.json"), |w| {
+            serde_json::to_writer_pretty(&mut *w, &summary)?;
+            Ok(())
+        })?;
+        let method = self.settings["method"].as_str().unwrap_or("?").to_string();
+        plot(
+            &dir.join("soak.svg"),
+            &minutes,
+            self.rss,
+            &format!("soak {method}"),
+        )?;
+        let text = format!(
+            "kmpc soak: {method}, {:.0} s{}: {} maneuvers, {successes} passed ({:.1} %), {} cycles, \
+             {misses} deadline misses, {lost} lost samples\n  resident memory after the {:.0} s \
+             warm-up: plant +{} KiB, controller +{} KiB; response p99 drift {:.2}x",
+            self.elapsed_s,
+            if self.interrupted { " (interrupted)" } else { "" },
+            done.len(),
+            rate * 100.0,
+            cycles.len(),
+            self.criteria.warmup_s,
+            verdict.rss[0].growth_kib,
+            verdict.rss[1].growth_kib,
+            verdict.drift.map_or(1.0, |d| d.ratio)
+        );
+        Ok(SoakReport {
+            summary: text,
+            verdict_line,
+            pass: verdict.pass,
+        })
+    }
+}

@@ -1,0 +1,160 @@
+//! The soak's per-minute table: the streamed records bucketed by wall-clock minute since the
+//! start, with HDR latency percentiles per minute (for drift), deadline misses, lost states,
+//! maneuvers and successes, and the last resident-memory sample of each minute.
+
+use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, RssSample};
+use kmpc_shared::latency::LatencyHistogram;
+use serde::Serialize;
+
+/// One minute of the soak.
+#[derive(Debug, Clone, Serialize)]
+pub struct MinuteRow {
+    /// Minute index (0 for the first).
+    pub minute: usize,
+    /// Seconds of the minute the soak covered (60 except for the last).
+    pub seconds: f64,
+    /// Maneuvers that ended in it.
+    pub maneuvers: u64,
+    /// Of which passed.
+    pub successes: u64,
+    /// Controller cycles.
+    pub cycles: u64,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// States the controller never received.
+    pub lost: u64,
+    /// Rejected samples (the processes' validation counters; 0 where the records have none).
+    pub rejected: u64,
+    /// IPC one way (state) p50 / p99 / max [ms].
+    pub ipc_ms: [f64; 3],
+    /// End to end (state published -> plan at the plant) p50 / p99 / max [ms].
+    pub end_to_end_ms: [f64; 3],
+    /// Solve p50 / p99 / max [ms].
+    pub solve_ms: [f64; 3],
+    /// Response (state published -> plan published) p50 / p99 / max [ms].
+    pub response_ms: [f64; 3],
+    /// Last resident memory of the plant and the controller in the minute [KiB] (0: none).
+    pub rss_kib: [u64; 2],
+}
+
+/// Histograms and counters of one minute while it is filled.
+struct Bucket {
+    maneuvers: u64,
+    successes: u64,
+    cycles: u64,
+    misses: u64,
+    lost: u64,
+    ipc: LatencyHistogram,
+    end_to_end: LatencyHistogram,
+    solve: LatencyHistogram,
+    response: LatencyHistogram,
+    rss_kib: [u64; 2],
+}
+
+impl Bucket {
+    fn new() -> Self {
+        Self {
+            maneuvers: 0,
+            successes: 0,
+            cycles: 0,
+            misses: 0,
+            lost: 0,
+            ipc: LatencyHistogram::new("ipc"),
+            end_to_end: LatencyHistogram::new("end_to_end"),
+            solve: LatencyHistogram::new("solve"),
+            response: LatencyHistogram::new("response"),
+            rss_kib: [0; 2],
+        }
+    }
+}
+
+/// p50, p99 and max of `h` [ms] (zeros when empty).
+fn percentiles_ms(h: &LatencyHistogram) -> [f64; 3] {
+    let s = h.summary();
+    [s.p50_us / 1e3, s.p99_us / 1e3, s.max_us / 1e3]
+}
+
+/// Buckets everything by minute since `start_ns` over `elapsed_s` seconds.
+pub fn per_minute(
+    start_ns: u64,
+    elapsed_s: f64,
+    cycles: &[Cycle],
+    plans: &[PlanTaken],
+    maneuvers: &[ManeuverRow],
+    rss: &[RssSample],
+) -> Vec<MinuteRow> {
+    let n = ((elapsed_s / 60.0).ceil() as usize).max(1);
+    let mut buckets: Vec<Bucket> = (0..n).map(|_| Bucket::new()).collect();
+    let minute_of = |ns: u64| ((ns.saturating_sub(start_ns) / 60_000_000_000) as usize).min(n - 1);
+    for (c, lost) in cycles.iter().zip(lost_states(cycles)) {
+        let b = &mut buckets[minute_of(c.published_ns)];
+        b.cycles += 1;
+        b.misses += u64::from(c.missed);
+        b.lost += lost;
+        b.ipc.record_ns(c.ipc_ns);
+        b.solve.record_ns(c.solve_ns);
+        b.response.record_ns(c.response_ns);
+    }
+    for p in plans {
+        buckets[minute_of(p.received_ns)]
+            .end_to_end
+            .record_ns(p.end_to_end_ns);
+    }
+    for m in maneuvers.iter().filter(|m| m.verdict != "interrupted") {
+        let b = &mut buckets[minute_of(m.end_ns)];
+        b.maneuvers += 1;
+        b.successes += u64::from(m.passed);
+    }
+    for s in rss {
+        buckets[((s.t_s / 60.0) as usize).min(n - 1)].rss_kib = s.rss_kib;
+    }
+    buckets
+        .iter()
+        .enumerate()
+        .map(|(i, b)| MinuteRow {
+            minute: i,
+            seconds: (elapsed_s - 60.0 * i as f64).clamp(0.0, 60.0),
+            maneuvers: b.maneuvers,
+            successes: b.successes,
+            cycles: b.cycles,
+            deadline_misses: b.misses,
+            lost: b.lost,
+            rejected: 0,
+            ipc_ms: percentiles_ms(&b.ipc),
+            end_to_end_ms: percentiles_ms(&b.end_to_end),
+            solve_ms: percentiles_ms(&b.solve),
+            response_ms: percentiles_ms(&b.response),
+            rss_kib: b.rss_kib,
+        })
+        .collect()
+}
+
+/// Header of `soak.csv`.
+pub const CSV_HEADER: &str =
+    "minute,seconds,maneuvers,successes,cycles,deadline_misses,lost,rejected,\
+ipc_p50_ms,ipc_p99_ms,ipc_max_ms,e2e_p50_ms,e2e_p99_ms,e2e_max_ms,solve_p50_ms,solve_p99_ms,\
+solve_max_ms,response_p50_ms,response_p99_ms,response_max_ms,rss_plant_kib,rss_controller_kib";
+
+impl MinuteRow {
+    /// The row as a line of `soak.csv`.
+    pub fn csv_line(&self) -> String {
+        let ms = |v: &[f64; 3]| format!("{:.4},{:.4},{:.4}", v[0], v[1], v[2]);
+        format!(
+            "{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.minute,
+            self.seconds,
+            self.maneuvers,
+            self.successes,
+            self.cycles,
+            self.deadline_misses,
+            self.lost,
+            self.rejected,
+            ms(&self.ipc_ms),
+            ms(&self.end_to_end_ms),
+            ms(&self.solve_ms),
+            ms(&self.response_ms),
+            self.rss_kib[0],
+            self.rss_kib[1]
+        )
+    }
+}

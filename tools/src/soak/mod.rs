@@ -1,0 +1,223 @@
+//! `kmpc soak`: one plant process and one controller process, pinned to the two cores, fly the
+//! scenario grid back to back on the real-time clock for a given duration; the launcher samples
+//! both processes' resident memory, then buckets the streamed records by minute and gives the
+//! verdict (lost samples, deadline misses, memory growth after the warm-up, p99 drift).
+
+mod files;
+mod minutes;
+mod records;
+mod verdict;
+
+use crate::run::launch::{run_pair_watched, PairExit, Programs};
+use crate::run::{fresh_run_id, load_config, pair_arguments, settings_json, PairOptions};
+use crate::sweep::{parse_resolution, GridArg};
+use anyhow::{bail, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use kmpc_shared::rt::monotonic_ns;
+use kmpc_shared::scenario::GridKind;
+use records::{read_rss, RssSample};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use verdict::Criteria;
+
+/// Notes printed under `kmpc soak --help`.
+const SOAK_NOTES: &str = "\
+What runs: ONE kmpc-plant and ONE kmpc-controller process for the whole soak (so their memory \
+is measured over many maneuvers), the plant flying the grid's points one after the other, cycled \
+until --duration has passed; the maneuver in progress then finishes, so the soak lasts up to one \
+maneuver (at most the 12 s time limit) longer. Each new maneuver restarts plant time; the \
+controller starts it from the sample's scenario (Controller::start_maneuver, no allocation).
+
+Verdict (printed last; exit status 1 on FAIL): FAIL on any lost sample (a state the controller \
+never received: a sequence gap not explained by the states it skipped), any deadline miss (at \
+--deadline-ms, default T_update), resident memory (VmRSS) of either process growing more than \
+--max-rss-growth-mib from the first sample after --warmup to the largest later one, or the \
+response-time p99 (state published -> plan published) of the last full minute differing from the \
+first full minute's by more than --max-p99-drift times. The success rate is reported, not judged.
+
+Output: <out>/<run-id>/ with soak.csv (one row per minute: maneuvers, successes, cycles, deadline \
+misses, lost, rejected, IPC / end-to-end / solve / response p50, p99, max [ms], RSS of both \
+processes [KiB]), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
+(per-minute p99 and RSS over time), rss.csv (every memory sample), maneuver-results.csv (each \
+maneuver's verdict, cycles and deadline misses), and the processes' own files (maneuvers.csv, \
+controller-cycles.csv, plant-plans.csv, trajectory.csv every --record-every plant steps, \
+plant.json, controller.json, *.hgrm). Ctrl-C stops both processes and still writes the report of \
+what was done (exit status 130).
+
+CI: tests/tests/soak.rs runs `kmpc soak --duration 60s` and asserts the verdict criteria.";
+
+/// Options of `kmpc soak` (see [`SOAK_NOTES`]).
+#[derive(Debug, Clone, Args)]
+#[command(after_long_help = SOAK_NOTES)]
+pub struct SoakArgs {
+    /// Options of the pair (as `kmpc run`).
+    #[command(flatten)]
+    pub pair: PairOptions,
+    /// How long to fly maneuvers back to back: seconds, or with a unit, e.g. `90`, `60s`, `10m`,
+    /// `1h`.
+    #[arg(long, default_value = "1h", value_parser = parse_duration)]
+    pub duration: Duration,
+    /// The scenario grid (`paper` or `frontier`) whose points are flown in order, cycled.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub grid: GridArg,
+    /// Grid resolution `N_LxN_U`. The default 4x4 (16 maneuvers, about 95 s a pass) makes
+    /// every minute fly a similar mix, so minutes compare.
+    #[arg(long, default_value = "4x4")]
+    pub resolution: String,
+    /// Warm-up before memory growth is measured: seconds or with a unit (`30s`, `1m`).
+    #[arg(long, default_value = "30s", value_parser = parse_duration)]
+    pub warmup: Duration,
+    /// Sample both processes' resident memory every this many seconds.
+    #[arg(long, default_value_t = 2.0)]
+    pub rss_every: f64,
+    /// Largest allowed resident-memory growth of either process after the warm-up [MiB].
+    #[arg(long, default_value_t = 1.0)]
+    pub max_rss_growth_mib: f64,
+    /// Largest allowed ratio of the response p99 between the first and the last full minute.
+    #[arg(long, default_value_t = 2.0)]
+    pub max_p99_drift: f64,
+    /// Plant: write every N-th plant step to trajectory.csv (100: every 0.1 s at the 1 ms step;
+    /// an hour then takes 36 000 rows).
+    #[arg(long, default_value_t = 100)]
+    pub record_every: usize,
+    /// Directory the run directory goes into.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Run id (part of the service names and the run directory's name); a fresh one by default.
+    #[arg(long)]
+    pub run_id: Option<String>,
+}
+
+/// Parses `90`, `90s`, `10m`, `1h`, `1.5h` into a duration.
+pub fn parse_duration(text: &str) -> Result<Duration, String> {
+    let t = text.trim();
+    let (number, scale) = match t.char_indices().last() {
+        Some((i, 's')) => (&t[..i], 1.0),
+        Some((i, 'm')) => (&t[..i], 60.0),
+        Some((i, 'h')) => (&t[..i], 3600.0),
+        _ => (t, 1.0),
+    };
+    match number.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(Duration::from_secs_f64(v * scale)),
+        _ => Err(format!(
+            "`{text}`: expected a positive duration like 90, 60s, 10m or 1h"
+        )),
+    }
+}
+
+/// Runs `kmpc soak`.
+pub fn run(args: &SoakArgs) -> Result<()> {
+    kmpc_shared::rt::install_termination_handler();
+    if !(args.rss_every.is_finite() && args.rss_every > 0.0) || args.record_every == 0 {
+        bail!("--rss-every must be positive and --record-every at least 1");
+    }
+    if !(args.max_rss_growth_mib >= 0.0 && args.max_p99_drift >= 1.0) {
+        bail!("--max-rss-growth-mib must be >= 0 and --max-p99-drift >= 1");
+    }
+    let config = load_config(&args.pair)?;
+    let programs = Programs::locate()?;
+    let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id("soak"));
+    let (n_l, n_u) = parse_resolution(&args.resolution)?;
+    let points = GridKind::from(args.grid).points(n_l, n_u);
+    let dir = args.out.join(&run_id);
+    let list: Vec<String> = points.iter().map(|(l, u)| format!("{l}:{u}")).collect();
+    let (mut plant, controller) = pair_arguments(&args.pair, &config, &run_id, &list[0], &dir)?;
+    plant.extend([
+        "--scenarios".into(),
+        list.join(","),
+        "--repeat-for".into(),
+        args.duration.as_secs_f64().to_string(),
+        "--record-every".into(),
+        args.record_every.to_string(),
+    ]);
+
+    let bar = ProgressBar::new(args.duration.as_secs());
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} s {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let mut rss: Vec<RssSample> = Vec::new();
+    let start = Instant::now();
+    let start_ns = monotonic_ns();
+    let mut next_sample = 0.0;
+    let exit = run_pair_watched(&programs, &plant, &controller, &mut |pids| {
+        let t_s = start.elapsed().as_secs_f64();
+        bar.set_position(t_s as u64);
+        if t_s < next_sample {
+            return;
+        }
+        next_sample = t_s + args.rss_every;
+        if let (Some(p), Some(c)) = (read_rss(pids[0]), read_rss(pids[1])) {
+            rss.push(RssSample {
+                t_s,
+                rss_kib: [p.0, c.0],
+                hwm_kib: [p.1, c.1],
+            });
+            bar.set_message(format!(
+                "RSS plant {:.1} MiB, controller {:.1} MiB",
+                p.0 as f64 / 1024.0,
+                c.0 as f64 / 1024.0
+            ));
+        }
+    });
+    bar.finish_and_clear();
+    let interrupted = match exit {
+        Ok(PairExit::Done) => false,
+        Ok(PairExit::Interrupted) => true,
+        Err(e) => return Err(e.context(format!("soak {run_id}: the pair failed"))),
+    };
+    let elapsed_s = start.elapsed().as_secs_f64();
+    let criteria = Criteria {
+        warmup_s: args.warmup.as_secs_f64(),
+        max_rss_growth_kib: (args.max_rss_growth_mib * 1024.0) as u64,
+        max_p99_drift: args.max_p99_drift,
+    };
+    let mut settings = settings_json(&args.pair, &config, &run_id, &programs);
+    settings["duration_s"] = args.duration.as_secs_f64().into();
+    settings["grid"] = format!("{:?}", args.grid).to_lowercase().into();
+    settings["resolution"] = args.resolution.clone().into();
+    settings["grid_points"] = points.len().into();
+    settings["criteria"] = serde_json::to_value(criteria)?;
+    let report = files::Soak {
+        dir: &dir,
+        settings,
+        criteria,
+        start_ns,
+        elapsed_s,
+        interrupted,
+        rss: &rss,
+    }
+    .write()?;
+    println!("{}", report.summary);
+    println!(
+        "run directory: {} (soak.csv, soak.json, soak.svg)",
+        dir.display()
+    );
+    println!("{}", report.verdict_line);
+    if interrupted {
+        std::process::exit(130);
+    }
+    if !report.pass {
+        bail!("the soak failed");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_duration;
+    use std::time::Duration;
+
+    #[test]
+    fn durations_take_seconds_minutes_and_hours() {
+        assert_eq!(parse_duration("90"), Ok(Duration::from_secs(90)));
+        assert_eq!(parse_duration("60s"), Ok(Duration::from_secs(60)));
+        assert_eq!(parse_duration("10m"), Ok(Duration::from_secs(600)));
+        assert_eq!(parse_duration("1.5h"), Ok(Duration::from_secs(5400)));
+        for bad in ["", "h", "-1m", "0s", "tens", "1d"] {
+            assert!(parse_duration(bad).is_err(), "{bad}");
+        }
+    }
+}

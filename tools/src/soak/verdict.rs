@@ -1,0 +1,214 @@
+//! The soak's verdict: PASS unless a sample was lost, a deadline was missed, a process's
+//! resident memory grew by more than the allowance after the warm-up, or the per-minute response
+//! p99 drifted by more than the allowed factor from the first full minute to the last.
+
+use super::minutes::MinuteRow;
+use super::records::RssSample;
+use serde::Serialize;
+
+/// The limits the verdict applies.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Criteria {
+    /// Warm-up [s]: memory growth is measured from the first sample after it.
+    pub warmup_s: f64,
+    /// Largest allowed resident-memory growth after the warm-up [KiB].
+    pub max_rss_growth_kib: u64,
+    /// Largest allowed ratio between the response p99 of the first and the last full minute.
+    pub max_p99_drift: f64,
+}
+
+/// Resident memory of one process over the soak.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct RssGrowth {
+    /// First sample after the warm-up [KiB] (`None`: the soak ended within the warm-up).
+    pub baseline_kib: Option<u64>,
+    /// Largest sample after the warm-up [KiB].
+    pub max_after_warmup_kib: u64,
+    /// Growth: largest minus baseline [KiB].
+    pub growth_kib: u64,
+    /// Peak resident memory (VmHWM) at the last sample [KiB].
+    pub hwm_kib: u64,
+}
+
+/// The response p99 of the first and the last full minute and their ratio.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Drift {
+    /// First and last full minute (equal when there is only one).
+    pub minutes: [usize; 2],
+    /// Their response p99 [ms].
+    pub p99_ms: [f64; 2],
+    /// Larger over smaller (1 with fewer than two full minutes).
+    pub ratio: f64,
+}
+
+/// PASS or FAIL with the reasons.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    /// True for PASS.
+    pub pass: bool,
+    /// Why it failed (empty on PASS).
+    pub reasons: Vec<String>,
+    /// Plant and controller memory.
+    pub rss: [RssGrowth; 2],
+    /// Response p99 drift; `None` without a full minute.
+    pub drift: Option<Drift>,
+}
+
+/// Memory growth of process `who` (0 plant, 1 controller) after `warmup_s`.
+pub fn rss_growth(samples: &[RssSample], who: usize, warmup_s: f64) -> RssGrowth {
+    let after: Vec<u64> = samples
+        .iter()
+        .filter(|s| s.t_s >= warmup_s)
+        .map(|s| s.rss_kib[who])
+        .collect();
+    let baseline = after.first().copied();
+    let max = after.iter().copied().max().unwrap_or(0);
+    RssGrowth {
+        baseline_kib: baseline,
+        max_after_warmup_kib: max,
+        growth_kib: baseline.map_or(0, |b| max.saturating_sub(b)),
+        hwm_kib: samples.last().map_or(0, |s| s.hwm_kib[who]),
+    }
+}
+
+/// The response p99 drift over the full minutes (at least 59 s covered, with cycles).
+pub fn drift(minutes: &[MinuteRow]) -> Option<Drift> {
+    let full: Vec<&MinuteRow> = minutes
+        .iter()
+        .filter(|m| m.seconds >= 59.0 && m.cycles > 0)
+        .collect();
+    let (first, last) = (full.first()?, full.last()?);
+    let p = [first.response_ms[1], last.response_ms[1]];
+    let ratio = if p[0] > 0.0 && p[1] > 0.0 {
+        p[0].max(p[1]) / p[0].min(p[1])
+    } else {
+        1.0
+    };
+    Some(Drift {
+        minutes: [first.minute, last.minute],
+        p99_ms: p,
+        ratio,
+    })
+}
+
+/// Judges the soak: `lost` samples and `misses` over all minutes, memory and drift.
+pub fn judge(
+    criteria: &Criteria,
+    minutes: &[MinuteRow],
+    rss: &[RssSample],
+    lost: u64,
+    misses: u64,
+) -> Verdict {
+    let mut reasons = Vec::new();
+    if lost > 0 {
+        reasons.push(format!("{lost} lost samples"));
+    }
+    if misses > 0 {
+        reasons.push(format!("{misses} deadline misses"));
+    }
+    let growth = [0, 1].map(|who| rss_growth(rss, who, criteria.warmup_s));
+    for (name, g) in ["plant", "controller"].iter().zip(&growth) {
+        if g.growth_kib > criteria.max_rss_growth_kib {
+            reasons.push(format!(
+                "{name} resident memory grew {} KiB after the warm-up (limit {} KiB)",
+                g.growth_kib, criteria.max_rss_growth_kib
+            ));
+        }
+        if g.baseline_kib.is_none() {
+            reasons.push(format!(
+                "{name} resident memory not sampled after the {} s warm-up",
+                criteria.warmup_s
+            ));
+        }
+    }
+    let drift = drift(minutes);
+    if let Some(d) = drift.filter(|d| d.ratio > criteria.max_p99_drift) {
+        reasons.push(format!(
+            "response p99 drifted {:.2}x from minute {} ({:.3} ms) to minute {} ({:.3} ms) (limit {}x)",
+            d.ratio, d.minutes[0], d.p99_ms[0], d.minutes[1], d.p99_ms[1], criteria.max_p99_drift
+        ));
+    }
+    Verdict {
+        pass: reasons.is_empty(),
+        reasons,
+        rss: growth,
+        drift,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t_s: f64, plant: u64, controller: u64) -> RssSample {
+        RssSample {
+            t_s,
+            rss_kib: [plant, controller],
+            hwm_kib: [plant, controller],
+        }
+    }
+
+    fn minute(i: usize, seconds: f64, p99: f64) -> MinuteRow {
+        MinuteRow {
+            minute: i,
+            seconds,
+            maneuvers: 1,
+            successes: 1,
+            cycles: 600,
+            deadline_misses: 0,
+            lost: 0,
+            rejected: 0,
+            ipc_ms: [0.0; 3],
+            end_to_end_ms: [0.0; 3],
+            solve_ms: [0.0; 3],
+            response_ms: [1.0, p99, p99],
+            rss_kib: [0; 2],
+        }
+    }
+
+    const CRITERIA: Criteria = Criteria {
+        warmup_s: 10.0,
+        max_rss_growth_kib: 1024,
+        max_p99_drift: 2.0,
+    };
+
+    #[test]
+    fn a_clean_soak_passes() {
+        let rss = [
+            sample(5.0, 1000, 9000),
+            sample(12.0, 3000, 20000),
+            sample(60.0, 3500, 20500),
+        ];
+        let minutes = [
+            minute(0, 60.0, 4.0),
+            minute(1, 60.0, 6.0),
+            minute(2, 3.0, 40.0),
+        ];
+        let v = judge(&CRITERIA, &minutes, &rss, 0, 0);
+        assert!(v.pass, "{:?}", v.reasons);
+        assert_eq!(v.rss[0].growth_kib, 500);
+        // The partial last minute is not part of the drift.
+        assert_eq!(v.drift.unwrap().minutes, [0, 1]);
+    }
+
+    #[test]
+    fn each_criterion_fails_the_soak_with_its_reason() {
+        let rss = [sample(12.0, 3000, 20000), sample(60.0, 3000, 21100)];
+        let minutes = [minute(0, 60.0, 2.0), minute(1, 60.0, 4.5)];
+        let v = judge(&CRITERIA, &minutes, &rss, 3, 1);
+        assert!(!v.pass);
+        let text = v.reasons.join("; ");
+        for part in [
+            "3 lost samples",
+            "1 deadline misses",
+            "controller resident memory grew 1100 KiB",
+            "drifted 2.25x",
+        ] {
+            assert!(text.contains(part), "{text}");
+        }
+        assert_eq!(v.reasons.len(), 4);
+        // Memory that was never sampled after the warm-up is not a pass either.
+        let early = judge(&CRITERIA, &minutes[..1], &rss[..0], 0, 0);
+        assert!(!early.pass && early.reasons[0].contains("not sampled"));
+    }
+}
