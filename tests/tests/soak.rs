@@ -1,0 +1,99 @@
+//! The CI soak: `kmpc soak --duration 60s` (one plant and one controller process flying the grid
+//! back to back, real-time clock, LHS-KMPC at T_update 0.1 s) must end with no lost sample, no
+//! deadline miss at the default deadline and no resident-memory growth over 1 MiB after the
+//! warm-up; and a deliberately slow controller must make the soak FAIL with a non-zero exit.
+//!
+//! Its own test binary: cargo runs test binaries one after the other, so the soak does not share
+//! the two cores with the other process-pair tests; its two tests take a lock so they do not
+//! share them with each other either.
+
+use kmpc_tests::{read_json, run_id, workspace_bin};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+use std::sync::Mutex;
+
+static CORES: Mutex<()> = Mutex::new(());
+
+fn soak(out: &Path, id: &str, extra: &[&str]) -> (Output, Value) {
+    let output = Command::new(workspace_bin("kmpc"))
+        .args(["soak", "--out"])
+        .arg(out)
+        .args(["--run-id", id])
+        .args(extra)
+        .output()
+        .expect("kmpc soak starts");
+    let dir = out.join(id);
+    let json = read_json(&dir.join("soak.json"));
+    (output, json)
+}
+
+#[test]
+fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
+    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempfile::tempdir().unwrap();
+    let id = run_id("soak");
+    let (output, report) = soak(out.path(), &id, &["--duration", "60s", "--warmup", "20s"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "soak failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(report["verdict"], "PASS", "{stdout}");
+    assert!(stdout.contains("kmpc soak: PASS"), "{stdout}");
+    assert_eq!(report["lost_samples"], 0);
+    assert_eq!(report["deadline_misses"], 0);
+    assert_eq!(report["settings"]["method"], "lhs-cr100");
+    assert_eq!(report["settings"]["deadline_ms"], 100.0);
+    for who in ["plant", "controller"] {
+        let rss = &report["rss"][who];
+        assert!(rss["baseline_kib"].as_u64().unwrap() > 0, "{who}: {rss}");
+        assert!(rss["growth_kib"].as_u64().unwrap() <= 1024, "{who}: {rss}");
+    }
+    // One long-lived pair flew every maneuver: both processes saw all of them.
+    let dir = out.path().join(&id);
+    let maneuvers = report["maneuvers"].as_u64().unwrap();
+    assert!(maneuvers >= 5, "{maneuvers} maneuvers in a minute");
+    let plant = read_json(&dir.join("plant.json"));
+    let controller = read_json(&dir.join("controller.json"));
+    assert_eq!(plant["maneuvers"], maneuvers);
+    assert_eq!(controller["maneuvers"], maneuvers);
+    assert_eq!(controller["deadline"]["misses"], 0);
+    // Per-maneuver results and the per-minute table are there.
+    let results = std::fs::read_to_string(dir.join("maneuver-results.csv")).unwrap();
+    assert_eq!(results.lines().count() as u64, maneuvers + 1);
+    let minutes = std::fs::read_to_string(dir.join("soak.csv")).unwrap();
+    assert!(minutes.lines().count() >= 2, "{minutes}");
+    assert!(dir.join("soak.svg").is_file());
+}
+
+#[test]
+fn a_slow_controller_fails_the_soak_with_its_deadline_misses() {
+    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempfile::tempdir().unwrap();
+    let id = run_id("soak-slow");
+    // Every 10th solve takes 150 ms longer: past the 100 ms deadline.
+    let slow = [
+        "--duration",
+        "8s",
+        "--warmup",
+        "2s",
+        "--inject-delay-ms",
+        "150",
+        "--inject-every",
+        "10",
+    ];
+    let (output, report) = soak(out.path(), &id, &slow);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(!output.status.success(), "a FAIL exits non-zero:\n{stdout}");
+    assert_eq!(report["verdict"], "FAIL");
+    let misses = report["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 1, "{report}");
+    let reasons = report["reasons"].to_string();
+    assert!(
+        reasons.contains(&format!("{misses} deadline misses")),
+        "{reasons}"
+    );
+    assert!(stdout.contains("kmpc soak: FAIL"), "{stdout}");
+}
