@@ -2,7 +2,8 @@
 //! (`PlantLoop::run`, `ControllerLoop::run`, the real code of both binaries) make no heap
 //! allocation of their own. A counting global allocator counts, per thread, the allocations made
 //! while that thread's loop runs; the two loops run in two threads linked over iceoryx2 as in the
-//! pair.
+//! pair, each flying two maneuvers back to back (the plant's `ManeuverSequence`, the
+//! controller's maneuver switch), so switching maneuvers is covered too.
 //!
 //! Two allocations are not ours and are pinned down exactly instead: iceoryx2 0.10's
 //! `Publisher::loan_uninit` allocates one `Rc` per published sample (its `ChunkMutSharedState`;
@@ -14,8 +15,8 @@ use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, SolveReport};
 use kmpc_controller::pair::{ControllerEnd, ControllerLoop, InjectedDelay};
-use kmpc_plant::maneuver::Maneuver;
 use kmpc_plant::pair::{Clock, PlantEnd, PlantLoop, PlantTiming};
+use kmpc_plant::sequence::ManeuverSequence;
 use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Side, Wake};
 use kmpc_shared::params::Params;
 use kmpc_shared::plan::Plan;
@@ -110,9 +111,16 @@ struct Counts {
     solves: u64,
     rows: u64,
     plant_steps: usize,
+    maneuvers: [u64; 2],
 }
 
-fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake: Wake) -> Counts {
+fn run_pair_in_threads(
+    tag: &str,
+    clock: Clock,
+    scenarios: [DoubleLaneChange; 2],
+    wake: Wake,
+) -> Counts {
+    let scenario = scenarios[0];
     let run_id = format!("noalloc-{tag}-{}", std::process::id());
     let config = MpcConfig::default();
     let params = Params::hmmwv();
@@ -143,22 +151,35 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
                 }),
                 200,
                 cycles_tx,
-            );
+            )
+            .with_scenario_config(scenario.config);
             SOLVER_ALLOCS.with(|c| c.set(0));
             let (end, allocs) = counting(|| lp.run());
             assert_eq!(end.unwrap(), ControllerEnd::PlantFinished);
             let (logged, written, _) = writer.finish();
             written.unwrap();
             assert_eq!(logged, lp.stats().solves, "every cycle was logged");
-            (allocs, SOLVER_ALLOCS.with(|c| c.get()), lp.stats().solves)
+            let s = lp.stats();
+            (
+                allocs,
+                SOLVER_ALLOCS.with(|c| c.get()),
+                s.solves,
+                s.maneuvers,
+            )
         });
         let plant = s.spawn(move || {
-            let maneuver = Maneuver::new(
-                Vehicle::new(params, TireKind::Ntf),
-                &scenario,
-                1e-3,
+            let sequence = ManeuverSequence {
+                scenarios: scenarios.to_vec(),
+                vehicle: Vehicle::new(params, TireKind::Ntf),
+                plant_dt: 1e-3,
                 t_update,
-            );
+                until_ns: None,
+            };
+            let (mut results_tx, results_rx) = ring(16);
+            let results = spawn_writer(results_rx, Vec::new(), Duration::from_millis(5), |v, r| {
+                v.push(*r);
+                Ok(())
+            });
             let (rows_tx, rows_rx) = ring(8192);
             let (events_tx, events_rx) = ring(1024);
             let rows = spawn_writer(rows_rx, 0u64, Duration::from_millis(5), |n, _| {
@@ -173,19 +194,41 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
                 peer_timeout: timeout,
                 record_every: 1,
             };
-            let mut lp = PlantLoop::new(endpoint, maneuver, t_update, timing, rows_tx, events_tx);
-            let (end, allocs) = counting(|| lp.run());
-            assert!(matches!(end.unwrap(), PlantEnd::Decided(_)));
+            let mut lp = PlantLoop::new(
+                endpoint,
+                sequence.first(),
+                t_update,
+                timing,
+                rows_tx,
+                events_tx,
+            );
+            let (end, allocs) = counting(|| {
+                let end = sequence.run(&mut lp, &mut results_tx);
+                lp.finish().map(|()| end)
+            });
+            let end = end.unwrap().unwrap();
+            assert!(matches!(end.last, PlantEnd::Decided(_)));
+            let (results, _, _) = results.finish();
+            assert_eq!(results.len(), 2, "one result per maneuver");
+            assert_eq!(
+                results.iter().map(|r| [r.l_obs1, r.u0]).collect::<Vec<_>>(),
+                scenarios.map(|s| [s.l_obs1, s.u0]).to_vec()
+            );
+            let steps: usize = results
+                .iter()
+                .map(|r| (r.t_end / 1e-3).round() as usize)
+                .sum();
             let (rows, written, dropped) = rows.finish();
             written.unwrap();
             assert_eq!(dropped, 0);
             events.finish().1.unwrap();
             // The states, and the final sample that stops the controller.
             let publishes = lp.stats().states_published + 1;
-            (allocs, publishes, rows, lp.steps_done())
+            (allocs, publishes, rows, steps, end.maneuvers)
         });
-        let (plant_loop, plant_publishes, rows, plant_steps) = plant.join().unwrap();
-        let (controller_loop, solver, solves) = controller.join().unwrap();
+        let (plant_loop, plant_publishes, rows, plant_steps, plant_maneuvers) =
+            plant.join().unwrap();
+        let (controller_loop, solver, solves, controller_maneuvers) = controller.join().unwrap();
         Counts {
             plant_loop,
             plant_publishes,
@@ -194,6 +237,7 @@ fn run_pair_in_threads(tag: &str, clock: Clock, scenario: DoubleLaneChange, wake
             solves,
             rows,
             plant_steps,
+            maneuvers: [plant_maneuvers, controller_maneuvers],
         }
     })
 }
@@ -205,9 +249,15 @@ fn assert_allocation_free(name: &str, c: &Counts) {
         c.plant_loop, c.plant_steps, c.plant_publishes, c.controller_loop, c.solves, c.solver
     );
     assert!(c.solves > 5 && c.plant_steps > 500, "{name}: the loops ran");
-    // Steps 0..=n are recorded; a time-limit verdict comes after integrating the last one.
+    assert_eq!(
+        c.maneuvers,
+        [2, 2],
+        "{name}: both loops flew both maneuvers"
+    );
+    // Steps 0..=n of each maneuver are recorded; a time-limit verdict comes after integrating
+    // the last one.
     assert!(
-        (c.plant_steps..=c.plant_steps + 1).contains(&(c.rows as usize)),
+        (c.plant_steps..=c.plant_steps + 2).contains(&(c.rows as usize)),
         "{name}: {} rows for {} steps",
         c.rows,
         c.plant_steps
@@ -233,7 +283,10 @@ fn lockstep_loops_allocate_nothing_but_the_iceoryx2_loans() {
     let counts = run_pair_in_threads(
         "lockstep",
         Clock::Lockstep,
-        DoubleLaneChange::new(30.0, 22.0),
+        [
+            DoubleLaneChange::new(30.0, 22.0),
+            DoubleLaneChange::new(25.0, 28.0),
+        ],
         Wake::Event,
     );
     assert_allocation_free("lockstep, event wake-ups", &counts);
@@ -241,7 +294,7 @@ fn lockstep_loops_allocate_nothing_but_the_iceoryx2_loans() {
 
 #[test]
 fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
-    // 1.5 s of wall clock: the maneuver ends on the (shortened) time limit.
+    // 2 x 1.5 s of wall clock: each maneuver ends on the (shortened) time limit.
     let config = ScenarioConfig {
         time_limit: 1.5,
         ..ScenarioConfig::default()
@@ -249,7 +302,10 @@ fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
     let counts = run_pair_in_threads(
         "real-time",
         Clock::RealTime,
-        DoubleLaneChange::with_config(30.0, 22.0, config),
+        [
+            DoubleLaneChange::with_config(30.0, 22.0, config),
+            DoubleLaneChange::with_config(25.0, 28.0, config),
+        ],
         Wake::Poll,
     );
     assert_allocation_free("real time, busy-poll", &counts);
