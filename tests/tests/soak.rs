@@ -1,7 +1,8 @@
 //! The CI soak: `kmpc soak --duration 60s` (one plant and one controller process flying the grid
 //! back to back, real-time clock, LHS-KMPC at T_update 0.1 s) must end with no lost sample, no
 //! deadline miss at the default deadline and no resident-memory growth over 1 MiB after the
-//! warm-up; and a deliberately slow controller must make the soak FAIL with a non-zero exit.
+//! warm-up; a deliberately slow controller must make the soak FAIL with a non-zero exit; Ctrl-C
+//! stops it and still leaves the report of what was done.
 //!
 //! Its own test binary: cargo runs test binaries one after the other, so the soak does not share
 //! the two cores with the other process-pair tests; its two tests take a lock so they do not
@@ -10,8 +11,9 @@
 use kmpc_tests::{read_json, run_id, workspace_bin};
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 static CORES: Mutex<()> = Mutex::new(());
 
@@ -96,4 +98,65 @@ fn a_slow_controller_fails_the_soak_with_its_deadline_misses() {
         "{reasons}"
     );
     assert!(stdout.contains("kmpc soak: FAIL"), "{stdout}");
+}
+
+#[test]
+fn ctrl_c_stops_the_soak_and_still_writes_its_report() {
+    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempfile::tempdir().unwrap();
+    let id = run_id("soak-ctrlc");
+    let mut soak = Command::new(workspace_bin("kmpc"))
+        .args([
+            "soak",
+            "--duration",
+            "10m",
+            "--warmup",
+            "2s",
+            "--run-id",
+            &id,
+            "--out",
+        ])
+        .arg(out.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let dir = out.path().join(&id);
+    // Wait until the plant runs (it creates its files), then give the first maneuver (6.7 s of
+    // plant time) 12 s; the files are buffered, so their lines do not show progress.
+    let start = Instant::now();
+    while !dir.join("maneuvers.csv").is_file() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the plant did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(12));
+    let kill = Command::new("kill")
+        .args(["-INT", &soak.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let stopped = Instant::now();
+    let status = soak.wait().unwrap();
+    assert!(stopped.elapsed() < Duration::from_secs(10), "slow to stop");
+    assert_eq!(status.code(), Some(130));
+    let report = read_json(&dir.join("soak.json"));
+    assert_eq!(report["interrupted"], true);
+    assert!(report["maneuvers"].as_u64().unwrap() >= 1, "{report}");
+    assert!(report["cycles"].as_u64().unwrap() >= 60, "{report}");
+    assert_eq!(report["lost_samples"], 0);
+    assert!(matches!(report["verdict"].as_str(), Some("PASS" | "FAIL")));
+    assert_eq!(read_json(&dir.join("plant.json"))["interrupted"], true);
+    assert_eq!(
+        read_json(&dir.join("controller.json"))["end"],
+        "interrupted"
+    );
+    let minutes = std::fs::read_to_string(dir.join("soak.csv")).unwrap();
+    assert_eq!(
+        minutes.lines().count(),
+        2,
+        "one (partial) minute: {minutes}"
+    );
 }
