@@ -34,11 +34,19 @@ pub struct Consumer<T> {
     ring: Arc<Ring<T>>,
 }
 
-/// A ring holding up to `capacity` records (at least 1), allocated here once.
+/// A ring holding up to `capacity` records (at least 1), allocated here once and prefaulted:
+/// every slot is written, so all its pages are resident from the start. Without that, a large
+/// ring filled slowly (the soak's trajectory ring: 8192 rows at 10 rows/s) touches new pages for
+/// its first 13 minutes and the process's resident memory grows by about 47 KiB a minute.
 pub fn ring<T: Copy + Send>(capacity: usize) -> (Producer<T>, Consumer<T>) {
-    let slots = (0..capacity.max(1))
+    let slots: Box<[UnsafeCell<MaybeUninit<T>>]> = (0..capacity.max(1))
         .map(|_| UnsafeCell::new(MaybeUninit::uninit()))
         .collect();
+    for slot in slots.iter() {
+        // SAFETY: the slot is ours alone here; a zeroed MaybeUninit is a valid value of it.
+        // Volatile, so the write that faults the page in is not optimised away.
+        unsafe { std::ptr::write_volatile(slot.get(), MaybeUninit::zeroed()) };
+    }
     let ring = Arc::new(Ring {
         slots,
         head: AtomicUsize::new(0),

@@ -175,7 +175,10 @@ pub fn keep_core_awake(core: usize) -> Result<(), String> {
                 if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0 {
                     Ok(())
                 } else {
-                    Err(format!("sched_setscheduler(SCHED_IDLE) failed: {}", os_error()))
+                    Err(format!(
+                        "sched_setscheduler(SCHED_IDLE) failed: {}",
+                        os_error()
+                    ))
                 }
             });
             let ok = set_up.is_ok();

@@ -27,7 +27,9 @@ fn spinner_is_pinned_and_idle_class() {
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     let size = std::mem::size_of::<libc::cpu_set_t>();
     assert_eq!(unsafe { libc::sched_getaffinity(tid, size, &mut set) }, 0);
-    let cpus: Vec<usize> = (0..64).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect();
+    let cpus: Vec<usize> = (0..64)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect();
     assert_eq!(cpus, vec![0], "the spinner runs on core 0 only");
     // This (test) thread keeps its own scheduling class.
     assert_eq!(unsafe { libc::sched_getscheduler(0) }, libc::SCHED_OTHER);

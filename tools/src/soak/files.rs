@@ -39,6 +39,36 @@ pub struct SoakReport {
     pub pass: bool,
 }
 
+/// Lost and rejected samples as the processes' validation counted them (`plan_validation` in
+/// `plant.json`, `state_validation` in `controller.json`; zeros from a build without them).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+struct ProcessCounts {
+    /// States lost in sequence gaps, seen by the controller.
+    states_lost: u64,
+    /// States rejected by the controller.
+    states_rejected: u64,
+    /// Plans lost in sequence gaps, seen by the plant.
+    plans_lost: u64,
+    /// Plans rejected by the plant.
+    plans_rejected: u64,
+    /// True when both reports had the counters.
+    reported: bool,
+}
+
+impl ProcessCounts {
+    fn read(plant: &Value, controller: &Value) -> Self {
+        let (p, c) = (&plant["plan_validation"], &controller["state_validation"]);
+        let n = |v: &Value| v.as_u64().unwrap_or(0);
+        Self {
+            states_lost: n(&c["lost"]),
+            states_rejected: n(&c["rejected"]),
+            plans_lost: n(&p["lost"]),
+            plans_rejected: n(&p["rejected"]),
+            reported: p.is_object() && c.is_object(),
+        }
+    }
+}
+
 /// Each maneuver's verdict with its cycles, misses and worst response time.
 fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
     let mut per: Vec<(u64, u64, u64)> = vec![(0, 0, 0); maneuvers.len()];
@@ -135,7 +165,11 @@ impl Soak<'_> {
             &maneuvers,
             self.rss,
         );
-        let lost: u64 = minutes.iter().map(|m| m.lost).sum();
+        let plant = read_json(&dir.join("plant.json")).unwrap_or(Value::Null);
+        let controller = read_json(&dir.join("controller.json")).unwrap_or(Value::Null);
+        let lost_in_records: u64 = minutes.iter().map(|m| m.lost).sum();
+        let counted = ProcessCounts::read(&plant, &controller);
+        let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
         let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
         let done: Vec<&ManeuverRow> = maneuvers
@@ -144,8 +178,6 @@ impl Soak<'_> {
             .collect();
         let successes = done.iter().filter(|m| m.passed).count();
         let rate = successes as f64 / done.len().max(1) as f64;
-        let plant = read_json(&dir.join("plant.json")).unwrap_or(Value::Null);
-        let controller = read_json(&dir.join("controller.json")).unwrap_or(Value::Null);
 
         write_csv(
             &dir.join("soak.csv"),
@@ -207,6 +239,9 @@ impl Soak<'_> {
             "cycles": cycles.len(),
             "deadline_misses": misses,
             "lost_samples": lost,
+            "lost_states_in_records": lost_in_records,
+            "rejected_samples": counted.states_rejected + counted.plans_rejected,
+            "validation": counted,
             "plans_stale": plant["plans_stale"],
             "skipped_states": controller["skipped_states"],
             "plant_step_overruns": plant["step_overruns"],
@@ -230,13 +265,14 @@ impl Soak<'_> {
         )?;
         let text = format!(
             "kmpc soak: {method}, {:.0} s{}: {} maneuvers, {successes} passed ({:.1} %), {} cycles, \
-             {misses} deadline misses, {lost} lost samples\n  resident memory after the {:.0} s \
+             {misses} deadline misses, {lost} lost samples, {} rejected\n  resident memory after the {:.0} s \
              warm-up: plant +{} KiB, controller +{} KiB; response p99 drift {:.2}x",
             self.elapsed_s,
             if self.interrupted { " (interrupted)" } else { "" },
             done.len(),
             rate * 100.0,
             cycles.len(),
+            counted.states_rejected + counted.plans_rejected,
             self.criteria.warmup_s,
             verdict.rss[0].growth_kib,
             verdict.rss[1].growth_kib,

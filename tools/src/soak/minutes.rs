@@ -23,8 +23,9 @@ pub struct MinuteRow {
     pub deadline_misses: u64,
     /// States the controller never received.
     pub lost: u64,
-    /// Rejected samples (the processes' validation counters; 0 where the records have none).
-    pub rejected: u64,
+    /// Rejected samples in the minute: `None` (an empty cell) while the processes count
+    /// rejections only as totals (`validation` in `soak.json`), not per record.
+    pub rejected: Option<u64>,
     /// IPC one way (state) p50 / p99 / max [ms].
     pub ipc_ms: [f64; 3],
     /// End to end (state published -> plan at the plant) p50 / p99 / max [ms].
@@ -119,7 +120,7 @@ pub fn per_minute(
             cycles: b.cycles,
             deadline_misses: b.misses,
             lost: b.lost,
-            rejected: 0,
+            rejected: None,
             ipc_ms: percentiles_ms(&b.ipc),
             end_to_end_ms: percentiles_ms(&b.end_to_end),
             solve_ms: percentiles_ms(&b.solve),
@@ -148,7 +149,7 @@ impl MinuteRow {
             self.cycles,
             self.deadline_misses,
             self.lost,
-            self.rejected,
+            self.rejected.map_or(String::new(), |r| r.to_string()),
             ms(&self.ipc_ms),
             ms(&self.end_to_end_ms),
             ms(&self.solve_ms),
