@@ -154,6 +154,17 @@ impl Watchdog {
         self.lane = None;
     }
 
+    /// A new maneuver starts (plant time restarts at 0 with the initial plan, as at start-up):
+    /// an interval in progress is listed as it is, without an end (the maneuver ended it).
+    pub fn new_maneuver(&mut self) {
+        if let Some(i) = self.current.take() {
+            self.push(i);
+        }
+        self.last_valid = 0.0;
+        self.rejected_since_valid = false;
+        self.lane = None;
+    }
+
     /// A plan was rejected (it counts as missing).
     pub fn plan_rejected(&mut self) {
         self.rejected_since_valid = true;

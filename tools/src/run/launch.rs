@@ -90,6 +90,18 @@ pub fn run_pair(
     controller_args: &[String],
     restarts: u32,
 ) -> Result<PairExit> {
+    run_pair_watched(programs, plant_args, controller_args, restarts, &mut |_| {})
+}
+
+/// [`run_pair`], calling `watch([plant pid, controller pid])` about every 10 ms while both
+/// run (`kmpc soak` samples their resident memory from it).
+pub fn run_pair_watched(
+    programs: &Programs,
+    plant_args: &[String],
+    controller_args: &[String],
+    restarts: u32,
+    watch: &mut dyn FnMut([u32; 2]),
+) -> Result<PairExit> {
     let spawn = |(program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str| {
         Command::new(program)
             .args(lead)
@@ -144,6 +156,9 @@ pub fn run_pair(
         }
         if status.iter().all(Option::is_some) {
             break;
+        }
+        if status.iter().all(Option::is_none) {
+            watch([plant.id(), controller.id()]);
         }
         let failed = status[0].is_some_and(|s| !s.success())
             || (!crashed && status[1].is_some_and(|s| !s.success()));
