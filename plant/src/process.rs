@@ -417,8 +417,9 @@ fn watchdog_report(
             .iter()
             .filter(|i| i.fallback_start.is_some())
             .count() as u64,
-        time_tripped_s: intervals.iter().map(tripped).sum(),
-        time_in_fallback_s: intervals.iter().map(fallback).sum(),
+        // `+ 0.0`: the sum of no f64 is -0.0, which would print as "-0.000 s".
+        time_tripped_s: intervals.iter().map(tripped).sum::<f64>() + 0.0,
+        time_in_fallback_s: intervals.iter().map(fallback).sum::<f64>() + 0.0,
         intervals,
         unlisted,
     }
