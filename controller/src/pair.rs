@@ -301,6 +301,10 @@ impl ControllerLoop {
                 plan.flags |= PlanSample::DEADLINE_MISSED;
             }
             self.endpoint.publish(plan)?;
+            // The plant publishes a state every T_update of its wall clock.
+            let period_ns = (self.t_update * 1e9) as u64;
+            self.endpoint
+                .expect_next_at(state.published_ns + period_ns, period_ns);
             self.sequence += 1;
 
             let s = &mut self.stats;

@@ -40,20 +40,49 @@ pub const SUBSCRIBER_BUFFER: usize = 8;
 /// its slot until iceoryx2 sees its node dead (its parent must have reaped it).
 pub const DEAD_NODE_GRACE: Duration = Duration::from_secs(1);
 
-/// How a receiver waits for the next sample.
+/// How a receiver waits for the next sample. Figures: one way, across the two cores, quiet
+/// machine, `kmpc bench-ipc --fifo 80 --keep-awake` (see the README's IPC section).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Wake {
-    /// Sleep on the iceoryx2 event the sender notifies after each sample (one way p50 about
-    /// 30 us, p99 50-80 us across the two cores of this loaded machine, `kmpc bench-ipc`; the
-    /// core is free while waiting).
+    /// Sleep on the iceoryx2 event the sender notifies after each sample; the core is free
+    /// while waiting. p99 about 35 us at a 1 ms rhythm, but about 110 us at the pair's 100 ms
+    /// rhythm: after a long sleep both processes run cold (the sender's publish alone takes
+    /// about 40 us instead of 4 us).
     Event,
-    /// Spin on the subscriber, no notification (one way p50 about 4 us, p99 about 7 us here;
-    /// burns the whole core: under SCHED_FIFO the kernel's real-time throttling stalls a thread
-    /// that spins more than 0.95 s per second for about 50 ms, so use it without SCHED_FIFO or
-    /// only for short runs).
+    /// Spin on the subscriber, no notification (p99 about 10 us; burns the whole core: under
+    /// SCHED_FIFO the kernel's real-time throttling stalls a thread that spins more than 0.95 s
+    /// per second for about 50 ms, so use it without SCHED_FIFO or only for short runs).
     Poll,
+    /// Sleep on the event like `event` until shortly before the next sample is due (the
+    /// receiver says when, `Endpoint::expect_next_at`), then spin on the subscriber like `poll`
+    /// until it arrives or the spin window closes; samples are notified as with `event`, so an
+    /// early or late sample still wakes the receiver. Poll-like latency for a spin of at most
+    /// 5 ms before and 1 ms after the due time per sample (6 % of a 100 ms period;
+    /// both are capped at a quarter of the period, so at periods under about 16 ms the window
+    /// opens too late for the event's tick-grained timeout and `hybrid` acts like `event`).
+    Hybrid,
 }
+
+impl Wake {
+    /// The command-line name (`event`, `poll`, `hybrid`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Wake::Event => "event",
+            Wake::Poll => "poll",
+            Wake::Hybrid => "hybrid",
+        }
+    }
+}
+
+/// [`Wake::Hybrid`]: how long before the due time of the next sample the receiver starts to spin.
+/// The event's timed wait is a socket timeout, counted in kernel ticks (4 ms at this kernel's
+/// `CONFIG_HZ=250`), so it may wake up to a tick late: the spin starts more than a tick early.
+pub const HYBRID_SPIN_BEFORE: Duration = Duration::from_millis(5);
+
+/// [`Wake::Hybrid`]: how long after the due time the receiver gives up spinning and sleeps on the
+/// event again (a late sample still wakes it).
+pub const HYBRID_SPIN_AFTER: Duration = Duration::from_millis(1);
 
 /// Which side of the pair an endpoint is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -168,6 +197,8 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     subscriber: Subscriber<ipc::Service, In, ()>,
     listener: Listener<ipc::Service>,
     wake: Wake,
+    // [`Wake::Hybrid`]: the spin window `[from, until)` [monotonic ns] of the next wait.
+    spin_window: std::cell::Cell<Option<(u64, u64)>>,
     // The publisher of the last received sample: a new one starts a new sequence stream.
     last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
@@ -405,6 +436,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             subscriber,
             listener,
             wake,
+            spin_window: std::cell::Cell::new(None),
             last_origin: std::cell::Cell::new(None),
             _out_service: out_service,
             _in_service: in_service,
@@ -413,13 +445,13 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         })
     }
 
-    /// Publishes `sample` and (with [`Wake::Event`]) notifies the peer. No allocation of ours; iceoryx2 0.10's
+    /// Publishes `sample` and (unless [`Wake::Poll`]) notifies the peer. No allocation of ours; iceoryx2 0.10's
     /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
     /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
         let slot = self.publisher.loan_uninit().map_err(IpcError::Loan)?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
-        if self.wake == Wake::Event {
+        if self.wake != Wake::Poll {
             self.notifier.notify().map_err(IpcError::Notify)?;
         }
         Ok(())
@@ -480,11 +512,23 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         self._in_service.dynamic_config().number_of_publishers()
     }
 
+    /// [`Wake::Hybrid`]: the next sample is due at `due_ns` (monotonic clock), one `period_ns`
+    /// after the last, so the next wait spins from [`HYBRID_SPIN_BEFORE`] before it to
+    /// [`HYBRID_SPIN_AFTER`] after it, each at most a quarter of the period. A received sample
+    /// clears the window. Ignored by the other modes.
+    pub fn expect_next_at(&self, due_ns: u64, period_ns: u64) {
+        let before = (HYBRID_SPIN_BEFORE.as_nanos() as u64).min(period_ns / 4);
+        let after = (HYBRID_SPIN_AFTER.as_nanos() as u64).min(period_ns / 4);
+        self.spin_window
+            .set(Some((due_ns.saturating_sub(before), due_ns + after)));
+    }
+
     /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
     /// sleeps on the peer's notifications; the event is level-triggered, so its pending
     /// notifications are drained before the subscriber is, and a sample that arrives meanwhile
-    /// still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber. Returns early
-    /// on SIGINT/SIGTERM.
+    /// still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber; with
+    /// [`Wake::Hybrid`] it sleeps outside and spins inside the window set by
+    /// [`Endpoint::expect_next_at`]. Returns early on SIGINT/SIGTERM.
     pub fn wait_latest(&self, timeout: Duration) -> Result<Received<In>, IpcError> {
         self.wait_accepted(timeout, &mut |_, _| true)
     }
@@ -498,37 +542,53 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         accept: &mut impl FnMut(&In, bool) -> bool,
     ) -> Result<Received<In>, IpcError> {
         let start = monotonic_ns();
-        let timeout_ns = timeout.as_nanos() as u64;
+        let deadline = start + timeout.as_nanos() as u64;
         // Wake-up slices short enough to notice a termination request promptly.
-        let slice = Duration::from_millis(20);
+        let slice = Duration::from_millis(20).as_nanos() as u64;
         loop {
             if termination_requested() {
                 return Ok(Received::Terminated);
             }
-            if self.wake == Wake::Event {
+            if self.wake != Wake::Poll {
                 interruptible(self.listener.try_wait(|_| {}))?;
             }
             if let Some((sample, skipped)) = self.try_receive_accepted(accept)? {
+                self.spin_window.set(None);
                 return Ok(Received::Sample(sample, skipped));
             }
-            let waited = monotonic_ns() - start;
-            if waited >= timeout_ns {
+            let now = monotonic_ns();
+            if now >= deadline {
                 return Ok(Received::Timeout);
             }
-            match self.wake {
-                Wake::Event => {
-                    let left = Duration::from_nanos(timeout_ns - waited).min(slice);
-                    interruptible(self.listener.timed_wait(|_| {}, left))?;
+            let window = match self.wake {
+                Wake::Hybrid => self.spin_window.get(),
+                _ => None,
+            };
+            match (self.wake, window) {
+                (Wake::Poll, _) => self.spin_until(deadline),
+                (Wake::Hybrid, Some((from, until))) if now >= from && now < until => {
+                    self.spin_until(until.min(deadline))
                 }
-                Wake::Poll => {
-                    while !self.subscriber.has_samples().unwrap_or(true)
-                        && monotonic_ns() - start < timeout_ns
-                        && !termination_requested()
-                    {
-                        std::hint::spin_loop();
-                    }
+                (_, window) => {
+                    // Sleep on the event, at most until the spin window opens.
+                    let wake_at = match window {
+                        Some((from, _)) if from > now => from.min(deadline),
+                        _ => deadline,
+                    };
+                    let sleep = Duration::from_nanos((wake_at - now).min(slice));
+                    interruptible(self.listener.timed_wait(|_| {}, sleep))?;
                 }
             }
+        }
+    }
+
+    /// Spins on the subscriber until it has a sample, `until_ns` or a termination request.
+    fn spin_until(&self, until_ns: u64) {
+        while !self.subscriber.has_samples().unwrap_or(true)
+            && monotonic_ns() < until_ns
+            && !termination_requested()
+        {
+            std::hint::spin_loop();
         }
     }
 

@@ -29,8 +29,10 @@ pub struct PairArgs {
     /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
-    /// How the process waits for the peer's samples: `event` (iceoryx2 event, sleeps) or `poll`
-    /// (spins; see `kmpc run --help` for its cost under SCHED_FIFO on 2 cores).
+    /// How the process waits for the peer's samples: `event` (iceoryx2 event, sleeps), `poll`
+    /// (spins; see `kmpc run --help` for its cost under SCHED_FIFO on 2 cores) or `hybrid`
+    /// (the controller sleeps on the event until shortly before the next state is due, then
+    /// spins).
     #[arg(long, value_enum, default_value = "event")]
     pub wake: Wake,
     /// Core to pin the control loop to (the plant's default is 0, the controller's 1).

@@ -1,7 +1,8 @@
 //! `kmpc bench-ipc`: one-way latency of the pair's iceoryx2 link between two processes on two
 //! cores, for each wake-up mode. The parent plays the plant (publishes a state sample every
-//! period), a child `kmpc bench-ipc --echo` plays the controller (answers each at once, stamping
-//! when it received it). Both use the pair's own link (`kmpc_shared::ipc`).
+//! period, waking every step in between like the plant does), a child `kmpc bench-ipc --echo`
+//! plays the controller (answers each at once, stamping when it received it). Both use the pair's
+//! own link (`kmpc_shared::ipc`).
 
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
@@ -19,8 +20,13 @@ use std::time::Duration;
 /// Options of `kmpc bench-ipc`.
 #[derive(Debug, Args)]
 pub struct BenchIpcArgs {
-    /// Wake-up modes to measure, one after the other (`event`, `poll`).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "event,poll")]
+    /// Wake-up modes to measure, one after the other (`event`, `hybrid`, `poll`).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "event,hybrid,poll"
+    )]
     pub wake: Vec<Wake>,
     /// Samples per mode.
     #[arg(long, default_value_t = 5000)]
@@ -28,6 +34,11 @@ pub struct BenchIpcArgs {
     /// Period between samples [us] (the plant's rhythm; 0 = back to back).
     #[arg(long, default_value_t = 1000)]
     pub period_us: u64,
+    /// The sender wakes every step [us] between samples, as the plant does for its 1 ms
+    /// integration step (0 or at least the period: it sleeps through the period). A sender that
+    /// sleeps through a long period publishes cold (about 40 us instead of 4 us per sample).
+    #[arg(long, default_value_t = 1000)]
+    pub sender_step_us: u64,
     /// Core of the sending process.
     #[arg(long, default_value_t = 0)]
     pub sender_core: usize,
@@ -82,6 +93,8 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
         reply.state_received_ns = received;
         reply.published_ns = monotonic_ns();
         endpoint.publish(reply)?;
+        let period_ns = args.period_us * 1000;
+        endpoint.expect_next_at(state.published_ns + period_ns, period_ns);
     }
 }
 
@@ -92,8 +105,9 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
     let me = std::env::current_exe().context("cannot find the kmpc executable")?;
     let mut cmd = Command::new(me);
     cmd.args(["bench-ipc", "--echo", "--run-id", &run_id, "--wake"])
-        .arg(format!("{wake:?}").to_lowercase())
-        .args(["--echo-core", &args.echo_core.to_string()]);
+        .arg(wake.name())
+        .args(["--echo-core", &args.echo_core.to_string()])
+        .args(["--period-us", &args.period_us.to_string()]);
     if let Some(p) = args.fifo {
         cmd.args(["--fifo", &p.to_string()]);
     }
@@ -111,8 +125,18 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
             LatencyHistogram::new("round_trip"),
         ];
         let period = args.period_us * 1000;
+        let step = match args.sender_step_us * 1000 {
+            0 => period.max(1),
+            s => s.min(period.max(1)),
+        };
         let mut next = monotonic_ns() + period;
         for seq in 0..args.samples {
+            // Wake every step up to the sample's time, like the plant's integration loop.
+            let mut tick = next - period + step;
+            while tick < next {
+                sleep_until_ns(tick, 0);
+                tick += step;
+            }
             sleep_until_ns(next, 0);
             next += period;
             let published = monotonic_ns();
@@ -169,9 +193,9 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     );
     for &wake in &args.wake {
         let hists = measure(args, wake)?;
-        let name = format!("{wake:?}").to_lowercase();
+        let name = wake.name();
         let refs: Vec<&LatencyHistogram> = hists.iter().collect();
-        write_histogram_files(&args.out, &name, &refs)
+        write_histogram_files(&args.out, name, &refs)
             .with_context(|| format!("cannot write histograms to {}", args.out.display()))?;
         for h in &hists {
             let s = h.summary();
@@ -185,6 +209,8 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     let report = serde_json::json!({
         "samples": args.samples,
         "period_us": args.period_us,
+        "sender_step_us": args.sender_step_us,
+        "keep_awake": args.keep_awake,
         "sender_core": args.sender_core,
         "echo_core": args.echo_core,
         "fifo": args.fifo,

@@ -193,11 +193,7 @@ pub(crate) fn pair_arguments(
         "--scenario".into(),
         scenario.into(),
         "--wake".into(),
-        match args.wake {
-            Wake::Event => "event",
-            Wake::Poll => "poll",
-        }
-        .into(),
+        args.wake.name().into(),
     ];
     let mut opt = |flag: &str, value: Option<String>| {
         if let Some(v) = value {
@@ -272,7 +268,7 @@ pub(crate) fn settings_json(
         "run_id": run_id,
         "method": args.method.to_string(),
         "clock": match args.clock { Clock::Lockstep => "lockstep", Clock::RealTime => "real-time" },
-        "wake": match args.wake { Wake::Event => "event", Wake::Poll => "poll" },
+        "wake": args.wake.name(),
         "t_update": config.ocp.t_update,
         "deadline_ms": args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3),
         "plant_core": (!args.no_pin).then_some(args.plant_core),
