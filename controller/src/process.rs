@@ -13,7 +13,7 @@ use kmpc_shared::rt::{install_termination_handler, RtStatus};
 use kmpc_shared::sample_check::ValidationReport;
 use serde::Serialize;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{LineWriter, Write};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -51,6 +51,19 @@ pub struct ControllerArgs {
     /// for this long [ms]. Must exceed T_update.
     #[arg(long, value_name = "MS", default_value_t = 1000.0)]
     pub plant_silence_ms: f64,
+    /// Which start of the controller within one run this is: 0 for the first, N for the N-th
+    /// restart (`kmpc run --restart-controller` passes it). A restart writes its cycles to
+    /// `controller-cycles-restart-N.csv`, so the rows of the instance it replaces survive.
+    #[arg(long, default_value_t = 0)]
+    pub instance: u32,
+}
+
+/// The per-cycle file of controller instance `instance` (see [`ControllerArgs::instance`]).
+pub fn cycles_file_name(instance: u32) -> String {
+    match instance {
+        0 => "controller-cycles.csv".to_string(),
+        n => format!("controller-cycles-restart-{n}.csv"),
+    }
 }
 
 /// The deadline-miss report.
@@ -81,6 +94,9 @@ pub struct ControllerReport {
     pub label: String,
     /// How it waited for states.
     pub wake: Wake,
+    /// Which start of the controller within the run wrote this report (0: the first; a
+    /// controller killed by a signal writes none).
+    pub instance: u32,
     /// How the loop ended.
     pub end: ControllerEnd,
     /// Solves per status.
@@ -169,7 +185,7 @@ fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ControllerPr
 pub const CYCLES_HEADER: &str =
     "maneuver,cycle,published_ns,t,ipc_ns,solve_ns,response_ns,status,iterations,missed,skipped";
 
-fn write_cycle(w: &mut BufWriter<File>, c: &CycleRecord) -> std::io::Result<()> {
+fn write_cycle(w: &mut LineWriter<File>, c: &CycleRecord) -> std::io::Result<()> {
     writeln!(
         w,
         "{},{},{},{},{},{},{},{},{},{},{}",
@@ -239,8 +255,10 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     install_termination_handler();
 
-    let cycles_path = dir.join("controller-cycles.csv");
-    let mut cycles = BufWriter::new(File::create(&cycles_path).map_err(io_err(&cycles_path))?);
+    let cycles_path = dir.join(cycles_file_name(args.instance));
+    // Line-buffered (one write per cycle, by the writer thread): a controller killed by a
+    // signal leaves every cycle it finished in the file.
+    let mut cycles = LineWriter::new(File::create(&cycles_path).map_err(io_err(&cycles_path))?);
     writeln!(cycles, "{CYCLES_HEADER}").map_err(io_err(&cycles_path))?;
     let (cycles_tx, cycles_rx) = ring(1024);
     let writer = spawn_writer(cycles_rx, cycles, Duration::from_millis(10), write_cycle);
@@ -299,6 +317,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         method: args.method.to_string(),
         label: args.method.label(),
         wake: args.pair.wake,
+        instance: args.instance,
         end,
         optimal: s.statuses[0],
         inaccurate: s.statuses[1],

@@ -345,6 +345,10 @@ impl PlantLoop {
             if let Some(v) = verdict.or_else(|| self.maneuver.advance()) {
                 return Ok(PlantEnd::Decided(v));
             }
+            if self.clock == Clock::RealTime && self.maneuver.is_update_step() {
+                // The next step publishes: loan its slot now, a step ahead of the state.
+                self.endpoint.loan_ahead()?;
+            }
         }
     }
 

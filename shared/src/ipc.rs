@@ -27,9 +27,11 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 use std::fmt::Debug;
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 /// Samples a subscriber buffers before the oldest is overwritten.
@@ -192,6 +194,8 @@ fn interruptible(result: Result<u64, ListenerWaitError>) -> Result<(), IpcError>
 /// One side of the link: publishes `Out`, receives `In`.
 pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + 'static>
 {
+    // A slot loaned ahead of its publication (`Endpoint::loan_ahead`).
+    loaned: std::cell::Cell<Option<SampleMutUninit<ipc::Service, MaybeUninit<Out>, ()>>>,
     publisher: Publisher<ipc::Service, Out, ()>,
     notifier: Notifier<ipc::Service>,
     subscriber: Subscriber<ipc::Service, In, ()>,
@@ -306,6 +310,27 @@ impl Claim<'_> {
     }
 }
 
+/// Calls `ready` every 2 ms until it yields a value; `missing()` after `deadline_ns` (monotonic
+/// clock) or on a termination request. For start-up only (it sleeps).
+fn poll_until<T>(
+    deadline_ns: u64,
+    missing: &impl Fn() -> IpcError,
+    mut ready: impl FnMut() -> Result<Option<T>, IpcError>,
+) -> Result<T, IpcError> {
+    loop {
+        if termination_requested() {
+            return Err(missing());
+        }
+        if let Some(value) = ready()? {
+            return Ok(value);
+        }
+        if monotonic_ns() > deadline_ns {
+            return Err(missing());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy + 'static>
     Endpoint<In, Out>
 {
@@ -371,24 +396,14 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
 
         let in_name = service_name(run_id, in_topic);
         let in_event_name = service_name(run_id, &format!("{in_topic}-ready"));
-        let start = monotonic_ns();
-        let expired = || monotonic_ns() - start > timeout.as_nanos() as u64;
-        let poll = Duration::from_millis(2);
-        let (in_service, in_event) = loop {
-            if termination_requested() {
-                return Err(missing());
-            }
-            if let Some(s) = pubsub::<In>(&node, &in_name, false)? {
+        let deadline = monotonic_ns() + timeout.as_nanos() as u64;
+        let (in_service, in_event) = poll_until(deadline, &missing, || {
+            Ok(match pubsub::<In>(&node, &in_name, false)? {
                 // The peer creates its event service right after its pub-sub service.
-                if let Some(e) = event(&node, &in_event_name, false)? {
-                    break (s, e);
-                }
-            }
-            if expired() {
-                return Err(missing());
-            }
-            std::thread::sleep(poll);
-        };
+                Some(s) => event(&node, &in_event_name, false)?.map(|e| (s, e)),
+                None => None,
+            })
+        })?;
         let subscriber = claim.port(
             &in_name,
             "subscriber",
@@ -408,15 +423,12 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             |e| matches!(e, ListenerFull::ExceedsMaxSupportedListeners),
             || in_event.listener_builder().create(),
         )?;
-        while out_service.dynamic_config().number_of_subscribers() < 1
-            || in_service.dynamic_config().number_of_publishers() < 1
-            || out_event.dynamic_config().number_of_listeners() < 1
-        {
-            if expired() || termination_requested() {
-                return Err(missing());
-            }
-            std::thread::sleep(poll);
-        }
+        poll_until(deadline, &missing, || {
+            Ok((out_service.dynamic_config().number_of_subscribers() >= 1
+                && in_service.dynamic_config().number_of_publishers() >= 1
+                && out_event.dynamic_config().number_of_listeners() >= 1)
+                .then_some(()))
+        })?;
         // Establish both connections now: the first send or receive would otherwise map the
         // peer's segment (and allocate) inside the control loop.
         publisher
@@ -431,6 +443,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             .notify()
             .map_err(setup(format!("connect notifier on {out_event_name}")))?;
         Ok(Self {
+            loaned: std::cell::Cell::new(None),
             publisher,
             notifier,
             subscriber,
@@ -449,11 +462,27 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
     /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
-        let slot = self.publisher.loan_uninit().map_err(IpcError::Loan)?;
+        let slot = match self.loaned.take() {
+            Some(slot) => slot,
+            None => self.publisher.loan_uninit().map_err(IpcError::Loan)?,
+        };
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
         if self.wake != Wake::Poll {
             self.notifier.notify().map_err(IpcError::Notify)?;
         }
+        Ok(())
+    }
+
+    /// Loans the slot of the next publication now, off its critical path ([`Endpoint::publish`]
+    /// then fills and sends it). A publisher that last ran 100 ms ago runs cold: its loan alone
+    /// took 13 us instead of 2 us (`kmpc bench-ipc --period-us 100000`), and a loan a step
+    /// early also warms the publisher's state for the send. No-op while a slot is loaned.
+    pub fn loan_ahead(&self) -> Result<(), IpcError> {
+        let slot = match self.loaned.take() {
+            Some(slot) => slot,
+            None => self.publisher.loan_uninit().map_err(IpcError::Loan)?,
+        };
+        self.loaned.set(Some(slot));
         Ok(())
     }
 
@@ -525,8 +554,8 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
 
     /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
     /// sleeps on the peer's notifications; the event is level-triggered, so its pending
-    /// notifications are drained before the subscriber is, and a sample that arrives meanwhile
-    /// still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber; with
+    /// notifications are drained before it sleeps, with one more look at the subscriber after
+    /// the drain, and a sample that arrives meanwhile still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber; with
     /// [`Wake::Hybrid`] it sleeps outside and spins inside the window set by
     /// [`Endpoint::expect_next_at`]. Returns early on SIGINT/SIGTERM.
     pub fn wait_latest(&self, timeout: Duration) -> Result<Received<In>, IpcError> {
@@ -549,10 +578,16 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             if termination_requested() {
                 return Ok(Received::Terminated);
             }
-            if self.wake != Wake::Poll {
+            // Look first: a sample found by a spin or after an event wake-up is returned without
+            // another system call. Only before sleeping are the pending notifications drained,
+            // and then the subscriber is looked at again, because the drain may have consumed
+            // the notification of a sample that came after the first look.
+            let mut found = self.try_receive_accepted(accept)?;
+            if found.is_none() && self.wake != Wake::Poll {
                 interruptible(self.listener.try_wait(|_| {}))?;
+                found = self.try_receive_accepted(accept)?;
             }
-            if let Some((sample, skipped)) = self.try_receive_accepted(accept)? {
+            if let Some((sample, skipped)) = found {
                 self.spin_window.set(None);
                 return Ok(Received::Sample(sample, skipped));
             }

@@ -311,6 +311,24 @@ fn kmpc_run_reports_a_killed_controller_and_restarts_it() {
     println!("kmpc run: {}", err.trim());
     assert_eq!(report["settings"]["controller_crashed"], false);
     assert_eq!(report["controller"]["end"], "plant_finished");
+    assert_eq!(
+        report["controller"]["instance"], 1,
+        "the restart wrote the report"
+    );
+    // Each instance kept its own cycles: the killed one's rows were not overwritten.
+    for (file, what) in [
+        ("controller-cycles.csv", "the killed controller"),
+        (
+            "controller-cycles-restart-1.csv",
+            "the restarted controller",
+        ),
+    ] {
+        let text = std::fs::read_to_string(out.join(&id).join(file)).unwrap();
+        assert!(
+            text.lines().count() > 2,
+            "{what} left {file} with no cycles"
+        );
+    }
     assert_on_road_or_explained(&out.join(&id));
 }
 

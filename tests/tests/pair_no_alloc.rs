@@ -294,21 +294,36 @@ fn lockstep_loops_allocate_nothing_but_the_iceoryx2_loans() {
     assert_allocation_free("lockstep, event wake-ups", &counts);
 }
 
-#[test]
-fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
-    // 2 x 1.5 s of wall clock: each maneuver ends on the (shortened) time limit.
+/// Two maneuvers of 1.5 s of wall clock each: each ends on the (shortened) time limit.
+fn real_time_maneuvers() -> [DoubleLaneChange; 2] {
     let config = ScenarioConfig {
         time_limit: 1.5,
         ..ScenarioConfig::default()
     };
+    [
+        DoubleLaneChange::with_config(30.0, 22.0, config),
+        DoubleLaneChange::with_config(25.0, 28.0, config),
+    ]
+}
+
+#[test]
+fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
     let counts = run_pair_in_threads(
         "real-time",
         Clock::RealTime,
-        [
-            DoubleLaneChange::with_config(30.0, 22.0, config),
-            DoubleLaneChange::with_config(25.0, 28.0, config),
-        ],
+        real_time_maneuvers(),
         Wake::Poll,
     );
     assert_allocation_free("real time, busy-poll", &counts);
+}
+
+#[test]
+fn hybrid_wake_ups_allocate_nothing_but_the_iceoryx2_loans() {
+    let counts = run_pair_in_threads(
+        "hybrid",
+        Clock::RealTime,
+        real_time_maneuvers(),
+        Wake::Hybrid,
+    );
+    assert_allocation_free("real time, hybrid wake-ups", &counts);
 }

@@ -1,8 +1,8 @@
 //! `kmpc bench-ipc`: one-way latency of the pair's iceoryx2 link between two processes on two
 //! cores, for each wake-up mode. The parent plays the plant (publishes a state sample every
-//! period, waking every step in between like the plant does), a child `kmpc bench-ipc --echo`
-//! plays the controller (answers each at once, stamping when it received it). Both use the pair's
-//! own link (`kmpc_shared::ipc`).
+//! period, waking every step in between and loaning the next sample's slot a step ahead, like
+//! the plant), a child `kmpc bench-ipc --echo` plays the controller (answers each at once,
+//! stamping when it received it). Both use the pair's own link (`kmpc_shared::ipc`).
 
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
@@ -137,6 +137,8 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
                 sleep_until_ns(tick, 0);
                 tick += step;
             }
+            // As the plant does: the slot is loaned a step ahead of the sample.
+            endpoint.loan_ahead()?;
             sleep_until_ns(next, 0);
             next += period;
             let published = monotonic_ns();

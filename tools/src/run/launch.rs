@@ -140,7 +140,10 @@ pub fn run_pair_watched(
                 );
                 if restarts_left > 0 {
                     restarts_left -= 1;
-                    controller = spawn(&programs.controller, controller_args, "controller")?;
+                    let mut args = controller_args.to_vec();
+                    let instance = restarts - restarts_left;
+                    args.extend(["--instance".to_string(), instance.to_string()]);
+                    controller = spawn(&programs.controller, &args, "controller")?;
                     status[1] = None;
                     eprintln!(
                         "kmpc run: restarted kmpc-controller ({} restarts left); it rejoins the \

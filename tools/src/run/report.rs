@@ -134,6 +134,12 @@ impl RunReport {
                 "states",
                 &j["controller"]["state_validation"],
             ));
+            if let Some(n) = j["controller"]["instance"].as_u64().filter(|&n| n > 0) {
+                line(format!(
+                    "controller: this report is restart {n}'s; every instance's cycles are in \
+                     controller-cycles*.csv"
+                ));
+            }
         }
         let w = &p["watchdog"];
         line(format!(

@@ -1,8 +1,8 @@
 //! The soak's report files: `soak.csv` (per minute), `rss.csv`, `maneuver-results.csv`,
 //! `soak.json` (settings, totals, verdict) and `soak.svg`; and the printed summary.
 
-use super::minutes::{per_minute, MinuteRow, CSV_HEADER};
-use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, RssSample};
+use super::minutes::{per_minute, worst_steal, MinuteRow, CSV_HEADER};
+use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, ProcSample};
 use super::verdict::{judge, Criteria};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
@@ -26,7 +26,7 @@ pub struct Soak<'a> {
     /// Stopped by Ctrl-C.
     pub interrupted: bool,
     /// Memory samples.
-    pub rss: &'a [RssSample],
+    pub rss: &'a [ProcSample],
 }
 
 /// What the caller prints and decides on.
@@ -102,7 +102,7 @@ fn write_csv(path: &Path, header: &str, lines: impl Iterator<Item = String>) -> 
     })
 }
 
-fn plot(path: &Path, minutes: &[MinuteRow], rss: &[RssSample], title: &str) -> Result<()> {
+fn plot(path: &Path, minutes: &[MinuteRow], rss: &[ProcSample], title: &str) -> Result<()> {
     let per_minute = |name: &str, f: fn(&MinuteRow) -> f64| Series {
         label: name.to_string(),
         points: minutes
@@ -278,6 +278,13 @@ impl Soak<'_> {
             verdict.rss[1].growth_kib,
             verdict.drift.map_or(1.0, |d| d.ratio)
         );
+        let text = match worst_steal(&minutes) {
+            Some((minute, pct)) => format!(
+                "{text}\n  host steal time on the pinned cores: at most {pct:.1} % of a minute \
+                 (minute {minute}; soak.csv)"
+            ),
+            None => text,
+        };
         Ok(SoakReport {
             summary: text,
             verdict_line,

@@ -2,7 +2,7 @@
 //! start, with HDR latency percentiles per minute (for drift), deadline misses, lost states,
 //! maneuvers and successes, and the last resident-memory sample of each minute.
 
-use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, RssSample};
+use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, ProcSample};
 use kmpc_shared::latency::LatencyHistogram;
 use serde::Serialize;
 
@@ -36,6 +36,9 @@ pub struct MinuteRow {
     pub response_ms: [f64; 3],
     /// Last resident memory of the plant and the controller in the minute [KiB] (0: none).
     pub rss_kib: [u64; 2],
+    /// Share of the minute the host took from the plant's and the controller's core (steal
+    /// time) [%]; `None` when not pinned or not reported.
+    pub steal_pct: Option<[f64; 2]>,
 }
 
 /// Histograms and counters of one minute while it is filled.
@@ -50,6 +53,8 @@ struct Bucket {
     solve: LatencyHistogram,
     response: LatencyHistogram,
     rss_kib: [u64; 2],
+    /// First and last (seconds, steal seconds of both cores) sampled in the minute.
+    steal: Option<[(f64, [f64; 2]); 2]>,
 }
 
 impl Bucket {
@@ -65,7 +70,14 @@ impl Bucket {
             solve: LatencyHistogram::new("solve"),
             response: LatencyHistogram::new("response"),
             rss_kib: [0; 2],
+            steal: None,
         }
+    }
+
+    /// Steal time between the first and the last sample of the minute, per core [%].
+    fn steal_pct(&self) -> Option<[f64; 2]> {
+        let [(t0, s0), (t1, s1)] = self.steal?;
+        (t1 > t0).then(|| [0, 1].map(|i| 100.0 * (s1[i] - s0[i]) / (t1 - t0)))
     }
 }
 
@@ -82,7 +94,7 @@ pub fn per_minute(
     cycles: &[Cycle],
     plans: &[PlanTaken],
     maneuvers: &[ManeuverRow],
-    rss: &[RssSample],
+    rss: &[ProcSample],
 ) -> Vec<MinuteRow> {
     let n = ((elapsed_s / 60.0).ceil() as usize).max(1);
     let mut buckets: Vec<Bucket> = (0..n).map(|_| Bucket::new()).collect();
@@ -107,7 +119,12 @@ pub fn per_minute(
         b.successes += u64::from(m.passed);
     }
     for s in rss {
-        buckets[((s.t_s / 60.0) as usize).min(n - 1)].rss_kib = s.rss_kib;
+        let b = &mut buckets[((s.t_s / 60.0) as usize).min(n - 1)];
+        b.rss_kib = s.rss_kib;
+        if let Some(steal) = s.steal_s {
+            let first = b.steal.map_or((s.t_s, steal), |[first, _]| first);
+            b.steal = Some([first, (s.t_s, steal)]);
+        }
     }
     buckets
         .iter()
@@ -126,22 +143,32 @@ pub fn per_minute(
             solve_ms: percentiles_ms(&b.solve),
             response_ms: percentiles_ms(&b.response),
             rss_kib: b.rss_kib,
+            steal_pct: b.steal_pct(),
         })
         .collect()
+}
+
+/// The minute with the most steal time on either pinned core, and that share [%].
+pub fn worst_steal(minutes: &[MinuteRow]) -> Option<(usize, f64)> {
+    minutes
+        .iter()
+        .filter_map(|m| Some((m.minute, m.steal_pct?.into_iter().fold(0.0, f64::max))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// Header of `soak.csv`.
 pub const CSV_HEADER: &str =
     "minute,seconds,maneuvers,successes,cycles,deadline_misses,lost,rejected,\
 ipc_p50_ms,ipc_p99_ms,ipc_max_ms,e2e_p50_ms,e2e_p99_ms,e2e_max_ms,solve_p50_ms,solve_p99_ms,\
-solve_max_ms,response_p50_ms,response_p99_ms,response_max_ms,rss_plant_kib,rss_controller_kib";
+solve_max_ms,response_p50_ms,response_p99_ms,response_max_ms,rss_plant_kib,rss_controller_kib,\
+steal_plant_core_pct,steal_controller_core_pct";
 
 impl MinuteRow {
     /// The row as a line of `soak.csv`.
     pub fn csv_line(&self) -> String {
         let ms = |v: &[f64; 3]| format!("{:.4},{:.4},{:.4}", v[0], v[1], v[2]);
         format!(
-            "{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.minute,
             self.seconds,
             self.maneuvers,
@@ -155,7 +182,49 @@ impl MinuteRow {
             ms(&self.solve_ms),
             ms(&self.response_ms),
             self.rss_kib[0],
-            self.rss_kib[1]
+            self.rss_kib[1],
+            self.steal_pct
+                .map_or(",".to_string(), |s| format!("{:.2},{:.2}", s[0], s[1]))
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t_s: f64, steal_s: Option<[f64; 2]>) -> ProcSample {
+        ProcSample {
+            t_s,
+            rss_kib: [1, 2],
+            hwm_kib: [1, 2],
+            steal_s,
+        }
+    }
+
+    #[test]
+    fn steal_time_is_the_share_of_each_minute_between_its_first_and_last_sample() {
+        let rss = [
+            sample(1.0, Some([10.0, 20.0])),
+            sample(31.0, Some([10.3, 20.0])),
+            sample(61.0, Some([10.3, 20.0])),
+            sample(91.0, Some([10.3, 23.0])),
+            sample(125.0, None),
+        ];
+        let minutes = per_minute(0, 130.0, &[], &[], &[], &rss);
+        let steal: Vec<Option<[f64; 2]>> = minutes.iter().map(|m| m.steal_pct).collect();
+        let [a, b] = [steal[0].unwrap(), steal[1].unwrap()];
+        assert!((a[0] - 1.0).abs() < 1e-9 && a[1] == 0.0, "{a:?}");
+        assert!(b[0] == 0.0 && (b[1] - 10.0).abs() < 1e-9, "{b:?}");
+        // Unpinned (no steal reported), and a minute with one sample only: no figure.
+        assert_eq!(steal[2], None);
+        let (minute, pct) = worst_steal(&minutes).unwrap();
+        assert!(minute == 1 && (pct - 10.0).abs() < 1e-9, "{minute} {pct}");
+        // This machine reports steal time for its CPUs; a CPU it does not have gives none.
+        let now = super::super::records::read_steal([0, 0]).expect("/proc/stat has cpu0");
+        assert!(now[0] >= 0.0 && now[0] == now[1]);
+        assert_eq!(super::super::records::read_steal([0, 4096]), None);
+        assert!(minutes[1].csv_line().ends_with(",0.00,10.00"));
+        assert!(minutes[2].csv_line().ends_with(",2,,"));
     }
 }

@@ -16,7 +16,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_shared::rt::monotonic_ns;
 use kmpc_shared::scenario::GridKind;
-use records::{read_rss, RssSample};
+use records::{read_rss, read_steal, ProcSample};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use verdict::Criteria;
@@ -138,10 +138,11 @@ pub fn run(args: &SoakArgs) -> Result<()> {
             .expect("valid template")
             .progress_chars("=> "),
     );
-    let mut rss: Vec<RssSample> = Vec::new();
+    let mut rss: Vec<ProcSample> = Vec::new();
     let start = Instant::now();
     let start_ns = monotonic_ns();
     let mut next_sample = 0.0;
+    let cores = (!args.pair.no_pin).then_some([args.pair.plant_core, args.pair.controller_core]);
     let exit = run_pair_watched(&programs, &plant, &controller, 0, &mut |pids| {
         let t_s = start.elapsed().as_secs_f64();
         bar.set_position(t_s as u64);
@@ -150,10 +151,11 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         }
         next_sample = t_s + args.rss_every;
         if let (Some(p), Some(c)) = (read_rss(pids[0]), read_rss(pids[1])) {
-            rss.push(RssSample {
+            rss.push(ProcSample {
                 t_s,
                 rss_kib: [p.0, c.0],
                 hwm_kib: [p.1, c.1],
+                steal_s: cores.and_then(read_steal),
             });
             bar.set_message(format!(
                 "RSS plant {:.1} MiB, controller {:.1} MiB",

@@ -53,15 +53,37 @@ pub struct ManeuverRow {
     pub verdict: String,
 }
 
-/// Resident memory of both processes at one instant.
+/// What `/proc` says at one instant: resident memory of both processes, and the time the
+/// hypervisor took from their two cores.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RssSample {
+pub struct ProcSample {
     /// Seconds since the soak started.
     pub t_s: f64,
     /// VmRSS of the plant and the controller [KiB].
     pub rss_kib: [u64; 2],
     /// VmHWM (peak resident) of the plant and the controller [KiB].
     pub hwm_kib: [u64; 2],
+    /// Steal time so far of the plant's and the controller's core [s] (`None` when not pinned
+    /// or not reported): time the virtual machine's vCPU wanted to run but the host ran
+    /// something else, which no scheduling inside the machine can prevent.
+    pub steal_s: Option<[f64; 2]>,
+}
+
+/// Steal time so far of CPUs `cores` [s], from the per-CPU lines of `/proc/stat` (the eighth
+/// number, in `USER_HZ` ticks).
+pub fn read_steal(cores: [usize; 2]) -> Option<[f64; 2]> {
+    let text = std::fs::read_to_string("/proc/stat").ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let steal = |core: usize| {
+        let name = format!("cpu{core}");
+        let line = text
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(&name))?;
+        let ticks: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
+        Some(ticks as f64 / hz)
+    };
+    Some([steal(cores[0])?, steal(cores[1])?])
 }
 
 /// `VmRSS` and `VmHWM` of process `pid` [KiB], from `/proc/<pid>/status`.

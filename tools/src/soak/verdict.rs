@@ -3,7 +3,7 @@
 //! p99 drifted by more than the allowed factor from the first full minute to the last.
 
 use super::minutes::MinuteRow;
-use super::records::RssSample;
+use super::records::ProcSample;
 use serde::Serialize;
 
 /// The limits the verdict applies.
@@ -55,7 +55,7 @@ pub struct Verdict {
 }
 
 /// Memory growth of process `who` (0 plant, 1 controller) after `warmup_s`.
-pub fn rss_growth(samples: &[RssSample], who: usize, warmup_s: f64) -> RssGrowth {
+pub fn rss_growth(samples: &[ProcSample], who: usize, warmup_s: f64) -> RssGrowth {
     let after: Vec<u64> = samples
         .iter()
         .filter(|s| s.t_s >= warmup_s)
@@ -95,7 +95,7 @@ pub fn drift(minutes: &[MinuteRow]) -> Option<Drift> {
 pub fn judge(
     criteria: &Criteria,
     minutes: &[MinuteRow],
-    rss: &[RssSample],
+    rss: &[ProcSample],
     lost: u64,
     misses: u64,
 ) -> Verdict {
@@ -123,8 +123,21 @@ pub fn judge(
     }
     let drift = drift(minutes);
     if let Some(d) = drift.filter(|d| d.ratio > criteria.max_p99_drift) {
+        // What the host took from the cores in those minutes tells whether the drift is ours.
+        let steal = d
+            .minutes
+            .map(|m| minutes.get(m).and_then(|row| row.steal_pct));
+        let steal = match steal {
+            [Some(a), Some(b)] => format!(
+                "; host steal on the plant's / controller's core {:.1} / {:.1} % in minute {}, \
+                 {:.1} / {:.1} % in minute {}",
+                a[0], a[1], d.minutes[0], b[0], b[1], d.minutes[1]
+            ),
+            _ => String::new(),
+        };
         reasons.push(format!(
-            "response p99 drifted {:.2}x from minute {} ({:.3} ms) to minute {} ({:.3} ms) (limit {}x)",
+            "response p99 drifted {:.2}x from minute {} ({:.3} ms) to minute {} ({:.3} ms) (limit \
+             {}x){steal}",
             d.ratio, d.minutes[0], d.p99_ms[0], d.minutes[1], d.p99_ms[1], criteria.max_p99_drift
         ));
     }
@@ -140,11 +153,12 @@ pub fn judge(
 mod tests {
     use super::*;
 
-    fn sample(t_s: f64, plant: u64, controller: u64) -> RssSample {
-        RssSample {
+    fn sample(t_s: f64, plant: u64, controller: u64) -> ProcSample {
+        ProcSample {
             t_s,
             rss_kib: [plant, controller],
             hwm_kib: [plant, controller],
+            steal_s: None,
         }
     }
 
@@ -163,6 +177,7 @@ mod tests {
             solve_ms: [0.0; 3],
             response_ms: [1.0, p99, p99],
             rss_kib: [0; 2],
+            steal_pct: None,
         }
     }
 
@@ -207,6 +222,26 @@ mod tests {
             assert!(text.contains(part), "{text}");
         }
         assert_eq!(v.reasons.len(), 4);
+        // With steal times the drift's reason says what the host took in both minutes.
+        let stolen = [
+            MinuteRow {
+                steal_pct: Some([0.5, 1.0]),
+                ..minute(0, 60.0, 2.0)
+            },
+            MinuteRow {
+                steal_pct: Some([3.0, 12.3]),
+                ..minute(1, 60.0, 4.5)
+            },
+        ];
+        let v = judge(&CRITERIA, &stolen, &rss, 0, 0);
+        assert!(
+            v.reasons[1].contains(
+                "host steal on the plant's / controller's core 0.5 / 1.0 % in minute 0, 3.0 / \
+                 12.3 % in minute 1"
+            ),
+            "{:?}",
+            v.reasons
+        );
         // Memory that was never sampled after the warm-up is not a pass either.
         let early = judge(&CRITERIA, &minutes[..1], &rss[..0], 0, 0);
         assert!(!early.pass && early.reasons[0].contains("not sampled"));
