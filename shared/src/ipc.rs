@@ -19,7 +19,7 @@
 //! iceoryx2's own signal handling is disabled (it takes a lock on every check); the processes use
 //! [`crate::rt::termination_requested`] instead.
 
-use crate::rt::{monotonic_ns, termination_requested};
+use crate::rt::{monotonic_ns, sleep_until_ns, termination_requested};
 use crate::sample::{PlanSample, StateSample};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -57,12 +57,11 @@ pub enum Wake {
     /// per second for about 50 ms, so use it without SCHED_FIFO or only for short runs).
     Poll,
     /// Sleep on the event like `event` until shortly before the next sample is due (the
-    /// receiver says when, `Endpoint::expect_next_at`), then spin on the subscriber like `poll`
-    /// until it arrives or the spin window closes; samples are notified as with `event`, so an
-    /// early or late sample still wakes the receiver. Poll-like latency for a spin of at most
-    /// 5 ms before and 1 ms after the due time per sample (6 % of a 100 ms period;
-    /// both are capped at a quarter of the period, so at periods under about 16 ms the window
-    /// opens too late for the event's tick-grained timeout and `hybrid` acts like `event`).
+    /// receiver says when, `Endpoint::expect_next_at`), approach the due time with short
+    /// precise sleeps, then spin on the subscriber like `poll` until it arrives or the spin
+    /// window closes. Samples are notified as with `event`, so an early or late sample still
+    /// wakes the receiver. Poll-like latency for a spin of at most 0.5 ms before and 1 ms after
+    /// the due time per sample (1.5 % of a 100 ms period).
     Hybrid,
 }
 
@@ -78,9 +77,18 @@ impl Wake {
 }
 
 /// [`Wake::Hybrid`]: how long before the due time of the next sample the receiver starts to spin.
-/// The event's timed wait is a socket timeout, counted in kernel ticks (4 ms at this kernel's
-/// `CONFIG_HZ=250`), so it may wake up to a tick late: the spin starts more than a tick early.
-pub const HYBRID_SPIN_BEFORE: Duration = Duration::from_millis(5);
+pub const HYBRID_SPIN_BEFORE: Duration = Duration::from_micros(500);
+
+/// [`Wake::Hybrid`]: how long before the spin the receiver stops sleeping on the event and
+/// approaches with [`HYBRID_APPROACH_STEP`] sleeps of the high-resolution clock instead, looking
+/// at the subscriber after each. The event's timed wait is a socket timeout, counted in kernel
+/// ticks (4 ms at this kernel's `CONFIG_HZ=250`) and woken on a tick boundary, so it may end
+/// up to two ticks late: ending it at the spin itself missed the window in whole runs, depending
+/// on the phase between the sender's period and the ticks.
+pub const HYBRID_APPROACH: Duration = Duration::from_millis(10);
+
+/// [`Wake::Hybrid`]: the step of the approach (an early sample waits at most this long).
+pub const HYBRID_APPROACH_STEP: Duration = Duration::from_micros(200);
 
 /// [`Wake::Hybrid`]: how long after the due time the receiver gives up spinning and sleeps on the
 /// event again (a late sample still wakes it).
@@ -201,8 +209,8 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     subscriber: Subscriber<ipc::Service, In, ()>,
     listener: Listener<ipc::Service>,
     wake: Wake,
-    // [`Wake::Hybrid`]: the spin window `[from, until)` [monotonic ns] of the next wait.
-    spin_window: std::cell::Cell<Option<(u64, u64)>>,
+    // [`Wake::Hybrid`]: the next wait's approach, spin start and spin end [monotonic ns].
+    spin_window: std::cell::Cell<Option<[u64; 3]>>,
     // The publisher of the last received sample: a new one starts a new sequence stream.
     last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
@@ -542,14 +550,16 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     }
 
     /// [`Wake::Hybrid`]: the next sample is due at `due_ns` (monotonic clock), one `period_ns`
-    /// after the last, so the next wait spins from [`HYBRID_SPIN_BEFORE`] before it to
-    /// [`HYBRID_SPIN_AFTER`] after it, each at most a quarter of the period. A received sample
-    /// clears the window. Ignored by the other modes.
+    /// after the last, so the next wait approaches from [`HYBRID_APPROACH`] before the spin,
+    /// spins from [`HYBRID_SPIN_BEFORE`] before the due time to [`HYBRID_SPIN_AFTER`] after it,
+    /// each at most a quarter of the period. A received sample clears the window. Ignored by
+    /// the other modes.
     pub fn expect_next_at(&self, due_ns: u64, period_ns: u64) {
-        let before = (HYBRID_SPIN_BEFORE.as_nanos() as u64).min(period_ns / 4);
-        let after = (HYBRID_SPIN_AFTER.as_nanos() as u64).min(period_ns / 4);
+        let part = |d: Duration| (d.as_nanos() as u64).min(period_ns / 4);
+        let spin = due_ns.saturating_sub(part(HYBRID_SPIN_BEFORE));
+        let approach = spin.saturating_sub(part(HYBRID_APPROACH));
         self.spin_window
-            .set(Some((due_ns.saturating_sub(before), due_ns + after)));
+            .set(Some([approach, spin, due_ns + part(HYBRID_SPIN_AFTER)]));
     }
 
     /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
@@ -601,13 +611,17 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             };
             match (self.wake, window) {
                 (Wake::Poll, _) => self.spin_until(deadline),
-                (Wake::Hybrid, Some((from, until))) if now >= from && now < until => {
+                (Wake::Hybrid, Some([_, spin, until])) if now >= spin && now < until => {
                     self.spin_until(until.min(deadline))
                 }
+                (Wake::Hybrid, Some([approach, spin, _])) if now >= approach && now < spin => {
+                    let step = HYBRID_APPROACH_STEP.as_nanos() as u64;
+                    sleep_until_ns((now + step).min(spin).min(deadline), 0);
+                }
                 (_, window) => {
-                    // Sleep on the event, at most until the spin window opens.
+                    // Sleep on the event, at most until the approach begins.
                     let wake_at = match window {
-                        Some((from, _)) if from > now => from.min(deadline),
+                        Some([approach, ..]) if approach > now => approach.min(deadline),
                         _ => deadline,
                     };
                     let sleep = Duration::from_nanos((wake_at - now).min(slice));

@@ -12,6 +12,9 @@ use std::time::Duration;
 
 const MS: u64 = 1_000_000;
 
+/// The tests measure delays on a 2-core machine: one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Runs one exchange: the receiver (`Wake::Hybrid`) expects the next state at `due_after` ms
 /// after the start, one `period` ms after the last; the sender (`sender_wake`) publishes it at
 /// `publish_after` ms. Returns (publish time, receive time) [ns since the start].
@@ -22,6 +25,7 @@ fn exchange(
     period: u64,
     publish_after: u64,
 ) -> (u64, u64) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let id = format!("ipc-wake-{tag}-{}", std::process::id());
     let timeout = Duration::from_secs(20);
     let (ready_tx, ready_rx) = mpsc::channel();
@@ -75,14 +79,14 @@ fn a_sample_before_the_spin_window_wakes_the_receiver_by_its_event() {
     assert!(received >= published);
     assert!(
         received < 1500 * MS,
-        "received at {} ms, long before the window opened at 2995 ms",
+        "received at {} ms, long before the approach began at 2989.5 ms",
         received / MS
     );
 }
 
 #[test]
 fn a_sample_after_the_spin_window_wakes_the_receiver_by_its_event() {
-    // Due after 20 ms (window 15..21 ms), published after 300 ms.
+    // Due after 20 ms (approach from 9.5 ms, spin 19.5..21 ms), published after 300 ms.
     let (published, received) = exchange("late", Wake::Event, 20, 100, 300);
     assert!(received >= published && published >= 300 * MS);
     assert!(
@@ -92,24 +96,42 @@ fn a_sample_after_the_spin_window_wakes_the_receiver_by_its_event() {
     );
 }
 
-#[test]
-fn a_sample_inside_the_spin_window_is_found_without_a_notification() {
-    // The sender does not notify (`Wake::Poll`): without the spin, the receiver would only find
-    // the sample at its next 20 ms wake-up slice. Due and published after 200 ms (window
-    // 195..201 ms). Several tries, so that one preemption of the spinning thread on a loaded
-    // machine does not decide the test.
+/// The smallest delay from publication to reception [ns] over five exchanges in which a sender
+/// that does not notify (`Wake::Poll`) publishes `publish_after` ms after the start and the
+/// receiver expects the state at 200 ms (approach from 189.5 ms, spin 199.5..201 ms). Five
+/// tries, so that one preemption on a loaded machine does not decide a test.
+fn best_unnotified_lag(tag: &str, publish_after: u64) -> u64 {
     let lags: Vec<u64> = (0..5)
         .map(|i| {
-            let (published, received) =
-                exchange(&format!("inside-{i}"), Wake::Poll, 200, 100_000, 200);
+            let (published, received) = exchange(
+                &format!("{tag}-{i}"),
+                Wake::Poll,
+                200,
+                100_000,
+                publish_after,
+            );
             received - published
         })
         .collect();
-    let best = *lags.iter().min().unwrap();
-    assert!(
-        best < 2 * MS,
-        "the spin found the sample {:?} us after publication (best {} us)",
-        lags.iter().map(|l| l / 1000).collect::<Vec<_>>(),
-        best / 1000
+    println!(
+        "{tag}: lags {:?} us",
+        lags.iter().map(|l| l / 1000).collect::<Vec<_>>()
     );
+    *lags.iter().min().unwrap()
+}
+
+#[test]
+fn a_sample_inside_the_spin_window_is_found_without_a_notification() {
+    // Without the spin, the receiver would find it only at its next 20 ms wake-up slice.
+    let best = best_unnotified_lag("inside", 200);
+    assert!(best < 2 * MS, "best lag {} us", best / 1000);
+}
+
+#[test]
+fn a_sample_during_the_approach_is_found_within_an_approach_step() {
+    // Published 4.5 ms before the spin starts: without the approach's 200 us sleeps, the
+    // receiver would find it only at a later wake-up (0.74-0.83 ms later when measured with
+    // the approach disabled, and never before the spin in most phases).
+    let best = best_unnotified_lag("approach", 195);
+    assert!(best < 400_000, "best lag {} us", best / 1000);
 }

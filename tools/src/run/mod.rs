@@ -37,7 +37,10 @@ Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; 
 spins, which cuts the one-way latency from tens of microseconds to a few, but burns both cores of \
 this 2-core machine, and under --fifo the kernel's real-time throttling (sched_rt_runtime_us = \
 950000) stalls a thread that spins more than 0.95 s of every second for about 50 ms: use poll \
-without --fifo, or only for short runs.
+without --fifo, or only for short runs. `--wake hybrid` sleeps on the event until shortly before \
+the next state is due and spins only around that time (at most 1.5 ms per period): at the pair's \
+100 ms rhythm, state IPC p50 about 6 us and p99 about 21 us instead of 60 and 110 us with \
+`event` (`kmpc bench-ipc --period-us 100000 --keep-awake --fifo 80`).
 
 Faults: in real time the plant's watchdog trips when no valid plan came for --watchdog-ms \
 (default 2 x T_update): it follows the rest of the last plan for at most 1 s, then a safe \
@@ -68,7 +71,8 @@ pub struct PairOptions {
     /// Deadline of a controller cycle, state published -> plan published [ms]; default T_update.
     #[arg(long)]
     pub deadline_ms: Option<f64>,
-    /// How both processes wait for the peer's samples: `event` or `poll` (see `kmpc run --help`).
+    /// How both processes wait for the peer's samples: `event`, `poll` or `hybrid` (see
+    /// `kmpc run --help`).
     #[arg(long, value_enum, default_value = "event")]
     pub wake: Wake,
     /// Core of the plant process.
