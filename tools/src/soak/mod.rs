@@ -38,7 +38,8 @@ first full minute's by more than --max-p99-drift times. The success rate is repo
 
 Output: <out>/<run-id>/ with soak.csv (one row per minute: maneuvers, successes, cycles, deadline \
 misses, lost, rejected, IPC / end-to-end / solve / response p50, p99, max [ms], RSS of both \
-processes [KiB]), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
+processes [KiB], the share of the minute the host stole from each pinned core [%], from \
+/proc/stat), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
 (per-minute p99 and RSS over time), rss.csv (every memory sample), maneuver-results.csv (each \
 maneuver's verdict, cycles and deadline misses), and the processes' own files (maneuvers.csv, \
 controller-cycles.csv, plant-plans.csv, trajectory.csv every --record-every plant steps, \
