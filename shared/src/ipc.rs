@@ -470,10 +470,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
     /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
-        let slot = match self.loaned.take() {
-            Some(slot) => slot,
-            None => self.publisher.loan_uninit().map_err(IpcError::Loan)?,
-        };
+        let slot = self.take_slot()?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
         if self.wake != Wake::Poll {
             self.notifier.notify().map_err(IpcError::Notify)?;
@@ -486,12 +483,17 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// took 13 us instead of 2 us (`kmpc bench-ipc --period-us 100000`), and a loan a step
     /// early also warms the publisher's state for the send. No-op while a slot is loaned.
     pub fn loan_ahead(&self) -> Result<(), IpcError> {
-        let slot = match self.loaned.take() {
-            Some(slot) => slot,
-            None => self.publisher.loan_uninit().map_err(IpcError::Loan)?,
-        };
+        let slot = self.take_slot()?;
         self.loaned.set(Some(slot));
         Ok(())
+    }
+
+    /// The slot loaned ahead, or a freshly loaned one.
+    fn take_slot(&self) -> Result<SampleMutUninit<ipc::Service, MaybeUninit<Out>, ()>, IpcError> {
+        match self.loaned.take() {
+            Some(slot) => Ok(slot),
+            None => self.publisher.loan_uninit().map_err(IpcError::Loan),
+        }
     }
 
     /// The newest pending sample and how many older pending ones it skipped, without waiting.
