@@ -166,6 +166,7 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             for k in 0..plan.len {
                 plan.controls[k] = self.qp.control(k);
             }
+            plan.clamp_controls(self.data.u_lo, self.data.u_hi);
         }
         SolveReport {
             t,

@@ -26,7 +26,7 @@
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
 use crate::mpc::Controller;
-use kmpc_shared::ipc::{ControllerEndpoint, IpcError, Received};
+use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, IpcError, Received};
 use kmpc_shared::latency::LatencyHistogram;
 use kmpc_shared::plan::Plan;
 use kmpc_shared::ring::Producer;
@@ -76,6 +76,8 @@ pub struct CycleRecord {
     pub t: f64,
     /// State published -> received [ns].
     pub ipc_ns: u64,
+    /// Which part of the wait found the state.
+    pub found_by: FoundBy,
     /// Solve wall time (with any injected delay) [ns].
     pub solve_ns: u64,
     /// State published -> plan published [ns].
@@ -129,6 +131,8 @@ pub struct ControllerStats {
     pub statuses: [u64; 4],
     /// States skipped because a newer one was waiting.
     pub skipped_states: u64,
+    /// Accepted states by the part of the wait that found them (indexed by [`FoundBy::index`]).
+    pub found_by: [u64; 4],
     /// Maneuvers started (1 for a single run).
     pub maneuvers: u64,
     /// Deadline misses, in order (preallocated for every possible cycle).
@@ -202,6 +206,7 @@ impl ControllerLoop {
                 solves: 0,
                 statuses: [0; 4],
                 skipped_states: 0,
+                found_by: [0; 4],
                 maneuvers: 1,
                 misses: Vec::with_capacity(max_cycles),
                 misses_unlisted: 0,
@@ -266,6 +271,7 @@ impl ControllerLoop {
             };
             self.last_accepted = Some(state.sequence);
             let received = monotonic_ns();
+            let found_by = self.endpoint.found_by();
             if state.is_final() {
                 return Ok(ControllerEnd::PlantFinished);
             }
@@ -311,6 +317,7 @@ impl ControllerLoop {
             s.solves += 1;
             s.statuses[(report.status as usize).min(3)] += 1;
             s.skipped_states += skipped;
+            s.found_by[found_by.index()] += 1;
             s.solve.record_ns(solve_ns);
             s.ipc.record_ns(ipc_ns);
             s.response.record_ns(response_ns);
@@ -334,6 +341,7 @@ impl ControllerLoop {
                 published_ns: plan.published_ns,
                 t: state.plant_time,
                 ipc_ns,
+                found_by,
                 solve_ns,
                 response_ns,
                 status: report.status as u8,

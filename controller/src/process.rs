@@ -5,7 +5,7 @@
 use crate::config::MpcConfig;
 use crate::methods::Formulation;
 use crate::pair::{ControllerEnd, ControllerLoop, CycleRecord, DeadlineMiss, InjectedDelay};
-use kmpc_shared::ipc::{ControllerEndpoint, Side, Wake};
+use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, Side, Wake};
 use kmpc_shared::latency::{write_histogram_files, LatencySummary};
 use kmpc_shared::pair_args::PairArgs;
 use kmpc_shared::ring::{ring, spawn_writer};
@@ -109,6 +109,9 @@ pub struct ControllerReport {
     pub over_budget: u64,
     /// States skipped because a newer one was waiting.
     pub skipped_states: u64,
+    /// Solved states by the part of the wait that found them (`pending`, `spin`, `approach`,
+    /// `event`): with `--wake hybrid` nearly all should be `spin`.
+    pub found_by: std::collections::BTreeMap<&'static str, u64>,
     /// States rejected by validation (never solved on).
     pub state_validation: ValidationReport,
     /// Maneuvers flown (more than 1 when the plant flies a sequence, as in the soak).
@@ -183,17 +186,19 @@ fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ControllerPr
 
 /// Header of `controller-cycles.csv`.
 pub const CYCLES_HEADER: &str =
-    "maneuver,cycle,published_ns,t,ipc_ns,solve_ns,response_ns,status,iterations,missed,skipped";
+    "maneuver,cycle,published_ns,t,ipc_ns,found_by,solve_ns,response_ns,status,iterations,missed,\
+     skipped";
 
 fn write_cycle(w: &mut LineWriter<File>, c: &CycleRecord) -> std::io::Result<()> {
     writeln!(
         w,
-        "{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{},{}",
         c.maneuver,
         c.cycle,
         c.published_ns,
         c.t,
         c.ipc_ns,
+        c.found_by.name(),
         c.solve_ns,
         c.response_ns,
         c.status,
@@ -324,6 +329,10 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         failed: s.statuses[2],
         over_budget: s.statuses[3],
         skipped_states: s.skipped_states,
+        found_by: FoundBy::ALL
+            .iter()
+            .map(|f| (f.name(), s.found_by[f.index()]))
+            .collect(),
         state_validation: ValidationReport::new(&lp.state_check().order),
         maneuvers: s.maneuvers,
         injected_delay: inject.map(|i| (i.delay.as_secs_f64() * 1e3, i.every)),

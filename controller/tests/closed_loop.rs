@@ -129,11 +129,12 @@ proptest! {
         let report = kmpc_controller::mpc::Controller::solve(&mut mpc, 0.0, &xi, &Control::zeros(), &mut plan);
         prop_assert!(report.status.has_plan(), "{:?}", report);
         let a = &params.actuator;
+        // Exact: the plant rejects a plan a hair outside the bounds.
         let tol = 1e-6;
         for k in 0..plan.len {
             let [ax, delta] = plan.controls[k];
-            prop_assert!(delta.abs() <= a.delta_max + tol, "delta {} at step {}", delta, k);
-            prop_assert!(ax <= a.ax_max(u) + tol && ax >= a.ax_min(u) - tol, "a_x {} at step {}", ax, k);
+            prop_assert!(delta.abs() <= a.delta_max, "delta {} at step {}", delta, k);
+            prop_assert!(ax <= a.ax_max(u) && ax >= a.ax_min(u), "a_x {} at step {}", ax, k);
             let psi_k = mpc.qp().output(k + 1)[1];
             let allowed = config.ocp.psi_max + report.heading_slack + tol;
             prop_assert!(psi_k.abs() <= allowed, "psi {} at step {} (slack {})", psi_k, k + 1, report.heading_slack);

@@ -131,6 +131,9 @@ pub struct PlantStats {
     pub plans_stale: u64,
     /// Real time: plant steps that started more than one plant step late.
     pub step_overruns: u64,
+    /// State stamped -> sent, before the notification: the plant's part of the state's IPC
+    /// latency.
+    pub state_send: LatencyHistogram,
     /// State published -> plan received back at the plant (real time: seen at the next step).
     pub end_to_end: LatencyHistogram,
     /// Plan published -> plan received at the plant.
@@ -216,6 +219,7 @@ impl PlantLoop {
                 plans_flagged_late: 0,
                 plans_stale: 0,
                 step_overruns: 0,
+                state_send: LatencyHistogram::new("state_send"),
                 end_to_end: LatencyHistogram::new("end_to_end"),
                 plan_ipc: LatencyHistogram::new("plan_ipc"),
                 wakeup_jitter: LatencyHistogram::new("wakeup_jitter"),
@@ -358,6 +362,10 @@ impl PlantLoop {
         }
         let sample = self.state_sample();
         self.endpoint.publish(sample)?;
+        let sent = self.endpoint.last_sent_ns();
+        self.stats
+            .state_send
+            .record_ns(sent.saturating_sub(sample.published_ns));
         self.sequence += 1;
         self.stats.states_published += 1;
         Ok(())

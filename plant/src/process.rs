@@ -348,7 +348,12 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         ),
         PlantEnd::Interrupted { t } => (false, "interrupted".to_string(), true, t),
     };
-    let hists = [&stats.end_to_end, &stats.plan_ipc, &stats.wakeup_jitter];
+    let hists = [
+        &stats.state_send,
+        &stats.end_to_end,
+        &stats.plan_ipc,
+        &stats.wakeup_jitter,
+    ];
     write_histogram_files(dir, "plant", &hists).map_err(io_err(dir))?;
     let report = PlantReport {
         run_id: args.pair.run_id.clone(),

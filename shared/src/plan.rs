@@ -44,4 +44,35 @@ impl Plan {
         };
         Control::new(self.controls[k][0], self.controls[k][1])
     }
+
+    /// Clamps every control to `[lo, hi]` (per channel, `[a_x, delta_f]`). An interior-point
+    /// solution meets its bounds (24)-(25) only to the solver's tolerance: in a one-hour soak one
+    /// plan had delta_f 3.8e-12 rad beyond delta_max, and the plant rightly rejected it. A
+    /// controller clamps to the bounds it solved with before it returns the plan.
+    pub fn clamp_controls(&mut self, lo: [f64; 2], hi: [f64; 2]) {
+        for control in &mut self.controls[..self.len] {
+            for c in 0..2 {
+                control[c] = control[c].clamp(lo[c], hi[c]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clamping_moves_only_the_controls_outside_the_bounds() {
+        let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+        plan.len = 3;
+        plan.controls[..3].copy_from_slice(&[[-9.0, 0.1], [1.0, -0.5000000000037804], [2.5, 0.6]]);
+        plan.controls[3] = [99.0, 99.0];
+        plan.clamp_controls([-8.0, -0.5], [2.0, 0.5]);
+        assert_eq!(
+            &plan.controls[..4],
+            &[[-8.0, 0.1], [1.0, -0.5], [2.0, 0.5], [99.0, 99.0]],
+            "entries past len are not controls and stay"
+        );
+    }
 }

@@ -179,6 +179,7 @@ impl Controller for NonlinearMpc {
             for k in 0..l.n {
                 plan.controls[k] = [w[l.u(k, 0)], w[l.u(k, 1)]];
             }
+            plan.clamp_controls(self.data.u_lo, self.data.u_hi);
         }
         self.warm = status.has_plan();
         self.last = Some(summary);

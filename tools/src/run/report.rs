@@ -66,8 +66,8 @@ impl RunReport {
         self.json["deadline"]["cycles"].as_u64().unwrap_or(0)
     }
 
-    /// A latency summary by name (`solve`, `ipc`, `response`, `end_to_end`, `plan_ipc`,
-    /// `wakeup_jitter`).
+    /// A latency summary by name (`solve`, `ipc`, `state_send`, `response`, `end_to_end`,
+    /// `plan_ipc`, `wakeup_jitter`).
     pub fn latency(&self, name: &str) -> Option<&Value> {
         self.json["latency"]
             .as_array()?
@@ -134,6 +134,10 @@ impl RunReport {
                 "states",
                 &j["controller"]["state_validation"],
             ));
+            if let Some(found) = j["controller"]["found_by"].as_object() {
+                let parts: Vec<String> = found.iter().map(|(k, v)| format!("{k} {v}")).collect();
+                line(format!("controller: states found by {}", parts.join(", ")));
+            }
             if let Some(n) = j["controller"]["instance"].as_u64().filter(|&n| n > 0) {
                 line(format!(
                     "controller: this report is restart {n}'s; every instance's cycles are in \
@@ -167,6 +171,7 @@ impl RunReport {
         let names = [
             ("solve", "solve time"),
             ("ipc", "IPC one way (state -> controller)"),
+            ("state_send", "  of it: plant stamp -> sent"),
             ("response", "response (state -> plan sent)"),
             ("plan_ipc", "IPC one way (plan -> plant) *"),
             ("end_to_end", "end to end (state -> plan back)"),

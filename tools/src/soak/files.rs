@@ -3,7 +3,7 @@
 
 use super::minutes::{per_minute, worst_steal, MinuteRow, CSV_HEADER};
 use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, ProcSample};
-use super::verdict::{judge, Criteria};
+use super::verdict::{judge, Criteria, Drift};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
 use crate::run::report::read_json;
@@ -216,13 +216,13 @@ impl Soak<'_> {
         let verdict_line = if verdict.pass {
             format!(
                 "kmpc soak: PASS ({} maneuvers, {} cycles in {:.0} s: no lost sample, no deadline \
-                 miss, memory growth {} / {} KiB, p99 drift {:.2}x)",
+                 miss, memory growth {} / {} KiB, p99 drift {})",
                 done.len(),
                 cycles.len(),
                 self.elapsed_s,
                 verdict.rss[0].growth_kib,
                 verdict.rss[1].growth_kib,
-                verdict.drift.map_or(1.0, |d| d.ratio)
+                drift_text(verdict.drift.as_ref(), self.criteria.max_host_steal_pct)
             )
         } else {
             format!("kmpc soak: FAIL: {}", verdict.reasons.join("; "))
@@ -266,7 +266,7 @@ impl Soak<'_> {
         let text = format!(
             "kmpc soak: {method}, {:.0} s{}: {} maneuvers, {successes} passed ({:.1} %), {} cycles, \
              {misses} deadline misses, {lost} lost samples, {} rejected\n  resident memory after the {:.0} s \
-             warm-up: plant +{} KiB, controller +{} KiB; response p99 drift {:.2}x",
+             warm-up: plant +{} KiB, controller +{} KiB; response p99 drift {}",
             self.elapsed_s,
             if self.interrupted { " (interrupted)" } else { "" },
             done.len(),
@@ -276,7 +276,7 @@ impl Soak<'_> {
             self.criteria.warmup_s,
             verdict.rss[0].growth_kib,
             verdict.rss[1].growth_kib,
-            verdict.drift.map_or(1.0, |d| d.ratio)
+            drift_text(verdict.drift.as_ref(), self.criteria.max_host_steal_pct)
         );
         let text = match worst_steal(&minutes) {
             Some((minute, pct)) => format!(
@@ -291,4 +291,19 @@ impl Soak<'_> {
             pass: verdict.pass,
         })
     }
+}
+
+/// `1.34x (minute 0 to 58; 31 minutes with host steal over 1 % left out)`, or `not judged`.
+fn drift_text(drift: Option<&Drift>, max_steal_pct: f64) -> String {
+    let Some(d) = drift else {
+        return "not judged".to_string();
+    };
+    let left_out = match d.left_out.len() {
+        0 => String::new(),
+        n => format!("; {n} minutes with host steal over {max_steal_pct} % left out"),
+    };
+    format!(
+        "{:.2}x (minute {} to {}{left_out})",
+        d.ratio, d.minutes[0], d.minutes[1]
+    )
 }

@@ -34,7 +34,9 @@ never received: a sequence gap not explained by the states it skipped), any dead
 --deadline-ms, default T_update), resident memory (VmRSS) of either process growing more than \
 --max-rss-growth-mib from the first sample after --warmup to the largest later one, or the \
 response-time p99 (state published -> plan published) of the last full minute differing from the \
-first full minute's by more than --max-p99-drift times. The success rate is reported, not judged.
+first full minute's by more than --max-p99-drift times, over the minutes in which the host stole \
+at most --max-host-steal-pct of either pinned core (the others are named and left out). The \
+success rate is reported, not judged.
 
 Output: <out>/<run-id>/ with soak.csv (one row per minute: maneuvers, successes, cycles, deadline \
 misses, lost, rejected, IPC / end-to-end / solve / response p50, p99, max [ms], RSS of both \
@@ -78,6 +80,10 @@ pub struct SoakArgs {
     /// Largest allowed ratio of the response p99 between the first and the last full minute.
     #[arg(long, default_value_t = 2.0)]
     pub max_p99_drift: f64,
+    /// Leave a full minute out of the drift when the host stole more than this share of either
+    /// pinned core in it [%] (the steal time of /proc/stat): such a minute measures the host.
+    #[arg(long, default_value_t = 1.0)]
+    pub max_host_steal_pct: f64,
     /// Plant: write every N-th plant step to trajectory.csv (100: every 0.1 s at the 1 ms step;
     /// an hour then takes 36 000 rows).
     #[arg(long, default_value_t = 100)]
@@ -115,6 +121,9 @@ pub fn run(args: &SoakArgs) -> Result<()> {
     }
     if !(args.max_rss_growth_mib >= 0.0 && args.max_p99_drift >= 1.0) {
         bail!("--max-rss-growth-mib must be >= 0 and --max-p99-drift >= 1");
+    }
+    if args.max_host_steal_pct.is_nan() || args.max_host_steal_pct < 0.0 {
+        bail!("--max-host-steal-pct must be >= 0");
     }
     let config = load_config(&args.pair)?;
     let programs = Programs::locate()?;
@@ -181,6 +190,7 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         warmup_s: args.warmup.as_secs_f64(),
         max_rss_growth_kib: (args.max_rss_growth_mib * 1024.0) as u64,
         max_p99_drift: args.max_p99_drift,
+        max_host_steal_pct: args.max_host_steal_pct,
     };
     let mut settings = settings_json(&args.pair, &config, &run_id, &programs);
     settings["duration_s"] = args.duration.as_secs_f64().into();

@@ -1,6 +1,9 @@
 //! The soak's verdict: PASS unless a sample was lost, a deadline was missed, a process's
 //! resident memory grew by more than the allowance after the warm-up, or the per-minute response
-//! p99 drifted by more than the allowed factor from the first full minute to the last.
+//! p99 drifted by more than the allowed factor from the first full minute to the last. Minutes in
+//! which the host stole more than a limit of a pinned core are left out of the drift: they
+//! measure the host, not the pair (in the one-hour soak of 2026-12-15 the host took up to 51 % of
+//! both cores for minutes at a time, and the response p99 rose with it to 25 ms).
 
 use super::minutes::MinuteRow;
 use super::records::ProcSample;
@@ -15,6 +18,9 @@ pub struct Criteria {
     pub max_rss_growth_kib: u64,
     /// Largest allowed ratio between the response p99 of the first and the last full minute.
     pub max_p99_drift: f64,
+    /// A full minute in which the host stole more than this share of either pinned core [%] is
+    /// left out of the drift; a minute without a steal figure counts as quiet.
+    pub max_host_steal_pct: f64,
 }
 
 /// Resident memory of one process over the soak.
@@ -30,8 +36,8 @@ pub struct RssGrowth {
     pub hwm_kib: u64,
 }
 
-/// The response p99 of the first and the last full minute and their ratio.
-#[derive(Debug, Clone, Copy, Serialize)]
+/// The response p99 of the first and the last full minute the host left alone, and their ratio.
+#[derive(Debug, Clone, Serialize)]
 pub struct Drift {
     /// First and last full minute (equal when there is only one).
     pub minutes: [usize; 2],
@@ -39,6 +45,8 @@ pub struct Drift {
     pub p99_ms: [f64; 2],
     /// Larger over smaller (1 with fewer than two full minutes).
     pub ratio: f64,
+    /// Full minutes left out for host steal above the limit.
+    pub left_out: Vec<usize>,
 }
 
 /// PASS or FAIL with the reasons.
@@ -71,13 +79,14 @@ pub fn rss_growth(samples: &[ProcSample], who: usize, warmup_s: f64) -> RssGrowt
     }
 }
 
-/// The response p99 drift over the full minutes (at least 59 s covered, with cycles).
-pub fn drift(minutes: &[MinuteRow]) -> Option<Drift> {
-    let full: Vec<&MinuteRow> = minutes
+/// The response p99 drift over the full minutes (at least 59 s covered, with cycles) in which
+/// the host stole at most `max_steal_pct` of either pinned core; `None` without such a minute.
+pub fn drift(minutes: &[MinuteRow], max_steal_pct: f64) -> Option<Drift> {
+    let (quiet, left_out): (Vec<&MinuteRow>, Vec<&MinuteRow>) = minutes
         .iter()
         .filter(|m| m.seconds >= 59.0 && m.cycles > 0)
-        .collect();
-    let (first, last) = (full.first()?, full.last()?);
+        .partition(|m| m.steal_pct.is_none_or(|s| s[0].max(s[1]) <= max_steal_pct));
+    let (first, last) = (quiet.first()?, quiet.last()?);
     let p = [first.response_ms[1], last.response_ms[1]];
     let ratio = if p[0] > 0.0 && p[1] > 0.0 {
         p[0].max(p[1]) / p[0].min(p[1])
@@ -88,6 +97,7 @@ pub fn drift(minutes: &[MinuteRow]) -> Option<Drift> {
         minutes: [first.minute, last.minute],
         p99_ms: p,
         ratio,
+        left_out: left_out.iter().map(|m| m.minute).collect(),
     })
 }
 
@@ -121,8 +131,16 @@ pub fn judge(
             ));
         }
     }
-    let drift = drift(minutes);
-    if let Some(d) = drift.filter(|d| d.ratio > criteria.max_p99_drift) {
+    let drift = drift(minutes, criteria.max_host_steal_pct);
+    let full = minutes.iter().any(|m| m.seconds >= 59.0 && m.cycles > 0);
+    if drift.is_none() && full {
+        reasons.push(format!(
+            "response p99 drift not judged: the host stole more than {} % of a pinned core in \
+             every full minute",
+            criteria.max_host_steal_pct
+        ));
+    }
+    if let Some(d) = drift.as_ref().filter(|d| d.ratio > criteria.max_p99_drift) {
         // What the host took from the cores in those minutes tells whether the drift is ours.
         let steal = d
             .minutes
@@ -185,6 +203,7 @@ mod tests {
         warmup_s: 10.0,
         max_rss_growth_kib: 1024,
         max_p99_drift: 2.0,
+        max_host_steal_pct: 1.0,
     };
 
     #[test]
@@ -207,6 +226,44 @@ mod tests {
     }
 
     #[test]
+    fn minutes_the_host_stole_from_are_left_out_of_the_drift() {
+        let rss = [sample(12.0, 3000, 20000), sample(60.0, 3000, 20000)];
+        let with_steal = |i, p99, steal: [f64; 2]| MinuteRow {
+            steal_pct: Some(steal),
+            ..minute(i, 60.0, p99)
+        };
+        // Minute 2 is 5x minute 0, but the host took 26 % of the controller's core in it.
+        let minutes = [
+            with_steal(0, 2.0, [0.0, 0.1]),
+            with_steal(1, 2.9, [1.0, 0.2]),
+            with_steal(2, 10.0, [0.3, 26.0]),
+        ];
+        let v = judge(&CRITERIA, &minutes, &rss, 0, 0);
+        assert!(v.pass, "{:?}", v.reasons);
+        let d = v.drift.unwrap();
+        assert_eq!((d.minutes, d.left_out), ([0, 1], vec![2]));
+        assert!((d.ratio - 1.45).abs() < 1e-12, "{}", d.ratio);
+        // The same minutes with a quiet host fail on the drift.
+        let quiet = minutes.clone().map(|m| MinuteRow {
+            steal_pct: Some([0.0, 0.0]),
+            ..m
+        });
+        let v = judge(&CRITERIA, &quiet, &rss, 0, 0);
+        assert!(
+            !v.pass && v.reasons[0].contains("drifted 5.00x"),
+            "{:?}",
+            v.reasons
+        );
+        // A host that stole in every full minute leaves the drift unjudged: no pass.
+        let v = judge(&CRITERIA, &minutes[2..], &rss, 0, 0);
+        assert!(
+            !v.pass && v.reasons[0].contains("drift not judged"),
+            "{:?}",
+            v.reasons
+        );
+    }
+
+    #[test]
     fn each_criterion_fails_the_soak_with_its_reason() {
         let rss = [sample(12.0, 3000, 20000), sample(60.0, 3000, 21100)];
         let minutes = [minute(0, 60.0, 2.0), minute(1, 60.0, 4.5)];
@@ -222,22 +279,23 @@ mod tests {
             assert!(text.contains(part), "{text}");
         }
         assert_eq!(v.reasons.len(), 4);
-        // With steal times the drift's reason says what the host took in both minutes.
+        // With steal times (within the limit) the drift's reason says what the host took in
+        // both minutes.
         let stolen = [
             MinuteRow {
                 steal_pct: Some([0.5, 1.0]),
                 ..minute(0, 60.0, 2.0)
             },
             MinuteRow {
-                steal_pct: Some([3.0, 12.3]),
+                steal_pct: Some([0.3, 0.8]),
                 ..minute(1, 60.0, 4.5)
             },
         ];
         let v = judge(&CRITERIA, &stolen, &rss, 0, 0);
         assert!(
             v.reasons[1].contains(
-                "host steal on the plant's / controller's core 0.5 / 1.0 % in minute 0, 3.0 / \
-                 12.3 % in minute 1"
+                "host steal on the plant's / controller's core 0.5 / 1.0 % in minute 0, 0.3 / \
+                 0.8 % in minute 1"
             ),
             "{:?}",
             v.reasons

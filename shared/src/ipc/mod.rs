@@ -19,7 +19,14 @@
 //! iceoryx2's own signal handling is disabled (it takes a lock on every check); the processes use
 //! [`crate::rt::termination_requested`] instead.
 
-use crate::rt::{monotonic_ns, sleep_until_ns, termination_requested};
+mod setup;
+mod wait;
+
+pub use wait::{
+    FoundBy, Wake, HYBRID_APPROACH, HYBRID_APPROACH_STEP, HYBRID_SPIN_AFTER, HYBRID_SPIN_BEFORE,
+};
+
+use crate::rt::monotonic_ns;
 use crate::sample::{PlanSample, StateSample};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -30,6 +37,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
+use setup::{event, poll_until, pubsub, setup, Claim};
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::time::Duration;
@@ -41,58 +49,6 @@ pub const SUBSCRIBER_BUFFER: usize = 8;
 /// between tries, before it refuses ([`IpcError::Occupied`]): a peer killed a moment ago holds
 /// its slot until iceoryx2 sees its node dead (its parent must have reaped it).
 pub const DEAD_NODE_GRACE: Duration = Duration::from_secs(1);
-
-/// How a receiver waits for the next sample. Figures: one way, across the two cores, quiet
-/// machine, `kmpc bench-ipc --fifo 80 --keep-awake` (see the README's IPC section).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Wake {
-    /// Sleep on the iceoryx2 event the sender notifies after each sample; the core is free
-    /// while waiting. p99 about 35 us at a 1 ms rhythm, but about 110 us at the pair's 100 ms
-    /// rhythm: after a long sleep both processes run cold (the sender's publish alone takes
-    /// about 40 us instead of 4 us).
-    Event,
-    /// Spin on the subscriber, no notification (p99 about 10 us; burns the whole core: under
-    /// SCHED_FIFO the kernel's real-time throttling stalls a thread that spins more than 0.95 s
-    /// per second for about 50 ms, so use it without SCHED_FIFO or only for short runs).
-    Poll,
-    /// Sleep on the event like `event` until shortly before the next sample is due (the
-    /// receiver says when, `Endpoint::expect_next_at`), approach the due time with short
-    /// precise sleeps, then spin on the subscriber like `poll` until it arrives or the spin
-    /// window closes. Samples are notified as with `event`, so an early or late sample still
-    /// wakes the receiver. Poll-like latency for a spin of at most 0.5 ms before and 1 ms after
-    /// the due time per sample (1.5 % of a 100 ms period).
-    Hybrid,
-}
-
-impl Wake {
-    /// The command-line name (`event`, `poll`, `hybrid`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Wake::Event => "event",
-            Wake::Poll => "poll",
-            Wake::Hybrid => "hybrid",
-        }
-    }
-}
-
-/// [`Wake::Hybrid`]: how long before the due time of the next sample the receiver starts to spin.
-pub const HYBRID_SPIN_BEFORE: Duration = Duration::from_micros(500);
-
-/// [`Wake::Hybrid`]: how long before the spin the receiver stops sleeping on the event and
-/// approaches with [`HYBRID_APPROACH_STEP`] sleeps of the high-resolution clock instead, looking
-/// at the subscriber after each. The event's timed wait is a socket timeout, counted in kernel
-/// ticks (4 ms at this kernel's `CONFIG_HZ=250`) and woken on a tick boundary, so it may end
-/// up to two ticks late: ending it at the spin itself missed the window in whole runs, depending
-/// on the phase between the sender's period and the ticks.
-pub const HYBRID_APPROACH: Duration = Duration::from_millis(10);
-
-/// [`Wake::Hybrid`]: the step of the approach (an early sample waits at most this long).
-pub const HYBRID_APPROACH_STEP: Duration = Duration::from_micros(200);
-
-/// [`Wake::Hybrid`]: how long after the due time the receiver gives up spinning and sleeps on the
-/// event again (a late sample still wakes it).
-pub const HYBRID_SPIN_AFTER: Duration = Duration::from_millis(1);
 
 /// Which side of the pair an endpoint is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,14 +122,6 @@ pub enum IpcError {
     Wait(ListenerWaitError),
 }
 
-fn setup<E: Debug>(step: impl Into<String>) -> impl FnOnce(E) -> IpcError {
-    let step = step.into();
-    move |e| IpcError::Setup {
-        step,
-        reason: format!("{e:?}"),
-    }
-}
-
 /// The service name `kmpc/<run_id>/<topic>`.
 pub fn service_name(run_id: &str, topic: &str) -> String {
     format!("kmpc/{run_id}/{topic}")
@@ -190,15 +138,6 @@ pub enum Received<T> {
     Terminated,
 }
 
-/// A wait that a signal interrupted counts as a wake-up (the caller then checks for a termination
-/// request); other failures are errors.
-fn interruptible(result: Result<u64, ListenerWaitError>) -> Result<(), IpcError> {
-    match result {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(IpcError::Wait(e)),
-    }
-}
-
 /// One side of the link: publishes `Out`, receives `In`.
 pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + 'static>
 {
@@ -211,6 +150,10 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     wake: Wake,
     // [`Wake::Hybrid`]: the next wait's approach, spin start and spin end [monotonic ns].
     spin_window: std::cell::Cell<Option<[u64; 3]>>,
+    // Which part of the last successful wait found its sample.
+    found_by: std::cell::Cell<FoundBy>,
+    // When the last published sample was sent, before the notification [monotonic ns].
+    sent_ns: std::cell::Cell<u64>,
     // The publisher of the last received sample: a new one starts a new sequence stream.
     last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
@@ -224,120 +167,6 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
 pub type PlantEndpoint = Endpoint<PlanSample, StateSample>;
 /// The controller's endpoint.
 pub type ControllerEndpoint = Endpoint<StateSample, PlanSample>;
-
-fn pubsub<T: Debug + ZeroCopySend + 'static>(
-    node: &Node<ipc::Service>,
-    name: &str,
-    own: bool,
-) -> Result<Option<PubSubService<ipc::Service, T, ()>>, IpcError> {
-    let service_name: ServiceName = name
-        .try_into()
-        .map_err(setup(format!("service name `{name}`")))?;
-    let builder = node
-        .service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(1)
-        .history_size(0)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER);
-    if own {
-        builder
-            .open_or_create()
-            .map(Some)
-            .map_err(setup(format!("open or create service {name}")))
-    } else {
-        match builder.open() {
-            Ok(s) => Ok(Some(s)),
-            Err(iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::DoesNotExist) => Ok(None),
-            Err(e) => Err(setup(format!("open service {name}"))(e)),
-        }
-    }
-}
-
-fn event(
-    node: &Node<ipc::Service>,
-    name: &str,
-    own: bool,
-) -> Result<Option<EventService<ipc::Service>>, IpcError> {
-    let service_name: ServiceName = name
-        .try_into()
-        .map_err(setup(format!("service name `{name}`")))?;
-    let builder = node.service_builder(&service_name).event();
-    if own {
-        builder
-            .max_notifiers(1)
-            .max_listeners(1)
-            .open_or_create()
-            .map(Some)
-            .map_err(setup(format!("open or create event {name}")))
-    } else {
-        match builder.open() {
-            Ok(s) => Ok(Some(s)),
-            Err(iceoryx2::service::builder::event::EventOpenError::DoesNotExist) => Ok(None),
-            Err(e) => Err(setup(format!("open event {name}"))(e)),
-        }
-    }
-}
-
-/// Who wants a port: for [`IpcError::Occupied`].
-struct Claim<'a> {
-    node: &'a Node<ipc::Service>,
-    run_id: &'a str,
-}
-
-impl Claim<'_> {
-    /// Creates a port with `create`; while its slot is taken (`full`), removes dead nodes and
-    /// retries for [`DEAD_NODE_GRACE`], then refuses with [`IpcError::Occupied`].
-    fn port<T, E: Debug>(
-        &self,
-        service: &str,
-        port: &'static str,
-        side: &'static str,
-        full: impl Fn(&E) -> bool,
-        mut create: impl FnMut() -> Result<T, E>,
-    ) -> Result<T, IpcError> {
-        let start = monotonic_ns();
-        loop {
-            match create() {
-                Ok(p) => return Ok(p),
-                Err(e) if full(&e) => {
-                    if monotonic_ns() - start > DEAD_NODE_GRACE.as_nanos() as u64 {
-                        return Err(IpcError::Occupied {
-                            service: service.to_string(),
-                            port,
-                            side,
-                            run_id: self.run_id.to_string(),
-                        });
-                    }
-                    let _ = self.node.try_cleanup_dead_nodes();
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-                Err(e) => return Err(setup(format!("{port} on {service}"))(e)),
-            }
-        }
-    }
-}
-
-/// Calls `ready` every 2 ms until it yields a value; `missing()` after `deadline_ns` (monotonic
-/// clock) or on a termination request. For start-up only (it sleeps).
-fn poll_until<T>(
-    deadline_ns: u64,
-    missing: &impl Fn() -> IpcError,
-    mut ready: impl FnMut() -> Result<Option<T>, IpcError>,
-) -> Result<T, IpcError> {
-    loop {
-        if termination_requested() {
-            return Err(missing());
-        }
-        if let Some(value) = ready()? {
-            return Ok(value);
-        }
-        if monotonic_ns() > deadline_ns {
-            return Err(missing());
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
 
 impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy + 'static>
     Endpoint<In, Out>
@@ -458,6 +287,8 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             listener,
             wake,
             spin_window: std::cell::Cell::new(None),
+            found_by: std::cell::Cell::new(FoundBy::Pending),
+            sent_ns: std::cell::Cell::new(0),
             last_origin: std::cell::Cell::new(None),
             _out_service: out_service,
             _in_service: in_service,
@@ -472,10 +303,17 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
         let slot = self.take_slot()?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
+        self.sent_ns.set(monotonic_ns());
         if self.wake != Wake::Poll {
             self.notifier.notify().map_err(IpcError::Notify)?;
         }
         Ok(())
+    }
+
+    /// When the last [`Endpoint::publish`] had sent its sample, before it notified the peer
+    /// (monotonic clock) [ns]; 0 before the first.
+    pub fn last_sent_ns(&self) -> u64 {
+        self.sent_ns.get()
     }
 
     /// Loans the slot of the next publication now, off its critical path ([`Endpoint::publish`]
@@ -549,98 +387,6 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// gone and cleaned up, 1 with a live or not yet cleaned-up peer).
     pub fn peer_publishers(&self) -> usize {
         self._in_service.dynamic_config().number_of_publishers()
-    }
-
-    /// [`Wake::Hybrid`]: the next sample is due at `due_ns` (monotonic clock), one `period_ns`
-    /// after the last, so the next wait approaches from [`HYBRID_APPROACH`] before the spin,
-    /// spins from [`HYBRID_SPIN_BEFORE`] before the due time to [`HYBRID_SPIN_AFTER`] after it,
-    /// each at most a quarter of the period. A received sample clears the window. Ignored by
-    /// the other modes.
-    pub fn expect_next_at(&self, due_ns: u64, period_ns: u64) {
-        let part = |d: Duration| (d.as_nanos() as u64).min(period_ns / 4);
-        let spin = due_ns.saturating_sub(part(HYBRID_SPIN_BEFORE));
-        let approach = spin.saturating_sub(part(HYBRID_APPROACH));
-        self.spin_window
-            .set(Some([approach, spin, due_ns + part(HYBRID_SPIN_AFTER)]));
-    }
-
-    /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
-    /// sleeps on the peer's notifications; the event is level-triggered, so its pending
-    /// notifications are drained before it sleeps, with one more look at the subscriber after
-    /// the drain, and a sample that arrives meanwhile still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber; with
-    /// [`Wake::Hybrid`] it sleeps outside and spins inside the window set by
-    /// [`Endpoint::expect_next_at`]. Returns early on SIGINT/SIGTERM.
-    pub fn wait_latest(&self, timeout: Duration) -> Result<Received<In>, IpcError> {
-        self.wait_accepted(timeout, &mut |_, _| true)
-    }
-
-    /// [`Endpoint::wait_latest`] that offers every sample to `accept` first (see
-    /// [`Endpoint::try_receive_accepted`]): rejected samples neither end the wait nor count as
-    /// skipped.
-    pub fn wait_accepted(
-        &self,
-        timeout: Duration,
-        accept: &mut impl FnMut(&In, bool) -> bool,
-    ) -> Result<Received<In>, IpcError> {
-        let start = monotonic_ns();
-        let deadline = start + timeout.as_nanos() as u64;
-        // Wake-up slices short enough to notice a termination request promptly.
-        let slice = Duration::from_millis(20).as_nanos() as u64;
-        loop {
-            if termination_requested() {
-                return Ok(Received::Terminated);
-            }
-            // Look first: a sample found by a spin or after an event wake-up is returned without
-            // another system call. Only before sleeping are the pending notifications drained,
-            // and then the subscriber is looked at again, because the drain may have consumed
-            // the notification of a sample that came after the first look.
-            let mut found = self.try_receive_accepted(accept)?;
-            if found.is_none() && self.wake != Wake::Poll {
-                interruptible(self.listener.try_wait(|_| {}))?;
-                found = self.try_receive_accepted(accept)?;
-            }
-            if let Some((sample, skipped)) = found {
-                self.spin_window.set(None);
-                return Ok(Received::Sample(sample, skipped));
-            }
-            let now = monotonic_ns();
-            if now >= deadline {
-                return Ok(Received::Timeout);
-            }
-            let window = match self.wake {
-                Wake::Hybrid => self.spin_window.get(),
-                _ => None,
-            };
-            match (self.wake, window) {
-                (Wake::Poll, _) => self.spin_until(deadline),
-                (Wake::Hybrid, Some([_, spin, until])) if now >= spin && now < until => {
-                    self.spin_until(until.min(deadline))
-                }
-                (Wake::Hybrid, Some([approach, spin, _])) if now >= approach && now < spin => {
-                    let step = HYBRID_APPROACH_STEP.as_nanos() as u64;
-                    sleep_until_ns((now + step).min(spin).min(deadline), 0);
-                }
-                (_, window) => {
-                    // Sleep on the event, at most until the approach begins.
-                    let wake_at = match window {
-                        Some([approach, ..]) if approach > now => approach.min(deadline),
-                        _ => deadline,
-                    };
-                    let sleep = Duration::from_nanos((wake_at - now).min(slice));
-                    interruptible(self.listener.timed_wait(|_| {}, sleep))?;
-                }
-            }
-        }
-    }
-
-    /// Spins on the subscriber until it has a sample, `until_ns` or a termination request.
-    fn spin_until(&self, until_ns: u64) {
-        while !self.subscriber.has_samples().unwrap_or(true)
-            && monotonic_ns() < until_ns
-            && !termination_requested()
-        {
-            std::hint::spin_loop();
-        }
     }
 
     /// The iceoryx2 node of this endpoint.
