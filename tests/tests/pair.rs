@@ -124,10 +124,22 @@ fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
         (received..=published).contains(&cycles),
         "{cycles} controller cycles, {received} plans received, {published} states"
     );
-    // The plant's wake-up jitter was measured at every step.
-    let jitter = &plant["latency"][2];
-    assert_eq!(jitter["name"], "wakeup_jitter");
-    assert_eq!(jitter["count"].as_u64().unwrap(), trajectory.len() as u64);
+    let latency = |name: &str| {
+        let all = plant["latency"].as_array().unwrap();
+        let found = all.iter().find(|h| h["name"] == name);
+        found.unwrap_or_else(|| panic!("no `{name}` in {all:?}"))["count"]
+            .as_u64()
+            .unwrap()
+    };
+    // The plant's wake-up jitter was measured at every step, its send time at every state.
+    assert_eq!(latency("wakeup_jitter"), trajectory.len() as u64);
+    assert_eq!(latency("state_send"), published);
+    // Every solved state says which part of the controller's wait found it.
+    let found: u64 = ["pending", "spin", "approach", "event"]
+        .iter()
+        .map(|k| controller["found_by"][k].as_u64().unwrap())
+        .sum();
+    assert_eq!(found, cycles);
 }
 
 #[test]
