@@ -100,20 +100,23 @@ def cycles(run_dir):
     return rows
 
 
+# Event name -> (label prefix, pattern whose last group names the source), for the tallies.
+KINDS = {
+    "irq_handler_entry": ("irq:", r"name=(\S+)"),
+    "softirq_entry": ("softirq:", r"action=(\w+)"),
+    "sched_switch": ("switch->", r"next_comm=(.+?) next_pid"),
+    "sched_wakeup": ("wakeup:", r"comm=(.+?) pid"),
+    "hrtimer_expire_entry": ("hrtimer:", r"function=(\S+)"),
+    "timer_expire_entry": ("timer:", r"function=(\S+)"),
+}
+
+
 def kind(event, detail):
-    if event in ("irq_handler_entry", "softirq_entry"):
-        m = re.search(r"(name|action)=(\S+)", detail)
-        return f"{event}:{m.group(2) if m else '?'}"
-    if event == "sched_switch":
-        m = re.search(r"next_comm=(.+?) next_pid", detail)
-        return f"switch->{m.group(1) if m else '?'}"
-    if event in ("hrtimer_expire_entry", "timer_expire_entry"):
-        m = re.search(r"function=(\S+)", detail)
-        return f"{event}:{m.group(1) if m else '?'}"
-    if event == "sched_wakeup":
-        m = re.search(r"comm=(.+?) pid", detail)
-        return f"wakeup:{m.group(1) if m else '?'}"
-    return event
+    if event not in KINDS:
+        return event
+    prefix, pattern = KINDS[event]
+    m = re.search(pattern, detail)
+    return f"{prefix}{m.group(1) if m else '?'}"
 
 
 def main():
