@@ -293,7 +293,7 @@ impl Soak<'_> {
     }
 }
 
-/// `1.34x (minute 0 to 58; 31 minutes with host steal over 1 % left out)`, or `not judged`.
+/// `1.34x (minute 0 to 58; 30 minutes with host steal over 1 % left out)`, or `not judged`.
 fn drift_text(drift: Option<&Drift>, max_steal_pct: f64) -> String {
     let Some(d) = drift else {
         return "not judged".to_string();

@@ -148,11 +148,24 @@ pub fn per_minute(
         .collect()
 }
 
+impl MinuteRow {
+    /// True when the minute covers at least 59 s and has cycles (the drift compares those).
+    pub fn is_full(&self) -> bool {
+        self.seconds >= 59.0 && self.cycles > 0
+    }
+
+    /// The larger steal share of the two pinned cores [%], if reported.
+    pub fn worst_steal_pct(&self) -> Option<f64> {
+        self.steal_pct
+            .map(|[plant, controller]| plant.max(controller))
+    }
+}
+
 /// The minute with the most steal time on either pinned core, and that share [%].
 pub fn worst_steal(minutes: &[MinuteRow]) -> Option<(usize, f64)> {
     minutes
         .iter()
-        .filter_map(|m| Some((m.minute, m.steal_pct?.into_iter().fold(0.0, f64::max))))
+        .filter_map(|m| Some((m.minute, m.worst_steal_pct()?)))
         .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 

@@ -3,7 +3,7 @@
 //! p99 drifted by more than the allowed factor from the first full minute to the last. Minutes in
 //! which the host stole more than a limit of a pinned core are left out of the drift: they
 //! measure the host, not the pair (in the one-hour soak of 2026-12-15 the host took up to 51 % of
-//! both cores for minutes at a time, and the response p99 rose with it to 25 ms).
+//! both cores for minutes at a time, and the response p99 rose with it to 27 ms).
 
 use super::minutes::MinuteRow;
 use super::records::ProcSample;
@@ -84,8 +84,8 @@ pub fn rss_growth(samples: &[ProcSample], who: usize, warmup_s: f64) -> RssGrowt
 pub fn drift(minutes: &[MinuteRow], max_steal_pct: f64) -> Option<Drift> {
     let (quiet, left_out): (Vec<&MinuteRow>, Vec<&MinuteRow>) = minutes
         .iter()
-        .filter(|m| m.seconds >= 59.0 && m.cycles > 0)
-        .partition(|m| m.steal_pct.is_none_or(|s| s[0].max(s[1]) <= max_steal_pct));
+        .filter(|m| m.is_full())
+        .partition(|m| m.worst_steal_pct().is_none_or(|s| s <= max_steal_pct));
     let (first, last) = (quiet.first()?, quiet.last()?);
     let p = [first.response_ms[1], last.response_ms[1]];
     let ratio = if p[0] > 0.0 && p[1] > 0.0 {
@@ -132,8 +132,7 @@ pub fn judge(
         }
     }
     let drift = drift(minutes, criteria.max_host_steal_pct);
-    let full = minutes.iter().any(|m| m.seconds >= 59.0 && m.cycles > 0);
-    if drift.is_none() && full {
+    if drift.is_none() && minutes.iter().any(MinuteRow::is_full) {
         reasons.push(format!(
             "response p99 drift not judged: the host stole more than {} % of a pinned core in \
              every full minute",
