@@ -1,6 +1,7 @@
 //! Real-time process set-up and clocks: pinning to a core, SCHED_FIFO, mlockall, the monotonic
 //! clock both processes stamp samples with, absolute-time sleeps, and a termination flag set by
-//! SIGINT/SIGTERM that a control loop can poll without a lock or a system call.
+//! SIGINT/SIGTERM that a control loop can poll without a lock or a system call; and the one-write
+//! stderr line both processes report with.
 
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -153,6 +154,18 @@ pub fn lock_memory() -> Result<(), String> {
     }
 }
 
+/// Writes `line` and a newline to stderr in one `write`, so that the lines of the plant and the
+/// controller, which share the launcher's stderr, never interleave (`eprintln!` writes each
+/// piece of its format on its own, and did interleave at start-up). Errors writing stderr are
+/// ignored, as `eprintln!` would panic on them.
+pub fn eprint_line(line: &str) {
+    use std::io::Write;
+    let mut whole = String::with_capacity(line.len() + 1);
+    whole.push_str(line);
+    whole.push('\n');
+    let _ = std::io::stderr().lock().write_all(whole.as_bytes());
+}
+
 /// Starts a detached thread pinned to CPU `core` under `SCHED_IDLE` that spins until the process
 /// exits, so that the core never halts.
 ///
@@ -203,14 +216,14 @@ impl RtRequest {
         let report = |what: &str, result: Option<Result<(), String>>| match result {
             None => NOT_REQUESTED.to_string(),
             Some(Ok(())) => {
-                eprintln!("{who}: {what}: ok");
+                eprint_line(&format!("{who}: {what}: ok"));
                 "ok".to_string()
             }
             Some(Err(reason)) => {
-                eprintln!(
+                eprint_line(&format!(
                     "{who}: {what} REFUSED by the system: {reason}; continuing without it, \
                      timing is not guaranteed"
-                );
+                ));
                 format!("refused: {reason}")
             }
         };

@@ -143,6 +143,25 @@ impl Proc {
         }
     }
 
+    /// Waits up to `timeout` for the exit and asserts it was a success; the panic names the
+    /// process, its status and its stderr.
+    pub fn expect_success(&mut self, timeout: std::time::Duration) {
+        let name = self
+            .stderr
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        let status = self
+            .wait_for(timeout)
+            .unwrap_or_else(|| panic!("the {name} did not end within {timeout:?}"));
+        assert!(
+            status.success(),
+            "the {name} exited with {status}:\n{}",
+            self.stderr_text()
+        );
+    }
+
     /// Its stderr so far.
     pub fn stderr_text(&self) -> String {
         std::fs::read_to_string(&self.stderr).unwrap_or_default()

@@ -55,13 +55,8 @@ fn a_second_publisher_on_either_service_is_refused() {
         Ok(_) => panic!("a second controller was accepted"),
     }
     // The pair went on undisturbed.
-    let p = plant
-        .wait_for(Duration::from_secs(60))
-        .expect("the plant ends");
-    let c = controller
-        .wait_for(Duration::from_secs(30))
-        .expect("the controller ends");
-    assert!(p.success() && c.success(), "{}", plant.stderr_text());
+    plant.expect_success(Duration::from_secs(60));
+    controller.expect_success(Duration::from_secs(30));
     let report = read_json(&dir.path().join("plant.json"));
     assert_eq!(report["plan_validation"]["rejected"], 0);
     assert_eq!(report["watchdog"]["trips"], 0);
@@ -116,13 +111,8 @@ fn a_controller_of_another_run_id_does_not_connect() {
         dir.path(),
         &["--scenario", "30:22", "--peer-timeout", "30"],
     );
-    let p = plant
-        .wait_for(Duration::from_secs(60))
-        .expect("the plant ends");
-    let c = controller
-        .wait_for(Duration::from_secs(30))
-        .expect("the controller ends");
-    assert!(p.success() && c.success(), "{}", plant.stderr_text());
+    plant.expect_success(Duration::from_secs(60));
+    controller.expect_success(Duration::from_secs(30));
     assert_eq!(read_json(&dir.path().join("plant.json"))["passed"], true);
     println!("stranger: {}", err.trim());
 }

@@ -105,14 +105,8 @@ fn a_controller_killed_mid_maneuver_leaves_the_car_in_its_lane_and_a_restart_res
         &args(&common, &["--scenario", "45:22", "--peer-timeout", "30"]),
     );
     let restart_after = killed.elapsed().as_secs_f64();
-    let status = plant
-        .wait_for(Duration::from_secs(60))
-        .expect("the plant ends");
-    assert!(status.success(), "plant: {}", plant.stderr_text());
-    let status = restarted
-        .wait_for(Duration::from_secs(30))
-        .expect("the restarted controller ends");
-    assert!(status.success(), "controller: {}", restarted.stderr_text());
+    plant.expect_success(Duration::from_secs(60));
+    restarted.expect_success(Duration::from_secs(30));
 
     let report = read_json(&dir.path().join("plant.json"));
     let w = &report["watchdog"];
@@ -151,10 +145,7 @@ fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
         Duration::from_secs(60)
     ));
     controller.kill9();
-    let status = plant
-        .wait_for(Duration::from_secs(60))
-        .expect("the plant ends");
-    assert!(status.success(), "plant: {}", plant.stderr_text());
+    plant.expect_success(Duration::from_secs(60));
     let report = read_json(&dir.path().join("plant.json"));
     let w = &report["watchdog"];
     let i = &w["intervals"][0];

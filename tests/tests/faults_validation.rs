@@ -116,10 +116,7 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
         }
     }
     expected[1] += nan_phase;
-    let status = plant
-        .wait_for(Duration::from_secs(30))
-        .expect("the plant ends");
-    assert!(status.success(), "{}", plant.stderr_text());
+    plant.expect_success(Duration::from_secs(30));
 
     let report = read_json(&dir.path().join("plant.json"));
     let v = &report["plan_validation"];
@@ -247,10 +244,7 @@ fn the_controller_rejects_and_counts_every_bad_state_and_never_solves_on_one() {
         ..state(next, t)
     })
     .unwrap();
-    let status = controller
-        .wait_for(Duration::from_secs(30))
-        .expect("the controller ends");
-    assert!(status.success(), "{}", controller.stderr_text());
+    controller.expect_success(Duration::from_secs(30));
 
     let report = read_json(&dir.path().join("controller.json"));
     let v = &report["state_validation"];

@@ -2,19 +2,22 @@
 //! cores, for each wake-up mode. The parent plays the plant (publishes a state sample every
 //! period, waking every step in between and loaning the next sample's slot a step ahead, like
 //! the plant), a child `kmpc bench-ipc --echo` plays the controller (answers each at once,
-//! stamping when it received it). Both use the pair's own link (`kmpc_shared::ipc`).
+//! stamping when it received it). Both use the pair's own link (`kmpc_shared::ipc`). The child
+//! also counts which part of its wait found each state (spin, approach, event: see
+//! `kmpc_shared::ipc::FoundBy`) and reports the counts to the parent on its stdout.
 
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Received, Side, Wake};
+use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, PlantEndpoint, Received, Side, Wake};
 use kmpc_shared::latency::{write_histogram_files, LatencyHistogram};
 use kmpc_shared::plan::Plan;
 use kmpc_shared::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
 use kmpc_shared::sample::{PlanSample, StateSample};
 use kmpc_shared::vehicle::{Control, State};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// Options of `kmpc bench-ipc`.
@@ -72,12 +75,24 @@ fn rt(core: usize, args: &BenchIpcArgs) -> RtRequest {
     }
 }
 
-/// The child: answers every state sample with a plan sample carrying the receive stamp.
+/// How many states each part of the echo's wait found, by `FoundBy::name`.
+type FoundByCounts = BTreeMap<String, u64>;
+
+/// The child: answers every state sample with a plan sample carrying the receive stamp; at the
+/// end it prints its `FoundByCounts` as one JSON line on stdout.
 fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
     let timeout = Duration::from_secs(10);
     let endpoint = ControllerEndpoint::connect(Side::Controller, run_id, wake, timeout)?;
     rt(args.echo_core, args).apply("kmpc bench-ipc echo");
     let plan = Plan::constant(0.0, 0.1, Control::zeros());
+    let mut found_by = [0u64; FoundBy::ALL.len()];
+    let report = |found_by: &[u64]| {
+        let counts: FoundByCounts = FoundBy::ALL
+            .iter()
+            .map(|f| (f.name().to_string(), found_by[f.index()]))
+            .collect();
+        println!("{}", serde_json::json!(counts));
+    };
     loop {
         let state = match endpoint.wait_latest(timeout)? {
             Received::Sample(s, _) => s,
@@ -86,8 +101,10 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
         };
         let received = monotonic_ns();
         if state.is_final() {
+            report(&found_by);
             return Ok(());
         }
+        found_by[endpoint.found_by().index()] += 1;
         let mut reply = PlanSample::new(state.sequence, state.sequence, &plan, 0, 0.0);
         reply.state_published_ns = state.published_ns;
         reply.state_received_ns = received;
@@ -99,8 +116,8 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
 }
 
 /// One mode: spawns the echo, sends `samples` states, returns (state one way, plan one way,
-/// round trip).
-fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
+/// round trip) and the echo's `FoundByCounts`.
+fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<([LatencyHistogram; 3], FoundByCounts)> {
     let run_id = format!("bench-ipc-{}-{:?}", std::process::id(), wake).to_lowercase();
     let me = std::env::current_exe().context("cannot find the kmpc executable")?;
     let mut cmd = Command::new(me);
@@ -114,7 +131,10 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
     if args.keep_awake {
         cmd.arg("--keep-awake");
     }
-    let mut child = cmd.spawn().context("cannot start the echo process")?;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("cannot start the echo process")?;
     let result = (|| -> Result<[LatencyHistogram; 3]> {
         let timeout = Duration::from_secs(10);
         let endpoint = PlantEndpoint::connect(Side::Plant, &run_id, wake, timeout)?;
@@ -167,12 +187,18 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<[LatencyHistogram; 3]> {
     if result.is_err() {
         let _ = child.kill();
     }
-    let status = child.wait().context("cannot reap the echo process")?;
+    let output = child
+        .wait_with_output()
+        .context("cannot reap the echo process")?;
     let hists = result?;
-    if !status.success() {
-        bail!("the echo process failed ({status})");
+    if !output.status.success() {
+        bail!("the echo process failed ({})", output.status);
     }
-    Ok(hists)
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let found_by = serde_json::from_str(stdout.trim()).with_context(|| {
+        format!("the echo process did not report its found_by counts: {stdout:?}")
+    })?;
+    Ok((hists, found_by))
 }
 
 /// Runs `kmpc bench-ipc`.
@@ -189,12 +215,13 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let mut results = Vec::new();
+    let mut found_by = BTreeMap::new();
     println!(
         "{:<8} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
         "wake", "latency [us]", "p50", "p90", "p99", "p99.9", "max", "count"
     );
     for &wake in &args.wake {
-        let hists = measure(args, wake)?;
+        let (hists, found) = measure(args, wake)?;
         let name = wake.name();
         let refs: Vec<&LatencyHistogram> = hists.iter().collect();
         write_histogram_files(&args.out, name, &refs)
@@ -207,6 +234,9 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
             );
             results.push(serde_json::json!({ "wake": name, "summary": s }));
         }
+        let counts: Vec<String> = found.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!("{name:<8} states found by: {}", counts.join(", "));
+        found_by.insert(name, found);
     }
     let report = serde_json::json!({
         "samples": args.samples,
@@ -217,6 +247,7 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
         "echo_core": args.echo_core,
         "fifo": args.fifo,
         "results": results,
+        "found_by": found_by,
     });
     write_atomically(&args.out.join("ipc-latency.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &report)?;

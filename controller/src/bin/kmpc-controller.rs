@@ -2,6 +2,7 @@
 
 use clap::Parser;
 use kmpc_controller::process::{run, ControllerArgs};
+use kmpc_shared::rt::eprint_line;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -9,14 +10,14 @@ fn main() -> ExitCode {
     match run(&args) {
         Ok(report) => {
             let d = &report.deadline;
-            eprintln!(
+            eprint_line(&format!(
                 "kmpc-controller: {} cycles, {} deadline misses",
                 d.cycles, d.misses
-            );
+            ));
             ExitCode::SUCCESS
         }
         Err(err) => {
-            eprintln!("kmpc-controller: error: {err}");
+            eprint_line(&format!("kmpc-controller: error: {err}"));
             ExitCode::FAILURE
         }
     }

@@ -2,17 +2,18 @@
 
 use clap::Parser;
 use kmpc_plant::process::{run, PlantArgs};
+use kmpc_shared::rt::eprint_line;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = PlantArgs::parse();
     match run(&args) {
         Ok(report) => {
-            eprintln!("kmpc-plant: {}", report.verdict);
+            eprint_line(&format!("kmpc-plant: {}", report.verdict));
             ExitCode::SUCCESS
         }
         Err(err) => {
-            eprintln!("kmpc-plant: error: {err}");
+            eprint_line(&format!("kmpc-plant: error: {err}"));
             ExitCode::FAILURE
         }
     }

@@ -1,0 +1,50 @@
+//! `kmpc bench-ipc` end to end: a short run of two wake-up modes writes its report with the
+//! latency of every sample and, from the echoing child, which part of its wait found each state.
+
+use std::process::Command;
+
+#[test]
+fn a_short_bench_reports_latencies_and_what_found_each_state() {
+    let out = tempfile::tempdir().unwrap();
+    let samples = 60u64;
+    let run = Command::new(env!("CARGO_BIN_EXE_kmpc"))
+        .args(["bench-ipc", "--wake", "poll,event", "--samples"])
+        .arg(samples.to_string())
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(out.path().join("ipc-latency.json")).unwrap();
+    let report: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for result in report["results"].as_array().unwrap() {
+        assert_eq!(result["summary"]["count"], samples, "{result}");
+    }
+    let found = &report["found_by"];
+    let count = |wake: &str, by: &str| found[wake][by].as_u64().unwrap();
+    for wake in ["poll", "event"] {
+        let total: u64 = ["pending", "spin", "approach", "event"]
+            .iter()
+            .map(|by| count(wake, by))
+            .sum();
+        assert_eq!(total, samples, "every state counted once: {found}");
+        assert_eq!(
+            count(wake, "approach"),
+            0,
+            "only hybrid approaches: {found}"
+        );
+    }
+    // Poll never sleeps on the event; event never spins.
+    assert_eq!(count("poll", "event"), 0, "{found}");
+    assert_eq!(count("event", "spin"), 0, "{found}");
+    assert!(
+        stdout.contains("poll     states found by: ")
+            && stdout.contains("event    states found by: "),
+        "{stdout}"
+    );
+}
