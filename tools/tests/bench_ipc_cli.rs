@@ -1,25 +1,22 @@
 //! `kmpc bench-ipc` end to end: a short run of two wake-up modes writes its report with the
 //! latency of every sample and, from the echoing child, which part of its wait found each state.
 
-use std::process::Command;
+mod common;
+
+use common::{expect_success, kmpc_command};
 
 #[test]
 fn a_short_bench_reports_latencies_and_what_found_each_state() {
     let out = tempfile::tempdir().unwrap();
     let samples = 60u64;
-    let run = Command::new(env!("CARGO_BIN_EXE_kmpc"))
+    let run = kmpc_command()
         .args(["bench-ipc", "--wake", "poll,event", "--samples"])
         .arg(samples.to_string())
         .arg("--out")
         .arg(out.path())
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let stdout = expect_success(&run);
     let text = std::fs::read_to_string(out.path().join("ipc-latency.json")).unwrap();
     let report: serde_json::Value = serde_json::from_str(&text).unwrap();
     for result in report["results"].as_array().unwrap() {

@@ -1,18 +1,10 @@
 //! `kmpc train` and `kmpc analyze` from the command line: outputs, reproducibility, refusals.
 
+mod common;
+
+use common::{kmpc, stderr};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn kmpc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kmpc"))
-        .args(args)
-        .output()
-        .expect("run kmpc")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 fn train_small(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec![

@@ -1,13 +1,12 @@
 //! `kmpc run` end to end: the run directory and the printed summary of a lockstep run, a bad
 //! option refused before anything starts, and Ctrl-C stopping both processes cleanly.
 
-use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
-fn kmpc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_kmpc"))
-}
+use common::{expect_success, kmpc_command, stderr};
+use std::path::Path;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
 
 fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -18,7 +17,7 @@ fn read_json(path: &Path) -> serde_json::Value {
 fn a_lockstep_run_writes_the_run_directory_and_prints_the_summary() {
     let out = tempfile::tempdir().unwrap();
     let id = format!("cli-lockstep-{}", std::process::id());
-    let run = kmpc()
+    let run = kmpc_command()
         .args([
             "run",
             "--clock",
@@ -32,12 +31,7 @@ fn a_lockstep_run_writes_the_run_directory_and_prints_the_summary() {
         .arg(out.path())
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let stdout = expect_success(&run);
     assert!(stdout.contains("result: PASS"), "{stdout}");
     assert!(stdout.contains("deadline 100"), "{stdout}");
     assert!(
@@ -77,15 +71,15 @@ fn a_lockstep_run_writes_the_run_directory_and_prints_the_summary() {
 #[test]
 fn a_bad_scenario_is_refused_before_any_process_starts() {
     let out = tempfile::tempdir().unwrap();
-    let run = kmpc()
+    let run = kmpc_command()
         .args(["run", "--scenario", "30", "--run-id", "cli-bad"])
         .arg("--out")
         .arg(out.path())
         .output()
         .unwrap();
     assert!(!run.status.success());
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(stderr.contains("--scenario `30`"), "{stderr}");
+    let err = stderr(&run);
+    assert!(err.contains("--scenario `30`"), "{err}");
     assert!(!out.path().join("cli-bad").exists(), "no run directory");
 }
 
@@ -93,7 +87,7 @@ fn a_bad_scenario_is_refused_before_any_process_starts() {
 fn ctrl_c_stops_both_processes_cleanly() {
     let out = tempfile::tempdir().unwrap();
     let id = format!("cli-ctrlc-{}", std::process::id());
-    let mut run = kmpc()
+    let mut run = kmpc_command()
         .args(["run", "--run-id", &id])
         .arg("--out")
         .arg(out.path())

@@ -1,18 +1,9 @@
 //! `kmpc sweep` and `kmpc bench` end to end on tiny grids, and their refusals of bad input.
 
+mod common;
+
+use common::{kmpc, stderr};
 use std::path::Path;
-use std::process::Command;
-
-fn kmpc(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_kmpc"))
-        .args(args)
-        .output()
-        .expect("kmpc runs")
-}
-
-fn stderr(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 #[test]
 fn sweep_writes_runs_maps_summary_and_solve_times() {

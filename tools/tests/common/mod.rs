@@ -1,0 +1,27 @@
+//! What the `kmpc` command-line tests share: running the binary and reading its result.
+// Each test binary uses a part of this module.
+#![allow(dead_code)]
+
+use std::process::{Command, Output};
+
+/// The `kmpc` binary of this build, ready for arguments.
+pub fn kmpc_command() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_kmpc"))
+}
+
+/// Runs `kmpc` with `args` to the end.
+pub fn kmpc(args: &[&str]) -> Output {
+    kmpc_command().args(args).output().expect("kmpc runs")
+}
+
+/// A finished run's stderr as text.
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Asserts that the run succeeded (the panic shows its stdout and stderr) and returns its stdout.
+pub fn expect_success(out: &Output) -> String {
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{stdout}\n{}", stderr(out));
+    stdout
+}
