@@ -156,8 +156,8 @@ pub fn lock_memory() -> Result<(), String> {
 
 /// Writes `line` and a newline to stderr in one `write`, so that the lines of the plant and the
 /// controller, which share the launcher's stderr, never interleave (`eprintln!` writes each
-/// piece of its format on its own, and did interleave at start-up). Errors writing stderr are
-/// ignored, as `eprintln!` would panic on them.
+/// piece of its format on its own, and did interleave at start-up). An error writing stderr is
+/// ignored, where `eprintln!` would panic.
 pub fn eprint_line(line: &str) {
     use std::io::Write;
     let mut whole = String::with_capacity(line.len() + 1);
