@@ -210,7 +210,7 @@ fn write_result(w: &mut BufWriter<File>, r: &ManeuverResult) -> std::io::Result<
     };
     writeln!(
         w,
-        "{},{},{},{},{},{},{},\"{}\"",
+        "{},{},{},{},{},{},{},{},\"{}\"",
         r.index,
         r.l_obs1,
         r.u0,
@@ -218,12 +218,15 @@ fn write_result(w: &mut BufWriter<File>, r: &ManeuverResult) -> std::io::Result<
         r.t_end,
         r.wall_ns[0],
         r.wall_ns[1],
+        r.step_overruns,
         verdict.replace('"', "'")
     )
 }
 
-/// Header of `maneuvers.csv`: one row per maneuver (wall times on the monotonic clock).
-pub const MANEUVERS_HEADER: &str = "maneuver,l_obs1,u0,passed,t_end,start_ns,end_ns,verdict";
+/// Header of `maneuvers.csv`: one row per maneuver (wall times on the monotonic clock;
+/// `step_overruns`: its real-time steps that woke more than a step late).
+pub const MANEUVERS_HEADER: &str =
+    "maneuver,l_obs1,u0,passed,t_end,start_ns,end_ns,step_overruns,verdict";
 
 /// Header of `plant-plans.csv`.
 pub const PLANS_HEADER: &str =

@@ -24,6 +24,8 @@ pub struct ManeuverResult {
     pub t_end: f64,
     /// Wall-clock start and end (monotonic clock) [ns].
     pub wall_ns: [u64; 2],
+    /// Real-time steps of this maneuver that woke more than a step late.
+    pub step_overruns: u64,
 }
 
 /// How a sequence ended.
@@ -75,6 +77,7 @@ impl ManeuverSequence {
         let mut passed = 0;
         loop {
             let start = monotonic_ns();
+            let overruns_before = plant.stats().step_overruns;
             let end = plant.run_maneuver()?;
             let [l_obs1, u0] = plant.maneuver().scenario_point();
             let (verdict, t_end) = match end {
@@ -90,6 +93,7 @@ impl ManeuverSequence {
                 verdict,
                 t_end,
                 wall_ns: [start, monotonic_ns()],
+                step_overruns: plant.stats().step_overruns - overruns_before,
             });
             let more = match self.until_ns {
                 Some(until) => monotonic_ns() < until,

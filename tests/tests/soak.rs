@@ -68,6 +68,28 @@ fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
     let minutes = std::fs::read_to_string(dir.join("soak.csv")).unwrap();
     assert!(minutes.lines().count() >= 2, "{minutes}");
     assert!(dir.join("soak.svg").is_file());
+    // The plant's step overruns, per minute and per maneuver, add up to its own total.
+    let total = plant["step_overruns"].as_u64().unwrap();
+    assert_eq!(report["plant_step_overruns"], total);
+    assert_eq!(
+        column_sum(&minutes, "plant_step_overruns"),
+        total,
+        "{minutes}"
+    );
+    assert_eq!(column_sum(&results, "step_overruns"), total, "{results}");
+}
+
+/// The sum of column `name` of a CSV text with a header line.
+fn column_sum(csv: &str, name: &str) -> u64 {
+    let mut lines = csv.lines();
+    let header = lines.next().expect("a header");
+    let at = header
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header}"));
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().parse::<u64>().unwrap())
+        .sum()
 }
 
 #[test]

@@ -69,7 +69,8 @@ impl ProcessCounts {
     }
 }
 
-/// Each maneuver's verdict with its cycles, misses and worst response time.
+/// Each maneuver's verdict with its cycles, misses, worst response time and the plant's step
+/// overruns.
 fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
     let mut per: Vec<(u64, u64, u64)> = vec![(0, 0, 0); maneuvers.len()];
     for c in cycles {
@@ -86,7 +87,7 @@ fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
             json!({
                 "maneuver": m.index, "l_obs1": m.l_obs1, "u0": m.u0, "passed": m.passed,
                 "verdict": m.verdict, "cycles": n, "deadline_misses": misses,
-                "worst_response_ms": worst as f64 / 1e6,
+                "worst_response_ms": worst as f64 / 1e6, "step_overruns": m.step_overruns,
             })
         })
         .collect()
@@ -197,10 +198,10 @@ impl Soak<'_> {
         let results = maneuver_results(&maneuvers, &cycles);
         write_csv(
             &dir.join("maneuver-results.csv"),
-            "maneuver,l_obs1,u0,passed,cycles,deadline_misses,worst_response_ms,verdict",
+            "maneuver,l_obs1,u0,passed,cycles,deadline_misses,worst_response_ms,step_overruns,verdict",
             results.iter().map(|r| {
                 format!(
-                    "{},{},{},{},{},{},{:.4},\"{}\"",
+                    "{},{},{},{},{},{},{:.4},{},\"{}\"",
                     r["maneuver"],
                     r["l_obs1"],
                     r["u0"],
@@ -208,6 +209,7 @@ impl Soak<'_> {
                     r["cycles"],
                     r["deadline_misses"],
                     r["worst_response_ms"].as_f64().unwrap_or(0.0),
+                    r["step_overruns"],
                     r["verdict"].as_str().unwrap_or("")
                 )
             }),

@@ -1,6 +1,7 @@
 //! The soak's per-minute table: the streamed records bucketed by wall-clock minute since the
 //! start, with HDR latency percentiles per minute (for drift), deadline misses, lost states,
-//! maneuvers and successes, and the last resident-memory sample of each minute.
+//! maneuvers and successes, the plant's step overruns, and the last resident-memory sample of
+//! each minute.
 
 use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, ProcSample};
 use kmpc_shared::latency::LatencyHistogram;
@@ -23,6 +24,9 @@ pub struct MinuteRow {
     pub deadline_misses: u64,
     /// States the controller never received.
     pub lost: u64,
+    /// The plant's real-time steps that woke more than a step late, in the maneuvers that ended
+    /// in the minute (they follow the host's steal time).
+    pub plant_step_overruns: u64,
     /// Rejected samples in the minute: `None` (an empty cell) while the processes count
     /// rejections only as totals (`validation` in `soak.json`), not per record.
     pub rejected: Option<u64>,
@@ -48,6 +52,7 @@ struct Bucket {
     cycles: u64,
     misses: u64,
     lost: u64,
+    step_overruns: u64,
     ipc: LatencyHistogram,
     end_to_end: LatencyHistogram,
     solve: LatencyHistogram,
@@ -65,6 +70,7 @@ impl Bucket {
             cycles: 0,
             misses: 0,
             lost: 0,
+            step_overruns: 0,
             ipc: LatencyHistogram::new("ipc"),
             end_to_end: LatencyHistogram::new("end_to_end"),
             solve: LatencyHistogram::new("solve"),
@@ -118,6 +124,10 @@ pub fn per_minute(
         b.maneuvers += 1;
         b.successes += u64::from(m.passed);
     }
+    // Overruns also count in an interrupted maneuver.
+    for m in maneuvers {
+        buckets[minute_of(m.end_ns)].step_overruns += m.step_overruns;
+    }
     for s in rss {
         let b = &mut buckets[((s.t_s / 60.0) as usize).min(n - 1)];
         b.rss_kib = s.rss_kib;
@@ -137,6 +147,7 @@ pub fn per_minute(
             cycles: b.cycles,
             deadline_misses: b.misses,
             lost: b.lost,
+            plant_step_overruns: b.step_overruns,
             rejected: None,
             ipc_ms: percentiles_ms(&b.ipc),
             end_to_end_ms: percentiles_ms(&b.end_to_end),
@@ -174,14 +185,14 @@ pub const CSV_HEADER: &str =
     "minute,seconds,maneuvers,successes,cycles,deadline_misses,lost,rejected,\
 ipc_p50_ms,ipc_p99_ms,ipc_max_ms,e2e_p50_ms,e2e_p99_ms,e2e_max_ms,solve_p50_ms,solve_p99_ms,\
 solve_max_ms,response_p50_ms,response_p99_ms,response_max_ms,rss_plant_kib,rss_controller_kib,\
-steal_plant_core_pct,steal_controller_core_pct";
+steal_plant_core_pct,steal_controller_core_pct,plant_step_overruns";
 
 impl MinuteRow {
     /// The row as a line of `soak.csv`.
     pub fn csv_line(&self) -> String {
         let ms = |v: &[f64; 3]| format!("{:.4},{:.4},{:.4}", v[0], v[1], v[2]);
         format!(
-            "{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.minute,
             self.seconds,
             self.maneuvers,
@@ -197,7 +208,8 @@ impl MinuteRow {
             self.rss_kib[0],
             self.rss_kib[1],
             self.steal_pct
-                .map_or(",".to_string(), |s| format!("{:.2},{:.2}", s[0], s[1]))
+                .map_or(",".to_string(), |s| format!("{:.2},{:.2}", s[0], s[1])),
+            self.plant_step_overruns
         )
     }
 }
@@ -237,7 +249,36 @@ mod tests {
         let now = super::super::records::read_steal([0, 0]).expect("/proc/stat has cpu0");
         assert!(now[0] >= 0.0 && now[0] == now[1]);
         assert_eq!(super::super::records::read_steal([0, 4096]), None);
-        assert!(minutes[1].csv_line().ends_with(",0.00,10.00"));
-        assert!(minutes[2].csv_line().ends_with(",2,,"));
+        assert!(minutes[1].csv_line().ends_with(",0.00,10.00,0"));
+        assert!(minutes[2].csv_line().ends_with(",2,,,0"));
+    }
+
+    #[test]
+    fn step_overruns_count_in_the_minute_their_maneuver_ended_interrupted_or_not() {
+        let maneuver = |index: u64, end_s: f64, step_overruns: u64, verdict: &str| ManeuverRow {
+            index,
+            l_obs1: 30.0,
+            u0: 20.0,
+            passed: true,
+            end_ns: 5_000_000_000 + (end_s * 1e9) as u64,
+            step_overruns,
+            verdict: verdict.to_string(),
+        };
+        let maneuvers = [
+            maneuver(0, 10.0, 3, "pass"),
+            maneuver(1, 59.5, 4, "pass"),
+            maneuver(2, 61.0, 7, "pass"),
+            maneuver(3, 125.0, 2, "interrupted"),
+        ];
+        let minutes = per_minute(5_000_000_000, 130.0, &[], &[], &maneuvers, &[]);
+        let overruns: Vec<u64> = minutes.iter().map(|m| m.plant_step_overruns).collect();
+        assert_eq!(overruns, [7, 7, 2]);
+        let ended: Vec<u64> = minutes.iter().map(|m| m.maneuvers).collect();
+        assert_eq!(
+            ended,
+            [2, 1, 0],
+            "an interrupted maneuver is not counted as flown"
+        );
+        assert!(minutes[0].csv_line().ends_with(",7"));
     }
 }

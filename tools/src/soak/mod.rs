@@ -41,9 +41,10 @@ success rate is reported, not judged.
 Output: <out>/<run-id>/ with soak.csv (one row per minute: maneuvers, successes, cycles, deadline \
 misses, lost, rejected, IPC / end-to-end / solve / response p50, p99, max [ms], RSS of both \
 processes [KiB], the share of the minute the host stole from each pinned core [%], from \
-/proc/stat), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
+/proc/stat, and the plant's step overruns: 1 ms steps that woke more than a step late, counted in \
+the minute their maneuver ended), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
 (per-minute p99 and RSS over time), rss.csv (every memory sample), maneuver-results.csv (each \
-maneuver's verdict, cycles and deadline misses), and the processes' own files (maneuvers.csv, \
+maneuver's verdict, cycles, deadline misses and step overruns), and the processes' own files (maneuvers.csv, \
 controller-cycles.csv, plant-plans.csv, trajectory.csv every --record-every plant steps, \
 plant.json, controller.json, *.hgrm). Ctrl-C stops both processes and still writes the report of \
 what was done (exit status 130).

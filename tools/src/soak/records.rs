@@ -49,6 +49,8 @@ pub struct ManeuverRow {
     pub passed: bool,
     /// Ended (monotonic clock) [ns].
     pub end_ns: u64,
+    /// The plant's real-time steps in it that woke more than a step late.
+    pub step_overruns: u64,
     /// The verdict in words (`interrupted` for a maneuver cut short).
     pub verdict: String,
 }
@@ -192,6 +194,7 @@ pub fn read_maneuvers(dir: &Path) -> Result<Vec<ManeuverRow>> {
                 u0: field(r, "u0", &path)?,
                 passed: field::<u8>(r, "passed", &path)? != 0,
                 end_ns: field(r, "end_ns", &path)?,
+                step_overruns: field(r, "step_overruns", &path)?,
                 verdict: r.get("verdict").cloned().unwrap_or_default(),
             })
         })

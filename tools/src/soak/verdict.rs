@@ -188,6 +188,7 @@ mod tests {
             cycles: 600,
             deadline_misses: 0,
             lost: 0,
+            plant_step_overruns: 0,
             rejected: None,
             ipc_ms: [0.0; 3],
             end_to_end_ms: [0.0; 3],
