@@ -329,10 +329,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
         failed: s.statuses[2],
         over_budget: s.statuses[3],
         skipped_states: s.skipped_states,
-        found_by: FoundBy::ALL
-            .iter()
-            .map(|f| (f.name(), s.found_by[f.index()]))
-            .collect(),
+        found_by: FoundBy::named_counts(&s.found_by),
         state_validation: ValidationReport::new(&lp.state_check().order),
         maneuvers: s.maneuvers,
         injected_delay: inject.map(|i| (i.delay.as_secs_f64() * 1e3, i.every)),

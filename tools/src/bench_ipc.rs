@@ -86,13 +86,6 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
     rt(args.echo_core, args).apply("kmpc bench-ipc echo");
     let plan = Plan::constant(0.0, 0.1, Control::zeros());
     let mut found_by = [0u64; FoundBy::ALL.len()];
-    let report = |found_by: &[u64]| {
-        let counts: FoundByCounts = FoundBy::ALL
-            .iter()
-            .map(|f| (f.name().to_string(), found_by[f.index()]))
-            .collect();
-        println!("{}", serde_json::json!(counts));
-    };
     loop {
         let state = match endpoint.wait_latest(timeout)? {
             Received::Sample(s, _) => s,
@@ -101,7 +94,7 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
         };
         let received = monotonic_ns();
         if state.is_final() {
-            report(&found_by);
+            println!("{}", serde_json::json!(FoundBy::named_counts(&found_by)));
             return Ok(());
         }
         found_by[endpoint.found_by().index()] += 1;

@@ -98,6 +98,17 @@ impl FoundBy {
     pub fn index(self) -> usize {
         self as usize
     }
+
+    /// Per-path counters (indexed by [`FoundBy::index`]) keyed by [`FoundBy::name`], as the
+    /// reports write them.
+    pub fn named_counts(
+        counts: &[u64; FoundBy::ALL.len()],
+    ) -> std::collections::BTreeMap<&'static str, u64> {
+        FoundBy::ALL
+            .iter()
+            .map(|f| (f.name(), counts[f.index()]))
+            .collect()
+    }
 }
 
 /// A wait that a signal interrupted counts as a wake-up (the caller then checks for a termination
