@@ -7,11 +7,11 @@ use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::mpc::{Controller, SolveReport};
 use kmpc_controller::nlmpc::NonlinearMpc;
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 
 /// Wraps NL-MPC to print every solve.
 struct Traced(NonlinearMpc);

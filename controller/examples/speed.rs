@@ -17,11 +17,11 @@ use kmpc_controller::ocp::OcpBounds;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::{QpData, SemiCondensedQp};
-use kmpc_shared::koopman::standard_model;
-use kmpc_shared::params::Params;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_koopman::standard_model;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 use std::time::Instant;
 
 struct Variant {

@@ -4,10 +4,10 @@
 //! ([`run_closed_loop_with_budget`]) each plan takes effect only after its measured solve time.
 
 use crate::mpc::{Controller, SolveReport, SolveStatus};
-use kmpc_shared::integrate::rk4_step;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::{DoubleLaneChange, Verdict};
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 use std::time::Duration;
 
 /// Timing of a closed-loop run.

@@ -2,12 +2,12 @@
 //! DESIGN.md section 5) and the QP solver settings, with documented defaults, read from TOML and
 //! validated once at start-up.
 
-use kmpc_shared::config_file::{self, ConfigFileError};
+use kmpc_vehicle::config_file::{self, ConfigFileError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The shipped default configuration, compiled in (identical to `config/kmpc.toml`).
-pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../config/kmpc.toml");
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../config/kmpc.toml");
 
 /// Why a configuration was refused (the shared configuration-file error).
 pub type ConfigError = ConfigFileError;
@@ -245,7 +245,7 @@ impl MpcConfig {
                 "must be a whole multiple of ocp.dt",
             ));
         }
-        if n.round() as usize > kmpc_shared::plan::MAX_PLAN_LEN {
+        if n.round() as usize > kmpc_vehicle::plan::MAX_PLAN_LEN {
             return Err(bad(
                 "ocp.horizon",
                 o.horizon,

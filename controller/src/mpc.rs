@@ -5,10 +5,10 @@ use crate::config::MpcConfig;
 use crate::ocp::OcpBounds;
 use crate::predict::PredictionModel;
 use crate::qp::{QpData, QpOutcome, SemiCondensedQp};
-use kmpc_shared::params::ActuatorParams;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::vehicle::{Control, State};
+use kmpc_vehicle::params::ActuatorParams;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::vehicle::{Control, State};
 use std::time::{Duration, Instant};
 
 /// How a solve ended.

@@ -4,9 +4,9 @@
 
 use crate::config::OcpConfig;
 use crate::qp::{QpData, TUBE_OFF};
-use kmpc_shared::params::ActuatorParams;
-use kmpc_shared::scenario::{DoubleLaneChange, Gate};
-use kmpc_shared::vehicle::{State, U, X};
+use kmpc_vehicle::params::ActuatorParams;
+use kmpc_vehicle::scenario::{DoubleLaneChange, Gate};
+use kmpc_vehicle::vehicle::{State, U, X};
 
 /// State-dependent bounds of the shared OCP for one scenario.
 #[derive(Debug, Clone, Copy)]

@@ -26,15 +26,15 @@
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
 use crate::mpc::Controller;
-use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, IpcError, Received};
-use kmpc_shared::latency::LatencyHistogram;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::ring::Producer;
-use kmpc_shared::rt::monotonic_ns;
-use kmpc_shared::sample::{PlanSample, StateSample};
-use kmpc_shared::sample_check::StateSampleCheck;
-use kmpc_shared::scenario::{DoubleLaneChange, ScenarioConfig};
-use kmpc_shared::vehicle::Control;
+use kmpc_link::ipc::{ControllerEndpoint, FoundBy, IpcError, Received};
+use kmpc_link::latency::LatencyHistogram;
+use kmpc_link::ring::Producer;
+use kmpc_link::rt::monotonic_ns;
+use kmpc_link::sample::{PlanSample, StateSample};
+use kmpc_link::sample_check::StateSampleCheck;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
+use kmpc_vehicle::vehicle::Control;
 use serde::Serialize;
 use std::time::Duration;
 

@@ -5,12 +5,12 @@
 use crate::config::MpcConfig;
 use crate::methods::Formulation;
 use crate::pair::{ControllerEnd, ControllerLoop, CycleRecord, DeadlineMiss, InjectedDelay};
-use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, Side, Wake};
-use kmpc_shared::latency::{write_histogram_files, LatencySummary};
-use kmpc_shared::pair_args::PairArgs;
-use kmpc_shared::ring::{ring, spawn_writer};
-use kmpc_shared::rt::{install_termination_handler, RtStatus};
-use kmpc_shared::sample_check::ValidationReport;
+use kmpc_link::ipc::{ControllerEndpoint, FoundBy, Side, Wake};
+use kmpc_link::latency::{write_histogram_files, LatencySummary};
+use kmpc_link::pair_args::PairArgs;
+use kmpc_link::ring::{ring, spawn_writer};
+use kmpc_link::rt::{install_termination_handler, RtStatus};
+use kmpc_link::sample_check::ValidationReport;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{LineWriter, Write};
@@ -131,21 +131,21 @@ pub struct ControllerReport {
 pub enum ControllerProcessError {
     /// A bad option.
     #[error(transparent)]
-    Args(#[from] kmpc_shared::pair_args::PairArgError),
+    Args(#[from] kmpc_link::pair_args::PairArgError),
     /// A bad configuration or parameter file.
     #[error(transparent)]
-    Config(#[from] kmpc_shared::config_file::ConfigFileError),
+    Config(#[from] kmpc_vehicle::config_file::ConfigFileError),
     /// The Koopman model could not be loaded.
     #[error("method `{method}`: {source}")]
     Model {
         /// The formulation.
         method: String,
         /// The error.
-        source: kmpc_shared::koopman::ModelFileError,
+        source: kmpc_koopman::ModelFileError,
     },
     /// The link could not be set up.
     #[error(transparent)]
-    Ipc(#[from] kmpc_shared::ipc::IpcError),
+    Ipc(#[from] kmpc_link::ipc::IpcError),
     /// The loop failed.
     #[error(transparent)]
     Loop(#[from] crate::pair::ControllerLoopError),

@@ -8,11 +8,11 @@ use kmpc_controller::closed_loop::{
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, SolveReport, SolveStatus};
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 use std::time::{Duration, Instant};
 
 /// Sleeps for scripted durations; stopped by the budget like a real solver. Solve `i` plans the

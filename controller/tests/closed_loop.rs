@@ -4,11 +4,11 @@
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::{Formulation, Prepared};
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
 use proptest::prelude::*;
 use std::sync::OnceLock;
 

@@ -17,8 +17,7 @@ fn refused(edit: (&str, &str)) -> String {
 #[test]
 fn shipped_file_is_the_default_and_matches_design() {
     let on_disk =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/kmpc.toml"))
-            .unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/kmpc.toml")).unwrap();
     assert_eq!(
         MpcConfig::from_toml_str(&on_disk, "config/kmpc.toml").unwrap(),
         MpcConfig::default()

@@ -5,8 +5,8 @@
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::QpData;
-use kmpc_shared::koopman::{standard_model, PHI0};
-use kmpc_shared::vehicle::{Control, State, NU, PSI, R, U, V, Y};
+use kmpc_koopman::{standard_model, PHI0};
+use kmpc_vehicle::vehicle::{Control, State, NU, PSI, R, U, V, Y};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -11,12 +11,12 @@ use kmpc_controller::nlmpc::sqp::{Sqp, SqpExit};
 use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_controller::ocp::OcpBounds;
 use kmpc_controller::qp::QpData;
-use kmpc_shared::integrate::rk4_step;
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
 use proptest::prelude::*;
 use std::time::Duration;
 

@@ -11,10 +11,10 @@ use kmpc_controller::moves::MoveBlocking;
 use kmpc_controller::mpc::{Controller, LinearMpc, SolveStatus};
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::QpData;
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::vehicle::{Control, State, U, X, Y};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::vehicle::{Control, State, U, X, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 /// A linear plant: heading integrates the steering, lateral position integrates the heading, and

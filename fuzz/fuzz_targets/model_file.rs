@@ -4,7 +4,7 @@
 //! file; never a panic.
 #![no_main]
 
-use kmpc_shared::koopman::file::{from_text, seal};
+use kmpc_koopman::file::{from_text, seal};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -2,7 +2,7 @@
 //! refused with an error that names the origin; never a panic.
 #![no_main]
 
-use kmpc_shared::params::Params;
+use kmpc_vehicle::params::Params;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -3,10 +3,10 @@
 //! as the in-process harness (`kmpc_controller::closed_loop::run_closed_loop`), so a plant that
 //! receives the same plans at the same steps produces the same trajectory bit for bit.
 
-use kmpc_shared::integrate::rk4_step;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 
 /// The plant's state during a maneuver. Copy-free stepping, no allocation.
 #[derive(Debug, Clone)]

@@ -29,15 +29,15 @@
 
 use crate::maneuver::Maneuver;
 use crate::watchdog::{FallbackLaw, Mode, Watchdog, WatchdogConfig};
-use kmpc_shared::ipc::{IpcError, PlantEndpoint, Received};
-use kmpc_shared::latency::LatencyHistogram;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::ring::Producer;
-use kmpc_shared::rt::{monotonic_ns, sleep_until_ns, termination_requested};
-use kmpc_shared::sample::{PlanSample, StateSample};
-use kmpc_shared::sample_check::PlanSampleCheck;
-use kmpc_shared::scenario::Verdict;
-use kmpc_shared::vehicle::{Control, NU, NX};
+use kmpc_link::ipc::{IpcError, PlantEndpoint, Received};
+use kmpc_link::latency::LatencyHistogram;
+use kmpc_link::ring::Producer;
+use kmpc_link::rt::{monotonic_ns, sleep_until_ns, termination_requested};
+use kmpc_link::sample::{PlanSample, StateSample};
+use kmpc_link::sample_check::PlanSampleCheck;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::Verdict;
+use kmpc_vehicle::vehicle::{Control, NU, NX};
 use std::time::Duration;
 
 /// The plant's clock.

@@ -6,16 +6,16 @@
 use crate::pair::{Clock, PlanEvent, PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
 use crate::sequence::{ManeuverResult, ManeuverSequence};
 use crate::watchdog::{WatchdogConfig, WatchdogInterval};
-use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::ipc::{PlantEndpoint, Side};
-use kmpc_shared::latency::{write_histogram_files, LatencySummary};
-use kmpc_shared::pair_args::{parse_scenario_point, PairArgs};
-use kmpc_shared::ring::{ring, spawn_writer};
-use kmpc_shared::rt::{install_termination_handler, monotonic_ns, RtStatus};
-use kmpc_shared::sample_check::ValidationReport;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::Vehicle;
+use kmpc_link::ipc::{PlantEndpoint, Side};
+use kmpc_link::latency::{write_histogram_files, LatencySummary};
+use kmpc_link::pair_args::{parse_scenario_point, PairArgs};
+use kmpc_link::ring::{ring, spawn_writer};
+use kmpc_link::rt::{install_termination_handler, monotonic_ns, RtStatus};
+use kmpc_link::sample_check::ValidationReport;
+use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::Vehicle;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -148,13 +148,13 @@ pub struct PlantReport {
 pub enum PlantProcessError {
     /// A bad option.
     #[error(transparent)]
-    Args(#[from] kmpc_shared::pair_args::PairArgError),
+    Args(#[from] kmpc_link::pair_args::PairArgError),
     /// A bad parameter file.
     #[error(transparent)]
-    Params(#[from] kmpc_shared::config_file::ConfigFileError),
+    Params(#[from] kmpc_vehicle::config_file::ConfigFileError),
     /// The link could not be set up.
     #[error(transparent)]
-    Ipc(#[from] kmpc_shared::ipc::IpcError),
+    Ipc(#[from] kmpc_link::ipc::IpcError),
     /// The loop failed.
     #[error(transparent)]
     Loop(#[from] crate::pair::PlantLoopError),
@@ -329,7 +329,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
         .run(&mut plant, &mut results_tx)
         .and_then(|end| plant.finish().map(|()| end));
 
-    let finish = |w: kmpc_shared::ring::Writer<BufWriter<File>>, path: &std::path::Path| {
+    let finish = |w: kmpc_link::ring::Writer<BufWriter<File>>, path: &std::path::Path| {
         let (mut sink, written, dropped) = w.finish();
         written
             .and_then(|_| sink.flush())

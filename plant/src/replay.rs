@@ -1,8 +1,8 @@
 //! Open-loop replay: a piecewise-constant control schedule applied to the plant by zero-order
 //! hold, integrated with fixed-step RK4 and sampled at a fixed period.
 
-use kmpc_shared::integrate::rk4_step;
-use kmpc_shared::vehicle::{Control, State, TireState, Vehicle, U};
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::vehicle::{Control, State, TireState, Vehicle, U};
 
 /// Lowest speed at which the single-track model is still meaningful: the slip angles (6)-(7)
 /// divide by U [m/s].

@@ -4,10 +4,10 @@
 
 use crate::maneuver::Maneuver;
 use crate::pair::{PlantEnd, PlantLoop, PlantLoopError};
-use kmpc_shared::ring::Producer;
-use kmpc_shared::rt::monotonic_ns;
-use kmpc_shared::scenario::{DoubleLaneChange, Verdict};
-use kmpc_shared::vehicle::Vehicle;
+use kmpc_link::ring::Producer;
+use kmpc_link::rt::monotonic_ns;
+use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
+use kmpc_vehicle::vehicle::Vehicle;
 
 /// The result of one maneuver of a sequence.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -25,9 +25,9 @@
 //! - Limits: |delta_f| <= delta_max, a_x in [a_x,min(U), a_x,max(U)], and rate limits
 //!   |d delta_f/dt| <= `steer_rate_max`, |d a_x/dt| <= `jerk_max` from the control in force.
 
-use kmpc_shared::params::Params;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::vehicle::{Control, State};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::vehicle::{Control, State};
 use serde::Serialize;
 
 /// Watchdog settings.
@@ -308,9 +308,9 @@ impl FallbackLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use kmpc_shared::integrate::rk4_step;
-    use kmpc_shared::tire::TireKind;
-    use kmpc_shared::vehicle::Vehicle;
+    use kmpc_vehicle::integrate::rk4_step;
+    use kmpc_vehicle::tire::TireKind;
+    use kmpc_vehicle::vehicle::Vehicle;
 
     fn config() -> WatchdogConfig {
         WatchdogConfig::for_t_update(0.1)

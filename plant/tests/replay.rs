@@ -1,10 +1,10 @@
 //! Open-loop replay: sampling, exact control switch times, and refusal of bad schedules.
 
 use kmpc_plant::replay::{replay, ControlSchedule, ReplayError, ReplayOptions, MIN_SPEED};
-use kmpc_shared::integrate::rk4_span;
-use kmpc_shared::params::Params;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle, R, U, V, Y};
+use kmpc_vehicle::integrate::rk4_span;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, R, U, V, Y};
 
 fn vehicle() -> Vehicle {
     Vehicle::new(Params::hmmwv(), TireKind::Ntf)

@@ -2,10 +2,10 @@
 //! example's open-loop lane change does what the README says.
 
 use kmpc_plant::replay::{replay, ControlSchedule, ReplayOptions};
-use kmpc_shared::params::Params;
-use kmpc_shared::scenario::{DoubleLaneChange, Verdict};
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Vehicle, PSI, X, Y};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Vehicle, PSI, X, Y};
 use std::path::Path;
 
 /// The rows of `examples/lane-change.csv` (header `t,a_x,delta_f`).

@@ -9,11 +9,11 @@ use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_plant::watchdog::FallbackLaw;
-use kmpc_shared::integrate::rk4_step;
-use kmpc_shared::params::Params;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 
 /// Flies the fallback from `xi` with `u` in force for `seconds`; the first violation, if any.
 fn fallback_violation(vehicle: &Vehicle, xi: State, u: Control, seconds: f64) -> Option<String> {

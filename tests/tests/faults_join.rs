@@ -3,7 +3,7 @@
 //! and a controller of another run id never meets this run's plant (`PeerMissing` naming its run
 //! id); the running pair is not disturbed.
 
-use kmpc_shared::ipc::{ControllerEndpoint, IpcError, PlantEndpoint, Side, Wake};
+use kmpc_link::ipc::{ControllerEndpoint, IpcError, PlantEndpoint, Side, Wake};
 use kmpc_tests::{pair_options, read_json, run_id, wait_for_lines, Proc};
 use std::time::Duration;
 

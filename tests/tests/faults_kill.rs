@@ -330,5 +330,5 @@ extern "C" {
 
 /// The steering limit of the HMMWV set [rad].
 fn delta_max() -> f64 {
-    kmpc_shared::params::Params::hmmwv().actuator.delta_max
+    kmpc_vehicle::params::Params::hmmwv().actuator.delta_max
 }

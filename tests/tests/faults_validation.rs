@@ -1,16 +1,16 @@
 //! Validation of every received sample (issue #7 item 4) against real processes: the test
-//! process plays a fake peer over `kmpc_shared::ipc::Endpoint` and publishes crafted samples
+//! process plays a fake peer over `kmpc_link::ipc::Endpoint` and publishes crafted samples
 //! (NaN, infinity, 1e300, a wrong layout version, replayed and out-of-order sequence numbers, a
 //! gap, time going backwards, a plan answering an unpublished state); the real `kmpc-plant` /
 //! `kmpc-controller` must reject and count each exactly and never act on one. The plant also
 //! treats a stream of rejected plans like a missing one (its watchdog trips, reason `rejected`),
 //! and resumes on the next valid plan.
 
-use kmpc_shared::ipc::{ControllerEndpoint, PlantEndpoint, Received, Side, Wake};
-use kmpc_shared::plan::Plan;
-use kmpc_shared::sample::{PlanSample, StateSample};
-use kmpc_shared::vehicle::{Control, State};
+use kmpc_link::ipc::{ControllerEndpoint, PlantEndpoint, Received, Side, Wake};
+use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_tests::{pair_options, read_json, read_trajectory, read_watchdog_modes, run_id, Proc};
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::vehicle::{Control, State};
 use std::time::Duration;
 
 /// Marker controls of crafted plans with valid values: seeing them applied would mean a
@@ -157,7 +157,7 @@ fn state(sequence: u64, t: f64) -> StateSample {
         t,
         &xi,
         &Control::zeros(),
-        kmpc_shared::rt::monotonic_ns(),
+        kmpc_link::rt::monotonic_ns(),
     )
 }
 
@@ -257,5 +257,5 @@ fn the_controller_rejects_and_counts_every_bad_state_and_never_solves_on_one() {
 
 /// The steering limit of the HMMWV set [rad].
 fn delta_max() -> f64 {
-    kmpc_shared::params::Params::hmmwv().actuator.delta_max
+    kmpc_vehicle::params::Params::hmmwv().actuator.delta_max
 }

@@ -5,11 +5,11 @@
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
-use kmpc_shared::params::Params;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::Vehicle;
 use kmpc_tests::{read_json, read_trajectory, run_id, run_pair};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::Vehicle;
 use std::time::Instant;
 
 fn harness(method: &str, l: f64, u0: f64) -> ClosedLoopResult {

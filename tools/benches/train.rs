@@ -6,8 +6,8 @@
 //! bench itself after the criterion run.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kmpc_shared::koopman::{self, TrainSpec};
-use kmpc_shared::params::Params;
+use kmpc_koopman::{self as koopman, TrainSpec};
+use kmpc_vehicle::params::Params;
 use std::time::{Duration, Instant};
 
 fn bench_train(c: &mut Criterion) {

@@ -7,14 +7,16 @@ use crate::output::write_atomically;
 use crate::plot::{line_plot, Axes, Series};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_shared::integrate::rk4_span;
-use kmpc_shared::koopman::validate::{
+use kmpc_koopman::validate::{
     alpha_of_minimum, binned_nrmse, model_rates, nrmse, predict_lbk, rate_ranges, Binned,
 };
-use kmpc_shared::koopman::{data, file, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES};
-use kmpc_shared::params::Params;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
+use kmpc_koopman::{
+    data, file, standard_model, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES,
+};
+use kmpc_vehicle::integrate::rk4_span;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
@@ -26,9 +28,10 @@ const PAPER_LHS_MINIMA: [(f64, f64); 3] = [(40.0, 0.10), (70.0, 0.18), (100.0, 0
 /// Options of `kmpc analyze`.
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
-    /// Directory holding the standard models (<name>.kmodel).
-    #[arg(long, value_name = "DIR", default_value = "models")]
-    pub models_dir: PathBuf,
+    /// Directory holding the standard models (<name>.kmodel); the compiled-in models (or
+    /// `$KMPC_MODELS`) when absent.
+    #[arg(long, value_name = "DIR")]
+    pub models_dir: Option<PathBuf>,
     /// Output directory for the CSV and SVG files.
     #[arg(long, value_name = "DIR", default_value = "out/analyze")]
     pub out_dir: PathBuf,
@@ -99,7 +102,7 @@ fn cr_sweep(
             .map(|s| vehicle.tire_state(&s.xi, &s.u).alpha_f.abs())
             .sum::<f64>()
             / snaps.len() as f64;
-        let model = kmpc_shared::koopman::fit_spec(&spec, &snaps, &mut |_| {})?;
+        let model = kmpc_koopman::fit_spec(&spec, &snaps, &mut |_| {})?;
         let curve = binned_nrmse(&model, test, abs_alpha, ranges, bins, args.bin_width);
         let amin = alpha_of_minimum(&curve.means(30), args.bin_width);
         writeln!(
@@ -154,8 +157,11 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let models: Vec<(String, KoopmanModel)> = STANDARD_NAMES
         .iter()
         .map(|n| {
-            let path = args.models_dir.join(format!("{n}.kmodel"));
-            Ok((n.to_string(), file::load(&path)?))
+            let model = match &args.models_dir {
+                Some(dir) => file::load(&dir.join(format!("{n}.kmodel")))?,
+                None => standard_model(n)?,
+            };
+            Ok((n.to_string(), model))
         })
         .collect::<Result<_>>()
         .context("kmpc analyze needs the standard models (ship them or run `kmpc train --all`)")?;

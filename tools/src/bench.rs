@@ -10,11 +10,11 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::methods::Formulation;
-use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::plan::Plan;
-use kmpc_shared::scenario::DoubleLaneChange;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::scenario::DoubleLaneChange;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 use serde::Serialize;
 use std::path::PathBuf;
 

@@ -2,19 +2,19 @@
 //! cores, for each wake-up mode. The parent plays the plant (publishes a state sample every
 //! period, waking every step in between and loaning the next sample's slot a step ahead, like
 //! the plant), a child `kmpc bench-ipc --echo` plays the controller (answers each at once,
-//! stamping when it received it). Both use the pair's own link (`kmpc_shared::ipc`). The child
+//! stamping when it received it). Both use the pair's own link (`kmpc_link::ipc`). The child
 //! also counts which part of its wait found each state (spin, approach, event: see
-//! `kmpc_shared::ipc::FoundBy`) and reports the counts to the parent on its stdout.
+//! `kmpc_link::ipc::FoundBy`) and reports the counts to the parent on its stdout.
 
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_shared::ipc::{ControllerEndpoint, FoundBy, PlantEndpoint, Received, Side, Wake};
-use kmpc_shared::latency::{write_histogram_files, LatencyHistogram};
-use kmpc_shared::plan::Plan;
-use kmpc_shared::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
-use kmpc_shared::sample::{PlanSample, StateSample};
-use kmpc_shared::vehicle::{Control, State};
+use kmpc_link::ipc::{ControllerEndpoint, FoundBy, PlantEndpoint, Received, Side, Wake};
+use kmpc_link::latency::{write_histogram_files, LatencyHistogram};
+use kmpc_link::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
+use kmpc_link::sample::{PlanSample, StateSample};
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::vehicle::{Control, State};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};

@@ -4,7 +4,7 @@ use anyhow::{bail, Result};
 use clap::Args;
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
-use kmpc_shared::params::Params;
+use kmpc_vehicle::params::Params;
 use std::path::PathBuf;
 
 /// The formulations to run, the controller configuration and the vehicle parameters.

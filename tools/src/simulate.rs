@@ -5,10 +5,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_plant::control_csv::{read_control_rows, ControlRows};
 use kmpc_plant::replay::{replay, ControlSchedule, ReplayError, ReplayOptions};
-use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::params::Params;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::{State, Vehicle, PSI, R, U, V, X, Y};
+use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{State, Vehicle, PSI, R, U, V, X, Y};
 use std::path::PathBuf;
 
 /// Options of `kmpc simulate`.

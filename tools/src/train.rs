@@ -5,12 +5,13 @@ use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use kmpc_shared::koopman::{
+use kmpc_koopman as koopman;
+use kmpc_koopman::{
     self, file, KoopmanModel, Method, Snapshot, TrainSpec, TrainingBox, MODEL_EXT, STANDARD_NAMES,
 };
-use kmpc_shared::params::Params;
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::Vehicle;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::Vehicle;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -44,7 +45,7 @@ pub struct TrainArgs {
     #[arg(long, value_name = "FILE.kmodel", required_unless_present = "all")]
     pub out: Option<PathBuf>,
     /// Output directory of --all.
-    #[arg(long, value_name = "DIR", default_value = "models")]
+    #[arg(long, value_name = "DIR", default_value = "shared/koopman/models")]
     pub out_dir: PathBuf,
     /// Also write the snapshot pairs (state, control, state derivative, alpha_f) as CSV.
     #[arg(long, value_name = "FILE.csv")]

@@ -38,7 +38,7 @@ fn train_writes_a_loadable_model_and_the_snapshot_csv_reproducibly() {
         summary.contains("600 snapshots") && summary.contains("cond"),
         "{summary}"
     );
-    let model = kmpc_shared::koopman::file::load(&a).unwrap();
+    let model = kmpc_koopman::file::load(&a).unwrap();
     assert_eq!(model.meta.samples, 600);
     assert_eq!(model.meta.cr, 70.0);
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -104,7 +104,7 @@ fn analyze_refuses_a_damaged_model_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let models = dir.path().join("models");
     std::fs::create_dir(&models).unwrap();
-    for name in kmpc_shared::koopman::STANDARD_NAMES {
+    for name in kmpc_koopman::STANDARD_NAMES {
         std::fs::write(
             models.join(format!("{name}.kmodel")),
             "kmpc-koopman-model 1 bytes=3 sha256=00\nabc",

@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use kmpc_controller::process::{run, ControllerArgs};
-use kmpc_shared::rt::eprint_line;
+use kmpc_link::rt::eprint_line;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -6,8 +6,8 @@
 //! on it and the OCP does not use it (the tube windows are timed from the current x and U), so
 //! leaving it out is an exact elimination, not an approximation.
 
-use kmpc_shared::vehicle::{Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y};
-use kmpc_shared::Real;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y};
+use kmpc_vehicle::Real;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Dual2SVec64, DualSVec64};
 

@@ -39,7 +39,7 @@ use super::subproblem::{Layout, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, SqpConfig};
 use crate::qp::QpData;
 use clarabel::solver::SolverStatus;
-use kmpc_shared::vehicle::Control;
+use kmpc_vehicle::vehicle::Control;
 use nalgebra::SymmetricEigen;
 use std::time::Instant;
 

@@ -32,7 +32,7 @@ use crate::config::MpcConfig;
 use crate::qp::{QpData, SemiCondensedQp};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use kmpc_shared::vehicle::NU;
+use kmpc_vehicle::vehicle::NU;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;

@@ -11,8 +11,8 @@
 
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
-use kmpc_shared::koopman::{KoopmanModel, PHI0};
-use kmpc_shared::vehicle::{Control, State, NU, Y};
+use kmpc_koopman::{KoopmanModel, PHI0};
+use kmpc_vehicle::vehicle::{Control, State, NU, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 /// Index of psi among the lifted coordinates (r, V, psi, U) of the basis.

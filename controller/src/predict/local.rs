@@ -12,7 +12,7 @@
 
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
-use kmpc_shared::vehicle::{Control, State, Vehicle, NU, NX, PSI, Y};
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, NU, NX, PSI, Y};
 use nalgebra::{Matrix2, SMatrix, SVector};
 
 /// Size of the augmented matrix `[[A, B, c], [0, 0, 0]]` used for the exact discretisation.

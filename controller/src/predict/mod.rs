@@ -6,7 +6,7 @@ pub mod koopman;
 pub mod local;
 
 use crate::qp::QpData;
-use kmpc_shared::vehicle::{Control, State};
+use kmpc_vehicle::vehicle::{Control, State};
 
 /// A linear prediction of the outputs `[y, psi]` over the horizon, re-derived at every solve.
 pub trait PredictionModel {

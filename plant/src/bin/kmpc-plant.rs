@@ -1,8 +1,8 @@
 //! `kmpc-plant`: the plant process of the kmpc pair (see `kmpc_plant::process`).
 
 use clap::Parser;
+use kmpc_link::rt::eprint_line;
 use kmpc_plant::process::{run, PlantArgs};
-use kmpc_shared::rt::eprint_line;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

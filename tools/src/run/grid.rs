@@ -8,7 +8,7 @@ use crate::sweep::parse_resolution;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::config::MpcConfig;
-use kmpc_shared::scenario::GridKind;
+use kmpc_vehicle::scenario::GridKind;
 use serde::Serialize;
 
 /// One grid point's run.

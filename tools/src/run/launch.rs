@@ -5,7 +5,7 @@
 //! `restarts` times (it rejoins the running plant).
 
 use anyhow::{bail, Context, Result};
-use kmpc_shared::rt::termination_requested;
+use kmpc_link::rt::termination_requested;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};

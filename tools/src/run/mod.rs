@@ -12,10 +12,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
+use kmpc_link::ipc::Wake;
+use kmpc_link::pair_args::parse_scenario_point;
 use kmpc_plant::pair::Clock;
-use kmpc_shared::ipc::Wake;
-use kmpc_shared::pair_args::parse_scenario_point;
-use kmpc_shared::scenario::{DoubleLaneChange, ScenarioConfig};
+use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use launch::{PairExit, Programs};
 use report::RunReport;
 use serde_json::json;
@@ -340,7 +340,7 @@ fn plot_run(dir: &Path, title: &str, scenario: &DoubleLaneChange) -> Result<()> 
 
 /// Runs `kmpc run`.
 pub fn run(args: &RunArgs) -> Result<()> {
-    kmpc_shared::rt::install_termination_handler();
+    kmpc_link::rt::install_termination_handler();
     let config = load_config(&args.pair)?;
     let programs = Programs::locate()?;
     let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id("run"));

@@ -2,8 +2,8 @@
 
 use crate::plot::{line_plot, write_svg, Axes, Series};
 use anyhow::{anyhow, Context, Result};
-use kmpc_shared::latency::read_percentile_distribution;
-use kmpc_shared::scenario::DoubleLaneChange;
+use kmpc_link::latency::read_percentile_distribution;
+use kmpc_vehicle::scenario::DoubleLaneChange;
 use plotters::prelude::*;
 use std::path::Path;
 

@@ -4,7 +4,7 @@
 //! each minute.
 
 use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, ProcSample};
-use kmpc_shared::latency::LatencyHistogram;
+use kmpc_link::latency::LatencyHistogram;
 use serde::Serialize;
 
 /// One minute of the soak.

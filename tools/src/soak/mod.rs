@@ -14,8 +14,8 @@ use crate::sweep::{parse_resolution, GridArg};
 use anyhow::{bail, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use kmpc_shared::rt::monotonic_ns;
-use kmpc_shared::scenario::GridKind;
+use kmpc_link::rt::monotonic_ns;
+use kmpc_vehicle::scenario::GridKind;
 use records::{read_rss, read_steal, ProcSample};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -116,7 +116,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
 
 /// Runs `kmpc soak`.
 pub fn run(args: &SoakArgs) -> Result<()> {
-    kmpc_shared::rt::install_termination_handler();
+    kmpc_link::rt::install_termination_handler();
     if !(args.rss_every.is_finite() && args.rss_every > 0.0) || args.record_every == 0 {
         bail!("--rss-every must be positive and --record-every at least 1");
     }

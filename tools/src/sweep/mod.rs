@@ -15,10 +15,10 @@ use kmpc_controller::closed_loop::{
     run_closed_loop, run_closed_loop_with_budget, ClosedLoopOptions,
 };
 use kmpc_controller::methods::{Formulation, Prepared};
-use kmpc_shared::integrate::DEFAULT_PLANT_DT;
-use kmpc_shared::scenario::{DoubleLaneChange, GridKind, Verdict};
-use kmpc_shared::tire::TireKind;
-use kmpc_shared::vehicle::Vehicle;
+use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, Verdict};
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::Vehicle;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;

@@ -5,7 +5,7 @@ use super::report::SummaryEntry;
 use super::RunRow;
 use crate::plot::{line_plot, write_svg, Axes, Series};
 use anyhow::{anyhow, Result};
-use kmpc_shared::scenario::GridKind;
+use kmpc_vehicle::scenario::GridKind;
 use plotters::prelude::*;
 use std::path::Path;
 

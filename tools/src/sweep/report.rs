@@ -5,7 +5,7 @@ use super::RunRow;
 use crate::stats::quantile;
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
-use kmpc_shared::scenario::{GridKind, Verdict};
+use kmpc_vehicle::scenario::{GridKind, Verdict};
 use serde::Serialize;
 use std::io::Write;
 

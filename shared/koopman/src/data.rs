@@ -1,0 +1,187 @@
+//! Training data generators of Table II (Sec. III-C): OL1, OL2 and LHS, all at a control range
+//! CR (eq. (18)), seeded with ChaCha8 so that the same seed gives the same snapshots bit for bit.
+//!
+//! Snapshot derivatives are exact: each snapshot stores f(xi, zeta) of eq. (3), and the lifted
+//! derivative is taken by the chain rule (eq. (9)). A forward difference (eq. (10)) would add a
+//! truncation error of order dt * f' that is largest exactly where the tire saturates, and the LHS
+//! snapshots are isolated points with no "next" state to difference against.
+//!
+//! Controls are drawn in unit coordinates w in [0, 1] and mapped to the CR-scaled box at the
+//! snapshot's speed: a_x = CR (a_x,min(U) + w (a_x,max(U) - a_x,min(U))), delta_f = CR delta_max
+//! (2 w - 1). The a_x limits are U-dependent (eq. (25)), so the map uses the sampled U.
+
+use super::basis::TrainingBox;
+use super::edmd::Snapshot;
+use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Sampling period of the open-loop trajectories [s] (the paper's "new control actions every
+/// 0.05 s").
+pub const OL_SAMPLE_DT: f64 = 0.05;
+/// RK4 substeps per sampling period of the open-loop trajectories.
+pub const OL_SUBSTEPS: usize = 5;
+/// Length of one open-loop trajectory [s].
+pub const OL_DURATION: f64 = 5.0;
+/// Spacing of the random control knots of OL1 [s].
+pub const OL1_KNOT_DT: f64 = 1.0;
+/// Initial speeds of the open-loop trajectories [m/s] (the scenario grid and its frontier).
+pub const OL_U0: [f64; 2] = [15.0, 38.0];
+
+/// Maps unit coordinates (w_ax, w_delta) in [0, 1]^2 to the CR-scaled control box of eq. (18)
+/// at speed `u`; `cr` is a fraction (1.0 = 100 %).
+pub fn control_from_unit(vehicle: &Vehicle, cr: f64, u: f64, w_ax: f64, w_delta: f64) -> Control {
+    let act = &vehicle.params.actuator;
+    let (lo, hi) = (act.ax_min(u), act.ax_max(u));
+    Control::new(
+        cr * (lo + w_ax * (hi - lo)),
+        cr * act.delta_max * (2.0 * w_delta - 1.0),
+    )
+}
+
+/// A Latin hypercube of `n` points in [0, 1]^D: in every dimension each stratum
+/// [i/n, (i+1)/n) holds exactly one point (uniform inside its stratum).
+pub fn latin_hypercube<const D: usize>(n: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; D]> {
+    let mut points = vec![[0.0; D]; n];
+    let mut strata: Vec<usize> = (0..n).collect();
+    for d in 0..D {
+        strata.shuffle(rng);
+        for (p, &s) in points.iter_mut().zip(&strata) {
+            let upper = (s as f64 + 1.0) / n as f64 * (1.0 - f64::EPSILON);
+            p[d] = ((s as f64 + rng.random::<f64>()) / n as f64).min(upper);
+        }
+    }
+    points
+}
+
+/// LHS snapshots: a Latin hypercube over (r, V, psi, U) in `bx` and (a_x, delta_f) in the
+/// CR-scaled control box (x = y = 0: the dynamics do not depend on them).
+pub fn lhs(vehicle: &Vehicle, cr: f64, bx: &TrainingBox, n: usize, seed: u64) -> Vec<Snapshot> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    latin_hypercube::<6>(n, &mut rng)
+        .iter()
+        .map(|w| {
+            let mut xi = State::zeros();
+            for (k, &i) in [R, V, PSI, U].iter().enumerate() {
+                xi[i] = bx.lo[k] + w[k] * (bx.hi[k] - bx.lo[k]);
+            }
+            let u = control_from_unit(vehicle, cr, xi[U], w[4], w[5]);
+            Snapshot {
+                xi,
+                u,
+                xi_dot: vehicle.derivative(&xi, &u),
+            }
+        })
+        .collect()
+}
+
+/// How an open-loop generator chooses the control in unit coordinates over a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OpenLoop {
+    /// OL1: random knots every [`OL1_KNOT_DT`], Catmull-Rom cubic interpolation between them.
+    Knots,
+    /// OL2: a new uniform random control every sampling period.
+    EveryStep,
+}
+
+/// Unit-coordinate control profile of one trajectory, one entry per step of `step_dt` (knots
+/// of [`OpenLoop::Knots`] every [`OL1_KNOT_DT`]).
+pub fn profile(kind: OpenLoop, steps: usize, step_dt: f64, rng: &mut ChaCha8Rng) -> Vec<[f64; 2]> {
+    let mut draw = || [rng.random::<f64>(), rng.random::<f64>()];
+    match kind {
+        OpenLoop::EveryStep => (0..steps).map(|_| draw()).collect(),
+        OpenLoop::Knots => {
+            let per_knot = ((OL1_KNOT_DT / step_dt).round() as usize).max(1);
+            let n_knots = steps / per_knot + 2;
+            // Knot 0 repeats at -1 so the spline starts with zero slope bias.
+            let knots: Vec<[f64; 2]> = (0..n_knots + 1).map(|_| draw()).collect();
+            (0..steps)
+                .map(|s| {
+                    let seg = s / per_knot;
+                    let t = (s % per_knot) as f64 / per_knot as f64;
+                    let p0 = knots[seg.saturating_sub(1)];
+                    let (p1, p2, p3) = (knots[seg], knots[seg + 1], knots[seg + 2]);
+                    std::array::from_fn(|c| {
+                        catmull_rom(p0[c], p1[c], p2[c], p3[c], t).clamp(0.0, 1.0)
+                    })
+                })
+                .collect()
+        }
+    }
+}
+
+/// Catmull-Rom cubic through p1 (t = 0) and p2 (t = 1).
+fn catmull_rom(p0: f64, p1: f64, p2: f64, p3: f64, t: f64) -> f64 {
+    let t2 = t * t;
+    let t3 = t2 * t;
+    0.5 * (2.0 * p1
+        + (p2 - p0) * t
+        + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
+        + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t3)
+}
+
+/// Open-loop snapshots (OL1 or OL2): trajectories from straight driving at a random speed in
+/// [`OL_U0`], controls held for [`OL_SAMPLE_DT`], integrated by RK4, one snapshot per sampling
+/// period, until `n` snapshots are collected. A trajectory ends early when it leaves `bx`
+/// (spin-outs are outside every model's domain).
+pub fn open_loop(
+    vehicle: &Vehicle,
+    kind: OpenLoop,
+    cr: f64,
+    bx: &TrainingBox,
+    n: usize,
+    seed: u64,
+) -> Vec<Snapshot> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let steps = (OL_DURATION / OL_SAMPLE_DT).round() as usize;
+    let h = OL_SAMPLE_DT / OL_SUBSTEPS as f64;
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let mut xi = State::zeros();
+        xi[U] = rng.random_range(OL_U0[0]..OL_U0[1]);
+        for w in profile(kind, steps, OL_SAMPLE_DT, &mut rng) {
+            if out.len() == n || !bx.contains(&xi) {
+                break;
+            }
+            let u = control_from_unit(vehicle, cr, xi[U], w[0], w[1]);
+            out.push(Snapshot {
+                xi,
+                u,
+                xi_dot: vehicle.derivative(&xi, &u),
+            });
+            for _ in 0..OL_SUBSTEPS {
+                xi = rk4_step(vehicle, &xi, &u, h);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latin_hypercube_has_one_point_per_stratum() {
+        for n in [1, 7, 100, 1000] {
+            let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+            let pts = latin_hypercube::<6>(n, &mut rng);
+            for d in 0..6 {
+                let mut hits = vec![0usize; n];
+                for p in &pts {
+                    assert!((0.0..1.0).contains(&p[d]));
+                    hits[(p[d] * n as f64).floor() as usize] += 1;
+                }
+                assert!(hits.iter().all(|&h| h == 1), "n = {n}, dim {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn catmull_rom_interpolates_knots() {
+        assert_eq!(catmull_rom(0.3, 0.1, 0.9, 0.4, 0.0), 0.1);
+        assert!((catmull_rom(0.3, 0.1, 0.9, 0.4, 1.0) - 0.9).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,225 @@
+//! Bilinear Koopman models (Sec. III): lifting ([`basis`]), the model of eq. (15) and its
+//! linearisation (17) and discretisation ([`model`]) and the model file format ([`file`]); with
+//! the `training` feature also the training data of Table II (`data`), the EDMD fit (`edmd`) and
+//! the prediction-error study (`validate`).
+//!
+//! Online use by the controller (all allocation-free after construction):
+//! [`basis::MonomialBasis::lift_into`], [`model::KoopmanModel::b_lin_into`]; offline:
+//! [`model::KoopmanModel::discretize`], [`standard_model`], `train` (feature `training`).
+#![warn(missing_docs)]
+
+pub mod basis;
+#[cfg(feature = "training")]
+pub mod data;
+#[cfg(feature = "training")]
+pub mod edmd;
+pub mod file;
+pub mod model;
+#[cfg(feature = "training")]
+pub mod validate;
+
+pub use basis::{MonomialBasis, TrainingBox, NPHI, NZ, PHI0};
+#[cfg(feature = "training")]
+pub use edmd::{FitError, Snapshot};
+pub use file::ModelFileError;
+pub use model::{KoopmanModel, Method, TrainingMeta};
+
+#[cfg(feature = "training")]
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+#[cfg(feature = "training")]
+use kmpc_vehicle::vehicle::Vehicle;
+use std::path::PathBuf;
+
+/// Environment variable that overrides the directory of the standard models.
+pub const MODELS_DIR_ENV: &str = "KMPC_MODELS";
+/// File extension of model files.
+pub const MODEL_EXT: &str = "kmodel";
+/// Seed of every shipped model.
+pub const STANDARD_SEED: u64 = 1;
+/// Snapshot count of every shipped model.
+pub const STANDARD_SAMPLES: usize = 100_000;
+/// Ridge term of every shipped model (on the unit-diagonal normal equations).
+pub const STANDARD_RIDGE: f64 = 1e-10;
+
+/// What to train: Table II method, CR of eq. (18), library size, seed, vehicle tire model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainSpec {
+    /// Data generation method (OL1, OL2 or LHS).
+    pub method: Method,
+    /// Control range in percent (eq. (18)), in (0, 100].
+    pub cr: f64,
+    /// Number of snapshots.
+    pub samples: usize,
+    /// Seed of the data generator.
+    pub seed: u64,
+    /// Tire model of the vehicle that generates the data.
+    pub tire: TireKind,
+    /// Ridge term on the scaled normal equations.
+    pub ridge: f64,
+    /// The box of (r, V, psi, U) the data covers and the basis is scaled over.
+    pub training_box: TrainingBox,
+}
+
+impl TrainSpec {
+    /// The spec of standard model `name` (see [`STANDARD_NAMES`]).
+    pub fn standard(name: &str) -> Option<Self> {
+        let (method, cr, tire) = match name {
+            "ltf" => (Method::Lhs, 100.0, TireKind::Ltf),
+            _ => {
+                let (m, cr) = name.split_once("-cr")?;
+                let method = match m {
+                    "ol1" => Method::Ol1,
+                    "ol2" => Method::Ol2,
+                    "lhs" => Method::Lhs,
+                    _ => return None,
+                };
+                let cr: f64 = cr.parse().ok()?;
+                if ![40.0, 70.0, 100.0].contains(&cr) {
+                    return None;
+                }
+                (method, cr, TireKind::Ntf)
+            }
+        };
+        Some(Self {
+            method,
+            cr,
+            samples: STANDARD_SAMPLES,
+            seed: STANDARD_SEED,
+            tire,
+            ridge: STANDARD_RIDGE,
+            training_box: TrainingBox::standard(),
+        })
+    }
+
+    #[cfg(feature = "training")]
+    /// `Err(reason)` unless the spec can be trained.
+    pub fn validate(&self) -> Result<(), String> {
+        if !matches!(self.method, Method::Ol1 | Method::Ol2 | Method::Lhs) {
+            return Err(format!("method {} cannot generate data", self.method));
+        }
+        if !(self.cr > 0.0 && self.cr <= 100.0) {
+            return Err(format!("CR = {} %: must be in (0, 100]", self.cr));
+        }
+        if self.samples < edmd::NP {
+            return Err(format!(
+                "{} samples: need at least {} (the number of regressors)",
+                self.samples,
+                edmd::NP
+            ));
+        }
+        if !(self.ridge >= 0.0 && self.ridge.is_finite()) {
+            return Err(format!("ridge = {}: must be finite and >= 0", self.ridge));
+        }
+        self.training_box.validate()
+    }
+
+    #[cfg(feature = "training")]
+    /// Generates the snapshot library of this spec with the HMMWV parameters `params`.
+    pub fn snapshots(&self, params: &Params) -> Vec<Snapshot> {
+        let vehicle = Vehicle::new(*params, self.tire);
+        let (cr, bx, n, seed) = (self.cr / 100.0, &self.training_box, self.samples, self.seed);
+        match self.method {
+            Method::Lhs => data::lhs(&vehicle, cr, bx, n, seed),
+            Method::Ol1 => data::open_loop(&vehicle, data::OpenLoop::Knots, cr, bx, n, seed),
+            _ => data::open_loop(&vehicle, data::OpenLoop::EveryStep, cr, bx, n, seed),
+        }
+    }
+
+    /// The `kmpc train` command that trains this spec (stored as the model's note).
+    pub fn command(&self) -> String {
+        format!(
+            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}",
+            self.method, self.cr, self.samples, self.seed, self.tire, self.ridge
+        )
+    }
+
+    /// Metadata of a model trained from this spec (report fields filled in by the fit).
+    pub fn meta(&self) -> TrainingMeta {
+        TrainingMeta {
+            method: self.method,
+            cr: self.cr,
+            samples: self.samples,
+            seed: self.seed,
+            tire: self.tire,
+            ridge: self.ridge,
+            fit_residual: [0.0; 6],
+            condition: 0.0,
+            training_box: self.training_box,
+            note: self.command(),
+        }
+    }
+}
+
+#[cfg(feature = "training")]
+/// Fits a model to `snapshots` generated by `spec` (progress reports the snapshots folded in).
+pub fn fit_spec(
+    spec: &TrainSpec,
+    snapshots: &[Snapshot],
+    progress: &mut dyn FnMut(usize),
+) -> Result<KoopmanModel, FitError> {
+    let basis = MonomialBasis::new(spec.training_box);
+    edmd::fit(&basis, snapshots, spec.ridge, spec.meta(), progress)
+}
+
+#[cfg(feature = "training")]
+/// Generates the data of `spec` and fits the model (eqs. (10)-(16)).
+pub fn train(spec: &TrainSpec, params: &Params) -> Result<KoopmanModel, FitError> {
+    fit_spec(spec, &spec.snapshots(params), &mut |_| {})
+}
+
+/// Names of the shipped models: OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle and `ltf`
+/// (LHS, CR 100 %, trained on the linear-tire vehicle for the LTF-MPC of ref. [11]).
+pub const STANDARD_NAMES: [&str; 10] = [
+    "ol1-cr40",
+    "ol1-cr70",
+    "ol1-cr100",
+    "ol2-cr40",
+    "ol2-cr70",
+    "ol2-cr100",
+    "lhs-cr40",
+    "lhs-cr70",
+    "lhs-cr100",
+    "ltf",
+];
+
+/// The shipped model files, compiled in (`models/<name>.kmodel` of this crate), so that an
+/// installed binary finds them from any directory.
+const EMBEDDED_MODELS: [(&str, &str); 10] = [
+    ("ol1-cr40", include_str!("../models/ol1-cr40.kmodel")),
+    ("ol1-cr70", include_str!("../models/ol1-cr70.kmodel")),
+    ("ol1-cr100", include_str!("../models/ol1-cr100.kmodel")),
+    ("ol2-cr40", include_str!("../models/ol2-cr40.kmodel")),
+    ("ol2-cr70", include_str!("../models/ol2-cr70.kmodel")),
+    ("ol2-cr100", include_str!("../models/ol2-cr100.kmodel")),
+    ("lhs-cr40", include_str!("../models/lhs-cr40.kmodel")),
+    ("lhs-cr70", include_str!("../models/lhs-cr70.kmodel")),
+    ("lhs-cr100", include_str!("../models/lhs-cr100.kmodel")),
+    ("ltf", include_str!("../models/ltf.kmodel")),
+];
+
+/// The directory `$KMPC_MODELS` names, if it is set: standard models are then read from there
+/// instead of the compiled-in copies.
+pub fn models_dir_override() -> Option<PathBuf> {
+    std::env::var_os(MODELS_DIR_ENV).map(PathBuf::from)
+}
+
+/// The compiled-in text of standard model `name` (one of [`STANDARD_NAMES`]).
+pub fn embedded_model_text(name: &str) -> Option<&'static str> {
+    EMBEDDED_MODELS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| *text)
+}
+
+/// Loads standard model `name` (one of [`STANDARD_NAMES`], e.g. `lhs-cr100`): from
+/// `$KMPC_MODELS/<name>.kmodel` when `KMPC_MODELS` is set, else the compiled-in copy.
+pub fn standard_model(name: &str) -> Result<KoopmanModel, ModelFileError> {
+    if let Some(dir) = models_dir_override() {
+        return file::load(&dir.join(format!("{name}.{MODEL_EXT}")));
+    }
+    match embedded_model_text(name) {
+        Some(text) => file::from_text(text, &format!("<built-in {name}.{MODEL_EXT}>")),
+        None => Err(ModelFileError::UnknownStandard(name.to_string())),
+    }
+}

@@ -1,0 +1,227 @@
+//! The continuous-time bilinear Koopman model of eq. (15), its linearisation (17) and its exact
+//! discretisation.
+//!
+//! z' = A z + B u + sum_j z_j N_j u, with z = [x, y, Phi_xi] (see [`super::basis`]) and
+//! u = [a_x, delta_f].
+//!
+//! Regressor duplication: the bilinear regressors of eq. (16) are [Phi, Phi a_x, Phi delta_f,
+//! a_x, delta_f], but Phi contains the constant 1, so "Phi a_x" already contains a_x. The fit
+//! drops the duplicate (the constant's products) and keeps the explicit a_x, delta_f columns:
+//! B carries the control-affine part and `n[PHI0]` (the constant's N) is identically zero, as are
+//! `n[0]` and `n[1]` (x and y are outputs, not regressors), and the columns 0 and 1 of A.
+
+use super::basis::{MonomialBasis, TrainingBox, NZ};
+use kmpc_vehicle::tire::TireKind;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Number of controls (a_x, delta_f).
+pub const NU: usize = 2;
+
+/// How the training snapshots were generated (Table II).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Open loop through a few random control knots, cubic interpolation.
+    Ol1,
+    /// Open loop with a new random control every step.
+    Ol2,
+    /// Latin hypercube samples of the state and control box.
+    Lhs,
+    /// Snapshots supplied from outside (e.g. a test system or an exported CSV).
+    External,
+    /// The linear blend (29) of two trained models.
+    Interpolated,
+}
+
+impl Method {
+    /// Lower-case name used on the command line and in file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ol1 => "ol1",
+            Method::Ol2 => "ol2",
+            Method::Lhs => "lhs",
+            Method::External => "external",
+            Method::Interpolated => "interpolated",
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Training metadata stored with every model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingMeta {
+    /// Data generation method.
+    pub method: Method,
+    /// Control range CR of eq. (18) in percent.
+    pub cr: f64,
+    /// Number of snapshots in the fit.
+    pub samples: usize,
+    /// Seed of the ChaCha8 generator that produced the snapshots.
+    pub seed: u64,
+    /// Tire model of the vehicle that generated the snapshots.
+    pub tire: TireKind,
+    /// Ridge term added to the unit-diagonal (scaled) normal equations.
+    pub ridge: f64,
+    /// Relative RMS fit residual of the six physical state rates (x, y, r, V, psi, U):
+    /// ||f_k - model_k|| / ||f_k|| over the training snapshots.
+    pub fit_residual: [f64; 6],
+    /// 2-norm condition number of the column-scaled regressor matrix (sqrt of that of the scaled
+    /// normal-equation matrix).
+    pub condition: f64,
+    /// The box of (r, V, psi, U) the data covers and the basis is scaled over.
+    pub training_box: TrainingBox,
+    /// Free-form provenance (e.g. the command that produced it).
+    pub note: String,
+}
+
+/// A bilinear Koopman model, eq. (15).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KoopmanModel {
+    /// The lifting z = [x, y, Phi_xi].
+    pub basis: MonomialBasis,
+    /// Continuous-time state matrix A (NZ x NZ).
+    pub a: DMatrix<f64>,
+    /// Control matrix B (NZ x 2).
+    pub b: DMatrix<f64>,
+    /// Bilinear terms N_j (NZ entries of NZ x 2).
+    pub n: Vec<DMatrix<f64>>,
+    /// How the model was trained.
+    pub meta: TrainingMeta,
+}
+
+impl KoopmanModel {
+    /// Length of the lifted state.
+    pub fn nz(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Linearised control matrix of eq. (17), B + sum_j z0_j N_j, written into `out` (NZ x 2);
+    /// no allocation.
+    pub fn b_lin_into(&self, z0: &[f64], out: &mut DMatrix<f64>) {
+        out.copy_from(&self.b);
+        for (zj, nj) in z0.iter().zip(&self.n) {
+            if *zj != 0.0 {
+                for (o, v) in out.iter_mut().zip(nj.iter()) {
+                    *o += zj * v;
+                }
+            }
+        }
+    }
+
+    /// Right-hand side of eq. (15), A z + B u + sum_j z_j N_j u, written into `out`; no
+    /// allocation.
+    pub fn derivative_into(&self, z: &[f64], u: &[f64; NU], out: &mut [f64]) {
+        let nz = self.nz();
+        for (i, o) in out.iter_mut().enumerate().take(nz) {
+            let mut acc = self.b[(i, 0)] * u[0] + self.b[(i, 1)] * u[1];
+            for (j, zj) in z.iter().enumerate().take(nz) {
+                acc += self.a[(i, j)] * zj;
+            }
+            *o = acc;
+        }
+        for (zj, nj) in z.iter().zip(&self.n) {
+            if *zj == 0.0 {
+                continue;
+            }
+            let (w0, w1) = (zj * u[0], zj * u[1]);
+            for (i, o) in out.iter_mut().enumerate().take(nz) {
+                *o += nj[(i, 0)] * w0 + nj[(i, 1)] * w1;
+            }
+        }
+    }
+
+    /// Right-hand side of eq. (15) as a new vector (for validation; allocates).
+    pub fn derivative(&self, z: &[f64], u: &[f64; NU]) -> DVector<f64> {
+        let mut out = DVector::zeros(self.nz());
+        self.derivative_into(z, u, out.as_mut_slice());
+        out
+    }
+
+    /// Exact zero-order-hold discretisation over `dt`: `(A_d, Gamma)` with A_d = exp(A dt) and
+    /// Gamma = int_0^dt exp(A s) ds, from the exponential of the augmented matrix
+    /// [[A, I], [0, 0]] dt = [[A_d, Gamma], [0, I]]. Then z_{k+1} = A_d z_k + Gamma B_lin u_k
+    /// discretises eq. (17) exactly for piecewise-constant u.
+    pub fn discretize(&self, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        discretize(&self.a, dt)
+    }
+
+    /// The linear interpolation of eq. (29) between `self` (K_L) and `upper` (K_U) with weight
+    /// `w` = (alpha_f - alpha_f,L,min) / (alpha_f,U,min - alpha_f,L,min): K_L + w (K_U - K_L).
+    /// `None` when the two models do not share the basis.
+    pub fn blend(&self, upper: &KoopmanModel, w: f64) -> Option<KoopmanModel> {
+        if self.basis != upper.basis {
+            return None;
+        }
+        let mix = |l: &DMatrix<f64>, u: &DMatrix<f64>| l + (u - l) * w;
+        let mut meta = self.meta.clone();
+        meta.method = Method::Interpolated;
+        meta.note = format!(
+            "eq. (29) blend, w = {w:?}, of {} CR {} and {} CR {}",
+            self.meta.method, self.meta.cr, upper.meta.method, upper.meta.cr
+        );
+        Some(KoopmanModel {
+            basis: self.basis.clone(),
+            a: mix(&self.a, &upper.a),
+            b: mix(&self.b, &upper.b),
+            n: self
+                .n
+                .iter()
+                .zip(&upper.n)
+                .map(|(l, u)| mix(l, u))
+                .collect(),
+            meta,
+        })
+    }
+
+    /// `Err(reason)` unless the matrices have the dimensions of the basis and are finite.
+    pub fn check_shape(&self) -> Result<(), String> {
+        let nz = self.basis.exponents.len() + 2;
+        if nz != NZ {
+            return Err(format!("basis has {} terms, expected {}", nz - 2, NZ - 2));
+        }
+        let check = |name: &str, m: &DMatrix<f64>, r: usize, c: usize| {
+            if m.shape() != (r, c) {
+                return Err(format!(
+                    "{name} is {}x{}, expected {r}x{c}",
+                    m.nrows(),
+                    m.ncols()
+                ));
+            }
+            match m.iter().position(|v| !v.is_finite()) {
+                Some(i) => Err(format!("{name} has a non-finite entry at index {i}")),
+                None => Ok(()),
+            }
+        };
+        check("A", &self.a, nz, nz)?;
+        check("B", &self.b, nz, NU)?;
+        if self.n.len() != nz {
+            return Err(format!("N has {} entries, expected {nz}", self.n.len()));
+        }
+        for (j, nj) in self.n.iter().enumerate() {
+            check(&format!("N[{j}]"), nj, nz, NU)?;
+        }
+        Ok(())
+    }
+}
+
+/// (exp(A dt), int_0^dt exp(A s) ds) of a square matrix via the augmented-matrix exponential.
+pub fn discretize(a: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = a.nrows();
+    let mut m = DMatrix::zeros(2 * n, 2 * n);
+    m.view_mut((0, 0), (n, n)).copy_from(&(a * dt));
+    m.view_mut((0, n), (n, n))
+        .copy_from(&(DMatrix::identity(n, n) * dt));
+    let e = m.exp();
+    (
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, n)).into_owned(),
+    )
+}

@@ -1,0 +1,94 @@
+//! The shipped standard models load, describe themselves, predict sensibly, and (release build)
+//! are reproduced byte for byte by retraining with the shipped seed.
+
+use kmpc_koopman::validate::predict_lbk;
+use kmpc_koopman::{
+    embedded_model_text, file, standard_model, train, Method, TrainSpec, STANDARD_NAMES,
+    STANDARD_SAMPLES, STANDARD_SEED,
+};
+use kmpc_vehicle::integrate::rk4_span;
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::tire::TireKind;
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, Y};
+
+#[test]
+fn every_standard_model_loads_with_its_metadata() {
+    for name in STANDARD_NAMES {
+        let m = standard_model(name).unwrap_or_else(|e| panic!("{e}"));
+        let spec = TrainSpec::standard(name).unwrap();
+        assert_eq!(
+            (m.meta.method, m.meta.cr, m.meta.tire),
+            (spec.method, spec.cr, spec.tire)
+        );
+        assert_eq!(
+            (m.meta.samples, m.meta.seed),
+            (STANDARD_SAMPLES, STANDARD_SEED)
+        );
+        assert!(m.meta.condition.is_finite() && m.meta.fit_residual.iter().all(|r| *r < 0.5));
+    }
+    assert_eq!(TrainSpec::standard("ltf").unwrap().tire, TireKind::Ltf);
+    assert_eq!(
+        TrainSpec::standard("lhs-cr100").unwrap().method,
+        Method::Lhs
+    );
+    assert!(TrainSpec::standard("lhs-cr55").is_none());
+}
+
+#[test]
+fn lbk_prediction_follows_the_plant_in_a_gentle_maneuver() {
+    let model = standard_model("lhs-cr40").unwrap();
+    let vehicle = Vehicle::new(Params::hmmwv(), TireKind::Ntf);
+    let (ad, gamma) = model.discretize(0.1);
+    let mut xi0 = State::zeros();
+    xi0[U] = 22.0;
+    // Straight driving without steering: the model follows the plant (which drifts slightly
+    // through the Pacejka offsets S_H, S_V) over 3 s.
+    let coast = vec![Control::new(0.0, 0.0); 30];
+    let pred = predict_lbk(&model, &ad, &gamma, &xi0, &coast);
+    let mut xi = xi0;
+    for u in &coast {
+        xi = rk4_span(&vehicle, &xi, u, 0.1, 1e-3);
+    }
+    let last = pred.last().unwrap();
+    assert!(
+        (last[Y] - xi[Y]).abs() < 0.6 && (last[PSI] - xi[PSI]).abs() < 0.02,
+        "{last}"
+    );
+    assert!(
+        (last[V] - xi[V]).abs() < 0.05 && (last[R] - xi[R]).abs() < 0.01,
+        "{last}"
+    );
+    assert!((last[U] - 22.0).abs() < 1e-6);
+    // A small steering step: over 0.5 s the yaw rate has the plant's sign and is within 50 %,
+    // lateral position within 5 cm, lateral speed within 0.1 m/s.
+    let pulse: Vec<Control> = (0..5).map(|_| Control::new(0.0, 0.01)).collect();
+    let pred = predict_lbk(&model, &ad, &gamma, &xi0, &pulse);
+    let mut xi = xi0;
+    for (u, p) in pulse.iter().zip(&pred) {
+        xi = rk4_span(&vehicle, &xi, u, 0.1, 1e-3);
+        assert!(
+            (xi[Y] - p[Y]).abs() < 0.05
+                && (xi[V] - p[V]).abs() < 0.1
+                && (xi[R] - p[R]).abs() < 0.5 * xi[R].abs(),
+            "plant {xi} model {p}"
+        );
+    }
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "trains on 100 000 snapshots; run with --release"
+)]
+fn retraining_reproduces_the_shipped_files() {
+    for name in ["lhs-cr40", "ol2-cr100"] {
+        let spec = TrainSpec::standard(name).unwrap();
+        let model = train(&spec, &Params::hmmwv()).unwrap();
+        let fresh = file::to_text(&model).unwrap();
+        let shipped = embedded_model_text(name).unwrap();
+        assert!(
+            fresh == shipped,
+            "{name}: retrained file differs from the shipped one"
+        );
+    }
+}
