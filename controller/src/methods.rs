@@ -7,7 +7,7 @@ use crate::mpc::{Controller, LinearMpc};
 use crate::nlmpc::NonlinearMpc;
 use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
-use kmpc_koopman::{standard_model, KoopmanModel, ModelFileError, STANDARD_NAMES};
+use kmpc_koopman::{standard_model, KoopmanModel, ModelFileError, TrainSpec, STANDARD_NAMES};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
@@ -48,9 +48,13 @@ impl Formulation {
             Formulation::LocalLinear => "LL-MPC".to_string(),
             Formulation::LocalLinearApplied => "LL-MPC (at u applied)".to_string(),
             Formulation::Nonlinear => "NL-MPC".to_string(),
-            Formulation::Koopman(name) if name == "ltf" => "LTF-MPC".to_string(),
-            Formulation::Koopman(name) => match name.split_once("-cr") {
-                Some((method, cr)) => format!("{}-MPC (CR {cr}%)", method.to_uppercase()),
+            Formulation::Koopman(name) => match TrainSpec::standard(name) {
+                Some(spec) if spec.tire == TireKind::Ltf => "LTF-MPC".to_string(),
+                Some(spec) => format!(
+                    "{}-MPC (CR {}%)",
+                    spec.method.name().to_uppercase(),
+                    spec.cr
+                ),
                 None => name.clone(),
             },
         }
@@ -59,10 +63,7 @@ impl Formulation {
     /// The CR of the training data in percent (100 for LL- and NL-MPC, which have none).
     pub fn cr(&self) -> f64 {
         match self {
-            Formulation::Koopman(name) => name
-                .split_once("-cr")
-                .and_then(|(_, cr)| cr.parse().ok())
-                .unwrap_or(100.0),
+            Formulation::Koopman(name) => TrainSpec::standard(name).map_or(100.0, |spec| spec.cr),
             Formulation::LocalLinear | Formulation::LocalLinearApplied | Formulation::Nonlinear => {
                 100.0
             }
@@ -162,5 +163,30 @@ impl Prepared {
             }
             Prepared::Nonlinear => Box::new(NonlinearMpc::new(config, scenario, params)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_standard_model_parses_with_the_papers_label_and_cr() {
+        let expect = |name: &str, label: &str, cr: f64| {
+            let f: Formulation = name.parse().unwrap();
+            assert_eq!((f.name(), f.label().as_str(), f.cr()), (name, label, cr));
+        };
+        expect("lhs-cr100", "LHS-MPC (CR 100%)", 100.0);
+        expect("ol1-cr40", "OL1-MPC (CR 40%)", 40.0);
+        expect("ol2-cr70", "OL2-MPC (CR 70%)", 70.0);
+        expect("ltf", "LTF-MPC", 100.0);
+        expect("ll", "LL-MPC", 100.0);
+        expect("nl", "NL-MPC", 100.0);
+        for name in STANDARD_NAMES {
+            let f: Formulation = name.parse().unwrap();
+            assert!(f.label().ends_with("MPC") || f.label().ends_with("%)"), "{name}");
+        }
+        let err = "lhs-cr55".parse::<Formulation>().unwrap_err();
+        assert!(err.contains("unknown method `lhs-cr55`"), "{err}");
     }
 }

@@ -39,7 +39,12 @@ fn an_installed_kmpc_runs_a_lockstep_pair_and_a_sweep_in_an_empty_directory() {
         &["run", "--clock", "lockstep", "--run-id", &id],
     );
     assert!(stdout.contains("result: PASS"), "{stdout}");
-    assert!(cwd.path().join("runs").join(&id).join("report.json").is_file());
+    assert!(cwd
+        .path()
+        .join("runs")
+        .join(&id)
+        .join("report.json")
+        .is_file());
 
     run_in(
         cwd.path(),
@@ -53,7 +58,10 @@ fn an_installed_kmpc_runs_a_lockstep_pair_and_a_sweep_in_an_empty_directory() {
 
 /// Every occurrence of `needle` in `haystack`.
 fn occurrences(haystack: &[u8], needle: &[u8]) -> usize {
-    haystack.windows(needle.len()).filter(|w| *w == needle).count()
+    haystack
+        .windows(needle.len())
+        .filter(|w| *w == needle)
+        .count()
 }
 
 #[test]
