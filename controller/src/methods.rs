@@ -184,7 +184,10 @@ mod tests {
         expect("nl", "NL-MPC", 100.0);
         for name in STANDARD_NAMES {
             let f: Formulation = name.parse().unwrap();
-            assert!(f.label().ends_with("MPC") || f.label().ends_with("%)"), "{name}");
+            assert!(
+                f.label().ends_with("MPC") || f.label().ends_with("%)"),
+                "{name}"
+            );
         }
         let err = "lhs-cr55".parse::<Formulation>().unwrap_err();
         assert!(err.contains("unknown method `lhs-cr55`"), "{err}");

@@ -14,8 +14,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{
     run_closed_loop, run_closed_loop_with_budget, ClosedLoopOptions,
 };
+use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, Verdict};
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::Vehicle;
@@ -108,6 +110,31 @@ pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
     }
 }
 
+/// One closed-loop run to do: formulation, configuration (T_update), budget and scenario point.
+#[derive(Debug, Clone, Copy)]
+struct Job {
+    /// Index into the formulations.
+    method: usize,
+    /// Index into the configurations (one per T_update).
+    config: usize,
+    /// Per-solve budget [ms] (infinite: unbounded).
+    budget_ms: f64,
+    /// L_OBS1 [m].
+    l_obs1: f64,
+    /// U0 [m/s].
+    u0: f64,
+}
+
+/// What every run of a sweep shares: the formulations with their data loaded, one controller
+/// configuration per T_update, the plant and the options.
+struct Sweep<'a> {
+    args: &'a SweepArgs,
+    prepared: Vec<Prepared>,
+    configs: Vec<MpcConfig>,
+    params: Params,
+    plant: Vehicle,
+}
+
 /// Runs `kmpc sweep`.
 pub fn run(args: &SweepArgs) -> Result<()> {
     let (config, params) = args.controller.load()?;
@@ -115,20 +142,18 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let mut configs = Vec::new();
-    for &t_update in &args.t_update {
-        let mut c = config;
-        c.ocp.t_update = t_update;
-        c.validate("--t-update")
-            .with_context(|| format!("--t-update {t_update}"))?;
-        configs.push(c);
-    }
-    let prepared: Vec<Prepared> = args
-        .controller
-        .methods
-        .iter()
-        .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
-        .collect::<Result<_>>()?;
+    let sweep = Sweep {
+        args,
+        prepared: args
+            .controller
+            .methods
+            .iter()
+            .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
+            .collect::<Result<_>>()?,
+        configs: configs_per_t_update(config, &args.t_update)?,
+        params,
+        plant: Vehicle::new(params, TireKind::Ntf),
+    };
     let grid = GridKind::from(args.grid);
     let points = grid.points(n_l, n_u);
     let budgets = if args.budget_ms.is_empty() {
@@ -136,19 +161,56 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     } else {
         args.budget_ms.clone()
     };
+    let jobs = job_list(
+        args.controller.methods.len(),
+        sweep.configs.len(),
+        &budgets,
+        &points,
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let rows = sweep.run_all(&jobs);
+    write_outputs(args, &rows, &budgets, grid, &points)
+}
+
+/// One configuration per T_update, each validated.
+fn configs_per_t_update(config: MpcConfig, t_updates: &[f64]) -> Result<Vec<MpcConfig>> {
+    t_updates
+        .iter()
+        .map(|&t_update| {
+            let mut c = config;
+            c.ocp.t_update = t_update;
+            c.validate("--t-update")
+                .with_context(|| format!("--t-update {t_update}"))?;
+            Ok(c)
+        })
+        .collect()
+}
+
+/// Every run, in the order of the rows: formulation, then T_update, budget, scenario point.
+fn job_list(methods: usize, configs: usize, budgets: &[f64], points: &[(f64, f64)]) -> Vec<Job> {
     let mut jobs = Vec::new();
-    for (mi, _) in args.controller.methods.iter().enumerate() {
-        for (ci, _) in configs.iter().enumerate() {
-            for &budget_ms in &budgets {
-                for &(l, u0) in &points {
-                    jobs.push((mi, ci, budget_ms, l, u0));
+    for method in 0..methods {
+        for config in 0..configs {
+            for &budget_ms in budgets {
+                for &(l_obs1, u0) in points {
+                    jobs.push(Job {
+                        method,
+                        config,
+                        budget_ms,
+                        l_obs1,
+                        u0,
+                    });
                 }
             }
         }
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let bar = ProgressBar::new(jobs.len() as u64);
+    jobs
+}
+
+/// The progress bar of a sweep of `len` runs.
+fn progress_bar(len: usize) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
     bar.set_style(
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:40}] {pos}/{len} runs ({eta} left) {msg}",
@@ -156,75 +218,92 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         .expect("valid template")
         .progress_chars("=> "),
     );
-    let next = AtomicUsize::new(0);
-    let rows = Mutex::new(Vec::with_capacity(jobs.len()));
-    let cores = core_affinity::get_core_ids().unwrap_or_default();
-    let plant = Vehicle::new(params, TireKind::Ntf);
-    std::thread::scope(|scope| {
-        for worker in 0..args.jobs {
-            let (jobs, next, rows, bar, prepared, configs, args) =
-                (&jobs, &next, &rows, &bar, &prepared, &configs, args);
-            let core = cores.get(worker % cores.len().max(1)).copied();
-            scope.spawn(move || {
-                if let Some(core) = core {
-                    core_affinity::set_for_current(core);
-                }
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(mi, ci, budget_ms, l, u0)) = jobs.get(i) else {
-                        break;
-                    };
-                    let config = &configs[ci];
-                    let scenario = DoubleLaneChange::new(l, u0);
-                    let mut controller = prepared[mi].build(config, &scenario, &params);
-                    let opts = ClosedLoopOptions {
-                        plant_dt: DEFAULT_PLANT_DT,
-                        t_update: config.ocp.t_update,
-                        record_every: usize::MAX,
-                    };
-                    let result = if budget_ms.is_finite() {
-                        let budget = Duration::from_secs_f64(budget_ms * 1e-3);
-                        run_closed_loop_with_budget(
-                            &plant,
-                            controller.as_mut(),
-                            &scenario,
-                            opts,
-                            budget,
-                        )
-                    } else {
-                        run_closed_loop(&plant, controller.as_mut(), &scenario, opts)
-                    };
-                    let row = RunRow {
-                        method: args.controller.methods[mi].clone(),
-                        t_update: config.ocp.t_update,
-                        budget_ms,
-                        deadline_misses: result.deadline_misses(),
-                        l_obs1: l,
-                        u0,
-                        verdict: result.verdict,
-                        solve_times: result.solves.iter().map(|s| s.solve_time).collect(),
-                        iterations: result.solves.iter().map(|s| s.iterations).collect(),
-                        failed_solves: result
-                            .solves
-                            .iter()
-                            .filter(|s| !s.status.has_plan())
-                            .count(),
-                    };
-                    rows.lock().expect("no worker panicked").push((i, row));
-                    bar.inc(1);
-                }
-            });
-        }
-    });
-    bar.finish_and_clear();
-    let mut rows = rows.into_inner().expect("no worker panicked");
-    rows.sort_by_key(|(i, _)| *i);
-    let rows: Vec<RunRow> = rows.into_iter().map(|(_, r)| r).collect();
+    bar
+}
 
+impl Sweep<'_> {
+    /// Runs every job on `--jobs` worker threads, each pinned to its own core; the rows come
+    /// back in the order of `jobs`.
+    fn run_all(&self, jobs: &[Job]) -> Vec<RunRow> {
+        let bar = progress_bar(jobs.len());
+        let next = AtomicUsize::new(0);
+        let rows = Mutex::new(Vec::with_capacity(jobs.len()));
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        std::thread::scope(|scope| {
+            for worker in 0..self.args.jobs {
+                let (next, rows, bar) = (&next, &rows, &bar);
+                let core = cores.get(worker % cores.len().max(1)).copied();
+                scope.spawn(move || {
+                    if let Some(core) = core {
+                        core_affinity::set_for_current(core);
+                    }
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(job) = jobs.get(i) else {
+                            break;
+                        };
+                        let row = self.run_one(job);
+                        rows.lock().expect("no worker panicked").push((i, row));
+                        bar.inc(1);
+                    }
+                });
+            }
+        });
+        bar.finish_and_clear();
+        let mut rows = rows.into_inner().expect("no worker panicked");
+        rows.sort_by_key(|(i, _)| *i);
+        rows.into_iter().map(|(_, r)| r).collect()
+    }
+
+    /// One closed-loop run (with its budget, when finite).
+    fn run_one(&self, job: &Job) -> RunRow {
+        let config = &self.configs[job.config];
+        let scenario = DoubleLaneChange::new(job.l_obs1, job.u0);
+        let mut controller = self.prepared[job.method].build(config, &scenario, &self.params);
+        let opts = ClosedLoopOptions {
+            plant_dt: DEFAULT_PLANT_DT,
+            t_update: config.ocp.t_update,
+            record_every: usize::MAX,
+        };
+        let result = if job.budget_ms.is_finite() {
+            let budget = Duration::from_secs_f64(job.budget_ms * 1e-3);
+            run_closed_loop_with_budget(&self.plant, controller.as_mut(), &scenario, opts, budget)
+        } else {
+            run_closed_loop(&self.plant, controller.as_mut(), &scenario, opts)
+        };
+        RunRow {
+            method: self.args.controller.methods[job.method].clone(),
+            t_update: config.ocp.t_update,
+            budget_ms: job.budget_ms,
+            deadline_misses: result.deadline_misses(),
+            l_obs1: job.l_obs1,
+            u0: job.u0,
+            verdict: result.verdict,
+            solve_times: result.solves.iter().map(|s| s.solve_time).collect(),
+            iterations: result.solves.iter().map(|s| s.iterations).collect(),
+            failed_solves: result
+                .solves
+                .iter()
+                .filter(|s| !s.status.has_plan())
+                .count(),
+        }
+    }
+}
+
+/// Writes `runs.csv`, the budget study (with `--budget-ms`), `summary.json`, the solve-time
+/// table and the plots, and prints the summary.
+fn write_outputs(
+    args: &SweepArgs,
+    rows: &[RunRow],
+    budgets: &[f64],
+    grid: GridKind,
+    points: &[(f64, f64)],
+) -> Result<()> {
     let out = &args.out;
-    write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, &rows))?;
+    let methods = &args.controller.methods;
+    write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, rows))?;
     if !args.budget_ms.is_empty() {
-        let study = budget::summarise(&rows, &args.controller.methods, &args.t_update, &budgets);
+        let study = budget::summarise(rows, methods, &args.t_update, budgets);
         write_atomically(&out.join("budget-study.csv"), |w| {
             budget::write_csv(w, &study)
         })?;
@@ -233,24 +312,25 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     }
     // The plain outputs describe the unbounded runs (all of them without --budget-ms).
     let rows: Vec<RunRow> = rows
-        .into_iter()
+        .iter()
         .filter(|r| r.budget_ms.is_infinite())
+        .cloned()
         .collect();
     if rows.is_empty() {
         println!("wrote the budget study to {}", out.display());
         return Ok(());
     }
-    let summary = report::summarise(&rows, &args.controller.methods, &args.t_update, grid);
+    let summary = report::summarise(&rows, methods, &args.t_update, grid);
     write_atomically(&out.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
     })?;
-    let (easy, hard) = report::easy_and_hard(&points, &rows);
+    let (easy, hard) = report::easy_and_hard(points, &rows);
     let table = report::solve_time_table(&rows, easy, hard);
     write_atomically(&out.join("solve-times.csv"), |w| {
         report::write_solve_time_csv(w, &table)
     })?;
-    for m in &args.controller.methods {
+    for m in methods {
         for &t in &args.t_update {
             let name = format!("map-{}-tu{t}.svg", m.name());
             let cells: Vec<_> = rows
