@@ -3,14 +3,18 @@
 //! ratios between them are measured in one run on the same machine.
 
 use crate::controller_args::ControllerArgs;
+use crate::machine::{MachineState, MachineWatch};
 use crate::output::write_atomically;
 use crate::stats::{mean, quantile};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-use kmpc_controller::methods::Formulation;
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::methods::{Formulation, Prepared};
+use kmpc_controller::mpc::Controller;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
@@ -39,6 +43,13 @@ pub struct BenchArgs {
     /// Output directory for `bench.csv` and `bench.json`.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
+}
+
+/// `bench.json`: the machine's state during the timing and the rows.
+#[derive(Serialize)]
+struct BenchJson<'a> {
+    machine: &'a MachineState,
+    rows: &'a [BenchRow],
 }
 
 /// Solve-time statistics of one formulation over all states and repeats.
@@ -71,6 +82,72 @@ pub struct BenchRow {
     /// Median relative to the first formulation's median.
     pub p50_ratio: f64,
 }
+
+/// The solve times [ms], iterations and failures of one formulation over every pass.
+struct Timed {
+    times: Vec<f64>,
+    iterations: Vec<f64>,
+    failed: usize,
+}
+
+impl BenchRow {
+    /// The statistics of `timed` for `method` (the ratio is filled in later).
+    fn new(method: &Formulation, timed: &Timed) -> Self {
+        let (times, iterations) = (&timed.times, &timed.iterations);
+        Self {
+            method: method.name().to_string(),
+            label: method.label(),
+            solves: times.len(),
+            mean_ms: mean(times),
+            p50_ms: quantile(times, 0.5),
+            p90_ms: quantile(times, 0.9),
+            p99_ms: quantile(times, 0.99),
+            max_ms: quantile(times, 1.0),
+            iterations_mean: mean(iterations),
+            iterations_p50: quantile(iterations, 0.5),
+            iterations_max: quantile(iterations, 1.0),
+            failed: timed.failed,
+            p50_ratio: 0.0,
+        }
+    }
+}
+
+/// Solves every state `repeats` times with `prepared`'s controllers: each pass goes through the
+/// states in trajectory order (one controller per scenario, started afresh at each scenario),
+/// so a solver that warm-starts from the previous solve sees what it sees in closed loop.
+fn time_method(
+    prepared: &Prepared,
+    config: &MpcConfig,
+    params: &Params,
+    states: &[BenchState],
+    repeats: usize,
+    bar: &ProgressBar,
+) -> Timed {
+    let mut timed = Timed {
+        times: Vec::with_capacity(states.len() * repeats),
+        iterations: Vec::with_capacity(states.len() * repeats),
+        failed: 0,
+    };
+    let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
+    for _ in 0..repeats {
+        let mut current: Option<(DoubleLaneChange, Box<dyn Controller>)> = None;
+        for (scenario, t, xi, u) in states {
+            if current.as_ref().is_none_or(|(s, _)| s != scenario) {
+                current = Some((*scenario, prepared.build(config, scenario, params)));
+            }
+            let controller = &mut current.as_mut().expect("just built").1;
+            let report = controller.solve(*t, xi, u, &mut plan);
+            timed.times.push(report.solve_time * 1e3);
+            timed.iterations.push(f64::from(report.iterations));
+            timed.failed += usize::from(!report.status.has_plan());
+            bar.inc(1);
+        }
+    }
+    timed
+}
+
+/// One benchmark state: the scenario it came from, the time, the state and the control in force.
+type BenchState = (DoubleLaneChange, f64, State, Control);
 
 fn parse_point(text: &str) -> Result<(f64, f64)> {
     let bad = || format!("--scenarios: `{text}` is not L:U0 (e.g. 30:22)");
@@ -115,7 +192,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .reference
         .prepare()
         .with_context(|| format!("reference `{}`", args.reference))?;
-    let mut states: Vec<(DoubleLaneChange, f64, State, Control)> = Vec::new();
+    let mut states: Vec<BenchState> = Vec::new();
     for &(l, u0) in &points {
         let scenario = DoubleLaneChange::new(l, u0);
         let mut controller = reference.build(&config, &scenario, &params);
@@ -137,45 +214,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solves {msg}")
             .expect("valid template"),
     );
+    let watch = MachineWatch::start();
     let mut rows: Vec<BenchRow> = Vec::new();
     for method in &args.controller.methods {
         bar.set_message(method.label());
         let prepared = method
             .prepare()
             .with_context(|| format!("method `{method}`"))?;
-        let (mut times, mut iterations, mut failed) = (Vec::new(), Vec::new(), 0);
-        let mut current: Option<(DoubleLaneChange, Box<dyn kmpc_controller::mpc::Controller>)> =
-            None;
-        for (scenario, t, xi, u) in &states {
-            if current.as_ref().is_none_or(|(s, _)| s != scenario) {
-                current = Some((*scenario, prepared.build(&config, scenario, &params)));
-            }
-            let controller = &mut current.as_mut().expect("just built").1;
-            let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
-            for _ in 0..args.repeats {
-                let report = controller.solve(*t, xi, u, &mut plan);
-                times.push(report.solve_time * 1e3);
-                iterations.push(f64::from(report.iterations));
-                failed += usize::from(!report.status.has_plan());
-                bar.inc(1);
-            }
-        }
-        rows.push(BenchRow {
-            method: method.name().to_string(),
-            label: method.label(),
-            solves: times.len(),
-            mean_ms: mean(&times),
-            p50_ms: quantile(&times, 0.5),
-            p90_ms: quantile(&times, 0.9),
-            p99_ms: quantile(&times, 0.99),
-            max_ms: quantile(&times, 1.0),
-            iterations_mean: mean(&iterations),
-            iterations_p50: quantile(&iterations, 0.5),
-            iterations_max: quantile(&iterations, 1.0),
-            failed,
-            p50_ratio: 0.0,
-        });
+        let timed = time_method(&prepared, &config, &params, &states, args.repeats, &bar);
+        rows.push(BenchRow::new(method, &timed));
     }
+    let machine = watch.finish();
     bar.finish_and_clear();
     let base = rows.first().map_or(1.0, |r| r.p50_ms);
     for r in &mut rows {
@@ -191,8 +240,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         csv.flush()?;
         Ok(())
     })?;
+    let json = BenchJson {
+        machine: &machine,
+        rows: &rows,
+    };
     write_atomically(&args.out.join("bench.json"), |w| {
-        Ok(serde_json::to_writer_pretty(w, &rows)?)
+        Ok(serde_json::to_writer_pretty(w, &json)?)
     })?;
     println!(
         "{} states from {} closed-loop runs of {}, {} repeats, core {}:",
@@ -202,6 +255,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.repeats,
         args.core
     );
+    println!("machine: {machine}");
     for r in &rows {
         println!(
             "  {:<20} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.2} (max {:>2})  failed {:>3}  p50 x{:.2}",

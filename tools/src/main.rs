@@ -10,6 +10,7 @@ mod analyze;
 mod bench;
 mod bench_ipc;
 mod controller_args;
+mod machine;
 mod output;
 mod plot;
 mod run;
