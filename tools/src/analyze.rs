@@ -52,7 +52,11 @@ pub struct AnalyzeArgs {
     pub starts: usize,
     /// CR values [%] of the extra LHS models trained for Fig. 2E (alpha_f,mean and alpha_f,min
     /// against CR).
-    #[arg(long, value_delimiter = ',', default_values_t = [20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0])]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "20,30,40,50,60,70,80,90,100"
+    )]
     pub sweep_cr: Vec<f64>,
     /// Snapshots per extra LHS model of the Fig. 2E sweep.
     #[arg(long, default_value_t = 30_000)]

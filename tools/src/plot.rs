@@ -96,7 +96,7 @@ where
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(70);
-    let palette = |i: usize| Palette99::pick(i).to_rgba();
+    let palette = |i: usize| series_colour(i).to_rgba();
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart.map_err(|e| anyhow!("{e}"))?;
@@ -156,4 +156,19 @@ where
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
     write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))
+}
+
+/// Line colours that read on white and stay apart for colour-blind readers (Okabe and Ito's
+/// palette without its yellow, then black), repeated past eight series.
+pub fn series_colour(i: usize) -> RGBColor {
+    const COLOURS: [RGBColor; 7] = [
+        RGBColor(0, 114, 178),   // blue
+        RGBColor(213, 94, 0),    // vermillion
+        RGBColor(0, 158, 115),   // bluish green
+        RGBColor(204, 121, 167), // reddish purple
+        RGBColor(230, 159, 0),   // orange
+        RGBColor(86, 180, 233),  // sky blue
+        RGBColor(0, 0, 0),       // black
+    ];
+    COLOURS[i % COLOURS.len()]
 }
