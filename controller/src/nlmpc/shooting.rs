@@ -6,10 +6,13 @@
 //! on it and the OCP does not use it (the tube windows are timed from the current x and U), so
 //! leaving it out is an exact elimination, not an approximation.
 
-use kmpc_vehicle::vehicle::{Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y};
+use kmpc_vehicle::integrate::rk4_step_generic;
+use kmpc_vehicle::vehicle::{
+    seed_duals, split_jacobian, Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y,
+};
 use kmpc_vehicle::Real;
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Dual2SVec64, DualSVec64};
+use num_dual::Dual2SVec64;
 
 /// Size of the shooting state `z = [y, r, V, psi, U]`.
 pub const NZ: usize = 5;
@@ -82,17 +85,8 @@ impl ShootingMap {
             xi[s] = z[i];
         }
         let f = |xi: &[T; NX]| self.vehicle.derivative_generic(xi, &u);
-        let axpy = |xi: &[T; NX], k: &[T; NX], a: f64| -> [T; NX] {
-            std::array::from_fn(|i| xi[i] + k[i] * a)
-        };
         for _ in 0..self.substeps {
-            let k1 = f(&xi);
-            let k2 = f(&axpy(&xi, &k1, 0.5 * h));
-            let k3 = f(&axpy(&xi, &k2, 0.5 * h));
-            let k4 = f(&axpy(&xi, &k3, h));
-            xi = std::array::from_fn(|i| {
-                xi[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * (h / 6.0)
-            });
+            xi = rk4_step_generic(f, &xi, h);
         }
         std::array::from_fn(|i| xi[Z_OF_STATE[i]])
     }
@@ -110,27 +104,9 @@ impl ShootingMap {
         z: &ShootState,
         u: &Control,
     ) -> (ShootState, ShootStateJacobian, ShootControlJacobian) {
-        type D = DualSVec64<{ NZ + NU }>;
-        let seed = |value: f64, i: usize| D::from_re(value).derivative(i);
-        let zd: [D; NZ] = std::array::from_fn(|i| seed(z[i], i));
-        let ud: [D; NU] = std::array::from_fn(|i| seed(u[i], NZ + i));
-        let out = self.step_generic(zd, ud);
-        let mut f = ShootState::zeros();
-        let mut a = ShootStateJacobian::zeros();
-        let mut b = ShootControlJacobian::zeros();
-        for (row, d) in out.iter().enumerate() {
-            f[row] = d.re;
-            let grad = d
-                .eps
-                .unwrap_generic(nalgebra::Const::<{ NZ + NU }>, nalgebra::U1);
-            for col in 0..NZ {
-                a[(row, col)] = grad[col];
-            }
-            for col in 0..NU {
-                b[(row, col)] = grad[NZ + col];
-            }
-        }
-        (f, a, b)
+        let zd = seed_duals::<{ NZ + NU }, NZ>(&z.data.0[0], 0);
+        let ud = seed_duals::<{ NZ + NU }, NU>(&u.data.0[0], NZ);
+        split_jacobian(&self.step_generic(zd, ud))
     }
 
     /// The Hessian over `(z, u)` of `lambda' F(z, u)` (second-order dual numbers through the

@@ -309,95 +309,28 @@ impl Sqp {
         self.qp.set_bounds(data);
         self.qp.set_deadline(deadline);
         self.history.clear();
-        let (mut iterations, mut qp_iterations) = (0, 0);
-        let mut last_qp_status = SolverStatus::Unsolved;
+        let mut run = Run {
+            iterations: 0,
+            qp_iterations: 0,
+            last_qp_status: SolverStatus::Unsolved,
+            saved: None,
+        };
         let (mut defect, mut theta) = self.linearise(z0);
         self.filter.reset(theta);
         self.merit.reset();
-        let use_filter = self.settings.globalisation == Globalisation::Filter;
         let mut step = 0.0;
-        let mut saved: Option<(f64, f64, f64)> = None;
         let exit = loop {
-            let (violation, dual_violation, complementarity) =
-                self.qp.inequality_residual(&self.w, &self.y);
-            let stationarity = self.qp.stationarity(&self.w, &self.y);
-            let kkt = stationarity
-                .max(defect)
-                .max(violation)
-                .max(dual_violation)
-                .max(complementarity);
-            self.history.push(IterationRecord {
-                kkt_residual: kkt,
-                stationarity,
-                defect,
-                violation: violation.max(dual_violation),
-                complementarity,
-                step,
-            });
-            if violation <= self.settings.kkt_tol && defect <= self.settings.usable_defect {
-                self.usable.copy_from_slice(&self.w);
-                saved = Some((kkt, defect, violation));
+            let kkt = self.record(defect, step, &mut run);
+            if let Some(exit) = self.should_stop(kkt, deadline, &run) {
+                break exit;
             }
-            if iterations > 0 && kkt <= self.settings.kkt_tol {
-                break SqpExit::Converged;
+            if let Err(exit) = self.qp_direction(z0, &mut run) {
+                break exit;
             }
-            if iterations >= self.settings.max_iterations {
-                break SqpExit::IterationCap;
-            }
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                break SqpExit::Budget;
-            }
-            self.update_hessian(z0);
-            let outcome = self.qp.solve();
-            qp_iterations += outcome.iterations;
-            last_qp_status = outcome.status;
-            if !outcome.usable() {
-                break match outcome.status {
-                    SolverStatus::CallbackTerminated | SolverStatus::MaxTime => SqpExit::Budget,
-                    status => SqpExit::QpFailed(status),
-                };
-            }
-            iterations += 1;
-            for (d, (&xq, &wi)) in self
-                .direction
-                .iter_mut()
-                .zip(self.qp.primal().iter().zip(&self.w))
-            {
-                *d = xq - wi;
-            }
-            let n_eq = self.layout().equalities();
-            let y_eq_max = self.qp.dual()[..n_eq]
-                .iter()
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            self.merit.update_penalty(y_eq_max);
-            let current = LineSearchPoint {
-                theta,
-                f: self.qp.cost(&self.w),
-                slope: self.qp.cost_slope(&self.w, &self.direction),
-            };
-            step = 1.0;
-            let accepted = loop {
-                for ((t, &wi), &d) in self.trial.iter_mut().zip(&self.w).zip(&self.direction) {
-                    *t = wi + step * d;
-                }
-                let (_, trial_theta) = self.defects(z0, &self.trial);
-                let trial_f = self.qp.cost(&self.trial);
-                if use_filter {
-                    if let Some(augment) = self.filter.accept(&current, step, trial_theta, trial_f)
-                    {
-                        break Some(augment);
-                    }
-                } else if self.merit.accept(&current, step, trial_theta, trial_f) {
-                    break Some(false);
-                }
-                step *= 0.5;
-                if step < MIN_STEP {
-                    break None;
-                }
-            };
-            let Some(augment) = accepted else {
+            let Some((accepted, augment, current)) = self.line_search(z0, theta) else {
                 break SqpExit::LineSearch;
             };
+            step = accepted;
             if augment {
                 self.filter.augment(&current);
             }
@@ -407,12 +340,119 @@ impl Sqp {
             }
             (defect, theta) = self.linearise(z0);
         };
+        self.summary(exit, defect, &run)
+    }
+
+    /// The KKT residual of the iterate (module doc): records it in the history and, when the
+    /// iterate keeps the bounds with small defects, saves it as the last usable one.
+    fn record(&mut self, defect: f64, step: f64, run: &mut Run) -> f64 {
+        let (violation, dual_violation, complementarity) =
+            self.qp.inequality_residual(&self.w, &self.y);
+        let stationarity = self.qp.stationarity(&self.w, &self.y);
+        let kkt = stationarity
+            .max(defect)
+            .max(violation)
+            .max(dual_violation)
+            .max(complementarity);
+        self.history.push(IterationRecord {
+            kkt_residual: kkt,
+            stationarity,
+            defect,
+            violation: violation.max(dual_violation),
+            complementarity,
+            step,
+        });
+        if violation <= self.settings.kkt_tol && defect <= self.settings.usable_defect {
+            self.usable.copy_from_slice(&self.w);
+            run.saved = Some((kkt, defect, violation));
+        }
+        kkt
+    }
+
+    /// Why the solve stops before the next QP, if it does: converged (after at least one QP),
+    /// the iteration cap, or the deadline.
+    fn should_stop(&self, kkt: f64, deadline: Option<Instant>, run: &Run) -> Option<SqpExit> {
+        if run.iterations > 0 && kkt <= self.settings.kkt_tol {
+            return Some(SqpExit::Converged);
+        }
+        if run.iterations >= self.settings.max_iterations {
+            return Some(SqpExit::IterationCap);
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Some(SqpExit::Budget);
+        }
+        None
+    }
+
+    /// Builds the Hessian, solves the QP subproblem and sets the direction `x_qp - w` and the
+    /// merit penalty from the QP's equality multipliers; the exit when the QP is not usable.
+    fn qp_direction(&mut self, z0: &ShootState, run: &mut Run) -> Result<(), SqpExit> {
+        self.update_hessian(z0);
+        let outcome = self.qp.solve();
+        run.qp_iterations += outcome.iterations;
+        run.last_qp_status = outcome.status;
+        if !outcome.usable() {
+            return Err(match outcome.status {
+                SolverStatus::CallbackTerminated | SolverStatus::MaxTime => SqpExit::Budget,
+                status => SqpExit::QpFailed(status),
+            });
+        }
+        run.iterations += 1;
+        for (d, (&xq, &wi)) in self
+            .direction
+            .iter_mut()
+            .zip(self.qp.primal().iter().zip(&self.w))
+        {
+            *d = xq - wi;
+        }
+        let n_eq = self.layout().equalities();
+        let y_eq_max = self.qp.dual()[..n_eq]
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        self.merit.update_penalty(y_eq_max);
+        Ok(())
+    }
+
+    /// Backtracking from the full step, halving down to [`MIN_STEP`], with the filter or the
+    /// merit function; the accepted trial is left in `trial`. Returns the step length, whether
+    /// the filter is to be augmented with the current point, and the current point.
+    fn line_search(&mut self, z0: &ShootState, theta: f64) -> Option<(f64, bool, LineSearchPoint)> {
+        let use_filter = self.settings.globalisation == Globalisation::Filter;
+        let current = LineSearchPoint {
+            theta,
+            f: self.qp.cost(&self.w),
+            slope: self.qp.cost_slope(&self.w, &self.direction),
+        };
+        let mut step = 1.0;
+        loop {
+            for ((t, &wi), &d) in self.trial.iter_mut().zip(&self.w).zip(&self.direction) {
+                *t = wi + step * d;
+            }
+            let (_, trial_theta) = self.defects(z0, &self.trial);
+            let trial_f = self.qp.cost(&self.trial);
+            if use_filter {
+                if let Some(augment) = self.filter.accept(&current, step, trial_theta, trial_f) {
+                    return Some((step, augment, current));
+                }
+            } else if self.merit.accept(&current, step, trial_theta, trial_f) {
+                return Some((step, false, current));
+            }
+            step *= 0.5;
+            if step < MIN_STEP {
+                return None;
+            }
+        }
+    }
+
+    /// The summary of a solve that stopped with `exit`; falls back to the last usable iterate
+    /// when the final one is not usable.
+    fn summary(&mut self, exit: SqpExit, mut defect: f64, run: &Run) -> SqpSummary {
         let (mut bound_violation, _, _) = self.qp.inequality_residual(&self.w, &self.y);
         let mut kkt_residual = self
             .history
             .last()
             .map_or(f64::INFINITY, |r| r.kkt_residual);
-        let usable = match saved {
+        let usable = match run.saved {
             Some(_) if exit == SqpExit::Converged => true,
             Some((kkt, saved_defect, violation)) => {
                 if self.usable != self.w {
@@ -425,14 +465,26 @@ impl Sqp {
         };
         SqpSummary {
             exit,
-            iterations,
-            qp_iterations,
+            iterations: run.iterations,
+            qp_iterations: run.qp_iterations,
             kkt_residual,
             defect,
             bound_violation,
             objective: self.qp.cost(&self.w),
-            last_qp_status,
+            last_qp_status: run.last_qp_status,
             usable,
         }
     }
+}
+
+/// Bookkeeping of one running solve.
+struct Run {
+    /// SQP iterations (QPs solved and usable).
+    iterations: u32,
+    /// Interior-point iterations over all QPs.
+    qp_iterations: u32,
+    /// Status of the last QP solved.
+    last_qp_status: SolverStatus,
+    /// KKT residual, defect and bound violation of the last usable iterate (kept in `usable`).
+    saved: Option<(f64, f64, f64)>,
 }

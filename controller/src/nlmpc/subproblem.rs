@@ -12,7 +12,8 @@
 //! updated each iteration); with Gauss-Newton it is `D`. Its linear term `q + (D - P) wb` centres
 //! the model at the iterate `wb`, so the QP's objective has the cost's gradient there.
 //!
-//! Rows (`A w + s = b`, `s` in the cones), in order:
+//! Rows (`A w + s = b`, `s` in the cones), in order (the row description [`crate::qp::rows`],
+//! form [`Form::Shooting`]):
 //! - `5N` equalities (zero cone), the linearised shooting constraints
 //!   `z_{k+1} - A_k z_k - B_k u_k = F(zb_k, ub_k) - A_k zb_k - B_k ub_k` (with `z_0` the current
 //!   state, fixed), `(zb, ub)` the current iterate and `A_k, B_k` the exact Jacobians there;
@@ -29,9 +30,12 @@ use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU, Z_PSI, Z_U, Z_Y,
 };
 use crate::config::MpcConfig;
-use crate::qp::{QpData, SemiCondensedQp};
+use crate::qp::cost::CostDiagonal;
+use crate::qp::csc::{CscBuilder, Slots};
+use crate::qp::rows::{Block, Form, OcpRows, Var, VarIndex};
+use crate::qp::{QpData, QpOutcome, SemiCondensedQp, OUT_Y};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{DefaultSolver, IPSolver, SupportedConeT};
 use kmpc_vehicle::vehicle::NU;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -82,64 +86,148 @@ impl Layout {
 
     /// Number of equality rows (the shooting constraints).
     pub fn equalities(&self) -> usize {
-        NZ * self.n
+        Block::Dynamics.count(self.n, self.n)
     }
 
     /// Number of rows.
     pub fn rows(&self) -> usize {
-        self.equalities() + 9 * self.n + 2
+        Form::Shooting
+            .blocks()
+            .iter()
+            .map(|b| b.count(self.n, self.n))
+            .sum()
     }
 }
 
-/// Result of one QP subproblem solve.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SubproblemOutcome {
-    /// Clarabel's status.
-    pub status: SolverStatus,
-    /// Interior-point iterations.
-    pub iterations: u32,
-}
-
-impl SubproblemOutcome {
-    /// True when the QP solution can be used as the next SQP direction.
-    pub fn usable(&self) -> bool {
-        matches!(
-            self.status,
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-        )
+impl VarIndex for Layout {
+    fn index(&self, var: Var) -> usize {
+        match var {
+            Var::Control(k, c) => self.u(k, c),
+            Var::Output(k, OUT_Y) => self.z(k, Z_Y),
+            Var::Output(k, _) => self.z(k, Z_PSI),
+            Var::Speed(k) => self.z(k, Z_U),
+            Var::Slack => self.s(),
+            Var::HeadingSlack => self.s_psi(),
+        }
     }
 }
 
 /// The multiple-shooting QP and its solver; all buffers are sized in [`ShootingQp::new`].
 pub struct ShootingQp {
     layout: Layout,
-    psi_max: f64,
-    u_min: f64,
+    rows: OcpRows,
     /// Diagonal of the cost Hessian, dense over the variables (the cost is `1/2 w' diag w + q'w`).
     p_diag: Vec<f64>,
     /// Linear cost term.
     q: Vec<f64>,
     /// Non-zero values of the QP's P (the Lagrangian Hessian) in CSC order.
     p_values: Vec<f64>,
-    /// Position in `p_values` of stage `k`'s block entry `(a, c)`, `a <= c`, at
-    /// `NZU * NZU * k + NZU * a + c`.
-    p_slot: Vec<usize>,
+    /// Slot of stage `k`'s block entry `(a, c)`, `a <= c`, at key `NZU * NZU * k + NZU * a + c`.
+    p_slots: Slots,
     /// The QP's linear term `q + (diag - H) wb` (the Hessian model is centred at the iterate).
     q_qp: Vec<f64>,
     colptr: Vec<usize>,
     rowval: Vec<usize>,
     /// Non-zero values of A in CSC order (updated in place).
     a_values: Vec<f64>,
-    /// Position in `a_values` of `-A_k[i, j]` at `NZ * NZ * k + NZ * i + j` (k >= 1).
-    a_slot: Vec<usize>,
-    /// Position in `a_values` of `-B_k[i, c]` at `NZ * NU * k + NU * i + c`.
-    b_slot: Vec<usize>,
+    /// Slots of A: `-A_k[i, j]` at key `NZ * NZ * k + NZ * i + j` (k >= 1), `-B_k[i, c]` at
+    /// `b_key(k, i, c)`.
+    a_slots: Slots,
     b: Vec<f64>,
     solver: DefaultSolver<f64>,
     /// Deadline of the running solve in nanoseconds after `clock`, read by Clarabel's termination
     /// callback at every interior-point iteration (`u64::MAX`: none).
     deadline: Arc<AtomicU64>,
     clock: Instant,
+}
+
+/// Slot key of `A_k[i, j]` in A.
+fn a_key(k: usize, i: usize, j: usize) -> usize {
+    NZ * NZ * k + NZ * i + j
+}
+
+/// Slot key of `B_k[i, c]` in A (after the `NZ * NZ * n` keys of the `A_k`).
+fn b_key(n: usize, k: usize, i: usize, c: usize) -> usize {
+    NZ * NZ * n + NZ * NU * k + NU * i + c
+}
+
+/// Slot key of stage `k`'s Hessian entry `(a, c)` in P.
+fn p_key(k: usize, a: usize, c: usize) -> usize {
+    NZU * NZU * k + NZU * a + c
+}
+
+/// The cost diagonal (23) over `w` and the linear term.
+fn cost_terms(layout: &Layout, cost: &CostDiagonal) -> (Vec<f64>, Vec<f64>) {
+    let mut p_diag = vec![0.0; layout.vars()];
+    for k in 0..layout.n {
+        for c in 0..NU {
+            p_diag[layout.u(k, c)] = cost.control[c];
+        }
+        p_diag[layout.z(k + 1, Z_Y)] = cost.output[OUT_Y];
+        p_diag[layout.z(k + 1, Z_PSI)] = cost.output[crate::qp::OUT_PSI];
+    }
+    let mut q = vec![0.0; layout.vars()];
+    for (i, v) in [layout.s(), layout.s_psi()].into_iter().enumerate() {
+        p_diag[v] = cost.slack[i];
+        q[v] = cost.slack_linear[i];
+    }
+    (p_diag, q)
+}
+
+/// P: the Lagrangian Hessian, block diagonal over the stages' inputs (z_k, u_k) (7 x 7 for
+/// k >= 1, the 2 x 2 u_0 block for k = 0), the diagonal of z_N and of the slacks. Upper
+/// triangle, as Clarabel takes it; values start at the cost Hessian.
+fn hessian_matrix(layout: &Layout, p_diag: &[f64]) -> (CscMatrix<f64>, Slots) {
+    let (n, nvar) = (layout.n, layout.vars());
+    let mut p = CscBuilder::new(nvar, nvar, NZU * NZU * n);
+    let value = |r: usize, c: usize| if r == c { p_diag[r] } else { 0.0 };
+    for k in 0..n {
+        let first = if k == 0 { NZ } else { 0 };
+        for a in first..NZU {
+            for c in a..NZU {
+                let (va, vc) = (layout.stage_var(k, a), layout.stage_var(k, c));
+                let (r, col) = (va.min(vc), va.max(vc));
+                p.push_slot(r, col, value(r, col), p_key(k, a, c));
+            }
+        }
+    }
+    for v in (0..NZ)
+        .map(|i| layout.z(n, i))
+        .chain([layout.s(), layout.s_psi()])
+    {
+        p.push(v, v, value(v, v));
+    }
+    p.build()
+}
+
+/// A: the shooting rows `z_{k+1} - A_k z_k - B_k u_k` at the Jacobians `a0`, `b0` (slotted),
+/// then the shared inequality rows.
+fn constraint_matrix(
+    rows: &OcpRows,
+    layout: &Layout,
+    a0: &[ShootStateJacobian],
+    b0: &[ShootControlJacobian],
+) -> (CscMatrix<f64>, Slots) {
+    let n = layout.n;
+    let keys = NZ * NZ * n + NZ * NU * n;
+    let mut a = CscBuilder::new(rows.len(), layout.vars(), keys);
+    let dynamics = rows.rows(Block::Dynamics).start;
+    for k in 0..n {
+        for i in 0..NZ {
+            let row = dynamics + NZ * k + i;
+            a.push(row, layout.z(k + 1, i), 1.0);
+            if k > 0 {
+                for j in 0..NZ {
+                    a.push_slot(row, layout.z(k, j), -a0[k][(i, j)], a_key(k, i, j));
+                }
+            }
+            for c in 0..NU {
+                a.push_slot(row, layout.u(k, c), -b0[k][(i, c)], b_key(n, k, i, c));
+            }
+        }
+    }
+    rows.push_inequalities(layout, &mut a, None);
+    a.build()
 }
 
 impl ShootingQp {
@@ -149,165 +237,63 @@ impl ShootingQp {
     pub fn new(config: &MpcConfig, a0: &[ShootStateJacobian], b0: &[ShootControlJacobian]) -> Self {
         let n = config.steps();
         let layout = Layout { n };
-        let ocp = &config.ocp;
-        let w = &ocp.weights;
-        let nvar = layout.vars();
-        let mut p_diag = vec![0.0; nvar];
-        for k in 0..n {
-            p_diag[layout.u(k, 0)] = 2.0 * ocp.dt * w.ax;
-            p_diag[layout.u(k, 1)] = 2.0 * ocp.dt * w.delta;
-            p_diag[layout.z(k + 1, Z_Y)] = 2.0 * ocp.dt * w.y;
-            p_diag[layout.z(k + 1, Z_PSI)] = 2.0 * ocp.dt * w.psi;
-        }
-        p_diag[layout.s()] = 2.0 * ocp.horizon * w.slack;
-        p_diag[layout.s_psi()] = 2.0 * ocp.horizon * w.heading_slack;
-        // P: the Lagrangian Hessian, block diagonal over the stages' inputs (z_k, u_k) (7 x 7
-        // for k >= 1, the 2 x 2 u_0 block for k = 0), the diagonal of z_N and of the slacks.
-        // Upper triangle, as Clarabel takes it; values start at the cost Hessian.
-        let mut p_triplets: Vec<(usize, usize, Option<usize>)> = Vec::new();
-        for k in 0..n {
-            let first = if k == 0 { NZ } else { 0 };
-            for a in first..NZU {
-                for c in a..NZU {
-                    let (va, vc) = (layout.stage_var(k, a), layout.stage_var(k, c));
-                    p_triplets.push((va.min(vc), va.max(vc), Some(NZU * NZU * k + NZU * a + c)));
-                }
-            }
-        }
-        for i in 0..NZ {
-            let v = layout.z(n, i);
-            p_triplets.push((v, v, None));
-        }
-        for v in [layout.s(), layout.s_psi()] {
-            p_triplets.push((v, v, None));
-        }
-        p_triplets.sort_by_key(|t| (t.1, t.0));
-        let mut p_colptr = vec![0; nvar + 1];
-        let mut p_rowval = Vec::with_capacity(p_triplets.len());
-        let mut p_values = Vec::with_capacity(p_triplets.len());
-        let mut p_slot = vec![usize::MAX; NZU * NZU * n];
-        for (nz, &(r, c, slot)) in p_triplets.iter().enumerate() {
-            p_colptr[c + 1] += 1;
-            p_rowval.push(r);
-            p_values.push(if r == c { p_diag[r] } else { 0.0 });
-            if let Some(s) = slot {
-                p_slot[s] = nz;
-            }
-        }
-        for c in 0..nvar {
-            p_colptr[c + 1] += p_colptr[c];
-        }
-        let p = CscMatrix::new(nvar, nvar, p_colptr, p_rowval, p_values.clone());
-        let mut q = vec![0.0; nvar];
-        q[layout.s()] = w.slack_linear;
-        q[layout.s_psi()] = w.heading_slack_linear;
+        let rows = OcpRows::new(Form::Shooting, n, n, &config.ocp);
+        debug_assert_eq!(rows.len(), layout.rows());
+        let (p_diag, q) = cost_terms(&layout, &CostDiagonal::new(&config.ocp));
+        let (p, p_slots) = hessian_matrix(&layout, &p_diag);
+        let (a, a_slots) = constraint_matrix(&rows, &layout, a0, b0);
+        let b = vec![0.0; rows.len()];
+        let solver = Self::solver(config, &rows, (&p, &q), (&a, &b));
+        let deadline = Arc::new(AtomicU64::new(u64::MAX));
+        let clock = Instant::now();
+        let mut qp = Self {
+            layout,
+            rows,
+            p_diag,
+            q_qp: q.clone(),
+            q,
+            p_values: p.nzval.clone(),
+            p_slots,
+            colptr: a.colptr.clone(),
+            rowval: a.rowval.clone(),
+            a_values: a.nzval.clone(),
+            a_slots,
+            b,
+            solver,
+            deadline,
+            clock,
+        };
+        qp.install_deadline();
+        qp
+    }
 
-        // A as triplets (row, col, value, slot): slot Some((true, i)) is a_slot[i], (false, i)
-        // b_slot[i].
-        type Triplet = (usize, usize, f64, Option<(bool, usize)>);
-        let mut triplets: Vec<Triplet> = Vec::new();
-        let mut row = 0;
-        for k in 0..n {
-            for i in 0..NZ {
-                triplets.push((row, layout.z(k + 1, i), 1.0, None));
-                if k > 0 {
-                    for j in 0..NZ {
-                        let slot = NZ * NZ * k + NZ * i + j;
-                        triplets.push((row, layout.z(k, j), -a0[k][(i, j)], Some((true, slot))));
-                    }
-                }
-                for c in 0..NU {
-                    let slot = NZ * NU * k + NU * i + c;
-                    triplets.push((row, layout.u(k, c), -b0[k][(i, c)], Some((false, slot))));
-                }
-                row += 1;
-            }
-        }
-        let n_eq = row;
-        for sign in [1.0, -1.0] {
-            for k in 0..n {
-                for c in 0..NU {
-                    triplets.push((row, layout.u(k, c), sign, None));
-                    row += 1;
-                }
-            }
-        }
-        for (component, slack) in [(Z_PSI, layout.s_psi()), (Z_Y, layout.s())] {
-            for sign in [1.0, -1.0] {
-                for k in 1..=n {
-                    triplets.push((row, layout.z(k, component), sign, None));
-                    triplets.push((row, slack, -1.0, None));
-                    row += 1;
-                }
-            }
-        }
-        for slack in [layout.s(), layout.s_psi()] {
-            triplets.push((row, slack, -1.0, None));
-            row += 1;
-        }
-        for k in 1..=n {
-            triplets.push((row, layout.z(k, Z_U), -1.0, None));
-            row += 1;
-        }
-        let m = row;
-        debug_assert_eq!(m, layout.rows());
-        triplets.sort_by_key(|t| (t.1, t.0));
-        let mut colptr = vec![0; nvar + 1];
-        let mut rowval = Vec::with_capacity(triplets.len());
-        let mut a_values = Vec::with_capacity(triplets.len());
-        let mut a_slot = vec![usize::MAX; NZ * NZ * n];
-        let mut b_slot = vec![usize::MAX; NZ * NU * n];
-        for (nz, &(r, c, v, slot)) in triplets.iter().enumerate() {
-            colptr[c + 1] += 1;
-            rowval.push(r);
-            a_values.push(v);
-            match slot {
-                Some((true, s)) => a_slot[s] = nz,
-                Some((false, s)) => b_slot[s] = nz,
-                None => {}
-            }
-        }
-        for c in 0..nvar {
-            colptr[c + 1] += colptr[c];
-        }
-        let a = CscMatrix::new(m, nvar, colptr.clone(), rowval.clone(), a_values.clone());
+    /// The Clarabel solver with the linear MPCs' settings at the tolerance `sqp.qp_tol`.
+    fn solver(
+        config: &MpcConfig,
+        rows: &OcpRows,
+        (p, q): (&CscMatrix<f64>, &[f64]),
+        (a, b): (&CscMatrix<f64>, &[f64]),
+    ) -> DefaultSolver<f64> {
+        let n_eq = rows.equalities();
         let cones = [
             SupportedConeT::ZeroConeT(n_eq),
-            SupportedConeT::NonnegativeConeT(m - n_eq),
+            SupportedConeT::NonnegativeConeT(rows.len() - n_eq),
         ];
-        let b = vec![0.0; m];
         let mut settings = SemiCondensedQp::settings(config);
         let qp_tol = config.sqp.qp_tol;
         settings.tol_gap_abs = qp_tol;
         settings.tol_gap_rel = qp_tol;
         settings.tol_feas = qp_tol;
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .expect("the QP structure is valid");
-        let deadline = Arc::new(AtomicU64::new(u64::MAX));
-        let clock = Instant::now();
-        let shared = Arc::clone(&deadline);
-        solver.set_termination_callback(move |_info| {
+        DefaultSolver::new(p, q, a, b, &cones, settings).expect("the QP structure is valid")
+    }
+
+    /// Installs the termination callback that reads [`Self::set_deadline`]'s deadline.
+    fn install_deadline(&mut self) {
+        let clock = self.clock;
+        let shared = Arc::clone(&self.deadline);
+        self.solver.set_termination_callback(move |_info| {
             clock.elapsed().as_nanos() as u64 >= shared.load(Ordering::Relaxed)
         });
-        Self {
-            layout,
-            psi_max: ocp.psi_max,
-            u_min: ocp.u_min,
-            p_diag,
-            q_qp: q.clone(),
-            q,
-            p_values,
-            p_slot,
-            colptr,
-            rowval,
-            a_values,
-            a_slot,
-            b_slot,
-            b,
-            solver,
-            deadline,
-            clock,
-        }
     }
 
     /// The variable layout.
@@ -343,33 +329,7 @@ impl ShootingQp {
     /// Writes the per-solve data (control bounds (24)-(25) and tube (27) from `data`, filled by
     /// [`crate::ocp::OcpBounds::fill`]) into b. Call before the first [`Self::update_dynamics`].
     pub fn set_bounds(&mut self, data: &QpData) {
-        let n = self.layout.n;
-        let b = &mut self.b;
-        let mut row = self.layout.equalities();
-        for bound in [data.u_hi, data.u_lo.map(|v| -v)] {
-            for _ in 0..n {
-                b[row..row + NU].copy_from_slice(&bound);
-                row += NU;
-            }
-        }
-        for _ in 0..2 * n {
-            b[row] = self.psi_max;
-            row += 1;
-        }
-        for side in 0..2 {
-            for band in &data.tube {
-                b[row] = if side == 0 { band[1] } else { -band[0] };
-                row += 1;
-            }
-        }
-        b[row] = 0.0;
-        b[row + 1] = 0.0;
-        row += 2;
-        for _ in 0..n {
-            b[row] = -self.u_min;
-            row += 1;
-        }
-        debug_assert_eq!(row, b.len());
+        self.rows.write_bounds_kept(data, &mut self.b);
     }
 
     /// Writes the shooting constraints linearised at the iterate `w` into A and b:
@@ -388,12 +348,14 @@ impl ShootingQp {
             for i in 0..NZ {
                 let mut rhs = f[k][i];
                 for (c, &uc) in u.iter().enumerate() {
-                    self.a_values[self.b_slot[NZ * NU * k + NU * i + c]] = -b[k][(i, c)];
+                    self.a_slots
+                        .set(&mut self.a_values, b_key(l.n, k, i, c), -b[k][(i, c)]);
                     rhs -= b[k][(i, c)] * uc;
                 }
                 if k > 0 {
                     for j in 0..NZ {
-                        self.a_values[self.a_slot[NZ * NZ * k + NZ * i + j]] = -a[k][(i, j)];
+                        self.a_slots
+                            .set(&mut self.a_values, a_key(k, i, j), -a[k][(i, j)]);
                         rhs -= a[k][(i, j)] * w[l.z(k, j)];
                     }
                 }
@@ -422,7 +384,8 @@ impl ShootingQp {
                 for c in first..NZU {
                     hw += block[(a, c)] * w[l.stage_var(k, c)];
                     if c >= a {
-                        self.p_values[self.p_slot[NZU * NZU * k + NZU * a + c]] = block[(a, c)];
+                        self.p_slots
+                            .set(&mut self.p_values, p_key(k, a, c), block[(a, c)]);
                     }
                 }
                 self.q_qp[l.stage_var(k, a)] -= hw;
@@ -454,13 +417,9 @@ impl ShootingQp {
     }
 
     /// Solves the QP last written.
-    pub fn solve(&mut self) -> SubproblemOutcome {
+    pub fn solve(&mut self) -> QpOutcome {
         self.solver.solve();
-        let sol = &self.solver.solution;
-        SubproblemOutcome {
-            status: sol.status,
-            iterations: sol.iterations,
-        }
+        QpOutcome::of(&self.solver)
     }
 
     /// Primal solution of the last solve.
@@ -494,38 +453,15 @@ impl ShootingQp {
         // The inequality rows have fixed +-1 entries (module doc), evaluated row by row.
         let (mut violation, mut dual, mut complementarity): (f64, f64, f64) = (0.0, 0.0, 0.0);
         let l = self.layout;
-        let mut row = l.equalities();
-        let mut check = |value: f64, row: usize| {
-            let slack = self.b[row] - value;
-            violation = violation.max(-slack);
-            dual = dual.max(-y[row]);
-            complementarity = complementarity.max((y[row] * slack).abs());
-        };
-        for sign in [1.0, -1.0] {
-            for k in 0..l.n {
-                for c in 0..NU {
-                    check(sign * w[l.u(k, c)], row);
-                    row += 1;
-                }
+        for (block, range) in self.rows.inequality_blocks() {
+            for (i, row) in range.enumerate() {
+                let value = self.rows.row(block, i).value(|v| w[l.index(v)]);
+                let slack = self.b[row] - value;
+                violation = violation.max(-slack);
+                dual = dual.max(-y[row]);
+                complementarity = complementarity.max((y[row] * slack).abs());
             }
         }
-        for (component, slack) in [(Z_PSI, l.s_psi()), (Z_Y, l.s())] {
-            for sign in [1.0, -1.0] {
-                for k in 1..=l.n {
-                    check(sign * w[l.z(k, component)] - w[slack], row);
-                    row += 1;
-                }
-            }
-        }
-        for slack in [l.s(), l.s_psi()] {
-            check(-w[slack], row);
-            row += 1;
-        }
-        for k in 1..=l.n {
-            check(-w[l.z(k, Z_U)], row);
-            row += 1;
-        }
-        debug_assert_eq!(row, l.rows());
         (violation, dual, complementarity)
     }
 }

@@ -142,26 +142,39 @@ impl Vehicle {
     /// `f(xi, zeta)` with its exact Jacobians `df/dxi` and `df/dzeta` (forward-mode automatic
     /// differentiation over all eight inputs in one pass; no heap allocation).
     pub fn jacobians(&self, xi: &State, zeta: &Control) -> (State, StateJacobian, ControlJacobian) {
-        type D = DualSVec64<{ NX + NU }>;
-        let seed = |value: f64, i: usize| D::from_re(value).derivative(i);
-        let xd: [D; NX] = std::array::from_fn(|i| seed(xi[i], i));
-        let ud: [D; NU] = std::array::from_fn(|i| seed(zeta[i], NX + i));
-        let out = self.derivative_generic(&xd, &ud);
-        let mut f = State::zeros();
-        let mut a = StateJacobian::zeros();
-        let mut b = ControlJacobian::zeros();
-        for (row, d) in out.iter().enumerate() {
-            f[row] = d.re;
-            let grad = d
-                .eps
-                .unwrap_generic(nalgebra::Const::<{ NX + NU }>, nalgebra::U1);
-            for col in 0..NX {
-                a[(row, col)] = grad[col];
-            }
-            for col in 0..NU {
-                b[(row, col)] = grad[NX + col];
-            }
-        }
-        (f, a, b)
+        let xd = seed_duals::<{ NX + NU }, NX>(&xi.data.0[0], 0);
+        let ud = seed_duals::<{ NX + NU }, NU>(&zeta.data.0[0], NX);
+        split_jacobian(&self.derivative_generic(&xd, &ud))
     }
+}
+
+/// Dual numbers for `values`, `values[i]` seeded as derivative direction `offset + i` of `NI`.
+pub fn seed_duals<const NI: usize, const N: usize>(
+    values: &[f64; N],
+    offset: usize,
+) -> [DualSVec64<NI>; N] {
+    std::array::from_fn(|i| DualSVec64::<NI>::from_re(values[i]).derivative(offset + i))
+}
+
+/// The values and Jacobians of outputs `out` of a function evaluated on inputs seeded by
+/// [`seed_duals`]: `(f, df/da, df/db)` with `a` the first `NA` directions and `b` the next `NB`
+/// (`NI = NA + NB`). The one unpacker of the vehicle's and the shooting map's Jacobians.
+pub fn split_jacobian<const NI: usize, const NO: usize, const NA: usize, const NB: usize>(
+    out: &[DualSVec64<NI>; NO],
+) -> (SVector<f64, NO>, SMatrix<f64, NO, NA>, SMatrix<f64, NO, NB>) {
+    debug_assert_eq!(NI, NA + NB);
+    let mut f = SVector::<f64, NO>::zeros();
+    let mut a = SMatrix::<f64, NO, NA>::zeros();
+    let mut b = SMatrix::<f64, NO, NB>::zeros();
+    for (row, d) in out.iter().enumerate() {
+        f[row] = d.re;
+        let grad = d.eps.unwrap_generic(nalgebra::Const::<NI>, nalgebra::U1);
+        for col in 0..NA {
+            a[(row, col)] = grad[col];
+        }
+        for col in 0..NB {
+            b[(row, col)] = grad[NA + col];
+        }
+    }
+    (f, a, b)
 }

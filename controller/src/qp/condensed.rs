@@ -1,0 +1,1 @@
+//! The dense condensed QP (placeholder, filled in part 2).

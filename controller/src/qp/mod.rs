@@ -1,0 +1,97 @@
+//! The QPs of the shared optimal control problem (Sec. IV), all built from one description:
+//! [`rows`] (the row blocks, their order, counts, cones, terms and bounds), [`cost`] (the cost
+//! diagonal (23)) and [`csc`] (the one sparse-matrix builder with update slots).
+//!
+//! - [`SemiCondensedQp`] ([`semi`]): the linear MPCs' QP on Clarabel, updated in place;
+//! - [`condensed`]: the same QP with outputs and speeds eliminated, dense, for a dense solver;
+//! - the NL-MPC subproblem ([`crate::nlmpc::subproblem`]) uses the same rows and cost.
+
+pub mod condensed;
+pub mod cost;
+pub mod csc;
+pub mod rows;
+pub mod semi;
+pub mod toeplitz;
+
+pub use semi::SemiCondensedQp;
+
+use clarabel::solver::SolverStatus;
+use nalgebra::Matrix2;
+
+/// Output index of y in `o_k`.
+pub const OUT_Y: usize = 0;
+/// Output index of psi in `o_k`.
+pub const OUT_PSI: usize = 1;
+
+/// Everything that changes between solves: filled by the prediction model and the OCP.
+#[derive(Debug, Clone)]
+pub struct QpData {
+    /// Markov parameters `E_m` (2 x 2: outputs x controls), `m = 0..N-1`.
+    pub markov: Vec<Matrix2<f64>>,
+    /// Free response `h_k` (outputs with zero control), `k = 1..N` stored at `k - 1`.
+    pub free: Vec<[f64; 2]>,
+    /// Control bounds `[a_x,min, delta_min]` and `[a_x,max, delta_max]` for the whole horizon.
+    pub u_lo: [f64; 2],
+    /// Upper control bounds.
+    pub u_hi: [f64; 2],
+    /// Tube band `[y_lo, y_hi]` at each step `k = 1..N` (an inactive step has a wide band).
+    pub tube: Vec<[f64; 2]>,
+    /// Current speed U_c [m/s].
+    pub speed: f64,
+}
+
+impl QpData {
+    /// Zeroed data for `n` steps.
+    pub fn new(n: usize) -> Self {
+        Self {
+            markov: vec![Matrix2::zeros(); n],
+            free: vec![[0.0; 2]; n],
+            u_lo: [0.0; 2],
+            u_hi: [0.0; 2],
+            tube: vec![[-TUBE_OFF, TUBE_OFF]; n],
+            speed: 0.0,
+        }
+    }
+}
+
+/// Half-width of the band that marks a step outside every gate window [m]: a band side at or
+/// beyond it has no tube row in the QP (see [`DROPPED_ROW_BOUND`]).
+pub const TUBE_OFF: f64 = 1.0e3;
+
+/// Bound of a dropped row (its variable's coefficient set to zero): a tube row outside every
+/// gate window becomes `-s <= 1`, an implied speed bound `0 <= 1`.
+pub const DROPPED_ROW_BOUND: f64 = 1.0;
+
+/// Result of one QP solve (the linear MPCs' QP and the NL-MPC subproblem alike).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpOutcome {
+    /// Clarabel's status.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Objective value (without the constant terms).
+    pub objective: f64,
+    /// Largest of Clarabel's primal and dual residuals at the solution.
+    pub residual: f64,
+}
+
+impl QpOutcome {
+    /// The outcome of `solver`'s last solve.
+    pub fn of(solver: &clarabel::solver::DefaultSolver<f64>) -> Self {
+        let sol = &solver.solution;
+        Self {
+            status: sol.status,
+            iterations: sol.iterations,
+            objective: sol.obj_val,
+            residual: sol.r_prim.max(sol.r_dual),
+        }
+    }
+
+    /// True when the solution can be used (solved, possibly to reduced accuracy).
+    pub fn usable(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        )
+    }
+}

@@ -1,0 +1,448 @@
+//! The one description of the OCP's rows (Sec. IV): which blocks a QP form has, in which order,
+//! how many rows each has as a function of N and the number of moves M, their cone, and what
+//! each inequality row says (its terms in the OCP's variables and its bound).
+//!
+//! Every QP asks this module for its rows instead of counting by hand: the semi-condensed QP
+//! ([`super::SemiCondensedQp`]), the NL-MPC subproblem ([`crate::nlmpc::subproblem`]) and the
+//! dense condensed QP ([`super::condensed`]). The inequality rows read `a'w <= b` in terms of
+//! [`Var`]s; a QP maps each [`Var`] to its own variable (or, condensed, eliminates it).
+
+use super::{QpData, OUT_PSI, OUT_Y, TUBE_OFF};
+use crate::nlmpc::shooting::NZ;
+use std::ops::Range;
+
+/// A block of rows of the OCP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Block {
+    /// `2N` prediction equalities `G u - o = -h` (semi-condensed QP).
+    Prediction,
+    /// `N` speed-chain equalities `U_k - U_{k-1} - dt a_x,k-1 = 0`, `U_0 = U_c`.
+    SpeedChain,
+    /// `5N` linearised shooting equalities `z_{k+1} - A_k z_k - B_k u_k = c_k` (NL-MPC).
+    Dynamics,
+    /// `2M` upper control bounds (24)-(25): `u_m,c <= u_hi,c`, row `2m + c`.
+    ControlUpper,
+    /// `2M` lower control bounds (24)-(25): `-u_m,c <= -u_lo,c`, row `2m + c`.
+    ControlLower,
+    /// `N` heading bounds (26): `psi_k - s_psi <= psi_max`, row `k - 1`.
+    HeadingUpper,
+    /// `N` heading bounds (26): `-psi_k - s_psi <= psi_max`.
+    HeadingLower,
+    /// `N` tube rows (27): `y_k - s <= y_hi,k`.
+    TubeUpper,
+    /// `N` tube rows (27): `-y_k - s <= -y_lo,k`.
+    TubeLower,
+    /// `2` slack signs: `-s <= 0`, `-s_psi <= 0`.
+    SlackSigns,
+    /// `N` speed bounds `-U_k <= -u_min`.
+    SpeedBounds,
+}
+
+/// The cone of a block's rows (Clarabel's zero or nonnegative cone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cone {
+    /// `a'w = b`.
+    Equality,
+    /// `a'w <= b`.
+    Inequality,
+}
+
+/// The inequality blocks every form shares, in their order.
+const INEQUALITIES: [Block; 8] = [
+    Block::ControlUpper,
+    Block::ControlLower,
+    Block::HeadingUpper,
+    Block::HeadingLower,
+    Block::TubeUpper,
+    Block::TubeLower,
+    Block::SlackSigns,
+    Block::SpeedBounds,
+];
+
+impl Block {
+    /// Number of rows for `n` steps and `moves` control moves.
+    pub fn count(self, n: usize, moves: usize) -> usize {
+        match self {
+            Block::Prediction => 2 * n,
+            Block::SpeedChain => n,
+            Block::Dynamics => NZ * n,
+            Block::ControlUpper | Block::ControlLower => 2 * moves,
+            Block::HeadingUpper | Block::HeadingLower => n,
+            Block::TubeUpper | Block::TubeLower | Block::SpeedBounds => n,
+            Block::SlackSigns => 2,
+        }
+    }
+
+    /// The block's cone.
+    pub fn cone(self) -> Cone {
+        match self {
+            Block::Prediction | Block::SpeedChain | Block::Dynamics => Cone::Equality,
+            _ => Cone::Inequality,
+        }
+    }
+
+    /// True for the blocks that bound one variable each (control bounds, slack signs): a dense
+    /// solver keeps them as simple bounds `lb <= x <= ub` instead of rows.
+    pub fn is_simple_bound(self) -> bool {
+        matches!(
+            self,
+            Block::ControlUpper | Block::ControlLower | Block::SlackSigns
+        )
+    }
+}
+
+/// The QP forms of the OCP, each with its list of blocks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Form {
+    /// Variables `[u, o, s, s_psi, U]`; equalities: prediction, speed chain ([`super::semi`]).
+    SemiCondensed,
+    /// Variables `[u, z, s, s_psi]`; equalities: the shooting dynamics (NL-MPC).
+    Shooting,
+    /// Variables `[u, s, s_psi]`: outputs and speeds eliminated; only the general rows (heading,
+    /// tube, speed) are rows, the simple bounds are variable bounds ([`super::condensed`]).
+    Condensed,
+}
+
+impl Form {
+    /// The form's row blocks, in row order (equalities first).
+    pub fn blocks(self) -> &'static [Block] {
+        const SEMI: [Block; 10] = [
+            Block::Prediction,
+            Block::SpeedChain,
+            INEQUALITIES[0],
+            INEQUALITIES[1],
+            INEQUALITIES[2],
+            INEQUALITIES[3],
+            INEQUALITIES[4],
+            INEQUALITIES[5],
+            INEQUALITIES[6],
+            INEQUALITIES[7],
+        ];
+        const SHOOTING: [Block; 9] = [
+            Block::Dynamics,
+            INEQUALITIES[0],
+            INEQUALITIES[1],
+            INEQUALITIES[2],
+            INEQUALITIES[3],
+            INEQUALITIES[4],
+            INEQUALITIES[5],
+            INEQUALITIES[6],
+            INEQUALITIES[7],
+        ];
+        const CONDENSED: [Block; 5] = [
+            Block::HeadingUpper,
+            Block::HeadingLower,
+            Block::TubeUpper,
+            Block::TubeLower,
+            Block::SpeedBounds,
+        ];
+        match self {
+            Form::SemiCondensed => &SEMI,
+            Form::Shooting => &SHOOTING,
+            Form::Condensed => &CONDENSED,
+        }
+    }
+}
+
+/// A variable of the OCP, independent of any QP's layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Var {
+    /// Component `c` (0: a_x, 1: delta_f) of control move `m`.
+    Control(usize, usize),
+    /// Output `c` ([`OUT_Y`], [`OUT_PSI`]) of step `k = 1..N`.
+    Output(usize, usize),
+    /// Speed `U_k`, `k = 1..N`.
+    Speed(usize),
+    /// Tube slack `s`.
+    Slack,
+    /// Heading slack `s_psi`.
+    HeadingSlack,
+}
+
+/// One term `coef * var` of an inequality row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Term {
+    /// The variable.
+    pub var: Var,
+    /// Its coefficient (+-1).
+    pub coef: f64,
+    /// True when a QP may zero the coefficient to drop the row (tube, speed bounds), so a
+    /// sparse QP gives it an updatable slot.
+    pub droppable: bool,
+}
+
+/// An inequality row `terms' w <= bound`: one variable term and possibly a slack term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    /// The first term (the bounded variable).
+    pub first: Term,
+    /// The slack term, if any (coefficient -1).
+    pub second: Option<Term>,
+}
+
+impl Row {
+    /// `a'w` with `value(var)` the variable's value: `coef_1 w_1 (+ coef_2 w_2)`.
+    pub fn value(&self, value: impl Fn(Var) -> f64) -> f64 {
+        let v = self.first.coef * value(self.first.var);
+        match self.second {
+            Some(t) => v + t.coef * value(t.var),
+            None => v,
+        }
+    }
+}
+
+/// The bound of an inequality row and whether the row can be active at all.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowBound {
+    /// The right-hand side `b` of `a'w <= b`.
+    pub value: f64,
+    /// False for a tube row outside every gate window and a speed bound the control bounds
+    /// imply (`U_c + k dt a_x,min >= u_min`): a QP may drop it (zero coefficient, or an infinite
+    /// side).
+    pub active: bool,
+}
+
+/// The rows of one QP form for N steps and M moves: block offsets computed once.
+#[derive(Debug, Clone)]
+pub struct OcpRows {
+    form: Form,
+    n: usize,
+    moves: usize,
+    /// First row of each block of `form.blocks()`, and the row count at the end.
+    starts: Vec<usize>,
+    /// Prediction step [s] (for the implied speed bounds).
+    dt: f64,
+    psi_max: f64,
+    u_min: f64,
+}
+
+impl OcpRows {
+    /// The rows of `form` for `n` steps and `moves` moves with the OCP's `dt`, `psi_max` and
+    /// `u_min`.
+    pub fn new(form: Form, n: usize, moves: usize, ocp: &crate::config::OcpConfig) -> Self {
+        let mut starts = vec![0];
+        for b in form.blocks() {
+            starts.push(starts[starts.len() - 1] + b.count(n, moves));
+        }
+        debug_assert!(form
+            .blocks()
+            .windows(2)
+            .all(|w| w[0].cone() == Cone::Equality || w[1].cone() == Cone::Inequality));
+        Self {
+            form,
+            n,
+            moves,
+            starts,
+            dt: ocp.dt,
+            psi_max: ocp.psi_max,
+            u_min: ocp.u_min,
+        }
+    }
+
+    /// The form.
+    pub fn form(&self) -> Form {
+        self.form
+    }
+
+    /// Prediction steps N.
+    pub fn steps(&self) -> usize {
+        self.n
+    }
+
+    /// Control moves M.
+    pub fn moves(&self) -> usize {
+        self.moves
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.starts[self.starts.len() - 1]
+    }
+
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Number of equality rows (they come first).
+    pub fn equalities(&self) -> usize {
+        self.blocks()
+            .filter(|(b, _)| b.cone() == Cone::Equality)
+            .map(|(_, r)| r.len())
+            .sum()
+    }
+
+    /// The blocks with their row ranges, in order.
+    pub fn blocks(&self) -> impl Iterator<Item = (Block, Range<usize>)> + '_ {
+        self.form
+            .blocks()
+            .iter()
+            .enumerate()
+            .map(|(i, &b)| (b, self.starts[i]..self.starts[i + 1]))
+    }
+
+    /// The inequality blocks with their row ranges, in order.
+    pub fn inequality_blocks(&self) -> impl Iterator<Item = (Block, Range<usize>)> + '_ {
+        self.blocks().filter(|(b, _)| b.cone() == Cone::Inequality)
+    }
+
+    /// The rows of `block`.
+    ///
+    /// # Panics
+    /// If the form has no such block.
+    pub fn rows(&self, block: Block) -> Range<usize> {
+        self.blocks()
+            .find(|(b, _)| *b == block)
+            .map(|(_, r)| r)
+            .expect("the form has the block")
+    }
+
+    /// Row `i` of the inequality `block` (`i` from 0 within the block).
+    pub fn row(&self, block: Block, i: usize) -> Row {
+        let term = |var, coef| Term {
+            var,
+            coef,
+            droppable: false,
+        };
+        let slack = |var| Some(term(var, -1.0));
+        let k = i + 1;
+        let (first, second) = match block {
+            Block::ControlUpper => (term(Var::Control(i / 2, i % 2), 1.0), None),
+            Block::ControlLower => (term(Var::Control(i / 2, i % 2), -1.0), None),
+            Block::HeadingUpper => (term(Var::Output(k, OUT_PSI), 1.0), slack(Var::HeadingSlack)),
+            Block::HeadingLower => (
+                term(Var::Output(k, OUT_PSI), -1.0),
+                slack(Var::HeadingSlack),
+            ),
+            Block::TubeUpper | Block::TubeLower => {
+                let sign = if block == Block::TubeUpper { 1.0 } else { -1.0 };
+                let mut t = term(Var::Output(k, OUT_Y), sign);
+                t.droppable = true;
+                (t, slack(Var::Slack))
+            }
+            Block::SlackSigns => {
+                let var = if i == 0 {
+                    Var::Slack
+                } else {
+                    Var::HeadingSlack
+                };
+                (term(var, -1.0), None)
+            }
+            Block::SpeedBounds => {
+                let mut t = term(Var::Speed(k), -1.0);
+                t.droppable = true;
+                (t, None)
+            }
+            Block::Prediction | Block::SpeedChain | Block::Dynamics => {
+                unreachable!("Row describes inequality rows only")
+            }
+        };
+        Row { first, second }
+    }
+
+    /// The bound of row `i` of the inequality `block` for the data of one solve (control bounds
+    /// (24)-(25), `psi_max` (26), tube (27), `u_min`).
+    pub fn bound(&self, block: Block, i: usize, data: &QpData) -> RowBound {
+        let active = |value| RowBound {
+            value,
+            active: true,
+        };
+        match block {
+            Block::ControlUpper => active(data.u_hi[i % 2]),
+            Block::ControlLower => active(-data.u_lo[i % 2]),
+            Block::HeadingUpper | Block::HeadingLower => active(self.psi_max),
+            Block::TubeUpper => RowBound {
+                value: data.tube[i][1],
+                active: data.tube[i][1] < TUBE_OFF,
+            },
+            Block::TubeLower => RowBound {
+                value: -data.tube[i][0],
+                active: data.tube[i][0] > -TUBE_OFF,
+            },
+            Block::SlackSigns => active(0.0),
+            Block::SpeedBounds => {
+                let k = i + 1;
+                // Implied: U_k >= U_c + k dt a_x,min >= u_min.
+                let implied = data.speed + k as f64 * self.dt * data.u_lo[0] >= self.u_min;
+                RowBound {
+                    value: -self.u_min,
+                    active: !implied,
+                }
+            }
+            Block::Prediction | Block::SpeedChain | Block::Dynamics => {
+                unreachable!("RowBound describes inequality rows only")
+            }
+        }
+    }
+}
+
+/// A QP's map from the OCP's [`Var`]s to its variable indices.
+pub trait VarIndex {
+    /// Index of `var` in the QP's variable vector.
+    fn index(&self, var: Var) -> usize;
+}
+
+impl OcpRows {
+    /// Pushes every inequality row's entries into `a`, the variables mapped by `vars`. A
+    /// droppable term gets the slot key `slot_base + row` when `slot_base` is given.
+    pub fn push_inequalities(
+        &self,
+        vars: &impl VarIndex,
+        a: &mut super::csc::CscBuilder,
+        slot_base: Option<usize>,
+    ) {
+        for (block, range) in self.inequality_blocks() {
+            for (i, row) in range.enumerate() {
+                let r = self.row(block, i);
+                for t in std::iter::once(r.first).chain(r.second) {
+                    let key = slot_base.filter(|_| t.droppable).map(|base| base + row);
+                    a.push_opt(row, vars.index(t.var), t.coef, key);
+                }
+            }
+        }
+    }
+
+    /// Writes every inequality row's bound into `b` (no row dropped). No allocation.
+    pub fn write_bounds_kept(&self, data: &QpData, b: &mut [f64]) {
+        self.write_bounds(data, b, None::<fn(usize, f64)>);
+    }
+
+    /// Writes every inequality row's bound into `b`, dropping the inactive rows: their
+    /// droppable coefficient is set to 0 by `set_coef(row, 0)` and their bound to
+    /// [`super::DROPPED_ROW_BOUND`] (`-s <= 1` or `0 <= 1`: the sparsity stays fixed, the row has
+    /// no effect); an active droppable row gets its coefficient back. No allocation.
+    pub fn write_bounds_dropping(
+        &self,
+        data: &QpData,
+        b: &mut [f64],
+        set_coef: impl FnMut(usize, f64),
+    ) {
+        self.write_bounds(data, b, Some(set_coef));
+    }
+
+    fn write_bounds<F: FnMut(usize, f64)>(
+        &self,
+        data: &QpData,
+        b: &mut [f64],
+        mut drop: Option<F>,
+    ) {
+        for (block, range) in self.inequality_blocks() {
+            for (i, row) in range.enumerate() {
+                let bound = self.bound(block, i, data);
+                let first = self.row(block, i).first;
+                b[row] = match drop.as_mut() {
+                    Some(set_coef) if first.droppable => {
+                        if bound.active {
+                            set_coef(row, first.coef);
+                            bound.value
+                        } else {
+                            set_coef(row, 0.0);
+                            super::DROPPED_ROW_BOUND
+                        }
+                    }
+                    _ => bound.value,
+                };
+            }
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Block-Toeplitz products (placeholder, filled in part 2).
