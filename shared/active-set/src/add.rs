@@ -1,0 +1,120 @@
+//! Choosing and adding a violated constraint, with DAQP's handling of a linearly dependent
+//! addition and its infeasibility certificate.
+
+use crate::ldl::Append;
+use crate::solver::Solver;
+use crate::types::{Active, ConstraintId, Side, Status};
+
+impl Solver {
+    /// The constraint outside the working set with the largest scaled violation
+    /// `viol_i / |a_i|` among those with `viol_i > primal_tol` (evaluated on `x`), with the side
+    /// that is violated and the sign `sigma` of its multiplier (`+1` upper, `-1` lower).
+    pub(crate) fn most_violated(&self) -> Option<(Active, f64)> {
+        let tol = self.settings.primal_tol;
+        let mut best: Option<(Active, f64)> = None;
+        let mut best_score = 0.0;
+        let mut consider = |id: ConstraintId, value: f64, l: f64, u: f64, scale: f64| {
+            let (viol, side, sigma) = if value - u > l - value {
+                (value - u, Side::Upper, 1.0)
+            } else {
+                (l - value, Side::Lower, -1.0)
+            };
+            if viol > tol && viol / scale > best_score {
+                best_score = viol / scale;
+                let side = if l == u { Side::Equal } else { side };
+                best = Some((Active { id, side }, sigma));
+            }
+        };
+        for i in 0..self.n {
+            if !self.in_w[i] {
+                consider(
+                    ConstraintId::Bound(i),
+                    self.x[i],
+                    self.lb[i],
+                    self.ub[i],
+                    1.0,
+                );
+            }
+        }
+        let n = self.n;
+        for i in 0..self.m {
+            let (l, u) = (self.bl[i], self.bu[i]);
+            if self.in_w[n + i] || (l == f64::NEG_INFINITY && u == f64::INFINITY) {
+                continue;
+            }
+            let ax: f64 = self.a[i * n..(i + 1) * n]
+                .iter()
+                .zip(&self.x)
+                .map(|(a, b)| a * b)
+                .sum();
+            consider(ConstraintId::Row(i), ax, l, u, self.row_norm[i]);
+        }
+        best
+    }
+
+    /// Adds the violated constraint `e` (multiplier sign `sigma`). If it is linearly dependent
+    /// on the working set, `m_e = M_W z`, the dual ray `lambda_e = sigma t`,
+    /// `lambda_W -= sigma t z` leaves `x` unchanged and raises the dual objective by
+    /// `t |violation|`; it is followed until a working-set multiplier reaches zero (that entry is
+    /// removed and the addition retried). If nothing blocks, the dual is unbounded: the problem
+    /// is primal infeasible.
+    pub(crate) fn add_constraint(&mut self, e: Active, sigma: f64) -> Result<(), Status> {
+        let gii = self.compute_m_new(e.id);
+        let mut lam_e = 0.0;
+        loop {
+            let p = self.w_id.len();
+            self.compute_g(p);
+            match self
+                .ldl
+                .try_append(&self.g[..p], gii, self.settings.pivot_tol)
+            {
+                Append::Added => {
+                    self.push_entry(e, lam_e);
+                    return Ok(());
+                }
+                Append::Dependent => {
+                    self.ldl.dependent_coefficients(&mut self.z[..p]);
+                    let (k, t) = self
+                        .dependent_ratio(sigma)
+                        .ok_or(Status::PrimalInfeasible)?;
+                    for j in 0..p {
+                        self.lam[j] -= sigma * t * self.z[j];
+                    }
+                    self.lam[k] = 0.0;
+                    lam_e += sigma * t;
+                    self.remove_entry(k);
+                    if self.iterations >= self.settings.max_iter {
+                        return Err(Status::MaxIterations);
+                    }
+                    self.iterations += 1;
+                }
+            }
+        }
+    }
+
+    /// Ratio test of the dependent addition: inequality `k` blocks when
+    /// `c_k = sigma s_k z_k > zero_tol max|z|`, at `t_k = s_k lambda_k / c_k`; returns the
+    /// smallest `(k, t_k)`.
+    fn dependent_ratio(&self, sigma: f64) -> Option<(usize, f64)> {
+        let p = self.w_id.len();
+        let z = &self.z[..p];
+        let zmax = z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let threshold = self.settings.zero_tol * zmax;
+        let mut best: Option<(usize, f64)> = None;
+        for (k, &zk) in z.iter().enumerate() {
+            let s = match self.w_id[k].side {
+                Side::Upper => 1.0,
+                Side::Lower => -1.0,
+                Side::Equal => continue,
+            };
+            let c = sigma * s * zk;
+            if c > threshold {
+                let t = (s * self.lam[k]).max(0.0) / c;
+                if best.is_none_or(|(_, tb)| t < tb) {
+                    best = Some((k, t));
+                }
+            }
+        }
+        best
+    }
+}

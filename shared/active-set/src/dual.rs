@@ -1,0 +1,315 @@
+//! The dual active-set iteration (after Goldfarb & Idnani 1983 and DAQP, Arnstrom, Bemporad &
+//! Axehill, IEEE TAC 2022).
+//!
+//! With `H = R'R`, `m_k = R^{-T} a_k` and `x_unc = -H^{-1} f`, the equality-constrained problem
+//! over a working set `W` (rows `a_k'x = b_k`) has the multipliers `G lambda* = d`, where
+//! `G = M_W'M_W` (LDL', updated recursively) and `d_k = a_k'x_unc - b_k`, and the primal point
+//! `x = x_unc + R^{-1} v`, `v = -sum_k m_k lambda_k` (so that `Hx + f + A_W'lambda = 0`).
+//! Each iteration either moves the dual iterate toward `lambda*` and drops the constraint whose
+//! multiplier reaches zero first, or, when `lambda*` is dual feasible, adds the most violated
+//! constraint (measured on `x`). The dual objective never decreases.
+
+use std::time::Instant;
+
+use crate::cholesky;
+use crate::error::SolveError;
+use crate::ldl::Append;
+use crate::solver::Solver;
+use crate::types::{Active, ConstraintId, Side, Start, Status};
+
+/// Sign `s_k` with `s_k lambda_k >= 0` required, or `None` for an equality (free multiplier).
+fn sign(side: Side) -> Option<f64> {
+    match side {
+        Side::Upper => Some(1.0),
+        Side::Lower => Some(-1.0),
+        Side::Equal => None,
+    }
+}
+
+impl Solver {
+    /// Solves from `start` within the settings' `time_budget` (if any). Returns the status (also
+    /// kept in [`Solver::status`]); only [`Status::Solved`] claims optimality. Allocates nothing.
+    pub fn solve(&mut self, start: Start<'_>) -> Result<Status, SolveError> {
+        self.solve_with_deadline(start, None)
+    }
+
+    /// As [`Solver::solve`], stopping with [`Status::TimeLimit`] once the monotonic clock reaches
+    /// `deadline` (read every `clock_check_interval` iterations); with `None` the settings'
+    /// `time_budget` applies, counted from the call.
+    pub fn solve_with_deadline(
+        &mut self,
+        start: Start<'_>,
+        deadline: Option<Instant>,
+    ) -> Result<Status, SolveError> {
+        if !self.has_factor {
+            return Err(SolveError::NoHessian);
+        }
+        if let Start::Given(list) = start {
+            self.check_warm_start(list)?;
+        }
+        let deadline = deadline.or_else(|| {
+            let budget = self.settings.time_budget?;
+            Instant::now().checked_add(budget)
+        });
+        self.iterations = 0;
+        self.proximal_iterations = 0;
+        self.x_center.fill(0.0);
+        self.f_eff.copy_from_slice(&self.f);
+        self.compute_x_unc();
+        self.init_working_set(start);
+        let status = if self.settings.proximal_eps > 0.0 {
+            self.proximal(deadline)
+        } else {
+            self.run(deadline)
+        };
+        self.finish(status);
+        Ok(status)
+    }
+
+    /// Refuses warm-start entries naming a bound or row that does not exist.
+    fn check_warm_start(&self, list: &[Active]) -> Result<(), SolveError> {
+        for (position, e) in list.iter().enumerate() {
+            let (what, index, count) = match e.id {
+                ConstraintId::Bound(i) => ("bound", i, self.n),
+                ConstraintId::Row(i) => ("row", i, self.m),
+            };
+            if index >= count {
+                return Err(SolveError::WarmStartIndex {
+                    position,
+                    what,
+                    index,
+                    count,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Builds the starting working set with zero multipliers: every equality first, then the
+    /// warm-start entries that are finite-sided, new and linearly independent.
+    fn init_working_set(&mut self, start: Start<'_>) {
+        if let Start::Previous = start {
+            self.start.clear();
+            self.start.extend_from_slice(&self.w_id); // capacity n: no allocation
+        }
+        for k in 0..self.w_id.len() {
+            let flat = self.flat(self.w_id[k].id);
+            self.in_w[flat] = false;
+        }
+        self.w_id.clear();
+        self.ldl.clear();
+        for i in 0..self.n {
+            if self.lb[i] == self.ub[i] {
+                self.try_push(Active::bound(i, Side::Equal));
+            }
+        }
+        for i in 0..self.m {
+            if self.bl[i] == self.bu[i] {
+                self.try_push(Active::row(i, Side::Equal));
+            }
+        }
+        match start {
+            Start::Cold => {}
+            Start::Previous => {
+                let list = std::mem::take(&mut self.start);
+                for &e in &list {
+                    self.try_push_warm(e);
+                }
+                self.start = list;
+            }
+            Start::Given(list) => {
+                for &e in list {
+                    self.try_push_warm(e);
+                }
+            }
+        }
+    }
+
+    /// Adds one warm-start entry if its side is finite and it is not yet in the working set.
+    fn try_push_warm(&mut self, e: Active) {
+        let (l, u) = self.sides(e.id);
+        if l == u || self.in_w[self.flat(e.id)] {
+            return; // equalities are already in (or dependent); duplicates are dropped
+        }
+        let finite = match e.side {
+            Side::Lower => l.is_finite(),
+            Side::Upper => u.is_finite(),
+            Side::Equal => false,
+        };
+        if finite {
+            self.try_push(e);
+        }
+    }
+
+    /// Appends `e` with multiplier 0 when it is linearly independent of the working set.
+    fn try_push(&mut self, e: Active) -> bool {
+        let gii = self.compute_m_new(e.id);
+        let p = self.w_id.len();
+        self.compute_g(p);
+        match self
+            .ldl
+            .try_append(&self.g[..p], gii, self.settings.pivot_tol)
+        {
+            Append::Added => {
+                self.push_entry(e, 0.0);
+                true
+            }
+            Append::Dependent => false,
+        }
+    }
+
+    /// `x_unc = -(H + eps I)^{-1} f_eff = -R^{-1} R^{-T} f_eff`.
+    pub(crate) fn compute_x_unc(&mut self) {
+        for (xu, f) in self.x_unc.iter_mut().zip(&self.f_eff) {
+            *xu = -f;
+        }
+        cholesky::solve_rt(&self.r, self.n, &mut self.x_unc, 0);
+        cholesky::solve_r(&self.r, self.n, &mut self.x_unc);
+    }
+
+    /// `m_new = R^{-T} a` for the constraint (for a bound, `R^{-T} e_i`: the forward solve starts
+    /// at `i`); returns `|m_new|^2 = a'H^{-1}a`.
+    pub(crate) fn compute_m_new(&mut self, id: ConstraintId) -> f64 {
+        let n = self.n;
+        let start = match id {
+            ConstraintId::Bound(i) => {
+                self.m_new.fill(0.0);
+                self.m_new[i] = 1.0;
+                i
+            }
+            ConstraintId::Row(i) => {
+                self.m_new.copy_from_slice(&self.a[i * n..(i + 1) * n]);
+                0
+            }
+        };
+        cholesky::solve_rt(&self.r, n, &mut self.m_new, start);
+        self.m_new.iter().map(|v| v * v).sum()
+    }
+
+    /// `g_k = m_k'm_new` for the first `p` working-set rows.
+    pub(crate) fn compute_g(&mut self, p: usize) {
+        let n = self.n;
+        for k in 0..p {
+            let mk = &self.w_m[k * n..(k + 1) * n];
+            self.g[k] = mk.iter().zip(&self.m_new).map(|(a, b)| a * b).sum();
+        }
+    }
+
+    /// Appends `e` (row `m_new`, already in the LDL' factor) with multiplier `lam0`.
+    pub(crate) fn push_entry(&mut self, e: Active, lam0: f64) {
+        let n = self.n;
+        let p = self.w_id.len();
+        debug_assert_eq!(self.ldl.len(), p + 1);
+        self.w_m[p * n..(p + 1) * n].copy_from_slice(&self.m_new);
+        self.w_d[p] = self.row_dot(e.id, &self.x_unc) - self.side_value(e);
+        self.lam[p] = lam0;
+        let flat = self.flat(e.id);
+        self.in_w[flat] = true;
+        self.w_id.push(e);
+    }
+
+    /// Drops working-set entry `k` (downdating the LDL' factor).
+    pub(crate) fn remove_entry(&mut self, k: usize) {
+        let n = self.n;
+        let p = self.w_id.len();
+        let flat = self.flat(self.w_id[k].id);
+        self.in_w[flat] = false;
+        self.w_id.remove(k);
+        self.w_m.copy_within((k + 1) * n..p * n, k * n);
+        self.w_d.copy_within(k + 1..p, k);
+        self.lam.copy_within(k + 1..p, k);
+        self.ldl.remove(k);
+    }
+
+    /// `true` when the iteration cap is reached or (every `clock_check_interval` iterations)
+    /// the deadline has passed; `Err` carries which.
+    fn out_of_budget(&self, deadline: Option<Instant>) -> Result<(), Status> {
+        if self.iterations >= self.settings.max_iter {
+            return Err(Status::MaxIterations);
+        }
+        if let Some(d) = deadline {
+            if self.iterations % self.settings.clock_check_interval == 0 && Instant::now() >= d {
+                return Err(Status::TimeLimit);
+            }
+        }
+        Ok(())
+    }
+
+    /// The active-set loop on the current subproblem (`x_unc`, `w_d` up to date).
+    pub(crate) fn run(&mut self, deadline: Option<Instant>) -> Status {
+        loop {
+            if let Err(status) = self.out_of_budget(deadline) {
+                return status;
+            }
+            self.iterations += 1;
+            let p = self.w_id.len();
+            // lambda* = G^{-1} d
+            self.lam_star[..p].copy_from_slice(&self.w_d[..p]);
+            self.ldl.solve(&mut self.lam_star[..p]);
+            if let Some(k) = self.dual_step() {
+                self.remove_entry(k);
+                continue;
+            }
+            self.lam[..p].copy_from_slice(&self.lam_star[..p]);
+            self.compute_x();
+            if !self.x.iter().all(|v| v.is_finite()) {
+                return Status::NumericalError;
+            }
+            let Some((e, sigma)) = self.most_violated() else {
+                return Status::Solved;
+            };
+            if let Err(status) = self.add_constraint(e, sigma) {
+                return status;
+            }
+        }
+    }
+
+    /// When `lambda*` is dual infeasible (`s_k lambda*_k < -dual_tol` for an inequality), steps
+    /// `lambda += alpha (lambda* - lambda)` with the largest `alpha` keeping every `s_k lambda_k
+    /// >= 0`, `alpha = min_k mu_k / (mu_k - mu*_k)` (`mu = s lambda`; ties: most negative `mu*`),
+    /// and returns the blocking entry to remove.
+    fn dual_step(&mut self) -> Option<usize> {
+        let p = self.w_id.len();
+        let mut best: Option<(usize, f64, f64)> = None;
+        for k in 0..p {
+            let Some(s) = sign(self.w_id[k].side) else {
+                continue;
+            };
+            let mu_star = s * self.lam_star[k];
+            if mu_star >= -self.settings.dual_tol {
+                continue;
+            }
+            let mu = (s * self.lam[k]).max(0.0);
+            let alpha = mu / (mu - mu_star);
+            let better = match best {
+                None => true,
+                Some((_, a, ms)) => alpha < a || (alpha == a && mu_star < ms),
+            };
+            if better {
+                best = Some((k, alpha, mu_star));
+            }
+        }
+        let (k, alpha, _) = best?;
+        for j in 0..p {
+            self.lam[j] += alpha * (self.lam_star[j] - self.lam[j]);
+        }
+        self.lam[k] = 0.0;
+        Some(k)
+    }
+
+    /// `x = x_unc + R^{-1} v`, `v = -sum_k m_k lambda_k`.
+    fn compute_x(&mut self) {
+        let n = self.n;
+        self.x.fill(0.0);
+        for k in 0..self.w_id.len() {
+            let lk = self.lam[k];
+            for (xi, mi) in self.x.iter_mut().zip(&self.w_m[k * n..(k + 1) * n]) {
+                *xi -= lk * mi;
+            }
+        }
+        cholesky::solve_r(&self.r, n, &mut self.x);
+        for (xi, xu) in self.x.iter_mut().zip(&self.x_unc) {
+            *xi += xu;
+        }
+    }
+}
