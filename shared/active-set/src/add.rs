@@ -26,7 +26,7 @@ impl Solver {
             }
         };
         for i in 0..self.n {
-            if !self.in_w[i] {
+            if !self.excluded(i) {
                 consider(
                     ConstraintId::Bound(i),
                     self.x[i],
@@ -39,7 +39,7 @@ impl Solver {
         let n = self.n;
         for i in 0..self.m {
             let (l, u) = (self.bl[i], self.bu[i]);
-            if self.in_w[n + i] || (l == f64::NEG_INFINITY && u == f64::INFINITY) {
+            if self.excluded(n + i) || (l == f64::NEG_INFINITY && u == f64::INFINITY) {
                 continue;
             }
             let ax: f64 = self.a[i * n..(i + 1) * n]
@@ -74,9 +74,9 @@ impl Solver {
                 }
                 Append::Dependent => {
                     self.ldl.dependent_coefficients(&mut self.z[..p]);
-                    let (k, t) = self
-                        .dependent_ratio(sigma)
-                        .ok_or(Status::PrimalInfeasible)?;
+                    let Some((k, t)) = self.dependent_ratio(sigma) else {
+                        return self.certify_infeasible(e);
+                    };
                     for j in 0..p {
                         self.lam[j] -= sigma * t * self.z[j];
                     }
@@ -90,6 +90,28 @@ impl Solver {
                 }
             }
         }
+    }
+
+    /// Nothing blocks the dual ray of the dependent `e`: `a_e = A_W' z` with `a_e'x = z'b_W`.
+    /// The problem is infeasible unless the violation is rounding: after one refinement step the
+    /// violation must still exceed `primal_tol (1 + |b_e| + sum_k |z_k b_k|)`. Otherwise `e` is
+    /// set aside (consistent with the working set) until the next removal.
+    fn certify_infeasible(&mut self, e: Active) -> Result<(), Status> {
+        self.refine();
+        let p = self.w_id.len();
+        let mut scale = 1.0 + self.side_value(e).abs();
+        for k in 0..p {
+            scale += (self.z[k] * self.side_value(self.w_id[k])).abs();
+        }
+        let (l, u) = self.sides(e.id);
+        let v = self.row_dot(e.id, &self.x);
+        let violation = (l - v).max(v - u);
+        if violation > self.settings.primal_tol * scale {
+            return Err(Status::PrimalInfeasible);
+        }
+        let flat = self.flat(e.id);
+        self.skip[flat] = self.generation;
+        Ok(())
     }
 
     /// Ratio test of the dependent addition: inequality `k` blocks when

@@ -53,6 +53,7 @@ impl Solver {
         });
         self.iterations = 0;
         self.proximal_iterations = 0;
+        self.next_generation();
         self.x_center.fill(0.0);
         self.f_eff.copy_from_slice(&self.f);
         self.compute_x_unc();
@@ -219,6 +220,38 @@ impl Solver {
         self.w_d.copy_within(k + 1..p, k);
         self.lam.copy_within(k + 1..p, k);
         self.ldl.remove(k);
+        self.next_generation();
+    }
+
+    /// Releases every set-aside constraint (`skip`), in O(1) except on wrap-around.
+    fn next_generation(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.skip.fill(0);
+            self.generation = 1;
+        }
+    }
+
+    /// `true` when constraint `flat` is in the working set or set aside.
+    pub(crate) fn excluded(&self, flat: usize) -> bool {
+        self.in_w[flat] || self.skip[flat] == self.generation
+    }
+
+    /// One step of iterative refinement of the subproblem: with the residual measured on the
+    /// primal iterate, `r = A_W x - b_W = d - G lambda`, set `lambda += G^{-1} r` and recompute
+    /// `x`. It removes most of the rounding error that the Gram matrix `G` (whose condition is
+    /// that of `A_W` squared times that of `H`) puts into `x`.
+    pub(crate) fn refine(&mut self) {
+        let p = self.w_id.len();
+        for k in 0..p {
+            let e = self.w_id[k];
+            self.lam_star[k] = self.row_dot(e.id, &self.x) - self.side_value(e);
+        }
+        self.ldl.solve(&mut self.lam_star[..p]);
+        for k in 0..p {
+            self.lam[k] += self.lam_star[k];
+        }
+        self.compute_x();
     }
 
     /// `true` when the iteration cap is reached or (every `clock_check_interval` iterations)
@@ -255,7 +288,18 @@ impl Solver {
             if !self.x.iter().all(|v| v.is_finite()) {
                 return Status::NumericalError;
             }
-            let Some((e, sigma)) = self.most_violated() else {
+            let violated = match self.most_violated() {
+                Some(v) => Some(v),
+                None => {
+                    // Converged: refine x once and check again on the refined iterate.
+                    self.refine();
+                    if !self.x.iter().all(|v| v.is_finite()) {
+                        return Status::NumericalError;
+                    }
+                    self.most_violated()
+                }
+            };
+            let Some((e, sigma)) = violated else {
                 return Status::Solved;
             };
             if let Err(status) = self.add_constraint(e, sigma) {
@@ -298,7 +342,7 @@ impl Solver {
     }
 
     /// `x = x_unc + R^{-1} v`, `v = -sum_k m_k lambda_k`.
-    fn compute_x(&mut self) {
+    pub(crate) fn compute_x(&mut self) {
         let n = self.n;
         self.x.fill(0.0);
         for k in 0..self.w_id.len() {

@@ -42,6 +42,11 @@ pub struct Solver {
     pub(crate) ldl: Ldl,
     /// Membership of every constraint (bounds `0..n`, rows `n..n+m`) in the working set.
     pub(crate) in_w: Vec<bool>,
+    /// Constraints set aside for the current working set: `skip[i] == generation` marks a
+    /// constraint whose dependent addition was found consistent up to rounding; a removal bumps
+    /// `generation`, releasing them all.
+    pub(crate) skip: Vec<u32>,
+    pub(crate) generation: u32,
     /// Warm-start copy of the working set (for `Start::Previous`).
     pub(crate) start: Vec<Active>,
     /// Scratch: candidate row `m_new`, cross products `g = M_W' m_new`, coefficients `z`.
@@ -155,6 +160,8 @@ impl Solver {
             lam_star: vec![0.0; cap],
             ldl: Ldl::new(cap),
             in_w: vec![false; n + m],
+            skip: vec![0; n + m],
+            generation: 0,
             start: Vec::with_capacity(cap),
             m_new: vec![0.0; n],
             g: vec![0.0; cap],

@@ -1,0 +1,49 @@
+//! Random strictly convex QPs: KKT conditions from an independent checker, and agreement with
+//! Clarabel on the objective.
+
+mod common;
+
+use clarabel::solver::SolverStatus;
+use common::{assert_kkt, clarabel, load, objective, random_feasible_qp};
+use kmpc_active_set::{Settings, Start, Status};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn kkt_holds_on_random_feasible_problems() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for case in 0..400 {
+        let n = rng.random_range(1..=80);
+        let m = rng.random_range(0..=200);
+        let f_scale = [0.1, 3.0, 30.0][case % 3];
+        let qp = random_feasible_qp(&mut rng, n, m, f_scale);
+        let mut s = load(&qp, Settings::default());
+        let status = s.solve(Start::Cold).unwrap();
+        assert_eq!(status, Status::Solved, "case {case} n={n} m={m}");
+        assert_kkt(&qp, &s, &format!("case {case} n={n} m={m}"));
+        let obj = objective(&qp, s.x());
+        assert!(
+            (obj - s.objective()).abs() <= 1e-9 * (1.0 + obj.abs()),
+            "case {case}"
+        );
+    }
+}
+
+#[test]
+fn objective_agrees_with_clarabel() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for case in 0..120 {
+        let n = rng.random_range(1..=60);
+        let m = rng.random_range(0..=120);
+        let qp = random_feasible_qp(&mut rng, n, m, 10.0);
+        let mut s = load(&qp, Settings::default());
+        assert_eq!(s.solve(Start::Cold).unwrap(), Status::Solved, "case {case}");
+        let (cl_status, cl_obj) = clarabel(&qp);
+        assert_eq!(cl_status, SolverStatus::Solved, "clarabel, case {case}");
+        let obj = s.objective();
+        assert!(
+            (obj - cl_obj).abs() <= 1e-6 * (1.0 + obj.abs()),
+            "case {case} n={n} m={m}: active set {obj}, clarabel {cl_obj}"
+        );
+    }
+}
