@@ -4,7 +4,10 @@
 //! With `H = R'R`, `m_k = R^{-T} a_k` and `x_unc = -H^{-1} f`, the equality-constrained problem
 //! over a working set `W` (rows `a_k'x = b_k`) has the multipliers `G lambda* = d`, where
 //! `G = M_W'M_W` (LDL', updated recursively) and `d_k = a_k'x_unc - b_k`, and the primal point
-//! `x = x_unc + R^{-1} v`, `v = -sum_k m_k lambda_k` (so that `Hx + f + A_W'lambda = 0`).
+//! `x = R^{-1} (w_unc - sum_k m_k lambda_k)`, `w_unc = -R^{-T} f = R x_unc` (so that
+//! `Hx + f + A_W'lambda = 0`). The sum is formed in the factor's coordinates, before the one
+//! back substitution, which keeps the cancellation between `x_unc` and the constraint term
+//! from being amplified by `R^{-1}` when `H` is ill-conditioned.
 //! Each iteration either moves the dual iterate toward `lambda*` and drops the constraint whose
 //! multiplier reaches zero first, or, when `lambda*` is dual feasible, adds the most violated
 //! constraint (measured on `x`). The dual objective never decreases.
@@ -16,6 +19,9 @@ use crate::error::SolveError;
 use crate::ldl::Append;
 use crate::solver::Solver;
 use crate::types::{Active, ConstraintId, Side, Start, Status};
+
+/// Steps of iterative refinement at convergence and before an infeasibility certificate.
+const REFINEMENT_STEPS: usize = 2;
 
 /// Sign `s_k` with `s_k lambda_k >= 0` required, or `None` for an equality (free multiplier).
 fn sign(side: Side) -> Option<f64> {
@@ -159,12 +165,13 @@ impl Solver {
         }
     }
 
-    /// `x_unc = -(H + eps I)^{-1} f_eff = -R^{-1} R^{-T} f_eff`.
+    /// `w_unc = -R^{-T} f_eff` and `x_unc = R^{-1} w_unc = -(H + eps I)^{-1} f_eff`.
     pub(crate) fn compute_x_unc(&mut self) {
-        for (xu, f) in self.x_unc.iter_mut().zip(&self.f_eff) {
-            *xu = -f;
+        for (wu, f) in self.w_unc.iter_mut().zip(&self.f_eff) {
+            *wu = -f;
         }
-        cholesky::solve_rt(&self.r, self.n, &mut self.x_unc, 0);
+        cholesky::solve_rt(&self.r, self.n, &mut self.w_unc, 0);
+        self.x_unc.copy_from_slice(&self.w_unc);
         cholesky::solve_r(&self.r, self.n, &mut self.x_unc);
     }
 
@@ -237,21 +244,38 @@ impl Solver {
         self.in_w[flat] || self.skip[flat] == self.generation
     }
 
-    /// One step of iterative refinement of the subproblem: with the residual measured on the
-    /// primal iterate, `r = A_W x - b_W = d - G lambda`, set `lambda += G^{-1} r` and recompute
-    /// `x`. It removes most of the rounding error that the Gram matrix `G` (whose condition is
-    /// that of `A_W` squared times that of `H`) puts into `x`.
+    /// Iterative refinement of the subproblem (`REFINEMENT_STEPS` steps): with the residual measured on the
+    /// primal iterate, `r = A_W x - b_W`, solve `G dlambda = r` and update
+    /// `lambda += dlambda`, `x -= R^{-1} M_W dlambda`. The correction is small, so it is formed
+    /// without the rounding that large multipliers put into `x = R^{-1}(w_unc - M_W lambda)`
+    /// (about `eps_mach |lambda| |m| |R^{-1}|`).
     pub(crate) fn refine(&mut self) {
+        for _ in 0..REFINEMENT_STEPS {
+            self.refine_step();
+        }
+    }
+
+    /// One refinement step (see [`Solver::refine`]).
+    fn refine_step(&mut self) {
+        let n = self.n;
         let p = self.w_id.len();
         for k in 0..p {
             let e = self.w_id[k];
             self.lam_star[k] = self.row_dot(e.id, &self.x) - self.side_value(e);
         }
         self.ldl.solve(&mut self.lam_star[..p]);
+        self.dx.fill(0.0);
         for k in 0..p {
-            self.lam[k] += self.lam_star[k];
+            let dk = self.lam_star[k];
+            self.lam[k] += dk;
+            for (v, mk) in self.dx.iter_mut().zip(&self.w_m[k * n..(k + 1) * n]) {
+                *v -= dk * mk;
+            }
         }
-        self.compute_x();
+        cholesky::solve_r(&self.r, n, &mut self.dx);
+        for (x, d) in self.x.iter_mut().zip(&self.dx) {
+            *x += d;
+        }
     }
 
     /// `true` when the iteration cap is reached or (every `clock_check_interval` iterations)
@@ -309,8 +333,8 @@ impl Solver {
     }
 
     /// When `lambda*` is dual infeasible (`s_k lambda*_k < -dual_tol` for an inequality), steps
-    /// `lambda += alpha (lambda* - lambda)` with the largest `alpha` keeping every `s_k lambda_k
-    /// >= 0`, `alpha = min_k mu_k / (mu_k - mu*_k)` (`mu = s lambda`; ties: most negative `mu*`),
+    /// `lambda += alpha (lambda* - lambda)` with the largest `alpha` keeping every
+    /// `s_k lambda_k >= 0`, `alpha = min_k mu_k / (mu_k - mu*_k)` (`mu = s lambda`; ties: most negative `mu*`),
     /// and returns the blocking entry to remove.
     fn dual_step(&mut self) -> Option<usize> {
         let p = self.w_id.len();
@@ -341,10 +365,10 @@ impl Solver {
         Some(k)
     }
 
-    /// `x = x_unc + R^{-1} v`, `v = -sum_k m_k lambda_k`.
+    /// `x = R^{-1} (w_unc - sum_k m_k lambda_k)`.
     pub(crate) fn compute_x(&mut self) {
         let n = self.n;
-        self.x.fill(0.0);
+        self.x.copy_from_slice(&self.w_unc);
         for k in 0..self.w_id.len() {
             let lk = self.lam[k];
             for (xi, mi) in self.x.iter_mut().zip(&self.w_m[k * n..(k + 1) * n]) {
@@ -352,8 +376,5 @@ impl Solver {
             }
         }
         cholesky::solve_r(&self.r, n, &mut self.x);
-        for (xi, xu) in self.x.iter_mut().zip(&self.x_unc) {
-            *xi += xu;
-        }
     }
 }

@@ -65,7 +65,7 @@ impl Ldl {
             let y = self.row[j];
             d_new -= y * y / self.d[j];
         }
-        if p == cap || !(d_new > pivot_tol * g_ii) {
+        if p == cap || d_new.is_nan() || d_new <= pivot_tol * g_ii {
             // keep y for dependent_coefficients
             return Append::Dependent;
         }

@@ -31,6 +31,8 @@
 //! assert_eq!(qp.solve(Start::Previous).unwrap(), Status::Solved);
 //! ```
 #![warn(missing_docs)]
+// Index loops follow the formulas (L_jc y_c, m_k lambda_k) more closely than iterator chains.
+#![allow(clippy::needless_range_loop)]
 
 mod add;
 mod cholesky;

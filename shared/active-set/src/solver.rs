@@ -57,7 +57,11 @@ pub struct Solver {
     /// `x_unc = -(H + eps I)^{-1} f_eff`, the primal iterate and the proximal centre.
     pub(crate) f_eff: Vec<f64>,
     pub(crate) x_unc: Vec<f64>,
+    /// `w_unc = R x_unc = -R^{-T} f_eff`.
+    pub(crate) w_unc: Vec<f64>,
     pub(crate) x: Vec<f64>,
+    /// Scratch: the refinement's correction of `x`.
+    pub(crate) dx: Vec<f64>,
     pub(crate) x_center: Vec<f64>,
     pub(crate) y_bounds: Vec<f64>,
     pub(crate) y_rows: Vec<f64>,
@@ -168,7 +172,9 @@ impl Solver {
             z: vec![0.0; cap],
             f_eff: vec![0.0; n],
             x_unc: vec![0.0; n],
+            w_unc: vec![0.0; n],
             x: vec![0.0; n],
+            dx: vec![0.0; n],
             x_center: vec![0.0; n],
             y_bounds: vec![0.0; n],
             y_rows: vec![0.0; m],

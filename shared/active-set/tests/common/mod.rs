@@ -1,7 +1,7 @@
 //! Test helpers shared by the integration tests: random problem construction, an independent
 //! KKT checker (it uses only the problem data and the solver's public outputs) and a reference
 //! solve with Clarabel.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -206,7 +206,8 @@ pub fn objective(qp: &Qp, x: &[f64]) -> f64 {
 /// for each finite inequality side); returns its status and objective.
 pub fn clarabel(qp: &Qp) -> (SolverStatus, f64) {
     let n = qp.n;
-    let (mut eq, mut ineq): (Vec<(Vec<f64>, f64)>, Vec<(Vec<f64>, f64)>) = (vec![], vec![]);
+    type Rows = Vec<(Vec<f64>, f64)>;
+    let (mut eq, mut ineq): (Rows, Rows) = (vec![], vec![]);
     let row = |c: &[f64], sgn: f64| c.iter().map(|v| sgn * v).collect::<Vec<f64>>();
     let mut add = |c: Vec<f64>, l: f64, u: f64| {
         if l == u {
