@@ -215,7 +215,8 @@ impl Solver {
 
     /// Sets `H` (`n*n`, row-major; only the upper triangle `j >= i` is read, so `H` is taken as
     /// symmetric) and factorises `H + eps I = R'R` in place in the workspace (`eps` =
-    /// `proximal_eps`). On error the solver has no Hessian until one is set successfully.
+    /// `proximal_eps`). A dimension or NaN error changes nothing; a failed factorisation leaves
+    /// the solver without a Hessian until one is set successfully.
     pub fn set_hessian(&mut self, h: &[f64]) -> Result<(), DataError> {
         check_len("H", h, self.n * self.n)?;
         check_finite("H", h)?;
@@ -230,7 +231,7 @@ impl Solver {
 
     /// Sets the factor directly: `r` (`n*n`, row-major) upper triangular with `R'R = H + eps I`
     /// (`eps` = `proximal_eps`); the strictly lower triangle is ignored. The diagonal must be
-    /// finite and positive.
+    /// finite and positive. On error nothing changes.
     pub fn set_hessian_factor(&mut self, r: &[f64]) -> Result<(), DataError> {
         let n = self.n;
         check_len("R", r, n * n)?;
@@ -260,7 +261,7 @@ impl Solver {
         Ok(())
     }
 
-    /// Sets the linear term `f` (length `n`, finite).
+    /// Sets the linear term `f` (length `n`, finite). On error nothing changes.
     pub fn set_linear(&mut self, f: &[f64]) -> Result<(), DataError> {
         check_len("f", f, self.n)?;
         check_finite("f", f)?;
