@@ -1,6 +1,7 @@
 //! Choosing and adding a violated constraint, with DAQP's handling of a linearly dependent
 //! addition and its infeasibility certificate.
 
+use crate::dot::dot;
 use crate::ldl::Append;
 use crate::solver::Solver;
 use crate::types::{Active, ConstraintId, Side, Status};
@@ -42,11 +43,7 @@ impl Solver {
             if self.excluded(n + i) || (l == f64::NEG_INFINITY && u == f64::INFINITY) {
                 continue;
             }
-            let ax: f64 = self.a[i * n..(i + 1) * n]
-                .iter()
-                .zip(&self.x)
-                .map(|(a, b)| a * b)
-                .sum();
+            let ax = dot(&self.a[i * n..(i + 1) * n], &self.x);
             consider(ConstraintId::Row(i), ax, l, u, self.row_norm[i]);
         }
         best

@@ -1,6 +1,8 @@
 //! Dense Cholesky factor `H = R'R` (`R` upper triangular, row-major, stride `n`) and the
 //! triangular solves with `R` and `R'`. Only the upper triangle of the buffer is read or written.
 
+use crate::dot::dot;
+
 /// Factorises in place: on entry `r` holds `H` (row-major, only `j >= i` read), on exit its upper
 /// triangle holds `R` with `H + shift I = R'R`. The strictly lower triangle is zeroed.
 ///
@@ -56,10 +58,7 @@ pub(crate) fn solve_rt(r: &[f64], n: usize, b: &mut [f64], start: usize) {
 pub(crate) fn solve_r(r: &[f64], n: usize, w: &mut [f64]) {
     for i in (0..n).rev() {
         let row = &r[i * n..(i + 1) * n];
-        let mut s = w[i];
-        for j in i + 1..n {
-            s -= row[j] * w[j];
-        }
+        let s = w[i] - dot(&row[i + 1..], &w[i + 1..]);
         w[i] = s / row[i];
     }
 }
@@ -69,7 +68,7 @@ pub(crate) fn quad_form(r: &[f64], n: usize, x: &[f64]) -> f64 {
     let mut sum = 0.0;
     for i in 0..n {
         let row = &r[i * n..(i + 1) * n];
-        let rx: f64 = row[i..].iter().zip(&x[i..]).map(|(a, b)| a * b).sum();
+        let rx = dot(&row[i..], &x[i..]);
         sum += rx * rx;
     }
     sum

@@ -15,6 +15,7 @@
 use std::time::Instant;
 
 use crate::cholesky;
+use crate::dot::dot;
 use crate::error::SolveError;
 use crate::ldl::Append;
 use crate::solver::Solver;
@@ -191,7 +192,7 @@ impl Solver {
             }
         };
         cholesky::solve_rt(&self.r, n, &mut self.m_new, start);
-        self.m_new.iter().map(|v| v * v).sum()
+        dot(&self.m_new, &self.m_new)
     }
 
     /// `g_k = m_k'm_new` for the first `p` working-set rows.
@@ -199,7 +200,7 @@ impl Solver {
         let n = self.n;
         for k in 0..p {
             let mk = &self.w_m[k * n..(k + 1) * n];
-            self.g[k] = mk.iter().zip(&self.m_new).map(|(a, b)| a * b).sum();
+            self.g[k] = dot(mk, &self.m_new);
         }
     }
 

@@ -2,6 +2,8 @@
 //! `m_k = R^{-T} a_k`), updated recursively: a constraint entering appends a row, one leaving is
 //! removed by a stable rank-one update of the trailing block. Never refactorised.
 
+use crate::dot::dot;
+
 /// Unit lower-triangular `L` (row-major, stride `cap`, strictly lower part used) and diagonal `D`.
 #[derive(Debug, Clone)]
 pub(crate) struct Ldl {
@@ -57,8 +59,7 @@ impl Ldl {
         let mut d_new = g_ii;
         for j in 0..p {
             let lj = &self.l[j * cap..j * cap + j];
-            let dot: f64 = lj.iter().zip(&self.row[..j]).map(|(a, b)| a * b).sum();
-            let y = g[j] - dot; // forward substitution on the unit lower L
+            let y = g[j] - dot(lj, &self.row[..j]); // forward substitution on the unit lower L
             self.row[j] = y;
         }
         for j in 0..p {
@@ -93,8 +94,7 @@ impl Ldl {
         let cap = self.cap;
         for j in 0..p {
             let lj = &self.l[j * cap..j * cap + j];
-            let dot: f64 = lj.iter().zip(&b[..j]).map(|(a, b)| a * b).sum();
-            b[j] -= dot;
+            b[j] -= dot(lj, &b[..j]);
         }
         for j in 0..p {
             b[j] /= self.d[j];

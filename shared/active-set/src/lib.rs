@@ -36,6 +36,7 @@
 
 mod add;
 mod cholesky;
+mod dot;
 mod dual;
 mod error;
 mod ldl;

@@ -2,6 +2,7 @@
 //! `set_*` methods validate and copy data in; [`Solver::solve`] only reuses the buffers.
 
 use crate::cholesky;
+use crate::dot::dot;
 use crate::error::{DataError, SettingsError};
 use crate::ldl::Ldl;
 use crate::settings::Settings;
@@ -379,11 +380,7 @@ impl Solver {
             ConstraintId::Bound(i) => x[i],
             ConstraintId::Row(i) => {
                 let n = self.n;
-                self.a[i * n..(i + 1) * n]
-                    .iter()
-                    .zip(x)
-                    .map(|(a, b)| a * b)
-                    .sum()
+                dot(&self.a[i * n..(i + 1) * n], x)
             }
         }
     }
