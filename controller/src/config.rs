@@ -65,10 +65,95 @@ pub struct OcpConfig {
     pub weights: Weights,
 }
 
-/// Clarabel settings that matter for speed and accuracy.
+/// The QP solver of the linear MPCs (KMPC, LTF-MPC, LL-MPC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpBackend {
+    /// The dense dual active-set solver (`kmpc-active-set`) on the condensed QP (outputs and
+    /// speeds eliminated), warm-started from the previous solve's working set shifted by the
+    /// execution horizon.
+    ActiveSet,
+    /// Clarabel's interior-point method on the semi-condensed QP (no warm start).
+    Clarabel,
+}
+
+impl QpBackend {
+    /// The name used in the configuration and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            QpBackend::ActiveSet => "active-set",
+            QpBackend::Clarabel => "clarabel",
+        }
+    }
+}
+
+impl std::fmt::Display for QpBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for QpBackend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "active-set" => Ok(QpBackend::ActiveSet),
+            "clarabel" => Ok(QpBackend::Clarabel),
+            other => Err(format!(
+                "unknown QP backend `{other}` (expected `active-set` or `clarabel`)"
+            )),
+        }
+    }
+}
+
+/// Settings of the dual active-set backend (`solver.backend = "active-set"`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActiveSetConfig {
+    /// Cap on the active-set iterations (additions plus removals) of one solve.
+    pub max_iter: u32,
+    /// Primal feasibility tolerance of the scaled QP (absolute, per constraint).
+    pub primal_tol: f64,
+    /// Proximal-point regularisation eps (0: off; the condensed QP is strictly convex).
+    pub proximal_eps: f64,
+    /// Start each solve from the previous working set, shifted by the execution horizon
+    /// (false: every solve starts cold).
+    pub warm_start: bool,
+}
+
+impl ActiveSetConfig {
+    /// Checks every value; `origin` names the source in error messages.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &str, value: f64, reason: &str| {
+            ConfigFileError::invalid(origin, key, value, reason)
+        };
+        if self.max_iter == 0 {
+            return Err(bad("active_set.max_iter", 0.0, "must be at least 1"));
+        }
+        if !(self.primal_tol.is_finite() && self.primal_tol > 0.0) {
+            return Err(bad(
+                "active_set.primal_tol",
+                self.primal_tol,
+                "must be a positive number",
+            ));
+        }
+        if !(self.proximal_eps.is_finite() && self.proximal_eps >= 0.0) {
+            return Err(bad(
+                "active_set.proximal_eps",
+                self.proximal_eps,
+                "must be a finite number >= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The QP solver choice and Clarabel's settings that matter for speed and accuracy.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverConfig {
+    /// The QP solver of the linear MPCs; NL-MPC's subproblems always use Clarabel.
+    pub backend: QpBackend,
     /// Interior-point iteration cap.
     pub max_iter: u32,
     /// Time limit per solve [s]; 0 means none.
@@ -138,6 +223,8 @@ pub struct MpcConfig {
     pub ocp: OcpConfig,
     /// QP solver settings.
     pub solver: SolverConfig,
+    /// The dual active-set backend's settings.
+    pub active_set: ActiveSetConfig,
     /// NL-MPC (SQP) settings.
     pub sqp: SqpConfig,
 }
@@ -169,9 +256,10 @@ impl MpcConfig {
         (self.ocp.horizon / self.ocp.dt).round() as usize
     }
 
-    /// Number of prediction steps in one execution horizon, T_update / dt.
+    /// Whole prediction steps in one execution horizon, T_update / dt (0 when T_update is
+    /// shorter than dt): how far a warm start shifts the previous solution.
     pub fn steps_per_update(&self) -> usize {
-        (self.ocp.t_update / self.ocp.dt).round() as usize
+        (self.ocp.t_update / self.ocp.dt + 1e-6).floor() as usize
     }
 
     /// Checks every value.
@@ -252,12 +340,14 @@ impl MpcConfig {
                 "has more steps than a plan can hold (64)",
             ));
         }
+        // T_update below dt: the plan's first move holds for T_update, then a new solve.
         let k = o.t_update / o.dt;
-        if (k - k.round()).abs() > 1e-6 || k.round() < 1.0 || k.round() > n.round() {
+        let below_dt = o.t_update < o.dt * (1.0 - 1e-9);
+        if !below_dt && ((k - k.round()).abs() > 1e-6 || k.round() > n.round()) {
             return Err(bad(
                 "ocp.t_update",
                 o.t_update,
-                "must be a whole multiple of ocp.dt within the horizon",
+                "must be shorter than ocp.dt or a whole multiple of it within the horizon",
             ));
         }
         if o.psi_max <= 0.0 || o.psi_max >= std::f64::consts::FRAC_PI_2 {
@@ -287,6 +377,7 @@ impl MpcConfig {
                 "tolerances must be positive",
             ));
         }
+        self.active_set.validate(origin)?;
         if q.rk4_substeps == 0 {
             return Err(bad("sqp.rk4_substeps", 0.0, "must be at least 1"));
         }

@@ -1,7 +1,7 @@
 //! The controller configuration: the shipped file is the default, and bad values are refused with
 //! a message that names the key.
 
-use kmpc_controller::config::{MpcConfig, DEFAULT_CONFIG_TOML};
+use kmpc_controller::config::{MpcConfig, QpBackend, DEFAULT_CONFIG_TOML};
 
 fn refused(edit: (&str, &str)) -> String {
     let text = DEFAULT_CONFIG_TOML.replacen(edit.0, edit.1, 1);
@@ -82,4 +82,41 @@ fn unknown_and_missing_keys_are_refused() {
     assert!(message.contains("unknown field `warm_start`"), "{message}");
     let message = refused(("u_min = 1.0 ", "# u_min removed "));
     assert!(message.contains("missing field `u_min`"), "{message}");
+}
+
+#[test]
+fn t_update_may_be_shorter_than_the_prediction_step() {
+    for (t_update, steps) in [(0.02, 0), (0.05, 0), (0.1, 1), (0.3, 3)] {
+        let text =
+            DEFAULT_CONFIG_TOML.replace("t_update = 0.1 ", &format!("t_update = {t_update} "));
+        let c = MpcConfig::from_toml_str(&text, "test").unwrap();
+        assert_eq!(c.steps_per_update(), steps, "t_update {t_update}");
+    }
+}
+
+#[test]
+fn the_backend_is_active_set_or_clarabel_and_active_set_settings_are_checked() {
+    let c = MpcConfig::default();
+    assert_eq!(c.solver.backend, QpBackend::ActiveSet);
+    let text = DEFAULT_CONFIG_TOML.replace("backend = \"active-set\"", "backend = \"clarabel\"");
+    let c = MpcConfig::from_toml_str(&text, "test").unwrap();
+    assert_eq!(c.solver.backend, QpBackend::Clarabel);
+    let text = DEFAULT_CONFIG_TOML.replace("backend = \"active-set\"", "backend = \"qpoases\"");
+    let err = MpcConfig::from_toml_str(&text, "test")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("qpoases") && err.contains("backend"), "{err}");
+    let text = DEFAULT_CONFIG_TOML.replace("max_iter = 200 ", "max_iter = 0 ");
+    let err = MpcConfig::from_toml_str(&text, "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("x.toml") && err.contains("active_set.max_iter"),
+        "{err}"
+    );
+    assert_eq!("clarabel".parse::<QpBackend>(), Ok(QpBackend::Clarabel));
+    assert!("x"
+        .parse::<QpBackend>()
+        .unwrap_err()
+        .contains("unknown QP backend `x`"));
 }
