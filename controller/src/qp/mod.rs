@@ -9,6 +9,7 @@
 pub mod condensed;
 pub mod cost;
 pub mod csc;
+pub mod dense_clarabel;
 pub mod rows;
 pub mod semi;
 pub mod toeplitz;
