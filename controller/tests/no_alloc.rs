@@ -158,3 +158,26 @@ fn nl_mpc_solve_allocates_only_inside_clarabel() {
     assert!(qps >= states.len(), "every solve ran a QP");
     assert!(whole <= qps, "NL-MPC: {whole} allocations for {qps} QPs");
 }
+
+#[test]
+fn condensed_qp_write_allocates_nothing() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
+    let mut mpc = LinearMpc::new(model, &config, &scenario, params.actuator);
+    let states = closed_loop_states(&mut mpc, &scenario);
+    let mut qp = kmpc_controller::qp::condensed::CondensedQp::new(&config);
+    let mut data = mpc.data().clone();
+    let mut model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
+    let bounds = kmpc_controller::ocp::OcpBounds::new(config.ocp, &scenario, params.actuator);
+    let count = allocations_during(|| {
+        for (_, xi, u) in &states {
+            model.predict(xi, u, &mut data);
+            bounds.fill(xi, &mut data);
+            qp.write(&data);
+        }
+    });
+    assert_eq!(count, 0, "CondensedQp::write allocated {count} times");
+}

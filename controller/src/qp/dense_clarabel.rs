@@ -1,5 +1,6 @@
 //! A reference [`DenseBackend`] on Clarabel: a fresh solver per solve (it allocates; for tests
-//! and comparisons, not the control loop). `P` is the dense upper triangle of H in CSC; every
+//! and comparisons, not the control loop), tolerances 1e-11 (the a_x directions are nearly flat,
+//! so looser gaps leave the moves off by ~1e-6). `P` is the dense upper triangle of H in CSC; every
 //! finite bound becomes a nonnegative-cone row.
 
 use super::condensed::{DenseBackend, DenseQp};
@@ -68,6 +69,9 @@ impl DenseBackend for ClarabelDense {
         let cones = [SupportedConeT::NonnegativeConeT(rows.len())];
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
+            .tol_gap_abs(1e-11)
+            .tol_gap_rel(1e-11)
+            .tol_feas(1e-11)
             .build()
             .expect("default settings");
         let mut solver =
