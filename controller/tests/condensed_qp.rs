@@ -2,6 +2,7 @@
 //! closed-loop states of KMPC and LL-MPC (same objective after the elimination's constant, same
 //! control moves), an independent KKT check of its solution, and its structured Hessian against
 //! a naive `G'QG + diag` for random Markov parameters, with and without move blocking.
+#![allow(clippy::needless_range_loop)] // index loops read as the matrix formulas
 
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
@@ -177,10 +178,7 @@ fn check_hessian(free: usize, block: usize) {
     let (dt, tp) = (config.ocp.dt, config.ocp.horizon);
     let mut g = DMatrix::zeros(2 * n, 2 * moves);
     for k in 1..=n {
-        for j in 0..k - 1 + 1 {
-            if j >= k {
-                continue;
-            }
+        for j in 0..k {
             let m = blocking.move_of(j);
             for (a, c) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
                 g[(2 * (k - 1) + a, 2 * m + c)] += data.markov[k - 1 - j][(a, c)];
