@@ -409,7 +409,8 @@ impl ShootingQp {
 
     /// The cost Hessian's entry for stage `k`'s inputs `a`, `c` (diagonal).
     pub fn cost_hessian(&self, k: usize, a: usize, c: usize) -> f64 {
-        if a == c {
+        // z_0 is the fixed current state, not a variable: no cost curvature on it.
+        if a == c && (k > 0 || a >= NZ) {
             self.p_diag[self.layout.stage_var(k, a)]
         } else {
             0.0
