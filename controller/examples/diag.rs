@@ -81,10 +81,9 @@ fn run<M: PredictionModel>(
                     }
                     act[k + 1] = [z[Y], z[PSI]];
                 }
-                let qp = mpc.qp();
                 let mut md = [0.0f64; 2];
                 for (k, a) in act.iter().enumerate().skip(1) {
-                    let o = qp.output(k);
+                    let o = mpc.output(k);
                     md[0] = md[0].max((o[0] - a[0]).abs());
                     md[1] = md[1].max((o[1] - a[1]).abs());
                 }
@@ -96,7 +95,7 @@ fn run<M: PredictionModel>(
                 rep.slack, rep.heading_slack, rep.objective, rep.status
             );
                 for k in [5, 10, 30] {
-                    let o = qp.output(k);
+                    let o = mpc.output(k);
                     line += &format!(",{:.4},{:.4},{:.4},{:.4}", o[0], act[k][0], o[1], act[k][1]);
                 }
                 line += &format!(",{:.4},{:.4}", md[0], md[1]);

@@ -4,7 +4,8 @@
 use crate::config::MpcConfig;
 use crate::ocp::OcpBounds;
 use crate::predict::PredictionModel;
-use crate::qp::{QpData, QpOutcome, SemiCondensedQp};
+use crate::qp::linear::LinearQp;
+use crate::qp::{QpData, QpOutcome};
 use kmpc_vehicle::params::ActuatorParams;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
@@ -85,12 +86,16 @@ pub trait Controller {
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport;
 }
 
-/// A linear MPC: the shared OCP with a linear prediction model `M`, solved as a semi-condensed QP.
+/// A linear MPC: the shared OCP with a linear prediction model `M`, solved on the configured QP
+/// backend ([`LinearQp`]).
 pub struct LinearMpc<M> {
     model: M,
     bounds: OcpBounds,
-    qp: SemiCondensedQp,
+    qp: LinearQp,
     data: QpData,
+    /// Prediction step [s] and steps N of the plans.
+    dt: f64,
+    steps: usize,
 }
 
 impl<M: PredictionModel> LinearMpc<M> {
@@ -101,19 +106,24 @@ impl<M: PredictionModel> LinearMpc<M> {
         scenario: &DoubleLaneChange,
         actuator: ActuatorParams,
     ) -> Self {
-        let qp = SemiCondensedQp::new(config);
-        let data = QpData::new(qp.steps());
         Self {
             model,
             bounds: OcpBounds::new(config.ocp, scenario, actuator),
-            qp,
-            data,
+            qp: LinearQp::new(config),
+            data: QpData::new(config.steps()),
+            dt: config.ocp.dt,
+            steps: config.steps(),
         }
     }
 
     /// The QP of the last solve (for tests and diagnostics).
-    pub fn qp(&self) -> &SemiCondensedQp {
+    pub fn qp(&self) -> &LinearQp {
         &self.qp
+    }
+
+    /// The predicted outputs `o_k = [y_k, psi_k]` (k = 1..N) of the last solve.
+    pub fn output(&self, k: usize) -> [f64; 2] {
+        self.qp.output(&self.data, k)
     }
 
     /// The QP data of the last solve.
@@ -126,8 +136,8 @@ impl<M: PredictionModel> LinearMpc<M> {
         &self.model
     }
 
-    /// The state-dependent part of a solve, before Clarabel runs: prediction (model), bounds and
-    /// tube (OCP), and the in-place update of the solver's A and b. Allocation-free.
+    /// The state-dependent part of a solve, before the QP solver runs: prediction (model), bounds
+    /// and tube (OCP), and the in-place update of the QP. Allocation-free.
     pub fn prepare(&mut self, xi: &State, u_applied: &Control) {
         self.model.predict(xi, u_applied, &mut self.data);
         self.bounds.fill(xi, &mut self.data);
@@ -145,14 +155,15 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
     }
 
     fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
-        // The QP keeps no warm start between solves: only the bounds depend on the scenario.
+        // Only the bounds depend on the scenario; a warm start from the last maneuver is dropped.
         self.bounds.set_scenario(scenario);
+        self.qp.reset_warm_start();
     }
 
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
         let start = Instant::now();
         self.prepare(xi, u_applied);
-        let outcome: QpOutcome = self.qp.solve_updated();
+        let outcome: QpOutcome = self.qp.solve(start);
         let status = match outcome.status {
             clarabel::solver::SolverStatus::Solved => SolveStatus::Optimal,
             clarabel::solver::SolverStatus::AlmostSolved => SolveStatus::Inaccurate,
@@ -161,8 +172,8 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
         };
         if status.has_plan() {
             plan.t_start = t;
-            plan.dt = self.qp.dt();
-            plan.len = self.qp.steps();
+            plan.dt = self.dt;
+            plan.len = self.steps;
             for k in 0..plan.len {
                 plan.controls[k] = self.qp.control(k);
             }
@@ -177,8 +188,8 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             kkt_residual: outcome.residual,
             solve_time: start.elapsed().as_secs_f64(),
             objective: outcome.objective,
-            slack: self.qp.slack(),
-            heading_slack: self.qp.heading_slack(),
+            slack: self.qp.slacks()[0],
+            heading_slack: self.qp.slacks()[1],
         }
     }
 }

@@ -135,7 +135,7 @@ proptest! {
             let [ax, delta] = plan.controls[k];
             prop_assert!(delta.abs() <= a.delta_max, "delta {} at step {}", delta, k);
             prop_assert!(ax <= a.ax_max(u) && ax >= a.ax_min(u), "a_x {} at step {}", ax, k);
-            let psi_k = mpc.qp().output(k + 1)[1];
+            let psi_k = mpc.output(k + 1)[1];
             let allowed = config.ocp.psi_max + report.heading_slack + tol;
             prop_assert!(psi_k.abs() <= allowed, "psi {} at step {} (slack {})", psi_k, k + 1, report.heading_slack);
         }

@@ -6,7 +6,7 @@
 //! of that active set with a dense LU. The two solutions must agree to 1e-6, every multiplier
 //! must be non-negative and every constraint must hold: the KKT conditions of the dense QP.
 
-use kmpc_controller::config::MpcConfig;
+use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::moves::MoveBlocking;
 use kmpc_controller::mpc::{Controller, LinearMpc, SolveStatus};
 use kmpc_controller::predict::PredictionModel;
@@ -176,8 +176,28 @@ fn check_against_reference(y_free: f64, x_c: f64, tol: f64) -> f64 {
     check_blocked_against_reference(y_free, x_c, tol, 0, 1)
 }
 
-/// As [`check_against_reference`] with `free` single-step moves, then moves of `block` steps.
+/// As [`check_against_reference`] with `free` single-step moves, then moves of `block` steps, on
+/// both QP backends: Clarabel (the semi-condensed QP, to `tol`) and the dual active-set solver
+/// (the condensed QP, exact at its active set: to 1e-7). Returns the active-set solution's slack.
 fn check_blocked_against_reference(
+    y_free: f64,
+    x_c: f64,
+    tol: f64,
+    free: usize,
+    block: usize,
+) -> f64 {
+    let clarabel = check_backend(QpBackend::Clarabel, y_free, x_c, tol, free, block);
+    let active_set = check_backend(QpBackend::ActiveSet, y_free, x_c, 1e-7, free, block);
+    assert!(
+        (clarabel - active_set).abs() < tol,
+        "the backends' slacks differ: {clarabel} vs {active_set}"
+    );
+    active_set
+}
+
+/// One backend against the dense KKT reference.
+fn check_backend(
+    backend: QpBackend,
     y_free: f64,
     x_c: f64,
     tol: f64,
@@ -187,6 +207,7 @@ fn check_blocked_against_reference(
     // The comparison is about the QP, so Clarabel solves it tightly here (the controller's own
     // tolerances are looser: with them the infeasible case agrees to about 3e-4 only).
     let mut config = MpcConfig::default();
+    config.solver.backend = backend;
     config.solver.tol_gap = 1e-10;
     config.solver.tol_feas = 1e-10;
     config.solver.iterative_refinement = true;
@@ -224,8 +245,7 @@ fn check_blocked_against_reference(
         w[2 * m] = u[0];
         w[2 * m + 1] = u[1];
     }
-    w[2 * moves] = mpc.qp().slack();
-    w[2 * moves + 1] = mpc.qp().heading_slack();
+    [w[2 * moves], w[2 * moves + 1]] = mpc.qp().slacks();
     let residual = &qp.c * &w - &qp.d;
     let worst = residual.max();
     assert!(worst < 1e-6, "a constraint is violated by {worst}");
@@ -251,12 +271,12 @@ fn check_blocked_against_reference(
     let diff = (w_ref - &w).amax();
     assert!(
         diff < tol,
-        "Clarabel and the dense KKT reference differ by {diff}"
+        "{backend} and the dense KKT reference differ by {diff}"
     );
     let min_multiplier = sol.rows(nw, na).min();
     assert!(
         min_multiplier > -1e-6,
-        "a multiplier of the active set is negative: {min_multiplier}"
+        "{backend}: a multiplier of the active set is negative: {min_multiplier}"
     );
     w[2 * moves]
 }

@@ -172,6 +172,21 @@ impl CondensedQp {
         [x[self.u(m, 0)], x[self.u(m, 1)]]
     }
 
+    /// The predicted outputs `o_k = h_k + sum_m G_{k,m} u_m = [y_k, psi_k]` (k = 1..N) of the
+    /// unscaled solution `x`, with `data` the QP data the problem was written from.
+    pub fn output(&self, data: &QpData, x: &[f64], k: usize) -> [f64; 2] {
+        let moves = self.blocking.moves();
+        let mut o = data.free[k - 1];
+        for m in 0..moves {
+            let g = &self.g[moves * (k - 1) + m];
+            let u = [x[self.u(m, 0)], x[self.u(m, 1)]];
+            for (row, o_row) in o.iter_mut().enumerate() {
+                *o_row += g[(row, 0)] * u[0] + g[(row, 1)] * u[1];
+            }
+        }
+        o
+    }
+
     /// Solves the stored problem with `backend` and unscales: `x` (length n) gets the solution.
     pub fn solve(&self, backend: &mut impl DenseBackend, x: &mut [f64]) -> QpOutcome {
         let outcome = backend.solve(&self.qp, x);

@@ -3,13 +3,17 @@
 //! diagonal (23)) and [`csc`] (the one sparse-matrix builder with update slots).
 //!
 //! - [`SemiCondensedQp`] ([`semi`]): the linear MPCs' QP on Clarabel, updated in place;
-//! - [`condensed`]: the same QP with outputs and speeds eliminated, dense, for a dense solver;
+//! - [`condensed`]: the same QP with outputs and speeds eliminated, dense, for a dense solver:
+//!   the dual active-set solver ([`active_set`]) or Clarabel as a reference ([`dense_clarabel`]);
+//! - [`linear`]: the linear MPCs' QP on the configured backend (`solver.backend`);
 //! - the NL-MPC subproblem ([`crate::nlmpc::subproblem`]) uses the same rows and cost.
 
+pub mod active_set;
 pub mod condensed;
 pub mod cost;
 pub mod csc;
 pub mod dense_clarabel;
+pub mod linear;
 pub mod rows;
 pub mod semi;
 pub mod toeplitz;

@@ -1,0 +1,174 @@
+//! The dual active-set backend of the condensed QP: [`kmpc_active_set::Solver`] behind
+//! [`DenseBackend`], warm-started from the previous solve's working set shifted by the execution
+//! horizon.
+//!
+//! Warm start (the paper's KMPC used warm-started active-set QP): the plan of the previous solve,
+//! shifted by `s` whole prediction steps (`s = floor(T_update / dt)`), is the natural guess for
+//! this one, and so is its working set shifted the same way: a bound on move `m` becomes a bound
+//! on move `m - s`, a row of step `k` (heading (26), tube (27), speed bound) the same block's row
+//! of step `k - s`; entries that fall off the front are dropped, the slack signs are kept. With
+//! `T_update < dt`, `s = 0` and the working set is reused as it is. With move blocking the moves
+//! do not shift by whole steps, so the previous working set is reused unshifted. The solver
+//! drops entries that have become dependent or sit at an infinite side (a row outside every
+//! gate window) and lets dual-infeasible ones leave, so any guess gives the optimum.
+
+use super::condensed::{DenseBackend, DenseQp};
+use super::rows::OcpRows;
+use super::QpOutcome;
+use crate::config::ActiveSetConfig;
+use clarabel::solver::SolverStatus;
+use kmpc_active_set::{Active, ConstraintId, Settings, Solver, Start, Status};
+use std::ops::Range;
+use std::time::Instant;
+
+/// The dense dual active-set solver with its warm-start bookkeeping; sized once.
+pub struct ActiveSetBackend {
+    solver: Solver,
+    /// The shifted working set handed to the next solve (capacity n + m, never grown).
+    warm: Vec<Active>,
+    warm_start: bool,
+    /// Whether a previous solve left a working set to start from.
+    has_previous: bool,
+    /// Moves of the QP (its first `2 moves` variables are the controls).
+    moves: usize,
+    /// Whole steps the working set shifts by; `None` with move blocking (reused unshifted).
+    shift: Option<usize>,
+    /// The row ranges of the per-step blocks (heading, tube, speed), in row order.
+    step_blocks: Vec<Range<usize>>,
+    /// Deadline of the next solve (the controller's budget), if any.
+    deadline: Option<Instant>,
+}
+
+impl ActiveSetBackend {
+    /// A solver for the condensed QP described by `rows`, shifting warm starts by
+    /// `steps_per_update` whole steps (see the module doc).
+    pub fn new(rows: &OcpRows, steps_per_update: usize, config: &ActiveSetConfig) -> Self {
+        let n = 2 * rows.moves() + 2;
+        let m = rows.len();
+        let settings = Settings {
+            max_iter: config.max_iter,
+            primal_tol: config.primal_tol,
+            proximal_eps: config.proximal_eps,
+            ..Settings::default()
+        };
+        let solver = Solver::new(n, m, settings).expect("the [active_set] settings are validated");
+        let blocked = rows.moves() != rows.steps();
+        Self {
+            solver,
+            warm: Vec::with_capacity(n + m),
+            warm_start: config.warm_start,
+            has_previous: false,
+            moves: rows.moves(),
+            shift: (!blocked).then_some(steps_per_update),
+            step_blocks: rows.inequality_blocks().map(|(_, r)| r).collect(),
+            deadline: None,
+        }
+    }
+
+    /// Forgets the warm start (a new maneuver).
+    pub fn reset(&mut self) {
+        self.has_previous = false;
+    }
+
+    /// The next solve stops with a time-limit status at `deadline` (`None`: no limit).
+    pub fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    /// The solver (its working set, multipliers and counters after a solve).
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+
+    /// Fills `warm` with the previous working set shifted by `shift` steps (module doc).
+    fn shift_working_set(&mut self, shift: usize) {
+        self.warm.clear();
+        let controls = 2 * self.moves;
+        for &entry in self.solver.working_set() {
+            let id = match entry.id {
+                ConstraintId::Bound(i) if i < controls => {
+                    (i >= 2 * shift).then(|| ConstraintId::Bound(i - 2 * shift))
+                }
+                ConstraintId::Bound(i) => Some(ConstraintId::Bound(i)),
+                ConstraintId::Row(r) => self
+                    .step_blocks
+                    .iter()
+                    .find(|b| b.contains(&r))
+                    .and_then(|b| (r - b.start >= shift).then(|| ConstraintId::Row(r - shift))),
+            };
+            if let Some(id) = id {
+                self.warm.push(Active {
+                    id,
+                    side: entry.side,
+                });
+            }
+        }
+    }
+
+    /// Loads `qp` into the solver; `false` when the data were refused (a NaN from the model).
+    fn load(&mut self, qp: &DenseQp) -> bool {
+        // H is symmetric: its column-major storage is also row-major.
+        self.solver.set_hessian(&qp.h).is_ok()
+            && self.solver.set_linear(&qp.f).is_ok()
+            && self.solver.set_bounds(&qp.lb, &qp.ub).is_ok()
+            && self.solver.set_rows(&qp.a, &qp.bl, &qp.bu).is_ok()
+    }
+}
+
+/// Largest violation of `qp`'s bounds and rows at `x` (0 when feasible).
+fn primal_violation(qp: &DenseQp, x: &[f64]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for ((&xi, &lo), &hi) in x.iter().zip(&qp.lb).zip(&qp.ub) {
+        worst = worst.max(lo - xi).max(xi - hi);
+    }
+    for (r, row) in qp.a.chunks_exact(qp.n).enumerate() {
+        let ax: f64 = row.iter().zip(x).map(|(a, x)| a * x).sum();
+        worst = worst.max(qp.bl[r] - ax).max(ax - qp.bu[r]);
+    }
+    worst
+}
+
+/// The active-set status in the terms the controllers read (Clarabel's status names).
+fn outcome_status(status: Status) -> SolverStatus {
+    match status {
+        Status::Solved => SolverStatus::Solved,
+        Status::PrimalInfeasible => SolverStatus::PrimalInfeasible,
+        Status::MaxIterations => SolverStatus::MaxIterations,
+        Status::TimeLimit => SolverStatus::MaxTime,
+        Status::NumericalError | Status::Unsolved => SolverStatus::NumericalError,
+    }
+}
+
+impl DenseBackend for ActiveSetBackend {
+    fn solve(&mut self, qp: &DenseQp, x: &mut [f64]) -> QpOutcome {
+        if !self.load(qp) {
+            self.has_previous = false;
+            return QpOutcome {
+                status: SolverStatus::NumericalError,
+                iterations: 0,
+                objective: f64::NAN,
+                residual: f64::INFINITY,
+            };
+        }
+        let start = match (self.warm_start && self.has_previous, self.shift) {
+            (false, _) => Start::Cold,
+            (true, None) | (true, Some(0)) => Start::Previous,
+            (true, Some(shift)) => {
+                self.shift_working_set(shift);
+                Start::Given(&self.warm)
+            }
+        };
+        let status = self
+            .solver
+            .solve_with_deadline(start, self.deadline)
+            .unwrap_or(Status::NumericalError);
+        self.has_previous = status == Status::Solved;
+        x.copy_from_slice(self.solver.x());
+        QpOutcome {
+            status: outcome_status(status),
+            iterations: self.solver.iterations(),
+            objective: self.solver.objective(),
+            residual: primal_violation(qp, x),
+        }
+    }
+}
