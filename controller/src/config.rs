@@ -65,15 +65,17 @@ pub struct OcpConfig {
     pub weights: Weights,
 }
 
-/// The QP solver of the linear MPCs (KMPC, LTF-MPC, LL-MPC).
+/// A QP solver: of the linear MPCs (KMPC, LTF-MPC, LL-MPC, `solver.backend`) or of NL-MPC's SQP
+/// subproblems (`sqp.qp_solver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum QpBackend {
     /// The dense dual active-set solver (`kmpc-active-set`) on the condensed QP (outputs and
-    /// speeds eliminated), warm-started from the previous solve's working set shifted by the
-    /// execution horizon.
+    /// speeds, or NL-MPC's shooting states, eliminated), warm-started from the previous working
+    /// set (shifted by the execution horizon across solves).
     ActiveSet,
-    /// Clarabel's interior-point method on the semi-condensed QP (no warm start).
+    /// Clarabel's interior-point method on the semi-condensed QP, or on NL-MPC's
+    /// multiple-shooting subproblem (no warm start).
     Clarabel,
 }
 
@@ -152,7 +154,7 @@ impl ActiveSetConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverConfig {
-    /// The QP solver of the linear MPCs; NL-MPC's subproblems always use Clarabel.
+    /// The QP solver of the linear MPCs (NL-MPC's subproblems: `sqp.qp_solver`).
     pub backend: QpBackend,
     /// Interior-point iteration cap.
     pub max_iter: u32,
@@ -202,6 +204,10 @@ pub struct SqpConfig {
     pub hessian: HessianKind,
     /// Line search.
     pub globalisation: Globalisation,
+    /// Solver of the QP subproblems: Clarabel on the multiple-shooting QP, or the dense dual
+    /// active-set solver on the condensed QP (shooting states eliminated,
+    /// [`crate::nlmpc::condensed`]).
+    pub qp_solver: QpBackend,
     /// SQP iteration cap (QP subproblems per solve).
     pub max_iterations: u32,
     /// Convergence: the KKT residual (largest of stationarity, shooting defect, bound violation

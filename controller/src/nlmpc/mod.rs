@@ -1,7 +1,8 @@
 //! NL-MPC: the shared optimal control problem (Sec. IV) on the full nonlinear model (3) with the
 //! Pacejka tires, by multiple shooting (RK4 over each prediction step, [`shooting`]) and
 //! sequential quadratic programming ([`sqp`]) whose QP subproblems ([`subproblem`]) go to
-//! Clarabel, like every other formulation's QP.
+//! Clarabel, like every other formulation's QP, or (`sqp.qp_solver = "active-set"`) are
+//! condensed and go to the dense dual active-set solver ([`condensed`]).
 //!
 //! The OCP is the linear MPCs' one, piece for piece: the same weights and cost (23), the control
 //! bounds (24)-(25) at the current speed and the tube (27) from [`OcpBounds`], the heading bound
@@ -16,6 +17,8 @@
 //! state. The multiplier estimates of the shooting constraints are shifted the same way (they
 //! only enter the first QP's Hessian; a cold start begins with the Gauss-Newton Hessian).
 
+pub mod condensed;
+mod condensed_recover;
 pub mod globalisation;
 pub mod shooting;
 pub mod sqp;

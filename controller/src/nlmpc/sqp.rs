@@ -31,13 +31,14 @@
 //! (after at least one QP, so that the multipliers are the QP's); it stops otherwise at the
 //! iteration cap, a deadline, a failed QP or a failed line search, and says which.
 
+use super::condensed::CondensedQp;
 use super::globalisation::{Filter, LineSearchPoint, Merit};
 use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap, StageHessian, NZ, NZU,
 };
 use super::subproblem::{Layout, ShootingQp};
-use crate::config::{Globalisation, HessianKind, MpcConfig, SqpConfig};
-use crate::qp::QpData;
+use crate::config::{Globalisation, HessianKind, MpcConfig, QpBackend, SqpConfig};
+use crate::qp::{QpData, QpOutcome};
 use clarabel::solver::SolverStatus;
 use kmpc_vehicle::vehicle::Control;
 use nalgebra::SymmetricEigen;
@@ -105,10 +106,20 @@ pub struct IterationRecord {
     pub step: f64,
 }
 
+/// The solver of the QP subproblems (`sqp.qp_solver`): Clarabel inside [`ShootingQp`], or the
+/// condensed subproblem on the active-set solver (which reads the [`ShootingQp`]'s data).
+enum SubproblemSolver {
+    /// Clarabel on the multiple-shooting QP.
+    Clarabel,
+    /// The dense dual active-set solver on the condensed QP.
+    ActiveSet(Box<CondensedQp>),
+}
+
 /// The SQP solver with its iterate and every buffer, sized at construction.
 pub struct Sqp {
     map: ShootingMap,
     qp: ShootingQp,
+    solver: SubproblemSolver,
     settings: SqpConfig,
     /// The iterate `w` (layout of [`Layout`]).
     w: Vec<f64>,
@@ -147,9 +158,14 @@ impl Sqp {
             }
         }
         let qp = ShootingQp::new(config, &jac_z, &jac_u);
+        let solver = match config.sqp.qp_solver {
+            QpBackend::Clarabel => SubproblemSolver::Clarabel,
+            QpBackend::ActiveSet => SubproblemSolver::ActiveSet(Box::new(CondensedQp::new(config))),
+        };
         Self {
             map,
             qp,
+            solver,
             settings: config.sqp,
             trial: vec![0.0; w.len()],
             direction: vec![0.0; w.len()],
@@ -189,9 +205,13 @@ impl Sqp {
     /// Sets the multiplier estimates for the next solve: the previous solve's shooting
     /// multipliers shifted by `shift` stages (the tail repeats the last stage's), or zero when
     /// `shift` is `None` (cold start: the first QP then has the Gauss-Newton Hessian). The
-    /// inequality multipliers start at zero.
+    /// inequality multipliers start at zero. The active-set subproblem's working set is shifted
+    /// likewise (cold with `None`).
     pub fn start_multipliers(&mut self, shift: Option<usize>) {
         let n = self.layout().n;
+        if let SubproblemSolver::ActiveSet(c) = &mut self.solver {
+            c.start(shift.filter(|&s| s < n));
+        }
         let n_eq = self.layout().equalities();
         match shift {
             Some(s) if s < n => {
@@ -308,6 +328,9 @@ impl Sqp {
     ) -> SqpSummary {
         self.qp.set_bounds(data);
         self.qp.set_deadline(deadline);
+        if let SubproblemSolver::ActiveSet(c) = &mut self.solver {
+            c.set_deadline(deadline);
+        }
         self.history.clear();
         let mut run = Run {
             iterations: 0,
@@ -335,7 +358,7 @@ impl Sqp {
                 self.filter.augment(&current);
             }
             std::mem::swap(&mut self.w, &mut self.trial);
-            for (yi, &yq) in self.y.iter_mut().zip(self.qp.dual()) {
+            for (yi, &yq) in self.y.iter_mut().zip(qp_dual(&self.qp, &self.solver)) {
                 *yi += step * (yq - *yi);
             }
             (defect, theta) = self.linearise(z0);
@@ -388,7 +411,7 @@ impl Sqp {
     /// merit penalty from the QP's equality multipliers; the exit when the QP is not usable.
     fn qp_direction(&mut self, z0: &ShootState, run: &mut Run) -> Result<(), SqpExit> {
         self.update_hessian(z0);
-        let outcome = self.qp.solve();
+        let outcome = self.solve_qp();
         run.qp_iterations += outcome.iterations;
         run.last_qp_status = outcome.status;
         if !outcome.usable() {
@@ -401,12 +424,12 @@ impl Sqp {
         for (d, (&xq, &wi)) in self
             .direction
             .iter_mut()
-            .zip(self.qp.primal().iter().zip(&self.w))
+            .zip(qp_primal(&self.qp, &self.solver).iter().zip(&self.w))
         {
             *d = xq - wi;
         }
         let n_eq = self.layout().equalities();
-        let y_eq_max = self.qp.dual()[..n_eq]
+        let y_eq_max = qp_dual(&self.qp, &self.solver)[..n_eq]
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
         self.merit.update_penalty(y_eq_max);
@@ -474,6 +497,70 @@ impl Sqp {
             last_qp_status: run.last_qp_status,
             usable,
         }
+    }
+}
+
+impl Sqp {
+    /// Solves the QP subproblem last written with the configured solver.
+    fn solve_qp(&mut self) -> QpOutcome {
+        match &mut self.solver {
+            SubproblemSolver::Clarabel => self.qp.solve(),
+            SubproblemSolver::ActiveSet(c) => {
+                c.solve(&self.qp, &self.jac_z, &self.jac_u, &self.hess)
+            }
+        }
+    }
+
+    /// One QP subproblem at the current iterate and multipliers, for tests and diagnostics:
+    /// bounds from `data`, the linearisation from `z0`, the Hessian, one solve with the
+    /// configured solver (its solution in [`Self::subproblem_primal`] and
+    /// [`Self::subproblem_dual`], the data in [`Self::subproblem`]); the iterate is unchanged.
+    pub fn solve_subproblem(&mut self, z0: &ShootState, data: &QpData) -> QpOutcome {
+        self.qp.set_bounds(data);
+        self.linearise(z0);
+        self.update_hessian(z0);
+        self.solve_qp()
+    }
+
+    /// The QP subproblem's data as last written.
+    pub fn subproblem(&self) -> &ShootingQp {
+        &self.qp
+    }
+
+    /// Primal solution `w` of the last QP subproblem (layout [`Layout`]).
+    pub fn subproblem_primal(&self) -> &[f64] {
+        qp_primal(&self.qp, &self.solver)
+    }
+
+    /// Multipliers of the last QP subproblem (Clarabel's convention, [`ShootingQp::dual`]).
+    pub fn subproblem_dual(&self) -> &[f64] {
+        qp_dual(&self.qp, &self.solver)
+    }
+
+    /// The multiplier estimates (one per QP row), as the next solve's first Hessian reads them.
+    pub fn multipliers_mut(&mut self) -> &mut [f64] {
+        &mut self.y
+    }
+
+    /// The multiplier estimates of the current iterate.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.y
+    }
+}
+
+/// Primal solution of the last QP subproblem, from whichever solver solved it.
+fn qp_primal<'a>(qp: &'a ShootingQp, solver: &'a SubproblemSolver) -> &'a [f64] {
+    match solver {
+        SubproblemSolver::Clarabel => qp.primal(),
+        SubproblemSolver::ActiveSet(c) => c.primal(),
+    }
+}
+
+/// Multipliers of the last QP subproblem (Clarabel's convention), from whichever solver.
+fn qp_dual<'a>(qp: &'a ShootingQp, solver: &'a SubproblemSolver) -> &'a [f64] {
+    match solver {
+        SubproblemSolver::Clarabel => qp.dual(),
+        SubproblemSolver::ActiveSet(c) => c.dual(),
     }
 }
 

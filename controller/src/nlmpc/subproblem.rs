@@ -29,7 +29,7 @@
 use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU, Z_PSI, Z_U, Z_Y,
 };
-use crate::config::MpcConfig;
+use crate::config::{MpcConfig, QpBackend};
 use crate::qp::cost::CostDiagonal;
 use crate::qp::csc::{CscBuilder, Slots};
 use crate::qp::rows::{Block, Form, OcpRows, Var, VarIndex};
@@ -112,6 +112,21 @@ impl VarIndex for Layout {
     }
 }
 
+/// KKT residuals of a primal-dual pair for the QP subproblem ([`ShootingQp::qp_kkt`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpKkt {
+    /// `||P w + q + A'y||_inf`.
+    pub stationarity: f64,
+    /// Largest shooting-row residual `|Aw - b|`.
+    pub equality: f64,
+    /// Largest inequality violation `max(Aw - b, 0)`.
+    pub inequality: f64,
+    /// Largest negative part of an inequality multiplier.
+    pub dual: f64,
+    /// Largest complementarity product `|y_i (b - Aw)_i|`.
+    pub complementarity: f64,
+}
+
 /// The multiple-shooting QP and its solver; all buffers are sized in [`ShootingQp::new`].
 pub struct ShootingQp {
     layout: Layout,
@@ -120,8 +135,11 @@ pub struct ShootingQp {
     p_diag: Vec<f64>,
     /// Linear cost term.
     q: Vec<f64>,
-    /// Non-zero values of the QP's P (the Lagrangian Hessian) in CSC order.
+    /// Non-zero values of the QP's P (the Lagrangian Hessian, upper triangle) in CSC order.
     p_values: Vec<f64>,
+    /// Column pointers and row indices of P.
+    p_colptr: Vec<usize>,
+    p_rowval: Vec<usize>,
     /// Slot of stage `k`'s block entry `(a, c)`, `a <= c`, at key `NZU * NZU * k + NZU * a + c`.
     p_slots: Slots,
     /// The QP's linear term `q + (diag - H) wb` (the Hessian model is centred at the iterate).
@@ -134,12 +152,18 @@ pub struct ShootingQp {
     /// `b_key(k, i, c)`.
     a_slots: Slots,
     b: Vec<f64>,
-    solver: DefaultSolver<f64>,
+    /// Clarabel, built only when it solves the subproblems (`sqp.qp_solver = "clarabel"`);
+    /// otherwise this struct only holds the full-space data (for the residuals and the
+    /// condensed subproblem, [`super::condensed`]).
+    solver: Option<DefaultSolver<f64>>,
     /// Deadline of the running solve in nanoseconds after `clock`, read by Clarabel's termination
     /// callback at every interior-point iteration (`u64::MAX`: none).
     deadline: Arc<AtomicU64>,
     clock: Instant,
 }
+
+/// Message of the Clarabel-only methods called on a subproblem built without it.
+const CLARABEL: &str = "the subproblem was built with Clarabel (sqp.qp_solver = \"clarabel\")";
 
 /// Slot key of `A_k[i, j]` in A.
 fn a_key(k: usize, i: usize, j: usize) -> usize {
@@ -231,8 +255,8 @@ fn constraint_matrix(
 }
 
 impl ShootingQp {
-    /// Builds P, q, A, b and the cones and creates the solver (presolve off, so that data updates
-    /// are accepted). `a0`, `b0` are stage Jacobians the solver's equilibration is computed from
+    /// Builds P, q, A, b and the cones and, with `sqp.qp_solver = "clarabel"`, creates the solver
+    /// (presolve off, so that data updates are accepted). `a0`, `b0` are stage Jacobians the solver's equilibration is computed from
     /// (a representative linearisation, e.g. of a rollout from the scenario's initial state).
     pub fn new(config: &MpcConfig, a0: &[ShootStateJacobian], b0: &[ShootControlJacobian]) -> Self {
         let n = config.steps();
@@ -243,7 +267,8 @@ impl ShootingQp {
         let (p, p_slots) = hessian_matrix(&layout, &p_diag);
         let (a, a_slots) = constraint_matrix(&rows, &layout, a0, b0);
         let b = vec![0.0; rows.len()];
-        let solver = Self::solver(config, &rows, (&p, &q), (&a, &b));
+        let solver = (config.sqp.qp_solver == QpBackend::Clarabel)
+            .then(|| Self::solver(config, &rows, (&p, &q), (&a, &b)));
         let deadline = Arc::new(AtomicU64::new(u64::MAX));
         let clock = Instant::now();
         let mut qp = Self {
@@ -253,6 +278,8 @@ impl ShootingQp {
             q_qp: q.clone(),
             q,
             p_values: p.nzval.clone(),
+            p_colptr: p.colptr.clone(),
+            p_rowval: p.rowval.clone(),
             p_slots,
             colptr: a.colptr.clone(),
             rowval: a.rowval.clone(),
@@ -291,7 +318,10 @@ impl ShootingQp {
     fn install_deadline(&mut self) {
         let clock = self.clock;
         let shared = Arc::clone(&self.deadline);
-        self.solver.set_termination_callback(move |_info| {
+        let Some(solver) = self.solver.as_mut() else {
+            return;
+        };
+        solver.set_termination_callback(move |_info| {
             clock.elapsed().as_nanos() as u64 >= shared.load(Ordering::Relaxed)
         });
     }
@@ -362,10 +392,12 @@ impl ShootingQp {
                 self.b[NZ * k + i] = rhs;
             }
         }
-        self.solver
-            .update_A(&self.a_values)
-            .expect("A keeps its sparsity");
-        self.solver.update_b(&self.b).expect("b keeps its length");
+        if let Some(solver) = self.solver.as_mut() {
+            solver
+                .update_A(&self.a_values)
+                .expect("A keeps its sparsity");
+            solver.update_b(&self.b).expect("b keeps its length");
+        }
     }
 
     /// Writes the stage blocks `h[k]` of the QP's Hessian (over `(z_k, u_k)`, including the cost
@@ -399,12 +431,12 @@ impl ShootingQp {
         for v in [l.s(), l.s_psi()] {
             self.q_qp[v] -= self.p_diag[v] * w[v];
         }
-        self.solver
-            .update_P(&self.p_values)
-            .expect("P keeps its sparsity");
-        self.solver
-            .update_q(&self.q_qp)
-            .expect("q keeps its length");
+        if let Some(solver) = self.solver.as_mut() {
+            solver
+                .update_P(&self.p_values)
+                .expect("P keeps its sparsity");
+            solver.update_q(&self.q_qp).expect("q keeps its length");
+        }
     }
 
     /// The cost Hessian's entry for stage `k`'s inputs `a`, `c` (diagonal).
@@ -416,20 +448,46 @@ impl ShootingQp {
         }
     }
 
-    /// Solves the QP last written.
+    /// Solves the QP last written with Clarabel.
+    ///
+    /// # Panics
+    /// If built without Clarabel (`sqp.qp_solver = "active-set"`).
     pub fn solve(&mut self) -> QpOutcome {
-        self.solver.solve();
-        QpOutcome::of(&self.solver)
+        let solver = self.solver.as_mut().expect(CLARABEL);
+        solver.solve();
+        QpOutcome::of(solver)
     }
 
-    /// Primal solution of the last solve.
+    /// Primal solution of Clarabel's last solve (panics without Clarabel).
     pub fn primal(&self) -> &[f64] {
-        &self.solver.solution.x
+        &self.solver.as_ref().expect(CLARABEL).solution.x
     }
 
-    /// Dual solution of the last solve (Clarabel's sign convention: `Pw + q + A'y = 0`).
+    /// Dual solution of Clarabel's last solve (its sign convention: `Pw + q + A'y = 0`; panics
+    /// without Clarabel).
     pub fn dual(&self) -> &[f64] {
-        &self.solver.solution.z
+        &self.solver.as_ref().expect(CLARABEL).solution.z
+    }
+
+    /// The right-hand side b as last written: `c_k` of the shooting rows (row `NZ k + i`),
+    /// then the inequality bounds.
+    pub fn rhs(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// The QP's linear term `q + (diag - H) wb` as last written by [`Self::update_hessian`].
+    pub fn linear(&self) -> &[f64] {
+        &self.q_qp
+    }
+
+    /// The cost diagonal (23) over `w` (the QP's Hessian on `z_N` and the slacks).
+    pub fn cost_diagonal(&self) -> &[f64] {
+        &self.p_diag
+    }
+
+    /// The row description (form [`Form::Shooting`]).
+    pub fn rows(&self) -> &OcpRows {
+        &self.rows
     }
 
     /// Stationarity residual `||Pw + q + A'y||_inf` with A as last written (the NLP constraint
@@ -444,6 +502,41 @@ impl ShootingQp {
             worst = worst.max(g.abs());
         }
         worst
+    }
+
+    /// The KKT residuals of the QP subproblem as last written (not the NLP's) at a primal-dual
+    /// pair `(w, y)` in Clarabel's convention, from the sparse P, A and b themselves: P
+    /// symmetric from its upper triangle, `r = P w + q_qp + A'y` (stationarity), `Aw - b` on
+    /// the shooting rows, `max(Aw - b, 0)`, `max(-y, 0)` and `|y (b - Aw)|` on the inequality
+    /// rows (infinity norms). Independent of how the QP was solved: a check for the solvers
+    /// (it allocates; not for the real-time loop).
+    pub fn qp_kkt(&self, w: &[f64], y: &[f64]) -> QpKkt {
+        let mut r = self.q_qp.clone();
+        let mut aw = vec![0.0; self.b.len()];
+        for col in 0..w.len() {
+            for nz in self.p_colptr[col]..self.p_colptr[col + 1] {
+                let (row, v) = (self.p_rowval[nz], self.p_values[nz]);
+                r[row] += v * w[col];
+                if row != col {
+                    r[col] += v * w[row];
+                }
+            }
+            for nz in self.colptr[col]..self.colptr[col + 1] {
+                let (row, v) = (self.rowval[nz], self.a_values[nz]);
+                r[col] += v * y[row];
+                aw[row] += v * w[col];
+            }
+        }
+        let n_eq = self.rows.equalities();
+        let norm = |it: &mut dyn Iterator<Item = f64>| it.fold(0.0f64, |m, v| m.max(v.abs()));
+        let slack = |i: usize| self.b[i] - aw[i];
+        QpKkt {
+            stationarity: norm(&mut r.iter().copied()),
+            equality: norm(&mut (0..n_eq).map(|i| slack(i))),
+            inequality: norm(&mut (n_eq..aw.len()).map(|i| (-slack(i)).max(0.0))),
+            dual: norm(&mut y[n_eq..].iter().map(|&v| (-v).max(0.0))),
+            complementarity: norm(&mut (n_eq..aw.len()).map(|i| y[i] * slack(i))),
+        }
     }
 
     /// Over the inequality rows (which do not depend on the linearisation): the largest bound
