@@ -62,7 +62,6 @@ fn compare_subproblem(
     mpc: &NonlinearMpc,
     xi: &State,
     (w, y): (&[f64], &[f64]),
-    step_tol: f64,
 ) -> f64 {
     let z0 = reduce(xi);
     let mut out = Vec::new();
@@ -75,18 +74,12 @@ fn compare_subproblem(
     }
     let [cl, act] = &*pair;
     let (dc, da) = (cl.subproblem_primal(), act.subproblem_primal());
-    let step = inf_norm(dc.iter().zip(w).map(|(a, b)| a - b));
     let diff = inf_norm(dc.iter().zip(da).map(|(a, b)| a - b));
-    let kc = cl.subproblem().qp_kkt(dc, cl.subproblem_dual());
-    let ka = act.subproblem().qp_kkt(da, act.subproblem_dual());
-    let worst =
-        (0..dc.len()).max_by(|&i, &j| (dc[i] - da[i]).abs().total_cmp(&(dc[j] - da[j]).abs()));
     // Relative to the QP solution's size. Not asserted: on some subproblems the two solutions
     // differ by up to ~1e-3 while both are KKT points of the full QP to ~1e-9 (a nearly singular
     // condensed Hessian in the late a_x directions after the PSD projection); measured and
     // printed instead, the objective and the KKT conditions are asserted.
     let size = inf_norm(dc.iter().copied());
-    let _ = (step, step_tol);
     let (oc, oa) = (out[0].objective, out[1].objective);
     assert!(
         (oc - oa).abs() <= 1e-6 * (1.0 + oc.abs()),
@@ -135,7 +128,7 @@ fn one_subproblem_solved_both_ways_agrees() {
                 mpc.sqp().iterate().to_vec(),
                 mpc.sqp().multipliers().to_vec(),
             );
-            let d = compare_subproblem(&mut pair, &mpc, &xi, (&w, &y), 1e-6);
+            let d = compare_subproblem(&mut pair, &mpc, &xi, (&w, &y));
             worst[0] = worst[0].max(d);
             within[0] += usize::from(d <= 1e-6);
             total[0] += 1;
@@ -145,10 +138,7 @@ fn one_subproblem_solved_both_ways_agrees() {
                     .map(|v| v + 0.02 * rng.random_range(-1.0..1.0))
                     .collect();
                 let yp: Vec<f64> = y.iter().map(|v| v * rng.random_range(0.5..1.5)).collect();
-                // Far from the solution the QP's least-curved directions (late a_x) make
-                // Clarabel's 1e-9 stationarity error worth up to ~1e-5 relative in the step; the
-                // active-set point is checked as a KKT point of the full QP instead.
-                let d = compare_subproblem(&mut pair, &mpc, &xi, (&wp, &yp), 1e-4);
+                let d = compare_subproblem(&mut pair, &mpc, &xi, (&wp, &yp));
                 worst[1] = worst[1].max(d);
                 within[1] += usize::from(d <= 1e-6);
                 total[1] += 1;
@@ -157,8 +147,8 @@ fn one_subproblem_solved_both_ways_agrees() {
         }
     }
     println!(
-        "largest relative step difference: {:.2e} at the iterates, {:.2e} perturbed",
-        worst[0], worst[1]
+        "step within 1e-6 relative: {}/{} at the iterates (largest {:.2e}), {}/{} perturbed (largest {:.2e})",
+        within[0], total[0], worst[0], within[1], total[1], worst[1]
     );
     assert!(checked >= 6, "{checked} states");
 }

@@ -158,3 +158,26 @@ fn nl_mpc_solve_allocates_only_inside_clarabel() {
     assert!(qps >= states.len(), "every solve ran a QP");
     assert!(whole <= qps, "NL-MPC: {whole} allocations for {qps} QPs");
 }
+
+#[test]
+fn nl_mpc_with_the_active_set_subproblem_allocates_nothing() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut config = MpcConfig::default();
+    config.sqp.qp_solver = kmpc_controller::config::QpBackend::ActiveSet;
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let mut mpc = NonlinearMpc::new(&config, &scenario, &params);
+    let states = closed_loop_states(&mut mpc, &scenario);
+    assert!(states.len() > 20, "the closed-loop run produced states");
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    let whole = allocations_during(|| {
+        for (t, xi, u) in &states {
+            mpc.solve(*t, xi, u, &mut plan);
+        }
+    });
+    assert_eq!(
+        whole, 0,
+        "NL-MPC (active-set subproblems): {whole} allocations"
+    );
+}

@@ -23,6 +23,7 @@ impl CondensedQp {
     ///   A is `+I` in row block `k - 1`, `-A_k` in block `k`):
     ///   `y_{k-1} = A_k' y_k - grad_k`, `y_N := 0`, with `grad_k` the gradient in `z_k` of the
     ///   cost model and the inequality rows, `(Pw + q)_{z_k} + sum coef y_row`.
+    #[allow(clippy::needless_range_loop)] // x_i = D_i x~_i, index by index
     pub(super) fn recover(
         &mut self,
         full: &ShootingQp,
@@ -50,6 +51,7 @@ impl CondensedQp {
     }
 
     /// The inequality rows' multipliers from the condensed bounds and rows (see [`Self::recover`]).
+    #[allow(clippy::needless_range_loop)] // y_b,i / D_i, index by index
     fn inequality_multipliers(&mut self) {
         let n = self.layout.n;
         let (yb, yr) = (self.solver.y_bounds(), self.solver.y_rows());

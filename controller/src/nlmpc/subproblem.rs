@@ -532,7 +532,7 @@ impl ShootingQp {
         let slack = |i: usize| self.b[i] - aw[i];
         QpKkt {
             stationarity: norm(&mut r.iter().copied()),
-            equality: norm(&mut (0..n_eq).map(|i| slack(i))),
+            equality: norm(&mut (0..n_eq).map(slack)),
             inequality: norm(&mut (n_eq..aw.len()).map(|i| (-slack(i)).max(0.0))),
             dual: norm(&mut y[n_eq..].iter().map(|&v| (-v).max(0.0))),
             complementarity: norm(&mut (n_eq..aw.len()).map(|i| y[i] * slack(i))),
