@@ -4,9 +4,9 @@
 //! ([`run_closed_loop_with_budget`]) each plan takes effect only after its measured solve time.
 
 use crate::mpc::{Controller, SolveReport, SolveStatus};
-use kmpc_vehicle::integrate::rk4_step;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
+use kmpc_vehicle::stepper::ManeuverStepper;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
 use std::time::Duration;
 
@@ -15,7 +15,8 @@ use std::time::Duration;
 pub struct ClosedLoopOptions {
     /// Plant integration step [s].
     pub plant_dt: f64,
-    /// Execution horizon T_update [s]: a whole multiple of `plant_dt`.
+    /// Execution horizon T_update [s], rounded to whole plant steps; it need not be a multiple
+    /// of the plan's prediction step ([`kmpc_vehicle::stepper::UpdateSchedule`]).
     pub t_update: f64,
     /// Keep every `record_every`-th plant step in the trajectory (1 = all).
     pub record_every: usize,
@@ -95,7 +96,8 @@ pub fn run_closed_loop_with_budget(
     result
 }
 
-/// The harness: `budget` `None` applies plans at once (no time accounting).
+/// The harness: `budget` `None` applies plans at once (no time accounting). The maneuver's step
+/// order is the shared [`ManeuverStepper`]'s; this adds the solves and their timing.
 fn run(
     plant: &Vehicle,
     controller: &mut dyn Controller,
@@ -103,77 +105,88 @@ fn run(
     opts: ClosedLoopOptions,
     budget: Option<Duration>,
 ) -> ClosedLoopResult {
-    let steps_per_update = (opts.t_update / opts.plant_dt).round().max(1.0) as usize;
-    let max_steps = (scenario.config.time_limit / opts.plant_dt).ceil() as usize + 1;
-    let mut checker = scenario.checker();
-    let mut xi = scenario.initial_state();
-    let mut plan = Plan::constant(0.0, opts.t_update, Control::zeros());
-    let mut trajectory = Vec::with_capacity(max_steps / opts.record_every.max(1) + 2);
-    let mut solves = Vec::with_capacity(max_steps / steps_per_update + 2);
-    let mut timings = Vec::with_capacity(max_steps / steps_per_update + 2);
-    // A computed plan waiting for its solve time to pass: (first plant step it applies at, plan).
-    let mut pending: Option<(usize, Plan)> = None;
-    let mut next_solve = 0;
-    let mut u = Control::zeros();
-    for step in 0..=max_steps {
-        let t = step as f64 * opts.plant_dt;
-        if let Some((at, _)) = pending {
+    let mut maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
+    let record_every = opts.record_every.max(1);
+    let mut result = ClosedLoopResult {
+        verdict: Verdict::Pass { t: 0.0 },
+        trajectory: Vec::with_capacity(maneuver.max_steps() / record_every + 2),
+        solves: Vec::with_capacity(maneuver.max_updates()),
+        timings: Vec::with_capacity(maneuver.max_updates()),
+    };
+    let mut solver = Solver {
+        controller,
+        plant_dt: opts.plant_dt,
+        budget,
+        pending: None,
+        next_solve: 0,
+    };
+    loop {
+        solver.before_step(&mut maneuver, &mut result);
+        let verdict = maneuver.apply();
+        if maneuver.step().is_multiple_of(record_every) {
+            result.trajectory.push(TrajectoryPoint {
+                t: maneuver.t(),
+                state: *maneuver.state(),
+                control: *maneuver.control(),
+            });
+        }
+        if let Some(verdict) = verdict.or_else(|| maneuver.advance()) {
+            result.verdict = verdict;
+            return result;
+        }
+    }
+}
+
+/// The harness's controller side: solves at update steps, and plans waiting for their solve time.
+struct Solver<'a> {
+    controller: &'a mut dyn Controller,
+    plant_dt: f64,
+    budget: Option<Duration>,
+    /// A computed plan waiting for its solve time to pass: (first plant step it applies at, plan).
+    pending: Option<(usize, Plan)>,
+    /// First plant step a new solve may start at (none starts while one is running).
+    next_solve: usize,
+}
+
+impl Solver<'_> {
+    /// Before plant step `maneuver.step()` is applied: adopts a pending plan whose time came, and
+    /// at an update step with no solve running solves on the current state.
+    fn before_step(&mut self, maneuver: &mut ManeuverStepper, result: &mut ClosedLoopResult) {
+        let step = maneuver.step();
+        if let Some((at, _)) = self.pending {
             if step >= at {
-                plan = pending.take().expect("checked").1;
+                maneuver.adopt(self.pending.take().expect("checked").1);
             }
         }
-        if step >= next_solve && step % steps_per_update == 0 {
-            let mut candidate = plan;
-            let report = controller.solve(t, &xi, &u, &mut candidate);
-            let delay_steps = match budget {
-                None => 0,
-                Some(_) => (report.solve_time / opts.plant_dt).ceil() as usize,
-            };
-            let deadline_missed = budget.is_some_and(|b| {
-                report.status == SolveStatus::OverBudget || report.solve_time > b.as_secs_f64()
-            });
-            let applied_at = report.status.has_plan().then(|| {
-                if delay_steps == 0 {
-                    plan = candidate;
-                } else {
-                    pending = Some((step + delay_steps, candidate));
-                }
-                (step + delay_steps) as f64 * opts.plant_dt
-            });
-            next_solve = step + delay_steps;
-            solves.push(report);
-            timings.push(SolveTiming {
-                t,
-                applied_at,
-                deadline_missed,
-            });
+        if step < self.next_solve || !maneuver.is_update_step() {
+            return;
         }
-        u = plan.control_at(t);
-        if step % opts.record_every.max(1) == 0 {
-            trajectory.push(TrajectoryPoint {
-                t,
-                state: xi,
-                control: u,
-            });
-        }
-        if let Some(verdict) = checker.observe(t, &xi) {
-            return ClosedLoopResult {
-                verdict,
-                trajectory,
-                solves,
-                timings,
-            };
-        }
-        xi = rk4_step(plant, &xi, &u, opts.plant_dt);
-    }
-    let t = (max_steps + 1) as f64 * opts.plant_dt;
-    let verdict = checker
-        .observe(t.max(scenario.config.time_limit), &xi)
-        .expect("the time limit decides");
-    ClosedLoopResult {
-        verdict,
-        trajectory,
-        solves,
-        timings,
+        let t = maneuver.t();
+        let mut candidate = *maneuver.plan();
+        let report = self
+            .controller
+            .solve(t, maneuver.state(), maneuver.control(), &mut candidate);
+        let delay_steps = match self.budget {
+            None => 0,
+            Some(_) => (report.solve_time / self.plant_dt).ceil() as usize,
+        };
+        let deadline_missed = self.budget.is_some_and(|b| {
+            report.status == SolveStatus::OverBudget || report.solve_time > b.as_secs_f64()
+        });
+        let applied_at = report.status.has_plan().then(|| {
+            if delay_steps == 0 {
+                maneuver.adopt(candidate);
+            } else {
+                self.pending = Some((step + delay_steps, candidate));
+            }
+            (step + delay_steps) as f64 * self.plant_dt
+        });
+        self.next_solve = step + delay_steps;
+        result.solves.push(report);
+        result.timings.push(SolveTiming {
+            t,
+            applied_at,
+            deadline_missed,
+        });
     }
 }

@@ -25,16 +25,16 @@
 //! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/no_alloc.rs`), no
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
-use crate::mpc::Controller;
-use kmpc_link::ipc::{ControllerEndpoint, FoundBy, IpcError, Received};
+use crate::mpc::{Controller, SolveReport};
+use kmpc_link::ipc::{ControllerEndpoint, Found, FoundBy, IpcError, Received};
 use kmpc_link::latency::LatencyHistogram;
 use kmpc_link::ring::Producer;
-use kmpc_link::rt::monotonic_ns;
+use kmpc_link::rt::{Clock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_link::sample_check::StateSampleCheck;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
-use kmpc_vehicle::vehicle::Control;
+use kmpc_vehicle::stepper::ManeuverStepper;
 use serde::Serialize;
 use std::time::Duration;
 
@@ -64,7 +64,7 @@ pub struct DeadlineMiss {
 }
 
 /// One controller cycle, as logged.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CycleRecord {
     /// Maneuver index of the state.
     pub maneuver: u64,
@@ -135,9 +135,10 @@ pub struct ControllerStats {
     pub found_by: [u64; 4],
     /// Maneuvers started (1 for a single run).
     pub maneuvers: u64,
-    /// Deadline misses, in order (preallocated for every possible cycle).
-    pub misses: Vec<DeadlineMiss>,
-    /// Misses beyond the preallocated list (counted, not listed; 0 in a normal run).
+    /// Deadline misses, in order (up to the `max_cycles` given to [`ControllerLoop::new`], at
+    /// most [`MAX_LISTED_MISSES`]).
+    pub misses: heapless::Vec<DeadlineMiss, MAX_LISTED_MISSES>,
+    /// Misses beyond the list (counted, not listed; 0 in a normal run).
     pub misses_unlisted: u64,
     /// Solve wall time.
     pub solve: LatencyHistogram,
@@ -147,11 +148,33 @@ pub struct ControllerStats {
     pub response: LatencyHistogram,
 }
 
+/// Deadline misses a controller lists at most (the list is inline, of fixed capacity): a
+/// maneuver of 12 s has 124 cycles at T_update = 0.1 s and 604 at 0.02 s.
+pub const MAX_LISTED_MISSES: usize = 1024;
+
 impl ControllerStats {
     /// All deadline misses (listed and unlisted).
     pub fn miss_count(&self) -> u64 {
         self.misses.len() as u64 + self.misses_unlisted
     }
+}
+
+/// A received state to answer: the sample, how it was found, when it was taken [ns].
+#[derive(Debug, Clone, Copy)]
+struct Cycle {
+    state: StateSample,
+    found: Found,
+    received_ns: u64,
+}
+
+/// The answer to a [`Cycle`]: the solve, its timing, and whether it missed the deadline.
+#[derive(Debug, Clone, Copy)]
+struct Answer {
+    report: SolveReport,
+    solve_ns: u64,
+    published_ns: u64,
+    response_ns: u64,
+    missed: bool,
 }
 
 /// The controller's loop with everything it needs allocated.
@@ -170,12 +193,15 @@ pub struct ControllerLoop {
     inject: Option<InjectedDelay>,
     cycles: Producer<CycleRecord>,
     sequence: u64,
+    max_listed: usize,
+    clock: Box<dyn Clock + Send>,
     stats: ControllerStats,
 }
 
 impl ControllerLoop {
-    /// A loop driving `controller` on a connected `endpoint`. `t_update` sets the initial plan
-    /// (as in the in-process harness); `max_cycles` bounds the preallocated miss list.
+    /// A loop driving `controller` on a connected `endpoint`, on the monotonic clock (another
+    /// with [`ControllerLoop::with_clock`]). `t_update` sets the initial plan (as in the
+    /// in-process harness); `max_cycles` bounds the miss list (at most [`MAX_LISTED_MISSES`]).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         endpoint: ControllerEndpoint,
@@ -190,7 +216,7 @@ impl ControllerLoop {
         Self {
             endpoint,
             controller,
-            plan: Plan::constant(0.0, t_update, Control::zeros()),
+            plan: ManeuverStepper::initial_plan(t_update),
             t_update,
             maneuver: 0,
             scenario_config: ScenarioConfig::default(),
@@ -202,13 +228,15 @@ impl ControllerLoop {
             inject,
             cycles,
             sequence: 0,
+            max_listed: max_cycles.min(MAX_LISTED_MISSES),
+            clock: Box::new(MonotonicClock::default()),
             stats: ControllerStats {
                 solves: 0,
                 statuses: [0; 4],
                 skipped_states: 0,
                 found_by: [0; 4],
                 maneuvers: 1,
-                misses: Vec::with_capacity(max_cycles),
+                misses: heapless::Vec::new(),
                 misses_unlisted: 0,
                 solve: LatencyHistogram::new("solve"),
                 ipc: LatencyHistogram::new("ipc"),
@@ -221,6 +249,12 @@ impl ControllerLoop {
     /// one before the loop stops with [`ControllerLoopError::PlantSilent`].
     pub fn plant_silence(mut self, bound: Duration) -> Self {
         self.silence = bound;
+        self
+    }
+
+    /// Stamps and times the cycles on `clock` instead of the monotonic clock.
+    pub fn with_clock(mut self, clock: Box<dyn Clock + Send>) -> Self {
+        self.clock = clock;
         self
     }
 
@@ -240,116 +274,147 @@ impl ControllerLoop {
         let [l_obs1, u0] = state.scenario;
         let scenario = DoubleLaneChange::with_config(l_obs1, u0, self.scenario_config);
         self.controller.start_maneuver(&scenario);
-        self.plan = Plan::constant(0.0, self.t_update, Control::zeros());
+        self.plan = ManeuverStepper::initial_plan(self.t_update);
         self.stats.maneuvers += 1;
     }
 
-    /// Answers states until the plant's final sample or a termination request.
-    /// Allocation-free outside `Controller::solve`.
+    /// Answers states until the plant's final sample or a termination request: receive,
+    /// respond, account. Allocation-free outside `Controller::solve`.
     pub fn run(&mut self) -> Result<ControllerEnd, ControllerLoopError> {
         loop {
-            let wait = match self.last_accepted {
-                None => self.peer_timeout,
-                Some(_) => self.silence,
+            let cycle = match self.receive()? {
+                Ok(cycle) => cycle,
+                Err(end) => return Ok(end),
             };
-            let check = &mut self.check;
-            let received = self.endpoint.wait_accepted(wait, &mut |s, new_publisher| {
-                if new_publisher {
-                    check.order.restart();
-                }
-                check.accept(s).is_ok()
-            })?;
-            let (state, skipped) = match received {
-                Received::Sample(s, skipped) => (s, skipped),
-                Received::Terminated => return Ok(ControllerEnd::Interrupted),
-                Received::Timeout => {
-                    return Err(ControllerLoopError::PlantSilent {
-                        waited: wait,
-                        last: self.last_accepted,
-                    })
-                }
-            };
-            self.last_accepted = Some(state.sequence);
-            let received = monotonic_ns();
-            let found_by = self.endpoint.found_by();
-            if state.is_final() {
-                return Ok(ControllerEnd::PlantFinished);
-            }
-            self.follow_maneuver(&state);
-            let ipc_ns = received.saturating_sub(state.published_ns);
-            let solve_start = monotonic_ns();
-            if let Some(inject) = self.inject {
-                if (self.stats.solves + 1).is_multiple_of(inject.every.max(1)) {
-                    std::thread::sleep(inject.delay);
-                }
-            }
-            let report = self.controller.solve(
-                state.plant_time,
-                &state.state(),
-                &state.applied_control(),
-                &mut self.plan,
-            );
-            let solve_ns = monotonic_ns() - solve_start;
-            let mut plan = PlanSample::new(
-                self.sequence,
-                state.sequence,
-                &self.plan,
-                report.status as u32,
-                solve_ns as f64 * 1e-9,
-            );
-            plan.maneuver = state.maneuver;
-            plan.state_published_ns = state.published_ns;
-            plan.state_received_ns = received;
-            plan.published_ns = monotonic_ns();
-            let response_ns = plan.published_ns.saturating_sub(state.published_ns);
-            let missed = response_ns > self.deadline_ns;
-            if missed {
-                plan.flags |= PlanSample::DEADLINE_MISSED;
-            }
-            self.endpoint.publish(plan)?;
-            // The plant publishes a state every T_update of its wall clock.
-            let period_ns = (self.t_update * 1e9) as u64;
-            self.endpoint
-                .expect_next_at(state.published_ns + period_ns, period_ns);
-            self.sequence += 1;
+            let answer = self.respond(&cycle)?;
+            self.account(&cycle, &answer);
+        }
+    }
 
-            let s = &mut self.stats;
-            s.solves += 1;
-            s.statuses[(report.status as usize).min(3)] += 1;
-            s.skipped_states += skipped;
-            s.found_by[found_by.index()] += 1;
-            s.solve.record_ns(solve_ns);
-            s.ipc.record_ns(ipc_ns);
-            s.response.record_ns(response_ns);
-            if missed {
-                let miss = DeadlineMiss {
-                    maneuver: state.maneuver,
-                    cycle: state.sequence,
-                    t: state.plant_time,
-                    response_ms: response_ns as f64 * 1e-6,
-                    overrun_ms: (response_ns - self.deadline_ns) as f64 * 1e-6,
-                };
-                if s.misses.len() < s.misses.capacity() {
-                    s.misses.push(miss);
-                } else {
-                    s.misses_unlisted += 1;
-                }
+    /// Receive: waits for the next valid state (the peer timeout for the first, the
+    /// plant-silence bound after it) and starts its maneuver when it is a new one; `Err` with
+    /// how the loop ends on the plant's final sample or a termination request.
+    fn receive(&mut self) -> Result<Result<Cycle, ControllerEnd>, ControllerLoopError> {
+        let wait = match self.last_accepted {
+            None => self.peer_timeout,
+            Some(_) => self.silence,
+        };
+        let check = &mut self.check;
+        let received = self.endpoint.wait_accepted(wait, &mut |s, new_publisher| {
+            if new_publisher {
+                check.order.restart();
             }
-            self.cycles.push(CycleRecord {
+            check.accept(s).is_ok()
+        })?;
+        let (state, found) = match received {
+            Received::Sample(s, found) => (s, found),
+            Received::Terminated => return Ok(Err(ControllerEnd::Interrupted)),
+            Received::Timeout => {
+                return Err(ControllerLoopError::PlantSilent {
+                    waited: wait,
+                    last: self.last_accepted,
+                })
+            }
+        };
+        self.last_accepted = Some(state.sequence);
+        let received_ns = self.clock.now_ns();
+        if state.is_final() {
+            return Ok(Err(ControllerEnd::PlantFinished));
+        }
+        self.follow_maneuver(&state);
+        Ok(Ok(Cycle {
+            state,
+            found,
+            received_ns,
+        }))
+    }
+
+    /// Respond: solves on the cycle's state (after any injected delay) and publishes the plan,
+    /// flagged when it misses the deadline; then tells the link when the next state is due.
+    fn respond(&mut self, cycle: &Cycle) -> Result<Answer, ControllerLoopError> {
+        let state = &cycle.state;
+        let solve_start = self.clock.now_ns();
+        if let Some(inject) = self.inject {
+            if (self.stats.solves + 1).is_multiple_of(inject.every.max(1)) {
+                std::thread::sleep(inject.delay);
+            }
+        }
+        let report = self.controller.solve(
+            state.plant_time,
+            &state.state(),
+            &state.applied_control(),
+            &mut self.plan,
+        );
+        let solve_ns = self.clock.now_ns() - solve_start;
+        let mut plan = PlanSample::new(
+            self.sequence,
+            state.sequence,
+            &self.plan,
+            report.status as u32,
+            solve_ns as f64 * 1e-9,
+        );
+        plan.maneuver = state.maneuver;
+        plan.state_published_ns = state.published_ns;
+        plan.state_received_ns = cycle.received_ns;
+        plan.published_ns = self.clock.now_ns();
+        let response_ns = plan.published_ns.saturating_sub(state.published_ns);
+        let missed = response_ns > self.deadline_ns;
+        if missed {
+            plan.flags |= PlanSample::DEADLINE_MISSED;
+        }
+        self.endpoint.publish(plan)?;
+        // The plant publishes a state every T_update of its wall clock.
+        let period_ns = (self.t_update * 1e9) as u64;
+        self.endpoint
+            .expect_next_at(state.published_ns + period_ns, period_ns);
+        self.sequence += 1;
+        Ok(Answer {
+            report,
+            solve_ns,
+            published_ns: plan.published_ns,
+            response_ns,
+            missed,
+        })
+    }
+
+    /// Account: counters, histograms, the miss list and the cycle record of one answered cycle.
+    fn account(&mut self, cycle: &Cycle, answer: &Answer) {
+        let (state, report) = (&cycle.state, &answer.report);
+        let ipc_ns = cycle.received_ns.saturating_sub(state.published_ns);
+        let s = &mut self.stats;
+        s.solves += 1;
+        s.statuses[(report.status as usize).min(3)] += 1;
+        s.skipped_states += cycle.found.skipped;
+        s.found_by[cycle.found.by.index()] += 1;
+        s.solve.record_ns(answer.solve_ns);
+        s.ipc.record_ns(ipc_ns);
+        s.response.record_ns(answer.response_ns);
+        if answer.missed {
+            let miss = DeadlineMiss {
                 maneuver: state.maneuver,
                 cycle: state.sequence,
-                published_ns: plan.published_ns,
                 t: state.plant_time,
-                ipc_ns,
-                found_by,
-                solve_ns,
-                response_ns,
-                status: report.status as u8,
-                iterations: report.iterations,
-                missed,
-                skipped,
-            });
+                response_ms: answer.response_ns as f64 * 1e-6,
+                overrun_ms: (answer.response_ns - self.deadline_ns) as f64 * 1e-6,
+            };
+            if s.misses.len() >= self.max_listed || s.misses.push(miss).is_err() {
+                s.misses_unlisted += 1;
+            }
         }
+        self.cycles.push(CycleRecord {
+            maneuver: state.maneuver,
+            cycle: state.sequence,
+            published_ns: answer.published_ns,
+            t: state.plant_time,
+            ipc_ns,
+            found_by: cycle.found.by,
+            solve_ns: answer.solve_ns,
+            response_ns: answer.response_ns,
+            status: report.status as u8,
+            iterations: report.iterations,
+            missed: answer.missed,
+            skipped: cycle.found.skipped,
+        });
     }
 
     /// Counters, histograms and misses so far.

@@ -8,7 +8,7 @@ use crate::pair::{ControllerEnd, ControllerLoop, CycleRecord, DeadlineMiss, Inje
 use kmpc_link::ipc::{ControllerEndpoint, FoundBy, Side, Wake};
 use kmpc_link::latency::{write_histogram_files, LatencySummary};
 use kmpc_link::pair_args::PairArgs;
-use kmpc_link::ring::{ring, spawn_writer};
+use kmpc_link::ring::{ring, ring_slots, spawn_writer};
 use kmpc_link::rt::{install_termination_handler, RtStatus};
 use kmpc_link::sample_check::ValidationReport;
 use serde::Serialize;
@@ -265,7 +265,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
     // signal leaves every cycle it finished in the file.
     let mut cycles = LineWriter::new(File::create(&cycles_path).map_err(io_err(&cycles_path))?);
     writeln!(cycles, "{CYCLES_HEADER}").map_err(io_err(&cycles_path))?;
-    let (cycles_tx, cycles_rx) = ring(1024);
+    let (cycles_tx, cycles_rx) = ring::<_, { ring_slots(1024) }>();
     let writer = spawn_writer(cycles_rx, cycles, Duration::from_millis(10), write_cycle);
 
     let endpoint = ControllerEndpoint::connect(
@@ -343,7 +343,7 @@ pub fn run(args: &ControllerArgs) -> Result<ControllerReport, ControllerProcessE
                 0.0
             },
             worst_overrun_ms: s.misses.iter().map(|m| m.overrun_ms).fold(0.0, f64::max),
-            missed_cycles: s.misses.clone(),
+            missed_cycles: s.misses.to_vec(),
         },
         rt,
         latency: hists.iter().map(|h| h.summary()).collect(),

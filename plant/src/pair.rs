@@ -32,15 +32,15 @@ use crate::watchdog::{FallbackLaw, Mode, Watchdog, WatchdogConfig};
 use kmpc_link::ipc::{IpcError, PlantEndpoint, Received};
 use kmpc_link::latency::LatencyHistogram;
 use kmpc_link::ring::Producer;
-use kmpc_link::rt::{monotonic_ns, sleep_until_ns, termination_requested};
+use kmpc_link::rt::{self, termination_requested, LockstepClock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_link::sample_check::PlanSampleCheck;
-use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::Verdict;
-use kmpc_vehicle::vehicle::{Control, NU, NX};
+use kmpc_vehicle::vehicle::{NU, NX};
 use std::time::Duration;
 
-/// The plant's clock.
+/// The plant's clock, as chosen on the command line ([`Clock::time_base`] gives the
+/// [`rt::Clock`] the loop runs on).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Clock {
@@ -50,8 +50,19 @@ pub enum Clock {
     RealTime,
 }
 
+impl Clock {
+    /// The time base of this clock: [`LockstepClock`], or [`MonotonicClock`] spinning `spin_ns`
+    /// before each step.
+    pub fn time_base(self, spin_ns: u64) -> Box<dyn rt::Clock + Send> {
+        match self {
+            Clock::Lockstep => Box::new(LockstepClock),
+            Clock::RealTime => Box::new(MonotonicClock { spin_ns }),
+        }
+    }
+}
+
 /// One plant step as recorded in the trajectory.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TrajectoryRow {
     /// Plant time [s].
     pub t: f64,
@@ -64,7 +75,7 @@ pub struct TrajectoryRow {
 }
 
 /// One plan the plant received.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PlanEvent {
     /// Maneuver index.
     pub maneuver: u64,
@@ -148,13 +159,10 @@ pub struct PlantLoop {
     endpoint: PlantEndpoint,
     maneuver: Maneuver,
     maneuver_index: u64,
-    t_update: f64,
-    plan: Plan,
     check: PlanSampleCheck,
     watchdog: Watchdog,
     fallback: FallbackLaw,
-    clock: Clock,
-    spin_ns: u64,
+    clock: Box<dyn rt::Clock + Send>,
     peer_timeout: Duration,
     record_every: usize,
     rows: Producer<TrajectoryRow>,
@@ -180,11 +188,23 @@ pub struct PlantTiming {
 }
 
 /// Watchdog intervals the plant lists (more are counted).
-pub const MAX_WATCHDOG_INTERVALS: usize = 256;
+pub const MAX_WATCHDOG_INTERVALS: usize = crate::watchdog::MAX_INTERVALS;
+
+/// What the plant received at the start of a step, and the mode it steps in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StepStart {
+    /// The clock paces the steps (real time); `false` in lockstep.
+    paced: bool,
+    /// The watchdog's mode (always normal in lockstep).
+    mode: Mode,
+}
 
 impl PlantLoop {
     /// A loop over `maneuver` on a connected `endpoint`, writing into `rows` and `events`; plans
-    /// are checked against the actuator limits of the maneuver's vehicle.
+    /// are checked against the actuator limits of the maneuver's vehicle. `t_update` is the
+    /// maneuver's control period (its update steps and initial plan come from `maneuver`). The
+    /// loop runs on `timing.clock`'s time base ([`Clock::time_base`]; another with
+    /// [`PlantLoop::with_clock`]).
     pub fn new(
         endpoint: PlantEndpoint,
         maneuver: Maneuver,
@@ -193,18 +213,15 @@ impl PlantLoop {
         rows: Producer<TrajectoryRow>,
         events: Producer<PlanEvent>,
     ) -> Self {
+        debug_assert_eq!(*maneuver.plan(), Maneuver::initial_plan(t_update));
         Self {
             endpoint,
             maneuver_index: 0,
-            t_update,
-            // The same initial plan as the in-process harness.
-            plan: Plan::constant(0.0, t_update, Control::zeros()),
             check: PlanSampleCheck::new(maneuver.vehicle().params.actuator),
-            watchdog: Watchdog::new(timing.watchdog, MAX_WATCHDOG_INTERVALS),
+            watchdog: Watchdog::new(timing.watchdog),
             fallback: FallbackLaw::new(&maneuver.vehicle().params),
             maneuver,
-            clock: timing.clock,
-            spin_ns: timing.spin_ns,
+            clock: timing.clock.time_base(timing.spin_ns),
             peer_timeout: timing.peer_timeout,
             record_every: timing.record_every.max(1),
             rows,
@@ -227,6 +244,13 @@ impl PlantLoop {
         }
     }
 
+    /// Runs the loop on `clock` instead: a pacing clock steps in real time, one that does not
+    /// ([`rt::Clock::wait_until_ns`] `None`) in lockstep.
+    pub fn with_clock(mut self, clock: Box<dyn rt::Clock + Send>) -> Self {
+        self.clock = clock;
+        self
+    }
+
     /// Runs the maneuver to its verdict (or an interruption), then publishes the final state
     /// sample that stops the controller. Allocation-free.
     pub fn run(&mut self) -> Result<PlantEnd, PlantLoopError> {
@@ -238,15 +262,33 @@ impl PlantLoop {
     /// Runs the current maneuver to its verdict (or an interruption); the link stays open for
     /// the next one. Allocation-free.
     pub fn run_maneuver(&mut self) -> Result<PlantEnd, PlantLoopError> {
-        self.steps()
+        let dt_ns = (self.maneuver.plant_dt() * 1e9).round() as u64;
+        // Real time: plant time 0 is one step from now.
+        let t0 = self.clock.now_ns() + dt_ns;
+        loop {
+            let start = self.receive(t0 + self.maneuver.step() as u64 * dt_ns, dt_ns)?;
+            if termination_requested() || !self.exchange(start)? {
+                return Ok(PlantEnd::Interrupted {
+                    t: self.maneuver.t(),
+                });
+            }
+            let verdict = self.respond(start.mode);
+            self.account(start.mode);
+            if let Some(v) = verdict.or_else(|| self.maneuver.advance()) {
+                return Ok(PlantEnd::Decided(v));
+            }
+            if start.paced && self.maneuver.is_update_step() {
+                // The next step publishes: loan its slot now, a step ahead of the state.
+                self.endpoint.loan_ahead()?;
+            }
+        }
     }
 
-    /// Replaces the finished maneuver by `next` (index + 1) with the initial plan of a new
-    /// maneuver; sequence numbers and statistics go on. Allocation-free.
+    /// Replaces the finished maneuver by `next` (index + 1), which starts from its initial
+    /// plan; sequence numbers and statistics go on. Allocation-free.
     pub fn start_maneuver(&mut self, next: Maneuver) {
         self.maneuver = next;
         self.maneuver_index += 1;
-        self.plan = Plan::constant(0.0, self.t_update, Control::zeros());
         self.watchdog.new_maneuver();
     }
 
@@ -277,83 +319,81 @@ impl PlantLoop {
             self.maneuver.t(),
             self.maneuver.state(),
             self.maneuver.control(),
-            monotonic_ns(),
+            self.clock.now_ns(),
         )
         .in_maneuver(self.maneuver_index, self.maneuver.scenario_point())
     }
 
-    fn steps(&mut self) -> Result<PlantEnd, PlantLoopError> {
-        let dt_ns = (self.maneuver.plant_dt() * 1e9).round() as u64;
-        // Real time: plant time 0 is one step from now.
-        let t0 = monotonic_ns() + dt_ns;
-        loop {
-            if self.clock == Clock::RealTime {
-                let scheduled = t0 + self.maneuver.step() as u64 * dt_ns;
-                sleep_until_ns(scheduled, self.spin_ns);
-                let woke = monotonic_ns();
-                let late = woke.saturating_sub(scheduled);
-                self.stats.wakeup_jitter.record_ns(late);
-                if late > dt_ns {
-                    self.stats.step_overruns += 1;
-                }
-                if let Some((plan, skipped)) = self.receive_plans()? {
-                    self.stats.plans_skipped += skipped;
-                    self.adopt(&plan, woke);
-                }
-            }
-            let mode = match self.clock {
-                Clock::RealTime => self.watchdog.mode(self.maneuver.t(), &self.plan),
-                Clock::Lockstep => Mode::Normal,
-            };
-            if termination_requested() {
-                return Ok(PlantEnd::Interrupted {
-                    t: self.maneuver.t(),
-                });
-            }
-            if self.maneuver.is_update_step() {
-                if mode != Mode::Normal {
-                    // A restarted controller's ports get connected here, not in the steady state.
-                    self.endpoint.update_connections()?;
-                }
-                self.publish_state()?;
-                if self.clock == Clock::Lockstep && !self.await_answer()? {
-                    return Ok(PlantEnd::Interrupted {
-                        t: self.maneuver.t(),
-                    });
-                }
-            }
-            let verdict = if mode == Mode::Fallback {
-                let xi = *self.maneuver.state();
-                let lane = self.watchdog.lane(&self.fallback, &xi);
-                let params = &self.maneuver.vehicle().params;
-                let u = self.fallback.control(
-                    params,
-                    &xi,
-                    lane,
-                    self.maneuver.control(),
-                    self.maneuver.plant_dt(),
-                );
-                self.maneuver.apply_control(u)
-            } else {
-                self.maneuver.apply(&self.plan)
-            };
-            if self.maneuver.step().is_multiple_of(self.record_every) {
-                let (xi, u) = (self.maneuver.state(), self.maneuver.control());
-                self.rows.push(TrajectoryRow {
-                    t: self.maneuver.t(),
-                    state: std::array::from_fn(|i| xi[i]),
-                    control: [u[0], u[1]],
-                    watchdog: mode.code(),
-                });
-            }
-            if let Some(v) = verdict.or_else(|| self.maneuver.advance()) {
-                return Ok(PlantEnd::Decided(v));
-            }
-            if self.clock == Clock::RealTime && self.maneuver.is_update_step() {
-                // The next step publishes: loan its slot now, a step ahead of the state.
-                self.endpoint.loan_ahead()?;
-            }
+    /// Receive, at the start of a step due at `due_ns`: a pacing clock sleeps until then (the
+    /// wake-up jitter is measured, a step more than `dt_ns` late is an overrun), the newest
+    /// valid plan that arrived is adopted and the watchdog gives the mode. Lockstep receives
+    /// in [`PlantLoop::exchange`].
+    fn receive(&mut self, due_ns: u64, dt_ns: u64) -> Result<StepStart, PlantLoopError> {
+        let Some(woke) = self.clock.wait_until_ns(due_ns) else {
+            let mode = Mode::Normal;
+            return Ok(StepStart { paced: false, mode });
+        };
+        let late = woke.saturating_sub(due_ns);
+        self.stats.wakeup_jitter.record_ns(late);
+        if late > dt_ns {
+            self.stats.step_overruns += 1;
         }
+        if let Some((plan, skipped)) = self.receive_plans()? {
+            self.stats.plans_skipped += skipped;
+            self.adopt(&plan, woke);
+        }
+        let mode = self.watchdog.mode(self.maneuver.t(), self.maneuver.plan());
+        Ok(StepStart { paced: true, mode })
+    }
+
+    /// At an update step: publishes the state and, in lockstep, waits for the plan answering
+    /// it. False on interruption.
+    fn exchange(&mut self, start: StepStart) -> Result<bool, PlantLoopError> {
+        if !self.maneuver.is_update_step() {
+            return Ok(true);
+        }
+        if start.mode != Mode::Normal {
+            // A restarted controller's ports get connected here, not in the steady state.
+            self.endpoint.update_connections()?;
+        }
+        self.publish_state()?;
+        if start.paced {
+            return Ok(true);
+        }
+        self.await_answer()
+    }
+
+    /// Respond: sets the control of this step (the plan in force, or the fallback law) and
+    /// checks the state; the verdict once decided.
+    fn respond(&mut self, mode: Mode) -> Option<Verdict> {
+        if mode != Mode::Fallback {
+            return self.maneuver.apply();
+        }
+        let xi = *self.maneuver.state();
+        let lane = self.watchdog.lane(&self.fallback, &xi);
+        let params = &self.maneuver.vehicle().params;
+        let u = self.fallback.control(
+            params,
+            &xi,
+            lane,
+            self.maneuver.control(),
+            self.maneuver.plant_dt(),
+        );
+        self.maneuver.apply_control(u)
+    }
+
+    /// Account: records every `record_every`-th step into the trajectory ring.
+    fn account(&mut self, mode: Mode) {
+        if !self.maneuver.step().is_multiple_of(self.record_every) {
+            return;
+        }
+        let (xi, u) = (self.maneuver.state(), self.maneuver.control());
+        self.rows.push(TrajectoryRow {
+            t: self.maneuver.t(),
+            state: std::array::from_fn(|i| xi[i]),
+            control: [u[0], u[1]],
+            watchdog: mode.code(),
+        });
     }
 
     fn publish_state(&mut self) -> Result<(), PlantLoopError> {
@@ -361,8 +401,7 @@ impl PlantLoop {
             self.stats.plans_late += 1;
         }
         let sample = self.state_sample();
-        self.endpoint.publish(sample)?;
-        let sent = self.endpoint.last_sent_ns();
+        let sent = self.endpoint.publish(sample)?;
         self.stats
             .state_send
             .record_ns(sent.saturating_sub(sample.published_ns));
@@ -376,10 +415,12 @@ impl PlantLoop {
     fn receive_plans(&mut self) -> Result<Option<(PlanSample, u64)>, IpcError> {
         let published = self.sequence.saturating_sub(1);
         let (check, watchdog) = (&mut self.check, &mut self.watchdog);
-        self.endpoint
+        let found = self
+            .endpoint
             .try_receive_accepted(&mut |plan, new_publisher| {
                 accept_plan(check, watchdog, plan, new_publisher, published)
-            })
+            })?;
+        Ok(found.map(|(plan, found)| (plan, found.skipped)))
     }
 
     /// Lockstep: waits for the plan answering the state just published. False on interruption.
@@ -393,9 +434,9 @@ impl PlantLoop {
                     accept_plan(check, watchdog, plan, new, wanted)
                 })?;
             match received {
-                Received::Sample(plan, skipped) => {
-                    self.stats.plans_skipped += skipped;
-                    let now = monotonic_ns();
+                Received::Sample(plan, found) => {
+                    self.stats.plans_skipped += found.skipped;
+                    let now = self.clock.now_ns();
                     self.adopt(&plan, now);
                     if plan.answers == wanted {
                         return Ok(true);
@@ -420,7 +461,7 @@ impl PlantLoop {
         if self.last_answered.is_some_and(|a| sample.answers <= a) {
             return; // an older plan than the one in force
         }
-        self.plan = sample.plan();
+        self.maneuver.adopt(sample.plan());
         self.last_answered = Some(sample.answers);
         self.watchdog.plan_accepted(self.maneuver.t());
         let end_to_end_ns = received_ns.saturating_sub(sample.state_published_ns);
@@ -457,6 +498,11 @@ impl PlantLoop {
     /// The watchdog with its intervals.
     pub fn watchdog(&self) -> &Watchdog {
         &self.watchdog
+    }
+
+    /// The clock the loop runs on.
+    pub fn clock(&self) -> &dyn rt::Clock {
+        self.clock.as_ref()
     }
 
     /// Steps integrated so far.

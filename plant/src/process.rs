@@ -9,7 +9,7 @@ use crate::watchdog::{WatchdogConfig, WatchdogInterval};
 use kmpc_link::ipc::{PlantEndpoint, Side};
 use kmpc_link::latency::{write_histogram_files, LatencySummary};
 use kmpc_link::pair_args::{parse_scenario_point, PairArgs};
-use kmpc_link::ring::{ring, spawn_writer};
+use kmpc_link::ring::{ring, ring_slots, spawn_writer};
 use kmpc_link::rt::{install_termination_handler, monotonic_ns, RtStatus};
 use kmpc_link::sample_check::ValidationReport;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
@@ -293,11 +293,11 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, PlantProcessError> {
     writeln!(results, "{MANEUVERS_HEADER}").map_err(io_err(&results_path))?;
     // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
     let period = Duration::from_millis(10);
-    let (rows_tx, rows_rx) = ring(8192);
-    let (events_tx, events_rx) = ring(1024);
+    let (rows_tx, rows_rx) = ring::<_, { ring_slots(8192) }>();
+    let (events_tx, events_rx) = ring::<_, { ring_slots(1024) }>();
     let rows_writer = spawn_writer(rows_rx, traj, period, write_row);
     let events_writer = spawn_writer(events_rx, plans, period, write_event);
-    let (mut results_tx, results_rx) = ring(256);
+    let (mut results_tx, results_rx) = ring::<_, { ring_slots(256) }>();
     let results_writer = spawn_writer(results_rx, results, period, write_result);
 
     let endpoint = PlantEndpoint::connect(

@@ -5,12 +5,11 @@
 use crate::maneuver::Maneuver;
 use crate::pair::{PlantEnd, PlantLoop, PlantLoopError};
 use kmpc_link::ring::Producer;
-use kmpc_link::rt::monotonic_ns;
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
 use kmpc_vehicle::vehicle::Vehicle;
 
 /// The result of one maneuver of a sequence.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ManeuverResult {
     /// Index in the sequence (0 for the first).
     pub index: u64,
@@ -22,7 +21,7 @@ pub struct ManeuverResult {
     pub verdict: Option<Verdict>,
     /// Plant time at the end [s].
     pub t_end: f64,
-    /// Wall-clock start and end (monotonic clock) [ns].
+    /// Wall-clock start and end (the loop's clock) [ns].
     pub wall_ns: [u64; 2],
     /// Real-time steps of this maneuver that woke more than a step late.
     pub step_overruns: u64,
@@ -50,8 +49,8 @@ pub struct ManeuverSequence {
     pub plant_dt: f64,
     /// Control period T_update [s].
     pub t_update: f64,
-    /// `Some(t)`: cycle through the scenarios and start no maneuver after the monotonic time
-    /// `t` [ns] (the one in progress finishes); `None`: fly each scenario once.
+    /// `Some(t)`: cycle through the scenarios and start no maneuver after the time `t` [ns] of
+    /// the plant loop's clock (the one in progress finishes); `None`: fly each scenario once.
     pub until_ns: Option<u64>,
 }
 
@@ -76,7 +75,7 @@ impl ManeuverSequence {
     ) -> Result<SequenceEnd, PlantLoopError> {
         let mut passed = 0;
         loop {
-            let start = monotonic_ns();
+            let start = plant.clock().now_ns();
             let overruns_before = plant.stats().step_overruns;
             let end = plant.run_maneuver()?;
             let [l_obs1, u0] = plant.maneuver().scenario_point();
@@ -92,11 +91,11 @@ impl ManeuverSequence {
                 u0,
                 verdict,
                 t_end,
-                wall_ns: [start, monotonic_ns()],
+                wall_ns: [start, plant.clock().now_ns()],
                 step_overruns: plant.stats().step_overruns - overruns_before,
             });
             let more = match self.until_ns {
-                Some(until) => monotonic_ns() < until,
+                Some(until) => plant.clock().now_ns() < until,
                 None => (index + 1) < self.scenarios.len() as u64,
             };
             if verdict.is_none() || !more {

@@ -110,30 +110,34 @@ pub struct WatchdogInterval {
     pub reason: TripReason,
 }
 
-/// The watchdog's state: when the last valid plan came, the interval in progress, the list.
+/// Intervals a [`Watchdog`] lists by default (more are counted).
+pub const MAX_INTERVALS: usize = 256;
+
+/// The watchdog's state: when the last valid plan came, the interval in progress, the list of
+/// up to `N` intervals.
 #[derive(Debug, Clone)]
-pub struct Watchdog {
+pub struct Watchdog<const N: usize = MAX_INTERVALS> {
     config: WatchdogConfig,
     last_valid: f64,
     rejected_since_valid: bool,
     lane: Option<f64>,
     current: Option<WatchdogInterval>,
-    /// Finished intervals, in order (preallocated).
-    pub intervals: Vec<WatchdogInterval>,
-    /// Intervals beyond the preallocated list (counted, not listed).
+    /// Finished intervals, in order (fixed capacity `N`).
+    pub intervals: heapless::Vec<WatchdogInterval, N>,
+    /// Intervals beyond the list (counted, not listed).
     pub unlisted: u64,
 }
 
-impl Watchdog {
-    /// A watchdog whose plan clock starts at plant time 0, listing up to `capacity` intervals.
-    pub fn new(config: WatchdogConfig, capacity: usize) -> Self {
+impl<const N: usize> Watchdog<N> {
+    /// A watchdog whose plan clock starts at plant time 0, listing up to `N` intervals.
+    pub fn new(config: WatchdogConfig) -> Self {
         Self {
             config,
             last_valid: 0.0,
             rejected_since_valid: false,
             lane: None,
             current: None,
-            intervals: Vec::with_capacity(capacity),
+            intervals: heapless::Vec::new(),
             unlisted: 0,
         }
     }
@@ -206,15 +210,13 @@ impl Watchdog {
 
     /// Every interval (the one in progress last, without an end), the count of unlisted ones.
     pub fn all_intervals(&self) -> (Vec<WatchdogInterval>, u64) {
-        let mut v = self.intervals.clone();
+        let mut v = self.intervals.to_vec();
         v.extend(self.current);
         (v, self.unlisted)
     }
 
     fn push(&mut self, i: WatchdogInterval) {
-        if self.intervals.len() < self.intervals.capacity() {
-            self.intervals.push(i);
-        } else {
+        if self.intervals.push(i).is_err() {
             self.unlisted += 1;
         }
     }
@@ -333,7 +335,7 @@ mod tests {
 
     #[test]
     fn an_interval_opens_at_the_trip_and_closes_with_the_next_valid_plan() {
-        let mut w = Watchdog::new(config(), 4);
+        let mut w = Watchdog::<4>::new(config());
         let plan = Plan::constant(0.0, 0.1, Control::zeros());
         w.plan_accepted(1.0);
         assert_eq!(w.mode(1.1, &plan), Mode::Normal);
@@ -345,8 +347,8 @@ mod tests {
         assert_eq!(w.mode(2.05, &plan), Mode::Normal);
         assert!(w.current().is_none());
         assert_eq!(
-            w.intervals,
-            vec![WatchdogInterval {
+            w.intervals[..],
+            [WatchdogInterval {
                 start: 1.3,
                 fallback_start: Some(1.3),
                 end: Some(2.0),
@@ -356,7 +358,7 @@ mod tests {
         // A second trip with nothing received is `no_plan`; full list: counted, not listed.
         assert_eq!(w.mode(3.0, &plan), Mode::Fallback);
         assert_eq!(w.current().unwrap().reason, TripReason::NoPlan);
-        let mut full = Watchdog::new(config(), 0);
+        let mut full = Watchdog::<0>::new(config());
         full.mode(1.0, &plan);
         full.plan_accepted(2.0);
         assert_eq!((full.intervals.len(), full.unlisted), (0, 1));

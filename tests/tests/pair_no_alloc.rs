@@ -16,7 +16,7 @@ use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, SolveReport};
 use kmpc_controller::pair::{ControllerEnd, ControllerLoop, InjectedDelay};
 use kmpc_link::ipc::{ControllerEndpoint, PlantEndpoint, Side, Wake};
-use kmpc_link::ring::{ring, spawn_writer};
+use kmpc_link::ring::{ring, ring_slots, spawn_writer};
 use kmpc_plant::pair::{Clock, PlantEnd, PlantLoop, PlantTiming};
 use kmpc_plant::sequence::ManeuverSequence;
 use kmpc_plant::watchdog::WatchdogConfig;
@@ -132,7 +132,7 @@ fn run_pair_in_threads(
         let controller = s.spawn(move || {
             let method: Formulation = "lhs-cr100".parse().unwrap();
             let inner = method.prepare().unwrap().build(&config, &scenario, &params);
-            let (cycles_tx, cycles_rx) = ring(1024);
+            let (cycles_tx, cycles_rx) = ring::<_, { ring_slots(1024) }>();
             let writer = spawn_writer(cycles_rx, 0u64, Duration::from_millis(5), |n, _| {
                 *n += 1;
                 Ok(())
@@ -176,13 +176,13 @@ fn run_pair_in_threads(
                 t_update,
                 until_ns: None,
             };
-            let (mut results_tx, results_rx) = ring(16);
+            let (mut results_tx, results_rx) = ring::<_, { ring_slots(16) }>();
             let results = spawn_writer(results_rx, Vec::new(), Duration::from_millis(5), |v, r| {
                 v.push(*r);
                 Ok(())
             });
-            let (rows_tx, rows_rx) = ring(8192);
-            let (events_tx, events_rx) = ring(1024);
+            let (rows_tx, rows_rx) = ring::<_, { ring_slots(8192) }>();
+            let (events_tx, events_rx) = ring::<_, { ring_slots(1024) }>();
             let rows = spawn_writer(rows_rx, 0u64, Duration::from_millis(5), |n, _| {
                 *n += 1;
                 Ok(())

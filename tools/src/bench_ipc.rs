@@ -87,8 +87,8 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
     let plan = Plan::constant(0.0, 0.1, Control::zeros());
     let mut found_by = [0u64; FoundBy::ALL.len()];
     loop {
-        let state = match endpoint.wait_latest(timeout)? {
-            Received::Sample(s, _) => s,
+        let (state, found) = match endpoint.wait_latest(timeout)? {
+            Received::Sample(s, found) => (s, found),
             Received::Terminated => return Ok(()),
             Received::Timeout => bail!("the sender went silent"),
         };
@@ -97,7 +97,7 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
             println!("{}", serde_json::json!(FoundBy::named_counts(&found_by)));
             return Ok(());
         }
-        found_by[endpoint.found_by().index()] += 1;
+        found_by[found.by.index()] += 1;
         let mut reply = PlanSample::new(state.sequence, state.sequence, &plan, 0, 0.0);
         reply.state_published_ns = state.published_ns;
         reply.state_received_ns = received;

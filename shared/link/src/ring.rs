@@ -1,63 +1,58 @@
-//! A preallocated single-producer single-consumer ring, and a writer thread that drains it: the
-//! control loop pushes fixed-size records (trajectory rows, log events) without allocating,
-//! locking or doing I/O; the writer, outside the loop, formats and writes them.
+//! A preallocated single-producer single-consumer ring ([`heapless::spsc::Queue`]), and a
+//! writer thread that drains it: the control loop pushes fixed-size records (trajectory rows,
+//! log events) without allocating, locking or doing I/O; the writer, outside the loop, formats
+//! and writes them.
 //!
 //! A full ring never blocks the producer: the record is dropped and counted.
 
-use std::cell::UnsafeCell;
-use std::mem::MaybeUninit;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use heapless::spsc::{self, Queue};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-struct Ring<T> {
-    slots: Box<[UnsafeCell<MaybeUninit<T>>]>,
-    /// Records pushed so far (the producer's index).
-    head: AtomicUsize,
-    /// Records popped so far (the consumer's index).
-    tail: AtomicUsize,
-    dropped: AtomicU64,
+/// The storage length `N` of a ring holding `capacity` records: a [`heapless::spsc::Queue`]
+/// of length `N` holds `N - 1`. For the const argument of [`ring`]:
+/// `ring::<Row, { ring_slots(8192) }>()` holds 8192 rows.
+pub const fn ring_slots(capacity: usize) -> usize {
+    capacity + 1
 }
 
-// SAFETY: a slot is written only by the one producer before `head` is published (Release) and
-// read only by the one consumer after it observed `head` (Acquire); `T: Copy` has no drop.
-unsafe impl<T: Copy + Send> Sync for Ring<T> {}
-
 /// The pushing end (owned by the control loop).
-pub struct Producer<T> {
-    ring: Arc<Ring<T>>,
+pub struct Producer<T: 'static> {
+    queue: spsc::Producer<'static, T>,
+    dropped: Arc<AtomicU64>,
 }
 
 /// The draining end (owned by the writer).
-pub struct Consumer<T> {
-    ring: Arc<Ring<T>>,
+pub struct Consumer<T: 'static> {
+    queue: spsc::Consumer<'static, T>,
+    dropped: Arc<AtomicU64>,
 }
 
-/// A ring holding up to `capacity` records (at least 1), allocated here once and prefaulted:
-/// every slot is written, so all its pages are resident from the start. Without that, a large
-/// ring filled slowly (the soak's trajectory ring: 8192 rows at 10 rows/s) touches new pages for
-/// its first 13 minutes and the process's resident memory grows by about 47 KiB a minute.
-pub fn ring<T: Copy + Send>(capacity: usize) -> (Producer<T>, Consumer<T>) {
-    let slots: Box<[UnsafeCell<MaybeUninit<T>>]> = (0..capacity.max(1))
-        .map(|_| UnsafeCell::new(MaybeUninit::uninit()))
-        .collect();
-    for slot in slots.iter() {
-        // SAFETY: the slot is ours alone here; a zeroed MaybeUninit is a valid value of it.
-        // Volatile, so the write that faults the page in is not optimised away.
-        unsafe { std::ptr::write_volatile(slot.get(), MaybeUninit::zeroed()) };
+/// A ring of storage length `N`, holding up to `N - 1` records (see [`ring_slots`]), allocated
+/// here once and prefaulted: every slot is written (with `T::default()`) and taken back, so all
+/// its pages are resident from the start. Without that, a large ring filled slowly (the soak's
+/// trajectory ring: 8192 rows at 10 rows/s) touches new pages for its first 13 minutes and the
+/// process's resident memory grows by about 47 KiB a minute.
+///
+/// The storage lives for the rest of the process (it is leaked, so that both ends can move to
+/// other threads): make rings at start-up, not per maneuver.
+pub fn ring<T: Copy + Default + Send, const N: usize>() -> (Producer<T>, Consumer<T>) {
+    let queue: &'static mut Queue<T, N> = Box::leak(Box::new(Queue::new()));
+    let (mut tx, mut rx) = queue.split();
+    for _ in 0..N {
+        // One record in and out per slot: the queue's window moves over all N slots.
+        let _ = tx.enqueue(T::default());
+        rx.dequeue();
     }
-    let ring = Arc::new(Ring {
-        slots,
-        head: AtomicUsize::new(0),
-        tail: AtomicUsize::new(0),
-        dropped: AtomicU64::new(0),
-    });
+    let dropped = Arc::new(AtomicU64::new(0));
     (
         Producer {
-            ring: Arc::clone(&ring),
+            queue: tx,
+            dropped: Arc::clone(&dropped),
         },
-        Consumer { ring },
+        Consumer { queue: rx, dropped },
     )
 }
 
@@ -65,44 +60,33 @@ impl<T: Copy + Send> Producer<T> {
     /// Appends `record`; when the ring is full the record is dropped (counted) and `false`
     /// returned. Wait-free, allocation-free.
     pub fn push(&mut self, record: T) -> bool {
-        let r = &*self.ring;
-        let head = r.head.load(Ordering::Relaxed);
-        let tail = r.tail.load(Ordering::Acquire);
-        if head.wrapping_sub(tail) >= r.slots.len() {
-            r.dropped.fetch_add(1, Ordering::Relaxed);
-            return false;
+        let pushed = self.queue.enqueue(record).is_ok();
+        if !pushed {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
         }
-        // SAFETY: the slot is free (the consumer is past it) and only this producer writes.
-        unsafe { (*r.slots[head % r.slots.len()].get()).write(record) };
-        r.head.store(head.wrapping_add(1), Ordering::Release);
-        true
+        pushed
     }
 
     /// Records dropped because the ring was full.
     pub fn dropped(&self) -> u64 {
-        self.ring.dropped.load(Ordering::Relaxed)
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Records the ring holds at most.
+    pub fn capacity(&self) -> usize {
+        self.queue.capacity()
     }
 }
 
 impl<T: Copy + Send> Consumer<T> {
     /// Takes the oldest record, if any.
     pub fn pop(&mut self) -> Option<T> {
-        let r = &*self.ring;
-        let tail = r.tail.load(Ordering::Relaxed);
-        let head = r.head.load(Ordering::Acquire);
-        if tail == head {
-            return None;
-        }
-        // SAFETY: the producer published this slot (Acquire above) and will not reuse it until
-        // `tail` moves past it.
-        let record = unsafe { (*r.slots[tail % r.slots.len()].get()).assume_init() };
-        r.tail.store(tail.wrapping_add(1), Ordering::Release);
-        Some(record)
+        self.queue.dequeue()
     }
 
     /// Records dropped because the ring was full.
     pub fn dropped(&self) -> u64 {
-        self.ring.dropped.load(Ordering::Relaxed)
+        self.dropped.load(Ordering::Relaxed)
     }
 }
 
@@ -165,7 +149,8 @@ mod tests {
 
     #[test]
     fn records_arrive_in_order_and_overflow_is_counted() {
-        let (mut tx, mut rx) = ring::<u32>(4);
+        let (mut tx, mut rx) = ring::<u32, { ring_slots(4) }>();
+        assert_eq!(tx.capacity(), 4);
         for i in 0..4 {
             assert!(tx.push(i));
         }
@@ -180,7 +165,7 @@ mod tests {
 
     #[test]
     fn a_writer_thread_receives_everything_pushed_across_threads() {
-        let (mut tx, rx) = ring::<u64>(64);
+        let (mut tx, rx) = ring::<u64, { ring_slots(64) }>();
         let writer = spawn_writer(rx, Vec::new(), Duration::from_millis(1), |v, r| {
             v.push(*r);
             Ok(())

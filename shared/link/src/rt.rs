@@ -1,7 +1,8 @@
 //! Real-time process set-up and clocks: pinning to a core, SCHED_FIFO, mlockall, the monotonic
-//! clock both processes stamp samples with, absolute-time sleeps, and a termination flag set by
-//! SIGINT/SIGTERM that a control loop can poll without a lock or a system call; and the one-write
-//! stderr line both processes report with.
+//! clock both processes stamp samples with, absolute-time sleeps, the [`Clock`] a control loop
+//! is given (real time or lockstep), and a termination flag set by SIGINT/SIGTERM that a control
+//! loop can poll without a lock or a system call; and the one-write stderr line both processes
+//! report with.
 
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -40,6 +41,53 @@ pub fn sleep_until_ns(deadline_ns: u64, spin_ns: u64) {
     }
     while spin_ns > 0 && monotonic_ns() < deadline_ns && !termination_requested() {
         std::hint::spin_loop();
+    }
+}
+
+/// The time base of a control loop, injected into it: the stamps it puts on samples and
+/// measures latencies with, and how its periodic steps are paced. A loop calls no clock
+/// function of its own, so the same loop runs on the wall clock, in lockstep with its peer, or
+/// on a test's clock.
+pub trait Clock {
+    /// Now [ns], on the time base of the samples' stamps.
+    fn now_ns(&self) -> u64;
+
+    /// Waits until a periodic step due at `due_ns` and returns when it woke [ns]; `None` for a
+    /// clock that does not pace (lockstep: the loop's time advances only as its peer answers).
+    fn wait_until_ns(&self, due_ns: u64) -> Option<u64>;
+}
+
+/// The real-time clock: [`monotonic_ns`], steps paced by absolute sleeps ([`sleep_until_ns`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MonotonicClock {
+    /// Spin this long before each step instead of sleeping [ns] (0: sleep only).
+    pub spin_ns: u64,
+}
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+
+    fn wait_until_ns(&self, due_ns: u64) -> Option<u64> {
+        sleep_until_ns(due_ns, self.spin_ns);
+        Some(monotonic_ns())
+    }
+}
+
+/// The lockstep clock: stamps on [`monotonic_ns`] (latencies stay real), no pacing: a loop on it
+/// waits for its peer's answer instead of the wall clock, so its trajectory does not depend on
+/// timing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LockstepClock;
+
+impl Clock for LockstepClock {
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+
+    fn wait_until_ns(&self, _due_ns: u64) -> Option<u64> {
+        None
     }
 }
 

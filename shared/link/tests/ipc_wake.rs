@@ -56,14 +56,13 @@ fn exchange(
     let start = monotonic_ns();
     controller.expect_next_at(start + due_after * MS, period * MS);
     start_tx.send(start).unwrap();
-    let received = match controller.wait_latest(timeout).unwrap() {
-        Received::Sample(s, 0) => {
+    let (received, found_by) = match controller.wait_latest(timeout).unwrap() {
+        Received::Sample(s, found) if found.skipped == 0 => {
             assert_eq!(s.sequence, 0);
-            monotonic_ns() - start
+            (monotonic_ns() - start, found.by)
         }
         other => panic!("{tag}: expected the sample, got {other:?}"),
     };
-    let found_by = controller.found_by();
     ready_tx.send(()).unwrap();
     let published = sender.join().unwrap();
     println!(

@@ -1,8 +1,9 @@
 //! The vehicle side of kmpc: everything about the car and the maneuver, no I/O and no solver.
 //!
 //! Data path: [`params`] (the HMMWV parameter set) -> [`tire`] (eq. (8)) -> [`vehicle`]
-//! (eqs. (3)-(7)) -> [`integrate`] (RK4) -> [`scenario`] (Table III and the success check);
-//! [`plan`] is what a controller hands the plant (a zero-order hold of future controls).
+//! (eqs. (3)-(7)) -> [`integrate`] (RK4) -> [`scenario`] (Table III and the success check) ->
+//! [`stepper`] (one maneuver at the plant step, shared by the in-process harness and the plant
+//! process); [`plan`] is what a controller hands the plant (a zero-order hold of future controls).
 #![warn(missing_docs)]
 
 pub mod config_file;
@@ -10,6 +11,7 @@ pub mod integrate;
 pub mod params;
 pub mod plan;
 pub mod scenario;
+pub mod stepper;
 pub mod tire;
 pub mod vehicle;
 

@@ -127,11 +127,20 @@ pub fn service_name(run_id: &str, topic: &str) -> String {
     format!("kmpc/{run_id}/{topic}")
 }
 
+/// How a received sample was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Found {
+    /// Older accepted samples skipped to get to it (0: it was the only one).
+    pub skipped: u64,
+    /// Which part of the wait found it ([`FoundBy::Pending`] without a wait).
+    pub by: FoundBy,
+}
+
 /// What waiting for a sample ended with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Received<T> {
-    /// The newest sample, and how many older ones were skipped to get to it.
-    Sample(T, u64),
+    /// The newest sample, and how it was found.
+    Sample(T, Found),
     /// Nothing arrived within the timeout.
     Timeout,
     /// SIGINT or SIGTERM arrived.
@@ -150,10 +159,6 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     wake: Wake,
     // [`Wake::Hybrid`]: the next wait's approach, spin start and spin end [monotonic ns].
     spin_window: std::cell::Cell<Option<[u64; 3]>>,
-    // Which part of the last successful wait found its sample.
-    found_by: std::cell::Cell<FoundBy>,
-    // When the last published sample was sent, before the notification [monotonic ns].
-    sent_ns: std::cell::Cell<u64>,
     // The publisher of the last received sample: a new one starts a new sequence stream.
     last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
@@ -287,8 +292,6 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             listener,
             wake,
             spin_window: std::cell::Cell::new(None),
-            found_by: std::cell::Cell::new(FoundBy::Pending),
-            sent_ns: std::cell::Cell::new(0),
             last_origin: std::cell::Cell::new(None),
             _out_service: out_service,
             _in_service: in_service,
@@ -297,23 +300,19 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         })
     }
 
-    /// Publishes `sample` and (unless [`Wake::Poll`]) notifies the peer. No allocation of ours; iceoryx2 0.10's
-    /// `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc` for the
-    /// loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs` counts.
-    pub fn publish(&self, sample: Out) -> Result<(), IpcError> {
+    /// Publishes `sample` and (unless [`Wake::Poll`]) notifies the peer; returns when the sample
+    /// was sent, before the notification (monotonic clock) [ns]. No allocation of ours; iceoryx2
+    /// 0.10's `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc`
+    /// for the loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs`
+    /// counts.
+    pub fn publish(&self, sample: Out) -> Result<u64, IpcError> {
         let slot = self.take_slot()?;
         slot.write_payload(sample).send().map_err(IpcError::Send)?;
-        self.sent_ns.set(monotonic_ns());
+        let sent_ns = monotonic_ns();
         if self.wake != Wake::Poll {
             self.notifier.notify().map_err(IpcError::Notify)?;
         }
-        Ok(())
-    }
-
-    /// When the last [`Endpoint::publish`] had sent its sample, before it notified the peer
-    /// (monotonic clock) [ns]; 0 before the first.
-    pub fn last_sent_ns(&self) -> u64 {
-        self.sent_ns.get()
+        Ok(sent_ns)
     }
 
     /// Loans the slot of the next publication now, off its critical path ([`Endpoint::publish`]
@@ -335,19 +334,19 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     }
 
     /// The newest pending sample and how many older pending ones it skipped, without waiting.
-    pub fn try_receive_latest(&self) -> Result<Option<(In, u64)>, IpcError> {
+    pub fn try_receive_latest(&self) -> Result<Option<(In, Found)>, IpcError> {
         self.try_receive_accepted(&mut |_, _| true)
     }
 
     /// Offers every pending sample, oldest first, to `accept` (the receiver's validation, which
     /// counts what it rejects) and returns the newest accepted one with the number of older
-    /// accepted ones it skipped; without waiting. `accept`'s second argument is true for the
-    /// first sample of a new publisher (a restarted peer: its sequence numbers start again).
-    /// Allocation-free.
+    /// accepted ones it skipped ([`FoundBy::Pending`]); without waiting. `accept`'s second
+    /// argument is true for the first sample of a new publisher (a restarted peer: its sequence
+    /// numbers start again). Allocation-free.
     pub fn try_receive_accepted(
         &self,
         accept: &mut impl FnMut(&In, bool) -> bool,
-    ) -> Result<Option<(In, u64)>, IpcError> {
+    ) -> Result<Option<(In, Found)>, IpcError> {
         let mut latest = None;
         let mut skipped = 0u64;
         while let Some(sample) = self.subscriber.receive().map_err(IpcError::Receive)? {
@@ -362,7 +361,8 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             }
             latest = Some(s);
         }
-        Ok(latest.map(|s| (s, skipped)))
+        let by = FoundBy::Pending;
+        Ok(latest.map(|s| (s, Found { skipped, by })))
     }
 
     /// Re-reads who is connected to both services and their events, so a restarted peer's new

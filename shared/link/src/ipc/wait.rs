@@ -1,6 +1,6 @@
 //! How a receiver waits for the next sample: [`Wake`] and [`Endpoint::wait_accepted`].
 
-use super::{Endpoint, IpcError, Received};
+use super::{Endpoint, Found, IpcError, Received};
 use crate::rt::{monotonic_ns, sleep_until_ns, termination_requested};
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
@@ -59,13 +59,14 @@ pub const HYBRID_APPROACH_STEP: Duration = Duration::from_micros(200);
 /// event again (a late sample still wakes it).
 pub const HYBRID_SPIN_AFTER: Duration = Duration::from_millis(1);
 
-/// Which part of a wait found the sample it returned ([`Endpoint::found_by`]): the diagnosis of
+/// Which part of a wait found the sample it returned ([`Found::by`]): the diagnosis of
 /// a slow one-way latency (a sample found by a spin was late before it was seen; one found by
 /// the event paid a wake-up).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FoundBy {
     /// It was already pending when the wait began.
+    #[default]
     Pending,
     /// A spin on the subscriber ([`Wake::Poll`], or inside the [`Wake::Hybrid`] window).
     Spin,
@@ -136,7 +137,8 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             .set(Some([approach, spin, due_ns + part(HYBRID_SPIN_AFTER)]));
     }
 
-    /// Waits up to `timeout` for a sample and returns the newest one. With [`Wake::Event`] it
+    /// Waits up to `timeout` for a sample and returns the newest one, with how it was found
+    /// ([`Found`]: the older ones skipped, the part of the wait that found it). With [`Wake::Event`] it
     /// sleeps on the peer's notifications; the event is level-triggered, so its pending
     /// notifications are drained before it sleeps, with one more look at the subscriber after
     /// the drain, and a sample that arrives meanwhile still wakes the next wait. With [`Wake::Poll`] it spins on the subscriber; with
@@ -172,10 +174,10 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
                 interruptible(self.listener.try_wait(|_| {}))?;
                 found = self.try_receive_accepted(accept)?;
             }
-            if let Some((sample, skipped)) = found {
+            if let Some((sample, Found { skipped, .. })) = found {
                 self.spin_window.set(None);
-                self.found_by.set(found_by);
-                return Ok(Received::Sample(sample, skipped));
+                let by = found_by;
+                return Ok(Received::Sample(sample, Found { skipped, by }));
             }
             let now = monotonic_ns();
             if now >= deadline {
@@ -221,10 +223,5 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         {
             std::hint::spin_loop();
         }
-    }
-
-    /// Which part of the last wait that returned a sample found it.
-    pub fn found_by(&self) -> FoundBy {
-        self.found_by.get()
     }
 }

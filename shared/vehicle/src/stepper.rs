@@ -1,0 +1,245 @@
+//! One double lane change stepped at the plant step: the scenario's initial state, RK4 at the
+//! plant step (1 ms by default) under a zero-order hold of the plan in force, an update step
+//! every T_update (where a controller answers the current state with a new plan), the success
+//! check after every step and the time-limit verdict.
+//!
+//! The in-process harness (`kmpc_controller::closed_loop`) and the plant loop of the process pair
+//! (`kmpc_plant::pair`) both fly a maneuver with this one stepper, so the order of operations is
+//! written once. Per plant step k (t = k plant_dt):
+//!
+//! 1. at an update step ([`ManeuverStepper::is_update_step`]) the caller hands the state (and the
+//!    control in force) to a controller and adopts the plan it returns
+//!    ([`ManeuverStepper::adopt`]) whenever that plan takes effect;
+//! 2. [`ManeuverStepper::apply`] sets u(t) = plan.control_at(t) (zero-order hold) and checks the
+//!    state at t; a decided verdict ends the maneuver;
+//! 3. [`ManeuverStepper::advance`] integrates one step; past the last step the time limit decides.
+//!
+//! Update steps are counted in plant steps, not in prediction steps: T_update need not be a
+//! multiple of the plan's step dt (issue #16: T_update = 0.02 or 0.05 s with dt = 0.1 s; the plan
+//! is indexed by plant time, so its first move holds for T_update and then the next solve's plan
+//! replaces it). Allocation-free.
+
+use crate::integrate::rk4_step;
+use crate::plan::Plan;
+use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
+use crate::vehicle::{Control, State, Vehicle};
+
+/// When new plans are due: every `period` plant steps from step 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UpdateSchedule {
+    period: usize,
+}
+
+impl UpdateSchedule {
+    /// A new plan every `t_update`, rounded to whole plant steps of `plant_dt` (at least one).
+    /// T_update is independent of the plan's prediction step.
+    pub fn new(t_update: f64, plant_dt: f64) -> Self {
+        Self {
+            period: (t_update / plant_dt).round().max(1.0) as usize,
+        }
+    }
+
+    /// Plant steps per control period.
+    pub fn period(&self) -> usize {
+        self.period
+    }
+
+    /// True when plant step `step` starts a control period.
+    pub fn is_update_step(&self, step: usize) -> bool {
+        step.is_multiple_of(self.period)
+    }
+
+    /// Update steps among plant steps `0..=last_step`, plus one of margin (a bound for
+    /// preallocation).
+    pub fn max_updates(&self, last_step: usize) -> usize {
+        last_step / self.period + 2
+    }
+}
+
+/// A maneuver in progress: its vehicle, scenario point, success check, step, state, the plan in
+/// force and the control it gave. `Clone`, no heap.
+#[derive(Debug, Clone)]
+pub struct ManeuverStepper {
+    vehicle: Vehicle,
+    point: [f64; 2],
+    checker: SuccessChecker,
+    time_limit: f64,
+    plant_dt: f64,
+    schedule: UpdateSchedule,
+    max_steps: usize,
+    step: usize,
+    xi: State,
+    u: Control,
+    plan: Plan,
+}
+
+impl ManeuverStepper {
+    /// The maneuver `scenario` on `vehicle`, integrated at `plant_dt`, with a new plan every
+    /// `t_update` ([`UpdateSchedule::new`]); it starts at the scenario's initial state under the
+    /// initial plan ([`ManeuverStepper::initial_plan`]).
+    pub fn new(
+        vehicle: Vehicle,
+        scenario: &DoubleLaneChange,
+        plant_dt: f64,
+        t_update: f64,
+    ) -> Self {
+        Self {
+            vehicle,
+            point: [scenario.l_obs1, scenario.u0],
+            checker: scenario.checker(),
+            time_limit: scenario.config.time_limit,
+            plant_dt,
+            schedule: UpdateSchedule::new(t_update, plant_dt),
+            max_steps: (scenario.config.time_limit / plant_dt).ceil() as usize + 1,
+            step: 0,
+            xi: scenario.initial_state(),
+            u: Control::zeros(),
+            plan: Self::initial_plan(t_update),
+        }
+    }
+
+    /// The plan in force before the first answer: zero controls from t = 0, one control period
+    /// long (a controller starts every maneuver from it too).
+    pub fn initial_plan(t_update: f64) -> Plan {
+        Plan::constant(0.0, t_update, Control::zeros())
+    }
+
+    /// The scenario point `[L_OBS1 [m], U0 [m/s]]`.
+    pub fn scenario_point(&self) -> [f64; 2] {
+        self.point
+    }
+
+    /// Plant steps so far.
+    pub fn step(&self) -> usize {
+        self.step
+    }
+
+    /// Plant time [s]: step x plant step.
+    pub fn t(&self) -> f64 {
+        self.step as f64 * self.plant_dt
+    }
+
+    /// Plant step [s].
+    pub fn plant_dt(&self) -> f64 {
+        self.plant_dt
+    }
+
+    /// When new plans are due.
+    pub fn schedule(&self) -> UpdateSchedule {
+        self.schedule
+    }
+
+    /// Plant steps per control period.
+    pub fn steps_per_update(&self) -> usize {
+        self.schedule.period()
+    }
+
+    /// Last step index the maneuver can reach before the time-limit verdict.
+    pub fn max_steps(&self) -> usize {
+        self.max_steps
+    }
+
+    /// Control periods the maneuver can have at most (an upper bound for preallocation).
+    pub fn max_updates(&self) -> usize {
+        self.schedule.max_updates(self.max_steps)
+    }
+
+    /// True at the start of a control period: the state is answered with a new plan.
+    pub fn is_update_step(&self) -> bool {
+        self.schedule.is_update_step(self.step)
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &State {
+        &self.xi
+    }
+
+    /// The control in force (set by the last [`ManeuverStepper::apply`]; zero at the start).
+    pub fn control(&self) -> &Control {
+        &self.u
+    }
+
+    /// The plan in force.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Makes `plan` the plan in force from the current step on.
+    pub fn adopt(&mut self, plan: Plan) {
+        self.plan = plan;
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
+    }
+
+    /// Sets the control of the current step from the plan in force (zero-order hold,
+    /// `plan.control_at(t)`) and checks the current state; returns the verdict once decided.
+    pub fn apply(&mut self) -> Option<Verdict> {
+        self.apply_control(self.plan.control_at(self.t()))
+    }
+
+    /// Sets the control `u` for the current step (the plant watchdog's fallback) and checks the
+    /// current state, as [`ManeuverStepper::apply`] does.
+    pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
+        self.u = u;
+        self.checker.observe(self.t(), &self.xi)
+    }
+
+    /// Integrates one plant step with the control in force. Returns the time-limit verdict when
+    /// the last step was integrated without a decision (the maneuver is then over).
+    pub fn advance(&mut self) -> Option<Verdict> {
+        self.xi = rk4_step(&self.vehicle, &self.xi, &self.u, self.plant_dt);
+        self.step += 1;
+        if self.step > self.max_steps {
+            let t = self.step as f64 * self.plant_dt;
+            return Some(
+                self.checker
+                    .observe(t.max(self.time_limit), &self.xi)
+                    .expect("the time limit decides"),
+            );
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn update_steps_need_not_be_a_multiple_of_the_prediction_step() {
+        // Issue #16: T_update shorter than the plan's dt = 0.1 s.
+        for (t_update, period) in [(0.1, 100), (0.05, 50), (0.02, 20), (1e-4, 1)] {
+            let s = UpdateSchedule::new(t_update, 1e-3);
+            assert_eq!(s.period(), period, "T_update {t_update}");
+            assert!(s.is_update_step(0) && s.is_update_step(period));
+            assert_eq!(s.is_update_step(1), period == 1);
+        }
+    }
+
+    #[test]
+    fn a_plan_shorter_than_its_step_holds_its_first_move_until_the_next_update() {
+        use crate::params::Params;
+        use crate::tire::TireKind;
+        let scenario = DoubleLaneChange::new(30.0, 22.0);
+        let vehicle = Vehicle::new(Params::hmmwv(), TireKind::Ntf);
+        let mut m = ManeuverStepper::new(vehicle, &scenario, 1e-3, 0.02);
+        let mut plan = Plan::constant(0.0, 0.1, Control::new(0.5, 0.01));
+        plan.len = 2;
+        plan.controls[1] = [-1.0, -0.01];
+        m.adopt(plan);
+        let mut updates = 0;
+        while m.step() < 100 {
+            updates += usize::from(m.is_update_step());
+            assert!(m.apply().is_none());
+            assert_eq!(m.control()[0], 0.5, "the first move holds over its 0.1 s");
+            assert!(m.advance().is_none());
+        }
+        assert_eq!(
+            updates, 5,
+            "five updates of 20 ms within one prediction step"
+        );
+    }
+}
