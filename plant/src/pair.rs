@@ -24,6 +24,13 @@
 //! `crate::sequence` drives them for the soak). Every state sample carries the maneuver's index
 //! and scenario; a plan answering a state of another maneuver is ignored.
 //!
+//! Each step is receive ([`rt::Clock::wait_until_ns`] paces it in real time, then the newest
+//! plan is taken and the watchdog gives the mode; at an update step the state is published and,
+//! in lockstep, its answer awaited), respond (the plan's control or the fallback law, the
+//! success check) and account (the trajectory row), then the maneuver advances. The loop reads
+//! time only from its injected [`rt::Clock`]: a clock that paces runs it in real time, one that
+//! does not ([`LockstepClock`]) in lockstep.
+//!
 //! Steady state: no allocation, no lock, no I/O: trajectory rows and plan events go into
 //! preallocated rings drained by a writer thread; histograms are preallocated.
 

@@ -1,6 +1,10 @@
 //! The process pair end to end: `kmpc-plant` and `kmpc-controller` as two processes over
 //! iceoryx2, in both clocks; lockstep against the in-process harness bit for bit; the deadline
 //! monitor against a deliberately slow controller.
+//!
+//! The plant loop and the harness step the maneuver with the same code
+//! (`kmpc_vehicle::stepper::ManeuverStepper`), so the lockstep comparison tests the transport:
+//! every state reaches the controller, every plan comes back to the step it answers, unchanged.
 
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
 use kmpc_controller::config::MpcConfig;
