@@ -63,6 +63,13 @@ pub struct SolveReport {
     pub heading_slack: f64,
 }
 
+impl SolveReport {
+    /// True when the QP solver stopped at its iteration cap (for NL-MPC: its last subproblem).
+    pub fn hit_iteration_cap(&self) -> bool {
+        self.solver_status == clarabel::solver::SolverStatus::MaxIterations
+    }
+}
+
 /// A controller: computes a plan from a measured state. Implemented by every MPC formulation.
 pub trait Controller {
     /// Short name for reports.

@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-use kmpc_controller::config::MpcConfig;
+use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_controller::mpc::Controller;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
@@ -34,6 +34,10 @@ pub struct BenchArgs {
     /// Scenario points `L:U0` the states come from (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "45:15,30:22,20:30")]
     pub scenarios: Vec<String>,
+    /// QP backends to time every formulation with (comma-separated): `active-set` and
+    /// `clarabel` (the linear MPCs' `solver.backend`; for NL-MPC its subproblems' `sqp.qp_solver`).
+    #[arg(long, value_delimiter = ',', default_value = "active-set,clarabel")]
+    pub backends: Vec<QpBackend>,
     /// Times each state is solved per formulation.
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
@@ -59,6 +63,8 @@ pub struct BenchRow {
     pub method: String,
     /// The paper's name.
     pub label: String,
+    /// The QP backend (`active-set` or `clarabel`).
+    pub backend: String,
     /// Solves timed.
     pub solves: usize,
     /// Mean [ms].
@@ -77,9 +83,14 @@ pub struct BenchRow {
     pub iterations_p50: f64,
     /// Most interior-point iterations of one solve.
     pub iterations_max: f64,
+    /// Mean iterations of the same solves started cold (no warm start; equal to the mean above
+    /// for a solver without one).
+    pub iterations_cold_mean: f64,
+    /// Solves that hit the iteration cap.
+    pub cap_hits: usize,
     /// Solves without a usable solution.
     pub failed: usize,
-    /// Median relative to the first formulation's median.
+    /// Median relative to the first row's median.
     pub p50_ratio: f64,
 }
 
@@ -87,16 +98,18 @@ pub struct BenchRow {
 struct Timed {
     times: Vec<f64>,
     iterations: Vec<f64>,
+    cap_hits: usize,
     failed: usize,
 }
 
 impl BenchRow {
     /// The statistics of `timed` for `method` (the ratio is filled in later).
-    fn new(method: &Formulation, timed: &Timed) -> Self {
+    fn new(method: &Formulation, backend: QpBackend, timed: &Timed, cold: &Timed) -> Self {
         let (times, iterations) = (&timed.times, &timed.iterations);
         Self {
             method: method.name().to_string(),
             label: method.label(),
+            backend: backend.name().to_string(),
             solves: times.len(),
             mean_ms: mean(times),
             p50_ms: quantile(times, 0.5),
@@ -106,6 +119,8 @@ impl BenchRow {
             iterations_mean: mean(iterations),
             iterations_p50: quantile(iterations, 0.5),
             iterations_max: quantile(iterations, 1.0),
+            iterations_cold_mean: mean(&cold.iterations),
+            cap_hits: timed.cap_hits,
             failed: timed.failed,
             p50_ratio: 0.0,
         }
@@ -126,6 +141,7 @@ fn time_method(
     let mut timed = Timed {
         times: Vec::with_capacity(states.len() * repeats),
         iterations: Vec::with_capacity(states.len() * repeats),
+        cap_hits: 0,
         failed: 0,
     };
     let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
@@ -140,10 +156,21 @@ fn time_method(
             timed.times.push(report.solve_time * 1e3);
             timed.iterations.push(f64::from(report.iterations));
             timed.failed += usize::from(!report.status.has_plan());
+            timed.cap_hits += usize::from(report.hit_iteration_cap());
             bar.inc(1);
         }
     }
     timed
+}
+
+/// `config` with every QP on `backend` (the linear MPCs' and NL-MPC's subproblems), warm-started
+/// or not.
+fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> MpcConfig {
+    let mut c = *config;
+    c.solver.backend = backend;
+    c.sqp.qp_solver = backend;
+    c.active_set.warm_start = warm_start;
+    c
 }
 
 /// One benchmark state: the scenario it came from, the time, the state and the control in force.
@@ -208,7 +235,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 .map(|p| (scenario, p.t, p.state, p.control)),
         );
     }
-    let total = (args.controller.methods.len() * states.len() * args.repeats) as u64;
+    if args.backends.is_empty() {
+        bail!("--backends: name at least one of active-set, clarabel");
+    }
+    let runs = args.controller.methods.len() * args.backends.len();
+    let total = (runs * states.len() * (args.repeats + 1)) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solves {msg}")
@@ -217,12 +248,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let watch = MachineWatch::start();
     let mut rows: Vec<BenchRow> = Vec::new();
     for method in &args.controller.methods {
-        bar.set_message(method.label());
         let prepared = method
             .prepare()
             .with_context(|| format!("method `{method}`"))?;
-        let timed = time_method(&prepared, &config, &params, &states, args.repeats, &bar);
-        rows.push(BenchRow::new(method, &timed));
+        for &backend in &args.backends {
+            bar.set_message(format!("{} on {backend}", method.label()));
+            let on_backend = with_backend(&config, backend, true);
+            let timed = time_method(&prepared, &on_backend, &params, &states, args.repeats, &bar);
+            let cold_config = with_backend(&config, backend, false);
+            let cold = time_method(&prepared, &cold_config, &params, &states, 1, &bar);
+            rows.push(BenchRow::new(method, backend, &timed, &cold));
+        }
     }
     let machine = watch.finish();
     bar.finish_and_clear();
@@ -258,8 +294,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     println!("machine: {machine}");
     for r in &rows {
         println!(
-            "  {:<20} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.2} (max {:>2})  failed {:>3}  p50 x{:.2}",
-            r.label, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.iterations_max, r.failed, r.p50_ratio
+            "  {:<20} {:<10} mean {:>7.3} p50 {:>7.3} p90 {:>7.3} p99 {:>7.3} max {:>7.3} ms  it {:>5.2} (max {:>3}, cold {:>5.2})  cap {:>3}  failed {:>3}  p50 x{:.3}",
+            r.label, r.backend, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.iterations_max, r.iterations_cold_mean, r.cap_hits, r.failed, r.p50_ratio
         );
     }
     Ok(())

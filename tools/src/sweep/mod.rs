@@ -14,7 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{
     run_closed_loop, run_closed_loop_with_budget, ClosedLoopOptions,
 };
-use kmpc_controller::config::MpcConfig;
+use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::params::Params;
@@ -50,6 +50,10 @@ pub struct SweepArgs {
     /// at once). Writes budget-study.csv and budget-study.svg besides the per-run rows.
     #[arg(long, value_delimiter = ',', value_parser = budget::parse_budget_ms)]
     pub budget_ms: Vec<f64>,
+    /// QP backend of every formulation, overriding the configuration: `active-set` or
+    /// `clarabel` (the linear MPCs' `solver.backend`; for NL-MPC its subproblems' `sqp.qp_solver`).
+    #[arg(long)]
+    pub backend: Option<QpBackend>,
     /// Worker threads (one per core by default), each pinned to its own core.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
@@ -137,7 +141,11 @@ struct Sweep<'a> {
 
 /// Runs `kmpc sweep`.
 pub fn run(args: &SweepArgs) -> Result<()> {
-    let (config, params) = args.controller.load()?;
+    let (mut config, params) = args.controller.load()?;
+    if let Some(backend) = args.backend {
+        config.solver.backend = backend;
+        config.sqp.qp_solver = backend;
+    }
     let (n_l, n_u) = parse_resolution(&args.resolution)?;
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
