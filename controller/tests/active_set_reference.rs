@@ -216,3 +216,41 @@ fn ll_mpc_active_set_solves_satisfy_kkt_and_match_clarabel() {
         + compare_on(local_linear, &random_states());
     assert!(checked > 1100, "{checked} states");
 }
+
+/// A plan no solve would produce, to see whether a solve replaced it.
+fn sentinel_plan() -> Plan {
+    Plan::constant(-1.0, 0.1, Control::new(0.123, -0.0456))
+}
+
+#[test]
+fn at_the_iteration_cap_or_the_budget_the_previous_plan_stays() {
+    let params = Params::hmmwv();
+    let states = closed_loop_states();
+    // A state deep in the maneuver, where the working set has several constraints.
+    let (scenario, xi, u) = states
+        .iter()
+        .copied()
+        .find(|(_, xi, _)| xi[X] > 25.0)
+        .unwrap();
+    let mut config = MpcConfig::default();
+    config.solver.backend = QpBackend::ActiveSet;
+    config.active_set.warm_start = false;
+    config.active_set.max_iter = 1;
+    let mut capped = LinearMpc::new(koopman(), &config, &scenario, params.actuator);
+    let mut plan = sentinel_plan();
+    let report = capped.solve(0.0, &xi, &u, &mut plan);
+    assert_eq!(report.status, SolveStatus::Failed, "{report:?}");
+    assert!(report.hit_iteration_cap(), "{report:?}");
+    assert_eq!(plan, sentinel_plan(), "a capped solve must not replace the plan");
+
+    config.active_set.max_iter = 200;
+    let mut budgeted = LinearMpc::new(koopman(), &config, &scenario, params.actuator);
+    budgeted.set_budget(Some(std::time::Duration::from_nanos(1)));
+    let report = budgeted.solve(0.0, &xi, &u, &mut plan);
+    assert_eq!(report.status, SolveStatus::OverBudget, "{report:?}");
+    assert_eq!(plan, sentinel_plan(), "an over-budget solve must not replace the plan");
+    budgeted.set_budget(None);
+    let report = budgeted.solve(0.0, &xi, &u, &mut plan);
+    assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
+    assert_ne!(plan, sentinel_plan());
+}
