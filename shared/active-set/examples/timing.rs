@@ -5,7 +5,6 @@
 //! `taskset -c 1 cargo run -p kmpc-active-set --release --example timing`
 
 #[path = "../tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use std::time::Instant;
@@ -25,30 +24,8 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut qp = common::random_feasible_qp(&mut rng, N, M, 0.0);
-    // dense H: diag spanning 0.002 .. 6e4 plus a rank-8 coupling
-    let b: Vec<f64> = (0..8 * N).map(|_| rng.random_range(-1.0..1.0)).collect();
-    for i in 0..N {
-        for j in 0..N {
-            let s: f64 = (0..8).map(|k| b[k * N + i] * b[k * N + j]).sum();
-            qp.h[i * N + j] = 0.01 * s;
-        }
-        qp.h[i * N + i] += 10f64.powf(rng.random_range(0.002f64.log10()..6e4f64.log10()));
-        qp.lb[i] = -1.5;
-        qp.ub[i] = 1.5;
-    }
-    // rows: |a_i'x| <= c_i with c_i in [2, 6] (some one-sided); the unconstrained minimiser
-    // x_unc ~ U(-SPREAD, SPREAD) leaves a few bounds and rows active
     let spread: f64 = std::env::var("SPREAD").map_or(1.0, |v| v.parse().unwrap());
-    for i in 0..M {
-        let c = rng.random_range(2.0..6.0);
-        qp.bl[i] = if i % 3 == 0 { f64::NEG_INFINITY } else { -c };
-        qp.bu[i] = c;
-    }
-    let x_unc: Vec<f64> = (0..N).map(|_| rng.random_range(-spread..spread)).collect();
-    let f0: Vec<f64> = (0..N)
-        .map(|i| -(0..N).map(|j| qp.h[i * N + j] * x_unc[j]).sum::<f64>())
-        .collect();
+    let (qp, f0) = common::mpc_shaped_qp(&mut rng, N, M, spread);
     let mut cold = Solver::new(N, M, Settings::default()).unwrap();
     let mut warm = Solver::new(N, M, Settings::default()).unwrap();
     for s in [&mut cold, &mut warm] {

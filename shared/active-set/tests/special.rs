@@ -6,7 +6,7 @@ mod common;
 use common::{
     assert_kkt, clarabel, kkt, load, objective, random_feasible_qp, random_spd, solve_cold, Qp, INF,
 };
-use kmpc_active_set::{Settings, Solver, Start, Status};
+use kmpc_active_set::{Active, Settings, Side, Solver, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -245,6 +245,16 @@ fn random_infeasible_combinations() {
         push_row(&mut qp, &a2, -INF, u2);
         push_row(&mut qp, &sum, u1 + u2 + [1.0, 1e-3][case % 2], INF);
         assert_infeasible(&qp, &format!("case {case}"));
+        // a warm start of every row at a random side cannot hide the infeasibility
+        let ws: Vec<Active> = (0..qp.m)
+            .map(|r| Active::row(r, [Side::Lower, Side::Upper][rng.random_range(0..2)]))
+            .collect();
+        let mut s = load(&qp, Settings::default());
+        assert_eq!(
+            s.solve(Start::Given(&ws)).unwrap(),
+            Status::PrimalInfeasible,
+            "warm case {case}"
+        );
     }
 }
 

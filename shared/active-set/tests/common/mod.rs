@@ -97,6 +97,35 @@ pub fn random_feasible_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, f_scale: f64
     }
 }
 
+/// A condensed-MPC-shaped QP: dense `H` with diagonal spanning `0.002 .. 6e4` (log-uniform)
+/// plus a rank-8 coupling, all bounds `|x_i| <= 1.5`, rows `|a_i'x| <= c_i` (`c_i` in `[2, 6]`,
+/// every third one-sided), and `f = -H x_unc` with `x_unc ~ U(-spread, spread)`; `spread = 1`
+/// leaves about 10 constraints active at `n = 62`, `m = 150`. Returns the QP and its `f`.
+pub fn mpc_shaped_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, spread: f64) -> (Qp, Vec<f64>) {
+    let mut qp = random_feasible_qp(rng, n, m, 0.0);
+    let b: Vec<f64> = (0..8 * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    for i in 0..n {
+        for j in 0..n {
+            let s: f64 = (0..8).map(|k| b[k * n + i] * b[k * n + j]).sum();
+            qp.h[i * n + j] = 0.01 * s;
+        }
+        qp.h[i * n + i] += 10f64.powf(rng.random_range(0.002f64.log10()..6e4f64.log10()));
+        qp.lb[i] = -1.5;
+        qp.ub[i] = 1.5;
+    }
+    for i in 0..m {
+        let c = rng.random_range(2.0..6.0);
+        qp.bl[i] = if i % 3 == 0 { -INF } else { -c };
+        qp.bu[i] = c;
+    }
+    let x_unc: Vec<f64> = (0..n).map(|_| rng.random_range(-spread..spread)).collect();
+    qp.f = (0..n)
+        .map(|i| -(0..n).map(|j| qp.h[i * n + j] * x_unc[j]).sum::<f64>())
+        .collect();
+    let f = qp.f.clone();
+    (qp, f)
+}
+
 /// A solver loaded with `qp`.
 pub fn load(qp: &Qp, settings: Settings) -> Solver {
     let mut s = Solver::new(qp.n, qp.m, settings).unwrap();
