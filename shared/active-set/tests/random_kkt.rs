@@ -9,13 +9,22 @@ use kmpc_active_set::{Settings, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Number of random cases and the seed: `KMPC_AS_CASES`, `KMPC_AS_SEED` (defaults 400 and 1) for
+/// longer soak runs.
+fn cases_and_seed() -> (usize, u64) {
+    let var =
+        |name: &str, default: u64| std::env::var(name).map_or(default, |v| v.parse().unwrap());
+    (var("KMPC_AS_CASES", 400) as usize, var("KMPC_AS_SEED", 1))
+}
+
 #[test]
 fn kkt_holds_on_random_feasible_problems() {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    for case in 0..400 {
+    let (cases, seed) = cases_and_seed();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for case in 0..cases {
         let n = rng.random_range(1..=80);
         let m = rng.random_range(0..=200);
-        let f_scale = [0.1, 3.0, 30.0][case % 3];
+        let f_scale = [0.1, 3.0, 30.0, 1000.0][case % 4];
         let qp = random_feasible_qp(&mut rng, n, m, f_scale);
         let mut s = load(&qp, Settings::default());
         let status = s.solve(Start::Cold).unwrap();
@@ -31,8 +40,9 @@ fn kkt_holds_on_random_feasible_problems() {
 
 #[test]
 fn objective_agrees_with_clarabel() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2);
-    for case in 0..120 {
+    let (cases, seed) = cases_and_seed();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+    for case in 0..cases.div_ceil(3) {
         let n = rng.random_range(1..=60);
         let m = rng.random_range(0..=120);
         let qp = random_feasible_qp(&mut rng, n, m, 10.0);
