@@ -24,7 +24,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let spread: f64 = std::env::var("SPREAD").map_or(1.0, |v| v.parse().unwrap());
+    let spread: f64 = std::env::var("SPREAD").map_or(0.8, |v| v.parse().unwrap());
     let (qp, f0) = common::mpc_shaped_qp(&mut rng, N, M, spread);
     let mut cold = Solver::new(N, M, Settings::default()).unwrap();
     let mut warm = Solver::new(N, M, Settings::default()).unwrap();

@@ -96,6 +96,11 @@ impl Solver {
     /// Builds the starting working set with zero multipliers: every equality first, then the
     /// warm-start entries that are finite-sided, new and linearly independent.
     fn init_working_set(&mut self, start: Start<'_>) {
+        if start == Start::Previous && self.rows_current {
+            self.reuse_working_set();
+            return;
+        }
+        self.rows_current = true; // the rows built below are the current data's
         if let Start::Previous = start {
             self.start.clear();
             self.start.extend_from_slice(&self.w_id); // capacity n: no allocation
@@ -106,16 +111,7 @@ impl Solver {
         }
         self.w_id.clear();
         self.ldl.clear();
-        for i in 0..self.n {
-            if self.lb[i] == self.ub[i] {
-                self.try_push(Active::bound(i, Side::Equal));
-            }
-        }
-        for i in 0..self.m {
-            if self.bl[i] == self.bu[i] {
-                self.try_push(Active::row(i, Side::Equal));
-            }
-        }
+        self.push_missing_equalities();
         match start {
             Start::Cold => {}
             Start::Previous => {
@@ -129,6 +125,51 @@ impl Solver {
                 for &e in list {
                     self.try_push_warm(e);
                 }
+            }
+        }
+    }
+
+    /// `Start::Previous` with `H` and `A` unchanged: keeps the rows `m_k` and the LDL' factor,
+    /// drops (downdates) entries whose side became infinite, re-reads the side of entries that
+    /// became or stopped being equalities, refreshes `d_k = a_k'x_unc - b_k`, zeroes the
+    /// multipliers and adds the equalities not yet in.
+    fn reuse_working_set(&mut self) {
+        let mut k = 0;
+        while k < self.w_id.len() {
+            let e = self.w_id[k];
+            let (l, u) = self.sides(e.id);
+            let side = match e.side {
+                _ if l == u => Some(Side::Equal),
+                Side::Lower if l.is_finite() => Some(Side::Lower),
+                Side::Upper if u.is_finite() => Some(Side::Upper),
+                _ => None, // an infinite side, or a former equality whose sides now differ
+            };
+            match side {
+                Some(side) => {
+                    self.w_id[k].side = side;
+                    let e = self.w_id[k];
+                    self.w_d[k] = self.row_dot(e.id, &self.x_unc) - self.side_value(e);
+                    self.lam[k] = 0.0;
+                    k += 1;
+                }
+                None => self.remove_entry(k),
+            }
+        }
+        self.next_generation();
+        self.push_missing_equalities();
+    }
+
+    /// Appends every equality (`lb_i == ub_i`, `bl_i == bu_i`) not yet in the working set that is
+    /// linearly independent of it.
+    fn push_missing_equalities(&mut self) {
+        for i in 0..self.n {
+            if self.lb[i] == self.ub[i] && !self.in_w[i] {
+                self.try_push(Active::bound(i, Side::Equal));
+            }
+        }
+        for i in 0..self.m {
+            if self.bl[i] == self.bu[i] && !self.in_w[self.n + i] {
+                self.try_push(Active::row(i, Side::Equal));
             }
         }
     }

@@ -25,6 +25,10 @@ pub struct Solver {
     /// Upper-triangular factor `R` of `H + eps I = R'R` (row-major, stride n).
     pub(crate) r: Vec<f64>,
     pub(crate) has_factor: bool,
+    /// The working set's rows `m_k` and its LDL' factor match the current `H` and `A`, so a
+    /// `Start::Previous` solve keeps them instead of rebuilding (cleared by `set_hessian*`,
+    /// `set_rows`).
+    pub(crate) rows_current: bool,
     pub(crate) f: Vec<f64>,
     pub(crate) lb: Vec<f64>,
     pub(crate) ub: Vec<f64>,
@@ -151,6 +155,7 @@ impl Solver {
             settings,
             r: vec![0.0; n * n],
             has_factor: false,
+            rows_current: false,
             f: vec![0.0; n],
             lb: vec![f64::NEG_INFINITY; n],
             ub: vec![f64::INFINITY; n],
@@ -222,6 +227,7 @@ impl Solver {
         check_len("H", h, self.n * self.n)?;
         check_finite("H", h)?;
         self.has_factor = false;
+        self.rows_current = false;
         self.status = Status::Unsolved;
         self.r.copy_from_slice(h);
         cholesky::factorize(&mut self.r, self.n, self.settings.proximal_eps)
@@ -254,6 +260,7 @@ impl Solver {
             }
         }
         self.status = Status::Unsolved;
+        self.rows_current = false;
         for i in 0..n {
             self.r[i * n..i * n + i].fill(0.0);
             self.r[i * n + i..(i + 1) * n].copy_from_slice(&r[i * n + i..(i + 1) * n]);
@@ -290,6 +297,7 @@ impl Solver {
         check_finite("A", a)?;
         self.set_row_sides(bl, bu)?;
         self.a.copy_from_slice(a);
+        self.rows_current = false;
         let n = self.n;
         for (i, norm) in self.row_norm.iter_mut().enumerate() {
             let s: f64 = self.a[i * n..(i + 1) * n].iter().map(|v| v * v).sum();

@@ -222,3 +222,56 @@ fn proximal_iteration_cap_is_reported() {
     assert_eq!(s.solve(Start::Cold).unwrap(), Status::MaxIterations);
     assert_eq!(s.proximal_iterations(), 2);
 }
+
+/// `Start::Previous` with unchanged `H` and `A` keeps the working set's rows; sides that become
+/// infinite, equalities that appear or disappear, and a changed `A` must all still give the cold
+/// solution.
+#[test]
+fn previous_working_set_survives_side_changes_and_new_rows() {
+    let mut rng = ChaCha8Rng::seed_from_u64(27);
+    for case in 0..40 {
+        let (n, m) = (rng.random_range(3..30), rng.random_range(1..60));
+        let mut qp = random_feasible_qp(&mut rng, n, m, 10.0);
+        let mut warm = load(&qp, Settings::default());
+        warm.solve(Start::Cold).unwrap();
+        for step in 0..8 {
+            let ws: Vec<Active> = warm.working_set().to_vec();
+            // change the sides of some working-set entries
+            for e in ws.iter().take(3) {
+                let (lo, up) = match e.id {
+                    kmpc_active_set::ConstraintId::Bound(i) => (&mut qp.lb[i], &mut qp.ub[i]),
+                    kmpc_active_set::ConstraintId::Row(i) => (&mut qp.bl[i], &mut qp.bu[i]),
+                };
+                match (step + case) % 4 {
+                    0 => (*lo, *up) = (f64::NEG_INFINITY, f64::INFINITY), // side becomes infinite
+                    1 if lo.is_finite() && up.is_finite() => *up = *lo + 0.5 * (*up - *lo).min(1.0), // tightens
+                    2 if lo.is_finite() => *up = *lo, // becomes an equality
+                    3 if *lo == *up => *up = *lo + 0.3, // an equality opens
+                    _ => {}
+                }
+                if !lo.is_finite() && !up.is_finite() && step % 2 == 0 {
+                    *lo = -1e3; // keep the problem bounded in a few coordinates
+                }
+            }
+            if step == 5 {
+                for v in qp.a.iter_mut() {
+                    *v *= 1.0 + 0.01 * rng.random_range(-1.0..1.0); // A changes: rebuild path
+                }
+            }
+            warm.set_bounds(&qp.lb, &qp.ub).unwrap();
+            warm.set_rows(&qp.a, &qp.bl, &qp.bu).unwrap();
+            let mut cold = load(&qp, Settings::default());
+            let sc = cold.solve(Start::Cold).unwrap();
+            let sw = warm.solve(Start::Previous).unwrap();
+            assert_eq!(sc, sw, "case {case} step {step}");
+            if sc == Status::Solved {
+                assert_kkt(&qp, &warm, &format!("case {case} step {step}"));
+                let (ow, oc) = (warm.objective(), cold.objective());
+                assert!(
+                    (ow - oc).abs() <= 1e-9 * (1.0 + oc.abs()),
+                    "case {case} step {step}"
+                );
+            }
+        }
+    }
+}

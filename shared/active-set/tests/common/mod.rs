@@ -99,7 +99,7 @@ pub fn random_feasible_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, f_scale: f64
 
 /// A condensed-MPC-shaped QP: dense `H` with diagonal spanning `0.002 .. 6e4` (log-uniform)
 /// plus a rank-8 coupling, all bounds `|x_i| <= 1.5`, rows `|a_i'x| <= c_i` (`c_i` in `[2, 6]`,
-/// every third one-sided), and `f = -H x_unc` with `x_unc ~ U(-spread, spread)`; `spread = 1`
+/// every third one-sided), and `f = -H x_unc` with `x_unc ~ U(-spread, spread)`; `spread = 0.8`
 /// leaves about 10 constraints active at `n = 62`, `m = 150`. Returns the QP and its `f`.
 pub fn mpc_shaped_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, spread: f64) -> (Qp, Vec<f64>) {
     let mut qp = random_feasible_qp(rng, n, m, 0.0);
