@@ -57,3 +57,20 @@ fn objective_agrees_with_clarabel() {
         );
     }
 }
+
+#[test]
+fn largest_sizes_solve_and_agree_with_clarabel() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for (case, (n, m)) in [(200, 300), (150, 300), (200, 100)].into_iter().enumerate() {
+        let qp = random_feasible_qp(&mut rng, n, m, [3.0, 30.0, 10.0][case]);
+        let mut s = load(&qp, Settings::default());
+        assert_eq!(s.solve(Start::Cold).unwrap(), Status::Solved, "n={n} m={m}");
+        assert_kkt(&qp, &s, &format!("n={n} m={m}"));
+        let (_, cl_obj) = clarabel(&qp);
+        let obj = s.objective();
+        assert!(
+            (obj - cl_obj).abs() <= 1e-6 * (1.0 + obj.abs()),
+            "n={n} m={m}: {obj} vs {cl_obj}"
+        );
+    }
+}
