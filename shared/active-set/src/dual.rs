@@ -10,7 +10,7 @@
 //! from being amplified by `R^{-1}` when `H` is ill-conditioned.
 //! Each iteration either moves the dual iterate toward `lambda*` and drops the constraint whose
 //! multiplier reaches zero first, or, when `lambda*` is dual feasible, adds the most violated
-//! constraint (measured on `x`). The dual objective never decreases.
+//! constraint (measured on `x`). In exact arithmetic the dual objective never decreases.
 
 use std::time::Instant;
 
