@@ -362,3 +362,53 @@ fn semidefinite_hessian_needs_and_works_with_proximal_iterations() {
     let k = kkt(&qp, s.x(), s.y_bounds(), s.y_rows());
     assert!(k.primal <= 1e-8 && k.stationarity <= 1e-8, "{k:?}");
 }
+
+#[test]
+fn badly_scaled_rows_give_the_same_solution() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for case in 0..30 {
+        let (n, m) = (rng.random_range(2..40), rng.random_range(1..100));
+        let qp = random_feasible_qp(&mut rng, n, m, 10.0);
+        let mut scaled = qp.clone();
+        for r in 0..m {
+            let c = 10f64.powf(rng.random_range(-3.0..3.0));
+            for v in &mut scaled.a[r * n..(r + 1) * n] {
+                *v *= c;
+            }
+            scaled.bl[r] *= c;
+            scaled.bu[r] *= c;
+        }
+        let (a, b) = (
+            solve_cold(&qp, Settings::default()),
+            solve_cold(&scaled, Settings::default()),
+        );
+        let (oa, ob) = (a.objective(), b.objective());
+        assert!(
+            (oa - ob).abs() <= 1e-8 * (1.0 + oa.abs()),
+            "case {case}: {oa} vs {ob}"
+        );
+        let k = kkt(&scaled, b.x(), b.y_bounds(), b.y_rows());
+        assert!(
+            k.stationarity <= 1e-8 && k.dual_sign <= 1e-8 && k.primal <= 1e-8,
+            "case {case}: {k:?}"
+        );
+    }
+}
+
+#[test]
+fn overflow_is_reported_as_a_numerical_error_not_a_solution() {
+    // H = 1e-300 I is positive definite, but x_unc = -f / 1e-300 overflows to infinity.
+    let qp = Qp {
+        n: 2,
+        m: 0,
+        h: vec![1e-300, 0.0, 0.0, 1e-300],
+        f: vec![1e10, -1e10],
+        lb: vec![-INF; 2],
+        ub: vec![INF; 2],
+        a: vec![],
+        bl: vec![],
+        bu: vec![],
+    };
+    let mut s = load(&qp, Settings::default());
+    assert_eq!(s.solve(Start::Cold).unwrap(), Status::NumericalError);
+}
