@@ -49,6 +49,27 @@ impl Solver {
         best
     }
 
+    /// `Solved`, or `Inaccurate` when a set-aside constraint is violated by more than
+    /// `primal_tol` at the final `x`.
+    pub(crate) fn converged_status(&self) -> Status {
+        let tol = self.settings.primal_tol;
+        for flat in 0..self.n + self.m {
+            if self.skip[flat] == self.generation && !self.in_w[flat] {
+                let id = if flat < self.n {
+                    ConstraintId::Bound(flat)
+                } else {
+                    ConstraintId::Row(flat - self.n)
+                };
+                let (l, u) = self.sides(id);
+                let v = self.row_dot(id, &self.x);
+                if (l - v).max(v - u) > tol {
+                    return Status::Inaccurate;
+                }
+            }
+        }
+        Status::Solved
+    }
+
     /// Adds the violated constraint `e` (multiplier sign `sigma`). If it is linearly dependent
     /// on the working set, `m_e = M_W z`, the dual ray `lambda_e = sigma t`,
     /// `lambda_W -= sigma t z` leaves `x` unchanged and raises the dual objective by

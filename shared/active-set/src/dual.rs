@@ -366,7 +366,7 @@ impl Solver {
                 }
             };
             let Some((e, sigma)) = violated else {
-                return Status::Solved;
+                return self.converged_status();
             };
             if let Err(status) = self.add_constraint(e, sigma) {
                 return status;

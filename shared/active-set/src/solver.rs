@@ -357,6 +357,23 @@ impl Solver {
         self.objective
     }
 
+    /// Largest violation `max(lb - x, x - ub, bl - A x, A x - bu, 0)` of any constraint at
+    /// [`Solver::x`] (absolute, in the constraint's units). O(mn); allocates nothing.
+    pub fn max_violation(&self) -> f64 {
+        let n = self.n;
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            worst = worst
+                .max(self.lb[i] - self.x[i])
+                .max(self.x[i] - self.ub[i]);
+        }
+        for i in 0..self.m {
+            let ax = dot(&self.a[i * n..(i + 1) * n], &self.x);
+            worst = worst.max(self.bl[i] - ax).max(ax - self.bu[i]);
+        }
+        worst
+    }
+
     /// Flat index of a constraint in `in_w`: bounds `0..n`, rows `n..n+m`.
     pub(crate) fn flat(&self, id: ConstraintId) -> usize {
         match id {

@@ -67,6 +67,13 @@ pub enum Status {
     MaxIterations = 3,
     /// The time budget or deadline passed; the iterate is not optimal.
     TimeLimit = 4,
+    /// The iteration converged, but a constraint that was set aside as consistent with the
+    /// working set up to rounding (a dependent addition with no blocking multiplier and a
+    /// violation within `primal_tol` scaled by the sides involved) is violated by more than
+    /// `primal_tol` at the final `x`: the working set is (numerically) optimal but `x` is not
+    /// accurate to `primal_tol`. Happens only when `cond(H) cond(A_W)^2` nears `1/eps_mach`;
+    /// [`crate::Solver::max_violation`] says by how much.
+    Inaccurate = 6,
     /// A NaN or infinity appeared in the iterate (a numerical breakdown); the iterate is not
     /// optimal.
     NumericalError = 5,

@@ -298,12 +298,15 @@ fn spread_hessian(rng: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64, rotate: bool
 
 #[test]
 fn ill_conditioned_hessians_with_and_without_proximal_iterations() {
-    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    // soak: KMPC_AS_ILL_CASES, KMPC_AS_SEED
+    let var =
+        |name: &str, default: u64| std::env::var(name).map_or(default, |v| v.parse().unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(15 + var("KMPC_AS_SEED", 0));
     let prox = Settings {
         proximal_eps: 1e-4,
         ..Settings::default()
     };
-    for case in 0..24 {
+    for case in 0..var("KMPC_AS_ILL_CASES", 24) as usize {
         let (n, m) = [(62, 150), (30, 60), (10, 20)][case % 3];
         let (lo, hi) = [(-3.0, 5.0), (-5.0, 5.0), (-2.7, 4.8)][case / 3 % 3];
         let mut qp = random_feasible_qp(&mut rng, n, m, 10.0);
