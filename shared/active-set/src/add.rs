@@ -95,6 +95,14 @@ impl Solver {
                     let Some((k, t)) = self.dependent_ratio(sigma) else {
                         return self.certify_infeasible(e);
                     };
+                    // Cycle guard: e in for k right after k in for e means the two vertices
+                    // each violate the other's constraint only by rounding; set e aside.
+                    let (added, removed) = (self.flat(e.id), self.flat(self.w_id[k].id));
+                    if (removed, added) == self.last_swap {
+                        self.skip[added] = self.generation;
+                        return Ok(());
+                    }
+                    self.last_swap = (added, removed);
                     for j in 0..p {
                         self.lam[j] -= sigma * t * self.z[j];
                     }

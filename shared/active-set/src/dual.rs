@@ -61,6 +61,7 @@ impl Solver {
         self.iterations = 0;
         self.proximal_iterations = 0;
         self.next_generation();
+        self.last_swap = (usize::MAX, usize::MAX);
         self.x_center.fill(0.0);
         self.f_eff.copy_from_slice(&self.f);
         self.compute_x_unc();

@@ -52,6 +52,9 @@ pub struct Solver {
     /// `generation`, releasing them all.
     pub(crate) skip: Vec<u32>,
     pub(crate) generation: u32,
+    /// Last dependent-addition swap `(added, removed)` (flat indices): the reverse swap next
+    /// is a rounding-driven cycle.
+    pub(crate) last_swap: (usize, usize),
     /// Warm-start copy of the working set (for `Start::Previous`).
     pub(crate) start: Vec<Active>,
     /// Scratch: candidate row `m_new`, cross products `g = M_W' m_new`, coefficients `z`.
@@ -172,6 +175,7 @@ impl Solver {
             in_w: vec![false; n + m],
             skip: vec![0; n + m],
             generation: 0,
+            last_swap: (usize::MAX, usize::MAX),
             start: Vec::with_capacity(cap),
             m_new: vec![0.0; n],
             g: vec![0.0; cap],
