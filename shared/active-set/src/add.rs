@@ -133,11 +133,52 @@ impl Solver {
         let v = self.row_dot(e.id, &self.x);
         let violation = (l - v).max(v - u);
         if violation > self.settings.primal_tol * scale {
-            return Err(Status::PrimalInfeasible);
+            return Err(if self.dependence_holds_in_x(e) {
+                Status::PrimalInfeasible
+            } else {
+                Status::NumericalError
+            });
         }
         let flat = self.flat(e.id);
         self.skip[flat] = self.generation;
         Ok(())
+    }
+
+    /// Checks the certificate in the original coordinates: `a_e = sum_k z_k a_k` must hold to
+    /// `1e-6 (|a_e| + sum_k |z_k| |a_k|)` (max norms). A dependence seen only through `R^{-T}`
+    /// (an ill-conditioned `H` squeezing two distinct rows together) fails it.
+    fn dependence_holds_in_x(&mut self, e: Active) -> bool {
+        let n = self.n;
+        let p = self.w_id.len();
+        let max_abs = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        self.dx.fill(0.0);
+        let mut scale = match e.id {
+            ConstraintId::Bound(i) => {
+                self.dx[i] = 1.0;
+                1.0
+            }
+            ConstraintId::Row(i) => {
+                self.dx.copy_from_slice(&self.a[i * n..(i + 1) * n]);
+                max_abs(&self.dx)
+            }
+        };
+        for k in 0..p {
+            let zk = self.z[k];
+            match self.w_id[k].id {
+                ConstraintId::Bound(i) => {
+                    self.dx[i] -= zk;
+                    scale += zk.abs();
+                }
+                ConstraintId::Row(i) => {
+                    let ak = &self.a[i * n..(i + 1) * n];
+                    for (d, a) in self.dx.iter_mut().zip(ak) {
+                        *d -= zk * a;
+                    }
+                    scale += zk.abs() * max_abs(ak);
+                }
+            }
+        }
+        max_abs(&self.dx) <= 1e-6 * scale
     }
 
     /// Ratio test of the dependent addition: inequality `k` blocks when

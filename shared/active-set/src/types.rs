@@ -74,8 +74,9 @@ pub enum Status {
     /// accurate to `primal_tol`. Happens only when `cond(H) cond(A_W)^2` nears `1/eps_mach`;
     /// [`crate::Solver::max_violation`] says by how much.
     Inaccurate = 6,
-    /// A NaN or infinity appeared in the iterate (a numerical breakdown); the iterate is not
-    /// optimal.
+    /// A NaN or infinity appeared in the iterate, or an infeasibility certificate failed its
+    /// check in the original coordinates (a dependence seen only through an ill-conditioned
+    /// factor); the iterate is not optimal.
     NumericalError = 5,
 }
 
