@@ -95,14 +95,20 @@ impl Solver {
                     let Some((k, t)) = self.dependent_ratio(sigma) else {
                         return self.certify_infeasible(e);
                     };
-                    // Cycle guard: e in for k right after k in for e means the two vertices
-                    // each violate the other's constraint only by rounding; set e aside.
-                    let (added, removed) = (self.flat(e.id), self.flat(self.w_id[k].id));
-                    if (removed, added) == self.last_swap {
-                        self.skip[added] = self.generation;
-                        return Ok(());
+                    // Cycle guard: with t > 0 each swap raises the dual objective, so e in for
+                    // k right after k in for e (nothing else changed, both with t > 0) returns
+                    // to the same working set: a rounding-driven cycle between two vertices
+                    // that violate each other's constraint by rounding only; e is set aside.
+                    if t > 0.0 {
+                        let (added, removed) = (self.flat(e.id), self.flat(self.w_id[k].id));
+                        let (a0, r0, c0) = self.last_swap;
+                        if (removed, added, self.changes) == (a0, r0, c0) {
+                            self.skip[added] = self.generation;
+                            return Ok(());
+                        }
+                        // this swap completes after one removal and one push
+                        self.last_swap = (added, removed, self.changes + 2);
                     }
-                    self.last_swap = (added, removed);
                     for j in 0..p {
                         self.lam[j] -= sigma * t * self.z[j];
                     }

@@ -61,7 +61,8 @@ impl Solver {
         self.iterations = 0;
         self.proximal_iterations = 0;
         self.next_generation();
-        self.last_swap = (usize::MAX, usize::MAX);
+        self.last_swap = (usize::MAX, usize::MAX, 0);
+        self.changes = 0;
         self.x_center.fill(0.0);
         self.f_eff.copy_from_slice(&self.f);
         self.compute_x_unc();
@@ -256,6 +257,7 @@ impl Solver {
         self.lam[p] = lam0;
         let flat = self.flat(e.id);
         self.in_w[flat] = true;
+        self.changes += 1;
         self.w_id.push(e);
     }
 
@@ -270,6 +272,7 @@ impl Solver {
         self.w_d.copy_within(k + 1..p, k);
         self.lam.copy_within(k + 1..p, k);
         self.ldl.remove(k);
+        self.changes += 1;
         self.next_generation();
     }
 

@@ -52,9 +52,12 @@ pub struct Solver {
     /// `generation`, releasing them all.
     pub(crate) skip: Vec<u32>,
     pub(crate) generation: u32,
-    /// Last dependent-addition swap `(added, removed)` (flat indices): the reverse swap next
-    /// is a rounding-driven cycle.
-    pub(crate) last_swap: (usize, usize),
+    /// Last dependent-addition swap `(added, removed, changes)` (flat indices, and the value of
+    /// `changes` once that swap completed): the reverse swap with nothing else changed in
+    /// between is a rounding-driven cycle.
+    pub(crate) last_swap: (usize, usize, u64),
+    /// Count of working-set pushes and removals in this solve.
+    pub(crate) changes: u64,
     /// Warm-start copy of the working set (for `Start::Previous`).
     pub(crate) start: Vec<Active>,
     /// Scratch: candidate row `m_new`, cross products `g = M_W' m_new`, coefficients `z`.
@@ -175,7 +178,8 @@ impl Solver {
             in_w: vec![false; n + m],
             skip: vec![0; n + m],
             generation: 0,
-            last_swap: (usize::MAX, usize::MAX),
+            last_swap: (usize::MAX, usize::MAX, 0),
+            changes: 0,
             start: Vec::with_capacity(cap),
             m_new: vec![0.0; n],
             g: vec![0.0; cap],
