@@ -49,6 +49,27 @@ impl Solver {
         best
     }
 
+    /// `Solved`, or `Inaccurate` when a set-aside constraint is violated by more than
+    /// `primal_tol` at the final `x`.
+    pub(crate) fn converged_status(&self) -> Status {
+        let tol = self.settings.primal_tol;
+        for flat in 0..self.n + self.m {
+            if self.skip[flat] == self.generation && !self.in_w[flat] {
+                let id = if flat < self.n {
+                    ConstraintId::Bound(flat)
+                } else {
+                    ConstraintId::Row(flat - self.n)
+                };
+                let (l, u) = self.sides(id);
+                let v = self.row_dot(id, &self.x);
+                if (l - v).max(v - u) > tol {
+                    return Status::Inaccurate;
+                }
+            }
+        }
+        Status::Solved
+    }
+
     /// Adds the violated constraint `e` (multiplier sign `sigma`). If it is linearly dependent
     /// on the working set, `m_e = M_W z`, the dual ray `lambda_e = sigma t`,
     /// `lambda_W -= sigma t z` leaves `x` unchanged and raises the dual objective by
@@ -74,6 +95,20 @@ impl Solver {
                     let Some((k, t)) = self.dependent_ratio(sigma) else {
                         return self.certify_infeasible(e);
                     };
+                    // Cycle guard: with t > 0 each swap raises the dual objective, so e in for
+                    // k right after k in for e (nothing else changed, both with t > 0) returns
+                    // to the same working set: a rounding-driven cycle between two vertices
+                    // that violate each other's constraint by rounding only; e is set aside.
+                    if t > 0.0 {
+                        let (added, removed) = (self.flat(e.id), self.flat(self.w_id[k].id));
+                        let (a0, r0, c0) = self.last_swap;
+                        if (removed, added, self.changes) == (a0, r0, c0) {
+                            self.skip[added] = self.generation;
+                            return Ok(());
+                        }
+                        // this swap completes after one removal and one push
+                        self.last_swap = (added, removed, self.changes + 2);
+                    }
                     for j in 0..p {
                         self.lam[j] -= sigma * t * self.z[j];
                     }
@@ -104,11 +139,52 @@ impl Solver {
         let v = self.row_dot(e.id, &self.x);
         let violation = (l - v).max(v - u);
         if violation > self.settings.primal_tol * scale {
-            return Err(Status::PrimalInfeasible);
+            return Err(if self.dependence_holds_in_x(e) {
+                Status::PrimalInfeasible
+            } else {
+                Status::NumericalError
+            });
         }
         let flat = self.flat(e.id);
         self.skip[flat] = self.generation;
         Ok(())
+    }
+
+    /// Checks the certificate in the original coordinates: `a_e = sum_k z_k a_k` must hold to
+    /// `1e-6 (|a_e| + sum_k |z_k| |a_k|)` (max norms). A dependence seen only through `R^{-T}`
+    /// (an ill-conditioned `H` squeezing two distinct rows together) fails it.
+    fn dependence_holds_in_x(&mut self, e: Active) -> bool {
+        let n = self.n;
+        let p = self.w_id.len();
+        let max_abs = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        self.dx.fill(0.0);
+        let mut scale = match e.id {
+            ConstraintId::Bound(i) => {
+                self.dx[i] = 1.0;
+                1.0
+            }
+            ConstraintId::Row(i) => {
+                self.dx.copy_from_slice(&self.a[i * n..(i + 1) * n]);
+                max_abs(&self.dx)
+            }
+        };
+        for k in 0..p {
+            let zk = self.z[k];
+            match self.w_id[k].id {
+                ConstraintId::Bound(i) => {
+                    self.dx[i] -= zk;
+                    scale += zk.abs();
+                }
+                ConstraintId::Row(i) => {
+                    let ak = &self.a[i * n..(i + 1) * n];
+                    for (d, a) in self.dx.iter_mut().zip(ak) {
+                        *d -= zk * a;
+                    }
+                    scale += zk.abs() * max_abs(ak);
+                }
+            }
+        }
+        max_abs(&self.dx) <= 1e-6 * scale
     }
 
     /// Ratio test of the dependent addition: inequality `k` blocks when

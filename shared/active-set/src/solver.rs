@@ -25,6 +25,10 @@ pub struct Solver {
     /// Upper-triangular factor `R` of `H + eps I = R'R` (row-major, stride n).
     pub(crate) r: Vec<f64>,
     pub(crate) has_factor: bool,
+    /// The working set's rows `m_k` and its LDL' factor match the current `H` and `A`, so a
+    /// `Start::Previous` solve keeps them instead of rebuilding (cleared by `set_hessian*`,
+    /// `set_rows`).
+    pub(crate) rows_current: bool,
     pub(crate) f: Vec<f64>,
     pub(crate) lb: Vec<f64>,
     pub(crate) ub: Vec<f64>,
@@ -48,6 +52,12 @@ pub struct Solver {
     /// `generation`, releasing them all.
     pub(crate) skip: Vec<u32>,
     pub(crate) generation: u32,
+    /// Last dependent-addition swap `(added, removed, changes)` (flat indices, and the value of
+    /// `changes` once that swap completed): the reverse swap with nothing else changed in
+    /// between is a rounding-driven cycle.
+    pub(crate) last_swap: (usize, usize, u64),
+    /// Count of working-set pushes and removals in this solve.
+    pub(crate) changes: u64,
     /// Warm-start copy of the working set (for `Start::Previous`).
     pub(crate) start: Vec<Active>,
     /// Scratch: candidate row `m_new`, cross products `g = M_W' m_new`, coefficients `z`.
@@ -151,6 +161,7 @@ impl Solver {
             settings,
             r: vec![0.0; n * n],
             has_factor: false,
+            rows_current: false,
             f: vec![0.0; n],
             lb: vec![f64::NEG_INFINITY; n],
             ub: vec![f64::INFINITY; n],
@@ -167,6 +178,8 @@ impl Solver {
             in_w: vec![false; n + m],
             skip: vec![0; n + m],
             generation: 0,
+            last_swap: (usize::MAX, usize::MAX, 0),
+            changes: 0,
             start: Vec::with_capacity(cap),
             m_new: vec![0.0; n],
             g: vec![0.0; cap],
@@ -222,6 +235,7 @@ impl Solver {
         check_len("H", h, self.n * self.n)?;
         check_finite("H", h)?;
         self.has_factor = false;
+        self.rows_current = false;
         self.status = Status::Unsolved;
         self.r.copy_from_slice(h);
         cholesky::factorize(&mut self.r, self.n, self.settings.proximal_eps)
@@ -254,6 +268,7 @@ impl Solver {
             }
         }
         self.status = Status::Unsolved;
+        self.rows_current = false;
         for i in 0..n {
             self.r[i * n..i * n + i].fill(0.0);
             self.r[i * n + i..(i + 1) * n].copy_from_slice(&r[i * n + i..(i + 1) * n]);
@@ -290,6 +305,7 @@ impl Solver {
         check_finite("A", a)?;
         self.set_row_sides(bl, bu)?;
         self.a.copy_from_slice(a);
+        self.rows_current = false;
         let n = self.n;
         for (i, norm) in self.row_norm.iter_mut().enumerate() {
             let s: f64 = self.a[i * n..(i + 1) * n].iter().map(|v| v * v).sum();
@@ -347,6 +363,23 @@ impl Solver {
     /// Objective `1/2 x'Hx + f'x` at [`Solver::x`] (with the true `H`, not `H + eps I`).
     pub fn objective(&self) -> f64 {
         self.objective
+    }
+
+    /// Largest violation `max(lb - x, x - ub, bl - A x, A x - bu, 0)` of any constraint at
+    /// [`Solver::x`] (absolute, in the constraint's units). O(mn); allocates nothing.
+    pub fn max_violation(&self) -> f64 {
+        let n = self.n;
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            worst = worst
+                .max(self.lb[i] - self.x[i])
+                .max(self.x[i] - self.ub[i]);
+        }
+        for i in 0..self.m {
+            let ax = dot(&self.a[i * n..(i + 1) * n], &self.x);
+            worst = worst.max(self.bl[i] - ax).max(ax - self.bu[i]);
+        }
+        worst
     }
 
     /// Flat index of a constraint in `in_w`: bounds `0..n`, rows `n..n+m`.

@@ -6,7 +6,7 @@ mod common;
 use common::{
     assert_kkt, clarabel, kkt, load, objective, random_feasible_qp, random_spd, solve_cold, Qp, INF,
 };
-use kmpc_active_set::{Settings, Solver, Start, Status};
+use kmpc_active_set::{Active, Settings, Side, Solver, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -245,6 +245,16 @@ fn random_infeasible_combinations() {
         push_row(&mut qp, &a2, -INF, u2);
         push_row(&mut qp, &sum, u1 + u2 + [1.0, 1e-3][case % 2], INF);
         assert_infeasible(&qp, &format!("case {case}"));
+        // a warm start of every row at a random side cannot hide the infeasibility
+        let ws: Vec<Active> = (0..qp.m)
+            .map(|r| Active::row(r, [Side::Lower, Side::Upper][rng.random_range(0..2)]))
+            .collect();
+        let mut s = load(&qp, Settings::default());
+        assert_eq!(
+            s.solve(Start::Given(&ws)).unwrap(),
+            Status::PrimalInfeasible,
+            "warm case {case}"
+        );
     }
 }
 
@@ -288,12 +298,15 @@ fn spread_hessian(rng: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64, rotate: bool
 
 #[test]
 fn ill_conditioned_hessians_with_and_without_proximal_iterations() {
-    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    // soak: KMPC_AS_ILL_CASES, KMPC_AS_SEED
+    let var =
+        |name: &str, default: u64| std::env::var(name).map_or(default, |v| v.parse().unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(15 + var("KMPC_AS_SEED", 0));
     let prox = Settings {
         proximal_eps: 1e-4,
         ..Settings::default()
     };
-    for case in 0..24 {
+    for case in 0..var("KMPC_AS_ILL_CASES", 24) as usize {
         let (n, m) = [(62, 150), (30, 60), (10, 20)][case % 3];
         let (lo, hi) = [(-3.0, 5.0), (-5.0, 5.0), (-2.7, 4.8)][case / 3 % 3];
         let mut qp = random_feasible_qp(&mut rng, n, m, 10.0);
@@ -351,4 +364,54 @@ fn semidefinite_hessian_needs_and_works_with_proximal_iterations() {
     );
     let k = kkt(&qp, s.x(), s.y_bounds(), s.y_rows());
     assert!(k.primal <= 1e-8 && k.stationarity <= 1e-8, "{k:?}");
+}
+
+#[test]
+fn badly_scaled_rows_give_the_same_solution() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for case in 0..30 {
+        let (n, m) = (rng.random_range(2..40), rng.random_range(1..100));
+        let qp = random_feasible_qp(&mut rng, n, m, 10.0);
+        let mut scaled = qp.clone();
+        for r in 0..m {
+            let c = 10f64.powf(rng.random_range(-3.0..3.0));
+            for v in &mut scaled.a[r * n..(r + 1) * n] {
+                *v *= c;
+            }
+            scaled.bl[r] *= c;
+            scaled.bu[r] *= c;
+        }
+        let (a, b) = (
+            solve_cold(&qp, Settings::default()),
+            solve_cold(&scaled, Settings::default()),
+        );
+        let (oa, ob) = (a.objective(), b.objective());
+        assert!(
+            (oa - ob).abs() <= 1e-8 * (1.0 + oa.abs()),
+            "case {case}: {oa} vs {ob}"
+        );
+        let k = kkt(&scaled, b.x(), b.y_bounds(), b.y_rows());
+        assert!(
+            k.stationarity <= 1e-8 && k.dual_sign <= 1e-8 && k.primal <= 1e-8,
+            "case {case}: {k:?}"
+        );
+    }
+}
+
+#[test]
+fn overflow_is_reported_as_a_numerical_error_not_a_solution() {
+    // H = 1e-300 I is positive definite, but x_unc = -f / 1e-300 overflows to infinity.
+    let qp = Qp {
+        n: 2,
+        m: 0,
+        h: vec![1e-300, 0.0, 0.0, 1e-300],
+        f: vec![1e10, -1e10],
+        lb: vec![-INF; 2],
+        ub: vec![INF; 2],
+        a: vec![],
+        bl: vec![],
+        bu: vec![],
+    };
+    let mut s = load(&qp, Settings::default());
+    assert_eq!(s.solve(Start::Cold).unwrap(), Status::NumericalError);
 }
