@@ -241,14 +241,22 @@ fn at_the_iteration_cap_or_the_budget_the_previous_plan_stays() {
     let report = capped.solve(0.0, &xi, &u, &mut plan);
     assert_eq!(report.status, SolveStatus::Failed, "{report:?}");
     assert!(report.hit_iteration_cap(), "{report:?}");
-    assert_eq!(plan, sentinel_plan(), "a capped solve must not replace the plan");
+    assert_eq!(
+        plan,
+        sentinel_plan(),
+        "a capped solve must not replace the plan"
+    );
 
     config.active_set.max_iter = 200;
     let mut budgeted = LinearMpc::new(koopman(), &config, &scenario, params.actuator);
     budgeted.set_budget(Some(std::time::Duration::from_nanos(1)));
     let report = budgeted.solve(0.0, &xi, &u, &mut plan);
     assert_eq!(report.status, SolveStatus::OverBudget, "{report:?}");
-    assert_eq!(plan, sentinel_plan(), "an over-budget solve must not replace the plan");
+    assert_eq!(
+        plan,
+        sentinel_plan(),
+        "an over-budget solve must not replace the plan"
+    );
     budgeted.set_budget(None);
     let report = budgeted.solve(0.0, &xi, &u, &mut plan);
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");

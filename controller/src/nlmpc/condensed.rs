@@ -28,6 +28,7 @@
 use super::shooting::{ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ};
 use super::subproblem::{Layout, ShootingQp};
 use crate::config::MpcConfig;
+use crate::qp::active_set::outcome_status;
 use crate::qp::rows::{Block, Form, OcpRows, Var};
 use crate::qp::{QpOutcome, OUT_Y};
 use clarabel::solver::SolverStatus;
@@ -213,13 +214,11 @@ impl CondensedQp {
             NextStart::Previous => Start::Previous,
             NextStart::Shifted => Start::Given(&self.shifted),
         };
-        match self.solver.solve_with_deadline(start, self.deadline) {
-            Ok(Status::Solved) => SolverStatus::Solved,
-            Ok(Status::PrimalInfeasible) => SolverStatus::PrimalInfeasible,
-            Ok(Status::MaxIterations) => SolverStatus::MaxIterations,
-            Ok(Status::TimeLimit) => SolverStatus::MaxTime,
-            Ok(Status::Unsolved | Status::NumericalError) | Err(_) => SolverStatus::NumericalError,
-        }
+        let status = self
+            .solver
+            .solve_with_deadline(start, self.deadline)
+            .unwrap_or(Status::NumericalError);
+        outcome_status(status)
     }
 
     /// `G_{k,j}` forward: `G_{j+1,j} = B_j`, `G_{k+1,j} = A_k G_{k,j}`; `g_{k+1} = A_k g_k + c_k`

@@ -128,10 +128,14 @@ fn primal_violation(qp: &DenseQp, x: &[f64]) -> f64 {
     worst
 }
 
-/// The active-set status in the terms the controllers read (Clarabel's status names).
-fn outcome_status(status: Status) -> SolverStatus {
+/// The active-set status in the terms the controllers read (Clarabel's status names, which
+/// every QP outcome carries): a solution whose set-aside, rounding-consistent constraint stays
+/// violated beyond the tolerance is `AlmostSolved` (its plan is used, clamped to the bounds, as
+/// with Clarabel's reduced accuracy); a cap or a budget is never a plan.
+pub fn outcome_status(status: Status) -> SolverStatus {
     match status {
         Status::Solved => SolverStatus::Solved,
+        Status::Inaccurate => SolverStatus::AlmostSolved,
         Status::PrimalInfeasible => SolverStatus::PrimalInfeasible,
         Status::MaxIterations => SolverStatus::MaxIterations,
         Status::TimeLimit => SolverStatus::MaxTime,
