@@ -159,7 +159,7 @@ pub fn print(study: &[BudgetEntry]) {
             "unbounded ".to_string()
         };
         println!(
-            "  {:<20} T_update {:.1} s budget {budget}: success {:>5.1}% ({}/{}), missed {:>5.1}% ({}/{} solves)",
+            "  {:<20} T_update {:.2} s budget {budget}: success {:>5.1}% ({}/{}), missed {:>5.1}% ({}/{} solves)",
             e.label,
             e.t_update,
             e.success_rate,

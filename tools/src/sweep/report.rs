@@ -292,7 +292,7 @@ pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: Gri
             .paper_success_rate
             .map_or("-".to_string(), |p| format!("{p:.0}%"));
         println!(
-            "  {:<20} T_update {:.1} s: {:>5.1}% ({}/{}) | {:>4}   solve median {:.3} ms, max {:.3} ms",
+            "  {:<20} T_update {:.2} s: {:>5.1}% ({}/{}) | {:>4}   solve median {:.3} ms, max {:.3} ms",
             e.label, e.t_update, e.success_rate, e.passes, e.runs, paper, e.solve_median_ms, e.solve_max_ms
         );
     }
