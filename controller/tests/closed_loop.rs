@@ -141,3 +141,42 @@ proptest! {
         }
     }
 }
+
+/// T_update shorter than the prediction step (0.02 and 0.05 s with dt = 0.1 s): the plan's first
+/// move holds for T_update, then a new solve; the maneuver flies with 5x and 2x the solves.
+#[test]
+fn t_update_below_the_prediction_step_solves_more_often_and_flies() {
+    let params = Params::hmmwv();
+    let plant = Vehicle::new(params, TireKind::Ntf);
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    let mut solves = Vec::new();
+    for t_update in [0.1, 0.05, 0.02] {
+        let mut config = MpcConfig::default();
+        config.ocp.t_update = t_update;
+        config.validate("test").unwrap();
+        for prepared in [lhs(), &Prepared::LocalLinear] {
+            let mut controller = prepared.build(&config, &scenario, &params);
+            let opts = ClosedLoopOptions {
+                plant_dt: 1e-3,
+                t_update,
+                record_every: usize::MAX,
+            };
+            let result = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+            assert!(
+                result.verdict.passed(),
+                "T_update {t_update}: {:?}",
+                result.verdict
+            );
+            assert!(result.solves.iter().all(|s| s.status.has_plan()));
+            solves.push(result.solves.len() as f64);
+        }
+    }
+    // LHS and LL at 0.1, 0.05, 0.02 s: the finish comes at about the same time, so the number of
+    // solves scales with 1 / T_update.
+    for (i, ratio) in [(2, 2.0), (4, 5.0)] {
+        for m in 0..2 {
+            let r = solves[i + m] / solves[m];
+            assert!((r - ratio).abs() < 0.1 * ratio, "solves {solves:?}");
+        }
+    }
+}
