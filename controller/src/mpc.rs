@@ -11,28 +11,8 @@ use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::vehicle::{Control, State};
 use std::time::{Duration, Instant};
 
-/// How a solve ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum SolveStatus {
-    /// Solved to the configured tolerances.
-    Optimal = 0,
-    /// Solved to reduced accuracy; the plan is used.
-    Inaccurate = 1,
-    /// No usable solution (infeasible, iteration limit, numerical failure); the previous plan
-    /// stays in force, shifted.
-    Failed = 2,
-    /// Stopped by the time budget ([`Controller::set_budget`]) without a usable solution; the
-    /// previous plan stays in force, shifted.
-    OverBudget = 3,
-}
-
-impl SolveStatus {
-    /// True when the solve produced a new plan.
-    pub fn has_plan(self) -> bool {
-        matches!(self, SolveStatus::Optimal | SolveStatus::Inaccurate)
-    }
-}
+/// How a solve ended (defined with the plan sample it travels in).
+pub use kmpc_link::sample::SolveStatus;
 
 /// What one solve did.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -3,7 +3,7 @@
 //! SIGINT/SIGTERM that a control loop can poll without a lock or a system call; and the one-write
 //! stderr line both processes report with.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Nanoseconds on `CLOCK_MONOTONIC`: one clock for every process of the machine, so a stamp
@@ -83,7 +83,8 @@ pub struct RtRequest {
 
 /// What the system granted, for the report: each entry is `"ok"`, `"not requested"` or the
 /// refusal with its reason.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RtStatus {
     /// Pinning.
     pub pinned: String,

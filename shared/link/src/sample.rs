@@ -90,6 +90,55 @@ impl StateSample {
     }
 }
 
+/// How a solve ended; crosses the link as [`PlanSample::status`] (`status as u32`, read back
+/// with [`SolveStatus::try_from`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum SolveStatus {
+    /// Solved to the configured tolerances.
+    Optimal = 0,
+    /// Solved to reduced accuracy; the plan is used.
+    Inaccurate = 1,
+    /// No usable solution (infeasible, iteration limit, numerical failure); the previous plan
+    /// stays in force, shifted.
+    Failed = 2,
+    /// Stopped by the time budget without a usable solution; the previous plan stays in force,
+    /// shifted.
+    OverBudget = 3,
+}
+
+impl SolveStatus {
+    /// Every status, in the order of their codes.
+    pub const ALL: [SolveStatus; 4] = [
+        SolveStatus::Optimal,
+        SolveStatus::Inaccurate,
+        SolveStatus::Failed,
+        SolveStatus::OverBudget,
+    ];
+
+    /// True when the solve produced a new plan.
+    pub fn has_plan(self) -> bool {
+        matches!(self, SolveStatus::Optimal | SolveStatus::Inaccurate)
+    }
+}
+
+/// A status code that names no [`SolveStatus`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("solve status {0}: not one of 0 (optimal), 1 (inaccurate), 2 (failed), 3 (over budget)")]
+pub struct UnknownSolveStatus(pub u32);
+
+impl TryFrom<u32> for SolveStatus {
+    type Error = UnknownSolveStatus;
+
+    fn try_from(code: u32) -> Result<Self, Self::Error> {
+        SolveStatus::ALL
+            .get(code as usize)
+            .copied()
+            .ok_or(UnknownSolveStatus(code))
+    }
+}
+
 /// The controller's answer: a plan computed from one state sample.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -97,8 +146,8 @@ impl StateSample {
 pub struct PlanSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
-    /// Solve status (the controller's `SolveStatus`: 0 optimal, 1 inaccurate, 2 failed,
-    /// 3 over budget; on 2 and 3 the plan is the previous one, unchanged).
+    /// Solve status ([`SolveStatus`] `as u32`: 0 optimal, 1 inaccurate, 2 failed, 3 over
+    /// budget; on 2 and 3 the plan is the previous one, unchanged).
     pub status: u32,
     /// Sequence number, +1 per plan.
     pub sequence: u64,

@@ -3,7 +3,7 @@
 //! each new maneuver of a sequence, as in the soak). A rejected sample is counted by reason and never
 //! used; the plant treats a rejected plan like a missing one. Allocation-free, for the loops.
 
-use crate::sample::{PlanSample, StateSample, LAYOUT_VERSION};
+use crate::sample::{PlanSample, SolveStatus, StateSample, LAYOUT_VERSION};
 use kmpc_vehicle::params::ActuatorParams;
 use kmpc_vehicle::plan::MAX_PLAN_LEN;
 use std::collections::BTreeMap;
@@ -157,12 +157,13 @@ impl RejectionCounts {
 }
 
 /// Received-sample validation for a report: rejections by kind and lost samples.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ValidationReport {
     /// All rejected samples.
     pub rejected: u64,
     /// Rejections by kind (`layout`, `nonfinite`, `range`, `sequence`, `gap`, `time`, `answers`).
-    pub by_kind: BTreeMap<&'static str, u64>,
+    pub by_kind: BTreeMap<String, u64>,
     /// Samples lost in sequence gaps.
     pub lost: u64,
     /// The last rejection, in words.
@@ -174,7 +175,12 @@ impl ValidationReport {
     pub fn new(order: &StreamOrder) -> Self {
         Self {
             rejected: order.rejected.total(),
-            by_kind: order.rejected.tagged().into_iter().collect(),
+            by_kind: order
+                .rejected
+                .tagged()
+                .into_iter()
+                .map(|(k, n)| (k.to_string(), n))
+                .collect(),
             lost: order.lost,
             last: order.last_rejection.map(|r| r.to_string()),
         }
@@ -373,7 +379,10 @@ impl PlanSampleCheck {
                 found: p.layout_version,
             });
         }
-        finite_in("status", p.status as f64, 0.0, 3.0)?;
+        SolveStatus::try_from(p.status).map_err(|_| Rejection::OutOfRange {
+            field: "status",
+            value: f64::from(p.status),
+        })?;
         finite_in("t_start", p.t_start, 0.0, MAX_PLANT_TIME)?;
         finite_in("dt", p.dt, 1e-4, 10.0)?;
         finite_in("len", p.len as f64, 1.0, MAX_PLAN_LEN as f64)?;

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 /// How a receiver waits for the next sample. Figures: one way, across the two cores, quiet
 /// machine, `kmpc bench-ipc --fifo 80 --keep-awake` (see the README's IPC section).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Wake {
     /// Sleep on the iceoryx2 event the sender notifies after each sample; the core is free
@@ -31,13 +31,38 @@ pub enum Wake {
 }
 
 impl Wake {
-    /// The command-line name (`event`, `poll`, `hybrid`).
+    /// Every mode.
+    pub const ALL: [Wake; 3] = [Wake::Event, Wake::Poll, Wake::Hybrid];
+
+    /// The command-line and file name (`event`, `poll`, `hybrid`).
     pub fn name(self) -> &'static str {
         match self {
             Wake::Event => "event",
             Wake::Poll => "poll",
             Wake::Hybrid => "hybrid",
         }
+    }
+}
+
+impl std::fmt::Display for Wake {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A name that is no [`Wake`] mode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("wake mode `{0}`: expected event, poll or hybrid")]
+pub struct UnknownWake(pub String);
+
+impl std::str::FromStr for Wake {
+    type Err = UnknownWake;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Wake::ALL
+            .into_iter()
+            .find(|w| w.name() == s)
+            .ok_or_else(|| UnknownWake(s.to_string()))
     }
 }
 
@@ -62,7 +87,7 @@ pub const HYBRID_SPIN_AFTER: Duration = Duration::from_millis(1);
 /// Which part of a wait found the sample it returned ([`Endpoint::found_by`]): the diagnosis of
 /// a slow one-way latency (a sample found by a spin was late before it was seen; one found by
 /// the event paid a wake-up).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FoundBy {
     /// It was already pending when the wait began.
