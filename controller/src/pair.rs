@@ -26,7 +26,7 @@
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
 use crate::mpc::Controller;
-use kmpc_link::ipc::{ControllerEndpoint, FoundBy, IpcError, Received};
+use kmpc_link::ipc::{ControllerEndpoint, IpcError, Received};
 use kmpc_link::latency::LatencyHistogram;
 use kmpc_link::ring::Producer;
 use kmpc_link::rt::monotonic_ns;
@@ -49,7 +49,7 @@ pub struct InjectedDelay {
 }
 
 /// One missed deadline.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct DeadlineMiss {
     /// Maneuver index of the cycle.
     pub maneuver: u64,
@@ -63,34 +63,8 @@ pub struct DeadlineMiss {
     pub overrun_ms: f64,
 }
 
-/// One controller cycle, as logged.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CycleRecord {
-    /// Maneuver index of the state.
-    pub maneuver: u64,
-    /// State sequence number answered.
-    pub cycle: u64,
-    /// When the plan was published (monotonic clock) [ns].
-    pub published_ns: u64,
-    /// Plant time of the state [s].
-    pub t: f64,
-    /// State published -> received [ns].
-    pub ipc_ns: u64,
-    /// Which part of the wait found the state.
-    pub found_by: FoundBy,
-    /// Solve wall time (with any injected delay) [ns].
-    pub solve_ns: u64,
-    /// State published -> plan published [ns].
-    pub response_ns: u64,
-    /// Solve status (`SolveStatus as u8`).
-    pub status: u8,
-    /// Interior-point iterations.
-    pub iterations: u32,
-    /// Past the deadline.
-    pub missed: bool,
-    /// Older states skipped to answer this one.
-    pub skipped: u64,
-}
+/// One controller cycle, as logged (defined with the other records the pair streams).
+pub use kmpc_link::record::CycleRecord;
 
 /// Why the controller loop stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -113,7 +87,7 @@ pub enum ControllerLoopError {
 }
 
 /// How the loop ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerEnd {
     /// The plant sent its final sample.

@@ -41,7 +41,9 @@ use kmpc_vehicle::vehicle::{Control, NU, NX};
 use std::time::Duration;
 
 /// The plant's clock.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Clock {
     /// Wait for the plan answering each state (deterministic, for experiments).
@@ -63,28 +65,8 @@ pub struct TrajectoryRow {
     pub watchdog: u8,
 }
 
-/// One plan the plant received.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlanEvent {
-    /// Maneuver index.
-    pub maneuver: u64,
-    /// When the plant took it (monotonic clock) [ns].
-    pub received_ns: u64,
-    /// Plant time when it was applied [s].
-    pub t_applied: f64,
-    /// The plan sample's sequence number.
-    pub sequence: u64,
-    /// The state sequence it answers.
-    pub answers: u64,
-    /// Solve status.
-    pub status: u32,
-    /// The controller flagged a deadline miss.
-    pub deadline_missed: bool,
-    /// State published -> plan received back at the plant [ns].
-    pub end_to_end_ns: u64,
-    /// Plan published -> received at the plant [ns].
-    pub plan_ipc_ns: u64,
-}
+/// One plan the plant received (defined with the other records the pair streams).
+pub use kmpc_link::record::PlanEvent;
 
 /// How the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq)]

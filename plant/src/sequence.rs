@@ -28,6 +28,27 @@ pub struct ManeuverResult {
     pub step_overruns: u64,
 }
 
+impl From<&ManeuverResult> for kmpc_link::record::ManeuverRecord {
+    /// The row of `maneuvers.csv` (written by the writer thread: the verdict's text allocates).
+    fn from(r: &ManeuverResult) -> Self {
+        let (passed, verdict) = match &r.verdict {
+            Some(v) => (v.passed(), v.to_string()),
+            None => (false, "interrupted".to_string()),
+        };
+        Self {
+            maneuver: r.index,
+            l_obs1: r.l_obs1,
+            u0: r.u0,
+            passed,
+            t_end: r.t_end,
+            start_ns: r.wall_ns[0],
+            end_ns: r.wall_ns[1],
+            step_overruns: r.step_overruns,
+            verdict,
+        }
+    }
+}
+
 /// How a sequence ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SequenceEnd {

@@ -28,7 +28,7 @@
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::vehicle::{Control, State};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Watchdog settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,7 +51,7 @@ impl WatchdogConfig {
 }
 
 /// What the plant does now.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// Following a fresh plan.
@@ -70,7 +70,7 @@ impl Mode {
 }
 
 /// Why the watchdog tripped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TripReason {
     /// No plan arrived.
@@ -98,7 +98,7 @@ pub fn mode_at(config: &WatchdogConfig, t: f64, last_valid: f64, plan_end: f64) 
 }
 
 /// One stretch out of [`Mode::Normal`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WatchdogInterval {
     /// Plant time the watchdog tripped [s].
     pub start: f64,

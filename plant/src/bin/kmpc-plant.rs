@@ -2,7 +2,8 @@
 
 use clap::Parser;
 use kmpc_link::rt::eprint_line;
-use kmpc_plant::process::{run, PlantArgs};
+use kmpc_plant::args::PlantArgs;
+use kmpc_plant::process::run;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
