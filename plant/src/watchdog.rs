@@ -79,6 +79,16 @@ pub enum TripReason {
     Rejected,
 }
 
+impl TripReason {
+    /// The report name (`no_plan`, `rejected`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TripReason::NoPlan => "no_plan",
+            TripReason::Rejected => "rejected",
+        }
+    }
+}
+
 /// End time of `plan` (after it, `control_at` would hold its last control) [s].
 pub fn plan_end(plan: &Plan) -> f64 {
     plan.t_start + plan.len as f64 * plan.dt

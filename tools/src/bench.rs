@@ -2,7 +2,7 @@
 //! real closed-loop runs, on one pinned core. Every formulation solves the same states, so the
 //! ratios between them are measured in one run on the same machine.
 
-use crate::controller_args::ControllerArgs;
+use crate::formulation_args::FormulationArgs;
 use crate::output::write_atomically;
 use crate::stats::{mean, quantile};
 use anyhow::{bail, Context, Result};
@@ -23,7 +23,7 @@ use std::path::PathBuf;
 pub struct BenchArgs {
     /// Formulations, controller configuration and vehicle parameters.
     #[command(flatten)]
-    pub controller: ControllerArgs,
+    pub controller: FormulationArgs,
     /// Formulation whose closed-loop runs provide the states.
     #[arg(long, default_value = "lhs-cr100")]
     pub reference: Formulation,

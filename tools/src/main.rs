@@ -9,7 +9,7 @@ use std::process::ExitCode;
 mod analyze;
 mod bench;
 mod bench_ipc;
-mod controller_args;
+mod formulation_args;
 mod output;
 mod plot;
 mod run;
@@ -33,9 +33,9 @@ enum Command {
     /// memory, one double lane change (or a grid); pass/fail, deadline misses, latencies.
     Run(run::RunArgs),
     /// The plant process of the pair (what `kmpc-plant` runs; started by `kmpc run`).
-    Plant(kmpc_plant::process::PlantArgs),
+    Plant(kmpc_plant::args::PlantArgs),
     /// The controller process of the pair (what `kmpc-controller` runs; started by `kmpc run`).
-    Controller(kmpc_controller::process::ControllerArgs),
+    Controller(kmpc_controller::args::ControllerProcessArgs),
     /// Soak test: one plant and one controller process fly the scenario grid back to back for
     /// a duration; per-minute latency, memory, lost samples, misses, and a PASS/FAIL verdict.
     Soak(soak::SoakArgs),

@@ -1,6 +1,7 @@
 //! `kmpc run --grid`: the pair over every point of a scenario grid, one run after the other, and
 //! the deadline misses over all of them (`grid.csv`, `grid.json`).
 
+use kmpc_link::latency::LatencySummary;
 use super::launch::Programs;
 use super::{run_one, RunArgs};
 use crate::output::write_atomically;
@@ -64,12 +65,8 @@ pub fn run_grid(
             eprintln!("kmpc run --grid: interrupted after {i} runs");
             std::process::exit(130);
         };
-        let ms = |name: &str, key: &str| {
-            report
-                .latency(name)
-                .and_then(|h| h[key].as_f64())
-                .unwrap_or(0.0)
-                / 1e3
+        let ms = |name: &str, pick: fn(&LatencySummary) -> f64| {
+            report.latency(name).map_or(0.0, pick) / 1e3
         };
         let row = GridRow {
             l_obs1: l,
@@ -77,10 +74,10 @@ pub fn run_grid(
             passed: report.passed(),
             cycles: report.cycles(),
             misses: report.misses(),
-            worst_response_ms: ms("response", "max_us"),
-            p99_response_ms: ms("response", "p99_us"),
-            worst_solve_ms: ms("solve", "max_us"),
-            step_overruns: report.json["plant"]["step_overruns"].as_u64().unwrap_or(0),
+            worst_response_ms: ms("response", |h| h.max_us),
+            p99_response_ms: ms("response", |h| h.p99_us),
+            worst_solve_ms: ms("solve", |h| h.max_us),
+            step_overruns: report.plant.step_overruns,
         };
         bar.set_message(format!(
             "{} misses so far",

@@ -7,18 +7,17 @@ pub(crate) mod launch;
 mod plots;
 pub(crate) mod report;
 
-use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_link::ipc::Wake;
-use kmpc_link::pair_args::parse_scenario_point;
+use kmpc_link::pair_config::{parse_scenario_point, PairConfig, PAIR_CONFIG_FILE};
+use kmpc_link::run_dir::RunDir;
 use kmpc_plant::pair::Clock;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use launch::{PairExit, Programs};
-use report::RunReport;
-use serde_json::json;
+use report::{RunReport, RunSettings, RUN_REPORT_FILE};
 use std::path::{Path, PathBuf};
 
 /// Notes printed under `kmpc run --help`.
@@ -73,7 +72,7 @@ pub struct PairOptions {
     pub deadline_ms: Option<f64>,
     /// How both processes wait for the peer's samples: `event`, `poll` or `hybrid` (see
     /// `kmpc run --help`).
-    #[arg(long, value_enum, default_value = "event")]
+    #[arg(long, default_value = "event")]
     pub wake: Wake,
     /// Core of the plant process.
     #[arg(long, default_value_t = 0)]
@@ -175,9 +174,28 @@ pub(crate) fn load_config(args: &PairOptions) -> Result<MpcConfig> {
     Ok(config)
 }
 
+/// The pair configuration of one run of `scenario` (`L:U0`) with run id `run_id`: what both
+/// processes must agree on, written as `<run dir>/pair.toml`.
+pub(crate) fn pair_config(
+    args: &PairOptions,
+    config: &MpcConfig,
+    run_id: &str,
+    scenario: &str,
+) -> PairConfig {
+    PairConfig {
+        run_id: run_id.to_string(),
+        scenario: scenario.to_string(),
+        t_update: config.ocp.t_update,
+        wake: args.wake,
+        time_limit: args.time_limit,
+        params: args.params.clone(),
+        peer_timeout: 10.0,
+    }
+}
+
 /// The command lines of both processes for one pair run of `scenario` (`L:U0`) into `dir` with
-/// run id `run_id`: `(plant, controller)`. Writes the effective configuration to
-/// `dir/controller.toml`, which the controller reads.
+/// run id `run_id`: `(plant, controller)`. Writes the pair configuration `dir/pair.toml` and the
+/// effective controller configuration `dir/controller.toml`, which the processes read.
 pub(crate) fn pair_arguments(
     args: &PairOptions,
     config: &MpcConfig,
@@ -185,32 +203,18 @@ pub(crate) fn pair_arguments(
     scenario: &str,
     dir: &Path,
 ) -> Result<(Vec<String>, Vec<String>)> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let config_path = dir.join("controller.toml");
-    let text = toml::to_string(config).context("cannot write the configuration")?;
-    write_atomically(&config_path, |w| Ok(w.write_all(text.as_bytes())?))?;
+    let run_dir = RunDir::create(dir)?;
+    run_dir.write_toml(PAIR_CONFIG_FILE, &pair_config(args, config, run_id, scenario))?;
+    run_dir.write_toml("controller.toml", config)?;
     let mut common: Vec<String> = vec![
-        "--run-id".into(),
-        run_id.into(),
         "--run-dir".into(),
         dir.display().to_string(),
-        "--scenario".into(),
-        scenario.into(),
-        "--wake".into(),
-        args.wake.name().into(),
+        "--pair-config".into(),
+        run_dir.file(PAIR_CONFIG_FILE).display().to_string(),
     ];
-    let mut opt = |flag: &str, value: Option<String>| {
-        if let Some(v) = value {
-            common.push(flag.into());
-            common.push(v);
-        }
-    };
-    opt("--time-limit", args.time_limit.map(|t| t.to_string()));
-    opt(
-        "--params",
-        args.params.as_ref().map(|p| p.display().to_string()),
-    );
-    opt("--fifo", args.fifo.map(|p| p.to_string()));
+    if let Some(p) = args.fifo {
+        common.extend(["--fifo".into(), p.to_string()]);
+    }
     if args.mlock {
         common.push("--mlock".into());
     }
@@ -229,13 +233,7 @@ pub(crate) fn pair_arguments(
     let mut plant = with_core(args.plant_core);
     plant.extend([
         "--clock".into(),
-        match args.clock {
-            Clock::Lockstep => "lockstep",
-            Clock::RealTime => "real-time",
-        }
-        .into(),
-        "--t-update".into(),
-        config.ocp.t_update.to_string(),
+        clock_name(args.clock).into(),
         "--spin-us".into(),
         args.spin_us.to_string(),
     ]);
@@ -247,7 +245,7 @@ pub(crate) fn pair_arguments(
         "--method".into(),
         args.method.to_string(),
         "--config".into(),
-        config_path.display().to_string(),
+        run_dir.file("controller.toml").display().to_string(),
         "--inject-delay-ms".into(),
         args.inject_delay_ms.to_string(),
         "--inject-every".into(),
@@ -261,27 +259,40 @@ pub(crate) fn pair_arguments(
     Ok((plant, controller))
 }
 
-/// The run's settings as written into `report.json`.
-pub(crate) fn settings_json(
+/// The command-line name of a clock.
+fn clock_name(clock: Clock) -> &'static str {
+    match clock {
+        Clock::Lockstep => "lockstep",
+        Clock::RealTime => "real-time",
+    }
+}
+
+/// The run's settings as written into `report.json` (the scenario and the crash fields are
+/// set by `kmpc run` for one run).
+pub(crate) fn run_settings(
     args: &PairOptions,
     config: &MpcConfig,
     run_id: &str,
     programs: &Programs,
-) -> serde_json::Value {
-    json!({
-        "run_id": run_id,
-        "method": args.method.to_string(),
-        "clock": match args.clock { Clock::Lockstep => "lockstep", Clock::RealTime => "real-time" },
-        "wake": args.wake.name(),
-        "t_update": config.ocp.t_update,
-        "deadline_ms": args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3),
-        "plant_core": (!args.no_pin).then_some(args.plant_core),
-        "controller_core": (!args.no_pin).then_some(args.controller_core),
-        "fifo": args.fifo,
-        "mlock": args.mlock,
-        "keep_awake": args.keep_awake,
-        "programs": programs.describe(),
-    })
+) -> RunSettings {
+    RunSettings {
+        run_id: run_id.to_string(),
+        method: args.method.to_string(),
+        clock: args.clock,
+        wake: args.wake,
+        t_update: config.ocp.t_update,
+        deadline_ms: args.deadline_ms.unwrap_or(config.ocp.t_update * 1e3),
+        plant_core: (!args.no_pin).then_some(args.plant_core),
+        controller_core: (!args.no_pin).then_some(args.controller_core),
+        fifo: args.fifo,
+        mlock: args.mlock,
+        keep_awake: args.keep_awake,
+        programs: programs.describe(),
+        l_obs1: None,
+        u0: None,
+        controller_crashed: None,
+        restart_controller: None,
+    }
 }
 
 /// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`; returns the merged report.
@@ -299,16 +310,15 @@ fn run_one(
         return Ok(None);
     }
     let (l, u0) = parse_scenario_point(scenario)?;
-    let mut settings = settings_json(&args.pair, config, run_id, programs);
-    settings["l_obs1"] = json!(l);
-    settings["u0"] = json!(u0);
-    settings["controller_crashed"] = json!(exit == PairExit::ControllerCrashed);
-    settings["restart_controller"] = json!(args.restart_controller);
+    let settings = RunSettings {
+        l_obs1: Some(l),
+        u0: Some(u0),
+        controller_crashed: Some(exit == PairExit::ControllerCrashed),
+        restart_controller: Some(args.restart_controller),
+        ..run_settings(&args.pair, config, run_id, programs)
+    };
     let report = RunReport::merge(dir, settings)?;
-    write_atomically(&dir.join("report.json"), |w| {
-        serde_json::to_writer_pretty(&mut *w, &report.json)?;
-        Ok(())
-    })?;
+    RunDir::create(dir)?.write_json(RUN_REPORT_FILE, &report)?;
     Ok(Some(report))
 }
 
@@ -369,7 +379,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         "run directory: {} (report.json, trajectory.csv, trajectory.svg, latency.svg, *.hgrm)",
         dir.display()
     );
-    if report.json["settings"]["controller_crashed"] == true {
+    if report.settings.controller_crashed == Some(true) {
         bail!("the controller was killed mid-run (see above); the plant finished on its own");
     }
     if !report.passed() {

@@ -6,17 +6,47 @@ use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow
 use super::verdict::{judge, Criteria, Drift};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
-use crate::run::report::read_json;
+use crate::run::report::RunSettings;
+use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
+use kmpc_link::run_dir::read_json;
+use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
 use anyhow::Result;
 use serde_json::{json, Value};
 use std::path::Path;
+
+/// The settings of a soak, as `soak.json` has them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SoakSettings {
+    /// The pair's settings.
+    #[serde(flatten)]
+    pub run: RunSettings,
+    /// Requested length [s].
+    pub duration_s: f64,
+    /// The scenario grid.
+    pub grid: String,
+    /// Its resolution `N_LxN_U`.
+    pub resolution: String,
+    /// Points of the grid flown in turn.
+    pub grid_points: usize,
+    /// Verdict limits.
+    pub criteria: Criteria,
+}
+
+/// A report a process may not have written (stopped by a signal): `None` when the file is
+/// missing, an error when it is there but not the type.
+fn read_if_written<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    Ok(Some(read_json(path)?))
+}
 
 /// A finished soak, to be reported.
 pub struct Soak<'a> {
     /// Run directory.
     pub dir: &'a Path,
     /// Settings for `soak.json`.
-    pub settings: Value,
+    pub settings: SoakSettings,
     /// Verdict limits.
     pub criteria: Criteria,
     /// Start (monotonic clock) [ns].
@@ -56,15 +86,15 @@ struct ProcessCounts {
 }
 
 impl ProcessCounts {
-    fn read(plant: &Value, controller: &Value) -> Self {
-        let (p, c) = (&plant["plan_validation"], &controller["state_validation"]);
-        let n = |v: &Value| v.as_u64().unwrap_or(0);
+    fn read(plant: Option<&PlantReport>, controller: Option<&ControllerReport>) -> Self {
+        let p = plant.map(|p| &p.plan_validation);
+        let c = controller.map(|c| &c.state_validation);
         Self {
-            states_lost: n(&c["lost"]),
-            states_rejected: n(&c["rejected"]),
-            plans_lost: n(&p["lost"]),
-            plans_rejected: n(&p["rejected"]),
-            reported: p.is_object() && c.is_object(),
+            states_lost: c.map_or(0, |c| c.lost),
+            states_rejected: c.map_or(0, |c| c.rejected),
+            plans_lost: p.map_or(0, |p| p.lost),
+            plans_rejected: p.map_or(0, |p| p.rejected),
+            reported: p.is_some() && c.is_some(),
         }
     }
 }
@@ -85,7 +115,7 @@ fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
         .zip(per)
         .map(|(m, (n, misses, worst))| {
             json!({
-                "maneuver": m.index, "l_obs1": m.l_obs1, "u0": m.u0, "passed": m.passed,
+                "maneuver": m.maneuver, "l_obs1": m.l_obs1, "u0": m.u0, "passed": m.passed,
                 "verdict": m.verdict, "cycles": n, "deadline_misses": misses,
                 "worst_response_ms": worst as f64 / 1e6, "step_overruns": m.step_overruns,
             })
@@ -166,10 +196,11 @@ impl Soak<'_> {
             &maneuvers,
             self.rss,
         );
-        let plant = read_json(&dir.join("plant.json")).unwrap_or(Value::Null);
-        let controller = read_json(&dir.join("controller.json")).unwrap_or(Value::Null);
+        let plant: Option<PlantReport> = read_if_written(&dir.join(PLANT_REPORT_FILE))?;
+        let controller: Option<ControllerReport> =
+            read_if_written(&dir.join(CONTROLLER_REPORT_FILE))?;
         let lost_in_records: u64 = minutes.iter().map(|m| m.lost).sum();
-        let counted = ProcessCounts::read(&plant, &controller);
+        let counted = ProcessCounts::read(plant.as_ref(), controller.as_ref());
         let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
         let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
@@ -244,9 +275,9 @@ impl Soak<'_> {
             "lost_states_in_records": lost_in_records,
             "rejected_samples": counted.states_rejected + counted.plans_rejected,
             "validation": counted,
-            "plans_stale": plant["plans_stale"],
-            "skipped_states": controller["skipped_states"],
-            "plant_step_overruns": plant["step_overruns"],
+            "plans_stale": plant.as_ref().map(|p| p.plans_stale),
+            "skipped_states": controller.as_ref().map(|c| c.skipped_states),
+            "plant_step_overruns": plant.as_ref().map(|p| p.step_overruns),
             "rss": { "plant": verdict.rss[0], "controller": verdict.rss[1] },
             "p99_drift": verdict.drift,
             "verdict": if verdict.pass { "PASS" } else { "FAIL" },
@@ -258,7 +289,7 @@ impl Soak<'_> {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
             Ok(())
         })?;
-        let method = self.settings["method"].as_str().unwrap_or("?").to_string();
+        let method = self.settings.run.method.clone();
         plot(
             &dir.join("soak.svg"),
             &minutes,

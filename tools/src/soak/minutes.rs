@@ -256,10 +256,12 @@ mod tests {
     #[test]
     fn step_overruns_count_in_the_minute_their_maneuver_ended_interrupted_or_not() {
         let maneuver = |index: u64, end_s: f64, step_overruns: u64, verdict: &str| ManeuverRow {
-            index,
+            maneuver: index,
             l_obs1: 30.0,
             u0: 20.0,
             passed: true,
+            t_end: 0.0,
+            start_ns: 0,
             end_ns: 5_000_000_000 + (end_s * 1e9) as u64,
             step_overruns,
             verdict: verdict.to_string(),

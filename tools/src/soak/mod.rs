@@ -9,7 +9,7 @@ mod records;
 mod verdict;
 
 use crate::run::launch::{run_pair_watched, PairExit, Programs};
-use crate::run::{fresh_run_id, load_config, pair_arguments, settings_json, PairOptions};
+use crate::run::{fresh_run_id, load_config, pair_arguments, run_settings, PairOptions};
 use crate::sweep::{parse_resolution, GridArg};
 use anyhow::{bail, Result};
 use clap::Args;
@@ -193,12 +193,14 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         max_p99_drift: args.max_p99_drift,
         max_host_steal_pct: args.max_host_steal_pct,
     };
-    let mut settings = settings_json(&args.pair, &config, &run_id, &programs);
-    settings["duration_s"] = args.duration.as_secs_f64().into();
-    settings["grid"] = format!("{:?}", args.grid).to_lowercase().into();
-    settings["resolution"] = args.resolution.clone().into();
-    settings["grid_points"] = points.len().into();
-    settings["criteria"] = serde_json::to_value(criteria)?;
+    let settings = files::SoakSettings {
+        run: run_settings(&args.pair, &config, &run_id, &programs),
+        duration_s: args.duration.as_secs_f64(),
+        grid: format!("{:?}", args.grid).to_lowercase(),
+        resolution: args.resolution.clone(),
+        grid_points: points.len(),
+        criteria,
+    };
     let report = files::Soak {
         dir: &dir,
         settings,

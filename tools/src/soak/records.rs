@@ -1,59 +1,18 @@
 //! The soak's raw material: the records the two processes streamed into the run directory
 //! (`controller-cycles.csv`, `plant-plans.csv`, `maneuvers.csv`) and the resident-memory samples
-//! the launcher took, read back by column name.
+//! the launcher took, read back by the types the processes wrote them with.
 
-use anyhow::{bail, Context, Result};
-use std::collections::HashMap;
+use anyhow::Result;
+use kmpc_link::record::cycles_file_name;
+use kmpc_link::run_dir::read_csv;
 use std::path::Path;
 
-/// One controller cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Cycle {
-    /// Maneuver index.
-    pub maneuver: u64,
-    /// State sequence number answered.
-    pub cycle: u64,
-    /// Plan published (monotonic clock) [ns].
-    pub published_ns: u64,
-    /// State published -> received [ns].
-    pub ipc_ns: u64,
-    /// Solve time [ns].
-    pub solve_ns: u64,
-    /// State published -> plan published [ns].
-    pub response_ns: u64,
-    /// Past the deadline.
-    pub missed: bool,
-    /// Older states drained unanswered to answer this one.
-    pub skipped: u64,
-}
-
-/// One plan the plant took.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlanTaken {
-    /// Received (monotonic clock) [ns].
-    pub received_ns: u64,
-    /// State published -> plan received at the plant [ns].
-    pub end_to_end_ns: u64,
-}
-
-/// One maneuver's result, as the plant wrote it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ManeuverRow {
-    /// Index in the sequence.
-    pub index: u64,
-    /// L_OBS1 [m].
-    pub l_obs1: f64,
-    /// U0 [m/s].
-    pub u0: f64,
-    /// Passed.
-    pub passed: bool,
-    /// Ended (monotonic clock) [ns].
-    pub end_ns: u64,
-    /// The plant's real-time steps in it that woke more than a step late.
-    pub step_overruns: u64,
-    /// The verdict in words (`interrupted` for a maneuver cut short).
-    pub verdict: String,
-}
+/// One controller cycle (`controller-cycles.csv`).
+pub use kmpc_link::record::CycleRecord as Cycle;
+/// One maneuver's result, as the plant wrote it (`maneuvers.csv`).
+pub use kmpc_link::record::ManeuverRecord as ManeuverRow;
+/// One plan the plant took (`plant-plans.csv`).
+pub use kmpc_link::record::PlanEvent as PlanTaken;
 
 /// What `/proc` says at one instant: resident memory of both processes, and the time the
 /// hypervisor took from their two cores.
@@ -99,106 +58,19 @@ pub fn read_rss(pid: u32) -> Option<(u64, u64)> {
     Some((field("VmRSS:")?, field("VmHWM:")?))
 }
 
-/// The rows of a CSV file with a header, each as a map from column name to text.
-fn read_table(path: &Path) -> Result<Vec<HashMap<String, String>>> {
-    let mut reader = csv::Reader::from_path(path)
-        .with_context(|| format!("cannot read {} (did the process start?)", path.display()))?;
-    let header: Vec<String> = reader
-        .headers()
-        .with_context(|| format!("{}: no header", path.display()))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let mut rows = Vec::new();
-    for (i, record) in reader.records().enumerate() {
-        // A process stopped by a signal can leave a cut last line: it is skipped.
-        let Ok(record) = record else { continue };
-        if record.len() != header.len() {
-            if i > 0 {
-                continue;
-            }
-            bail!(
-                "{}: row {} has {} fields",
-                path.display(),
-                i + 1,
-                record.len()
-            );
-        }
-        rows.push(
-            header
-                .iter()
-                .cloned()
-                .zip(record.iter().map(str::to_string))
-                .collect(),
-        );
-    }
-    Ok(rows)
-}
-
-fn field<T: std::str::FromStr>(
-    row: &HashMap<String, String>,
-    name: &str,
-    path: &Path,
-) -> Result<T> {
-    row.get(name).and_then(|v| v.parse().ok()).with_context(|| {
-        format!(
-            "{}: column `{name}` missing or not a number",
-            path.display()
-        )
-    })
-}
-
 /// `controller-cycles.csv` of `dir`.
 pub fn read_cycles(dir: &Path) -> Result<Vec<Cycle>> {
-    let path = dir.join("controller-cycles.csv");
-    read_table(&path)?
-        .iter()
-        .map(|r| {
-            Ok(Cycle {
-                maneuver: field(r, "maneuver", &path)?,
-                cycle: field(r, "cycle", &path)?,
-                published_ns: field(r, "published_ns", &path)?,
-                ipc_ns: field(r, "ipc_ns", &path)?,
-                solve_ns: field(r, "solve_ns", &path)?,
-                response_ns: field(r, "response_ns", &path)?,
-                missed: field::<u8>(r, "missed", &path)? != 0,
-                skipped: field(r, "skipped", &path)?,
-            })
-        })
-        .collect()
+    Ok(read_csv(&dir.join(cycles_file_name(0)))?)
 }
 
 /// `plant-plans.csv` of `dir`.
 pub fn read_plans(dir: &Path) -> Result<Vec<PlanTaken>> {
-    let path = dir.join("plant-plans.csv");
-    read_table(&path)?
-        .iter()
-        .map(|r| {
-            Ok(PlanTaken {
-                received_ns: field(r, "received_ns", &path)?,
-                end_to_end_ns: field(r, "end_to_end_ns", &path)?,
-            })
-        })
-        .collect()
+    Ok(read_csv(&dir.join("plant-plans.csv"))?)
 }
 
 /// `maneuvers.csv` of `dir`.
 pub fn read_maneuvers(dir: &Path) -> Result<Vec<ManeuverRow>> {
-    let path = dir.join("maneuvers.csv");
-    read_table(&path)?
-        .iter()
-        .map(|r| {
-            Ok(ManeuverRow {
-                index: field(r, "maneuver", &path)?,
-                l_obs1: field(r, "l_obs1", &path)?,
-                u0: field(r, "u0", &path)?,
-                passed: field::<u8>(r, "passed", &path)? != 0,
-                end_ns: field(r, "end_ns", &path)?,
-                step_overruns: field(r, "step_overruns", &path)?,
-                verdict: r.get("verdict").cloned().unwrap_or_default(),
-            })
-        })
-        .collect()
+    Ok(read_csv(&dir.join("maneuvers.csv"))?)
 }
 
 /// States the controller never received, per cycle: the gap in the answered sequence numbers
@@ -224,9 +96,13 @@ mod tests {
             maneuver: 0,
             cycle: seq,
             published_ns: 0,
+            t: 0.0,
             ipc_ns: 0,
+            found_by: kmpc_link::ipc::FoundBy::Event,
             solve_ns: 0,
             response_ns: 0,
+            status: 0,
+            iterations: 0,
             missed: false,
             skipped,
         }

@@ -10,7 +10,7 @@ use super::records::ProcSample;
 use serde::Serialize;
 
 /// The limits the verdict applies.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Criteria {
     /// Warm-up [s]: memory growth is measured from the first sample after it.
     pub warmup_s: f64,

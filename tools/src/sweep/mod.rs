@@ -6,7 +6,7 @@ mod budget;
 mod plots;
 mod report;
 
-use crate::controller_args::ControllerArgs;
+use crate::formulation_args::FormulationArgs;
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -29,7 +29,7 @@ use std::time::Duration;
 pub struct SweepArgs {
     /// Formulations, controller configuration and vehicle parameters.
     #[command(flatten)]
-    pub controller: ControllerArgs,
+    pub controller: FormulationArgs,
     /// Comma-separated execution horizons T_update [s] (whole multiples of the prediction step).
     #[arg(long, value_delimiter = ',', default_value = "0.1")]
     pub t_update: Vec<f64>,

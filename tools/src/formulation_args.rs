@@ -1,4 +1,5 @@
-//! Command-line options shared by the subcommands that run controllers (`sweep`, `bench`).
+//! Command-line options shared by the subcommands that run in-process controllers (`sweep`,
+//! `bench`): which formulations, with which configuration and parameters.
 
 use anyhow::{bail, Result};
 use clap::Args;
@@ -9,7 +10,7 @@ use std::path::PathBuf;
 
 /// The formulations to run, the controller configuration and the vehicle parameters.
 #[derive(Debug, Args)]
-pub struct ControllerArgs {
+pub struct FormulationArgs {
     /// Comma-separated formulations: `ll` (LL-MPC), `ll-u` (LL-MPC at the applied control), `nl` (NL-MPC), `ltf`
     /// (LTF-MPC) or a Koopman model `ol1|ol2|lhs-cr40|70|100`.
     #[arg(
@@ -26,7 +27,7 @@ pub struct ControllerArgs {
     pub params: Option<PathBuf>,
 }
 
-impl ControllerArgs {
+impl FormulationArgs {
     /// Loads and validates the configuration and the parameters; refuses an empty method list.
     pub fn load(&self) -> Result<(MpcConfig, Params)> {
         if self.methods.is_empty() {
