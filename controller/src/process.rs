@@ -98,18 +98,25 @@ pub fn run(args: &ControllerProcessArgs) -> Result<ControllerReport, ProcessErro
     let params = pair.params()?;
     let t_update = config.ocp.t_update;
     let (deadline_ms, inject) = check_options(args, t_update)?;
-    let prepared = args.method.prepare().map_err(|source| ProcessError::Setup {
-        what: format!("method `{}`", args.method),
-        source: Box::new(source),
-    })?;
+    let prepared = args
+        .method
+        .prepare()
+        .map_err(|source| ProcessError::Setup {
+            what: format!("method `{}`", args.method),
+            source: Box::new(source),
+        })?;
     let controller = prepared.build(&config, &scenario, &params);
     let dir = shell.start()?;
     let name = cycles_file_name(args.instance);
     let (cycles_tx, cycles) =
         RecordStream::<CycleRecord>::spawn(&dir, &name, 1024, Flush::EachRecord)?;
 
-    let endpoint =
-        ControllerEndpoint::connect(Side::Controller, &pair.run_id, pair.wake, pair.peer_timeout())?;
+    let endpoint = ControllerEndpoint::connect(
+        Side::Controller,
+        &pair.run_id,
+        pair.wake,
+        pair.peer_timeout(),
+    )?;
     let rt = shell.go_realtime(1);
     let mut lp = ControllerLoop::new(
         endpoint,

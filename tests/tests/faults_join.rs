@@ -4,7 +4,8 @@
 //! id); the running pair is not disturbed.
 
 use kmpc_link::ipc::{ControllerEndpoint, IpcError, PlantEndpoint, Side, Wake};
-use kmpc_tests::{pair_options, read_json, run_id, wait_for_lines, Proc};
+use kmpc_plant::report::PlantReport;
+use kmpc_tests::{pair_options, read_report, run_id, wait_for_lines, Proc};
 use std::time::Duration;
 
 fn start(bin: &str, name: &str, id: &str, dir: &std::path::Path, extra: &[&str]) -> Proc {
@@ -57,10 +58,10 @@ fn a_second_publisher_on_either_service_is_refused() {
     // The pair went on undisturbed.
     plant.expect_success(Duration::from_secs(60));
     controller.expect_success(Duration::from_secs(30));
-    let report = read_json(&dir.path().join("plant.json"));
-    assert_eq!(report["plan_validation"]["rejected"], 0);
-    assert_eq!(report["watchdog"]["trips"], 0);
-    assert_eq!(report["passed"], true, "{}", report["verdict"]);
+    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    assert_eq!(report.plan_validation.rejected, 0);
+    assert_eq!(report.watchdog.trips, 0);
+    assert!(report.passed, "{}", report.verdict);
 }
 
 #[test]
@@ -113,6 +114,6 @@ fn a_controller_of_another_run_id_does_not_connect() {
     );
     plant.expect_success(Duration::from_secs(60));
     controller.expect_success(Duration::from_secs(30));
-    assert_eq!(read_json(&dir.path().join("plant.json"))["passed"], true);
+    assert!(read_report::<PlantReport>(&dir.path().join("plant.json")).passed);
     println!("stranger: {}", err.trim());
 }

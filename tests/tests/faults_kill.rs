@@ -5,7 +5,13 @@
 //! restart of a killed controller. Timeouts are generous (a loaded 2-core machine); the measured
 //! figures are printed (`-- --nocapture`), not asserted.
 
-use kmpc_tests::{pair_options, read_json, read_trajectory, read_watchdog_modes, run_id};
+use kmpc_controller::pair::ControllerEnd;
+use kmpc_controller::report::ControllerReport;
+use kmpc_plant::report::PlantReport;
+use kmpc_plant::watchdog::TripReason;
+use kmpc_tests::{
+    pair_options, read_json, read_report, read_trajectory, read_watchdog_modes, run_id,
+};
 use kmpc_tests::{wait_for_lines, workspace_bin, Proc};
 use std::path::Path;
 use std::process::Command;
@@ -43,8 +49,8 @@ fn start_pair(id: &str, dir: &Path, scenario: &str, time_limit: &str) -> (Proc, 
 /// take-over: one in the middle of a swing at 22-30 m/s can run wide (README, Faults). Returns
 /// true when the car stayed on the road.
 fn assert_on_road_or_explained(dir: &Path) -> bool {
-    let plant = read_json(&dir.join("plant.json"));
-    let verdict = plant["verdict"].as_str().unwrap();
+    let plant = read_report::<PlantReport>(&dir.join("plant.json"));
+    let verdict = plant.verdict;
     let rows = read_trajectory(&dir.join("trajectory.csv"));
     let modes = read_watchdog_modes(&dir.join("trajectory.csv"));
     for row in &rows {
@@ -67,14 +73,9 @@ fn assert_on_road_or_explained(dir: &Path) -> bool {
     }
     let (last, mode) = (rows.last().unwrap(), *modes.last().unwrap());
     assert_eq!(mode, 2, "left the road outside the fallback: {verdict}");
-    let i = plant["watchdog"]["intervals"]
-        .as_array()
-        .unwrap()
-        .last()
-        .unwrap()
-        .clone();
-    assert!(i["fallback_start"].as_f64().unwrap() <= last[0], "{i}");
-    println!("the fallback could not hold the lane: {verdict} (watchdog {i})");
+    let i = *plant.watchdog.intervals.last().unwrap();
+    assert!(i.fallback_start.unwrap() <= last[0], "{i:?}");
+    println!("the fallback could not hold the lane: {verdict} (watchdog {i:?})");
     false
 }
 
@@ -108,18 +109,18 @@ fn a_controller_killed_mid_maneuver_leaves_the_car_in_its_lane_and_a_restart_res
     plant.expect_success(Duration::from_secs(60));
     restarted.expect_success(Duration::from_secs(30));
 
-    let report = read_json(&dir.path().join("plant.json"));
-    let w = &report["watchdog"];
-    let intervals = w["intervals"].as_array().unwrap();
-    assert_eq!(intervals.len(), 1, "one watchdog interval: {w}");
+    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    let w = &report.watchdog;
+    let intervals = &w.intervals;
+    assert_eq!(intervals.len(), 1, "one watchdog interval: {w:?}");
     let i = &intervals[0];
-    assert_eq!(i["reason"], "no_plan");
-    let (start, end) = (i["start"].as_f64().unwrap(), i["end"].as_f64().unwrap());
-    assert!(start > 1.0 && end > start, "{i}");
+    assert_eq!(i.reason, TripReason::NoPlan);
+    let (start, end) = (i.start, i.end.unwrap());
+    assert!(start > 1.0 && end > start, "{i:?}");
     // The restarted controller answered until the end of the maneuver.
-    let second_report = read_json(&second.join("controller.json"));
-    assert_eq!(second_report["end"], "plant_finished");
-    assert!(second_report["deadline"]["cycles"].as_u64().unwrap() > 5);
+    let second_report = read_report::<ControllerReport>(&second.join("controller.json"));
+    assert_eq!(second_report.end, ControllerEnd::PlantFinished);
+    assert!(second_report.deadline.cycles > 5);
     let modes = read_watchdog_modes(&dir.path().join("trajectory.csv"));
     assert!(modes.contains(&1), "the rest of the last plan was followed");
     assert_eq!(*modes.last().unwrap(), 0, "normal control at the end");
@@ -128,9 +129,10 @@ fn a_controller_killed_mid_maneuver_leaves_the_car_in_its_lane_and_a_restart_res
         "controller killed, restarted {restart_after:.3} s later: watchdog tripped at t = \
          {start:.3} s, fallback from {}, resumed at t = {end:.3} s ({:.3} s without a fresh \
          plan); verdict: {}",
-        i["fallback_start"],
+        i.fallback_start
+            .map_or("none".to_string(), |t| format!("{t:.3} s")),
         end - start,
-        report["verdict"]
+        report.verdict
     );
 }
 
@@ -146,15 +148,12 @@ fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
     ));
     controller.kill9();
     plant.expect_success(Duration::from_secs(60));
-    let report = read_json(&dir.path().join("plant.json"));
-    let w = &report["watchdog"];
-    let i = &w["intervals"][0];
-    assert_eq!(w["trips"], 1, "{w}");
-    assert!(i["end"].is_null(), "never resumed: {i}");
-    let (start, fallback) = (
-        i["start"].as_f64().unwrap(),
-        i["fallback_start"].as_f64().unwrap(),
-    );
+    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    let w = &report.watchdog;
+    let i = &w.intervals[0];
+    assert_eq!(w.trips, 1, "{w:?}");
+    assert!(i.end.is_none(), "never resumed: {i:?}");
+    let (start, fallback) = (i.start, i.fallback_start.unwrap());
     // The last plan lasts 3 s, so the 1 s open-loop limit ends the stale stretch.
     assert!(
         (fallback - start - 1.0).abs() < 0.0015,
@@ -174,7 +173,7 @@ fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
         in_fallback.len() > 500,
         "{} fallback steps; {}",
         in_fallback.len(),
-        report["verdict"]
+        report.verdict
     );
     let (u0, u1) = (in_fallback[0][6], in_fallback.last().unwrap()[6]);
     assert!(u1 < u0 - 2.0, "the car braked: U {u0} -> {u1} m/s");
@@ -183,7 +182,7 @@ fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
         "no restart: tripped at t = {start:.3} s, fallback from {fallback:.3} s, U {u0:.2} -> \
          {u1:.2} m/s by t = {:.3} s; verdict: {}",
         in_fallback.last().unwrap()[0],
-        report["verdict"]
+        report.verdict
     );
 }
 

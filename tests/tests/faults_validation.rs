@@ -6,9 +6,13 @@
 //! treats a stream of rejected plans like a missing one (its watchdog trips, reason `rejected`),
 //! and resumes on the next valid plan.
 
+use kmpc_controller::pair::ControllerEnd;
+use kmpc_controller::report::ControllerReport;
 use kmpc_link::ipc::{ControllerEndpoint, PlantEndpoint, Received, Side, Wake};
 use kmpc_link::sample::{PlanSample, StateSample};
-use kmpc_tests::{pair_options, read_json, read_trajectory, read_watchdog_modes, run_id, Proc};
+use kmpc_plant::report::PlantReport;
+use kmpc_plant::watchdog::TripReason;
+use kmpc_tests::{pair_options, read_report, read_trajectory, read_watchdog_modes, run_id, Proc};
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::vehicle::{Control, State};
 use std::time::Duration;
@@ -27,7 +31,7 @@ fn plan(sequence: u64, answers: u64, t: f64, control: [f64; 2]) -> PlanSample {
     PlanSample::new(sequence, answers, &p, 0, 1e-3)
 }
 
-fn counts(v: &serde_json::Value) -> [u64; 7] {
+fn counts(v: &kmpc_link::sample_check::ValidationReport) -> [u64; 7] {
     [
         "layout",
         "nonfinite",
@@ -37,7 +41,7 @@ fn counts(v: &serde_json::Value) -> [u64; 7] {
         "time",
         "answers",
     ]
-    .map(|k| v["by_kind"][k].as_u64().unwrap())
+    .map(|k| v.by_kind[k])
 }
 
 #[test]
@@ -118,14 +122,11 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
     expected[1] += nan_phase;
     plant.expect_success(Duration::from_secs(30));
 
-    let report = read_json(&dir.path().join("plant.json"));
-    let v = &report["plan_validation"];
-    assert_eq!(counts(v), expected, "rejections by kind: {v}");
-    assert_eq!(
-        v["rejected"].as_u64().unwrap(),
-        expected.iter().sum::<u64>()
-    );
-    assert_eq!(v["lost"].as_u64().unwrap(), expected_lost);
+    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    let v = &report.plan_validation;
+    assert_eq!(counts(v), expected, "rejections by kind: {v:?}");
+    assert_eq!(v.rejected, expected.iter().sum::<u64>());
+    assert_eq!(v.lost, expected_lost);
     // Never applied: no marker, every control finite and within the actuator limits.
     let rows = read_trajectory(&dir.path().join("trajectory.csv"));
     for r in &rows {
@@ -137,17 +138,14 @@ fn the_plant_rejects_and_counts_every_bad_plan_and_never_applies_one() {
         assert!(r[8].is_finite() && r[8].abs() <= delta_max(), "{r:?}");
     }
     // The rejected stretch tripped the watchdog once, reason `rejected`; valid plans ended it.
-    let w = &report["watchdog"];
-    assert_eq!(w["trips"], 1, "{w}");
-    let i = &w["intervals"][0];
-    assert_eq!(i["reason"], "rejected", "{i}");
-    assert!(
-        i["fallback_start"].is_number() && i["end"].is_number(),
-        "{i}"
-    );
+    let w = &report.watchdog;
+    assert_eq!(w.trips, 1, "{w:?}");
+    let i = &w.intervals[0];
+    assert_eq!(i.reason, TripReason::Rejected, "{i:?}");
+    assert!(i.fallback_start.is_some() && i.end.is_some(), "{i:?}");
     let modes = read_watchdog_modes(&dir.path().join("trajectory.csv"));
     assert!(modes.contains(&2) && modes.last() == Some(&0));
-    println!("plant rejections {v}; watchdog {i}");
+    println!("plant rejections {v:?}; watchdog {i:?}");
 }
 
 fn state(sequence: u64, t: f64) -> StateSample {
@@ -246,13 +244,13 @@ fn the_controller_rejects_and_counts_every_bad_state_and_never_solves_on_one() {
     .unwrap();
     controller.expect_success(Duration::from_secs(30));
 
-    let report = read_json(&dir.path().join("controller.json"));
-    let v = &report["state_validation"];
-    assert_eq!(counts(v), expected, "rejections by kind: {v}");
-    assert_eq!(v["lost"].as_u64().unwrap(), 1);
-    assert_eq!(report["deadline"]["cycles"].as_u64().unwrap(), good);
-    assert_eq!(report["end"], "plant_finished");
-    println!("controller rejections {v}");
+    let report = read_report::<ControllerReport>(&dir.path().join("controller.json"));
+    let v = &report.state_validation;
+    assert_eq!(counts(v), expected, "rejections by kind: {v:?}");
+    assert_eq!(v.lost, 1);
+    assert_eq!(report.deadline.cycles, good);
+    assert_eq!(report.end, ControllerEnd::PlantFinished);
+    println!("controller rejections {v:?}");
 }
 
 /// The steering limit of the HMMWV set [rad].

@@ -5,7 +5,10 @@
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoopResult};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
-use kmpc_tests::{read_json, read_trajectory, run_id, run_pair};
+use kmpc_controller::pair::ControllerEnd;
+use kmpc_controller::report::ControllerReport;
+use kmpc_plant::report::PlantReport;
+use kmpc_tests::{read_report, read_trajectory, run_id, run_pair};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
@@ -70,16 +73,16 @@ fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
             &read_trajectory(&dir.path().join("trajectory.csv")),
             &reference,
         );
-        let plant = read_json(&dir.path().join("plant.json"));
-        let controller = read_json(&dir.path().join("controller.json"));
-        assert_eq!(plant["passed"], reference.verdict.passed(), "{method}");
-        assert_eq!(plant["verdict"], reference.verdict.to_string(), "{method}");
+        let plant = read_report::<PlantReport>(&dir.path().join("plant.json"));
+        let controller = read_report::<ControllerReport>(&dir.path().join("controller.json"));
+        assert_eq!(plant.passed, reference.verdict.passed(), "{method}");
+        assert_eq!(plant.verdict, reference.verdict.to_string(), "{method}");
         let solves = reference.solves.len() as u64;
-        assert_eq!(controller["deadline"]["cycles"], solves, "{method}");
-        assert_eq!(plant["states_published"], solves);
-        assert_eq!(plant["plans_received"], solves);
-        assert_eq!(plant["plans_late"], 0);
-        assert_eq!(controller["end"], "plant_finished");
+        assert_eq!(controller.deadline.cycles, solves, "{method}");
+        assert_eq!(plant.states_published, solves);
+        assert_eq!(plant.plans_received, solves);
+        assert_eq!(plant.plans_late, 0);
+        assert_eq!(controller.end, ControllerEnd::PlantFinished);
     }
 }
 
@@ -97,9 +100,9 @@ fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
     run_pair(&id, dir.path(), &plant, &common);
     let wall = start.elapsed().as_secs_f64();
 
-    let plant = read_json(&dir.path().join("plant.json"));
-    let controller = read_json(&dir.path().join("controller.json"));
-    let t_end = plant["t_end"].as_f64().unwrap();
+    let plant = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    let controller = read_report::<ControllerReport>(&dir.path().join("controller.json"));
+    let t_end = plant.t_end;
     // The plant runs on the wall clock: the run lasts at least the maneuver's plant time.
     assert!(wall >= t_end, "wall {wall:.3} s < plant time {t_end:.3} s");
     assert!(t_end > 3.0, "the maneuver ran ({t_end} s)");
@@ -111,25 +114,24 @@ fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
             .all(|w| (w[1][0] - w[0][0] - 1e-3).abs() < 1e-9),
         "one row per 1 ms plant step"
     );
-    let published = plant["states_published"].as_u64().unwrap();
+    let published = plant.states_published;
     assert_eq!(published, (t_end / 0.1).floor() as u64 + 1);
     // Every state gets a plan (the last one may still be in flight when the verdict falls).
-    let received = plant["plans_received"].as_u64().unwrap();
+    let received = plant.plans_received;
     assert!(
         received + 1 >= published,
         "{received} plans for {published} states"
     );
-    let cycles = controller["deadline"]["cycles"].as_u64().unwrap();
+    let cycles = controller.deadline.cycles;
     assert!(
         (received..=published).contains(&cycles),
         "{cycles} controller cycles, {received} plans received, {published} states"
     );
     let latency = |name: &str| {
-        let all = plant["latency"].as_array().unwrap();
-        let found = all.iter().find(|h| h["name"] == name);
-        found.unwrap_or_else(|| panic!("no `{name}` in {all:?}"))["count"]
-            .as_u64()
-            .unwrap()
+        let found = plant.latency(name);
+        found
+            .unwrap_or_else(|| panic!("no `{name}` in {:?}", plant.latency))
+            .count
     };
     // The plant's wake-up jitter was measured at every step, its send time at every state.
     assert_eq!(latency("wakeup_jitter"), trajectory.len() as u64);
@@ -137,7 +139,7 @@ fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
     // Every solved state says which part of the controller's wait found it.
     let found: u64 = ["pending", "spin", "approach", "event"]
         .iter()
-        .map(|k| controller["found_by"][k].as_u64().unwrap())
+        .map(|k| controller.found_by[*k])
         .sum();
     assert_eq!(found, cycles);
 }
@@ -159,37 +161,26 @@ fn a_slow_controller_misses_exactly_the_injected_deadlines() {
         .collect();
     run_pair(&id, dir.path(), &plant, &controller);
 
-    let report = read_json(&dir.path().join("controller.json"));
-    let deadline = &report["deadline"];
-    let cycles = deadline["cycles"].as_u64().unwrap();
+    let report = read_report::<ControllerReport>(&dir.path().join("controller.json"));
+    let deadline = &report.deadline;
+    let cycles = deadline.cycles;
     // The lockstep trajectory does not depend on timing: the harness's solve count.
     assert_eq!(cycles, harness("lhs-cr100", 30.0, 22.0).solves.len() as u64);
     // Solves 5, 10, 15, ... (cycles 4, 9, 14, ...) take 150 ms more: past the 100 ms deadline.
     let expected: Vec<u64> = (0..cycles).filter(|k| (k + 1) % 5 == 0).collect();
-    let missed: Vec<u64> = deadline["missed_cycles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m["cycle"].as_u64().unwrap())
-        .collect();
+    let missed: Vec<u64> = deadline.missed_cycles.iter().map(|m| m.cycle).collect();
     assert_eq!(missed, expected);
-    assert_eq!(deadline["misses"].as_u64().unwrap(), expected.len() as u64);
-    assert_eq!(deadline["deadline_ms"].as_f64().unwrap(), 100.0);
-    let rate = deadline["miss_rate"].as_f64().unwrap();
+    assert_eq!(deadline.misses, expected.len() as u64);
+    assert_eq!(deadline.deadline_ms, 100.0);
+    let rate = deadline.miss_rate;
     assert!((rate - expected.len() as f64 / cycles as f64).abs() < 1e-12);
-    let worst = deadline["worst_overrun_ms"].as_f64().unwrap();
+    let worst = deadline.worst_overrun_ms;
     assert!((50.0..100.0).contains(&worst), "worst overrun {worst} ms");
-    for m in deadline["missed_cycles"].as_array().unwrap() {
-        let (response, overrun) = (
-            m["response_ms"].as_f64().unwrap(),
-            m["overrun_ms"].as_f64().unwrap(),
-        );
+    for m in &deadline.missed_cycles {
+        let (response, overrun) = (m.response_ms, m.overrun_ms);
         assert!(response >= 150.0 && (response - 100.0 - overrun).abs() < 1e-9);
     }
     // The plant saw every late plan flagged.
-    let plant = read_json(&dir.path().join("plant.json"));
-    assert_eq!(
-        plant["plans_flagged_late"].as_u64().unwrap(),
-        expected.len() as u64
-    );
+    let plant = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    assert_eq!(plant.plans_flagged_late, expected.len() as u64);
 }

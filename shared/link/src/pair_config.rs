@@ -90,7 +90,9 @@ pub enum PairConfigError {
         other_value: String,
     },
     /// No run id: neither a pair configuration nor `--run-id`.
-    #[error("no run id: give --run-id, or --pair-config / a run directory with {PAIR_CONFIG_FILE}")]
+    #[error(
+        "no run id: give --run-id, or --pair-config / a run directory with {PAIR_CONFIG_FILE}"
+    )]
     NoRunId,
 }
 
@@ -132,7 +134,10 @@ impl PairConfig {
             }
             None => PairConfig {
                 run_id: given.run_id.clone().ok_or(PairConfigError::NoRunId)?,
-                scenario: given.scenario.clone().unwrap_or_else(|| "30:22".to_string()),
+                scenario: given
+                    .scenario
+                    .clone()
+                    .unwrap_or_else(|| "30:22".to_string()),
                 t_update: given.t_update.unwrap_or(t_update_default),
                 wake: given.wake.unwrap_or(Wake::Event),
                 time_limit: given.time_limit,
@@ -227,7 +232,11 @@ impl PairConfig {
             return bad("time-limit", t.to_string(), "must be positive");
         }
         if !positive(self.peer_timeout) {
-            return bad("peer-timeout", self.peer_timeout.to_string(), "must be positive");
+            return bad(
+                "peer-timeout",
+                self.peer_timeout.to_string(),
+                "must be positive",
+            );
         }
         Ok(())
     }
@@ -289,7 +298,10 @@ mod tests {
             t_update: Some(0.1),
             ..PairValues::default()
         };
-        assert_eq!(PairConfig::resolve(Some(&path), &given, 0.2).unwrap(), config());
+        assert_eq!(
+            PairConfig::resolve(Some(&path), &given, 0.2).unwrap(),
+            config()
+        );
     }
 
     #[test]
@@ -303,7 +315,16 @@ mod tests {
             ..PairValues::default()
         };
         let err = PairConfig::resolve(Some(&path), &given, 0.1).unwrap_err();
-        assert!(matches!(err, PairConfigError::Conflict { key: "t_update", .. }), "{err:?}");
+        assert!(
+            matches!(
+                err,
+                PairConfigError::Conflict {
+                    key: "t_update",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
         let text = err.to_string();
         for part in ["t_update", "pair.toml", "says 0.1", "--t-update says 0.05"] {
             assert!(text.contains(part), "`{part}` in: {text}");
@@ -314,7 +335,9 @@ mod tests {
     fn a_renamed_key_is_an_error_naming_the_file_and_the_key() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(PAIR_CONFIG_FILE);
-        let text = toml::to_string(&config()).unwrap().replace("t_update", "period");
+        let text = toml::to_string(&config())
+            .unwrap()
+            .replace("t_update", "period");
         std::fs::write(&path, text).unwrap();
         let err = PairConfig::resolve(Some(&path), &PairValues::default(), 0.1)
             .unwrap_err()

@@ -154,7 +154,11 @@ mod tests {
         header: &str,
     ) {
         let text = written(rows);
-        assert_eq!(text.lines().next(), Some(header), "the header matches the fields");
+        assert_eq!(
+            text.lines().next(),
+            Some(header),
+            "the header matches the fields"
+        );
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("records.csv");
         std::fs::write(&path, &text).unwrap();
@@ -178,7 +182,16 @@ mod tests {
             missed: true,
             skipped: 1,
         };
-        round_trip(&[cycle, CycleRecord { missed: false, ..cycle }], CycleRecord::HEADER);
+        round_trip(
+            &[
+                cycle,
+                CycleRecord {
+                    missed: false,
+                    ..cycle
+                },
+            ],
+            CycleRecord::HEADER,
+        );
         let plan = PlanEvent {
             maneuver: 0,
             received_ns: 9,

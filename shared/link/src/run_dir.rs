@@ -78,7 +78,8 @@ impl RunDir {
     /// Writes `name` as pretty JSON (with a final newline), atomically.
     pub fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<(), RunFileError> {
         let path = self.file(name);
-        let text = serde_json::to_string_pretty(value).map_err(|e| RunFileError::parse(&path, e))?;
+        let text =
+            serde_json::to_string_pretty(value).map_err(|e| RunFileError::parse(&path, e))?;
         write_atomically(&path, (text + "\n").as_bytes())
     }
 

@@ -1,7 +1,6 @@
 //! `kmpc run --grid`: the pair over every point of a scenario grid, one run after the other, and
 //! the deadline misses over all of them (`grid.csv`, `grid.json`).
 
-use kmpc_link::latency::LatencySummary;
 use super::launch::Programs;
 use super::{run_one, RunArgs};
 use crate::output::write_atomically;
@@ -9,6 +8,7 @@ use crate::sweep::parse_resolution;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::config::MpcConfig;
+use kmpc_link::latency::LatencySummary;
 use kmpc_vehicle::scenario::GridKind;
 use serde::Serialize;
 

@@ -204,7 +204,10 @@ pub(crate) fn pair_arguments(
     dir: &Path,
 ) -> Result<(Vec<String>, Vec<String>)> {
     let run_dir = RunDir::create(dir)?;
-    run_dir.write_toml(PAIR_CONFIG_FILE, &pair_config(args, config, run_id, scenario))?;
+    run_dir.write_toml(
+        PAIR_CONFIG_FILE,
+        &pair_config(args, config, run_id, scenario),
+    )?;
     run_dir.write_toml("controller.toml", config)?;
     let mut common: Vec<String> = vec![
         "--run-dir".into(),

@@ -7,10 +7,10 @@ use super::verdict::{judge, Criteria, Drift};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
 use crate::run::report::RunSettings;
+use anyhow::Result;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::run_dir::read_json;
 use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
-use anyhow::Result;
 use serde_json::{json, Value};
 use std::path::Path;
 
