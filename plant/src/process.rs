@@ -6,13 +6,15 @@
 use crate::args::{PlantArgs, DEFAULT_T_UPDATE};
 use crate::pair::{PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
 use crate::report::{PlantReport, WatchdogReport, PLANT_REPORT_FILE};
-use crate::sequence::{ManeuverResult, ManeuverSequence};
+use crate::sequence::{ManeuverResult, ManeuverSequence, SequenceEnd};
 use crate::watchdog::WatchdogConfig;
 use kmpc_link::ipc::{PlantEndpoint, Side};
 use kmpc_link::pair_config::{parse_scenario_point, PairConfig};
 use kmpc_link::process::{Flush, ProcessError, ProcessShell, RecordStream};
 use kmpc_link::record::{CsvRecord, ManeuverRecord, PlanEvent};
-use kmpc_link::rt::monotonic_ns;
+use kmpc_link::ring::Producer;
+use kmpc_link::rt::{monotonic_ns, RtStatus};
+use kmpc_link::run_dir::RunDir;
 use kmpc_link::sample_check::ValidationReport;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
@@ -83,25 +85,7 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         until_ns: None,
     };
     // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
-    let (rows_tx, rows) = RecordStream::spawn_with(
-        &dir,
-        "trajectory.csv",
-        TRAJECTORY_HEADER,
-        8192,
-        Flush::AtEnd,
-        write_row,
-    )?;
-    let (events_tx, events) =
-        RecordStream::<PlanEvent>::spawn(&dir, "plant-plans.csv", 1024, Flush::AtEnd)?;
-    let (mut results_tx, results) = RecordStream::spawn_with(
-        &dir,
-        "maneuvers.csv",
-        ManeuverRecord::HEADER,
-        256,
-        Flush::AtEnd,
-        write_result,
-    )?;
-
+    let (files, (rows_tx, events_tx, mut results_tx)) = PlantFiles::open(&dir)?;
     let pair = &shell.pair;
     let endpoint =
         PlantEndpoint::connect(Side::Plant, &pair.run_id, pair.wake, pair.peer_timeout())?;
@@ -122,10 +106,32 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         .run(&mut plant, &mut results_tx)
         .and_then(|end| plant.finish().map(|()| end));
 
-    let rows_dropped = rows.finish()?;
-    events.finish()?;
-    results.finish()?;
+    let rows_dropped = files.finish()?;
     let end = end.map_err(|e| ProcessError::Loop(Box::new(e)))?;
+    let stats = plant.stats();
+    let hists = [
+        &stats.state_send,
+        &stats.end_to_end,
+        &stats.plan_ipc,
+        &stats.wakeup_jitter,
+    ];
+    shell.write_histograms(&dir, "plant", &hists)?;
+    let mut report = report(args, &plant, &watchdog, end, rt);
+    report.run_id = pair.run_id.clone();
+    (report.l_obs1, report.u0, report.rows_dropped) = (scenario.l_obs1, scenario.u0, rows_dropped);
+    shell.write_report(&dir, PLANT_REPORT_FILE, &report)?;
+    Ok(report)
+}
+
+/// The report of the finished `plant` (the run id, the scenario and the dropped rows are the
+/// caller's to set).
+fn report(
+    args: &PlantArgs,
+    plant: &PlantLoop,
+    watchdog: &WatchdogConfig,
+    end: SequenceEnd,
+    rt: RtStatus,
+) -> PlantReport {
     let stats = plant.stats();
     let (passed, verdict, interrupted, t_end) = match end.last {
         PlantEnd::Decided(v) => (
@@ -142,12 +148,11 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         &stats.plan_ipc,
         &stats.wakeup_jitter,
     ];
-    shell.write_histograms(&dir, "plant", &hists)?;
-    let report = PlantReport {
-        run_id: pair.run_id.clone(),
+    PlantReport {
+        run_id: String::new(),
         clock: args.clock,
-        l_obs1: scenario.l_obs1,
-        u0: scenario.u0,
+        l_obs1: 0.0,
+        u0: 0.0,
         passed,
         verdict,
         maneuvers: end.maneuvers,
@@ -162,14 +167,63 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         plans_flagged_late: stats.plans_flagged_late,
         plans_stale: stats.plans_stale,
         step_overruns: stats.step_overruns,
-        rows_dropped,
+        rows_dropped: 0,
         plan_validation: ValidationReport::new(&plant.plan_check().order),
-        watchdog: WatchdogReport::new(&watchdog, plant.watchdog(), t_end),
+        watchdog: WatchdogReport::new(watchdog, plant.watchdog(), t_end),
         rt,
         latency: hists.iter().map(|h| h.summary()).collect(),
-    };
-    shell.write_report(&dir, PLANT_REPORT_FILE, &report)?;
-    Ok(report)
+    }
+}
+
+/// The record files of the plant and their writer threads.
+struct PlantFiles {
+    rows: RecordStream<TrajectoryRow>,
+    events: RecordStream<PlanEvent>,
+    results: RecordStream<ManeuverResult>,
+}
+
+/// The producer ends of [`PlantFiles`] for the loop: trajectory rows, plan events, results.
+type PlantProducers = (
+    Producer<TrajectoryRow>,
+    Producer<PlanEvent>,
+    Producer<ManeuverResult>,
+);
+
+impl PlantFiles {
+    /// Creates `trajectory.csv`, `plant-plans.csv` and `maneuvers.csv` with their writers.
+    fn open(dir: &RunDir) -> Result<(Self, PlantProducers), ProcessError> {
+        let (rows_tx, rows) = RecordStream::spawn_with(
+            dir,
+            "trajectory.csv",
+            TRAJECTORY_HEADER,
+            8192,
+            Flush::AtEnd,
+            write_row,
+        )?;
+        let (events_tx, events) = RecordStream::spawn(dir, "plant-plans.csv", 1024, Flush::AtEnd)?;
+        let (results_tx, results) = RecordStream::spawn_with(
+            dir,
+            "maneuvers.csv",
+            ManeuverRecord::HEADER,
+            256,
+            Flush::AtEnd,
+            write_result,
+        )?;
+        let files = Self {
+            rows,
+            events,
+            results,
+        };
+        Ok((files, (rows_tx, events_tx, results_tx)))
+    }
+
+    /// Drains and closes the files; returns the trajectory rows dropped on a full ring.
+    fn finish(self) -> Result<u64, ProcessError> {
+        let rows_dropped = self.rows.finish()?;
+        self.events.finish()?;
+        self.results.finish()?;
+        Ok(rows_dropped)
+    }
 }
 
 /// The watchdog settings from the options (defaults: 2 x T_update, 1 s open loop).
