@@ -11,7 +11,7 @@ use anyhow::Result;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::run_dir::read_json;
 use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
-use serde_json::{json, Value};
+use serde_json::json;
 use std::path::Path;
 
 /// The settings of a soak, as `soak.json` has them.
@@ -99,9 +99,23 @@ impl ProcessCounts {
     }
 }
 
-/// Each maneuver's verdict with its cycles, misses, worst response time and the plant's step
-/// overruns.
-fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
+/// One maneuver's verdict with its cycles, misses, worst response time and the plant's step
+/// overruns (a row of `maneuver-results.csv`, an entry of `failed_maneuvers` in `soak.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+struct ManeuverResult {
+    maneuver: u64,
+    l_obs1: f64,
+    u0: f64,
+    passed: bool,
+    verdict: String,
+    cycles: u64,
+    deadline_misses: u64,
+    worst_response_ms: f64,
+    step_overruns: u64,
+}
+
+/// Each maneuver's [`ManeuverResult`].
+fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<ManeuverResult> {
     let mut per: Vec<(u64, u64, u64)> = vec![(0, 0, 0); maneuvers.len()];
     for c in cycles {
         if let Some(p) = per.get_mut(c.maneuver as usize) {
@@ -113,12 +127,16 @@ fn maneuver_results(maneuvers: &[ManeuverRow], cycles: &[Cycle]) -> Vec<Value> {
     maneuvers
         .iter()
         .zip(per)
-        .map(|(m, (n, misses, worst))| {
-            json!({
-                "maneuver": m.maneuver, "l_obs1": m.l_obs1, "u0": m.u0, "passed": m.passed,
-                "verdict": m.verdict, "cycles": n, "deadline_misses": misses,
-                "worst_response_ms": worst as f64 / 1e6, "step_overruns": m.step_overruns,
-            })
+        .map(|(m, (n, misses, worst))| ManeuverResult {
+            maneuver: m.maneuver,
+            l_obs1: m.l_obs1,
+            u0: m.u0,
+            passed: m.passed,
+            verdict: m.verdict.clone(),
+            cycles: n,
+            deadline_misses: misses,
+            worst_response_ms: worst as f64 / 1e6,
+            step_overruns: m.step_overruns,
         })
         .collect()
 }
@@ -233,19 +251,19 @@ impl Soak<'_> {
             results.iter().map(|r| {
                 format!(
                     "{},{},{},{},{},{},{:.4},{},\"{}\"",
-                    r["maneuver"],
-                    r["l_obs1"],
-                    r["u0"],
-                    r["passed"],
-                    r["cycles"],
-                    r["deadline_misses"],
-                    r["worst_response_ms"].as_f64().unwrap_or(0.0),
-                    r["step_overruns"],
-                    r["verdict"].as_str().unwrap_or("")
+                    r.maneuver,
+                    r.l_obs1,
+                    r.u0,
+                    r.passed,
+                    r.cycles,
+                    r.deadline_misses,
+                    r.worst_response_ms,
+                    r.step_overruns,
+                    r.verdict
                 )
             }),
         )?;
-        let failed: Vec<&Value> = results.iter().filter(|r| r["passed"] == false).collect();
+        let failed: Vec<&ManeuverResult> = results.iter().filter(|r| !r.passed).collect();
         let verdict_line = if verdict.pass {
             format!(
                 "kmpc soak: PASS ({} maneuvers, {} cycles in {:.0} s: no lost sample, no deadline \
