@@ -37,7 +37,7 @@ fn a_controller_whose_configuration_has_another_t_update_refuses_to_start() {
     let pair = dir.path().join("pair.toml");
     std::fs::write(&pair, PAIR_TOML).unwrap();
     let config = dir.path().join("controller.toml");
-    let text = toml_with_t_update(0.05);
+    let text = toml_with_t_update(0.2);
     std::fs::write(&config, text).unwrap();
     let err = stderr_of(
         "kmpc-controller",
@@ -53,7 +53,7 @@ fn a_controller_whose_configuration_has_another_t_update_refuses_to_start() {
     for part in [
         "t_update",
         "says 0.1",
-        "controller.toml's ocp.t_update says 0.05",
+        "controller.toml's ocp.t_update says 0.2",
     ] {
         assert!(err.contains(part), "`{part}` in: {err}");
     }
