@@ -61,9 +61,9 @@ pub enum PairConfigError {
     #[error("pair configuration {0}")]
     File(#[from] crate::run_dir::RunFileError),
     /// A value is out of range.
-    #[error("{key} `{value}`: {reason}")]
+    #[error("--{key} `{value}`: {reason}")]
     Invalid {
-        /// The key (and option) name.
+        /// The option's name (the key's, with `-` for `_`).
         key: &'static str,
         /// Its value.
         value: String,
