@@ -131,15 +131,39 @@ fn bench_times_every_method_on_the_same_states() {
         out_dir.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let csv = std::fs::read_to_string(out_dir.join("bench.csv")).unwrap();
-    let rows: Vec<&str> = csv.lines().collect();
-    assert_eq!(rows.len(), 3, "{csv}");
-    let solves = |row: &str| row.split(',').nth(2).unwrap().parse::<usize>().unwrap();
-    assert!(solves(rows[1]) > 10);
+    let mut csv = csv::Reader::from_path(out_dir.join("bench.csv")).unwrap();
+    let header = csv.headers().unwrap().clone();
+    let column = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (method, backend, solves) = (column("method"), column("backend"), column("solves"));
+    let rows: Vec<(String, String, usize)> = csv
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[method].to_string(),
+                r[backend].to_string(),
+                r[solves].parse().unwrap(),
+            )
+        })
+        .collect();
+    let pairs: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|(m, b, _)| (m.as_str(), b.as_str()))
+        .collect();
     assert_eq!(
-        solves(rows[1]),
-        solves(rows[2]),
-        "both methods solve the same states"
+        pairs,
+        [
+            ("lhs-cr100", "active-set"),
+            ("lhs-cr100", "clarabel"),
+            ("ll", "active-set"),
+            ("ll", "clarabel")
+        ],
+        "every method on every backend (the default --backends)"
+    );
+    assert!(rows[0].2 > 10);
+    assert!(
+        rows.iter().all(|r| r.2 == rows[0].2),
+        "every method and backend solves the same states: {rows:?}"
     );
     let bad = kmpc(&[
         "bench",
