@@ -2,11 +2,8 @@
 //! a pair configuration when there is one), the real-time options, and the plant's own.
 
 use crate::pair::Clock;
-use kmpc_link::ipc::Wake;
-use kmpc_link::pair_config::PairValues;
-use kmpc_link::process::{ProcessOptions, RtOptions};
+use kmpc_link::process::ProcessOptions;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
-use std::path::PathBuf;
 
 /// T_update without a pair configuration or `--t-update` [s].
 pub const DEFAULT_T_UPDATE: f64 = 0.1;
@@ -21,51 +18,9 @@ pub const DEFAULT_T_UPDATE: f64 = 0.1;
              by zero-order hold, writes the trajectory. Normally started by `kmpc run`."
 )]
 pub struct PlantArgs {
-    /// Run directory the process writes its report, histograms and logs to (created if missing).
-    #[arg(long, value_name = "DIR")]
-    pub run_dir: PathBuf,
-    /// Pair configuration (TOML; `kmpc run` writes `<run dir>/pair.toml`): run id, scenario,
-    /// T_update, wake mode, time limit, parameters, peer timeout. Default: the run directory's
-    /// `pair.toml` if present. A pair option below that disagrees with it is refused.
-    #[arg(long, value_name = "FILE.toml")]
-    pub pair_config: Option<PathBuf>,
-    /// Run id: part of every iceoryx2 service name (letters, digits, `-`, `_`).
-    #[arg(long)]
-    pub run_id: Option<String>,
-    /// Scenario `L_OBS1:U0` [m:m/s] (default 30:22).
-    #[arg(long)]
-    pub scenario: Option<String>,
-    /// Control period T_update [s] (default 0.1; the controller's `ocp.t_update`).
-    #[arg(long)]
-    pub t_update: Option<f64>,
-    /// Override of the scenario's time limit [s] (default 12 s).
-    #[arg(long)]
-    pub time_limit: Option<f64>,
-    /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
-    #[arg(long, value_name = "FILE.toml")]
-    pub params: Option<PathBuf>,
-    /// How the process waits for the peer's samples: `event` (default), `poll` or `hybrid`.
-    #[arg(long)]
-    pub wake: Option<Wake>,
-    /// How long to wait for the peer at start-up and for each answer [s] (default 10).
-    #[arg(long)]
-    pub peer_timeout: Option<f64>,
-    /// Core to pin the control loop to (default 0).
-    #[arg(long)]
-    pub core: Option<usize>,
-    /// Do not pin the control loop to a core.
-    #[arg(long, conflicts_with = "core")]
-    pub no_pin: bool,
-    /// Run the control loop under SCHED_FIFO at this priority (1..=99); a refusal is reported.
-    #[arg(long, value_name = "PRIORITY")]
-    pub fifo: Option<i32>,
-    /// Lock the process's memory (mlockall) before the loop; a refusal is reported.
-    #[arg(long)]
-    pub mlock: bool,
-    /// Keep the pinned core from idling with a `SCHED_IDLE` spinner thread (lower event
-    /// wake-up latency; the core then shows 100 % busy).
-    #[arg(long)]
-    pub keep_awake: bool,
+    /// The run directory, the pair configuration and values, and the real-time options.
+    #[command(flatten)]
+    pub process: ProcessOptions,
     /// Clock: `lockstep` (wait for the plan answering each state; deterministic) or `real-time`
     /// (wall clock; a late plan is applied late).
     #[arg(long, value_enum, default_value = "real-time")]
@@ -103,25 +58,6 @@ pub struct PlantArgs {
 impl PlantArgs {
     /// The options of the process shell.
     pub fn process_options(&self) -> ProcessOptions {
-        ProcessOptions {
-            run_dir: self.run_dir.clone(),
-            pair_config: self.pair_config.clone(),
-            given: PairValues {
-                run_id: self.run_id.clone(),
-                scenario: self.scenario.clone(),
-                t_update: self.t_update,
-                wake: self.wake,
-                time_limit: self.time_limit,
-                params: self.params.clone(),
-                peer_timeout: self.peer_timeout,
-            },
-            rt: RtOptions {
-                core: self.core,
-                no_pin: self.no_pin,
-                fifo: self.fifo,
-                mlock: self.mlock,
-                keep_awake: self.keep_awake,
-            },
-        }
+        self.process.clone()
     }
 }

@@ -35,22 +35,33 @@ pub struct PairConfig {
     pub peer_timeout: f64,
 }
 
-/// The pair values a process was given on its command line, each optional.
+/// The pair values a process was given on its command line, each optional (with the `cli`
+/// feature, the `clap` arguments both processes share).
 #[derive(Debug, Clone, Default, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct PairValues {
-    /// `--run-id`.
+    /// Run id: part of every iceoryx2 service name (letters, digits, `-`, `_`).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
-    /// `--scenario`.
+    /// Scenario `L_OBS1:U0` [m:m/s] (default 30:22).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub scenario: Option<String>,
-    /// `--t-update`.
+    /// Control period T_update [s] (default: the controller configuration's `ocp.t_update`,
+    /// 0.1 for a plant started alone).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub t_update: Option<f64>,
-    /// `--wake`.
+    /// How the process waits for the peer's samples: `event` (default), `poll` or `hybrid`
+    /// (sleeps on the event until shortly before the next state is due, then spins).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub wake: Option<Wake>,
-    /// `--time-limit`.
+    /// Override of the scenario's time limit [s] (default 12 s).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub time_limit: Option<f64>,
-    /// `--params`.
+    /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE.toml"))]
     pub params: Option<PathBuf>,
-    /// `--peer-timeout`.
+    /// How long to wait for the peer at start-up and for each answer [s] (default 10).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub peer_timeout: Option<f64>,
 }
 

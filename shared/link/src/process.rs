@@ -48,16 +48,23 @@ pub enum ProcessError {
 
 /// How a process runs its loop thread: pinning, SCHED_FIFO, mlockall, the keep-awake spinner.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct RtOptions {
-    /// Core to pin the loop to (default: the process's own, plant 0, controller 1).
+    /// Core to pin the control loop to (default: the plant 0, the controller 1).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub core: Option<usize>,
-    /// Do not pin.
+    /// Do not pin the control loop to a core.
+    #[cfg_attr(feature = "cli", arg(long, conflicts_with = "core"))]
     pub no_pin: bool,
-    /// SCHED_FIFO priority (1..=99).
+    /// Run the control loop under SCHED_FIFO at this priority (1..=99); a refusal is reported.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "PRIORITY"))]
     pub fifo: Option<i32>,
-    /// Lock the memory (mlockall).
+    /// Lock the process's memory (mlockall) before the loop; a refusal is reported.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub mlock: bool,
-    /// Keep the pinned core from idling.
+    /// Keep the pinned core from idling with a `SCHED_IDLE` spinner thread (lower event
+    /// wake-up latency; the core then shows 100 % busy).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub keep_awake: bool,
 }
 
@@ -74,16 +81,24 @@ impl RtOptions {
 }
 
 /// What both processes take: where to write, the pair configuration and the values given on
-/// the command line, and the real-time options.
+/// the command line, and the real-time options (with the `cli` feature, the `clap` arguments
+/// both process binaries flatten into their own).
 #[derive(Debug, Clone, Default, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ProcessOptions {
-    /// The run directory (created if missing).
+    /// Run directory the process writes its report, histograms and logs to (created if missing).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "DIR"))]
     pub run_dir: PathBuf,
-    /// The pair configuration; when absent, the run directory's `pair.toml` if there is one.
+    /// Pair configuration (TOML; `kmpc run` writes `<run dir>/pair.toml`): run id, scenario,
+    /// T_update, wake mode, time limit, parameters, peer timeout. Default: the run directory's
+    /// `pair.toml` if present. A pair option below that disagrees with it is refused.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE.toml"))]
     pub pair_config: Option<PathBuf>,
     /// Pair values given on the command line (they must agree with a pair configuration).
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub given: PairValues,
     /// Real-time options.
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub rt: RtOptions,
 }
 
