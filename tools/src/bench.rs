@@ -163,6 +163,57 @@ fn time_method(
     timed
 }
 
+/// Pins this thread to core `core` (`none`: leaves it unpinned).
+fn pin_to(core: &str) -> Result<()> {
+    if core == "none" {
+        return Ok(());
+    }
+    let index: usize = core
+        .parse()
+        .with_context(|| format!("--core `{core}`: a core number or `none`"))?;
+    let cores = core_affinity::get_core_ids().unwrap_or_default();
+    let id = cores
+        .get(index)
+        .with_context(|| format!("--core {index}: this machine has {} cores", cores.len()))?;
+    if !core_affinity::set_for_current(*id) {
+        bail!("--core {index}: the system refused to pin this thread");
+    }
+    Ok(())
+}
+
+/// The fixed states: every solve instant of the reference formulation's closed-loop runs at
+/// `points`.
+fn reference_states(
+    args: &BenchArgs,
+    config: &MpcConfig,
+    params: &Params,
+    points: &[(f64, f64)],
+) -> Result<Vec<BenchState>> {
+    let plant = Vehicle::new(*params, TireKind::Ntf);
+    // The fixed states: every solve instant of the reference formulation's closed-loop runs.
+    let reference = args
+        .reference
+        .prepare()
+        .with_context(|| format!("reference `{}`", args.reference))?;
+    let mut states: Vec<BenchState> = Vec::new();
+    for &(l, u0) in points {
+        let scenario = DoubleLaneChange::new(l, u0);
+        let mut controller = reference.build(config, &scenario, params);
+        let opts = ClosedLoopOptions {
+            plant_dt: DEFAULT_PLANT_DT,
+            t_update: config.ocp.t_update,
+            record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
+        };
+        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+        states.extend(
+            run.trajectory
+                .iter()
+                .map(|p| (scenario, p.t, p.state, p.control)),
+        );
+    }
+    Ok(states)
+}
+
 /// `config` with every QP on `backend` (the linear MPCs' and NL-MPC's subproblems), warm-started
 /// or not.
 fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> MpcConfig {
@@ -200,41 +251,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .iter()
         .map(|s| parse_point(s))
         .collect::<Result<_>>()?;
-    if args.core != "none" {
-        let index: usize = args
-            .core
-            .parse()
-            .with_context(|| format!("--core `{}`: a core number or `none`", args.core))?;
-        let cores = core_affinity::get_core_ids().unwrap_or_default();
-        let core = cores
-            .get(index)
-            .with_context(|| format!("--core {index}: this machine has {} cores", cores.len()))?;
-        if !core_affinity::set_for_current(*core) {
-            bail!("--core {index}: the system refused to pin this thread");
-        }
-    }
-    let plant = Vehicle::new(params, TireKind::Ntf);
-    // The fixed states: every solve instant of the reference formulation's closed-loop runs.
-    let reference = args
-        .reference
-        .prepare()
-        .with_context(|| format!("reference `{}`", args.reference))?;
-    let mut states: Vec<BenchState> = Vec::new();
-    for &(l, u0) in &points {
-        let scenario = DoubleLaneChange::new(l, u0);
-        let mut controller = reference.build(&config, &scenario, &params);
-        let opts = ClosedLoopOptions {
-            plant_dt: DEFAULT_PLANT_DT,
-            t_update: config.ocp.t_update,
-            record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
-        };
-        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
-        states.extend(
-            run.trajectory
-                .iter()
-                .map(|p| (scenario, p.t, p.state, p.control)),
-        );
-    }
+    pin_to(&args.core)?;
+    let states = reference_states(args, &config, &params, &points)?;
     if args.backends.is_empty() {
         bail!("--backends: name at least one of active-set, clarabel");
     }
