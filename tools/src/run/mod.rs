@@ -9,7 +9,7 @@ pub(crate) mod report;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_controller::config::MpcConfig;
+use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;
 use kmpc_link::ipc::Wake;
 use kmpc_link::pair_config::{parse_scenario_point, PairConfig, PAIR_CONFIG_FILE};
@@ -105,6 +105,10 @@ pub struct PairOptions {
     /// Controller configuration (TOML); the built-in defaults when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
+    /// QP backend, overriding the configuration: `active-set` or `clarabel` (the linear MPCs'
+    /// `solver.backend`; for NL-MPC its subproblems' `sqp.qp_solver`).
+    #[arg(long)]
+    pub backend: Option<QpBackend>,
     /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
@@ -161,12 +165,17 @@ pub(crate) fn fresh_run_id(prefix: &str) -> String {
     format!("{prefix}-{secs}-{}", std::process::id())
 }
 
-/// The effective controller configuration (the file or the defaults, T_update overridden).
+/// The effective controller configuration (the file or the defaults, T_update and the QP
+/// backend overridden).
 pub(crate) fn load_config(args: &PairOptions) -> Result<MpcConfig> {
     let mut config = match &args.config {
         Some(path) => MpcConfig::load(path)?,
         None => MpcConfig::default(),
     };
+    if let Some(backend) = args.backend {
+        config.solver.backend = backend;
+        config.sqp.qp_solver = backend;
+    }
     if let Some(t) = args.t_update {
         config.ocp.t_update = t;
         config.validate("--t-update")?;
