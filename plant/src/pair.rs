@@ -114,14 +114,16 @@ pub enum PlantLoopError {
     },
 }
 
-/// Counters and histograms of one plant run.
-#[derive(Debug, Clone)]
-pub struct PlantStats {
+/// The counters of one plant run, kept by the loop and written as they are into `plant.json`
+/// (`counters`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantCounters {
     /// State samples published (without the final one).
     pub states_published: u64,
     /// Plans received.
     pub plans_received: u64,
-    /// Plans skipped because a newer one arrived in the same step.
+    /// Plans overtaken by a newer one (in the same step) before the plant applied them.
     pub plans_skipped: u64,
     /// Control periods that started before the plan answering the previous state arrived.
     pub plans_late: u64,
@@ -131,6 +133,13 @@ pub struct PlantStats {
     pub plans_stale: u64,
     /// Real time: plant steps that started more than one plant step late.
     pub step_overruns: u64,
+}
+
+/// Counters and histograms of one plant run.
+#[derive(Debug, Clone)]
+pub struct PlantStats {
+    /// The counters.
+    pub counters: PlantCounters,
     /// State stamped -> sent, before the notification: the plant's part of the state's IPC
     /// latency.
     pub state_send: LatencyHistogram,
@@ -218,13 +227,7 @@ impl PlantLoop {
             sequence: 0,
             last_answered: None,
             stats: PlantStats {
-                states_published: 0,
-                plans_received: 0,
-                plans_skipped: 0,
-                plans_late: 0,
-                plans_flagged_late: 0,
-                plans_stale: 0,
-                step_overruns: 0,
+                counters: PlantCounters::default(),
                 state_send: LatencyHistogram::new("state_send"),
                 end_to_end: LatencyHistogram::new("end_to_end"),
                 plan_ipc: LatencyHistogram::new("plan_ipc"),
@@ -325,10 +328,10 @@ impl PlantLoop {
         let late = woke.saturating_sub(due_ns);
         self.stats.wakeup_jitter.record_ns(late);
         if late > dt_ns {
-            self.stats.step_overruns += 1;
+            self.stats.counters.step_overruns += 1;
         }
         if let Some((plan, skipped)) = self.receive_plans()? {
-            self.stats.plans_skipped += skipped;
+            self.stats.counters.plans_skipped += skipped;
             self.adopt(&plan, woke);
         }
         let mode = self.watchdog.mode(self.maneuver.t(), self.maneuver.plan());
@@ -387,7 +390,7 @@ impl PlantLoop {
 
     fn publish_state(&mut self) -> Result<(), PlantLoopError> {
         if self.sequence > 0 && self.last_answered != Some(self.sequence - 1) {
-            self.stats.plans_late += 1;
+            self.stats.counters.plans_late += 1;
         }
         let sample = self.state_sample();
         let sent = self.endpoint.publish(sample)?;
@@ -395,7 +398,7 @@ impl PlantLoop {
             .state_send
             .record_ns(sent.saturating_sub(sample.published_ns));
         self.sequence += 1;
-        self.stats.states_published += 1;
+        self.stats.counters.states_published += 1;
         Ok(())
     }
 
@@ -424,7 +427,7 @@ impl PlantLoop {
                 })?;
             match received {
                 Received::Sample(plan, found) => {
-                    self.stats.plans_skipped += found.skipped;
+                    self.stats.counters.plans_skipped += found.skipped;
                     let now = self.clock.now_ns();
                     self.adopt(&plan, now);
                     if plan.answers == wanted {
@@ -444,7 +447,7 @@ impl PlantLoop {
 
     fn adopt(&mut self, sample: &PlanSample, received_ns: u64) {
         if sample.maneuver != self.maneuver_index {
-            self.stats.plans_stale += 1;
+            self.stats.counters.plans_stale += 1;
             return; // answers a state of another maneuver
         }
         if self.last_answered.is_some_and(|a| sample.answers <= a) {
@@ -455,11 +458,11 @@ impl PlantLoop {
         self.watchdog.plan_accepted(self.maneuver.t());
         let end_to_end_ns = received_ns.saturating_sub(sample.state_published_ns);
         let plan_ipc_ns = received_ns.saturating_sub(sample.published_ns);
-        self.stats.plans_received += 1;
+        self.stats.counters.plans_received += 1;
         self.stats.end_to_end.record_ns(end_to_end_ns);
         self.stats.plan_ipc.record_ns(plan_ipc_ns);
         if sample.deadline_missed() {
-            self.stats.plans_flagged_late += 1;
+            self.stats.counters.plans_flagged_late += 1;
         }
         self.events.push(PlanEvent {
             maneuver: self.maneuver_index,

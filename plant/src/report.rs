@@ -1,7 +1,7 @@
 //! `plant.json`: what the plant process did ([`PlantReport`], with its [`WatchdogReport`]),
 //! written at the end of a run and read back by the same types (`kmpc run`, the tests).
 
-use crate::pair::Clock;
+use crate::pair::{Clock, PlantCounters};
 use crate::watchdog::{Watchdog, WatchdogConfig, WatchdogInterval};
 use kmpc_link::latency::LatencySummary;
 use kmpc_link::rt::RtStatus;
@@ -83,20 +83,9 @@ pub struct PlantReport {
     pub t_end: f64,
     /// Plant steps integrated.
     pub steps: usize,
-    /// State samples published.
-    pub states_published: u64,
-    /// Plans received.
-    pub plans_received: u64,
-    /// Plans overtaken by a newer one before the plant saw them.
-    pub plans_skipped: u64,
-    /// Control periods that began before the previous state's plan had arrived.
-    pub plans_late: u64,
-    /// Plans the controller flagged as past the deadline.
-    pub plans_flagged_late: u64,
-    /// Plans of an earlier maneuver that arrived after the next had started (ignored).
-    pub plans_stale: u64,
-    /// Real-time plant steps that began more than one plant step late.
-    pub step_overruns: u64,
+    /// What the plant loop counted: states published, plans received, skipped, late, flagged
+    /// late, stale, and the real-time step overruns.
+    pub counters: PlantCounters,
     /// Trajectory rows lost to a full ring (0 unless the writer stalled).
     pub rows_dropped: u64,
     /// Plans rejected by validation (never applied).

@@ -97,7 +97,7 @@ impl ManeuverSequence {
         let mut passed = 0;
         loop {
             let start = plant.clock().now_ns();
-            let overruns_before = plant.stats().step_overruns;
+            let overruns_before = plant.stats().counters.step_overruns;
             let end = plant.run_maneuver()?;
             let [l_obs1, u0] = plant.maneuver().scenario_point();
             let (verdict, t_end) = match end {
@@ -113,7 +113,7 @@ impl ManeuverSequence {
                 verdict,
                 t_end,
                 wall_ns: [start, plant.clock().now_ns()],
-                step_overruns: plant.stats().step_overruns - overruns_before,
+                step_overruns: plant.stats().counters.step_overruns - overruns_before,
             });
             let more = match self.until_ns {
                 Some(until) => plant.clock().now_ns() < until,

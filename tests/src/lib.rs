@@ -93,16 +93,10 @@ fn read_rows(path: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Reads a JSON report as its type (`PlantReport`, `ControllerReport`, ...); panics with the
-/// file and the field when it is not one.
+/// Reads a JSON report as its type (`PlantReport`, `ControllerReport`, `RunReport`,
+/// `SoakSummary`, ...); panics with the file and the field when it is not one.
 pub fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> T {
     kmpc_link::run_dir::read_json(path).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// Reads a JSON file without a type (`soak.json`, `report.json` of `kmpc` itself).
-pub fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).expect("valid JSON")
 }
 
 /// A child process that is killed (SIGKILL) and reaped when dropped, so a failing test leaves

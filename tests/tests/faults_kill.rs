@@ -9,8 +9,9 @@ use kmpc_controller::pair::ControllerEnd;
 use kmpc_controller::report::ControllerReport;
 use kmpc_plant::report::PlantReport;
 use kmpc_plant::watchdog::TripReason;
+use kmpc_tools::run::report::{RunReport, RUN_REPORT_FILE};
 use kmpc_tests::{
-    pair_options, read_json, read_report, read_trajectory, read_watchdog_modes, run_id,
+    pair_options, read_report, read_trajectory, read_watchdog_modes, run_id,
 };
 use kmpc_tests::{wait_for_lines, workspace_bin, Proc};
 use std::path::Path;
@@ -295,16 +296,17 @@ fn kmpc_run_reports_a_killed_controller_and_restarts_it() {
     assert!(err.contains("restarted kmpc-controller"), "{err}");
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(stdout.contains("watchdog (timeout"), "{stdout}");
-    let report = read_json(&out.join(&id).join("report.json"));
+    let report = read_report::<RunReport>(&out.join(&id).join(RUN_REPORT_FILE));
     // A quick restart can beat the 200 ms watchdog: at most one trip.
-    assert!(report["plant"]["watchdog"]["trips"].as_u64().unwrap() <= 1);
+    assert!(report.plant.watchdog.trips <= 1);
     println!("kmpc run: {}", err.trim());
-    assert_eq!(report["settings"]["controller_crashed"], false);
-    assert_eq!(report["controller"]["end"], "plant_finished");
-    assert_eq!(
-        report["controller"]["instance"], 1,
-        "the restart wrote the report"
-    );
+    assert_eq!(report.settings.controller_crashed, Some(false));
+    let controller = report
+        .controller
+        .report()
+        .expect("the restarted controller wrote its report");
+    assert_eq!(controller.end, ControllerEnd::PlantFinished);
+    assert_eq!(controller.instance, 1, "the restart wrote the report");
     // Each instance kept its own cycles: the killed one's rows were not overwritten.
     for (file, what) in [
         ("controller-cycles.csv", "the killed controller"),

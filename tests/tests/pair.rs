@@ -83,9 +83,9 @@ fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
         assert_eq!(plant.verdict, reference.verdict.to_string(), "{method}");
         let solves = reference.solves.len() as u64;
         assert_eq!(controller.deadline.cycles, solves, "{method}");
-        assert_eq!(plant.states_published, solves);
-        assert_eq!(plant.plans_received, solves);
-        assert_eq!(plant.plans_late, 0);
+        assert_eq!(plant.counters.states_published, solves);
+        assert_eq!(plant.counters.plans_received, solves);
+        assert_eq!(plant.counters.plans_late, 0);
         assert_eq!(controller.end, ControllerEnd::PlantFinished);
     }
 }
@@ -118,10 +118,10 @@ fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
             .all(|w| (w[1][0] - w[0][0] - 1e-3).abs() < 1e-9),
         "one row per 1 ms plant step"
     );
-    let published = plant.states_published;
+    let published = plant.counters.states_published;
     assert_eq!(published, (t_end / 0.1).floor() as u64 + 1);
     // Every state gets a plan (the last one may still be in flight when the verdict falls).
-    let received = plant.plans_received;
+    let received = plant.counters.plans_received;
     assert!(
         received + 1 >= published,
         "{received} plans for {published} states"
@@ -186,5 +186,5 @@ fn a_slow_controller_misses_exactly_the_injected_deadlines() {
     }
     // The plant saw every late plan flagged.
     let plant = read_report::<PlantReport>(&dir.path().join("plant.json"));
-    assert_eq!(plant.plans_flagged_late, expected.len() as u64);
+    assert_eq!(plant.counters.plans_flagged_late, expected.len() as u64);
 }

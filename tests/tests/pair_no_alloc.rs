@@ -225,7 +225,7 @@ fn run_pair_in_threads(
             assert_eq!(dropped, 0);
             events.finish().1.unwrap();
             // The states, and the final sample that stops the controller.
-            let publishes = lp.stats().states_published + 1;
+            let publishes = lp.stats().counters.states_published + 1;
             (allocs, publishes, rows, steps, end.maneuvers)
         });
         let (plant_loop, plant_publishes, rows, plant_steps, plant_maneuvers) =

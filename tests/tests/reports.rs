@@ -8,7 +8,7 @@ use kmpc_link::latency::LatencyHistogram;
 use kmpc_link::rt::RtStatus;
 use kmpc_link::run_dir::{read_json, RunDir};
 use kmpc_link::sample_check::ValidationReport;
-use kmpc_plant::pair::Clock;
+use kmpc_plant::pair::{Clock, PlantCounters};
 use kmpc_plant::report::{PlantReport, WatchdogReport};
 use kmpc_plant::watchdog::{TripReason, WatchdogInterval};
 
@@ -45,13 +45,15 @@ fn plant_report() -> PlantReport {
         interrupted: false,
         t_end: 5.1,
         steps: 5100,
-        states_published: 51,
-        plans_received: 51,
-        plans_skipped: 0,
-        plans_late: 1,
-        plans_flagged_late: 0,
-        plans_stale: 0,
-        step_overruns: 2,
+        counters: PlantCounters {
+            states_published: 51,
+            plans_received: 51,
+            plans_skipped: 0,
+            plans_late: 1,
+            plans_flagged_late: 0,
+            plans_stale: 0,
+            step_overruns: 2,
+        },
         rows_dropped: 0,
         plan_validation: validation(),
         watchdog: WatchdogReport {
@@ -143,13 +145,13 @@ fn a_renamed_or_missing_field_is_an_error_naming_the_file_and_the_field() {
 
     run.write_json("plant.json", &plant_report()).unwrap();
     let path = run.file("plant.json");
-    let mut value: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    value.as_object_mut().unwrap().remove("step_overruns");
-    std::fs::write(&path, value.to_string()).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let line = "\"plans_late\": 1,";
+    assert!(text.contains(line), "{text}");
+    std::fs::write(&path, text.replace(line, "")).unwrap();
     let err = read_json::<PlantReport>(&path).unwrap_err().to_string();
     assert!(
-        err.contains("plant.json") && err.contains("missing field `step_overruns`"),
+        err.contains("plant.json") && err.contains("missing field `plans_late`"),
         "{err}"
     );
 }

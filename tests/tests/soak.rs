@@ -8,8 +8,11 @@
 //! the two cores with the other process-pair tests; its two tests take a lock so they do not
 //! share them with each other either.
 
-use kmpc_tests::{read_json, run_id, workspace_bin};
-use serde_json::Value;
+use kmpc_controller::pair::ControllerEnd;
+use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
+use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
+use kmpc_tests::{read_report, run_id, workspace_bin};
+use kmpc_tools::soak::summary::{SoakSummary, SoakVerdict, SOAK_REPORT_FILE};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
@@ -17,7 +20,7 @@ use std::time::{Duration, Instant};
 
 static CORES: Mutex<()> = Mutex::new(());
 
-fn soak(out: &Path, id: &str, extra: &[&str]) -> (Output, Value) {
+fn soak(out: &Path, id: &str, extra: &[&str]) -> (Output, SoakSummary) {
     let output = Command::new(workspace_bin("kmpc"))
         .args(["soak", "--out"])
         .arg(out)
@@ -26,8 +29,8 @@ fn soak(out: &Path, id: &str, extra: &[&str]) -> (Output, Value) {
         .output()
         .expect("kmpc soak starts");
     let dir = out.join(id);
-    let json = read_json(&dir.join("soak.json"));
-    (output, json)
+    let summary = read_report(&dir.join(SOAK_REPORT_FILE));
+    (output, summary)
 }
 
 #[test]
@@ -42,26 +45,25 @@ fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
         "soak failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    assert_eq!(report["verdict"], "PASS", "{stdout}");
+    assert_eq!(report.verdict, SoakVerdict::Pass, "{stdout}");
     assert!(stdout.contains("kmpc soak: PASS"), "{stdout}");
-    assert_eq!(report["lost_samples"], 0);
-    assert_eq!(report["deadline_misses"], 0);
-    assert_eq!(report["settings"]["method"], "lhs-cr100");
-    assert_eq!(report["settings"]["deadline_ms"], 100.0);
-    for who in ["plant", "controller"] {
-        let rss = &report["rss"][who];
-        assert!(rss["baseline_kib"].as_u64().unwrap() > 0, "{who}: {rss}");
-        assert!(rss["growth_kib"].as_u64().unwrap() <= 1024, "{who}: {rss}");
+    assert_eq!(report.lost_samples, 0);
+    assert_eq!(report.deadline_misses, 0);
+    assert_eq!(report.settings.run.method, "lhs-cr100");
+    assert_eq!(report.settings.run.deadline_ms, 100.0);
+    for (who, rss) in [("plant", report.rss.plant), ("controller", report.rss.controller)] {
+        assert!(rss.baseline_kib.is_some_and(|b| b > 0), "{who}: {rss:?}");
+        assert!(rss.growth_kib <= 1024, "{who}: {rss:?}");
     }
     // One long-lived pair flew every maneuver: both processes saw all of them.
     let dir = out.path().join(&id);
-    let maneuvers = report["maneuvers"].as_u64().unwrap();
+    let maneuvers = report.maneuvers;
     assert!(maneuvers >= 5, "{maneuvers} maneuvers in a minute");
-    let plant = read_json(&dir.join("plant.json"));
-    let controller = read_json(&dir.join("controller.json"));
-    assert_eq!(plant["maneuvers"], maneuvers);
-    assert_eq!(controller["maneuvers"], maneuvers);
-    assert_eq!(controller["deadline"]["misses"], 0);
+    let plant = read_report::<PlantReport>(&dir.join(PLANT_REPORT_FILE));
+    let controller = read_report::<ControllerReport>(&dir.join(CONTROLLER_REPORT_FILE));
+    assert_eq!(plant.maneuvers, maneuvers);
+    assert_eq!(controller.maneuvers, maneuvers);
+    assert_eq!(controller.deadline.misses, 0);
     // Per-maneuver results and the per-minute table are there.
     let results = std::fs::read_to_string(dir.join("maneuver-results.csv")).unwrap();
     assert_eq!(results.lines().count() as u64, maneuvers + 1);
@@ -69,8 +71,8 @@ fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
     assert!(minutes.lines().count() >= 2, "{minutes}");
     assert!(dir.join("soak.svg").is_file());
     // The plant's step overruns, per minute and per maneuver, add up to its own total.
-    let total = plant["step_overruns"].as_u64().unwrap();
-    assert_eq!(report["plant_step_overruns"], total);
+    let total = plant.counters.step_overruns;
+    assert_eq!(report.plant_step_overruns, Some(total));
     assert_eq!(
         column_sum(&minutes, "plant_step_overruns"),
         total,
@@ -111,13 +113,14 @@ fn a_slow_controller_fails_the_soak_with_its_deadline_misses() {
     let (output, report) = soak(out.path(), &id, &slow);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(!output.status.success(), "a FAIL exits non-zero:\n{stdout}");
-    assert_eq!(report["verdict"], "FAIL");
-    let misses = report["deadline_misses"].as_u64().unwrap();
-    assert!(misses >= 1, "{report}");
-    let reasons = report["reasons"].to_string();
+    assert_eq!(report.verdict, SoakVerdict::Fail);
+    let misses = report.deadline_misses;
+    assert!(misses >= 1, "{report:?}");
+    let expected = format!("{misses} deadline misses");
     assert!(
-        reasons.contains(&format!("{misses} deadline misses")),
-        "{reasons}"
+        report.reasons.iter().any(|r| r.contains(&expected)),
+        "{:?}",
+        report.reasons
     );
     assert!(stdout.contains("kmpc soak: FAIL"), "{stdout}");
 }
@@ -164,16 +167,15 @@ fn ctrl_c_stops_the_soak_and_still_writes_its_report() {
     let status = soak.wait().unwrap();
     assert!(stopped.elapsed() < Duration::from_secs(10), "slow to stop");
     assert_eq!(status.code(), Some(130));
-    let report = read_json(&dir.join("soak.json"));
-    assert_eq!(report["interrupted"], true);
-    assert!(report["maneuvers"].as_u64().unwrap() >= 1, "{report}");
-    assert!(report["cycles"].as_u64().unwrap() >= 60, "{report}");
-    assert_eq!(report["lost_samples"], 0);
-    assert!(matches!(report["verdict"].as_str(), Some("PASS" | "FAIL")));
-    assert_eq!(read_json(&dir.join("plant.json"))["interrupted"], true);
+    let report = read_report::<SoakSummary>(&dir.join(SOAK_REPORT_FILE));
+    assert!(report.interrupted);
+    assert!(report.maneuvers >= 1, "{report:?}");
+    assert!(report.cycles >= 60, "{report:?}");
+    assert_eq!(report.lost_samples, 0);
+    assert!(read_report::<PlantReport>(&dir.join(PLANT_REPORT_FILE)).interrupted);
     assert_eq!(
-        read_json(&dir.join("controller.json"))["end"],
-        "interrupted"
+        read_report::<ControllerReport>(&dir.join(CONTROLLER_REPORT_FILE)).end,
+        ControllerEnd::Interrupted
     );
     let minutes = std::fs::read_to_string(dir.join("soak.csv")).unwrap();
     assert_eq!(

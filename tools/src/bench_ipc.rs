@@ -10,11 +10,12 @@ use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_link::ipc::{ControllerEndpoint, FoundBy, PlantEndpoint, Received, Side, Wake};
-use kmpc_link::latency::{write_histogram_files, LatencyHistogram};
+use kmpc_link::latency::{write_histogram_files, LatencyHistogram, LatencySummary};
 use kmpc_link::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::vehicle::{Control, State};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -76,7 +77,45 @@ fn rt(core: usize, args: &BenchIpcArgs) -> RtRequest {
 }
 
 /// How many states each part of the echo's wait found, by `FoundBy::name`.
-type FoundByCounts = BTreeMap<String, u64>;
+pub type FoundByCounts = BTreeMap<String, u64>;
+
+/// The report's file name in `--out`.
+pub const IPC_LATENCY_FILE: &str = "ipc-latency.json";
+
+/// One latency summary of one wake-up mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WakeLatency {
+    /// The wake-up mode.
+    pub wake: Wake,
+    /// The summary (`state_one_way`, `plan_one_way` or `round_trip`).
+    pub summary: LatencySummary,
+}
+
+/// `ipc-latency.json`: the settings of the bench, every mode's latencies, and what found each
+/// state in the echo.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IpcLatencyReport {
+    /// Samples per mode.
+    pub samples: u64,
+    /// Period between samples [us].
+    pub period_us: u64,
+    /// The sender's wake-up step between samples [us].
+    pub sender_step_us: u64,
+    /// Keep-awake spinners on both cores.
+    pub keep_awake: bool,
+    /// Core of the sending process.
+    pub sender_core: usize,
+    /// Core of the echoing process.
+    pub echo_core: usize,
+    /// SCHED_FIFO priority of both processes.
+    pub fifo: Option<i32>,
+    /// Three summaries per mode, in the order measured.
+    pub results: Vec<WakeLatency>,
+    /// The echo's counts per mode, by `Wake::name`.
+    pub found_by: BTreeMap<String, FoundByCounts>,
+}
 
 /// The child: answers every state sample with a plan sample carrying the receive stamp; at the
 /// end it prints its `FoundByCounts` as one JSON line on stdout.
@@ -225,29 +264,29 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
                 "{name:<8} {:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7}",
                 s.name, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us, s.count
             );
-            results.push(serde_json::json!({ "wake": name, "summary": s }));
+            results.push(WakeLatency { wake, summary: s });
         }
         let counts: Vec<String> = found.iter().map(|(k, n)| format!("{k} {n}")).collect();
         println!("{name:<8} states found by: {}", counts.join(", "));
-        found_by.insert(name, found);
+        found_by.insert(name.to_string(), found);
     }
-    let report = serde_json::json!({
-        "samples": args.samples,
-        "period_us": args.period_us,
-        "sender_step_us": args.sender_step_us,
-        "keep_awake": args.keep_awake,
-        "sender_core": args.sender_core,
-        "echo_core": args.echo_core,
-        "fifo": args.fifo,
-        "results": results,
-        "found_by": found_by,
-    });
-    write_atomically(&args.out.join("ipc-latency.json"), |w| {
+    let report = IpcLatencyReport {
+        samples: args.samples,
+        period_us: args.period_us,
+        sender_step_us: args.sender_step_us,
+        keep_awake: args.keep_awake,
+        sender_core: args.sender_core,
+        echo_core: args.echo_core,
+        fifo: args.fifo,
+        results,
+        found_by,
+    };
+    write_atomically(&args.out.join(IPC_LATENCY_FILE), |w| {
         serde_json::to_writer_pretty(&mut *w, &report)?;
         Ok(())
     })?;
     println!(
-        "wrote {}/ipc-latency.json and the .hgrm files",
+        "wrote {}/{IPC_LATENCY_FILE} and the .hgrm files",
         args.out.display()
     );
     Ok(())

@@ -5,20 +5,7 @@
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
-
-mod analyze;
-mod bench;
-mod bench_ipc;
-mod formulation_args;
-mod machine;
-mod output;
-mod plot;
-mod run;
-mod simulate;
-mod soak;
-mod stats;
-mod sweep;
-mod train;
+use kmpc_tools::{analyze, bench, bench_ipc, run, simulate, soak, sweep, train};
 
 /// Koopman-operator MPC for high-speed emergency maneuvers, proven on a real-time process pair.
 #[derive(Debug, Parser)]

@@ -4,13 +4,19 @@
 mod common;
 
 use common::{expect_success, kmpc_command, stderr};
+use kmpc_controller::pair::ControllerEnd;
+use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
+use kmpc_plant::pair::Clock;
+use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
+use kmpc_tools::run::report::{RunReport, RUN_REPORT_FILE};
+use serde::de::DeserializeOwned;
 use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
+/// Reads a report as its type; panics with the file and the field when it is not one.
+fn read_report<T: DeserializeOwned>(path: &Path) -> T {
+    kmpc_link::run_dir::read_json(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -51,19 +57,15 @@ fn a_lockstep_run_writes_the_run_directory_and_prints_the_summary() {
     ] {
         assert!(dir.join(file).is_file(), "{file} missing");
     }
-    let report = read_json(&dir.join("report.json"));
-    assert_eq!(report["passed"], true);
-    assert_eq!(report["settings"]["clock"], "lockstep");
-    assert_eq!(report["deadline"]["misses"], 0);
-    let cycles = report["deadline"]["cycles"].as_u64().unwrap();
-    assert_eq!(report["plant"]["plans_received"].as_u64().unwrap(), cycles);
-    let solve = report["latency"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "solve")
-        .unwrap();
-    assert_eq!(solve["count"].as_u64().unwrap(), cycles);
+    let report = read_report::<RunReport>(&dir.join(RUN_REPORT_FILE));
+    assert!(report.passed);
+    assert_eq!(report.settings.clock, Clock::Lockstep);
+    let deadline = report.deadline.as_ref().expect("a deadline report");
+    assert_eq!(deadline.misses, 0);
+    let cycles = deadline.cycles;
+    assert_eq!(report.plant.counters.plans_received, cycles);
+    let solve = report.latency("solve").expect("a solve-time summary");
+    assert_eq!(solve.count, cycles);
     let svg = std::fs::read_to_string(dir.join("trajectory.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("path of the centre of gravity"));
 }
@@ -113,9 +115,9 @@ fn ctrl_c_stops_both_processes_cleanly() {
     assert!(stopped.elapsed() < Duration::from_secs(5), "slow to stop");
     assert_eq!(status.code(), Some(130));
     // Both processes ended their loops and wrote their reports.
-    let plant = read_json(&dir.join("plant.json"));
-    let controller = read_json(&dir.join("controller.json"));
-    assert_eq!(plant["interrupted"], true);
-    assert!(plant["t_end"].as_f64().unwrap() < 5.0);
-    assert_eq!(controller["end"], "interrupted");
+    let plant = read_report::<PlantReport>(&dir.join(PLANT_REPORT_FILE));
+    let controller = read_report::<ControllerReport>(&dir.join(CONTROLLER_REPORT_FILE));
+    assert!(plant.interrupted);
+    assert!(plant.t_end < 5.0);
+    assert_eq!(controller.end, ControllerEnd::Interrupted);
 }

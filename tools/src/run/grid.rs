@@ -10,10 +10,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::config::MpcConfig;
 use kmpc_link::latency::LatencySummary;
 use kmpc_vehicle::scenario::GridKind;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One grid point's run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GridRow {
     /// L_OBS1 [m].
     pub l_obs1: f64,
@@ -33,6 +34,34 @@ pub struct GridRow {
     pub worst_solve_ms: f64,
     /// Real-time plant steps that began more than one step late.
     pub step_overruns: u64,
+}
+
+/// `grid.json`: the totals over the grid and every point's row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSummary {
+    /// Formulation name.
+    pub method: String,
+    /// T_update [s].
+    pub t_update: f64,
+    /// The controller's deadline [ms].
+    pub deadline_ms: f64,
+    /// Runs (grid points).
+    pub runs: usize,
+    /// Runs whose maneuver passed.
+    pub passed: usize,
+    /// Controller cycles over all runs.
+    pub cycles: u64,
+    /// Deadline misses over all runs.
+    pub misses: u64,
+    /// Worst response time of all runs [ms].
+    pub worst_response_ms: f64,
+    /// Worst solve time of all runs [ms].
+    pub worst_solve_ms: f64,
+    /// The plant's step overruns over all runs.
+    pub plant_step_overruns: u64,
+    /// One row per run.
+    pub rows: Vec<GridRow>,
 }
 
 /// Runs the grid; prints and writes the totals.
@@ -77,7 +106,7 @@ pub fn run_grid(
             worst_response_ms: ms("response", |h| h.max_us),
             p99_response_ms: ms("response", |h| h.p99_us),
             worst_solve_ms: ms("solve", |h| h.max_us),
-            step_overruns: report.plant.step_overruns,
+            step_overruns: report.plant.counters.step_overruns,
         };
         bar.set_message(format!(
             "{} misses so far",
@@ -116,19 +145,19 @@ pub fn run_grid(
     let worst_solve = rows.iter().map(|r| r.worst_solve_ms).fold(0.0, f64::max);
     let overruns: u64 = rows.iter().map(|r| r.step_overruns).sum();
     let deadline = args.pair.deadline_ms.unwrap_or(config.ocp.t_update * 1e3);
-    let summary = serde_json::json!({
-        "method": args.pair.method.to_string(),
-        "t_update": config.ocp.t_update,
-        "deadline_ms": deadline,
-        "runs": rows.len(),
-        "passed": passed,
-        "cycles": cycles,
-        "misses": misses,
-        "worst_response_ms": worst,
-        "worst_solve_ms": worst_solve,
-        "plant_step_overruns": overruns,
-        "rows": rows,
-    });
+    let summary = GridSummary {
+        method: args.pair.method.to_string(),
+        t_update: config.ocp.t_update,
+        deadline_ms: deadline,
+        runs: rows.len(),
+        passed,
+        cycles,
+        misses,
+        worst_response_ms: worst,
+        worst_solve_ms: worst_solve,
+        plant_step_overruns: overruns,
+        rows,
+    };
     write_atomically(&root.join("grid.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
@@ -136,10 +165,10 @@ pub fn run_grid(
     println!(
         "kmpc run --grid: {} on {} points, T_update {} s, deadline {deadline} ms",
         args.pair.method.label(),
-        rows.len(),
+        summary.runs,
         config.ocp.t_update
     );
-    println!("  passed {passed}/{}", rows.len());
+    println!("  passed {passed}/{}", summary.runs);
     println!("  deadline misses: {misses} in {cycles} cycles");
     println!("  worst response {worst:.3} ms, worst solve {worst_solve:.3} ms, plant step overruns {overruns}");
     println!("  wrote {}/grid.csv and grid.json", root.display());

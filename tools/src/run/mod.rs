@@ -5,7 +5,9 @@
 mod grid;
 pub(crate) mod launch;
 mod plots;
-pub(crate) mod report;
+pub mod report;
+
+pub use grid::{GridRow, GridSummary};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;

@@ -189,9 +189,10 @@ impl RunReport {
             deadline_lines(&mut out, d);
         }
         let p = &self.plant;
+        let n = &p.counters;
         out.push(format!(
             "plant: {} states, {} plans received, {} periods began before their plan, {} step overruns",
-            p.states_published, p.plans_received, p.plans_late, p.step_overruns
+            n.states_published, n.plans_received, n.plans_late, n.step_overruns
         ));
         out.push(validation_line("plant", "plans", &p.plan_validation));
         match &self.controller {

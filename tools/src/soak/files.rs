@@ -6,31 +6,15 @@ use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow
 use super::verdict::{judge, Criteria, Drift};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
-use crate::run::report::RunSettings;
+use super::summary::{
+    ManeuverResult, ProcessCounts, RssByProcess, SoakSettings, SoakSummary, SoakVerdict,
+    SOAK_REPORT_FILE,
+};
 use anyhow::Result;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::run_dir::read_json;
 use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
-use serde_json::json;
 use std::path::Path;
-
-/// The settings of a soak, as `soak.json` has them.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SoakSettings {
-    /// The pair's settings.
-    #[serde(flatten)]
-    pub run: RunSettings,
-    /// Requested length [s].
-    pub duration_s: f64,
-    /// The scenario grid.
-    pub grid: String,
-    /// Its resolution `N_LxN_U`.
-    pub resolution: String,
-    /// Points of the grid flown in turn.
-    pub grid_points: usize,
-    /// Verdict limits.
-    pub criteria: Criteria,
-}
 
 /// A report a process may not have written (stopped by a signal): `None` when the file is
 /// missing, an error when it is there but not the type.
@@ -67,51 +51,6 @@ pub struct SoakReport {
     pub verdict_line: String,
     /// True on PASS.
     pub pass: bool,
-}
-
-/// Lost and rejected samples as the processes' validation counted them (`plan_validation` in
-/// `plant.json`, `state_validation` in `controller.json`; zeros from a build without them).
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
-struct ProcessCounts {
-    /// States lost in sequence gaps, seen by the controller.
-    states_lost: u64,
-    /// States rejected by the controller.
-    states_rejected: u64,
-    /// Plans lost in sequence gaps, seen by the plant.
-    plans_lost: u64,
-    /// Plans rejected by the plant.
-    plans_rejected: u64,
-    /// True when both reports had the counters.
-    reported: bool,
-}
-
-impl ProcessCounts {
-    fn read(plant: Option<&PlantReport>, controller: Option<&ControllerReport>) -> Self {
-        let p = plant.map(|p| &p.plan_validation);
-        let c = controller.map(|c| &c.state_validation);
-        Self {
-            states_lost: c.map_or(0, |c| c.lost),
-            states_rejected: c.map_or(0, |c| c.rejected),
-            plans_lost: p.map_or(0, |p| p.lost),
-            plans_rejected: p.map_or(0, |p| p.rejected),
-            reported: p.is_some() && c.is_some(),
-        }
-    }
-}
-
-/// One maneuver's verdict with its cycles, misses, worst response time and the plant's step
-/// overruns (a row of `maneuver-results.csv`, an entry of `failed_maneuvers` in `soak.json`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-struct ManeuverResult {
-    maneuver: u64,
-    l_obs1: f64,
-    u0: f64,
-    passed: bool,
-    verdict: String,
-    cycles: u64,
-    deadline_misses: u64,
-    worst_response_ms: f64,
-    step_overruns: u64,
 }
 
 /// Each maneuver's [`ManeuverResult`].
@@ -199,6 +138,48 @@ fn plot(path: &Path, minutes: &[MinuteRow], rss: &[ProcSample], title: &str) -> 
     line_plot_panels(path, &[(&a, &p99), (&b, &memory)])
 }
 
+/// Writes `soak.csv`, `rss.csv` and `maneuver-results.csv` into `dir`.
+fn write_tables(
+    dir: &Path,
+    minutes: &[MinuteRow],
+    rss: &[ProcSample],
+    results: &[ManeuverResult],
+) -> Result<()> {
+    write_csv(
+        &dir.join("soak.csv"),
+        CSV_HEADER,
+        minutes.iter().map(MinuteRow::csv_line),
+    )?;
+    write_csv(
+        &dir.join("rss.csv"),
+        "t_s,rss_plant_kib,rss_controller_kib,hwm_plant_kib,hwm_controller_kib",
+        rss.iter().map(|s| {
+            format!(
+                "{:.3},{},{},{},{}",
+                s.t_s, s.rss_kib[0], s.rss_kib[1], s.hwm_kib[0], s.hwm_kib[1]
+            )
+        }),
+    )?;
+    write_csv(
+        &dir.join("maneuver-results.csv"),
+        "maneuver,l_obs1,u0,passed,cycles,deadline_misses,worst_response_ms,step_overruns,verdict",
+        results.iter().map(|r| {
+            format!(
+                "{},{},{},{},{},{},{:.4},{},\"{}\"",
+                r.maneuver,
+                r.l_obs1,
+                r.u0,
+                r.passed,
+                r.cycles,
+                r.deadline_misses,
+                r.worst_response_ms,
+                r.step_overruns,
+                r.verdict
+            )
+        }),
+    )
+}
+
 impl Soak<'_> {
     /// Reads the records, writes the files, judges.
     pub fn write(self) -> Result<SoakReport> {
@@ -214,62 +195,48 @@ impl Soak<'_> {
             &maneuvers,
             self.rss,
         );
-        let plant: Option<PlantReport> = read_if_written(&dir.join(PLANT_REPORT_FILE))?;
+        let results = maneuver_results(&maneuvers, &cycles);
+        write_tables(dir, &minutes, self.rss, &results)?;
+        let summary = self.summarize(minutes, &results, cycles.len() as u64)?;
+        write_atomically(&dir.join(SOAK_REPORT_FILE), |w| {
+            serde_json::to_writer_pretty(&mut *w, &summary)?;
+            Ok(())
+        })?;
+        plot(
+            &dir.join("soak.svg"),
+            &summary.per_minute,
+            self.rss,
+            &format!("soak {}", summary.settings.run.method),
+        )?;
+        Ok(SoakReport {
+            summary: self.text(&summary),
+            verdict_line: summary.verdict_line.clone(),
+            pass: summary.verdict == SoakVerdict::Pass,
+        })
+    }
+
+    /// Totals and verdict of the soak from its `minutes`, maneuver `results` and `cycles`, with
+    /// the processes' reports (if they wrote them).
+    fn summarize(
+        &self,
+        minutes: Vec<MinuteRow>,
+        results: &[ManeuverResult],
+        cycles: u64,
+    ) -> Result<SoakSummary> {
+        let plant: Option<PlantReport> = read_if_written(&self.dir.join(PLANT_REPORT_FILE))?;
         let controller: Option<ControllerReport> =
-            read_if_written(&dir.join(CONTROLLER_REPORT_FILE))?;
+            read_if_written(&self.dir.join(CONTROLLER_REPORT_FILE))?;
         let lost_in_records: u64 = minutes.iter().map(|m| m.lost).sum();
         let counted = ProcessCounts::read(plant.as_ref(), controller.as_ref());
         let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
         let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
-        let done: Vec<&ManeuverRow> = maneuvers
-            .iter()
-            .filter(|m| m.verdict != "interrupted")
-            .collect();
-        let successes = done.iter().filter(|m| m.passed).count();
-        let rate = successes as f64 / done.len().max(1) as f64;
-
-        write_csv(
-            &dir.join("soak.csv"),
-            CSV_HEADER,
-            minutes.iter().map(MinuteRow::csv_line),
-        )?;
-        write_csv(
-            &dir.join("rss.csv"),
-            "t_s,rss_plant_kib,rss_controller_kib,hwm_plant_kib,hwm_controller_kib",
-            self.rss.iter().map(|s| {
-                format!(
-                    "{:.3},{},{},{},{}",
-                    s.t_s, s.rss_kib[0], s.rss_kib[1], s.hwm_kib[0], s.hwm_kib[1]
-                )
-            }),
-        )?;
-        let results = maneuver_results(&maneuvers, &cycles);
-        write_csv(
-            &dir.join("maneuver-results.csv"),
-            "maneuver,l_obs1,u0,passed,cycles,deadline_misses,worst_response_ms,step_overruns,verdict",
-            results.iter().map(|r| {
-                format!(
-                    "{},{},{},{},{},{},{:.4},{},\"{}\"",
-                    r.maneuver,
-                    r.l_obs1,
-                    r.u0,
-                    r.passed,
-                    r.cycles,
-                    r.deadline_misses,
-                    r.worst_response_ms,
-                    r.step_overruns,
-                    r.verdict
-                )
-            }),
-        )?;
-        let failed: Vec<&ManeuverResult> = results.iter().filter(|r| !r.passed).collect();
+        let done = results.iter().filter(|r| r.verdict != "interrupted").count() as u64;
+        let successes = results.iter().filter(|r| r.passed).count() as u64;
         let verdict_line = if verdict.pass {
             format!(
-                "kmpc soak: PASS ({} maneuvers, {} cycles in {:.0} s: no lost sample, no deadline \
-                 miss, memory growth {} / {} KiB, p99 drift {})",
-                done.len(),
-                cycles.len(),
+                "kmpc soak: PASS ({done} maneuvers, {cycles} cycles in {:.0} s: no lost sample, \
+                 no deadline miss, memory growth {} / {} KiB, p99 drift {})",
                 self.elapsed_s,
                 verdict.rss[0].growth_kib,
                 verdict.rss[1].growth_kib,
@@ -278,69 +245,64 @@ impl Soak<'_> {
         } else {
             format!("kmpc soak: FAIL: {}", verdict.reasons.join("; "))
         };
-        let summary = json!({
-            "settings": self.settings,
-            "interrupted": self.interrupted,
-            "elapsed_s": self.elapsed_s,
-            "minutes": minutes.len(),
-            "maneuvers": done.len(),
-            "successes": successes,
-            "success_rate": rate,
-            "failed_maneuvers": failed,
-            "cycles": cycles.len(),
-            "deadline_misses": misses,
-            "lost_samples": lost,
-            "lost_states_in_records": lost_in_records,
-            "rejected_samples": counted.states_rejected + counted.plans_rejected,
-            "validation": counted,
-            "plans_stale": plant.as_ref().map(|p| p.plans_stale),
-            "skipped_states": controller.as_ref().map(|c| c.skipped_states),
-            "plant_step_overruns": plant.as_ref().map(|p| p.step_overruns),
-            "rss": { "plant": verdict.rss[0], "controller": verdict.rss[1] },
-            "p99_drift": verdict.drift,
-            "verdict": if verdict.pass { "PASS" } else { "FAIL" },
-            "reasons": verdict.reasons,
-            "verdict_line": verdict_line,
-            "per_minute": minutes,
-        });
-        write_atomically(&dir.join("soak.json"), |w| {
-            serde_json::to_writer_pretty(&mut *w, &summary)?;
-            Ok(())
-        })?;
-        let method = self.settings.run.method.clone();
-        plot(
-            &dir.join("soak.svg"),
-            &minutes,
-            self.rss,
-            &format!("soak {method}"),
-        )?;
+        Ok(SoakSummary {
+            settings: self.settings.clone(),
+            interrupted: self.interrupted,
+            elapsed_s: self.elapsed_s,
+            minutes: minutes.len(),
+            maneuvers: done,
+            successes,
+            success_rate: successes as f64 / done.max(1) as f64,
+            failed_maneuvers: results.iter().filter(|r| !r.passed).cloned().collect(),
+            cycles,
+            deadline_misses: misses,
+            lost_samples: lost,
+            lost_states_in_records: lost_in_records,
+            rejected_samples: counted.rejected(),
+            validation: counted,
+            plans_stale: plant.as_ref().map(|p| p.counters.plans_stale),
+            skipped_states: controller.as_ref().map(|c| c.skipped_states),
+            plant_step_overruns: plant.as_ref().map(|p| p.counters.step_overruns),
+            rss: RssByProcess {
+                plant: verdict.rss[0],
+                controller: verdict.rss[1],
+            },
+            p99_drift: verdict.drift,
+            verdict: SoakVerdict::from_pass(verdict.pass),
+            reasons: verdict.reasons,
+            verdict_line,
+            per_minute: minutes,
+        })
+    }
+
+    /// The totals printed after the soak.
+    fn text(&self, s: &SoakSummary) -> String {
         let text = format!(
-            "kmpc soak: {method}, {:.0} s{}: {} maneuvers, {successes} passed ({:.1} %), {} cycles, \
-             {misses} deadline misses, {lost} lost samples, {} rejected\n  resident memory after the {:.0} s \
-             warm-up: plant +{} KiB, controller +{} KiB; response p99 drift {}",
-            self.elapsed_s,
-            if self.interrupted { " (interrupted)" } else { "" },
-            done.len(),
-            rate * 100.0,
-            cycles.len(),
-            counted.states_rejected + counted.plans_rejected,
+            "kmpc soak: {}, {:.0} s{}: {} maneuvers, {} passed ({:.1} %), {} cycles, {} deadline \
+             misses, {} lost samples, {} rejected\n  resident memory after the {:.0} s warm-up: \
+             plant +{} KiB, controller +{} KiB; response p99 drift {}",
+            s.settings.run.method,
+            s.elapsed_s,
+            if s.interrupted { " (interrupted)" } else { "" },
+            s.maneuvers,
+            s.successes,
+            s.success_rate * 100.0,
+            s.cycles,
+            s.deadline_misses,
+            s.lost_samples,
+            s.rejected_samples,
             self.criteria.warmup_s,
-            verdict.rss[0].growth_kib,
-            verdict.rss[1].growth_kib,
-            drift_text(verdict.drift.as_ref(), self.criteria.max_host_steal_pct)
+            s.rss.plant.growth_kib,
+            s.rss.controller.growth_kib,
+            drift_text(s.p99_drift.as_ref(), self.criteria.max_host_steal_pct)
         );
-        let text = match worst_steal(&minutes) {
+        match worst_steal(&s.per_minute) {
             Some((minute, pct)) => format!(
                 "{text}\n  host steal time on the pinned cores: at most {pct:.1} % of a minute \
                  (minute {minute}; soak.csv)"
             ),
             None => text,
-        };
-        Ok(SoakReport {
-            summary: text,
-            verdict_line,
-            pass: verdict.pass,
-        })
+        }
     }
 }
 

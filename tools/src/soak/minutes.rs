@@ -5,10 +5,11 @@
 
 use super::records::{lost_states, Cycle, ManeuverRow, PlanTaken, ProcSample};
 use kmpc_link::latency::LatencyHistogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One minute of the soak.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MinuteRow {
     /// Minute index (0 for the first).
     pub minute: usize,

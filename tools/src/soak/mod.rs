@@ -6,7 +6,11 @@
 mod files;
 mod minutes;
 mod records;
+pub mod summary;
 mod verdict;
+
+pub use minutes::MinuteRow;
+pub use verdict::{Criteria, Drift, RssGrowth};
 
 use crate::run::launch::{run_pair_watched, PairExit, Programs};
 use crate::run::{fresh_run_id, load_config, pair_arguments, run_settings, PairOptions};
@@ -19,7 +23,6 @@ use kmpc_vehicle::scenario::GridKind;
 use records::{read_rss, read_steal, ProcSample};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use verdict::Criteria;
 
 /// Notes printed under `kmpc soak --help`.
 const SOAK_NOTES: &str = "\
@@ -193,7 +196,7 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         max_p99_drift: args.max_p99_drift,
         max_host_steal_pct: args.max_host_steal_pct,
     };
-    let settings = files::SoakSettings {
+    let settings = summary::SoakSettings {
         run: run_settings(&args.pair, &config, &run_id, &programs),
         duration_s: args.duration.as_secs_f64(),
         grid: format!("{:?}", args.grid).to_lowercase(),

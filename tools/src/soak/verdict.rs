@@ -7,10 +7,11 @@
 
 use super::minutes::MinuteRow;
 use super::records::ProcSample;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The limits the verdict applies.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Criteria {
     /// Warm-up [s]: memory growth is measured from the first sample after it.
     pub warmup_s: f64,
@@ -24,7 +25,8 @@ pub struct Criteria {
 }
 
 /// Resident memory of one process over the soak.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RssGrowth {
     /// First sample after the warm-up [KiB] (`None`: the soak ended within the warm-up).
     pub baseline_kib: Option<u64>,
@@ -37,7 +39,8 @@ pub struct RssGrowth {
 }
 
 /// The response p99 of the first and the last full minute the host left alone, and their ratio.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Drift {
     /// First and last full minute (equal when there is only one).
     pub minutes: [usize; 2],
