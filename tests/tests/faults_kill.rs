@@ -9,11 +9,9 @@ use kmpc_controller::pair::ControllerEnd;
 use kmpc_controller::report::ControllerReport;
 use kmpc_plant::report::PlantReport;
 use kmpc_plant::watchdog::TripReason;
-use kmpc_tools::run::report::{RunReport, RUN_REPORT_FILE};
-use kmpc_tests::{
-    pair_options, read_report, read_trajectory, read_watchdog_modes, run_id,
-};
+use kmpc_tests::{pair_options, read_report, read_trajectory, read_watchdog_modes, run_id};
 use kmpc_tests::{wait_for_lines, workspace_bin, Proc};
+use kmpc_tools::run::report::{RunReport, RUN_REPORT_FILE};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};

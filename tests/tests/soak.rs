@@ -51,7 +51,10 @@ fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
     assert_eq!(report.deadline_misses, 0);
     assert_eq!(report.settings.run.method, "lhs-cr100");
     assert_eq!(report.settings.run.deadline_ms, 100.0);
-    for (who, rss) in [("plant", report.rss.plant), ("controller", report.rss.controller)] {
+    for (who, rss) in [
+        ("plant", report.rss.plant),
+        ("controller", report.rss.controller),
+    ] {
         assert!(rss.baseline_kib.is_some_and(|b| b > 0), "{who}: {rss:?}");
         assert!(rss.growth_kib <= 1024, "{who}: {rss:?}");
     }

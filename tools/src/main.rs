@@ -4,8 +4,8 @@
 //! errors (with a non-zero exit code).
 
 use clap::{Parser, Subcommand};
-use std::process::ExitCode;
 use kmpc_tools::{analyze, bench, bench_ipc, run, simulate, soak, sweep, train};
+use std::process::ExitCode;
 
 /// Koopman-operator MPC for high-speed emergency maneuvers, proven on a real-time process pair.
 #[derive(Debug, Parser)]

@@ -18,8 +18,9 @@ fn a_short_bench_reports_latencies_and_what_found_each_state() {
         .output()
         .unwrap();
     let stdout = expect_success(&run);
-    let report: IpcLatencyReport = kmpc_link::run_dir::read_json(&out.path().join(IPC_LATENCY_FILE))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let report: IpcLatencyReport =
+        kmpc_link::run_dir::read_json(&out.path().join(IPC_LATENCY_FILE))
+            .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(report.results.len(), 2 * 3, "three summaries per mode");
     for result in &report.results {
         assert_eq!(result.summary.count, samples, "{result:?}");

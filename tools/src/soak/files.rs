@@ -3,13 +3,13 @@
 
 use super::minutes::{per_minute, worst_steal, MinuteRow, CSV_HEADER};
 use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, ProcSample};
-use super::verdict::{judge, Criteria, Drift};
-use crate::output::write_atomically;
-use crate::plot::{line_plot_panels, Axes, Series};
 use super::summary::{
     ManeuverResult, ProcessCounts, RssByProcess, SoakSettings, SoakSummary, SoakVerdict,
     SOAK_REPORT_FILE,
 };
+use super::verdict::{judge, Criteria, Drift};
+use crate::output::write_atomically;
+use crate::plot::{line_plot_panels, Axes, Series};
 use anyhow::Result;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::run_dir::read_json;
@@ -231,7 +231,10 @@ impl Soak<'_> {
         let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
         let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
-        let done = results.iter().filter(|r| r.verdict != "interrupted").count() as u64;
+        let done = results
+            .iter()
+            .filter(|r| r.verdict != "interrupted")
+            .count() as u64;
         let successes = results.iter().filter(|r| r.passed).count() as u64;
         let verdict_line = if verdict.pass {
             format!(

@@ -262,7 +262,10 @@ mod tests {
     fn the_summary_reads_back_as_written() {
         let text = serde_json::to_string_pretty(&summary()).unwrap();
         assert!(text.contains("\"verdict\": \"PASS\""), "{text}");
-        assert!(text.contains("\"deadline_ms\": 100.0"), "flattened run settings: {text}");
+        assert!(
+            text.contains("\"deadline_ms\": 100.0"),
+            "flattened run settings: {text}"
+        );
         let back: SoakSummary = serde_json::from_str(&text).unwrap();
         assert_eq!(back, summary());
     }
