@@ -115,19 +115,6 @@ impl ActiveSetBackend {
     }
 }
 
-/// Largest violation of `qp`'s bounds and rows at `x` (0 when feasible).
-fn primal_violation(qp: &DenseQp, x: &[f64]) -> f64 {
-    let mut worst: f64 = 0.0;
-    for ((&xi, &lo), &hi) in x.iter().zip(&qp.lb).zip(&qp.ub) {
-        worst = worst.max(lo - xi).max(xi - hi);
-    }
-    for (r, row) in qp.a.chunks_exact(qp.n).enumerate() {
-        let ax: f64 = row.iter().zip(x).map(|(a, x)| a * x).sum();
-        worst = worst.max(qp.bl[r] - ax).max(ax - qp.bu[r]);
-    }
-    worst
-}
-
 /// The active-set status in the terms the controllers read (Clarabel's status names, which
 /// every QP outcome carries): a solution whose set-aside, rounding-consistent constraint stays
 /// violated beyond the tolerance is `AlmostSolved` (its plan is used, clamped to the bounds, as
@@ -172,7 +159,7 @@ impl DenseBackend for ActiveSetBackend {
             status: outcome_status(status),
             iterations: self.solver.iterations(),
             objective: self.solver.objective(),
-            residual: primal_violation(qp, x),
+            residual: self.solver.max_violation(),
         }
     }
 }
