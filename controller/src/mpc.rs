@@ -166,6 +166,7 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             }
             plan.clamp_controls(self.data.u_lo, self.data.u_hi);
         }
+        let [slack, heading_slack] = self.qp.slacks();
         SolveReport {
             t,
             status,
@@ -175,8 +176,8 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             kkt_residual: outcome.residual,
             solve_time: start.elapsed().as_secs_f64(),
             objective: outcome.objective,
-            slack: self.qp.slacks()[0],
-            heading_slack: self.qp.slacks()[1],
+            slack,
+            heading_slack,
         }
     }
 }
