@@ -4,7 +4,7 @@
 //!
 //! `taskset -c 1 cargo bench -p kmpc-active-set --bench solve`
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/active_set/common/mod.rs"]
 mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};

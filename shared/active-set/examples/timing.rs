@@ -4,7 +4,7 @@
 //!
 //! `taskset -c 1 cargo run -p kmpc-active-set --release --example timing`
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/active_set/common/mod.rs"]
 mod common;
 
 use std::time::Instant;

@@ -1,7 +1,7 @@
 //! Real-time discipline of the process pair: the plant's and the controller's steady-state loops
 //! (`PlantLoop::run`, `ControllerLoop::run`, the real code of both binaries) make no heap
-//! allocation of their own. A counting global allocator counts, per thread, the allocations made
-//! while that thread's loop runs; the two loops run in two threads linked over iceoryx2 as in the
+//! allocation of their own. The suite's counting global allocator counts, per thread, the allocations
+//! made while that thread's loop runs; the two loops run in two threads linked over iceoryx2 as in the
 //! pair, each flying two maneuvers back to back (the plant's `ManeuverSequence`, the
 //! controller's maneuver switch), so switching maneuvers is covered too.
 //!
@@ -11,6 +11,7 @@
 //! more; and Clarabel's `solve` refills its timer maps (see `controller/tests/no_alloc.rs`),
 //! counted apart and bounded.
 
+use kmpc_alloc_count::count_allocations;
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, SolveReport};
@@ -25,62 +26,17 @@ use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::time::Duration;
 
-struct Counting;
-
 thread_local! {
-    /// Which counter this thread's allocations go to.
-    static MODE: Cell<Mode> = const { Cell::new(Mode::Off) };
-    static LOOP_ALLOCS: Cell<u64> = const { Cell::new(0) };
+    /// The allocations inside this thread's solver calls, counted apart from its loop's.
     static SOLVER_ALLOCS: Cell<u64> = const { Cell::new(0) };
 }
 
-#[derive(Clone, Copy, PartialEq)]
-enum Mode {
-    Off,
-    Loop,
-    Solver,
-}
-
-fn count() {
-    let _ = MODE.try_with(|m| match m.get() {
-        Mode::Off => {}
-        Mode::Loop => {
-            let _ = LOOP_ALLOCS.try_with(|c| c.set(c.get() + 1));
-        }
-        Mode::Solver => {
-            let _ = SOLVER_ALLOCS.try_with(|c| c.set(c.get() + 1));
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
 /// Runs `f` with this thread's allocations counted; returns its value and the count.
 fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    LOOP_ALLOCS.with(|c| c.set(0));
-    MODE.with(|m| m.set(Mode::Loop));
-    let r = f();
-    MODE.with(|m| m.set(Mode::Off));
-    (r, LOOP_ALLOCS.with(|c| c.get()))
+    count_allocations(f)
 }
 
 /// The real controller, with the allocations inside its `solve` (Clarabel's) counted apart.
@@ -97,9 +53,8 @@ impl Controller for SolverCountedApart {
         self.0.start_maneuver(scenario);
     }
     fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
-        let outer = MODE.with(|m| m.replace(Mode::Solver));
-        let report = self.0.solve(t, xi, u, plan);
-        MODE.with(|m| m.set(outer));
+        let (report, allocs) = count_allocations(|| self.0.solve(t, xi, u, plan));
+        SOLVER_ALLOCS.with(|c| c.set(c.get() + allocs));
         report
     }
 }

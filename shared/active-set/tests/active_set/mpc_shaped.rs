@@ -2,9 +2,7 @@
 //! a few constraints active; KKT, Clarabel agreement and warm-started sequences, with and
 //! without proximal iterations.
 
-mod common;
-
-use common::{assert_kkt, clarabel, load, mpc_shaped_qp};
+use crate::common::{assert_kkt, clarabel, load, mpc_shaped_qp};
 use kmpc_active_set::{Settings, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,8 +1,6 @@
 //! `kmpc train` and `kmpc analyze` from the command line: outputs, reproducibility, refusals.
 
-mod common;
-
-use common::{kmpc, stderr};
+use crate::common::{kmpc, stderr};
 use std::path::Path;
 use std::process::Output;
 

@@ -1,10 +1,8 @@
 //! Random strictly convex QPs: KKT conditions from an independent checker, and agreement with
 //! Clarabel on the objective.
 
-mod common;
-
+use crate::common::{assert_kkt, clarabel, load, objective, random_feasible_qp};
 use clarabel::solver::SolverStatus;
-use common::{assert_kkt, clarabel, load, objective, random_feasible_qp};
 use kmpc_active_set::{Settings, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

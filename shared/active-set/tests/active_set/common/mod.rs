@@ -74,14 +74,14 @@ pub fn random_feasible_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, f_scale: f64
     let (mut lb, mut ub) = (vec![0.0; n], vec![0.0; n]);
     for i in 0..n {
         let (l, u) = random_sides(rng, x0[i], eq_budget > 0);
-        eq_budget -= (l == u) as usize;
+        eq_budget = eq_budget.saturating_sub((l == u) as usize);
         (lb[i], ub[i]) = (l, u);
     }
     let (mut bl, mut bu) = (vec![0.0; m], vec![0.0; m]);
     for i in 0..m {
         let ax: f64 = (0..n).map(|j| a[i * n + j] * x0[j]).sum();
         let (l, u) = random_sides(rng, ax, eq_budget > 0);
-        eq_budget -= (l == u) as usize;
+        eq_budget = eq_budget.saturating_sub((l == u) as usize);
         (bl[i], bu[i]) = (l, u);
     }
     Qp {

@@ -2,9 +2,7 @@
 //! default configuration travel inside the binary, and the binary names no directory of the
 //! machine it was built on.
 
-mod common;
-
-use common::expect_success;
+use crate::common::expect_success;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -1,50 +1,15 @@
 //! A counting global allocator proves that no solve (cold, warm, given, proximal, infeasible,
-//! capped) and no data update allocates. One test in its own binary, so no other test thread
-//! allocates while the counter is armed.
+//! capped) and no data update allocates. The count is this test thread's, so the suite's other
+//! tests, running in parallel, do not disturb it.
 
-mod common;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
-use common::{load, random_feasible_qp, INF};
+use crate::common::{load, random_feasible_qp, INF};
 use kmpc_active_set::{Active, Settings, Side, Start, Status};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-struct Counting;
-
-static ARMED: AtomicBool = AtomicBool::new(false);
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::SeqCst) {
-            COUNT.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ARMED.load(Ordering::SeqCst) {
-            COUNT.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Runs `f` with the counter armed and returns the number of allocations it made.
+/// This thread's allocations while `f` runs (the suite's counting global allocator).
 fn allocations(f: impl FnOnce()) -> usize {
-    COUNT.store(0, Ordering::SeqCst);
-    ARMED.store(true, Ordering::SeqCst);
-    f();
-    ARMED.store(false, Ordering::SeqCst);
-    COUNT.load(Ordering::SeqCst)
+    kmpc_alloc_count::count_allocations(f).1 as usize
 }
 
 #[test]

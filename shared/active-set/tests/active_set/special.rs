@@ -1,9 +1,7 @@
 //! Degenerate, infeasible and ill-conditioned problems.
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
-use common::{
+use crate::common::{
     assert_kkt, clarabel, kkt, load, objective, random_feasible_qp, random_spd, solve_cold, Qp, INF,
 };
 use kmpc_active_set::{Active, Settings, Side, Solver, Start, Status};

@@ -1,10 +1,8 @@
 //! Warm starts (good, shifted, bad) and the iteration cap and time budget.
 
-mod common;
-
 use std::time::{Duration, Instant};
 
-use common::{assert_kkt, load, random_feasible_qp, Qp};
+use crate::common::{assert_kkt, load, random_feasible_qp, Qp};
 use kmpc_active_set::{Active, Settings, Side, SolveError, Solver, Start, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -92,7 +90,7 @@ fn bad_warm_starts_still_give_the_solution() {
         let n = rng.random_range(2..40);
         let m = rng.random_range(0..80);
         let qp = random_feasible_qp(&mut rng, n, m, 10.0);
-        let reference = common::solve_cold(&qp, Settings::default()).objective();
+        let reference = crate::common::solve_cold(&qp, Settings::default()).objective();
         let count = rng.random_range(0..3 * (n + m));
         let garbage: Vec<Active> = (0..count)
             .map(|_| {
@@ -146,7 +144,7 @@ fn warm_start_with_an_index_out_of_range_is_refused() {
 fn iteration_cap_is_reported_and_never_claims_optimality() {
     let mut rng = ChaCha8Rng::seed_from_u64(24);
     let qp = random_feasible_qp(&mut rng, 40, 100, 30.0);
-    let full = common::solve_cold(&qp, Settings::default()).iterations();
+    let full = crate::common::solve_cold(&qp, Settings::default()).iterations();
     assert!(full > 4);
     for cap in [1, 2, full / 2, full - 1] {
         let mut s = load(

@@ -1,8 +1,6 @@
 //! Every list option takes one syntax, comma-separated, and its `--help` shows its default in it.
 
-mod common;
-
-use common::{kmpc, stderr};
+use crate::common::{kmpc, stderr};
 
 /// `(subcommand, option, the default as --help shows it)` of every list option with a default.
 const LIST_OPTIONS: [(&str, &str, &str); 4] = [

@@ -9,10 +9,7 @@
 //!   degenerate active sets are allowed), to 1e-6 relative in the variables' natural scale;
 //! - its objective matches Clarabel's to 1e-6 relative (both evaluated by the dense statement).
 
-#[path = "common/dense_ocp.rs"]
-mod dense_ocp;
-
-use dense_ocp::{dense_qp, DenseQp};
+use crate::dense_ocp::{dense_qp, DenseQp};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;

@@ -1,9 +1,7 @@
 //! `kmpc bench-ipc` end to end: a short run of two wake-up modes writes its report with the
 //! latency of every sample and, from the echoing child, which part of its wait found each state.
 
-mod common;
-
-use common::{expect_success, kmpc_command};
+use crate::common::{expect_success, kmpc_command};
 use kmpc_tools::bench_ipc::{IpcLatencyReport, IPC_LATENCY_FILE};
 
 #[test]

@@ -1,8 +1,6 @@
 //! `kmpc sweep` and `kmpc bench` end to end on tiny grids, and their refusals of bad input.
 
-mod common;
-
-use common::{kmpc, stderr};
+use crate::common::{kmpc, stderr};
 use std::path::Path;
 
 #[test]

@@ -17,9 +17,7 @@ use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::vehicle::{Control, State, U, X, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
-#[path = "common/dense_ocp.rs"]
-mod dense_ocp;
-use dense_ocp::dense_qp;
+use crate::dense_ocp::dense_qp;
 
 /// A linear plant: heading integrates the steering, lateral position integrates the heading, and
 /// acceleration couples weakly into both; the free response is a constant offset `y_free`.

@@ -1,8 +1,6 @@
 //! Failure paths: each refused input gives its typed error and message, and leaves the solver
 //! usable.
 
-mod common;
-
 use kmpc_active_set::{DataError, Settings, SettingsError, SolveError, Solver, Start, Status};
 
 const INF: f64 = f64::INFINITY;

@@ -1,9 +1,7 @@
 //! The lockstep pair reproduces, byte for byte, the trajectory recorded before the redesign of
 //! issue #15 (`results/redesign-verdicts/`), on the Clarabel backend of that time.
 
-mod common;
-
-use common::{expect_success, kmpc_command};
+use crate::common::{expect_success, kmpc_command};
 use std::path::Path;
 
 #[test]

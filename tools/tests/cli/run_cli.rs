@@ -1,9 +1,7 @@
 //! `kmpc run` end to end: the run directory and the printed summary of a lockstep run, a bad
 //! option refused before anything starts, and Ctrl-C stopping both processes cleanly.
 
-mod common;
-
-use common::{expect_success, kmpc_command, stderr};
+use crate::common::{expect_success, kmpc_command, stderr};
 use kmpc_controller::pair::ControllerEnd;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
 use kmpc_plant::pair::Clock;

@@ -1,7 +1,8 @@
 //! Real-time discipline: after set-up, a solve makes no heap allocation in this project's code.
-//! A counting global allocator counts every allocation of this test binary; each test runs the
+//! The suite's counting global allocator counts each test thread's allocations; each test runs the
 //! real controller code (KMPC on the shipped LHS model, LL-MPC) on states from a closed-loop run.
 
+use kmpc_alloc_count::count_allocations;
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::mpc::{Controller, LinearMpc};
@@ -15,37 +16,10 @@ use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-/// The counter is process-wide, so the tests of this file take turns.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
+/// This thread's allocations while `f` runs (the suite's counting global allocator).
 fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    count_allocations(f).1 as usize
 }
 
 /// States (with the control in force) from a real closed-loop run of `mpc` on `scenario`.
@@ -104,7 +78,6 @@ fn assert_clarabel_bounded(name: &str, (whole, solves): (usize, usize)) {
 
 #[test]
 fn kmpc_solve_allocates_nothing_outside_clarabel() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -119,7 +92,6 @@ fn kmpc_solve_allocates_nothing_outside_clarabel() {
 
 #[test]
 fn ll_mpc_solve_allocates_nothing_outside_clarabel() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -133,7 +105,6 @@ fn ll_mpc_solve_allocates_nothing_outside_clarabel() {
 
 #[test]
 fn nl_mpc_solve_allocates_only_inside_clarabel() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -161,7 +132,6 @@ fn nl_mpc_solve_allocates_only_inside_clarabel() {
 
 #[test]
 fn condensed_qp_write_allocates_nothing() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -184,7 +154,6 @@ fn condensed_qp_write_allocates_nothing() {
 
 #[test]
 fn nl_mpc_with_the_active_set_subproblem_allocates_nothing() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut config = MpcConfig::default();
     config.sqp.qp_solver = kmpc_controller::config::QpBackend::ActiveSet;
     let params = Params::hmmwv();

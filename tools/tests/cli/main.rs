@@ -1,0 +1,15 @@
+//! The integration tests of the kmpc command line, run as a user runs it.
+//!
+//! One test binary for the crate (each binary is linked with thin LTO in the release test
+//! build): one module per former test file.
+
+mod common;
+
+mod bench_ipc_cli;
+mod cli_koopman;
+mod installed;
+mod list_options;
+mod lockstep_golden;
+mod run_cli;
+mod simulate_cli;
+mod sweep_cli;
