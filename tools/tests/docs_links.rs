@@ -107,7 +107,13 @@ fn split_code_spans(line: &str) -> (String, Vec<String>) {
         }
         match close {
             Some(j) => {
-                spans.push(chars[start..j].iter().collect::<String>().trim().to_string());
+                spans.push(
+                    chars[start..j]
+                        .iter()
+                        .collect::<String>()
+                        .trim()
+                        .to_string(),
+                );
                 text.extend(std::iter::repeat_n(' ', j + n - i));
                 i = j + n;
             }
@@ -128,10 +134,16 @@ fn links_in(text: &str) -> Vec<String> {
     if trimmed.starts_with('[') {
         if let Some(end) = trimmed.find("]:") {
             if !trimmed[1..end].contains(']') {
-                if let Some(target) = trimmed[end + 2..].split_whitespace().next() {
-                    out.push(target.trim_matches(['<', '>']).to_string());
+                // `[label]: target` with nothing after the target but an optional title; prose
+                // such as `[y, r]: x enters ...` is no definition.
+                let mut rest = trimmed[end + 2..].split_whitespace();
+                if let Some(target) = rest.next() {
+                    let title = rest.collect::<Vec<_>>().join(" ");
+                    if title.is_empty() || title.starts_with(['"', '\'', '(']) {
+                        out.push(target.trim_matches(['<', '>']).to_string());
+                        return out;
+                    }
                 }
-                return out;
             }
         }
     }
@@ -212,7 +224,11 @@ fn anchors(markdown: &str) -> BTreeSet<String> {
         if (1..=6).contains(&hashes) && t[hashes..].starts_with(' ') {
             let base = slug(&t[hashes..].replace('`', ""));
             let n = seen.entry(base.clone()).or_insert(0);
-            out.insert(if *n == 0 { base.clone() } else { format!("{base}-{n}") });
+            out.insert(if *n == 0 {
+                base.clone()
+            } else {
+                format!("{base}-{n}")
+            });
             *n += 1;
         }
     }
@@ -246,7 +262,11 @@ fn check_links(
     read: &dyn Fn(&Path) -> Option<String>,
 ) -> Vec<String> {
     let mut problems = Vec::new();
-    let name = page.strip_prefix(root).unwrap_or(page).display().to_string();
+    let name = page
+        .strip_prefix(root)
+        .unwrap_or(page)
+        .display()
+        .to_string();
     for (n, target) in extract_links(markdown) {
         if target.is_empty() {
             problems.push(format!("{name}:{n}: empty link target"));
@@ -262,13 +282,17 @@ fn check_links(
         let file = if path.is_empty() {
             page.to_path_buf()
         } else if path.starts_with('/') {
-            problems.push(format!("{name}:{n}: `{target}` is an absolute path, not a link into the repository"));
+            problems.push(format!(
+                "{name}:{n}: `{target}` is an absolute path, not a link into the repository"
+            ));
             continue;
         } else {
             match resolve(root, page.parent().unwrap(), path) {
                 Some(f) => f,
                 None => {
-                    problems.push(format!("{name}:{n}: `{target}` points outside the repository"));
+                    problems.push(format!(
+                        "{name}:{n}: `{target}` points outside the repository"
+                    ));
                     continue;
                 }
             }
@@ -282,7 +306,9 @@ fn check_links(
             if is_md {
                 let text = read(&file).unwrap_or_default();
                 if !anchors(&text).contains(anchor) {
-                    problems.push(format!("{name}:{n}: `{target}`: no heading with anchor `#{anchor}`"));
+                    problems.push(format!(
+                        "{name}:{n}: `{target}`: no heading with anchor `#{anchor}`"
+                    ));
                 }
             }
         }
@@ -296,7 +322,10 @@ fn md_mentions(markdown: &str) -> Vec<(usize, String)> {
     let mut out = Vec::new();
     for (i, line) in markdown.lines().enumerate() {
         for word in line.split(|c: char| !(c.is_alphanumeric() || "._/-".contains(c))) {
-            let word = word.trim_start_matches("./");
+            // A sentence's full stop is no part of the name.
+            let word = word
+                .trim_start_matches("./")
+                .trim_end_matches(['.', '-', '/']);
             if word.len() > 3 && word.ends_with(".md") && !word.starts_with('.') {
                 out.push((i + 1, word.to_string()));
             }
@@ -309,7 +338,10 @@ fn md_mentions(markdown: &str) -> Vec<(usize, String)> {
 /// `kmpc --`), and the word after the `--` of `cargo run ... -p kmpc-tools -- ...`. Options
 /// (`--help`) are not subcommands.
 fn subcommands_in(line: &str) -> Vec<String> {
-    let words: Vec<&str> = line.split_whitespace().map(|w| w.trim_matches(['`', '(', ')', ';', ','])).collect();
+    let words: Vec<&str> = line
+        .split_whitespace()
+        .map(|w| w.trim_matches(['`', '(', ')', ';', ',']))
+        .collect();
     let mut out = Vec::new();
     for (i, w) in words.iter().enumerate() {
         let next = if *w == "kmpc" || w.ends_with("/kmpc") {
@@ -344,7 +376,9 @@ fn named_subcommands(markdown: &str) -> Vec<(usize, String)> {
             Line::Code(code) => subcommands_in(&code),
             Line::Prose { spans, .. } => spans
                 .iter()
-                .filter(|s| s.starts_with("kmpc ") || s.starts_with("target/") || s.starts_with("cargo "))
+                .filter(|s| {
+                    s.starts_with("kmpc ") || s.starts_with("target/") || s.starts_with("cargo ")
+                })
                 .flat_map(|s| subcommands_in(s))
                 .collect(),
         };
@@ -364,8 +398,15 @@ fn every_relative_link_resolves() {
         count += extract_links(&text).len();
         problems.extend(check_links(&root, &page, &text, &read));
     }
-    assert!(count > 20, "only {count} links found: is the extractor broken?");
-    assert!(problems.is_empty(), "broken links:\n{}", problems.join("\n"));
+    assert!(
+        count > 20,
+        "only {count} links found: is the extractor broken?"
+    );
+    assert!(
+        problems.is_empty(),
+        "broken links:\n{}",
+        problems.join("\n")
+    );
 }
 
 #[test]
@@ -380,7 +421,9 @@ fn no_page_names_a_markdown_file_the_repository_lacks() {
                 || root.join(&md).exists()
                 || root.join("docs").join(&md).exists();
             if !exists {
-                problems.push(format!("{name}:{n}: `{md}` is not a file of the repository"));
+                problems.push(format!(
+                    "{name}:{n}: `{md}` is not a file of the repository"
+                ));
             }
         }
     }
@@ -398,12 +441,21 @@ fn every_named_subcommand_is_a_real_one() {
             named.entry(sub).or_default().push(format!("{name}:{n}"));
         }
     }
-    assert!(named.contains_key("run"), "no `kmpc run` found in the pages: is the extractor broken?");
+    assert!(
+        named.contains_key("run"),
+        "no `kmpc run` found in the pages: is the extractor broken?"
+    );
     let mut problems = Vec::new();
     for (sub, places) in &named {
-        let out = Command::new(env!("CARGO_BIN_EXE_kmpc")).args([sub.as_str(), "--help"]).output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_kmpc"))
+            .args([sub.as_str(), "--help"])
+            .output()
+            .unwrap();
         if !out.status.success() {
-            problems.push(format!("`kmpc {sub}` is not a subcommand (named at {})", places.join(", ")));
+            problems.push(format!(
+                "`kmpc {sub}` is not a subcommand (named at {})",
+                places.join(", ")
+            ));
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
@@ -422,6 +474,7 @@ See [the soak](docs/soak.md), [a missing page](docs/nothing.md) and ![a plot](pl
 Inline code is no link: `[x](not-a-link.md)`; [web](https://example.org/x.md) is skipped.
 [anchor ok](#the-kmpc-run-section), [anchor bad](#no-such-heading), [up](../../outside.md).
 [ref]: docs/ref.md
+[y, r]: x is prose, not a definition.
 
 ```sh
 kmpc run --wake hybrid   # [in code](ignored.md)
@@ -454,7 +507,12 @@ Text with `kmpc soak --duration 10m` and `kmpc --help`.
     fn reports_a_broken_link_a_broken_anchor_and_a_link_outside() {
         // A repository on disk with the page and three of the files it links to.
         let dir = tempfile::tempdir().unwrap();
-        for (f, text) in [("README.md", PAGE), ("docs/soak.md", "# x\n"), ("plot.svg", ""), ("docs/ref.md", "")] {
+        for (f, text) in [
+            ("README.md", PAGE),
+            ("docs/soak.md", "# x\n"),
+            ("plot.svg", ""),
+            ("docs/ref.md", ""),
+        ] {
             let p = dir.path().join(f);
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();
             std::fs::write(&p, text).unwrap();
@@ -463,28 +521,63 @@ Text with `kmpc soak --duration 10m` and `kmpc --help`.
         let read = |p: &Path| std::fs::read_to_string(p).ok();
         let problems = check_links(dir.path(), &page, PAGE, &read);
         assert_eq!(problems.len(), 3, "{problems:#?}");
-        assert!(problems[0].contains("docs/nothing.md`: no such file"), "{}", problems[0]);
-        assert!(problems[1].contains("no heading with anchor `#no-such-heading`"), "{}", problems[1]);
-        assert!(problems[2].contains("points outside the repository"), "{}", problems[2]);
+        assert!(
+            problems[0].contains("docs/nothing.md`: no such file"),
+            "{}",
+            problems[0]
+        );
+        assert!(
+            problems[1].contains("no heading with anchor `#no-such-heading`"),
+            "{}",
+            problems[1]
+        );
+        assert!(
+            problems[2].contains("points outside the repository"),
+            "{}",
+            problems[2]
+        );
     }
 
     #[test]
     fn finds_the_subcommands_of_command_lines() {
-        let subs: Vec<String> = named_subcommands(PAGE).into_iter().map(|(_, s)| s).collect();
-        assert_eq!(subs, ["run", "sweep", "bench-ipc", "frobnicate", "soak"]);
+        let subs: Vec<String> = named_subcommands(PAGE)
+            .into_iter()
+            .map(|(_, s)| s)
+            .collect();
+        // The heading's code span `kmpc run` counts too.
+        assert_eq!(
+            subs,
+            ["run", "run", "sweep", "bench-ipc", "frobnicate", "soak"]
+        );
     }
 
     #[test]
     fn an_unknown_subcommand_is_refused_by_the_binary() {
-        let out = Command::new(env!("CARGO_BIN_EXE_kmpc")).args(["frobnicate", "--help"]).output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_kmpc"))
+            .args(["frobnicate", "--help"])
+            .output()
+            .unwrap();
         assert!(!out.status.success());
     }
 
     #[test]
     fn finds_markdown_names_and_heading_anchors() {
-        let names: Vec<String> = md_mentions("see DESIGN.md section 2 and `docs/faults.md`.").into_iter().map(|(_, s)| s).collect();
-        assert_eq!(names, ["DESIGN.md", "docs/faults.md"]);
-        let a = anchors("# A b\n## A b\n```\n# not a heading\n```\n### Faults: watchdog, who may join\n");
-        assert_eq!(a, BTreeSet::from(["a-b".into(), "a-b-1".into(), "faults-watchdog-who-may-join".into()]));
+        let names: Vec<String> =
+            md_mentions("see DESIGN.md section 2 and `docs/faults.md`, or DESIGN.md.")
+                .into_iter()
+                .map(|(_, s)| s)
+                .collect();
+        assert_eq!(names, ["DESIGN.md", "docs/faults.md", "DESIGN.md"]);
+        let a = anchors(
+            "# A b\n## A b\n```\n# not a heading\n```\n### Faults: watchdog, who may join\n",
+        );
+        assert_eq!(
+            a,
+            BTreeSet::from([
+                "a-b".into(),
+                "a-b-1".into(),
+                "faults-watchdog-who-may-join".into()
+            ])
+        );
     }
 }
