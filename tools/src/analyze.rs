@@ -143,7 +143,8 @@ fn cr_sweep(
         log_x: false,
         log_y: false,
     };
-    line_plot(&args.out_dir.join("fig2e_alpha_vs_cr.svg"), &axes, &series)
+    line_plot(&args.out_dir.join("fig2e_alpha_vs_cr.svg"), &axes, &series)?;
+    Ok(())
 }
 
 /// Runs `kmpc analyze`.
@@ -491,7 +492,8 @@ fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Resu
         &dir.join("fig2d_nrmse_lhs.svg"),
         &axes("Fig. 2D: NRMSE vs |alpha_f|, LHS and eq. (29)"),
         &series(&|n| n.starts_with("lhs")),
-    )
+    )?;
+    Ok(())
 }
 
 /// Multi-step validation: from `starts` held-out starting states, 3 s of smooth random controls

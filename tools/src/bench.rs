@@ -44,7 +44,7 @@ pub struct BenchArgs {
     /// Core to pin the benchmark to (`none` to leave it unpinned).
     #[arg(long, default_value = "1")]
     pub core: String,
-    /// Output directory for `bench.csv` and `bench.json`.
+    /// Output directory for `bench.csv`, `bench.json` and `report.html`.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
 }
@@ -301,7 +301,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     write_atomically(&args.out.join("bench.json"), |w| {
         Ok(serde_json::to_writer_pretty(w, &json)?)
     })?;
-    println!(
+    let description = format!(
         "{} states from {} closed-loop runs of {}, {} repeats, core {}:",
         states.len(),
         points.len(),
@@ -309,6 +309,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.repeats,
         args.core
     );
+    crate::html::bench_report(&args.out, &description, &machine, &rows)?;
+    println!("{description}");
     println!("machine: {machine}");
     for r in &rows {
         println!(
@@ -316,5 +318,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             r.label, r.backend, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.iterations_max, r.iterations_cold_mean, r.cap_hits, r.failed, r.p50_ratio
         );
     }
+    println!(
+        "wrote bench.csv, bench.json and report.html to {}",
+        args.out.display()
+    );
     Ok(())
 }

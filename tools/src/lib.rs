@@ -7,6 +7,7 @@ pub mod analyze;
 pub mod bench;
 pub mod bench_ipc;
 pub mod formulation_args;
+pub mod html;
 pub mod machine;
 pub mod output;
 pub mod plot;

@@ -1,7 +1,8 @@
-//! Line plots as SVG (plotters), written atomically.
+//! Line plots as SVG (plotters): rendered to a string (which the HTML reports inline) and written
+//! atomically to a file, from the same function.
 
 use crate::output::write_atomically;
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -31,13 +32,13 @@ pub struct Axes<'a> {
 /// Curves with at most this many points also get a marker on each point.
 const MAX_MARKED_POINTS: usize = 30;
 
-/// Writes `series` as an SVG line plot to `path`.
-pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
+/// Writes `series` as an SVG line plot to `path`; returns the SVG.
+pub fn line_plot(path: &Path, axes: &Axes, series: &[Series]) -> Result<String> {
     line_plot_panels(path, &[(axes, series)])
 }
 
-/// Writes several line plots side by side into one SVG at `path`.
-pub fn line_plot_panels(path: &Path, panels: &[(&Axes, &[Series])]) -> Result<()> {
+/// Writes several line plots side by side into one SVG at `path`; returns the SVG.
+pub fn line_plot_panels(path: &Path, panels: &[(&Axes, &[Series])]) -> Result<String> {
     let width = 900 * panels.len().max(1) as u32;
     write_svg(path, (width, 600), |root| {
         let areas = root.split_evenly((1, panels.len().max(1)));
@@ -143,8 +144,8 @@ where
     Ok(())
 }
 
-/// Renders an SVG of `size` pixels on a white background with `draw`, then writes it atomically.
-pub fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<()>
+/// Renders an SVG of `size` pixels on a white background with `draw`.
+pub fn render_svg<F>(size: (u32, u32), draw: F) -> Result<String>
 where
     F: FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<()>,
 {
@@ -155,20 +156,83 @@ where
         draw(&root)?;
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
-    write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))
+    Ok(svg)
 }
 
-/// Line colours that read on white and stay apart for colour-blind readers (Okabe and Ito's
-/// palette without its yellow, then black), repeated past eight series.
+/// Renders an SVG of `size` pixels with `draw` (see [`render_svg`]), writes it atomically to
+/// `path` and returns it, so that a report inlines the very SVG of the file.
+pub fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<String>
+where
+    F: FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<()>,
+{
+    let svg = render_svg(size, draw).with_context(|| format!("cannot plot {}", path.display()))?;
+    write_atomically(path, |w| Ok(w.write_all(svg.as_bytes())?))?;
+    Ok(svg)
+}
+
+/// Line colours that read on white (contrast at least 3:1, the WCAG level for graphics; no
+/// yellow, no light orange or sky blue) and stay apart for colour-blind readers: Okabe and Ito's
+/// darker hues, Paul Tol's purple and olive, then black, repeated past seven series.
 pub fn series_colour(i: usize) -> RGBColor {
-    const COLOURS: [RGBColor; 7] = [
-        RGBColor(0, 114, 178),   // blue
-        RGBColor(213, 94, 0),    // vermillion
-        RGBColor(0, 158, 115),   // bluish green
-        RGBColor(204, 121, 167), // reddish purple
-        RGBColor(230, 159, 0),   // orange
-        RGBColor(86, 180, 233),  // sky blue
-        RGBColor(0, 0, 0),       // black
-    ];
-    COLOURS[i % COLOURS.len()]
+    SERIES_COLOURS[i % SERIES_COLOURS.len()]
+}
+
+/// The colours of [`series_colour`], in order.
+pub const SERIES_COLOURS: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),  // blue
+    RGBColor(213, 94, 0),   // vermillion
+    RGBColor(0, 132, 96),   // bluish green, darkened
+    RGBColor(170, 68, 153), // purple
+    RGBColor(136, 102, 0),  // olive brown
+    RGBColor(51, 34, 136),  // indigo
+    RGBColor(0, 0, 0),      // black
+];
+
+/// WCAG contrast ratio of `c` against white (1 to 21).
+pub fn contrast_on_white(c: RGBColor) -> f64 {
+    let linear = |v: u8| {
+        let s = f64::from(v) / 255.0;
+        if s <= 0.04045 {
+            s / 12.92
+        } else {
+            ((s + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let l = 0.2126 * linear(c.0) + 0.7152 * linear(c.1) + 0.0722 * linear(c.2);
+    1.05 / (l + 0.05)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_series_colour_reads_on_white() {
+        for (i, c) in SERIES_COLOURS.iter().enumerate() {
+            let ratio = contrast_on_white(*c);
+            assert!(ratio >= 3.0, "colour {i} {c:?}: contrast {ratio:.2} < 3");
+        }
+        // Yellow, the colour of the old budget-study.svg's NL-MPC line, does not.
+        assert!(contrast_on_white(RGBColor(255, 225, 25)) < 1.5);
+    }
+
+    #[test]
+    fn a_plot_is_the_same_svg_in_the_file_and_the_string() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.svg");
+        let axes = Axes {
+            title: "t",
+            x_label: "x",
+            y_label: "y",
+            log_x: false,
+            log_y: false,
+        };
+        let series = [Series {
+            label: "a".into(),
+            points: vec![(0.0, 1.0), (1.0, 2.0)],
+        }];
+        let svg = line_plot(&path, &axes, &series).unwrap();
+        assert!(svg.starts_with("<svg"));
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), svg);
+    }
 }

@@ -1,5 +1,5 @@
 //! `kmpc run --grid`: the pair over every point of a scenario grid, one run after the other, and
-//! the deadline misses over all of them (`grid.csv`, `grid.json`).
+//! the deadline misses over all of them (`grid.csv`, `grid.json`, `report.html`).
 
 use super::launch::Programs;
 use super::{run_one, RunArgs};
@@ -84,10 +84,13 @@ pub fn run_grid(
         .progress_chars("=> "),
     );
     let mut rows = Vec::with_capacity(points.len());
+    let mut run_dirs = Vec::with_capacity(points.len());
     for (i, &(l, u0)) in points.iter().enumerate() {
         let id = format!("{run_id}-{i}");
         let scenario = format!("{l}:{u0}");
-        let dir = root.join(format!("{i:03}-L{l}-U{u0}"));
+        let name = format!("{i:03}-L{l}-U{u0}");
+        let dir = root.join(&name);
+        run_dirs.push(name);
         let Some(report) = bar.suspend(|| run_one(args, programs, config, &id, &scenario, &dir))?
         else {
             bar.abandon_with_message("interrupted");
@@ -162,6 +165,7 @@ pub fn run_grid(
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
     })?;
+    crate::html::grid_report(&root, &summary, &run_dirs)?;
     println!(
         "kmpc run --grid: {} on {} points, T_update {} s, deadline {deadline} ms",
         args.pair.method.label(),
@@ -171,6 +175,9 @@ pub fn run_grid(
     println!("  passed {passed}/{}", summary.runs);
     println!("  deadline misses: {misses} in {cycles} cycles");
     println!("  worst response {worst:.3} ms, worst solve {worst_solve:.3} ms, plant step overruns {overruns}");
-    println!("  wrote {}/grid.csv and grid.json", root.display());
+    println!(
+        "  wrote {}/grid.csv, grid.json and report.html",
+        root.display()
+    );
     Ok(())
 }

@@ -9,7 +9,8 @@ pub mod report;
 
 pub use grid::{GridRow, GridSummary};
 
-use anyhow::{bail, Context, Result};
+use crate::html::{Figure, RunFigures};
+use anyhow::{bail, Result};
 use clap::Args;
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;
@@ -17,6 +18,7 @@ use kmpc_link::ipc::Wake;
 use kmpc_link::pair_config::{parse_scenario_point, PairConfig, PAIR_CONFIG_FILE};
 use kmpc_link::run_dir::RunDir;
 use kmpc_plant::pair::Clock;
+use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use launch::{PairExit, Programs};
 use report::{RunReport, RunSettings, RUN_REPORT_FILE};
@@ -52,7 +54,8 @@ rejoins the running plant). The controller exits with an error when the plant is
 --plant-silence-ms. See the README's Faults section.
 
 Output: <out>/<run-id>/ with report.json (merged reports, deadline misses, latency percentiles), \
-trajectory.csv, trajectory.svg (path and gates), latency.svg, one .hgrm percentile distribution \
+report.html (verdict, tables, plots, links), trajectory.csv, trajectory.svg (path and gates), \
+states.svg (controls and states against time, bounds, watchdog stretches), latency.svg, one .hgrm percentile distribution \
 per histogram, the processes' own reports and logs. Ctrl-C stops both processes cleanly.";
 
 /// Options of the pair that `kmpc run` and `kmpc soak` share: the formulation, the clock and
@@ -309,7 +312,8 @@ pub(crate) fn run_settings(
     }
 }
 
-/// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`; returns the merged report.
+/// One pair run of `scenario` (`L:U0`) into `dir` with run id `run_id`: the merged report, the
+/// plots and `report.html`; returns the merged report.
 fn run_one(
     args: &RunArgs,
     programs: &Programs,
@@ -333,22 +337,42 @@ fn run_one(
     };
     let report = RunReport::merge(dir, settings)?;
     RunDir::create(dir)?.write_json(RUN_REPORT_FILE, &report)?;
+    let mut scenario_config = ScenarioConfig::default();
+    if let Some(t) = args.pair.time_limit {
+        scenario_config.time_limit = t;
+    }
+    let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
+    let title = format!(
+        "{} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
+        args.pair.method.label(),
+        if report.passed() { "pass" } else { "fail" }
+    );
+    let params = match &args.pair.params {
+        Some(path) => Params::load(path)?,
+        None => Params::hmmwv(),
+    };
+    let bounds = plots::Bounds {
+        actuator: params.actuator,
+        u_min: config.ocp.u_min,
+        psi_max: scenario.config.psi_max,
+        lane_y: scenario.config.lane_y,
+    };
+    let figures = plot_run(dir, &title, &scenario, &bounds)?;
+    crate::html::run_report(dir, &report, &figures)?;
     Ok(Some(report))
 }
 
-/// The plots of one run directory.
-fn plot_run(dir: &Path, title: &str, scenario: &DoubleLaneChange) -> Result<()> {
-    let text = std::fs::read_to_string(dir.join("trajectory.csv"))
-        .with_context(|| format!("cannot read {}/trajectory.csv", dir.display()))?;
-    let xy: Vec<(f64, f64)> = text
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let mut f = l.split(',').skip(1);
-            Some((f.next()?.parse().ok()?, f.next()?.parse().ok()?))
-        })
-        .collect();
-    plots::trajectory_with_gates(&dir.join("trajectory.svg"), title, scenario, &xy)?;
+/// The plots of one run directory, written to their files and returned for the report.
+fn plot_run(
+    dir: &Path,
+    title: &str,
+    scenario: &DoubleLaneChange,
+    bounds: &plots::Bounds,
+) -> Result<RunFigures> {
+    let rows = plots::read_trajectory(&dir.join("trajectory.csv"))?;
+    let trajectory =
+        plots::trajectory_with_gates(&dir.join("trajectory.svg"), title, scenario, &rows)?;
+    let states = plots::states_and_controls(&dir.join("states.svg"), title, &rows, bounds)?;
     let files = [
         ("solve time", "controller-solve.hgrm"),
         ("IPC one way (state)", "controller-ipc.hgrm"),
@@ -359,7 +383,16 @@ fn plot_run(dir: &Path, title: &str, scenario: &DoubleLaneChange) -> Result<()> 
     ];
     let paths: Vec<(&str, PathBuf)> = files.iter().map(|(l, f)| (*l, dir.join(f))).collect();
     let refs: Vec<(&str, &Path)> = paths.iter().map(|(l, p)| (*l, p.as_path())).collect();
-    plots::latency_percentiles(&dir.join("latency.svg"), title, &refs)
+    let latency = plots::latency_percentiles(&dir.join("latency.svg"), title, &refs)?;
+    Ok(RunFigures {
+        trajectory: Figure::new("The path through the gates", "trajectory.svg", trajectory),
+        states: Figure::new(
+            "delta_f, a_x, U, psi and y against time, with their bounds",
+            "states.svg",
+            states,
+        ),
+        latency: latency.map(|svg| Figure::new("Latency percentiles", "latency.svg", svg)),
+    })
 }
 
 /// Runs `kmpc run`.
@@ -371,26 +404,16 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(grid) = args.grid {
         return grid::run_grid(args, &programs, &config, &run_id, grid.into());
     }
-    let (l, u0) = parse_scenario_point(&args.scenario)?;
+    parse_scenario_point(&args.scenario)?;
     let dir = args.out.join(&run_id);
     let Some(report) = run_one(args, &programs, &config, &run_id, &args.scenario, &dir)? else {
         eprintln!("kmpc run: interrupted; both processes stopped");
         std::process::exit(130);
     };
-    let mut scenario_config = ScenarioConfig::default();
-    if let Some(t) = args.pair.time_limit {
-        scenario_config.time_limit = t;
-    }
-    let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
-    let title = format!(
-        "{} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
-        args.pair.method.label(),
-        if report.passed() { "pass" } else { "fail" }
-    );
-    plot_run(&dir, &title, &scenario)?;
     print!("{}", report.summary());
     println!(
-        "run directory: {} (report.json, trajectory.csv, trajectory.svg, latency.svg, *.hgrm)",
+        "run directory: {} (report.html, report.json, trajectory.csv, trajectory.svg, states.svg, \
+         latency.svg, *.hgrm)",
         dir.display()
     );
     if report.settings.controller_crashed == Some(true) {

@@ -1,5 +1,5 @@
 //! The soak's report files: `soak.csv` (per minute), `rss.csv`, `maneuver-results.csv`,
-//! `soak.json` (settings, totals, verdict) and `soak.svg`; and the printed summary.
+//! `soak.json` (settings, totals, verdict), `soak.svg` and `report.html`; and the printed summary.
 
 use super::minutes::{per_minute, worst_steal, MinuteRow, CSV_HEADER};
 use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, ProcSample};
@@ -8,6 +8,7 @@ use super::summary::{
     SOAK_REPORT_FILE,
 };
 use super::verdict::{judge, Criteria, Drift};
+use crate::html::{soak_report, Figure};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
 use anyhow::Result;
@@ -90,7 +91,8 @@ fn write_csv(path: &Path, header: &str, lines: impl Iterator<Item = String>) -> 
     })
 }
 
-fn plot(path: &Path, minutes: &[MinuteRow], rss: &[ProcSample], title: &str) -> Result<()> {
+/// The per-minute plot `soak.svg` (p99 per minute, resident memory); returns the SVG.
+fn plot(path: &Path, minutes: &[MinuteRow], rss: &[ProcSample], title: &str) -> Result<String> {
     let per_minute = |name: &str, f: fn(&MinuteRow) -> f64| Series {
         label: name.to_string(),
         points: minutes
@@ -202,14 +204,21 @@ impl Soak<'_> {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
             Ok(())
         })?;
-        plot(
+        let svg = plot(
             &dir.join("soak.svg"),
             &summary.per_minute,
             self.rss,
             &format!("soak {}", summary.settings.run.method),
         )?;
+        let text = self.text(&summary);
+        let figure = Figure::new(
+            "Response, solve, end-to-end and IPC p99 per minute; resident memory",
+            "soak.svg",
+            svg,
+        );
+        soak_report(dir, &summary, &figure, &text)?;
         Ok(SoakReport {
-            summary: self.text(&summary),
+            summary: text,
             verdict_line: summary.verdict_line.clone(),
             pass: summary.verdict == SoakVerdict::Pass,
         })

@@ -46,7 +46,7 @@ misses, lost, rejected, IPC / end-to-end / solve / response p50, p99, max [ms], 
 processes [KiB], the share of the minute the host stole from each pinned core [%], from \
 /proc/stat, and the plant's step overruns: 1 ms steps that woke more than a step late, counted in \
 the minute their maneuver ended), soak.json (settings, totals, memory, drift, verdict, the minutes), soak.svg \
-(per-minute p99 and RSS over time), rss.csv (every memory sample), maneuver-results.csv (each \
+(per-minute p99 and RSS over time), report.html (verdict, tables, plots, links), rss.csv (every memory sample), maneuver-results.csv (each \
 maneuver's verdict, cycles, deadline misses and step overruns), and the processes' own files (maneuvers.csv, \
 controller-cycles.csv, plant-plans.csv, trajectory.csv every --record-every plant steps, \
 plant.json, controller.json, *.hgrm). Ctrl-C stops both processes and still writes the report of \
@@ -216,7 +216,7 @@ pub fn run(args: &SoakArgs) -> Result<()> {
     .write()?;
     println!("{}", report.summary);
     println!(
-        "run directory: {} (soak.csv, soak.json, soak.svg)",
+        "run directory: {} (report.html, soak.csv, soak.json, soak.svg)",
         dir.display()
     );
     println!("{}", report.verdict_line);

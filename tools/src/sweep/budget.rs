@@ -96,7 +96,7 @@ pub fn write_csv(w: &mut dyn Write, study: &[BudgetEntry]) -> Result<()> {
 
 /// One SVG: success rate (left) and deadline-miss rate (right) against the budget on a log axis,
 /// a line per formulation and T_update; the unbounded result is given in the legend.
-pub fn plot(path: &Path, study: &[BudgetEntry]) -> Result<()> {
+pub fn plot(path: &Path, study: &[BudgetEntry]) -> Result<String> {
     let mut keys: Vec<(&str, f64)> = Vec::new();
     for e in study {
         if !keys.contains(&(e.label.as_str(), e.t_update)) {

@@ -2,11 +2,12 @@
 //! the frontier grid), on both cores, with success maps (Fig. 3, Fig. 4), the success rate across
 //! T_update (Fig. 3D) and a solve-time table (Table IV).
 
-mod budget;
+pub mod budget;
 mod plots;
-mod report;
+pub mod report;
 
 use crate::formulation_args::FormulationArgs;
+use crate::html::{self, Figure};
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -299,7 +300,7 @@ impl Sweep<'_> {
 }
 
 /// Writes `runs.csv`, the budget study (with `--budget-ms`), `summary.json`, the solve-time
-/// table and the plots, and prints the summary.
+/// table, the plots and `report.html`, and prints the summary.
 fn write_outputs(
     args: &SweepArgs,
     rows: &[RunRow],
@@ -310,14 +311,37 @@ fn write_outputs(
     let out = &args.out;
     let methods = &args.controller.methods;
     write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, rows))?;
+    let mut figures = Vec::new();
+    let mut study = Vec::new();
     if !args.budget_ms.is_empty() {
-        let study = budget::summarise(rows, methods, &args.t_update, budgets);
+        study = budget::summarise(rows, methods, &args.t_update, budgets);
         write_atomically(&out.join("budget-study.csv"), |w| {
             budget::write_csv(w, &study)
         })?;
-        budget::plot(&out.join("budget-study.svg"), &study)?;
+        let svg = budget::plot(&out.join("budget-study.svg"), &study)?;
+        figures.push(Figure::new(
+            "Success and deadline misses against the per-solve budget",
+            "budget-study.svg",
+            svg,
+        ));
         budget::print(&study);
     }
+    let description = format!(
+        "{} over the {grid:?} grid at {} ({} points), T_update {:?} s{}",
+        methods
+            .iter()
+            .map(|m| m.label())
+            .collect::<Vec<_>>()
+            .join(", "),
+        args.resolution,
+        points.len(),
+        args.t_update,
+        if args.budget_ms.is_empty() {
+            String::new()
+        } else {
+            format!(", budgets {:?} ms", args.budget_ms)
+        }
+    );
     // The plain outputs describe the unbounded runs (all of them without --budget-ms).
     let rows: Vec<RunRow> = rows
         .iter()
@@ -325,6 +349,13 @@ fn write_outputs(
         .cloned()
         .collect();
     if rows.is_empty() {
+        let tables = html::SweepTables {
+            description,
+            summary: &[],
+            solve_times: &[],
+            budget: &study,
+        };
+        html::sweep_report(out, &tables, &[], &figures)?;
         println!("wrote the budget study to {}", out.display());
         return Ok(());
     }
@@ -338,6 +369,7 @@ fn write_outputs(
     write_atomically(&out.join("solve-times.csv"), |w| {
         report::write_solve_time_csv(w, &table)
     })?;
+    let mut maps = Vec::new();
     for m in methods {
         for &t in &args.t_update {
             let name = format!("map-{}-tu{t}.svg", m.name());
@@ -345,11 +377,35 @@ fn write_outputs(
                 .iter()
                 .filter(|r| &r.method == m && r.t_update == t)
                 .collect();
-            plots::success_map(&out.join(name), &m.label(), t, grid, &cells)?;
+            let svg = plots::success_map(&out.join(&name), &m.label(), t, grid, &cells)?;
+            maps.push(Figure::new(
+                format!("{}, T_update = {t} s", m.label()),
+                &name,
+                svg,
+            ));
         }
     }
-    plots::success_vs_t_update(&out.join("success-vs-tupdate.svg"), &summary)?;
+    let svg = plots::success_vs_t_update(&out.join("success-vs-tupdate.svg"), &summary)?;
+    figures.insert(
+        0,
+        Figure::new(
+            "Success rate against T_update",
+            "success-vs-tupdate.svg",
+            svg,
+        ),
+    );
     report::print_summary(&summary, &table, grid);
-    println!("wrote {} runs to {}", rows.len(), out.display());
+    let tables = html::SweepTables {
+        description,
+        summary: &summary,
+        solve_times: &table,
+        budget: &study,
+    };
+    html::sweep_report(out, &tables, &maps, &figures)?;
+    println!(
+        "wrote {} runs and report.html to {}",
+        rows.len(),
+        out.display()
+    );
     Ok(())
 }

@@ -16,7 +16,7 @@ pub fn success_map(
     t_update: f64,
     grid: GridKind,
     cells: &[&RunRow],
-) -> Result<()> {
+) -> Result<String> {
     let ([l0, l1], [u0, u1]) = grid.ranges();
     let mut ls: Vec<f64> = cells.iter().map(|r| r.l_obs1).collect();
     let mut us: Vec<f64> = cells.iter().map(|r| r.u0).collect();
@@ -56,9 +56,9 @@ pub fn success_map(
         chart
             .draw_series(cells.iter().map(|r| {
                 let color = if r.verdict.passed() {
-                    RGBColor(60, 170, 80)
+                    RGBColor(0, 132, 96)
                 } else {
-                    RGBColor(210, 60, 50)
+                    RGBColor(213, 94, 0)
                 };
                 Rectangle::new(
                     [
@@ -74,7 +74,7 @@ pub fn success_map(
 }
 
 /// Success rate against T_update, one line per formulation (Fig. 3D).
-pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<()> {
+pub fn success_vs_t_update(path: &Path, summary: &[SummaryEntry]) -> Result<String> {
     let mut labels: Vec<&str> = summary.iter().map(|e| e.label.as_str()).collect();
     labels.dedup();
     let series: Vec<Series> = labels
