@@ -133,14 +133,18 @@ impl Page {
         );
     }
 
-    /// A table with a caption and a header; cells that parse as numbers are right-aligned.
+    /// A table with a caption and a header (none when every name is empty); cells that parse as
+    /// numbers are right-aligned.
     pub fn table<R: AsRef<[String]>>(&mut self, caption: &str, header: &[&str], rows: &[R]) {
         let _ = writeln!(self.body, "<table>\n<caption>{}</caption>", escape(caption));
-        self.body.push_str("<thead><tr>");
-        for h in header {
-            let _ = write!(self.body, "<th>{}</th>", escape(h));
+        if header.iter().any(|h| !h.is_empty()) {
+            self.body.push_str("<thead><tr>");
+            for h in header {
+                let _ = write!(self.body, "<th>{}</th>", escape(h));
+            }
+            self.body.push_str("</tr></thead>\n");
         }
-        self.body.push_str("</tr></thead>\n<tbody>\n");
+        self.body.push_str("<tbody>\n");
         for row in rows {
             self.body.push_str("<tr>");
             for cell in row.as_ref() {
