@@ -302,7 +302,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         Ok(serde_json::to_writer_pretty(w, &json)?)
     })?;
     let description = format!(
-        "{} states from {} closed-loop runs of {}, {} repeats, core {}:",
+        "{} states from {} closed-loop runs of {}, {} repeats, core {}",
         states.len(),
         points.len(),
         args.reference.label(),
@@ -310,7 +310,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.core
     );
     crate::html::bench_report(&args.out, &description, &machine, &rows)?;
-    println!("{description}");
+    println!("{description}:");
     println!("machine: {machine}");
     for r in &rows {
         println!(

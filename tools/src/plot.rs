@@ -88,7 +88,12 @@ where
     let (y0, y1) = if axes.log_y {
         (y0 * 0.8, if y1 > y0 { y1 * 1.25 } else { y0 * 10.0 })
     } else {
-        let pad = 0.05 * (y1 - y0).max(1e-12);
+        // A flat curve (one T_update, one budget) gets a visible range around its value.
+        let pad = if y1 - y0 > 1e-9 * y1.abs().max(1.0) {
+            0.05 * (y1 - y0)
+        } else {
+            (0.05 * y0.abs()).max(0.5)
+        };
         (y0 - pad, y1 + pad)
     };
     let mut builder = ChartBuilder::on(area);

@@ -42,6 +42,9 @@ struct Facts {
     captions: Vec<String>,
 }
 
+/// The kinds of report whose screenshot goes into `docs/screenshots/`.
+const SCREENSHOTS: [&str; 4] = ["run", "sweep", "soak", "bench"];
+
 /// The expression that gathers [`Facts`].
 const FACTS: &str = r#"JSON.stringify({
   svgs: document.querySelectorAll('figure svg').length,
@@ -65,7 +68,7 @@ fn open_report(dir: &Path, kind: &str) -> Facts {
     let mut browser = Browser::launch();
     let session = browser.open(&page.canonicalize().unwrap());
     let facts: Facts = browser.evaluate(&session, FACTS);
-    if std::env::var_os("KMPC_SCREENSHOTS").is_some() {
+    if SCREENSHOTS.contains(&kind) && std::env::var_os("KMPC_SCREENSHOTS").is_some() {
         let png = browser.screenshot(&session, 9000.0);
         let out = workspace().join("docs/screenshots");
         std::fs::create_dir_all(&out).unwrap();
@@ -150,6 +153,32 @@ fn a_run_report_shows_the_path_the_states_and_the_latency() {
         "trajectory.csv",
     ] {
         assert!(facts.files.iter().any(|f| f == file), "{file}: {facts:?}");
+    }
+}
+
+#[test]
+fn a_grid_run_report_links_every_run_s_report() {
+    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempfile::tempdir().unwrap();
+    let args = [
+        "run",
+        "--clock",
+        "lockstep",
+        "--grid",
+        "paper",
+        "--resolution",
+        "1x2",
+        "--run-id",
+        "html-grid",
+    ];
+    kmpc_in(&args, out.path());
+    let root = out.path().join("html-grid");
+    let facts = open_report(&root, "grid");
+    assert_headings(&facts, &["Reports of the runs"]);
+    assert!(facts.files.iter().any(|f| f == "grid.json"), "{facts:?}");
+    for run in ["000-L20-U15", "001-L20-U30"] {
+        let run_facts = open_report(&root.join(run), "grid-point");
+        assert_eq!(run_facts.svgs, 3, "{run}: {run_facts:?}");
     }
 }
 
