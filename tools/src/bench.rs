@@ -19,7 +19,7 @@ use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// Options of `kmpc bench`.
@@ -49,15 +49,21 @@ pub struct BenchArgs {
     pub out: PathBuf,
 }
 
+/// The benchmark's report file name in the output directory.
+pub const BENCH_REPORT_FILE: &str = "bench.json";
+
 /// `bench.json`: the machine's state during the timing and the rows.
-#[derive(Serialize)]
-struct BenchJson<'a> {
-    machine: &'a MachineState,
-    rows: &'a [BenchRow],
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchReport {
+    /// The machine during the timing.
+    pub machine: MachineState,
+    /// One row per formulation and backend.
+    pub rows: Vec<BenchRow>,
 }
 
 /// Solve-time statistics of one formulation over all states and repeats.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BenchRow {
     /// Command-line name.
     pub method: String,
@@ -294,13 +300,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         csv.flush()?;
         Ok(())
     })?;
-    let json = BenchJson {
-        machine: &machine,
-        rows: &rows,
-    };
-    write_atomically(&args.out.join("bench.json"), |w| {
-        Ok(serde_json::to_writer_pretty(w, &json)?)
+    let report = BenchReport { machine, rows };
+    write_atomically(&args.out.join(BENCH_REPORT_FILE), |w| {
+        Ok(serde_json::to_writer_pretty(w, &report)?)
     })?;
+    let BenchReport { machine, rows } = report;
     let description = format!(
         "{} states from {} closed-loop runs of {}, {} repeats, core {}",
         states.len(),

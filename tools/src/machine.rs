@@ -2,7 +2,7 @@
 //! the measured interval (a shared VM's host takes the vCPUs at times; a figure measured then
 //! measures the host).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Cumulative CPU times of every CPU from `/proc/stat` [jiffies]: (busy + idle, steal).
 #[derive(Debug, Clone)]
@@ -56,7 +56,7 @@ pub fn load_average() -> Option<f64> {
 }
 
 /// What the machine did while a measurement ran: printed and stored beside the figures.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MachineState {
     /// One-minute load average at the start.
     pub load_start: Option<f64>,

@@ -4,6 +4,7 @@
 //! errors (with a non-zero exit code).
 
 use clap::{Parser, Subcommand};
+use kmpc_tools::html::rebuild;
 use kmpc_tools::{analyze, bench, bench_ipc, run, simulate, soak, sweep, train};
 use std::process::ExitCode;
 
@@ -37,6 +38,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// One-way latency of the pair's iceoryx2 link across the two cores, per wake-up mode.
     BenchIpc(bench_ipc::BenchIpcArgs),
+    /// (Re)write report.html of output directories of run, sweep, soak or bench from their files.
+    Report(rebuild::ReportArgs),
     /// The modelling study of Fig. 2 (NRMSE vs alpha_f) and multi-step validation of the models.
     Analyze(analyze::AnalyzeArgs),
 }
@@ -58,6 +61,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench::run(&args),
         Command::BenchIpc(args) => bench_ipc::run(&args),
         Command::Analyze(args) => analyze::run(&args),
+        Command::Report(args) => rebuild::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -315,3 +315,82 @@ fn the_browser_reports_a_page_with_console_errors() {
     assert!(errors.contains("bad figure"), "{errors}");
     assert!(errors.contains("boom"), "{errors}");
 }
+
+/// Copies the files (not the subdirectories) of `results/<name>` into `to`.
+fn copy_results(name: &str, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(workspace().join("results").join(name)).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
+}
+
+#[test]
+fn kmpc_report_rebuilds_the_reports_of_the_results_directories() {
+    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempfile::tempdir().unwrap();
+    let kinds = [
+        ("budget-paper", "sweep-results"),
+        ("soak-10min-50hz", "soak-results"),
+        ("bench-active-set", "bench-results"),
+    ];
+    for (name, _) in kinds {
+        copy_results(name, &out.path().join(name));
+    }
+    let dirs: Vec<PathBuf> = kinds.iter().map(|(n, _)| out.path().join(n)).collect();
+    let output = kmpc_command().arg("report").args(&dirs).output().unwrap();
+    expect_success(&output);
+    let sweep = open_report(&dirs[0], "sweep-results");
+    assert_eq!(
+        sweep.svgs, 5,
+        "3 maps, success vs T_update, budget: {sweep:?}"
+    );
+    assert_headings(
+        &sweep,
+        &[
+            "Table IV: solve times per trajectory",
+            "Real-time budget study",
+        ],
+    );
+    let budget = std::fs::read_to_string(dirs[0].join("budget-study.svg")).unwrap();
+    assert!(
+        !budget.contains("#FFE119"),
+        "no yellow line in the redrawn budget study"
+    );
+    let soak = open_report(&dirs[1], "soak-results");
+    assert_eq!(soak.verdict.as_deref(), Some("PASS"));
+    let bench = open_report(&dirs[2], "bench-results");
+    assert_headings(&bench, &["Machine", "Solve times"]);
+}
+
+#[test]
+fn bad_input_is_an_error_naming_the_file_and_leaves_no_report() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("soak.json"), "{\"settings\": 1}").unwrap();
+    let output = kmpc_command()
+        .arg("report")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let err = common::stderr(&output);
+    assert!(err.contains("soak.json"), "{err}");
+    let empty = tempfile::tempdir().unwrap();
+    let output = kmpc_command()
+        .arg("report")
+        .arg(empty.path())
+        .output()
+        .unwrap();
+    let err = common::stderr(&output);
+    assert!(err.contains("not an output directory"), "{err}");
+    for d in [dir.path(), empty.path()] {
+        let names: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert!(!names.iter().any(|n| n == "report.html"), "{names:?}");
+        assert!(names.len() <= 1, "no temporary file left: {names:?}");
+    }
+}

@@ -337,29 +337,59 @@ fn run_one(
     };
     let report = RunReport::merge(dir, settings)?;
     RunDir::create(dir)?.write_json(RUN_REPORT_FILE, &report)?;
-    let mut scenario_config = ScenarioConfig::default();
-    if let Some(t) = args.pair.time_limit {
-        scenario_config.time_limit = t;
-    }
-    let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
-    let title = format!(
-        "{} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
-        args.pair.method.label(),
-        if report.passed() { "pass" } else { "fail" }
-    );
     let params = match &args.pair.params {
         Some(path) => Params::load(path)?,
         None => Params::hmmwv(),
     };
+    write_run_report(
+        dir,
+        &report,
+        args.pair.time_limit,
+        &params,
+        config.ocp.u_min,
+    )?;
+    Ok(Some(report))
+}
+
+/// The plots of the run directory `dir` and its `report.html`, from its `report` (which must
+/// name the scenario), `trajectory.csv` and `.hgrm` files; the scenario's time limit, the
+/// vehicle `params` and the lowest speed `u_min` give the bounds.
+pub(crate) fn write_run_report(
+    dir: &Path,
+    report: &RunReport,
+    time_limit: Option<f64>,
+    params: &Params,
+    u_min: f64,
+) -> Result<()> {
+    let s = &report.settings;
+    let (Some(l), Some(u0)) = (s.l_obs1, s.u0) else {
+        bail!(
+            "{}: the settings name no scenario (l_obs1, u0)",
+            dir.join(RUN_REPORT_FILE).display()
+        );
+    };
+    let mut scenario_config = ScenarioConfig::default();
+    if let Some(t) = time_limit {
+        scenario_config.time_limit = t;
+    }
+    let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
+    let label = report
+        .controller
+        .report()
+        .map_or(s.method.as_str(), |c| c.label.as_str());
+    let title = format!(
+        "{label} on L_OBS1 = {l} m, U0 = {u0} m/s: {}",
+        if report.passed() { "pass" } else { "fail" }
+    );
     let bounds = plots::Bounds {
         actuator: params.actuator,
-        u_min: config.ocp.u_min,
+        u_min,
         psi_max: scenario.config.psi_max,
         lane_y: scenario.config.lane_y,
     };
     let figures = plot_run(dir, &title, &scenario, &bounds)?;
-    crate::html::run_report(dir, &report, &figures)?;
-    Ok(Some(report))
+    crate::html::run_report(dir, report, &figures)?;
+    Ok(())
 }
 
 /// The plots of one run directory, written to their files and returned for the report.

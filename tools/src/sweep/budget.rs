@@ -5,7 +5,7 @@ use super::RunRow;
 use crate::plot::{line_plot_panels, Axes, Series};
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 
@@ -23,8 +23,8 @@ pub fn parse_budget_ms(text: &str) -> Result<f64, String> {
     }
 }
 
-/// One formulation at one T_update and one budget, over the grid.
-#[derive(Debug, Clone, Serialize)]
+/// One formulation at one T_update and one budget, over the grid (a row of `budget-study.csv`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BudgetEntry {
     /// Command-line name.
     pub method: String,

@@ -3,7 +3,7 @@
 //! T_update (Fig. 3D) and a solve-time table (Table IV).
 
 pub mod budget;
-mod plots;
+pub mod plots;
 pub mod report;
 
 use crate::formulation_args::FormulationArgs;

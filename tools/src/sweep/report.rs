@@ -6,7 +6,7 @@ use crate::stats::quantile;
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
 use kmpc_vehicle::scenario::{GridKind, Verdict};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 
 /// Success rate the paper reports for a formulation at T_update = 0.1 s (Fig. 3, Fig. 4).
@@ -39,8 +39,8 @@ pub fn paper_table_iv(difficulty: &str, method: &str) -> Option<(f64, f64, f64)>
         .map(|row| (row.2, row.3, row.4))
 }
 
-/// Success of one formulation at one T_update over the grid.
-#[derive(Debug, Clone, Serialize)]
+/// Success of one formulation at one T_update over the grid (an entry of `summary.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SummaryEntry {
     /// Command-line name.
     pub method: String,
@@ -62,11 +62,11 @@ pub struct SummaryEntry {
     pub solve_max_ms: f64,
 }
 
-/// One line of the solve-time table.
-#[derive(Debug, Clone, Serialize)]
+/// One line of the solve-time table (a row of `solve-times.csv`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SolveTimeRow {
     /// `easy` or `hard`.
-    pub difficulty: &'static str,
+    pub difficulty: String,
     /// Command-line name.
     pub method: String,
     /// The paper's name.
@@ -239,7 +239,7 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
             let total: f64 = t.iter().sum();
             let paper = paper_table_iv(difficulty, r.method.name());
             out.push(SolveTimeRow {
-                difficulty,
+                difficulty: difficulty.to_string(),
                 method: r.method.name().to_string(),
                 label: r.method.label(),
                 l_obs1: l,
@@ -267,7 +267,7 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
             })
             .map(|o| o.mean)
     };
-    let reference: Vec<Option<f64>> = out.iter().map(|o| kmpc_mean(o.difficulty)).collect();
+    let reference: Vec<Option<f64>> = out.iter().map(|o| kmpc_mean(&o.difficulty)).collect();
     for (row, kmpc) in out.iter_mut().zip(reference) {
         row.mean_vs_kmpc = kmpc.filter(|&k| k > 0.0).map(|k| row.mean / k);
     }
