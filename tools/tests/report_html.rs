@@ -224,7 +224,8 @@ fn a_sweep_report_shows_the_maps_the_budget_curves_and_table_iv() {
 fn a_soak_report_shows_the_minutes_and_the_failed_maneuvers() {
     let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempfile::tempdir().unwrap();
-    // Lockstep: the 2x2 grid (its hard corner fails) cycled for 2 s in a few seconds.
+    // Lockstep: the 2x2 grid (its hard corner fails) cycled for 2 s in a few seconds; the
+    // verdict's limits are wide, for a debug build on a loaded machine.
     let args = [
         "soak",
         "--clock",
@@ -237,6 +238,8 @@ fn a_soak_report_shows_the_minutes_and_the_failed_maneuvers() {
         "0.1",
         "--resolution",
         "2x2",
+        "--deadline-ms",
+        "10000",
         "--max-rss-growth-mib",
         "256",
         "--run-id",
