@@ -19,7 +19,7 @@ use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// Options of `kmpc bench`.
@@ -44,20 +44,26 @@ pub struct BenchArgs {
     /// Core to pin the benchmark to (`none` to leave it unpinned).
     #[arg(long, default_value = "1")]
     pub core: String,
-    /// Output directory for `bench.csv` and `bench.json`.
+    /// Output directory for `bench.csv`, `bench.json` and `report.html`.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
 }
 
+/// The benchmark's report file name in the output directory.
+pub const BENCH_REPORT_FILE: &str = "bench.json";
+
 /// `bench.json`: the machine's state during the timing and the rows.
-#[derive(Serialize)]
-struct BenchJson<'a> {
-    machine: &'a MachineState,
-    rows: &'a [BenchRow],
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchReport {
+    /// The machine during the timing.
+    pub machine: MachineState,
+    /// One row per formulation and backend.
+    pub rows: Vec<BenchRow>,
 }
 
 /// Solve-time statistics of one formulation over all states and repeats.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BenchRow {
     /// Command-line name.
     pub method: String,
@@ -294,21 +300,21 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         csv.flush()?;
         Ok(())
     })?;
-    let json = BenchJson {
-        machine: &machine,
-        rows: &rows,
-    };
-    write_atomically(&args.out.join("bench.json"), |w| {
-        Ok(serde_json::to_writer_pretty(w, &json)?)
+    let report = BenchReport { machine, rows };
+    write_atomically(&args.out.join(BENCH_REPORT_FILE), |w| {
+        Ok(serde_json::to_writer_pretty(w, &report)?)
     })?;
-    println!(
-        "{} states from {} closed-loop runs of {}, {} repeats, core {}:",
+    let BenchReport { machine, rows } = report;
+    let description = format!(
+        "{} states from {} closed-loop runs of {}, {} repeats, core {}",
         states.len(),
         points.len(),
         args.reference.label(),
         args.repeats,
         args.core
     );
+    crate::html::bench_report(&args.out, &description, &machine, &rows)?;
+    println!("{description}:");
     println!("machine: {machine}");
     for r in &rows {
         println!(
@@ -316,5 +322,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             r.label, r.backend, r.mean_ms, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.iterations_mean, r.iterations_max, r.iterations_cold_mean, r.cap_hits, r.failed, r.p50_ratio
         );
     }
+    println!(
+        "wrote bench.csv, bench.json and report.html to {}",
+        args.out.display()
+    );
     Ok(())
 }

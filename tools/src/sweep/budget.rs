@@ -5,7 +5,7 @@ use super::RunRow;
 use crate::plot::{line_plot_panels, Axes, Series};
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 
@@ -23,8 +23,8 @@ pub fn parse_budget_ms(text: &str) -> Result<f64, String> {
     }
 }
 
-/// One formulation at one T_update and one budget, over the grid.
-#[derive(Debug, Clone, Serialize)]
+/// One formulation at one T_update and one budget, over the grid (a row of `budget-study.csv`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BudgetEntry {
     /// Command-line name.
     pub method: String,
@@ -96,7 +96,7 @@ pub fn write_csv(w: &mut dyn Write, study: &[BudgetEntry]) -> Result<()> {
 
 /// One SVG: success rate (left) and deadline-miss rate (right) against the budget on a log axis,
 /// a line per formulation and T_update; the unbounded result is given in the legend.
-pub fn plot(path: &Path, study: &[BudgetEntry]) -> Result<()> {
+pub fn plot(path: &Path, study: &[BudgetEntry]) -> Result<String> {
     let mut keys: Vec<(&str, f64)> = Vec::new();
     for e in study {
         if !keys.contains(&(e.label.as_str(), e.t_update)) {
