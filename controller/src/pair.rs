@@ -22,7 +22,7 @@
 //! the new maneuver ([`Controller::start_maneuver`]) from the initial plan, as the in-process
 //! harness does, without allocating.
 //!
-//! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/no_alloc.rs`), no
+//! Steady state: no allocation (outside Clarabel's solve, see `controller/tests/controller/no_alloc.rs`), no
 //! lock, no I/O: cycle records go into a preallocated ring, misses into a preallocated list.
 
 use crate::mpc::{Controller, SolveReport};

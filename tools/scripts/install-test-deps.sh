@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the tests need beyond the Rust toolchain: Debian's chromium, for the browser test
-# of the HTML reports (tools/tests/report_html.rs). Idempotent: does nothing when
+# of the HTML reports (tools/tests/cli/report_html.rs). Idempotent: does nothing when
 # /usr/bin/chromium is there. Uses sudo only when not root.
 #   bash tools/scripts/install-test-deps.sh
 set -euo pipefail
@@ -26,7 +26,11 @@ export DEBIAN_FRONTEND=noninteractive
 if ! apt-cache show chromium >/dev/null 2>&1; then
     as_root apt-get update
 fi
-as_root apt-get install -y chromium
+# Stale package lists name versions the mirror no longer has: update and try once more.
+if ! as_root apt-get install -y chromium; then
+    as_root apt-get update
+    as_root apt-get install -y chromium
+fi
 
 if [ ! -x "$CHROMIUM" ]; then
     echo "install-test-deps: apt-get installed chromium but $CHROMIUM is missing" >&2

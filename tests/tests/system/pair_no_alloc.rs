@@ -8,7 +8,7 @@
 //! Two allocations are not ours and are pinned down exactly instead: iceoryx2 0.10's
 //! `Publisher::loan_uninit` allocates one `Rc` per published sample (its `ChunkMutSharedState`;
 //! freed when the sample is sent), so a loop's count must equal its number of publications, no
-//! more; and Clarabel's `solve` refills its timer maps (see `controller/tests/no_alloc.rs`),
+//! more; and Clarabel's `solve` refills its timer maps (see `controller/tests/controller/no_alloc.rs`),
 //! counted apart and bounded.
 
 use kmpc_alloc_count::count_allocations;

@@ -7,9 +7,11 @@ mod common;
 
 mod bench_ipc_cli;
 mod cli_koopman;
+mod docs_links;
 mod installed;
 mod list_options;
 mod lockstep_golden;
+mod report_html;
 mod run_cli;
 mod simulate_cli;
 mod sweep_cli;

@@ -303,7 +303,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// Publishes `sample` and (unless [`Wake::Poll`]) notifies the peer; returns when the sample
     /// was sent, before the notification (monotonic clock) [ns]. No allocation of ours; iceoryx2
     /// 0.10's `loan_uninit` itself makes exactly one small heap allocation per sample (an `Rc`
-    /// for the loaned sample's shared state, freed at send), which `tests/tests/pair_no_alloc.rs`
+    /// for the loaned sample's shared state, freed at send), which `tests/tests/system/pair_no_alloc.rs`
     /// counts.
     pub fn publish(&self, sample: Out) -> Result<u64, IpcError> {
         let slot = self.take_slot()?;

@@ -3,7 +3,7 @@
 //! names a `.md` file the repository does not have, and every `kmpc <subcommand>` in a fenced
 //! code block or an inline code span is one the `kmpc` binary accepts.
 //!
-//! Run alone with `cargo test -p kmpc-tools --test docs_links`. No dependencies: a small
+//! Run alone with `cargo test -p kmpc-tools --test cli docs_links::`. No dependencies: a small
 //! Markdown reader that knows fenced code blocks, code spans, inline links and images, and
 //! reference definitions, which is all the pages use.
 

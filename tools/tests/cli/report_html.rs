@@ -8,14 +8,12 @@
 //! Without chromium the tests FAIL and name `tools/scripts/install-test-deps.sh`.
 //!
 //! Screenshots for the docs (`docs/screenshots/{run,sweep,soak,bench}.png`):
-//!   KMPC_SCREENSHOTS=1 cargo test --release -p kmpc-tools --test report_html
+//!   KMPC_SCREENSHOTS=1 cargo test --release -p kmpc-tools --test cli report_html::
 
-#[path = "report_html/browser.rs"]
 mod browser;
-mod common;
 
+use crate::common::{expect_success, kmpc_command};
 use browser::{Browser, INSTALL_SCRIPT};
-use common::{expect_success, kmpc_command};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -378,7 +376,7 @@ fn bad_input_is_an_error_naming_the_file_and_leaves_no_report() {
         .output()
         .unwrap();
     assert!(!output.status.success());
-    let err = common::stderr(&output);
+    let err = crate::common::stderr(&output);
     assert!(err.contains("soak.json"), "{err}");
     let empty = tempfile::tempdir().unwrap();
     let output = kmpc_command()
@@ -386,7 +384,7 @@ fn bad_input_is_an_error_naming_the_file_and_leaves_no_report() {
         .arg(empty.path())
         .output()
         .unwrap();
-    let err = common::stderr(&output);
+    let err = crate::common::stderr(&output);
     assert!(err.contains("not an output directory"), "{err}");
     for d in [dir.path(), empty.path()] {
         let names: Vec<_> = std::fs::read_dir(d)
