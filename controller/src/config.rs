@@ -1,5 +1,5 @@
 //! MPC configuration: the optimal control problem shared by every formulation (Sec. IV,
-//! DESIGN.md section 5) and the QP solver settings, with documented defaults, read from TOML and
+//! docs/mpc.md) and the QP solver settings, with documented defaults, read from TOML and
 //! validated once at start-up.
 
 use kmpc_vehicle::config_file::{self, ConfigFileError};

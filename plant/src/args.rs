@@ -37,7 +37,7 @@ pub struct PlantArgs {
     pub record_every: usize,
     /// Real time: the watchdog trips when no valid plan came for this long [ms]; default
     /// 2 x T_update. Then the plant follows the rest of the last plan, then the safe fallback
-    /// (maximum braking, lane-holding steering; see the README's Faults section).
+    /// (maximum braking, lane-holding steering; see docs/faults.md).
     #[arg(long, value_name = "MS")]
     pub watchdog_ms: Option<f64>,
     /// Real time: longest time the plant follows the rest of the last plan after the watchdog

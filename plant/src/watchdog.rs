@@ -235,7 +235,7 @@ impl<const N: usize> Watchdog<N> {
 /// The safe fallback law (module doc), with its gains and limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FallbackLaw {
-    /// Lane centres [m] (DESIGN.md: two 3.6 m lanes centred at y = 0 and y = 3.6).
+    /// Lane centres [m] (docs/vehicle-model.md: two 3.6 m lanes centred at y = 0 and y = 3.6).
     pub lane_centres: [f64; 2],
     /// Preview time for choosing the target lane [s].
     pub choose_preview: f64,

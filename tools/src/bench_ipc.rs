@@ -7,11 +7,14 @@
 //! `kmpc_link::ipc::FoundBy`) and reports the counts to the parent on its stdout.
 
 use crate::output::write_atomically;
+use crate::real_time_note::real_time_note;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_link::ipc::{ControllerEndpoint, FoundBy, PlantEndpoint, Received, Side, Wake};
 use kmpc_link::latency::{write_histogram_files, LatencyHistogram, LatencySummary};
-use kmpc_link::rt::{install_termination_handler, monotonic_ns, sleep_until_ns, RtRequest};
+use kmpc_link::rt::{
+    install_termination_handler, monotonic_ns, sleep_until_ns, RealTimeMeasure, RtRequest, RtStatus,
+};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::vehicle::{Control, State};
@@ -29,7 +32,7 @@ pub struct BenchIpcArgs {
         long,
         value_enum,
         value_delimiter = ',',
-        default_value = "event,hybrid,poll"
+        default_value = "hybrid,event,poll"
     )]
     pub wake: Vec<Wake>,
     /// Samples per mode.
@@ -148,8 +151,11 @@ fn echo(args: &BenchIpcArgs, run_id: &str, wake: Wake) -> Result<()> {
 }
 
 /// One mode: spawns the echo, sends `samples` states, returns (state one way, plan one way,
-/// round trip) and the echo's `FoundByCounts`.
-fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<([LatencyHistogram; 3], FoundByCounts)> {
+/// round trip), the echo's `FoundByCounts` and what the system granted the sender.
+fn measure(
+    args: &BenchIpcArgs,
+    wake: Wake,
+) -> Result<([LatencyHistogram; 3], FoundByCounts, RtStatus)> {
     let run_id = format!("bench-ipc-{}-{:?}", std::process::id(), wake).to_lowercase();
     let me = std::env::current_exe().context("cannot find the kmpc executable")?;
     let mut cmd = Command::new(me);
@@ -167,10 +173,11 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<([LatencyHistogram; 3], Fo
         .stdout(Stdio::piped())
         .spawn()
         .context("cannot start the echo process")?;
+    let mut granted = None;
     let result = (|| -> Result<[LatencyHistogram; 3]> {
         let timeout = Duration::from_secs(10);
         let endpoint = PlantEndpoint::connect(Side::Plant, &run_id, wake, timeout)?;
-        rt(args.sender_core, args).apply("kmpc bench-ipc");
+        granted = Some(rt(args.sender_core, args).apply("kmpc bench-ipc"));
         let mut hists = [
             LatencyHistogram::new("state_one_way"),
             LatencyHistogram::new("plan_one_way"),
@@ -230,7 +237,8 @@ fn measure(args: &BenchIpcArgs, wake: Wake) -> Result<([LatencyHistogram; 3], Fo
     let found_by = serde_json::from_str(stdout.trim()).with_context(|| {
         format!("the echo process did not report its found_by counts: {stdout:?}")
     })?;
-    Ok((hists, found_by))
+    let granted = granted.context("the sender never connected")?;
+    Ok((hists, found_by, granted))
 }
 
 /// Runs `kmpc bench-ipc`.
@@ -252,8 +260,10 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
         "{:<8} {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
         "wake", "latency [us]", "p50", "p90", "p99", "p99.9", "max", "count"
     );
+    let mut statuses = Vec::new();
     for &wake in &args.wake {
-        let (hists, found) = measure(args, wake)?;
+        let (hists, found, granted) = measure(args, wake)?;
+        statuses.push(granted);
         let name = wake.name();
         let refs: Vec<&LatencyHistogram> = hists.iter().collect();
         write_histogram_files(&args.out, name, &refs)
@@ -289,5 +299,10 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
         "wrote {}/{IPC_LATENCY_FILE} and the .hgrm files",
         args.out.display()
     );
+    // `--fifo` brings mlockall with it.
+    let offered = [RealTimeMeasure::Fifo, RealTimeMeasure::KeepAwake];
+    if let Some(note) = real_time_note(&statuses, &offered) {
+        println!("{note}");
+    }
     Ok(())
 }

@@ -11,6 +11,7 @@ pub mod html;
 pub mod machine;
 pub mod output;
 pub mod plot;
+pub mod real_time_note;
 pub mod run;
 pub mod simulate;
 pub mod soak;

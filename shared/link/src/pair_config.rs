@@ -130,7 +130,7 @@ pub fn parse_scenario_point(text: &str) -> Result<(f64, f64), PairConfigError> {
 impl PairConfig {
     /// The configuration of a pair from `file` (a pair configuration, if any) and the values
     /// given on the command line: with a file, every given value must equal the file's; without
-    /// one, the given values or the defaults (scenario 30:22, `t_update_default`, event
+    /// one, the given values or the defaults (scenario 30:22, `t_update_default`, hybrid
     /// wake-ups, 10 s peer timeout). Validated.
     pub fn resolve(
         file: Option<&Path>,
@@ -150,7 +150,7 @@ impl PairConfig {
                     .clone()
                     .unwrap_or_else(|| "30:22".to_string()),
                 t_update: given.t_update.unwrap_or(t_update_default),
-                wake: given.wake.unwrap_or(Wake::Event),
+                wake: given.wake.unwrap_or(Wake::Hybrid),
                 time_limit: given.time_limit,
                 params: given.params.clone(),
                 peer_timeout: given.peer_timeout.unwrap_or(10.0),

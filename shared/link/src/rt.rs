@@ -155,6 +155,56 @@ impl RtStatus {
 
 const NOT_REQUESTED: &str = "not requested";
 
+/// A real-time measure beyond pinning that a process may run without: the latencies it changes
+/// on a virtual machine are in `docs/process-pair.md`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum RealTimeMeasure {
+    /// SCHED_FIFO for the loop thread.
+    Fifo,
+    /// `mlockall` of the process's memory.
+    Mlock,
+    /// The keep-awake spinner on the pinned core.
+    KeepAwake,
+}
+
+impl RealTimeMeasure {
+    /// Every measure, in the order a note lists them.
+    pub const ALL: [RealTimeMeasure; 3] = [Self::Fifo, Self::Mlock, Self::KeepAwake];
+
+    /// The name a report uses (`SCHED_FIFO`, `mlockall`, `keep-awake`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fifo => "SCHED_FIFO",
+            Self::Mlock => "mlockall",
+            Self::KeepAwake => "keep-awake",
+        }
+    }
+
+    /// The command-line option that asks for it (`--fifo 80`, `--mlock`, `--keep-awake`).
+    pub fn option(self) -> &'static str {
+        match self {
+            Self::Fifo => "--fifo 80",
+            Self::Mlock => "--mlock",
+            Self::KeepAwake => "--keep-awake",
+        }
+    }
+}
+
+impl RtStatus {
+    /// The measures not in effect: not requested, or refused.
+    pub fn not_in_effect(&self) -> Vec<RealTimeMeasure> {
+        let granted = |s: &str| s.starts_with("ok");
+        RealTimeMeasure::ALL
+            .into_iter()
+            .filter(|m| match m {
+                RealTimeMeasure::Fifo => !granted(&self.fifo),
+                RealTimeMeasure::Mlock => !granted(&self.mlock),
+                RealTimeMeasure::KeepAwake => !granted(&self.keep_awake),
+            })
+            .collect()
+    }
+}
+
 fn os_error() -> String {
     std::io::Error::last_os_error().to_string()
 }
@@ -298,5 +348,30 @@ impl RtRequest {
                 ),
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{RealTimeMeasure, RtStatus};
+
+    #[test]
+    fn measures_not_granted_are_not_in_effect() {
+        let status = RtStatus {
+            pinned: "ok".into(),
+            fifo: "refused: sched_setscheduler failed: Operation not permitted".into(),
+            mlock: "ok".into(),
+            keep_awake: "not requested".into(),
+        };
+        assert_eq!(
+            status.not_in_effect(),
+            [RealTimeMeasure::Fifo, RealTimeMeasure::KeepAwake]
+        );
+        let all = RtStatus {
+            fifo: "ok".into(),
+            keep_awake: "ok".into(),
+            ..status
+        };
+        assert!(all.not_in_effect().is_empty());
     }
 }

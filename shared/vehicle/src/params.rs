@@ -1,4 +1,4 @@
-//! Vehicle, tire and actuator parameters (DESIGN.md section 2), loaded from TOML and validated.
+//! Vehicle, tire and actuator parameters (docs/vehicle-model.md), loaded from TOML and validated.
 //!
 //! The HMMWV set ships as `params/hmmwv.toml` and is compiled in ([`Params::hmmwv`]), so no file is
 //! needed. Loading refuses unknown keys, missing keys, non-finite numbers and physically impossible
@@ -133,7 +133,7 @@ pub struct Params {
 }
 
 impl Params {
-    /// The HMMWV set of DESIGN.md, from the compiled-in copy of `params/hmmwv.toml`.
+    /// The HMMWV set (docs/vehicle-model.md), from the compiled-in copy of `params/hmmwv.toml`.
     pub fn hmmwv() -> Self {
         Self::from_toml_str(HMMWV_TOML, "<built-in>")
             .expect("the shipped HMMWV parameters are valid")

@@ -1,4 +1,4 @@
-//! The double lane change of Table III (DESIGN.md section 3) and the success check on a plant
+//! The double lane change of Table III (docs/vehicle-model.md) and the success check on a plant
 //! trajectory.
 //!
 //! Gate 1: x in [L, L+d] requires y in [0, 0.5]; gate 2: x in [2L+d, 2L+2d] requires
@@ -9,7 +9,7 @@ use crate::vehicle::{State, PSI, U, X, Y};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// Scenario geometry and success criteria shared by every run; the defaults are DESIGN.md's.
+/// Scenario geometry and success criteria shared by every run; the defaults are the paper's (docs/vehicle-model.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ScenarioConfig {
@@ -314,7 +314,7 @@ impl SuccessChecker {
     }
 }
 
-/// The scenario grids of DESIGN.md section 3.
+/// The scenario grids of docs/vehicle-model.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum GridKind {

@@ -105,7 +105,7 @@ impl Vehicle {
         }
     }
 
-    /// Right-hand side `f(xi, zeta)` of eq. (3) (rows as in DESIGN.md section 2), generic.
+    /// Right-hand side `f(xi, zeta)` of eq. (3) (rows as in docs/vehicle-model.md), generic.
     pub fn derivative_generic<T: Real>(&self, xi: &[T; NX], zeta: &[T; NU]) -> [T; NX] {
         let v = &self.params.vehicle;
         let f = self.forces(xi, zeta);

@@ -79,7 +79,7 @@ fn the_fallback_keeps_the_lane_from_every_moment_of_real_maneuvers() {
         println!("  {f}");
     }
     // Measured: every take-over of the gentle points holds; the losses are mid-swing at 22-30 m/s
-    // with large side slip (see the README's Faults section). The test pins that down: no
+    // with large side slip (see docs/faults.md). The test pins that down: no
     // take-over from a near-straight state fails, and the losses stay below a quarter.
     assert_eq!(
         near_straight_failures, 0,

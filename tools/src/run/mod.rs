@@ -33,17 +33,18 @@ kmpc (stale), it runs the same code as `kmpc plant` and `kmpc controller` instea
 programs that ran.
 
 Real time: plant on core 0, controller on core 1 by default; add `--fifo 80 --mlock` for \
-SCHED_FIFO and locked memory (refusals are reported and the run goes on), and `--keep-awake` \
-for event wake-ups in tens rather than hundreds of microseconds on this virtual machine.
+SCHED_FIFO and locked memory (root; refusals are reported and the run goes on), and \
+`--keep-awake` so that an idle vCPU of this virtual machine does not halt (it burns both cores). \
+When any of the three is not in effect, the summary ends with a note that says so.
 
-Wake-ups: `--wake event` (default) sleeps on an iceoryx2 event between samples; `--wake poll` \
-spins, which cuts the one-way latency from tens of microseconds to a few, but burns both cores of \
-this 2-core machine, and under --fifo the kernel's real-time throttling (sched_rt_runtime_us = \
-950000) stalls a thread that spins more than 0.95 s of every second for about 50 ms: use poll \
-without --fifo, or only for short runs. `--wake hybrid` sleeps on the event until shortly before \
-the next state is due and spins only around that time (at most 1.5 ms per period): at the pair's \
-100 ms rhythm, state IPC p50 about 6 us and p99 about 21 us instead of 60 and 110 us with \
-`event` (`kmpc bench-ipc --period-us 100000 --keep-awake --fifo 80`).
+Wake-ups: `--wake hybrid` (default) sleeps on an iceoryx2 event until shortly before the next \
+state is due and spins only around that time (at most 1.5 ms per period): at the pair's 100 ms \
+rhythm, state IPC p50 about 6 us and p99 about 21 us instead of 60 and 110 us with `event` \
+(`kmpc bench-ipc --period-us 100000 --keep-awake --fifo 80`). `--wake event` sleeps on the event \
+between samples. `--wake poll` spins, which burns both cores of this 2-core machine, and under \
+--fifo the kernel's real-time throttling (sched_rt_runtime_us = 950000) stalls a thread that \
+spins more than 0.95 s of every second for about 50 ms: use poll without --fifo, or only for \
+short runs.
 
 Faults: in real time the plant's watchdog trips when no valid plan came for --watchdog-ms \
 (default 2 x T_update): it follows the rest of the last plan for at most 1 s, then a safe \
@@ -51,7 +52,7 @@ fallback (maximum braking, lane-holding steering) until valid plans return. Ever
 sample is validated; rejections are counted in the summary. A controller killed by a signal is \
 reported and the plant finishes in its safe behaviour; --restart-controller N restarts it (it \
 rejoins the running plant). The controller exits with an error when the plant is silent for \
---plant-silence-ms. See the README's Faults section.
+--plant-silence-ms. See docs/faults.md.
 
 Output: <out>/<run-id>/ with report.json (merged reports, deadline misses, latency percentiles), \
 report.html (verdict, tables, plots, links), trajectory.csv, trajectory.svg (path and gates), \
@@ -75,9 +76,9 @@ pub struct PairOptions {
     /// Deadline of a controller cycle, state published -> plan published [ms]; default T_update.
     #[arg(long)]
     pub deadline_ms: Option<f64>,
-    /// How both processes wait for the peer's samples: `event`, `poll` or `hybrid` (see
+    /// How both processes wait for the peer's samples: `hybrid`, `event` or `poll` (see
     /// `kmpc run --help`).
-    #[arg(long, default_value = "event")]
+    #[arg(long, default_value = "hybrid")]
     pub wake: Wake,
     /// Core of the plant process.
     #[arg(long, default_value_t = 0)]

@@ -2,10 +2,12 @@
 //! and written by the same types), and the summary printed after a run (pass/fail, the
 //! deadline-miss report, the latency percentiles).
 
+use crate::real_time_note::real_time_note;
 use anyhow::{Context, Result};
 use kmpc_controller::report::{ControllerReport, DeadlineReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::ipc::Wake;
 use kmpc_link::latency::LatencySummary;
+use kmpc_link::rt::RealTimeMeasure;
 use kmpc_link::run_dir::read_json;
 use kmpc_link::sample_check::ValidationReport;
 use kmpc_plant::pair::Clock;
@@ -205,12 +207,16 @@ impl RunReport {
         if let Some(c) = self.controller.report() {
             rt.push(("controller", &c.rt));
         }
-        for (who, rt) in rt {
+        for (who, rt) in &rt {
             out.push(format!(
-                "{who}: pinning {}, SCHED_FIFO {}, mlockall {}",
-                rt.pinned, rt.fifo, rt.mlock
+                "{who}: pinning {}, SCHED_FIFO {}, mlockall {}, keep-awake {}",
+                rt.pinned, rt.fifo, rt.mlock, rt.keep_awake
             ));
         }
+        out.extend(real_time_note(
+            rt.iter().map(|(_, s)| *s),
+            &RealTimeMeasure::ALL,
+        ));
         out.iter().map(|l| format!("{l}\n")).collect()
     }
 

@@ -11,8 +11,10 @@ use super::verdict::{judge, Criteria, Drift};
 use crate::html::{soak_report, Figure};
 use crate::output::write_atomically;
 use crate::plot::{line_plot_panels, Axes, Series};
+use crate::real_time_note::real_time_note;
 use anyhow::Result;
 use kmpc_controller::report::{ControllerReport, CONTROLLER_REPORT_FILE};
+use kmpc_link::rt::RealTimeMeasure;
 use kmpc_link::run_dir::read_json;
 use kmpc_plant::report::{PlantReport, PLANT_REPORT_FILE};
 use std::path::Path;
@@ -199,7 +201,11 @@ impl Soak<'_> {
         );
         let results = maneuver_results(&maneuvers, &cycles);
         write_tables(dir, &minutes, self.rss, &results)?;
-        let summary = self.summarize(minutes, &results, cycles.len() as u64)?;
+        let plant: Option<PlantReport> = read_if_written(&dir.join(PLANT_REPORT_FILE))?;
+        let controller: Option<ControllerReport> =
+            read_if_written(&dir.join(CONTROLLER_REPORT_FILE))?;
+        let processes = (plant.as_ref(), controller.as_ref());
+        let summary = self.summarize(minutes, &results, cycles.len() as u64, processes)?;
         write_atomically(&dir.join(SOAK_REPORT_FILE), |w| {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
             Ok(())
@@ -210,7 +216,14 @@ impl Soak<'_> {
             self.rss,
             &format!("soak {}", summary.settings.run.method),
         )?;
-        let text = self.text(&summary);
+        let mut text = self.text(&summary);
+        let statuses = [
+            plant.as_ref().map(|p| &p.rt),
+            controller.as_ref().map(|c| &c.rt),
+        ];
+        if let Some(note) = real_time_note(statuses.into_iter().flatten(), &RealTimeMeasure::ALL) {
+            text = format!("{text}\n  {note}");
+        }
         let figure = Figure::new(
             "Response, solve, end-to-end and IPC p99 per minute; resident memory",
             "soak.svg",
@@ -225,18 +238,16 @@ impl Soak<'_> {
     }
 
     /// Totals and verdict of the soak from its `minutes`, maneuver `results` and `cycles`, with
-    /// the processes' reports (if they wrote them).
+    /// the plant's and the controller's reports (if they wrote them).
     fn summarize(
         &self,
         minutes: Vec<MinuteRow>,
         results: &[ManeuverResult],
         cycles: u64,
+        (plant, controller): (Option<&PlantReport>, Option<&ControllerReport>),
     ) -> Result<SoakSummary> {
-        let plant: Option<PlantReport> = read_if_written(&self.dir.join(PLANT_REPORT_FILE))?;
-        let controller: Option<ControllerReport> =
-            read_if_written(&self.dir.join(CONTROLLER_REPORT_FILE))?;
         let lost_in_records: u64 = minutes.iter().map(|m| m.lost).sum();
-        let counted = ProcessCounts::read(plant.as_ref(), controller.as_ref());
+        let counted = ProcessCounts::read(plant, controller);
         let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
         let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
@@ -272,9 +283,9 @@ impl Soak<'_> {
             lost_states_in_records: lost_in_records,
             rejected_samples: counted.rejected(),
             validation: counted,
-            plans_stale: plant.as_ref().map(|p| p.counters.plans_stale),
-            skipped_states: controller.as_ref().map(|c| c.skipped_states),
-            plant_step_overruns: plant.as_ref().map(|p| p.counters.step_overruns),
+            plans_stale: plant.map(|p| p.counters.plans_stale),
+            skipped_states: controller.map(|c| c.skipped_states),
+            plant_step_overruns: plant.map(|p| p.counters.step_overruns),
             rss: RssByProcess {
                 plant: verdict.rss[0],
                 controller: verdict.rss[1],

@@ -8,7 +8,7 @@ use std::fmt::Debug;
 use std::time::Duration;
 
 /// How a receiver waits for the next sample. Figures: one way, across the two cores, quiet
-/// machine, `kmpc bench-ipc --fifo 80 --keep-awake` (see the README's IPC section).
+/// machine, `kmpc bench-ipc --fifo 80 --keep-awake` (see docs/process-pair.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Wake {

@@ -27,7 +27,7 @@ fn shipped_file_equals_the_compiled_in_set() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("params/hmmwv.toml");
     let from_file = Params::load(&root).expect("the shipped file loads");
     assert_eq!(from_file, Params::hmmwv());
-    // And both are DESIGN.md's numbers.
+    // And both are the design's numbers.
     let p = Params::hmmwv();
     let v = p.vehicle;
     assert_eq!((v.m, v.izz, v.la, v.lb), (2688.7, 4110.1, 1.5775, 1.7245));
@@ -37,7 +37,7 @@ fn shipped_file_equals_the_compiled_in_set() {
         (35000.0, -10.289, -0.010365)
     );
     assert_eq!((p.linear_tire.caf, p.linear_tire.car), (-84138.0, -78126.0));
-    // DESIGN.md gives the rounded value, not pi/6 itself.
+    // The design gives the rounded value, not pi/6 itself.
     assert_eq!(p.actuator.delta_max.to_string(), "0.5236");
     assert_eq!(p.actuator.ax_min_coeffs[3], -3.55886697370079);
 }
@@ -45,7 +45,7 @@ fn shipped_file_equals_the_compiled_in_set() {
 #[test]
 fn actuator_limits_match_design_values() {
     let a = Params::hmmwv().actuator;
-    // DESIGN.md: about +1.2 / -4.3 m/s^2 at 15 m/s, +0.6 / -4.7 at 29 m/s.
+    // The design: about +1.2 / -4.3 m/s^2 at 15 m/s, +0.6 / -4.7 at 29 m/s.
     assert!((a.ax_max(15.0) - 1.2).abs() < 0.05 && (a.ax_min(15.0) - -4.3).abs() < 0.05);
     assert!((a.ax_max(29.0) - 0.6).abs() < 0.05 && (a.ax_min(29.0) - -4.7).abs() < 0.05);
     assert!(a.check(20.0, 0.0, 0.5).is_ok());

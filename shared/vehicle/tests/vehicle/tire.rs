@@ -1,4 +1,4 @@
-//! Tire forces against DESIGN.md's expected values.
+//! Tire forces against the design's expected values (docs/vehicle-model.md).
 
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::tire::{lateral_force, linear_fy, pacejka_fy, Axle, TireKind};
