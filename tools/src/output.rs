@@ -2,6 +2,7 @@
 //! the destination directory and renamed into place only when the writer succeeded.
 
 use anyhow::{Context, Result};
+use serde::de::DeserializeOwned;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
@@ -36,4 +37,15 @@ where
     tmp.persist(path)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+/// A CSV file with a header, read by column name into `T`; an error names the file and the row.
+pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    reader
+        .deserialize()
+        .enumerate()
+        .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
+        .collect()
 }

@@ -27,9 +27,18 @@ pub fn note_for(missing: &[RealTimeMeasure]) -> Option<String> {
     }
     let names: Vec<&str> = missing.iter().map(|m| m.name()).collect();
     let options: Vec<&str> = missing.iter().map(|m| m.option()).collect();
+    let as_root: Vec<&str> = missing
+        .iter()
+        .filter(|m| m.needs_root())
+        .map(|m| m.option().split(' ').next().unwrap_or_default())
+        .collect();
+    let root = match as_root.as_slice() {
+        [] => String::new(),
+        [one] => format!("{one} needs root; "),
+        many => format!("{} need root; ", many.join(" and ")),
+    };
     Some(format!(
-        "note: measured without {}; for the real-time figures run as root with {} \
-         (docs/process-pair.md)",
+        "note: measured without {}; for the real-time figures add {} ({root}docs/process-pair.md)",
         names.join(", "),
         options.join(" ")
     ))
@@ -56,7 +65,8 @@ mod tests {
         assert_eq!(
             note,
             "note: measured without SCHED_FIFO, mlockall, keep-awake; for the real-time figures \
-             run as root with --fifo 80 --mlock --keep-awake (docs/process-pair.md)"
+             add --fifo 80 --mlock --keep-awake (--fifo and --mlock need root; \
+             docs/process-pair.md)"
         );
     }
 
@@ -65,8 +75,16 @@ mod tests {
         let granted = status("ok", "not requested", "ok");
         let offered = [RealTimeMeasure::Fifo, RealTimeMeasure::KeepAwake];
         assert_eq!(real_time_note([&granted], &offered), None);
-        assert!(real_time_note([&granted], &RealTimeMeasure::ALL)
-            .unwrap()
-            .contains("without mlockall; for the real-time figures run as root with --mlock "));
+        assert_eq!(
+            real_time_note([&granted], &RealTimeMeasure::ALL).unwrap(),
+            "note: measured without mlockall; for the real-time figures add --mlock (--mlock needs \
+             root; docs/process-pair.md)"
+        );
+        let no_spinner = status("ok", "ok", "not requested");
+        assert_eq!(
+            real_time_note([&no_spinner], &RealTimeMeasure::ALL).unwrap(),
+            "note: measured without keep-awake; for the real-time figures add --keep-awake \
+             (docs/process-pair.md)"
+        );
     }
 }

@@ -180,6 +180,11 @@ impl RealTimeMeasure {
         }
     }
 
+    /// Whether the system grants it only to root (or a process with CAP_SYS_NICE / CAP_IPC_LOCK).
+    pub fn needs_root(self) -> bool {
+        matches!(self, Self::Fifo | Self::Mlock)
+    }
+
     /// The command-line option that asks for it (`--fifo 80`, `--mlock`, `--keep-awake`).
     pub fn option(self) -> &'static str {
         match self {

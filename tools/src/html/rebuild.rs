@@ -6,6 +6,7 @@
 
 use super::{bench_report, grid_report, soak_report, sweep_report, Figure, SweepTables};
 use crate::bench::{BenchReport, BENCH_REPORT_FILE};
+use crate::output::read_csv;
 use crate::run::report::{RunReport, RUN_REPORT_FILE};
 use crate::run::GridSummary;
 use crate::soak::summary::{SoakSummary, SOAK_REPORT_FILE};
@@ -145,17 +146,6 @@ fn read_json_file<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     Ok(read_json(path)?)
 }
 
-/// A CSV file with a header, by column name; an error names the file and the row.
-fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut reader =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    reader
-        .deserialize()
-        .enumerate()
-        .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
-        .collect()
-}
-
 /// The `.svg` files of `dir` whose names start with `prefix`, in name order.
 fn svg_files(dir: &Path, prefix: &str) -> Result<Vec<String>> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -176,5 +166,70 @@ fn inlined(dir: &Path, name: &str, caption: &str) -> Result<Figure> {
     if !svg.trim_start().starts_with("<svg") && !svg.trim_start().starts_with("<?xml") {
         bail!("{}: not an SVG file", path.display());
     }
+    if let Some(active) = active_content(&svg) {
+        bail!(
+            "{}: the SVG holds active content ({active}); a report inlines only plain drawings",
+            path.display()
+        );
+    }
     Ok(Figure::new(caption, name, svg))
+}
+
+/// The first construct of `svg` that a browser would run or load (a script, an event handler, a
+/// foreign object, a `javascript:` link, an external reference), if any. The plots kmpc draws
+/// have none; an SVG read back from a directory is checked before it is inlined.
+fn active_content(svg: &str) -> Option<&'static str> {
+    let lower = svg.to_ascii_lowercase();
+    let tags = [
+        ("<script", "a script"),
+        ("<foreignobject", "a foreign object"),
+    ];
+    let refs = [
+        ("javascript:", "a javascript: link"),
+        ("href=\"http", "an external link"),
+    ];
+    if let Some((_, what)) = tags
+        .iter()
+        .chain(&refs)
+        .find(|(needle, _)| lower.contains(needle))
+    {
+        return Some(what);
+    }
+    // Event handlers: ` onload=`, ` onclick =`, ... inside a tag.
+    lower
+        .match_indices(" on")
+        .any(|(i, _)| {
+            let rest = &lower[i + 3..];
+            let name_len = rest.bytes().take_while(u8::is_ascii_alphabetic).count();
+            name_len > 0 && rest[name_len..].trim_start().starts_with('=')
+        })
+        .then_some("an event handler")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::active_content;
+
+    #[test]
+    fn active_svg_content_is_found() {
+        let plain = r##"<svg width="10" height="10"><text x="1">success on the grid = 3</text>
+            <polyline points="0,0 1,1" stroke="#000"/></svg>"##;
+        assert_eq!(active_content(plain), None);
+        for (svg, what) in [
+            ("<svg><SCRIPT>alert(1)</SCRIPT></svg>", "a script"),
+            ("<svg><foreignObject/></svg>", "a foreign object"),
+            (
+                r#"<svg><a href="javascript:x()"/></svg>"#,
+                "a javascript: link",
+            ),
+            (
+                r#"<svg><image href="https://x/y.png"/></svg>"#,
+                "an external link",
+            ),
+            (r#"<svg onload="x()"></svg>"#, "an event handler"),
+            (r#"<svg><rect onClick = "x()"/></svg>"#, "an event handler"),
+        ] {
+            assert_eq!(active_content(svg), Some(what), "{svg}");
+        }
+    }
 }

@@ -2,8 +2,9 @@
 //! their bounds and the watchdog's stretches, and the latency percentile distributions. Each
 //! writes its file and returns the same SVG for `report.html`.
 
+use crate::output::read_csv;
 use crate::plot::{line_plot, write_svg, Axes, Series};
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use kmpc_link::latency::read_percentile_distribution;
 use kmpc_vehicle::params::ActuatorParams;
 use kmpc_vehicle::scenario::DoubleLaneChange;
@@ -40,15 +41,14 @@ pub struct TrajectoryCsvRow {
     pub watchdog: u8,
 }
 
-/// Reads `trajectory.csv` through [`TrajectoryCsvRow`]; an error names the file and the row.
+/// Reads `trajectory.csv` through [`TrajectoryCsvRow`]; an error names the file and the row, or
+/// says that the file has no rows (a plant that stopped before its first step).
 pub fn read_trajectory(path: &Path) -> Result<Vec<TrajectoryCsvRow>> {
-    let mut reader =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    reader
-        .deserialize()
-        .enumerate()
-        .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
-        .collect()
+    let rows = read_csv(path)?;
+    if rows.is_empty() {
+        bail!("{}: no rows (the plant recorded no step)", path.display());
+    }
+    Ok(rows)
 }
 
 /// At most this many points per curve go into a plot (longer runs are thinned evenly).
@@ -242,8 +242,10 @@ where
         });
     let (lo, hi) = if lo < hi {
         (lo, hi)
-    } else {
+    } else if lo.is_finite() {
         (lo - 1.0, lo + 1.0)
+    } else {
+        (-1.0, 1.0) // no finite value at all
     };
     let pad = 0.08 * (hi - lo);
     let mut chart = ChartBuilder::on(area)

@@ -45,9 +45,9 @@ fn a_lockstep_run_writes_the_run_directory_and_prints_the_summary() {
     // The defaults: hybrid wake-ups; no SCHED_FIFO, mlockall or keep-awake, which the summary's
     // last line says, naming the options.
     assert!(stdout.contains(", hybrid wake-ups"), "{stdout}");
-    let note =
-        "note: measured without SCHED_FIFO, mlockall, keep-awake; for the real-time figures \
-                run as root with --fifo 80 --mlock --keep-awake (docs/process-pair.md)";
+    let note = "note: measured without SCHED_FIFO, mlockall, keep-awake; for the real-time \
+                figures add --fifo 80 --mlock --keep-awake (--fifo and --mlock need root; \
+                docs/process-pair.md)";
     let lines: Vec<&str> = stdout.lines().collect();
     let at = lines.iter().position(|l| *l == note);
     assert!(
