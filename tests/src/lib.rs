@@ -201,3 +201,18 @@ pub fn wait_for_lines(file: &Path, lines: usize, timeout: std::time::Duration) -
     }
     false
 }
+
+/// The two cores, as the system tests that run the pair on the real-time clock share them: many
+/// such tests may run at once ([`cores_shared`]), as the tests of one file always did, but a
+/// test that spins both cores ([`cores_exclusive`]) runs alone.
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// A share of the cores for a real-time pair test (see [`CORES`]).
+pub fn cores_shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Both cores for a test that spins them (see [`CORES`]).
+pub fn cores_exclusive() -> std::sync::RwLockWriteGuard<'static, ()> {
+    CORES.write().unwrap_or_else(|e| e.into_inner())
+}

@@ -56,7 +56,14 @@ unsafe impl GlobalAlloc for CountingAllocator {
 /// When [`CountingAllocator`] is not the global allocator of the binary: a count that cannot see
 /// allocations would prove nothing.
 pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    let outer = COUNT.with(|c| c.replace(Some(0)));
+    /// Gives the outer count back when the inner one ends, by return or by unwinding.
+    struct Restore(Option<u64>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let _ = COUNT.try_with(|c| c.set(self.0));
+        }
+    }
+    let restore = Restore(COUNT.with(|c| c.replace(Some(0))));
     drop(std::hint::black_box(Box::new(0u64)));
     let probe = COUNT.with(|c| c.replace(Some(0)));
     assert_eq!(
@@ -65,7 +72,8 @@ pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
         "kmpc-alloc-count: CountingAllocator is not this binary's #[global_allocator]"
     );
     let value = f();
-    let counted = COUNT.with(|c| c.replace(outer)).unwrap_or(0);
+    let counted = COUNT.with(|c| c.get()).unwrap_or(0);
+    drop(restore);
     (value, counted)
 }
 
@@ -99,6 +107,26 @@ mod tests {
             inner
         });
         assert_eq!((inner, outer), (2, 1));
+    }
+
+    #[test]
+    fn an_unwinding_count_gives_the_outer_count_back() {
+        let ((), outer) = count_allocations(|| {
+            drop(std::hint::black_box(Box::new(1u8)));
+            let unwound = std::panic::catch_unwind(|| {
+                count_allocations(|| {
+                    drop(std::hint::black_box(Box::new(2u8)));
+                    panic!("inside the inner count");
+                })
+            });
+            assert!(unwound.is_err());
+            drop(std::hint::black_box(Box::new(3u8)));
+        });
+        // The outer count is open again after the unwinding: it sees its own two boxes (and
+        // whatever catching the panic allocates).
+        assert!(outer >= 2, "{outer}");
+        let ((), after) = count_allocations(|| drop(std::hint::black_box(Box::new(4u8))));
+        assert_eq!(after, 1, "the thread's count is closed again");
     }
 
     #[test]

@@ -80,6 +80,7 @@ fn assert_on_road_or_explained(dir: &Path) -> bool {
 
 #[test]
 fn a_controller_killed_mid_maneuver_leaves_the_car_in_its_lane_and_a_restart_resumes() {
+    let _cores = kmpc_tests::cores_shared();
     let dir = tempfile::tempdir().unwrap();
     let id = run_id("kill-controller");
     let (mut plant, mut controller) = start_pair(&id, dir.path(), "45:22", "12");
@@ -137,6 +138,7 @@ fn a_controller_killed_mid_maneuver_leaves_the_car_in_its_lane_and_a_restart_res
 
 #[test]
 fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
+    let _cores = kmpc_tests::cores_shared();
     let dir = tempfile::tempdir().unwrap();
     let id = run_id("kill-controller-for-good");
     let (mut plant, mut controller) = start_pair(&id, dir.path(), "45:22", "8");
@@ -187,6 +189,7 @@ fn without_a_controller_the_plant_brakes_in_its_lane_to_the_end() {
 
 #[test]
 fn a_killed_plant_makes_the_controller_exit_non_zero_within_its_silence_bound() {
+    let _cores = kmpc_tests::cores_shared();
     let dir = tempfile::tempdir().unwrap();
     let id = run_id("kill-plant");
     let (mut plant, mut controller) = start_pair(&id, dir.path(), "45:22", "12");
@@ -266,6 +269,7 @@ fn is_controller(pid: u32) -> bool {
 
 #[test]
 fn kmpc_run_reports_a_killed_controller_and_restarts_it() {
+    let _cores = kmpc_tests::cores_shared();
     let dir = tempfile::tempdir().unwrap();
     let id = run_id("run-restart");
     let out = dir.path().join("runs");

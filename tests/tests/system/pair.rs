@@ -92,6 +92,7 @@ fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
 
 #[test]
 fn real_time_pair_runs_a_maneuver_on_the_wall_clock() {
+    let _cores = kmpc_tests::cores_shared();
     let dir = tempfile::tempdir().unwrap();
     let id = run_id("real-time");
     let start = Instant::now();

@@ -263,6 +263,7 @@ fn real_time_maneuvers() -> [DoubleLaneChange; 2] {
 
 #[test]
 fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
+    let _cores = kmpc_tests::cores_exclusive();
     let counts = run_pair_in_threads(
         "real-time",
         Clock::RealTime,
@@ -274,6 +275,7 @@ fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
 
 #[test]
 fn hybrid_wake_ups_allocate_nothing_but_the_iceoryx2_loans() {
+    let _cores = kmpc_tests::cores_shared();
     let counts = run_pair_in_threads(
         "hybrid",
         Clock::RealTime,

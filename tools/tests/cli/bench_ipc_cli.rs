@@ -6,6 +6,7 @@ use kmpc_tools::bench_ipc::{IpcLatencyReport, IPC_LATENCY_FILE};
 
 #[test]
 fn a_short_bench_reports_latencies_and_what_found_each_state() {
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
     let samples = 60u64;
     let run = kmpc_command()

@@ -16,10 +16,6 @@ use crate::common::{expect_success, kmpc_command};
 use browser::{Browser, INSTALL_SCRIPT};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-
-/// The pair pins both cores and chromium wants them too: one test at a time.
-static CORES: Mutex<()> = Mutex::new(());
 
 /// What the page shows, as the browser sees it.
 #[derive(Debug, Deserialize)]
@@ -115,8 +111,9 @@ fn kmpc_in(args: &[&str], out: &Path) -> String {
 
 #[test]
 fn a_run_report_shows_the_path_the_states_and_the_latency() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
+    let id = crate::common::unique_run_id("html-run");
     kmpc_in(
         &[
             "run",
@@ -125,17 +122,17 @@ fn a_run_report_shows_the_path_the_states_and_the_latency() {
             "--scenario",
             "30:22",
             "--run-id",
-            "html-run",
+            &id,
         ],
         out.path(),
     );
-    let facts = open_report(&out.path().join("html-run"), "run");
+    let facts = open_report(&out.path().join(&id), "run");
     assert_eq!(facts.verdict.as_deref(), Some("PASS"));
     assert_eq!(facts.svgs, 3, "path, states, latency: {facts:?}");
     assert_headings(
         &facts,
         &[
-            "kmpc run html-run",
+            format!("kmpc run {id}").as_str(),
             "Path, gates and lane bounds",
             "Controls and states against time",
             "Deadline",
@@ -156,8 +153,9 @@ fn a_run_report_shows_the_path_the_states_and_the_latency() {
 
 #[test]
 fn a_grid_run_report_links_every_run_s_report() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
+    let id = crate::common::unique_run_id("html-grid");
     let args = [
         "run",
         "--clock",
@@ -167,10 +165,10 @@ fn a_grid_run_report_links_every_run_s_report() {
         "--resolution",
         "1x2",
         "--run-id",
-        "html-grid",
+        &id,
     ];
     kmpc_in(&args, out.path());
-    let root = out.path().join("html-grid");
+    let root = out.path().join(&id);
     let facts = open_report(&root, "grid");
     assert_headings(&facts, &["Reports of the runs"]);
     assert!(facts.files.iter().any(|f| f == "grid.json"), "{facts:?}");
@@ -182,7 +180,7 @@ fn a_grid_run_report_links_every_run_s_report() {
 
 #[test]
 fn a_sweep_report_shows_the_maps_the_budget_curves_and_table_iv() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().join("sweep");
     kmpc_in(
@@ -220,8 +218,9 @@ fn a_sweep_report_shows_the_maps_the_budget_curves_and_table_iv() {
 
 #[test]
 fn a_soak_report_shows_the_minutes_and_the_failed_maneuvers() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
+    let id = crate::common::unique_run_id("html-soak");
     // Lockstep: the 2x2 grid (its hard corner fails) cycled for 2 s in a few seconds; the
     // verdict's limits are wide, for a debug build on a loaded machine.
     let args = [
@@ -241,10 +240,10 @@ fn a_soak_report_shows_the_minutes_and_the_failed_maneuvers() {
         "--max-rss-growth-mib",
         "256",
         "--run-id",
-        "html-soak",
+        &id,
     ];
     kmpc_in(&args, out.path());
-    let facts = open_report(&out.path().join("html-soak"), "soak");
+    let facts = open_report(&out.path().join(&id), "soak");
     assert_eq!(facts.verdict.as_deref(), Some("PASS"));
     assert_eq!(facts.svgs, 1, "the per-minute plot: {facts:?}");
     assert_headings(&facts, &["Per minute", "Failed maneuvers"]);
@@ -259,7 +258,7 @@ fn a_soak_report_shows_the_minutes_and_the_failed_maneuvers() {
 
 #[test]
 fn a_bench_report_shows_the_solve_times_with_the_machine() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().join("bench");
     let args = [
@@ -301,7 +300,7 @@ fn a_missing_browser_fails_naming_the_install_script() {
 
 #[test]
 fn the_browser_reports_a_page_with_console_errors() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let dir = tempfile::tempdir().unwrap();
     let page = dir.path().join("broken.html");
     std::fs::write(
@@ -330,7 +329,7 @@ fn copy_results(name: &str, to: &Path) {
 
 #[test]
 fn kmpc_report_rebuilds_the_reports_of_the_results_directories() {
-    let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
     let kinds = [
         ("budget-paper", "sweep-results"),

@@ -97,6 +97,7 @@ fn a_bad_scenario_is_refused_before_any_process_starts() {
 
 #[test]
 fn ctrl_c_stops_both_processes_cleanly() {
+    let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();
     let id = format!("cli-ctrlc-{}", std::process::id());
     let mut run = kmpc_command()

@@ -3,6 +3,22 @@
 #![allow(dead_code)]
 
 use std::process::{Command, Output};
+use std::sync::{Mutex, MutexGuard};
+
+/// The two cores, for the tests that need them to themselves: a real-time pair whose timing
+/// they assert, a latency benchmark, or a browser beside a pair.
+static CORES: Mutex<()> = Mutex::new(());
+
+/// Holds the two cores until the guard drops (see [`CORES`]).
+pub fn cores() -> MutexGuard<'static, ()> {
+    CORES.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A run id no other test run on this machine uses at the same time (iceoryx2's services are
+/// named after it and are global to the machine).
+pub fn unique_run_id(tag: &str) -> String {
+    format!("{tag}-{}", std::process::id())
+}
 
 /// The `kmpc` binary of this build, ready for arguments.
 pub fn kmpc_command() -> Command {

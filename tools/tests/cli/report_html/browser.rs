@@ -7,10 +7,11 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
-use std::os::fd::{FromRawFd, RawFd};
+use std::os::fd::{AsRawFd, OwnedFd};
 use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 /// Where Debian's chromium is.
@@ -115,24 +116,70 @@ struct Screenshot {
     data: String,
 }
 
-/// A running headless chromium with a fresh profile.
+/// `Page.navigate`'s reply: `errorText` when the page could not be opened.
+#[derive(Debug, Deserialize)]
+#[serde(rename_all = "camelCase")]
+struct Navigated {
+    #[serde(default)]
+    error_text: Option<String>,
+}
+
+/// A running headless chromium with a fresh profile, in a process group of its own (its zygote
+/// and renderers go with it when the test ends, passed or not).
 pub struct Browser {
     child: Child,
     to_browser: File,
-    from_browser: BufReader<File>,
+    /// The messages of a reader thread (so that every wait has a real timeout); its last item
+    /// is an error once the browser closed its pipe or sent what is not a message.
+    from_browser: Receiver<Result<Message, String>>,
     next_id: u64,
+    /// Events seen while waiting for a reply, for a later [`Browser::wait_event`].
+    seen: Vec<String>,
     /// Console errors, exceptions and error log entries seen so far.
     pub errors: Vec<String>,
     _profile: tempfile::TempDir,
 }
 
 /// A pipe whose both ends close on exec: (read end, write end).
-fn pipe() -> (RawFd, RawFd) {
+fn pipe() -> (OwnedFd, OwnedFd) {
     let mut fds = [0; 2];
     // SAFETY: pipe2 writes two descriptors into the array.
     let rc = unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) };
     assert_eq!(rc, 0, "pipe2: {}", std::io::Error::last_os_error());
-    (fds[0], fds[1])
+    // SAFETY: both descriptors are new and owned by nobody else.
+    unsafe {
+        use std::os::fd::FromRawFd;
+        (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1]))
+    }
+}
+
+/// Reads NUL-ended protocol messages from `pipe` and sends them on until the pipe closes.
+fn spawn_reader(pipe: File) -> Receiver<Result<Message, String>> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut reader = BufReader::new(pipe);
+        loop {
+            let mut bytes = Vec::new();
+            let message = match reader.read_until(0, &mut bytes) {
+                Ok(0) => Err("the browser closed its pipe".to_string()),
+                Err(e) => Err(format!("the browser's pipe: {e}")),
+                Ok(_) => {
+                    bytes.pop();
+                    serde_json::from_slice(&bytes).map_err(|e| {
+                        format!(
+                            "a protocol message: {e}: {}",
+                            String::from_utf8_lossy(&bytes)
+                        )
+                    })
+                }
+            };
+            let end = message.is_err();
+            if tx.send(message).is_err() || end {
+                return;
+            }
+        }
+    });
+    rx
 }
 
 impl Browser {
@@ -148,6 +195,7 @@ impl Browser {
         let profile = tempfile::tempdir().map_err(|e| e.to_string())?;
         let (to_read, to_write) = pipe();
         let (from_read, from_write) = pipe();
+        let (child_in, child_out) = (to_read.as_raw_fd(), from_write.as_raw_fd());
         let mut command = Command::new(path);
         command
             .args([
@@ -164,13 +212,15 @@ impl Browser {
             .arg(format!("--user-data-dir={}", profile.path().display()))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::null());
-        // SAFETY: only async-signal-safe calls (fcntl, dup2) between fork and exec. The ends are
-        // first copied above fd 10 so that dup2 onto 3 and 4 never meets one of them.
+            .stderr(Stdio::null())
+            .process_group(0);
+        // SAFETY: only async-signal-safe calls (fcntl, dup2, close) between fork and exec. The
+        // ends are first copied above fd 10 so that dup2 onto 3 and 4 never meets one of them;
+        // the copies are closed after (the originals close on exec).
         unsafe {
             command.pre_exec(move || {
-                let high_in = libc::fcntl(to_read, libc::F_DUPFD, 10);
-                let high_out = libc::fcntl(from_write, libc::F_DUPFD, 10);
+                let high_in = libc::fcntl(child_in, libc::F_DUPFD, 10);
+                let high_out = libc::fcntl(child_out, libc::F_DUPFD, 10);
                 if high_in < 0
                     || high_out < 0
                     || libc::dup2(high_in, 3) < 0
@@ -178,23 +228,22 @@ impl Browser {
                 {
                     return Err(std::io::Error::last_os_error());
                 }
+                libc::close(high_in);
+                libc::close(high_out);
                 Ok(())
             });
         }
         let child = command
             .spawn()
             .map_err(|e| format!("cannot start {}: {e}", path.display()))?;
-        // SAFETY: the parent owns these ends from here on; the child's copies are closed here.
-        let (to_browser, from_browser) = unsafe {
-            libc::close(to_read);
-            libc::close(from_write);
-            (File::from_raw_fd(to_write), File::from_raw_fd(from_read))
-        };
+        // The child's ends are the child's now.
+        drop((to_read, from_write));
         Ok(Self {
             child,
-            to_browser,
-            from_browser: BufReader::new(from_browser),
+            to_browser: File::from(to_write),
+            from_browser: spawn_reader(File::from(from_read)),
             next_id: 0,
+            seen: Vec::new(),
             errors: Vec::new(),
             _profile: profile,
         })
@@ -205,25 +254,20 @@ impl Browser {
         Self::launch_at(Path::new(CHROMIUM)).unwrap_or_else(|e| panic!("{e}"))
     }
 
-    /// Reads the next message.
-    fn read(&mut self) -> Message {
-        let mut bytes = Vec::new();
-        let n = self
-            .from_browser
-            .read_until(0, &mut bytes)
-            .expect("the browser's pipe reads");
-        assert!(
-            n > 0,
-            "the browser closed its pipe; errors so far {:?}",
-            self.errors
-        );
-        bytes.pop();
-        serde_json::from_slice(&bytes).unwrap_or_else(|e| {
-            panic!(
-                "a protocol message: {e}: {}",
-                String::from_utf8_lossy(&bytes)
-            )
-        })
+    /// The next message, waiting at most until `deadline`; panics with `waiting_for` after it.
+    fn read(&mut self, deadline: Instant, waiting_for: &str) -> Message {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match self.from_browser.recv_timeout(left) {
+            Ok(Ok(message)) => message,
+            Ok(Err(e)) => panic!(
+                "{e}, waiting for {waiting_for}; errors so far {:?}",
+                self.errors
+            ),
+            Err(RecvTimeoutError::Timeout) => panic!("no {waiting_for} within {TIMEOUT:?}"),
+            Err(RecvTimeoutError::Disconnected) => {
+                panic!("the browser's reader stopped, waiting for {waiting_for}")
+            }
+        }
     }
 
     /// Records an event's error, if it is one.
@@ -249,12 +293,16 @@ impl Browser {
         self.errors.extend(text);
     }
 
-    /// Reads until `done` accepts an event (noting errors on the way).
+    /// Waits for the event `done` (noting errors on the way); one seen during an earlier call
+    /// counts.
     fn wait_event(&mut self, done: &str) {
-        let start = Instant::now();
+        if let Some(at) = self.seen.iter().position(|m| m == done) {
+            self.seen.remove(at);
+            return;
+        }
+        let deadline = Instant::now() + TIMEOUT;
         loop {
-            assert!(start.elapsed() < TIMEOUT, "no {done} within {TIMEOUT:?}");
-            let m = self.read();
+            let m = self.read(deadline, done);
             if let Some(method) = m.method {
                 let hit = method == done;
                 self.note(&method, m.params);
@@ -283,15 +331,13 @@ impl Browser {
         self.to_browser
             .write_all(&bytes)
             .expect("the browser's pipe writes");
-        let start = Instant::now();
+        let deadline = Instant::now() + TIMEOUT;
+        let waiting_for = format!("reply to {method}");
         loop {
-            assert!(
-                start.elapsed() < TIMEOUT,
-                "no reply to {method} within {TIMEOUT:?}"
-            );
-            let m = self.read();
+            let m = self.read(deadline, &waiting_for);
             if let Some(event) = m.method {
                 self.note(&event, m.params);
+                self.seen.push(event);
                 continue;
             }
             if m.id != Some(id) {
@@ -325,7 +371,11 @@ impl Browser {
             json!({ "width": 1280, "height": 900, "deviceScaleFactor": 1, "mobile": false }),
         );
         let url = format!("file://{}", page.display());
-        let _: Value = self.call(Some(&s), "Page.navigate", json!({ "url": url }));
+        self.seen.clear();
+        let navigated: Navigated = self.call(Some(&s), "Page.navigate", json!({ "url": url }));
+        if let Some(e) = navigated.error_text {
+            panic!("cannot open {url}: {e}");
+        }
         self.wait_event("Page.loadEventFired");
         s
     }
@@ -362,7 +412,9 @@ impl Browser {
 
 impl Drop for Browser {
     fn drop(&mut self) {
-        let _ = self.child.kill();
+        // The whole group: chromium, its zygote, renderers and GPU process.
+        // SAFETY: a plain signal to the group this child leads (`process_group(0)`).
+        unsafe { libc::kill(-(self.child.id() as libc::pid_t), libc::SIGKILL) };
         let _ = self.child.wait();
     }
 }
