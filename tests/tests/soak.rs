@@ -38,7 +38,22 @@ fn a_one_minute_soak_loses_nothing_misses_nothing_and_does_not_grow() {
     let _cores = CORES.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempfile::tempdir().unwrap();
     let id = run_id("soak");
-    let (output, report) = soak(out.path(), &id, &["--duration", "60s", "--warmup", "20s"]);
+    // A one-minute soak has one full minute, so its p99 drift is 1 by construction; the verdict
+    // would still refuse to judge it when the host stole more than 1 % of a pinned core in that
+    // minute (which this shared VM does in some minutes: 18.5 % in a CI run of 2026-12-17), and
+    // the test would measure the host. Losses, misses and memory are what it judges.
+    let (output, report) = soak(
+        out.path(),
+        &id,
+        &[
+            "--duration",
+            "60s",
+            "--warmup",
+            "20s",
+            "--max-host-steal-pct",
+            "100",
+        ],
+    );
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),

@@ -17,7 +17,6 @@ use clap::Args;
 use kmpc_controller::config::MpcConfig;
 use kmpc_link::pair_config::{PairConfig, PAIR_CONFIG_FILE};
 use kmpc_link::run_dir::{read_json, read_toml};
-use kmpc_vehicle::params::Params;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -74,27 +73,25 @@ fn rebuild_run(dir: &Path) -> Result<()> {
     let report: RunReport = read_json(&dir.join(RUN_REPORT_FILE))?;
     let pair: PairConfig = read_toml(&dir.join(PAIR_CONFIG_FILE))?;
     let config: MpcConfig = read_toml(&dir.join("controller.toml"))?;
-    let params = match &pair.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let params = pair.params()?;
     crate::run::write_run_report(dir, &report, pair.time_limit, &params, config.ocp.u_min)
 }
 
 /// The grid root `dir`: every point's page, then the grid's.
 fn rebuild_grid(dir: &Path) -> Result<PathBuf> {
     let summary: GridSummary = read_json(&dir.join("grid.json"))?;
-    let mut run_dirs: Vec<String> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot list {}", dir.display()))?
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().join(RUN_REPORT_FILE).is_file())
-        .filter_map(|e| e.file_name().into_string().ok())
-        .collect();
-    run_dirs.sort();
-    for run in &run_dirs {
-        rebuild_run(&dir.join(run))?;
+    for row in &summary.rows {
+        let run = dir.join(&row.dir);
+        if !run.join(RUN_REPORT_FILE).is_file() {
+            bail!(
+                "{}: grid.json names the point directory `{}`, which has no {RUN_REPORT_FILE}",
+                dir.display(),
+                row.dir
+            );
+        }
+        rebuild_run(&run)?;
     }
-    grid_report(dir, &summary, &run_dirs)
+    grid_report(dir, &summary)
 }
 
 /// The sweep directory `dir`: the tables it has, the curves drawn again, the maps as found.

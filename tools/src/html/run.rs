@@ -22,7 +22,17 @@ pub struct RunFigures {
 pub fn run_report(dir: &Path, report: &RunReport, figures: &RunFigures) -> Result<PathBuf> {
     let s = &report.settings;
     let mut page = Page::new(&format!("kmpc run {}", s.run_id));
-    page.verdict(report.passed, &report.verdict);
+    // One rule with the grid's page: PASS is the maneuver passed with no deadline miss and the
+    // controller alive to the end.
+    let crashed = s.controller_crashed == Some(true);
+    let mut verdict = report.verdict.clone();
+    if report.misses() > 0 {
+        verdict.push_str(&format!("; {} deadline misses", report.misses()));
+    }
+    if crashed {
+        verdict.push_str("; the controller was killed mid-run");
+    }
+    page.verdict(report.passed && report.misses() == 0 && !crashed, &verdict);
     if report.interrupted {
         page.paragraph("The run was interrupted before the verdict.");
     }
@@ -172,7 +182,7 @@ fn latency_section(page: &mut Page, report: &RunReport) {
 
 /// Writes `root/report.html` for a `kmpc run --grid` (`grid.json`'s `summary`); the points' run
 /// directories are linked; returns its path.
-pub fn grid_report(root: &Path, summary: &GridSummary, run_dirs: &[String]) -> Result<PathBuf> {
+pub fn grid_report(root: &Path, summary: &GridSummary) -> Result<PathBuf> {
     let mut page = Page::new(&format!("kmpc run --grid: {}", summary.method));
     page.verdict(
         summary.misses == 0 && summary.passed == summary.runs,
@@ -193,10 +203,9 @@ pub fn grid_report(root: &Path, summary: &GridSummary, run_dirs: &[String]) -> R
     let rows: Vec<Vec<String>> = summary
         .rows
         .iter()
-        .zip(run_dirs)
-        .map(|(r, dir)| {
+        .map(|r| {
             vec![
-                dir.clone(),
+                r.dir.clone(),
                 r.l_obs1.to_string(),
                 r.u0.to_string(),
                 if r.passed { "pass" } else { "fail" }.to_string(),
@@ -209,12 +218,13 @@ pub fn grid_report(root: &Path, summary: &GridSummary, run_dirs: &[String]) -> R
             ]
         })
         .collect();
-    let links: Vec<(String, String)> = run_dirs
+    let links: Vec<(String, String)> = summary
+        .rows
         .iter()
-        .map(|d| {
+        .map(|r| {
             (
-                format!("{}/{}", super::href(d), super::REPORT_FILE),
-                d.clone(),
+                format!("{}/{}", super::href(&r.dir), super::REPORT_FILE),
+                r.dir.clone(),
             )
         })
         .collect();

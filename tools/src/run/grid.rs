@@ -2,6 +2,7 @@
 //! the deadline misses over all of them (`grid.csv`, `grid.json`, `report.html`).
 
 use super::launch::Programs;
+use super::report::RunReport;
 use super::{run_one, RunArgs};
 use crate::output::write_atomically;
 use crate::sweep::parse_resolution;
@@ -11,11 +12,14 @@ use kmpc_controller::config::MpcConfig;
 use kmpc_link::latency::LatencySummary;
 use kmpc_vehicle::scenario::GridKind;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// One grid point's run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridRow {
+    /// The point's run directory, under the grid's (`003-L20-U30`).
+    pub dir: String,
     /// L_OBS1 [m].
     pub l_obs1: f64,
     /// U0 [m/s].
@@ -64,6 +68,94 @@ pub struct GridSummary {
     pub rows: Vec<GridRow>,
 }
 
+impl GridRow {
+    /// The row of the point at (`l_obs1`, `u0`) whose run in directory `dir` gave `report`.
+    fn new(dir: String, l_obs1: f64, u0: f64, report: &RunReport) -> Self {
+        let ms = |name: &str, pick: fn(&LatencySummary) -> f64| {
+            report.latency(name).map_or(0.0, pick) / 1e3
+        };
+        GridRow {
+            dir,
+            l_obs1,
+            u0,
+            passed: report.passed(),
+            cycles: report.cycles(),
+            misses: report.misses(),
+            worst_response_ms: ms("response", |h| h.max_us),
+            p99_response_ms: ms("response", |h| h.p99_us),
+            worst_solve_ms: ms("solve", |h| h.max_us),
+            step_overruns: report.plant.counters.step_overruns,
+        }
+    }
+}
+
+impl GridSummary {
+    /// The totals over `rows`.
+    fn new(method: String, t_update: f64, deadline_ms: f64, rows: Vec<GridRow>) -> Self {
+        let worst = |pick: fn(&GridRow) -> f64| rows.iter().map(pick).fold(0.0, f64::max);
+        GridSummary {
+            method,
+            t_update,
+            deadline_ms,
+            runs: rows.len(),
+            passed: rows.iter().filter(|r| r.passed).count(),
+            cycles: rows.iter().map(|r| r.cycles).sum(),
+            misses: rows.iter().map(|r| r.misses).sum(),
+            worst_response_ms: worst(|r| r.worst_response_ms),
+            worst_solve_ms: worst(|r| r.worst_solve_ms),
+            plant_step_overruns: rows.iter().map(|r| r.step_overruns).sum(),
+            rows,
+        }
+    }
+
+    /// The totals as printed, for the formulation `label`, written under `root`.
+    fn print(&self, label: &str, root: &Path) {
+        println!(
+            "kmpc run --grid: {label} on {} points, T_update {} s, deadline {} ms",
+            self.runs, self.t_update, self.deadline_ms
+        );
+        println!("  passed {}/{}", self.passed, self.runs);
+        println!(
+            "  deadline misses: {} in {} cycles",
+            self.misses, self.cycles
+        );
+        println!(
+            "  worst response {:.3} ms, worst solve {:.3} ms, plant step overruns {}",
+            self.worst_response_ms, self.worst_solve_ms, self.plant_step_overruns
+        );
+        println!(
+            "  wrote {}/grid.csv, grid.json and report.html",
+            root.display()
+        );
+    }
+}
+
+/// Writes `grid.csv`: one line per point.
+fn write_grid_csv(path: &Path, rows: &[GridRow]) -> Result<()> {
+    write_atomically(path, |w| {
+        writeln!(
+            w,
+            "l_obs1,u0,passed,cycles,misses,worst_response_ms,p99_response_ms,worst_solve_ms,step_overruns"
+        )?;
+        for r in rows {
+            writeln!(
+                w,
+                "{},{},{},{},{},{:.4},{:.4},{:.4},{}",
+                r.l_obs1,
+                r.u0,
+                r.passed,
+                r.cycles,
+                r.misses,
+                r.worst_response_ms,
+                r.p99_response_ms,
+                r.worst_solve_ms,
+                r.step_overruns
+            )?;
+        }
+        Ok(())
+    })
+}
+
 /// Runs the grid; prints and writes the totals.
 pub fn run_grid(
     args: &RunArgs,
@@ -83,101 +175,37 @@ pub fn run_grid(
         .expect("valid template")
         .progress_chars("=> "),
     );
-    let mut rows = Vec::with_capacity(points.len());
-    let mut run_dirs = Vec::with_capacity(points.len());
+    let mut rows: Vec<GridRow> = Vec::with_capacity(points.len());
     for (i, &(l, u0)) in points.iter().enumerate() {
         let id = format!("{run_id}-{i}");
         let scenario = format!("{l}:{u0}");
         let name = format!("{i:03}-L{l}-U{u0}");
         let dir = root.join(&name);
-        run_dirs.push(name);
         let Some(report) = bar.suspend(|| run_one(args, programs, config, &id, &scenario, &dir))?
         else {
             bar.abandon_with_message("interrupted");
             eprintln!("kmpc run --grid: interrupted after {i} runs");
             std::process::exit(130);
         };
-        let ms = |name: &str, pick: fn(&LatencySummary) -> f64| {
-            report.latency(name).map_or(0.0, pick) / 1e3
-        };
-        let row = GridRow {
-            l_obs1: l,
-            u0,
-            passed: report.passed(),
-            cycles: report.cycles(),
-            misses: report.misses(),
-            worst_response_ms: ms("response", |h| h.max_us),
-            p99_response_ms: ms("response", |h| h.p99_us),
-            worst_solve_ms: ms("solve", |h| h.max_us),
-            step_overruns: report.plant.counters.step_overruns,
-        };
-        bar.set_message(format!(
-            "{} misses so far",
-            rows.iter().map(|r: &GridRow| r.misses).sum::<u64>() + row.misses
-        ));
-        rows.push(row);
+        rows.push(GridRow::new(name, l, u0, &report));
+        let misses: u64 = rows.iter().map(|r| r.misses).sum();
+        bar.set_message(format!("{misses} misses so far"));
         bar.inc(1);
     }
     bar.finish_and_clear();
-    write_atomically(&root.join("grid.csv"), |w| {
-        writeln!(
-            w,
-            "l_obs1,u0,passed,cycles,misses,worst_response_ms,p99_response_ms,worst_solve_ms,step_overruns"
-        )?;
-        for r in &rows {
-            writeln!(
-                w,
-                "{},{},{},{},{},{:.4},{:.4},{:.4},{}",
-                r.l_obs1,
-                r.u0,
-                r.passed,
-                r.cycles,
-                r.misses,
-                r.worst_response_ms,
-                r.p99_response_ms,
-                r.worst_solve_ms,
-                r.step_overruns
-            )?;
-        }
-        Ok(())
-    })?;
-    let cycles: u64 = rows.iter().map(|r| r.cycles).sum();
-    let misses: u64 = rows.iter().map(|r| r.misses).sum();
-    let passed = rows.iter().filter(|r| r.passed).count();
-    let worst = rows.iter().map(|r| r.worst_response_ms).fold(0.0, f64::max);
-    let worst_solve = rows.iter().map(|r| r.worst_solve_ms).fold(0.0, f64::max);
-    let overruns: u64 = rows.iter().map(|r| r.step_overruns).sum();
+    write_grid_csv(&root.join("grid.csv"), &rows)?;
     let deadline = args.pair.deadline_ms.unwrap_or(config.ocp.t_update * 1e3);
-    let summary = GridSummary {
-        method: args.pair.method.to_string(),
-        t_update: config.ocp.t_update,
-        deadline_ms: deadline,
-        runs: rows.len(),
-        passed,
-        cycles,
-        misses,
-        worst_response_ms: worst,
-        worst_solve_ms: worst_solve,
-        plant_step_overruns: overruns,
+    let summary = GridSummary::new(
+        args.pair.method.to_string(),
+        config.ocp.t_update,
+        deadline,
         rows,
-    };
+    );
     write_atomically(&root.join("grid.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         Ok(())
     })?;
-    crate::html::grid_report(&root, &summary, &run_dirs)?;
-    println!(
-        "kmpc run --grid: {} on {} points, T_update {} s, deadline {deadline} ms",
-        args.pair.method.label(),
-        summary.runs,
-        config.ocp.t_update
-    );
-    println!("  passed {passed}/{}", summary.runs);
-    println!("  deadline misses: {misses} in {cycles} cycles");
-    println!("  worst response {worst:.3} ms, worst solve {worst_solve:.3} ms, plant step overruns {overruns}");
-    println!(
-        "  wrote {}/grid.csv, grid.json and report.html",
-        root.display()
-    );
+    crate::html::grid_report(&root, &summary)?;
+    summary.print(&args.pair.method.label(), &root);
     Ok(())
 }

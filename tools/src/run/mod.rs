@@ -203,7 +203,12 @@ pub(crate) fn pair_config(
         t_update: config.ocp.t_update,
         wake: args.wake,
         time_limit: args.time_limit,
-        params: args.params.clone(),
+        // Absolute, so that `pair.toml` means the same file from any directory (`kmpc report`);
+        // a path that does not resolve stays as given and fails where it is loaded.
+        params: args
+            .params
+            .as_ref()
+            .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
         peer_timeout: 10.0,
     }
 }

@@ -6,6 +6,7 @@ pub mod budget;
 pub mod plots;
 pub mod report;
 
+use self::budget::BudgetEntry;
 use crate::formulation_args::FormulationArgs;
 use crate::html::{self, Figure};
 use crate::output::write_atomically;
@@ -301,6 +302,66 @@ impl Sweep<'_> {
 
 /// Writes `runs.csv`, the budget study (with `--budget-ms`), `summary.json`, the solve-time
 /// table, the plots and `report.html`, and prints the summary.
+/// The budget study of `rows` (`budget-study.csv`, `budget-study.svg`, printed); its entries and
+/// its figure.
+fn write_budget_study(
+    args: &SweepArgs,
+    rows: &[RunRow],
+    budgets: &[f64],
+) -> Result<(Vec<BudgetEntry>, Figure)> {
+    let out = &args.out;
+    let study = budget::summarise(rows, &args.controller.methods, &args.t_update, budgets);
+    write_atomically(&out.join("budget-study.csv"), |w| {
+        budget::write_csv(w, &study)
+    })?;
+    let svg = budget::plot(&out.join("budget-study.svg"), &study)?;
+    budget::print(&study);
+    let figure = Figure::new(
+        "Success and deadline misses against the per-solve budget",
+        "budget-study.svg",
+        svg,
+    );
+    Ok((study, figure))
+}
+
+/// One line on what the sweep ran: formulations, grid, resolution, T_update, budgets.
+fn describe(args: &SweepArgs, grid: GridKind, points: usize) -> String {
+    let labels: Vec<String> = args.controller.methods.iter().map(|m| m.label()).collect();
+    let budgets = if args.budget_ms.is_empty() {
+        String::new()
+    } else {
+        format!(", budgets {:?} ms", args.budget_ms)
+    };
+    format!(
+        "{} over the {grid:?} grid at {} ({points} points), T_update {:?} s{budgets}",
+        labels.join(", "),
+        args.resolution,
+        args.t_update,
+    )
+}
+
+/// `map-<method>-tu<T>.svg` of the unbounded `rows`, one per formulation and T_update (Fig. 3
+/// and Fig. 4), as written and as figures of the report.
+fn success_maps(args: &SweepArgs, grid: GridKind, rows: &[RunRow]) -> Result<Vec<Figure>> {
+    let mut maps = Vec::new();
+    for m in &args.controller.methods {
+        for &t in &args.t_update {
+            let name = format!("map-{}-tu{t}.svg", m.name());
+            let cells: Vec<_> = rows
+                .iter()
+                .filter(|r| &r.method == m && r.t_update == t)
+                .collect();
+            let svg = plots::success_map(&args.out.join(&name), &m.label(), t, grid, &cells)?;
+            maps.push(Figure::new(
+                format!("{}, T_update = {t} s", m.label()),
+                &name,
+                svg,
+            ));
+        }
+    }
+    Ok(maps)
+}
+
 fn write_outputs(
     args: &SweepArgs,
     rows: &[RunRow],
@@ -314,34 +375,11 @@ fn write_outputs(
     let mut figures = Vec::new();
     let mut study = Vec::new();
     if !args.budget_ms.is_empty() {
-        study = budget::summarise(rows, methods, &args.t_update, budgets);
-        write_atomically(&out.join("budget-study.csv"), |w| {
-            budget::write_csv(w, &study)
-        })?;
-        let svg = budget::plot(&out.join("budget-study.svg"), &study)?;
-        figures.push(Figure::new(
-            "Success and deadline misses against the per-solve budget",
-            "budget-study.svg",
-            svg,
-        ));
-        budget::print(&study);
+        let figure;
+        (study, figure) = write_budget_study(args, rows, budgets)?;
+        figures.push(figure);
     }
-    let description = format!(
-        "{} over the {grid:?} grid at {} ({} points), T_update {:?} s{}",
-        methods
-            .iter()
-            .map(|m| m.label())
-            .collect::<Vec<_>>()
-            .join(", "),
-        args.resolution,
-        points.len(),
-        args.t_update,
-        if args.budget_ms.is_empty() {
-            String::new()
-        } else {
-            format!(", budgets {:?} ms", args.budget_ms)
-        }
-    );
+    let description = describe(args, grid, points.len());
     // The plain outputs describe the unbounded runs (all of them without --budget-ms).
     let rows: Vec<RunRow> = rows
         .iter()
@@ -369,22 +407,7 @@ fn write_outputs(
     write_atomically(&out.join("solve-times.csv"), |w| {
         report::write_solve_time_csv(w, &table)
     })?;
-    let mut maps = Vec::new();
-    for m in methods {
-        for &t in &args.t_update {
-            let name = format!("map-{}-tu{t}.svg", m.name());
-            let cells: Vec<_> = rows
-                .iter()
-                .filter(|r| &r.method == m && r.t_update == t)
-                .collect();
-            let svg = plots::success_map(&out.join(&name), &m.label(), t, grid, &cells)?;
-            maps.push(Figure::new(
-                format!("{}, T_update = {t} s", m.label()),
-                &name,
-                svg,
-            ));
-        }
-    }
+    let maps = success_maps(args, grid, &rows)?;
     let svg = plots::success_vs_t_update(&out.join("success-vs-tupdate.svg"), &summary)?;
     figures.insert(
         0,

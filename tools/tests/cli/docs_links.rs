@@ -210,16 +210,13 @@ fn slug(heading: &str) -> String {
 fn anchors(markdown: &str) -> BTreeSet<String> {
     let mut seen: BTreeMap<String, usize> = BTreeMap::new();
     let mut out = BTreeSet::new();
-    let mut fenced = false;
-    for line in markdown.lines() {
-        let t = line.trim_start();
-        if t.starts_with("```") || t.starts_with("~~~") {
-            fenced = !fenced;
+    // The fences as `lines` reads them; a heading's code spans count, so the raw line is used.
+    let raw: Vec<&str> = markdown.lines().collect();
+    for (number, line) in lines(markdown) {
+        if !matches!(line, Line::Prose { .. }) {
             continue;
         }
-        if fenced {
-            continue;
-        }
+        let t = raw[number - 1].trim_start();
         let hashes = t.chars().take_while(|&c| c == '#').count();
         if (1..=6).contains(&hashes) && t[hashes..].starts_with(' ') {
             let base = slug(&t[hashes..].replace('`', ""));

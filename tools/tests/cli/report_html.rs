@@ -172,10 +172,44 @@ fn a_grid_run_report_links_every_run_s_report() {
     let facts = open_report(&root, "grid");
     assert_headings(&facts, &["Reports of the runs"]);
     assert!(facts.files.iter().any(|f| f == "grid.json"), "{facts:?}");
-    for run in ["000-L20-U15", "001-L20-U30"] {
+    let points = ["000-L20-U15", "001-L20-U30"];
+    for run in points {
         let run_facts = open_report(&root.join(run), "grid-point");
         assert_eq!(run_facts.svgs, 3, "{run}: {run_facts:?}");
     }
+    // `kmpc report` writes every page of the grid again from its files.
+    let pages: Vec<PathBuf> = std::iter::once(root.join("report.html"))
+        .chain(points.iter().map(|p| root.join(p).join("report.html")))
+        .collect();
+    let before: Vec<String> = pages.iter().map(|p| read(p)).collect();
+    for page in &pages {
+        std::fs::remove_file(page).unwrap();
+    }
+    expect_success(&kmpc_command().arg("report").arg(&root).output().unwrap());
+    for (page, before) in pages.iter().zip(&before) {
+        let after = read(page);
+        assert_eq!(
+            after.matches("<svg").count(),
+            before.matches("<svg").count(),
+            "{page:?}"
+        );
+        assert_eq!(
+            after.matches("<h2").count(),
+            before.matches("<h2").count(),
+            "{page:?}"
+        );
+    }
+    // A point directory that grid.json names but that is gone is an error naming it.
+    std::fs::remove_dir_all(root.join(points[1])).unwrap();
+    let failed = kmpc_command().arg("report").arg(&root).output().unwrap();
+    assert!(!failed.status.success());
+    let err = crate::common::stderr(&failed);
+    assert!(err.contains("`001-L20-U30`"), "{err}");
+}
+
+/// The text of `path`.
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 #[test]
