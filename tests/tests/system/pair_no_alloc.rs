@@ -70,119 +70,138 @@ struct Counts {
     maneuvers: [u64; 2],
 }
 
+/// The controller's side: the real `ControllerLoop` of LHS-KMPC on `scenario` until the plant
+/// finishes; (loop allocations, solver allocations, solves, maneuvers).
+fn fly_controller(
+    id: &str,
+    wake: Wake,
+    scenario: DoubleLaneChange,
+    timeout: Duration,
+) -> (u64, u64, u64, u64) {
+    let config = MpcConfig::default();
+    let params = Params::hmmwv();
+    let t_update = config.ocp.t_update;
+    let method: Formulation = "lhs-cr100".parse().unwrap();
+    let inner = method.prepare().unwrap().build(&config, &scenario, &params);
+    let (cycles_tx, cycles_rx) = ring::<_, { ring_slots(1024) }>();
+    let writer = spawn_writer(cycles_rx, 0u64, Duration::from_millis(5), |n, _| {
+        *n += 1;
+        Ok(())
+    });
+    let endpoint = ControllerEndpoint::connect(Side::Controller, id, wake, timeout).unwrap();
+    let mut lp = ControllerLoop::new(
+        endpoint,
+        Box::new(SolverCountedApart(inner)),
+        t_update,
+        Duration::from_secs_f64(t_update),
+        timeout,
+        // The deadline monitor's miss path runs too (every 7th solve 1 ms slower).
+        Some(InjectedDelay {
+            delay: Duration::from_millis(1),
+            every: 7,
+        }),
+        200,
+        cycles_tx,
+    )
+    .with_scenario_config(scenario.config);
+    SOLVER_ALLOCS.with(|c| c.set(0));
+    let (end, allocs) = counting(|| lp.run());
+    assert_eq!(end.unwrap(), ControllerEnd::PlantFinished);
+    let (logged, written, _) = writer.finish();
+    written.unwrap();
+    assert_eq!(logged, lp.stats().solves, "every cycle was logged");
+    let s = lp.stats();
+    (
+        allocs,
+        SOLVER_ALLOCS.with(|c| c.get()),
+        s.solves,
+        s.maneuvers,
+    )
+}
+
+/// The plant's side: the real `PlantLoop` flying `scenarios` back to back on `clock`; (loop
+/// allocations, publications, recorded rows, plant steps, maneuvers).
+fn fly_plant(
+    id: &str,
+    wake: Wake,
+    clock: Clock,
+    scenarios: [DoubleLaneChange; 2],
+    timeout: Duration,
+) -> (u64, u64, u64, usize, u64) {
+    let params = Params::hmmwv();
+    let t_update = MpcConfig::default().ocp.t_update;
+    let sequence = ManeuverSequence {
+        scenarios: scenarios.to_vec(),
+        vehicle: Vehicle::new(params, TireKind::Ntf),
+        plant_dt: 1e-3,
+        t_update,
+        until_ns: None,
+    };
+    let (mut results_tx, results_rx) = ring::<_, { ring_slots(16) }>();
+    let results = spawn_writer(results_rx, Vec::new(), Duration::from_millis(5), |v, r| {
+        v.push(*r);
+        Ok(())
+    });
+    let (rows_tx, rows_rx) = ring::<_, { ring_slots(8192) }>();
+    let (events_tx, events_rx) = ring::<_, { ring_slots(1024) }>();
+    let rows = spawn_writer(rows_rx, 0u64, Duration::from_millis(5), |n, _| {
+        *n += 1;
+        Ok(())
+    });
+    let events = spawn_writer(events_rx, (), Duration::from_millis(5), |_, _| Ok(()));
+    let endpoint = PlantEndpoint::connect(Side::Plant, id, wake, timeout).unwrap();
+    let timing = PlantTiming {
+        clock,
+        spin_ns: 20_000,
+        peer_timeout: timeout,
+        record_every: 1,
+        watchdog: WatchdogConfig::for_t_update(t_update),
+    };
+    let mut lp = PlantLoop::new(
+        endpoint,
+        sequence.first(),
+        t_update,
+        timing,
+        rows_tx,
+        events_tx,
+    );
+    let (end, allocs) = counting(|| {
+        let end = sequence.run(&mut lp, &mut results_tx);
+        lp.finish().map(|()| end)
+    });
+    let end = end.unwrap().unwrap();
+    assert!(matches!(end.last, PlantEnd::Decided(_)));
+    let (results, _, _) = results.finish();
+    assert_eq!(results.len(), 2, "one result per maneuver");
+    assert_eq!(
+        results.iter().map(|r| [r.l_obs1, r.u0]).collect::<Vec<_>>(),
+        scenarios.map(|s| [s.l_obs1, s.u0]).to_vec()
+    );
+    let steps: usize = results
+        .iter()
+        .map(|r| (r.t_end / 1e-3).round() as usize)
+        .sum();
+    let (rows, written, dropped) = rows.finish();
+    written.unwrap();
+    assert_eq!(dropped, 0);
+    events.finish().1.unwrap();
+    // The states, and the final sample that stops the controller.
+    let publishes = lp.stats().counters.states_published + 1;
+    (allocs, publishes, rows, steps, end.maneuvers)
+}
+
 fn run_pair_in_threads(
     tag: &str,
     clock: Clock,
     scenarios: [DoubleLaneChange; 2],
     wake: Wake,
 ) -> Counts {
-    let scenario = scenarios[0];
     let run_id = format!("noalloc-{tag}-{}", std::process::id());
-    let config = MpcConfig::default();
-    let params = Params::hmmwv();
-    let t_update = config.ocp.t_update;
     let timeout = Duration::from_secs(20);
     std::thread::scope(|s| {
         let id = run_id.as_str();
-        let controller = s.spawn(move || {
-            let method: Formulation = "lhs-cr100".parse().unwrap();
-            let inner = method.prepare().unwrap().build(&config, &scenario, &params);
-            let (cycles_tx, cycles_rx) = ring::<_, { ring_slots(1024) }>();
-            let writer = spawn_writer(cycles_rx, 0u64, Duration::from_millis(5), |n, _| {
-                *n += 1;
-                Ok(())
-            });
-            let endpoint =
-                ControllerEndpoint::connect(Side::Controller, id, wake, timeout).unwrap();
-            let mut lp = ControllerLoop::new(
-                endpoint,
-                Box::new(SolverCountedApart(inner)),
-                t_update,
-                Duration::from_secs_f64(t_update),
-                timeout,
-                // The deadline monitor's miss path runs too (every 7th solve 1 ms slower).
-                Some(InjectedDelay {
-                    delay: Duration::from_millis(1),
-                    every: 7,
-                }),
-                200,
-                cycles_tx,
-            )
-            .with_scenario_config(scenario.config);
-            SOLVER_ALLOCS.with(|c| c.set(0));
-            let (end, allocs) = counting(|| lp.run());
-            assert_eq!(end.unwrap(), ControllerEnd::PlantFinished);
-            let (logged, written, _) = writer.finish();
-            written.unwrap();
-            assert_eq!(logged, lp.stats().solves, "every cycle was logged");
-            let s = lp.stats();
-            (
-                allocs,
-                SOLVER_ALLOCS.with(|c| c.get()),
-                s.solves,
-                s.maneuvers,
-            )
-        });
-        let plant = s.spawn(move || {
-            let sequence = ManeuverSequence {
-                scenarios: scenarios.to_vec(),
-                vehicle: Vehicle::new(params, TireKind::Ntf),
-                plant_dt: 1e-3,
-                t_update,
-                until_ns: None,
-            };
-            let (mut results_tx, results_rx) = ring::<_, { ring_slots(16) }>();
-            let results = spawn_writer(results_rx, Vec::new(), Duration::from_millis(5), |v, r| {
-                v.push(*r);
-                Ok(())
-            });
-            let (rows_tx, rows_rx) = ring::<_, { ring_slots(8192) }>();
-            let (events_tx, events_rx) = ring::<_, { ring_slots(1024) }>();
-            let rows = spawn_writer(rows_rx, 0u64, Duration::from_millis(5), |n, _| {
-                *n += 1;
-                Ok(())
-            });
-            let events = spawn_writer(events_rx, (), Duration::from_millis(5), |_, _| Ok(()));
-            let endpoint = PlantEndpoint::connect(Side::Plant, id, wake, timeout).unwrap();
-            let timing = PlantTiming {
-                clock,
-                spin_ns: 20_000,
-                peer_timeout: timeout,
-                record_every: 1,
-                watchdog: WatchdogConfig::for_t_update(t_update),
-            };
-            let mut lp = PlantLoop::new(
-                endpoint,
-                sequence.first(),
-                t_update,
-                timing,
-                rows_tx,
-                events_tx,
-            );
-            let (end, allocs) = counting(|| {
-                let end = sequence.run(&mut lp, &mut results_tx);
-                lp.finish().map(|()| end)
-            });
-            let end = end.unwrap().unwrap();
-            assert!(matches!(end.last, PlantEnd::Decided(_)));
-            let (results, _, _) = results.finish();
-            assert_eq!(results.len(), 2, "one result per maneuver");
-            assert_eq!(
-                results.iter().map(|r| [r.l_obs1, r.u0]).collect::<Vec<_>>(),
-                scenarios.map(|s| [s.l_obs1, s.u0]).to_vec()
-            );
-            let steps: usize = results
-                .iter()
-                .map(|r| (r.t_end / 1e-3).round() as usize)
-                .sum();
-            let (rows, written, dropped) = rows.finish();
-            written.unwrap();
-            assert_eq!(dropped, 0);
-            events.finish().1.unwrap();
-            // The states, and the final sample that stops the controller.
-            let publishes = lp.stats().counters.states_published + 1;
-            (allocs, publishes, rows, steps, end.maneuvers)
-        });
+        let controller = s.spawn(move || fly_controller(id, wake, scenarios[0], timeout));
+        let plant = s.spawn(move || fly_plant(id, wake, clock, scenarios, timeout));
         let (plant_loop, plant_publishes, rows, plant_steps, plant_maneuvers) =
             plant.join().unwrap();
         let (controller_loop, solver, solves, controller_maneuvers) = controller.join().unwrap();
