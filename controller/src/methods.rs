@@ -1,13 +1,15 @@
-//! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`, `ll`,
-//! `ll-u`, `nl`), and
-//! their construction on the shared OCP.
+//! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`,
+//! `lhs-sched`, `ll`, `ll-u`, `nl`), and their construction on the shared OCP.
 
-use crate::config::MpcConfig;
+use crate::config::{MpcConfig, ScheduleVariable};
 use crate::mpc::{Controller, LinearMpc};
 use crate::nlmpc::NonlinearMpc;
 use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
-use kmpc_koopman::{standard_model, KoopmanModel, ModelFileError, TrainSpec, STANDARD_NAMES};
+use crate::predict::scheduled::ScheduledPredictor;
+use kmpc_koopman::{
+    lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, STANDARD_NAMES,
+};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
@@ -22,6 +24,10 @@ pub enum Formulation {
     /// KMPC on a standard Koopman model: `ol1-cr40` .. `lhs-cr100` (OL1-, OL2-, LHS-MPC) or `ltf`
     /// (LTF-MPC, the model trained on the linear-tire vehicle, ref. [11]).
     Koopman(String),
+    /// Scheduled KMPC: the LHS family interpolated by front slip, eq. (29) (docs/scheduled-kmpc.md):
+    /// `lhs-sched` (the variable of the configuration's `[schedule]`), `lhs-sched-now` (the
+    /// current |alpha_f|) or `lhs-sched-max` (the largest |alpha_f| the previous plan predicts).
+    Scheduled(Option<ScheduleVariable>),
     /// LL-MPC: Jacobian linearisation of (3) at the current state (and zero control), `ll`.
     LocalLinear,
     /// LL-MPC linearised at the current state and the control in force, `ll-u` (a variant:
@@ -36,6 +42,9 @@ impl Formulation {
     pub fn name(&self) -> &str {
         match self {
             Formulation::Koopman(name) => name,
+            Formulation::Scheduled(None) => "lhs-sched",
+            Formulation::Scheduled(Some(ScheduleVariable::Current)) => "lhs-sched-now",
+            Formulation::Scheduled(Some(ScheduleVariable::HorizonMax)) => "lhs-sched-max",
             Formulation::LocalLinear => "ll",
             Formulation::LocalLinearApplied => "ll-u",
             Formulation::Nonlinear => "nl",
@@ -48,6 +57,13 @@ impl Formulation {
             Formulation::LocalLinear => "LL-MPC".to_string(),
             Formulation::LocalLinearApplied => "LL-MPC (at u applied)".to_string(),
             Formulation::Nonlinear => "NL-MPC".to_string(),
+            Formulation::Scheduled(None) => "LHS-MPC (scheduled)".to_string(),
+            Formulation::Scheduled(Some(ScheduleVariable::Current)) => {
+                "LHS-MPC (scheduled, |alpha_f| now)".to_string()
+            }
+            Formulation::Scheduled(Some(ScheduleVariable::HorizonMax)) => {
+                "LHS-MPC (scheduled, horizon max)".to_string()
+            }
             Formulation::Koopman(name) => match TrainSpec::standard(name) {
                 Some(spec) if spec.tire == TireKind::Ltf => "LTF-MPC".to_string(),
                 Some(spec) => format!(
@@ -60,11 +76,13 @@ impl Formulation {
         }
     }
 
-    /// The CR of the training data in percent (100 for LL- and NL-MPC, which have none).
+    /// The CR of the training data in percent (100 for LL- and NL-MPC, which have none, and for
+    /// the scheduled KMPC, whose family reaches up to it).
     pub fn cr(&self) -> f64 {
         match self {
             Formulation::Koopman(name) => TrainSpec::standard(name).map_or(100.0, |spec| spec.cr),
-            Formulation::LocalLinear | Formulation::LocalLinearApplied | Formulation::Nonlinear => {
+            Formulation::Scheduled(_)
+            | Formulation::LocalLinear | Formulation::LocalLinearApplied | Formulation::Nonlinear => {
                 100.0
             }
         }
@@ -76,6 +94,12 @@ impl Formulation {
             Formulation::Koopman(name) => Prepared::Koopman {
                 label: self.label(),
                 model: Box::new(standard_model(name)?),
+                offline: Box::default(),
+            },
+            Formulation::Scheduled(variable) => Prepared::Scheduled {
+                label: self.label(),
+                variable: *variable,
+                family: lhs_family()?,
                 offline: Box::default(),
             },
             Formulation::LocalLinear => Prepared::LocalLinear,
@@ -98,9 +122,13 @@ impl FromStr for Formulation {
             "ll" | "ll-mpc" => Ok(Formulation::LocalLinear),
             "ll-u" => Ok(Formulation::LocalLinearApplied),
             "nl" | "nl-mpc" => Ok(Formulation::Nonlinear),
+            "lhs-sched" => Ok(Formulation::Scheduled(None)),
+            "lhs-sched-now" => Ok(Formulation::Scheduled(Some(ScheduleVariable::Current))),
+            "lhs-sched-max" => Ok(Formulation::Scheduled(Some(ScheduleVariable::HorizonMax))),
             name if STANDARD_NAMES.contains(&name) => Ok(Formulation::Koopman(name.to_string())),
             other => Err(format!(
-                "unknown method `{other}` (expected `ll`, `ll-u`, `nl` or a standard model: {})",
+                "unknown method `{other}` (expected `ll`, `ll-u`, `nl`, `lhs-sched`, `lhs-sched-now`, \
+                 `lhs-sched-max` or a standard model: {})",
                 STANDARD_NAMES.join(", ")
             )),
         }
@@ -118,6 +146,19 @@ pub enum Prepared {
         /// The predictor with its offline maps (A_d, Gamma, output maps), computed for the first
         /// controller built and cloned for the next ones with the same prediction step and horizon.
         offline: Box<OnceLock<KoopmanPredictor>>,
+    },
+    /// The scheduled KMPC.
+    Scheduled {
+        /// Its name in reports.
+        label: String,
+        /// The scheduling variable it fixes (`None`: the configuration's).
+        variable: Option<ScheduleVariable>,
+        /// Every shipped LHS model (CR [%], model), ascending in CR; the configuration's
+        /// `[schedule]` picks the family from them.
+        family: Vec<(f64, KoopmanModel)>,
+        /// The predictor with its exact maps, computed for the first controller built and cloned
+        /// for the next ones with the same step, horizon and schedule.
+        offline: Box<OnceLock<ScheduledPredictor>>,
     },
     /// LL-MPC (at zero control).
     LocalLinear,
@@ -152,6 +193,15 @@ impl Prepared {
                 };
                 Box::new(LinearMpc::new(predictor, config, scenario, actuator))
             }
+            Prepared::Scheduled {
+                label,
+                variable,
+                family,
+                offline,
+            } => {
+                let predictor = scheduled_predictor(label, *variable, family, offline, config, params);
+                Box::new(LinearMpc::new(predictor, config, scenario, actuator))
+            }
             Prepared::LocalLinear | Prepared::LocalLinearApplied => {
                 let point = match self {
                     Prepared::LocalLinearApplied => LinearisationPoint::AppliedControl,
@@ -163,6 +213,56 @@ impl Prepared {
             }
             Prepared::Nonlinear => Box::new(NonlinearMpc::new(config, scenario, params)),
         }
+    }
+}
+
+/// Every shipped LHS model (CR [%], model), ascending in CR; `Err` when one does not load or the
+/// bases differ.
+fn lhs_family() -> Result<Vec<(f64, KoopmanModel)>, ModelFileError> {
+    let mut family = Vec::with_capacity(LHS_CRS.len());
+    for cr in LHS_CRS {
+        let name = lhs_name(cr).expect("a shipped CR");
+        family.push((cr, standard_model(name)?));
+    }
+    if let Some((cr, _)) = family.iter().find(|(_, m)| m.basis != family[0].1.basis) {
+        return Err(ModelFileError::Invalid {
+            path: format!("<LHS family, CR {cr} %>"),
+            reason: "its lifting differs from lhs-cr40's: the scheduled KMPC needs one basis"
+                .to_string(),
+        });
+    }
+    Ok(family)
+}
+
+/// The scheduled predictor for `config` (its `[schedule]`, with `variable` when the formulation
+/// fixes it): the cached one when it fits, else computed afresh.
+fn scheduled_predictor(
+    label: &str,
+    variable: Option<ScheduleVariable>,
+    family: &[(f64, KoopmanModel)],
+    offline: &OnceLock<ScheduledPredictor>,
+    config: &MpcConfig,
+    params: &Params,
+) -> ScheduledPredictor {
+    let mut schedule = config.schedule;
+    if let Some(v) = variable {
+        schedule.variable = v;
+    }
+    let (dt, steps, la) = (config.ocp.dt, config.steps(), params.vehicle.la);
+    let fresh = || {
+        let members = family
+            .iter()
+            .filter(|(cr, _)| schedule.family().contains(cr))
+            .cloned()
+            .collect();
+        ScheduledPredictor::new(label, members, schedule, la, config.ocp.u_min, dt, steps)
+            .expect("the family is checked when prepared and the schedule when validated")
+    };
+    let cached = offline.get_or_init(fresh);
+    if cached.fits(dt, steps, &schedule, la) {
+        cached.clone()
+    } else {
+        fresh()
     }
 }
 
@@ -191,5 +291,11 @@ mod tests {
         }
         let err = "lhs-cr55".parse::<Formulation>().unwrap_err();
         assert!(err.contains("unknown method `lhs-cr55`"), "{err}");
+        for name in ["lhs-sched", "lhs-sched-now", "lhs-sched-max"] {
+            let f: Formulation = name.parse().unwrap();
+            assert_eq!(f.name(), name);
+            assert!(f.label().starts_with("LHS-MPC (scheduled"), "{}", f.label());
+        }
+        expect("lhs-cr50", "LHS-MPC (CR 50%)", 50.0);
     }
 }

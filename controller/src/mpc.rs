@@ -3,7 +3,7 @@
 
 use crate::config::MpcConfig;
 use crate::ocp::OcpBounds;
-use crate::predict::PredictionModel;
+use crate::predict::{PredictionModel, SchedulePoint};
 use crate::qp::linear::LinearQp;
 use crate::qp::{QpData, QpOutcome};
 use kmpc_vehicle::params::ActuatorParams;
@@ -41,6 +41,9 @@ pub struct SolveReport {
     pub slack: f64,
     /// Heading slack of the solution [rad].
     pub heading_slack: f64,
+    /// The scheduled model's scheduling variable and chosen point (`lhs-sched`; `None` for
+    /// the other formulations).
+    pub schedule: Option<SchedulePoint>,
 }
 
 impl SolveReport {
@@ -145,6 +148,7 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
         // Only the bounds depend on the scenario; a warm start from the last maneuver is dropped.
         self.bounds.set_scenario(scenario);
         self.qp.reset_warm_start();
+        self.model.start_maneuver();
     }
 
     fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
@@ -165,6 +169,7 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
                 plan.controls[k] = self.qp.control(k);
             }
             plan.clamp_controls(self.data.u_lo, self.data.u_hi);
+            self.model.observe_plan(plan);
         }
         let [slack, heading_slack] = self.qp.slacks();
         SolveReport {
@@ -178,6 +183,7 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
             objective: outcome.objective,
             slack,
             heading_slack,
+            schedule: self.model.schedule_point(),
         }
     }
 }

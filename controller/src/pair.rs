@@ -388,6 +388,8 @@ impl ControllerLoop {
             iterations: report.iterations,
             missed: answer.missed,
             skipped: cycle.found.skipped,
+            sched_alpha_f: report.schedule.map(|p| p.alpha_f),
+            sched_cr: report.schedule.map(|p| p.cr),
         });
     }
 

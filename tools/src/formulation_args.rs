@@ -12,7 +12,9 @@ use std::path::PathBuf;
 #[derive(Debug, Args)]
 pub struct FormulationArgs {
     /// Comma-separated formulations: `ll` (LL-MPC), `ll-u` (LL-MPC at the applied control), `nl` (NL-MPC), `ltf`
-    /// (LTF-MPC) or a Koopman model `ol1|ol2|lhs-cr40|70|100`.
+    /// (LTF-MPC), a Koopman model `ol1|ol2-cr40|70|100` or `lhs-cr40|50|60|70|80|90|100`, or the
+    /// scheduled KMPC `lhs-sched` (eq. (29) by front slip; `lhs-sched-now`, `lhs-sched-max` fix its
+    /// scheduling variable: the current |alpha_f| or the previous plan's largest).
     #[arg(
         long,
         value_delimiter = ',',

@@ -197,6 +197,7 @@ impl Controller for NonlinearMpc {
             objective: summary.objective,
             slack: w[l.s()],
             heading_slack: w[l.s_psi()],
+            schedule: None,
         }
     }
 }

@@ -39,35 +39,10 @@ impl KoopmanPredictor {
     /// Precomputes everything that does not depend on the state, for `steps` prediction steps of
     /// length `dt`. `name` is the formulation's name in reports (e.g. `LHS-MPC`).
     pub fn new(name: &str, model: KoopmanModel, dt: f64, steps: usize) -> Self {
-        let nz = model.nz();
         let (a_d, gamma) = model.discretize(dt);
-        let psi_row = PHI0 + model.basis.linear_term(LIFTED_PSI);
-        let psi_scale = model.basis.scaling.half_width(LIFTED_PSI);
-        let offset = [0.0, model.basis.scaling.center(LIFTED_PSI)];
-        // C A_d^m as two rows, advanced by one power of A_d per step.
-        let mut c_pow = DMatrix::zeros(2, nz);
-        c_pow[(OUT_Y, Y)] = 1.0;
-        c_pow[(OUT_PSI, psi_row)] = psi_scale;
-        // Column 0 multiplies the 1, column 1 + j multiplies z0_j.
-        let mut map = DMatrix::zeros(6 * steps, 1 + nz);
-        for m in 0..steps {
-            let l_m = &c_pow * &gamma;
-            for (col, input_map) in std::iter::once(&model.b).chain(&model.n).enumerate() {
-                let e = &l_m * input_map; // 2 x 2: L_m B or L_m N_j
-                for c_out in 0..2 {
-                    for c_in in 0..NU {
-                        map[(4 * m + 2 * c_out + c_in, col)] = e[(c_out, c_in)];
-                    }
-                }
-            }
-            c_pow = &c_pow * &a_d;
-            for c in 0..2 {
-                for j in 0..nz {
-                    map[(4 * steps + 2 * m + c, 1 + j)] = c_pow[(c, j)];
-                }
-            }
-        }
-        let mut one_z0 = DVector::zeros(1 + nz);
+        let (c, offset) = y_psi_rows(&model);
+        let map = output_map(&model, &a_d, &gamma, c, steps);
+        let mut one_z0 = DVector::zeros(1 + model.nz());
         one_z0[0] = 1.0;
         Self {
             name: name.to_string(),
@@ -91,6 +66,72 @@ impl KoopmanPredictor {
     }
 }
 
+/// The output rows `C` reading `[y, psi]` off the lifted state (psi is stored scaled and shifted
+/// in the basis) and the constant parts of the outputs.
+pub fn y_psi_rows(model: &KoopmanModel) -> (DMatrix<f64>, [f64; 2]) {
+    let psi_row = PHI0 + model.basis.linear_term(LIFTED_PSI);
+    let psi_scale = model.basis.scaling.half_width(LIFTED_PSI);
+    let offset = [0.0, model.basis.scaling.center(LIFTED_PSI)];
+    let mut c = DMatrix::zeros(2, model.nz());
+    c[(OUT_Y, Y)] = 1.0;
+    c[(OUT_PSI, psi_row)] = psi_scale;
+    (c, offset)
+}
+
+/// The prediction map of the outputs `C z` (`c` has `n_out` rows) for `steps` steps, applied to
+/// `[1, z0]`: rows `2 n_out m + 2 c_out + c_in` give entry `(c_out, c_in)` of the Markov
+/// parameter `E_m = C A_d^m Gamma B_lin` (m = 0..N-1), rows `2 n_out N + n_out (k-1) + c`
+/// output `c` of the free response `C A_d^k z0` (k = 1..N, without the offset). Column 0
+/// multiplies the 1 (`C A_d^m Gamma B`), column 1 + j multiplies `z0_j` (`C A_d^m Gamma N_j`),
+/// so that `B_lin = B + sum_j z0_j N_j` of eq. (17) is never formed online.
+pub fn output_map(
+    model: &KoopmanModel,
+    a_d: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c: DMatrix<f64>,
+    steps: usize,
+) -> DMatrix<f64> {
+    let (nz, n_out) = (model.nz(), c.nrows());
+    let free0 = NU * n_out * steps;
+    // C A_d^m, advanced by one power of A_d per step.
+    let mut c_pow = c;
+    let mut map = DMatrix::zeros(3 * n_out * steps, 1 + nz);
+    for m in 0..steps {
+        let l_m = &c_pow * gamma;
+        for (col, input_map) in std::iter::once(&model.b).chain(&model.n).enumerate() {
+            let e = &l_m * input_map; // n_out x 2: L_m B or L_m N_j
+            for c_out in 0..n_out {
+                for c_in in 0..NU {
+                    map[(NU * n_out * m + NU * c_out + c_in, col)] = e[(c_out, c_in)];
+                }
+            }
+        }
+        c_pow = &c_pow * a_d;
+        for c in 0..n_out {
+            for j in 0..nz {
+                map[(free0 + n_out * m + c, 1 + j)] = c_pow[(c, j)];
+            }
+        }
+    }
+    map
+}
+
+/// Writes the `[y, psi]` part of a stacked prediction (`map * [1, z0]`, laid out as
+/// [`output_map`] with two outputs) into the QP data, adding the constant `offset`.
+pub fn fill_outputs(stacked: &[f64], offset: &[f64; 2], data: &mut QpData) {
+    let (markov, free) = stacked.split_at(4 * data.markov.len());
+    for ((e, h), (em, hk)) in data
+        .markov
+        .iter_mut()
+        .zip(data.free.iter_mut())
+        .zip(markov.chunks_exact(4).zip(free.chunks_exact(2)))
+    {
+        *e = Matrix2::new(em[0], em[1], em[2], em[3]);
+        h[OUT_Y] = hk[0] + offset[OUT_Y];
+        h[OUT_PSI] = hk[1] + offset[OUT_PSI];
+    }
+}
+
 impl PredictionModel for KoopmanPredictor {
     fn name(&self) -> &str {
         &self.name
@@ -101,16 +142,6 @@ impl PredictionModel for KoopmanPredictor {
             .basis
             .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);
         self.map.mul_to(&self.one_z0, &mut self.stacked);
-        let (markov, free) = self.stacked.as_slice().split_at(4 * data.markov.len());
-        for ((e, h), (em, hk)) in data
-            .markov
-            .iter_mut()
-            .zip(data.free.iter_mut())
-            .zip(markov.chunks_exact(4).zip(free.chunks_exact(2)))
-        {
-            *e = Matrix2::new(em[0], em[1], em[2], em[3]);
-            h[OUT_Y] = hk[0] + self.offset[OUT_Y];
-            h[OUT_PSI] = hk[1] + self.offset[OUT_PSI];
-        }
+        fill_outputs(self.stacked.as_slice(), &self.offset, data);
     }
 }

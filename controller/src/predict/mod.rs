@@ -4,9 +4,13 @@
 
 pub mod koopman;
 pub mod local;
+pub mod schedule;
+pub mod scheduled;
 
 use crate::qp::QpData;
+use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::vehicle::{Control, State};
+pub use schedule::SchedulePoint;
 
 /// A linear prediction of the outputs `[y, psi]` over the horizon, re-derived at every solve.
 pub trait PredictionModel {
@@ -16,4 +20,18 @@ pub trait PredictionModel {
     /// Fills `data.markov` and `data.free` for a solve from state `xi`, with `u_applied` the
     /// control in force when the state was measured. Must not allocate.
     fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData);
+
+    /// Sees the plan a solve made from the last prediction (a scheduled model reads the slip it
+    /// predicts from it). Must not allocate. The default does nothing.
+    fn observe_plan(&mut self, _plan: &Plan) {}
+
+    /// A new maneuver starts: anything carried from solve to solve is forgotten. The default
+    /// does nothing.
+    fn start_maneuver(&mut self) {}
+
+    /// The scheduling variable and the point chosen in the last prediction, for a scheduled
+    /// model (`None`, the default, for the others).
+    fn schedule_point(&self) -> Option<SchedulePoint> {
+        None
+    }
 }

@@ -63,6 +63,7 @@ impl Controller for Sleeper {
             objective: 0.0,
             slack: 0.0,
             heading_slack: 0.0,
+            schedule: None,
         }
     }
 }

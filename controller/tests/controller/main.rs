@@ -21,3 +21,4 @@ mod nlmpc;
 mod nlmpc_active_set;
 mod no_alloc;
 mod qp_reference;
+mod scheduled;

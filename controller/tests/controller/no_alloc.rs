@@ -10,7 +10,9 @@ use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::local::LocalLinearModel;
 use kmpc_controller::predict::PredictionModel;
-use kmpc_koopman::standard_model;
+use kmpc_controller::config::ScheduleVariable;
+use kmpc_controller::predict::scheduled::ScheduledPredictor;
+use kmpc_koopman::{lhs_name, standard_model};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::DoubleLaneChange;
@@ -88,6 +90,43 @@ fn kmpc_solve_allocates_nothing_outside_clarabel() {
         &scenario,
     );
     assert_clarabel_bounded("KMPC", counts);
+}
+
+/// The scheduled KMPC (both scheduling variables) on the default active-set backend: nothing at
+/// all, neither in the prediction (two map products and the blend) nor in the whole solve (the
+/// QP, the plan, and the horizon-max slip read from the plan).
+#[test]
+fn scheduled_kmpc_solve_allocates_nothing() {
+    let config = MpcConfig::default();
+    assert_eq!(
+        config.solver.backend,
+        kmpc_controller::config::QpBackend::ActiveSet
+    );
+    let params = Params::hmmwv();
+    let scenario = DoubleLaneChange::new(30.0, 22.0);
+    for variable in [ScheduleVariable::Current, ScheduleVariable::HorizonMax] {
+        let mut schedule = config.schedule;
+        schedule.variable = variable;
+        let family = schedule
+            .family()
+            .into_iter()
+            .map(|cr| (cr, standard_model(lhs_name(cr).unwrap()).unwrap()))
+            .collect();
+        let predictor = ScheduledPredictor::new(
+            "LHS-MPC (scheduled)",
+            family,
+            schedule,
+            params.vehicle.la,
+            config.ocp.u_min,
+            config.ocp.dt,
+            config.steps(),
+        )
+        .unwrap();
+        let mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
+        let (whole, solves) = check(mpc, &scenario);
+        println!("scheduled KMPC ({variable:?}): {whole} allocations in {solves} whole solves");
+        assert_eq!(whole, 0, "{variable:?}: {whole} allocations in {solves} solves");
+    }
 }
 
 #[test]

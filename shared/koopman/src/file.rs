@@ -31,7 +31,7 @@ pub const VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
     /// The name is not one of the standard models.
-    #[error("`{0}` is not a standard model (known: ol1/ol2/lhs-cr40/70/100 and ltf)")]
+    #[error("`{0}` is not a standard model (known: ol1/ol2-cr40/70/100, lhs-cr40/50/60/70/80/90/100 and ltf)")]
     UnknownStandard(String),
     /// The file could not be read.
     #[error("cannot read model file {path}: {source}")]

@@ -75,7 +75,11 @@ impl TrainSpec {
                     _ => return None,
                 };
                 let cr: f64 = cr.parse().ok()?;
-                if ![40.0, 70.0, 100.0].contains(&cr) {
+                let shipped = match method {
+                    Method::Lhs => LHS_CRS.contains(&cr),
+                    _ => [40.0, 70.0, 100.0].contains(&cr),
+                };
+                if !shipped {
                     return None;
                 }
                 (method, cr, TireKind::Ntf)
@@ -168,9 +172,32 @@ pub fn train(spec: &TrainSpec, params: &Params) -> Result<KoopmanModel, FitError
     fit_spec(spec, &spec.snapshots(params), &mut |_| {})
 }
 
-/// Names of the shipped models: OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle and `ltf`
-/// (LHS, CR 100 %, trained on the linear-tire vehicle for the LTF-MPC of ref. [11]).
-pub const STANDARD_NAMES: [&str; 10] = [
+/// The control ranges CR [%] (eq. (18)) of the shipped LHS models, ascending: the family the
+/// scheduled KMPC interpolates over by front slip (eq. (29)) and the CR study's axis.
+pub const LHS_CRS: [f64; 7] = [40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0];
+
+/// The standard name of the shipped LHS model at control range `cr` [%] (one of [`LHS_CRS`]),
+/// e.g. `lhs-cr70`; `None` for a CR that is not shipped.
+pub fn lhs_name(cr: f64) -> Option<&'static str> {
+    let i = LHS_CRS.iter().position(|c| *c == cr)?;
+    Some(LHS_NAMES[i])
+}
+
+/// The names of the shipped LHS models, in the order of [`LHS_CRS`].
+const LHS_NAMES: [&str; 7] = [
+    "lhs-cr40",
+    "lhs-cr50",
+    "lhs-cr60",
+    "lhs-cr70",
+    "lhs-cr80",
+    "lhs-cr90",
+    "lhs-cr100",
+];
+
+/// Names of the shipped models: OL1/OL2 x CR 40/70/100 % and LHS x CR 40..100 % in steps of 10
+/// ([`LHS_CRS`]) on the ntf vehicle, and `ltf` (LHS, CR 100 %, trained on the linear-tire vehicle
+/// for the LTF-MPC of ref. [11]).
+pub const STANDARD_NAMES: [&str; 14] = [
     "ol1-cr40",
     "ol1-cr70",
     "ol1-cr100",
@@ -178,14 +205,18 @@ pub const STANDARD_NAMES: [&str; 10] = [
     "ol2-cr70",
     "ol2-cr100",
     "lhs-cr40",
+    "lhs-cr50",
+    "lhs-cr60",
     "lhs-cr70",
+    "lhs-cr80",
+    "lhs-cr90",
     "lhs-cr100",
     "ltf",
 ];
 
 /// The shipped model files, compiled in (`models/<name>.kmodel` of this crate), so that an
 /// installed binary finds them from any directory.
-const EMBEDDED_MODELS: [(&str, &str); 10] = [
+const EMBEDDED_MODELS: [(&str, &str); 14] = [
     ("ol1-cr40", include_str!("../models/ol1-cr40.kmodel")),
     ("ol1-cr70", include_str!("../models/ol1-cr70.kmodel")),
     ("ol1-cr100", include_str!("../models/ol1-cr100.kmodel")),
@@ -193,7 +224,11 @@ const EMBEDDED_MODELS: [(&str, &str); 10] = [
     ("ol2-cr70", include_str!("../models/ol2-cr70.kmodel")),
     ("ol2-cr100", include_str!("../models/ol2-cr100.kmodel")),
     ("lhs-cr40", include_str!("../models/lhs-cr40.kmodel")),
+    ("lhs-cr50", include_str!("../models/lhs-cr50.kmodel")),
+    ("lhs-cr60", include_str!("../models/lhs-cr60.kmodel")),
     ("lhs-cr70", include_str!("../models/lhs-cr70.kmodel")),
+    ("lhs-cr80", include_str!("../models/lhs-cr80.kmodel")),
+    ("lhs-cr90", include_str!("../models/lhs-cr90.kmodel")),
     ("lhs-cr100", include_str!("../models/lhs-cr100.kmodel")),
     ("ltf", include_str!("../models/ltf.kmodel")),
 ];

@@ -43,11 +43,19 @@ pub struct CycleRecord {
     pub missed: bool,
     /// Older states skipped to answer this one.
     pub skipped: u64,
+    /// The scheduled KMPC's scheduling variable |alpha_f| [rad] (empty for the other
+    /// formulations and in files written before it).
+    #[serde(default)]
+    pub sched_alpha_f: Option<f64>,
+    /// The CR [%] of the interpolated model the scheduled KMPC used (eq. (29); empty likewise).
+    #[serde(default)]
+    pub sched_cr: Option<f64>,
 }
 
 impl CsvRecord for CycleRecord {
     const HEADER: &'static str = "maneuver,cycle,published_ns,t,ipc_ns,found_by,solve_ns,\
-                                  response_ns,status,iterations,missed,skipped";
+                                  response_ns,status,iterations,missed,skipped,sched_alpha_f,\
+                                  sched_cr";
 }
 
 /// The per-cycle file of controller instance `instance`: `controller-cycles.csv` for the first
@@ -181,12 +189,16 @@ mod tests {
             iterations: 12,
             missed: true,
             skipped: 1,
+            sched_alpha_f: Some(0.125),
+            sched_cr: Some(62.5),
         };
         round_trip(
             &[
                 cycle,
                 CycleRecord {
                     missed: false,
+                    sched_alpha_f: None,
+                    sched_cr: None,
                     ..cycle
                 },
             ],
@@ -216,6 +228,18 @@ mod tests {
             verdict: "fail: hit cone \"2\", at x = 40.0".to_string(),
         };
         round_trip(&[maneuver], ManeuverRecord::HEADER);
+    }
+
+    #[test]
+    fn a_cycles_file_without_the_schedule_columns_still_loads() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("controller-cycles.csv");
+        let old = "maneuver,cycle,published_ns,t,ipc_ns,found_by,solve_ns,response_ns,status,\
+                   iterations,missed,skipped\n0,3,10,0.3,20,spin,30,40,0,5,0,0\n";
+        std::fs::write(&path, old).unwrap();
+        let rows: Vec<CycleRecord> = crate::run_dir::read_csv(&path).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!((rows[0].cycle, rows[0].sched_alpha_f, rows[0].sched_cr), (3, None, None));
     }
 
     #[test]

@@ -188,3 +188,32 @@ fn a_slow_controller_misses_exactly_the_injected_deadlines() {
     let plant = read_report::<PlantReport>(&dir.path().join("plant.json"));
     assert_eq!(plant.counters.plans_flagged_late, expected.len() as u64);
 }
+
+/// The scheduled KMPC in the pair: the trajectory equals the harness's bit for bit, and every
+/// cycle record carries the scheduling variable and the chosen CR of its solve, as the harness's
+/// solve reports give them; a fixed model's records leave both empty.
+#[test]
+fn lockstep_pair_logs_the_schedule_of_each_cycle() {
+    use kmpc_link::record::{cycles_file_name, CycleRecord};
+    let (l, u0) = (30.0, 22.0);
+    for method in ["lhs-sched", "lhs-cr70"] {
+        let dir = tempfile::tempdir().unwrap();
+        let scenario = format!("{l}:{u0}");
+        let id = run_id(&format!("lockstep-{method}"));
+        let common = ["--scenario", &scenario, "--wake", "event"];
+        let plant: Vec<&str> = common.iter().copied().chain(["--clock", "lockstep"]).collect();
+        let controller: Vec<&str> = common.iter().copied().chain(["--method", method]).collect();
+        run_pair(&id, dir.path(), &plant, &controller);
+        let reference = harness(method, l, u0);
+        assert_same_trajectory(&read_trajectory(&dir.path().join("trajectory.csv")), &reference);
+        let cycles: Vec<CycleRecord> =
+            kmpc_link::run_dir::read_csv(&dir.path().join(cycles_file_name(0))).unwrap();
+        assert_eq!(cycles.len(), reference.solves.len(), "{method}");
+        for (c, s) in cycles.iter().zip(&reference.solves) {
+            assert_eq!(c.sched_alpha_f, s.schedule.map(|p| p.alpha_f), "{method}");
+            assert_eq!(c.sched_cr, s.schedule.map(|p| p.cr), "{method}");
+        }
+        let scheduled = cycles.iter().filter(|c| c.sched_cr.is_some()).count();
+        assert_eq!(scheduled, if method == "lhs-sched" { cycles.len() } else { 0 });
+    }
+}

@@ -105,6 +105,8 @@ mod tests {
             iterations: 0,
             missed: false,
             skipped,
+            sched_alpha_f: None,
+            sched_cr: None,
         }
     }
 

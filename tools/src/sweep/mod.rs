@@ -1,8 +1,10 @@
 //! `kmpc sweep`: closed-loop runs of MPC formulations over the scenario grid of Table III (or
 //! the frontier grid), on both cores, with success maps (Fig. 3, Fig. 4), the success rate across
-//! T_update (Fig. 3D) and a solve-time table (Table IV).
+//! T_update (Fig. 3D), a solve-time table (Table IV) and, for two or more fixed LHS models, the
+//! CR x T_update study ([`cr_study`]).
 
 pub mod budget;
+pub mod cr_study;
 pub mod plots;
 pub mod report;
 
@@ -101,6 +103,9 @@ pub struct RunRow {
     pub iterations: Vec<u32>,
     /// Solves without a usable solution.
     pub failed_solves: usize,
+    /// The scheduled KMPC's (scheduling |alpha_f| [rad], CR [%]) per solve; empty for the other
+    /// formulations.
+    pub schedule: Vec<(f64, f64)>,
 }
 
 /// Parses `NLxNU`.
@@ -295,6 +300,11 @@ impl Sweep<'_> {
                 .iter()
                 .filter(|s| !s.status.has_plan())
                 .count(),
+            schedule: result
+                .solves
+                .iter()
+                .filter_map(|s| s.schedule.map(|p| (p.alpha_f, p.cr)))
+                .collect(),
         }
     }
 }
@@ -395,6 +405,21 @@ fn write_outputs(
         ),
     );
     report::print_summary(&summary, &table, grid);
+    let cr_rows = cr_study::summarise(&summary);
+    if !cr_rows.is_empty() {
+        write_atomically(&out.join("cr-study.csv"), |w| {
+            cr_study::write_csv(w, &cr_rows)
+        })?;
+        let svg = cr_study::plot(&out.join("cr-study.svg"), &cr_rows)?;
+        figures.push(Figure::new(
+            "Success of the fixed LHS models against their CR, per T_update",
+            "cr-study.svg",
+            svg,
+        ));
+        for line in cr_study::best_lines(&cr_rows) {
+            println!("{line}");
+        }
+    }
     let tables = html::SweepTables {
         description,
         summary: &summary,

@@ -124,6 +124,9 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
         "iterations_max",
         "failed_solves",
         "deadline_misses",
+        "sched_alpha_f_max",
+        "sched_cr_mean",
+        "sched_cr_max",
     ])?;
     for r in rows {
         let (failure, detail, t, x) = match &r.verdict {
@@ -140,6 +143,7 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
         let max = r.solve_times.iter().copied().fold(0.0, f64::max);
         let it_mean = r.iterations.iter().map(|&i| i as f64).sum::<f64>() / n;
         let it_max = r.iterations.iter().copied().max().unwrap_or(0);
+        let [alpha_max, cr_mean, cr_max] = schedule_columns(&r.schedule);
         csv.write_record([
             r.method.name().to_string(),
             r.method.label(),
@@ -161,10 +165,29 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
             format!("{it_max}"),
             format!("{}", r.failed_solves),
             format!("{}", r.deadline_misses),
+            alpha_max,
+            cr_mean,
+            cr_max,
         ])?;
     }
     csv.flush()?;
     Ok(())
+}
+
+/// The scheduled KMPC's columns of a run: the largest scheduling |alpha_f| [rad], the mean and
+/// the largest CR used [%]; empty for the other formulations.
+fn schedule_columns(schedule: &[(f64, f64)]) -> [String; 3] {
+    if schedule.is_empty() {
+        return [String::new(), String::new(), String::new()];
+    }
+    let alpha_max = schedule.iter().map(|p| p.0).fold(0.0, f64::max);
+    let cr_mean = schedule.iter().map(|p| p.1).sum::<f64>() / schedule.len() as f64;
+    let cr_max = schedule.iter().map(|p| p.1).fold(0.0, f64::max);
+    [
+        format!("{alpha_max:.4}"),
+        format!("{cr_mean:.2}"),
+        format!("{cr_max:.2}"),
+    ]
 }
 
 /// Success per formulation and T_update, in the order given.

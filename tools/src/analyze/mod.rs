@@ -1,7 +1,10 @@
 //! `kmpc analyze`: the modelling study of Fig. 2 (alpha_f distributions of the training sets,
 //! NRMSE of eq. (28) binned by |alpha_f| on a common held-out test set, the alpha_f of the error
-//! minimum per CR, the interpolated model of eq. (29)) and a multi-step validation of the
-//! linearised bilinear model (17), discretised exactly, against the RK4 plant.
+//! minimum per CR, the interpolated model of eq. (29), the scheduled KMPC's model ([`sched`])) and
+//! a multi-step validation of the linearised bilinear model (17), discretised exactly, against
+//! the RK4 plant.
+
+mod sched;
 
 use crate::output::write_atomically;
 use crate::plot::{line_plot, Axes, Series};
@@ -232,6 +235,11 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         }
     }
     curves.push(("lhs-intersection".into(), intersection));
+    let schedule = kmpc_controller::config::MpcConfig::default().schedule;
+    curves.push((
+        sched::CURVE.into(),
+        sched::scheduled(&models, &test, &abs_alpha, &ranges, &schedule, bins, args.bin_width),
+    ));
     write_nrmse(&curves, min_count, &out("nrmse.csv"))?;
     let report = write_minima(
         &models,
@@ -459,7 +467,8 @@ fn write_minima(
     Ok(report)
 }
 
-/// Fig. 2C-D: NRMSE curves (log scale) for the open-loop and the LHS models.
+/// Fig. 2C-D: NRMSE curves (log scale) for the open-loop and the LHS models (the paper's three
+/// CRs and eq. (29)), and Fig. 2D for the scheduled KMPC beside every shipped LHS model.
 fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Result<()> {
     let series = |pred: &dyn Fn(&str) -> bool| -> Vec<Series> {
         curves
@@ -491,7 +500,15 @@ fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Resu
     line_plot(
         &dir.join("fig2d_nrmse_lhs.svg"),
         &axes("Fig. 2D: NRMSE vs |alpha_f|, LHS and eq. (29)"),
-        &series(&|n| n.starts_with("lhs")),
+        &series(&|n| {
+            ["lhs-cr40", "lhs-cr70", "lhs-cr100"].contains(&n) || n == "lhs-interpolated"
+                || n == "lhs-intersection"
+        }),
+    )?;
+    line_plot(
+        &dir.join(sched::FIGURE),
+        &axes("Fig. 2D, scheduled: NRMSE of the model lhs-sched uses vs |alpha_f|"),
+        &series(&|n| n.starts_with("lhs-cr") || n == sched::CURVE),
     )?;
     Ok(())
 }

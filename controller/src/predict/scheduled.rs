@@ -1,0 +1,256 @@
+//! The scheduled KMPC (`lhs-sched`, docs/scheduled-kmpc.md): the Koopman model interpolated by
+//! front slip, eq. (29), over a family of LHS models, with offline-initialised prediction maps.
+//!
+//! The prediction maps are not linear in `K` (they go through `A_d = exp(A dt)`), so the exact
+//! maps (as [`super::koopman::KoopmanPredictor`] computes them) are precomputed offline for the
+//! interpolated models `K(c)` at a fixed grid of CRs ([`ScheduleConfig::grid`]). Online, the
+//! scheduling variable gives `c` ([`ScheduleConfig::cr_of`]) and the two neighbouring exact maps
+//! are applied to `[1, z0]` and blended linearly (or the nearest one is taken). The blend's
+//! error against the exact map of `K(c)` is measured in docs/scheduled-kmpc.md.
+//!
+//! With [`ScheduleVariable::HorizonMax`] the maps also carry the output `q = V + la r` (the
+//! numerator of alpha_f, eq. (6)), so that after each solve the front slip along the plan's
+//! predicted trajectory costs one short convolution.
+
+use super::koopman::{fill_outputs, output_map, y_psi_rows};
+use super::schedule::{bracket, model_at, SchedulePoint};
+use super::PredictionModel;
+use crate::config::{ScheduleConfig, ScheduleVariable};
+use crate::qp::QpData;
+use kmpc_koopman::{KoopmanModel, MonomialBasis, PHI0};
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::vehicle::{Control, State, AX, DELTA, NU, R, U, V};
+use nalgebra::{DMatrix, DVector};
+
+/// Lifted coordinates (r, V, psi, U) of the basis: r and V.
+const LIFTED_R: usize = 0;
+const LIFTED_V: usize = 1;
+
+/// The scheduled Koopman prediction: exact LBK maps (eq. (17)) at a grid of interpolated models,
+/// blended online by the scheduling variable.
+#[derive(Debug, Clone)]
+pub struct ScheduledPredictor {
+    name: String,
+    dt: f64,
+    steps: usize,
+    schedule: ScheduleConfig,
+    /// Front axle to centre of gravity [m] (eq. (6)).
+    la: f64,
+    /// Lowest speed used in the slip's denominator [m/s].
+    u_floor: f64,
+    /// The family: CR [%] and model, ascending in CR.
+    family: Vec<(f64, KoopmanModel)>,
+    basis: MonomialBasis,
+    /// CR [%] of each exact map.
+    grid: Vec<f64>,
+    /// The exact maps, laid out as [`output_map`] for `[y, psi]` (6N rows), followed with
+    /// `HorizonMax` by the map of `q = V + la r` (3N rows).
+    maps: Vec<DMatrix<f64>>,
+    /// Constant parts of `y`, `psi` and `q`.
+    offset: [f64; 3],
+    one_z0: DVector<f64>,
+    stacked: DVector<f64>,
+    other: DVector<f64>,
+    /// `q` and `U` of the state of the last prediction.
+    now: (f64, f64),
+    /// The largest |alpha_f| along the last plan's prediction (`HorizonMax`).
+    horizon_max: Option<f64>,
+    last: SchedulePoint,
+}
+
+impl ScheduledPredictor {
+    /// Precomputes the exact maps at every grid point of `schedule` for `steps` prediction steps
+    /// of length `dt`. `family` holds the LHS models (CR [%], model) of `schedule.family()` in
+    /// that order; `la` is the vehicle's front axle distance, `u_floor` the lowest speed in the
+    /// slip's denominator. `Err` names what does not fit.
+    pub fn new(
+        name: &str,
+        family: Vec<(f64, KoopmanModel)>,
+        schedule: ScheduleConfig,
+        la: f64,
+        u_floor: f64,
+        dt: f64,
+        steps: usize,
+    ) -> Result<Self, String> {
+        let crs: Vec<f64> = family.iter().map(|(c, _)| *c).collect();
+        if crs != schedule.family() {
+            return Err(format!(
+                "the family has CRs {crs:?}, the schedule needs {:?}",
+                schedule.family()
+            ));
+        }
+        let basis = family[0].1.basis.clone();
+        if let Some((cr, _)) = family.iter().find(|(_, m)| m.basis != basis) {
+            return Err(format!("the CR {cr} % model's basis differs from the family's"));
+        }
+        let grid = schedule.grid();
+        let slip = schedule.variable == ScheduleVariable::HorizonMax;
+        let mut offset = [0.0; 3];
+        let mut maps = Vec::with_capacity(grid.len());
+        for &c in &grid {
+            let model = model_at(&family, c).ok_or("the family's bases differ")?;
+            let (map, off) = exact_map(&model, la, slip, dt, steps);
+            offset = off;
+            maps.push(map);
+        }
+        let rows = maps[0].nrows();
+        let mut one_z0 = DVector::zeros(1 + family[0].1.nz());
+        one_z0[0] = 1.0;
+        Ok(Self {
+            name: name.to_string(),
+            dt,
+            steps,
+            schedule,
+            la,
+            u_floor,
+            family,
+            basis,
+            grid,
+            maps,
+            offset,
+            one_z0,
+            stacked: DVector::zeros(rows),
+            other: DVector::zeros(rows),
+            now: (0.0, 0.0),
+            horizon_max: None,
+            last: SchedulePoint {
+                alpha_f: 0.0,
+                cr: schedule.cr_lo,
+            },
+        })
+    }
+
+    /// True when the maps were computed for this step, horizon, schedule and `la`.
+    pub fn fits(&self, dt: f64, steps: usize, schedule: &ScheduleConfig, la: f64) -> bool {
+        self.dt == dt && self.steps == steps && self.schedule == *schedule && self.la == la
+    }
+
+    /// The CRs [%] of the exact maps.
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+
+    /// The schedule.
+    pub fn schedule(&self) -> &ScheduleConfig {
+        &self.schedule
+    }
+
+    /// The interpolated model `K(c)` at CR `c` [%] (eq. (29) between the neighbouring members).
+    pub fn model_at(&self, c: f64) -> KoopmanModel {
+        model_at(&self.family, c).expect("the family shares one basis (checked in new)")
+    }
+
+    /// The prediction at CR `c` [%] from the blended (or nearest) grid maps, bypassing the
+    /// scheduling variable: what [`PredictionModel::predict`] does once it has chosen `c`.
+    /// Returns the CR actually used. Allocation-free.
+    pub fn predict_at(&mut self, c: f64, xi: &State, data: &mut QpData) -> f64 {
+        let (mut i, mut w) = bracket(&self.grid, c);
+        if !self.schedule.blend && w >= 0.5 {
+            (i, w) = (i + 1, 0.0);
+        } else if !self.schedule.blend {
+            w = 0.0;
+        }
+        self.basis
+            .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);
+        self.maps[i].mul_to(&self.one_z0, &mut self.stacked);
+        let used = if w > 0.0 {
+            self.maps[i + 1].mul_to(&self.one_z0, &mut self.other);
+            // stacked = (1 - w) map_i [1, z0] + w map_{i+1} [1, z0]
+            self.stacked.axpy(w, &self.other, 1.0 - w);
+            self.grid[i] + w * (self.grid[i + 1] - self.grid[i])
+        } else {
+            self.grid[i]
+        };
+        fill_outputs(
+            self.stacked.as_slice(),
+            &[self.offset[0], self.offset[1]],
+            data,
+        );
+        used
+    }
+
+    /// |alpha_f| of eq. (6) from `q = V + la r`, the speed and the steering.
+    fn slip(&self, q: f64, u: f64, delta: f64) -> f64 {
+        ((q / u.max(self.u_floor)).atan() - delta).abs()
+    }
+}
+
+/// The exact prediction map of `model` (as [`output_map`]: `[y, psi]`, then with `slip` the
+/// output `q = V + la r`) and the outputs' constant parts `[y, psi, q]`.
+pub fn exact_map(
+    model: &KoopmanModel,
+    la: f64,
+    slip: bool,
+    dt: f64,
+    steps: usize,
+) -> (DMatrix<f64>, [f64; 3]) {
+    let (a_d, gamma) = model.discretize(dt);
+    let (c, [oy, opsi]) = y_psi_rows(model);
+    let outputs = output_map(model, &a_d, &gamma, c, steps);
+    let sc = &model.basis.scaling;
+    let oq = sc.center(LIFTED_V) + la * sc.center(LIFTED_R);
+    if !slip {
+        return (outputs, [oy, opsi, oq]);
+    }
+    let mut cq = DMatrix::zeros(1, model.nz());
+    cq[(0, PHI0 + model.basis.linear_term(LIFTED_V))] = sc.half_width(LIFTED_V);
+    cq[(0, PHI0 + model.basis.linear_term(LIFTED_R))] = la * sc.half_width(LIFTED_R);
+    let q_map = output_map(model, &a_d, &gamma, cq, steps);
+    let mut map = DMatrix::zeros(outputs.nrows() + q_map.nrows(), outputs.ncols());
+    map.rows_mut(0, outputs.nrows()).copy_from(&outputs);
+    map.rows_mut(outputs.nrows(), q_map.nrows())
+        .copy_from(&q_map);
+    (map, [oy, opsi, oq])
+}
+
+impl PredictionModel for ScheduledPredictor {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Chooses the CR from the scheduling variable (eq. (29) by [`ScheduleConfig::cr_of`]) and
+    /// predicts with the blended exact maps ([`Self::predict_at`]).
+    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData) {
+        let q0 = xi[V] + self.la * xi[R];
+        self.now = (q0, xi[U]);
+        let current = self.slip(q0, xi[U], u_applied[DELTA]);
+        let alpha = match (self.schedule.variable, self.horizon_max) {
+            (ScheduleVariable::HorizonMax, Some(a)) => a,
+            _ => current,
+        };
+        let cr = self.predict_at(self.schedule.cr_of(alpha), xi, data);
+        self.last = SchedulePoint { alpha_f: alpha, cr };
+    }
+
+    /// With `HorizonMax`: the largest |alpha_f| along the plan's predicted trajectory,
+    /// `q_k = h^q_k + sum_j E^q_{k-1-j} u_j` from the last prediction's maps, `U_k` integrated
+    /// from `a_x`, for the next solve. Allocation-free.
+    fn observe_plan(&mut self, plan: &Plan) {
+        if self.schedule.variable != ScheduleVariable::HorizonMax {
+            return;
+        }
+        let n = self.steps.min(plan.len);
+        let q_block = &self.stacked.as_slice()[6 * self.steps..];
+        let (markov, free) = q_block.split_at(NU * self.steps);
+        let (q0, mut speed) = self.now;
+        let mut worst = self.slip(q0, speed, plan.controls[0][DELTA]);
+        for k in 1..n {
+            let mut q = free[k - 1] + self.offset[2];
+            for (j, u) in plan.controls[..k].iter().enumerate() {
+                let e = &markov[NU * (k - 1 - j)..NU * (k - j)];
+                q += e[0] * u[AX] + e[1] * u[DELTA];
+            }
+            speed += self.dt * plan.controls[k - 1][AX];
+            worst = worst.max(self.slip(q, speed, plan.controls[k][DELTA]));
+        }
+        self.horizon_max = Some(worst);
+    }
+
+    fn start_maneuver(&mut self) {
+        self.horizon_max = None;
+    }
+
+    fn schedule_point(&self) -> Option<SchedulePoint> {
+        Some(self.last)
+    }
+}
