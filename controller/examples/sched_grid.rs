@@ -29,7 +29,9 @@ type Case = (State, Vec<[f64; 2]>);
 
 /// Every solve state of `lhs-sched` runs at a few grid points, with its plan.
 fn cases(config: &MpcConfig, params: &Params) -> Vec<Case> {
-    let prepared = Formulation::Scheduled(None).prepare().expect("shipped models");
+    let prepared = Formulation::Scheduled(None)
+        .prepare()
+        .expect("shipped models");
     let plant = Vehicle::new(*params, TireKind::Ntf);
     let mut out = Vec::new();
     for (l, u0) in [(30.0, 22.0), (20.0, 30.0), (15.0, 35.0), (45.0, 15.0)] {
@@ -44,7 +46,11 @@ fn cases(config: &MpcConfig, params: &Params) -> Vec<Case> {
         let mut solver = prepared.build(config, &scenario, params);
         let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
         for p in run.trajectory.iter().step_by(3) {
-            if solver.solve(p.t, &p.state, &p.control, &mut plan).status.has_plan() {
+            if solver
+                .solve(p.t, &p.state, &p.control, &mut plan)
+                .status
+                .has_plan()
+            {
                 out.push((p.state, plan.controls[..plan.len].to_vec()));
             }
         }
@@ -69,7 +75,12 @@ fn outputs(data: &QpData, u: &[[f64; 2]]) -> Vec<[f64; 2]> {
 }
 
 /// The largest `|dy|`, `|dpsi|` between two predictions over all cases.
-fn worst(a: &mut dyn FnMut(&State, &mut QpData), b: &mut dyn FnMut(&State, &mut QpData), cases: &[Case], steps: usize) -> (f64, f64) {
+fn worst(
+    a: &mut dyn FnMut(&State, &mut QpData),
+    b: &mut dyn FnMut(&State, &mut QpData),
+    cases: &[Case],
+    steps: usize,
+) -> (f64, f64) {
     let (mut da, mut db) = (QpData::new(steps), QpData::new(steps));
     let (mut dy, mut dpsi) = (0.0f64, 0.0f64);
     for (xi, u) in cases {
@@ -92,7 +103,12 @@ fn main() {
     let la = params.vehicle.la;
     // Scale: two neighbouring family models.
     let fixed = |cr: f64| {
-        KoopmanPredictor::new("f", standard_model(lhs_name(cr).unwrap()).unwrap(), dt, steps)
+        KoopmanPredictor::new(
+            "f",
+            standard_model(lhs_name(cr).unwrap()).unwrap(),
+            dt,
+            steps,
+        )
     };
     for (lo, hi) in [(40.0, 50.0), (90.0, 100.0)] {
         let (mut a, mut b) = (fixed(lo), fixed(hi));

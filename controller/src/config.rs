@@ -273,7 +273,7 @@ impl Default for ScheduleConfig {
     /// The shipped values (`[schedule]` of `config/kmpc.toml`).
     fn default() -> Self {
         Self {
-            variable: ScheduleVariable::Current,
+            variable: ScheduleVariable::HorizonMax,
             cr_lo: 40.0,
             cr_hi: 100.0,
             alpha_lo: 0.19,
@@ -291,16 +291,27 @@ impl ScheduleConfig {
             ConfigFileError::invalid(origin, key, value, reason)
         };
         let shipped = kmpc_koopman::LHS_CRS;
-        for (key, value) in [("schedule.cr_lo", self.cr_lo), ("schedule.cr_hi", self.cr_hi)] {
+        for (key, value) in [
+            ("schedule.cr_lo", self.cr_lo),
+            ("schedule.cr_hi", self.cr_hi),
+        ] {
             if !shipped.contains(&value) {
                 return Err(bad(key, value, "must be a shipped LHS CR: 40, 50, .., 100"));
             }
         }
         if self.cr_hi <= self.cr_lo {
-            return Err(bad("schedule.cr_hi", self.cr_hi, "must be above schedule.cr_lo"));
+            return Err(bad(
+                "schedule.cr_hi",
+                self.cr_hi,
+                "must be above schedule.cr_lo",
+            ));
         }
         if !(self.alpha_lo.is_finite() && self.alpha_lo >= 0.0) {
-            return Err(bad("schedule.alpha_lo", self.alpha_lo, "must be a finite number >= 0"));
+            return Err(bad(
+                "schedule.alpha_lo",
+                self.alpha_lo,
+                "must be a finite number >= 0",
+            ));
         }
         if !(self.alpha_hi.is_finite() && self.alpha_hi > self.alpha_lo) {
             return Err(bad(

@@ -82,9 +82,9 @@ impl Formulation {
         match self {
             Formulation::Koopman(name) => TrainSpec::standard(name).map_or(100.0, |spec| spec.cr),
             Formulation::Scheduled(_)
-            | Formulation::LocalLinear | Formulation::LocalLinearApplied | Formulation::Nonlinear => {
-                100.0
-            }
+            | Formulation::LocalLinear
+            | Formulation::LocalLinearApplied
+            | Formulation::Nonlinear => 100.0,
         }
     }
 
@@ -199,7 +199,8 @@ impl Prepared {
                 family,
                 offline,
             } => {
-                let predictor = scheduled_predictor(label, *variable, family, offline, config, params);
+                let predictor =
+                    scheduled_predictor(label, *variable, family, offline, config, params);
                 Box::new(LinearMpc::new(predictor, config, scenario, actuator))
             }
             Prepared::LocalLinear | Prepared::LocalLinearApplied => {
@@ -259,7 +260,7 @@ fn scheduled_predictor(
             .expect("the family is checked when prepared and the schedule when validated")
     };
     let cached = offline.get_or_init(fresh);
-    if cached.fits(dt, steps, &schedule, la) {
+    if cached.fits(dt, steps, &schedule, (la, config.ocp.u_min)) {
         cached.clone()
     } else {
         fresh()

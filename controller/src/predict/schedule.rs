@@ -69,7 +69,11 @@ pub fn bracket(grid: &[f64], c: f64) -> (usize, f64) {
         return (last, 0.0);
     }
     // The grid is short (at most 6 x 16 + 1 points): a linear scan is as fast as a bisection.
-    let i = grid.iter().rposition(|g| *g <= c).unwrap_or(0).min(last - 1);
+    let i = grid
+        .iter()
+        .rposition(|g| *g <= c)
+        .unwrap_or(0)
+        .min(last - 1);
     let w = (c - grid[i]) / (grid[i + 1] - grid[i]);
     (i, w)
 }

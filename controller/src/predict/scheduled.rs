@@ -73,7 +73,7 @@ impl ScheduledPredictor {
         steps: usize,
     ) -> Result<Self, String> {
         let crs: Vec<f64> = family.iter().map(|(c, _)| *c).collect();
-        if crs != schedule.family() {
+        if crs.len() < 2 || crs != schedule.family() {
             return Err(format!(
                 "the family has CRs {crs:?}, the schedule needs {:?}",
                 schedule.family()
@@ -81,7 +81,9 @@ impl ScheduledPredictor {
         }
         let basis = family[0].1.basis.clone();
         if let Some((cr, _)) = family.iter().find(|(_, m)| m.basis != basis) {
-            return Err(format!("the CR {cr} % model's basis differs from the family's"));
+            return Err(format!(
+                "the CR {cr} % model's basis differs from the family's"
+            ));
         }
         let grid = schedule.grid();
         let slip = schedule.variable == ScheduleVariable::HorizonMax;
@@ -120,9 +122,19 @@ impl ScheduledPredictor {
         })
     }
 
-    /// True when the maps were computed for this step, horizon, schedule and `la`.
-    pub fn fits(&self, dt: f64, steps: usize, schedule: &ScheduleConfig, la: f64) -> bool {
-        self.dt == dt && self.steps == steps && self.schedule == *schedule && self.la == la
+    /// True when the maps were computed for this step, horizon, schedule, `la` and speed floor.
+    pub fn fits(
+        &self,
+        dt: f64,
+        steps: usize,
+        schedule: &ScheduleConfig,
+        (la, u_floor): (f64, f64),
+    ) -> bool {
+        self.dt == dt
+            && self.steps == steps
+            && self.schedule == *schedule
+            && self.la == la
+            && self.u_floor == u_floor
     }
 
     /// The CRs [%] of the exact maps.
@@ -145,9 +157,10 @@ impl ScheduledPredictor {
     /// Returns the CR actually used. Allocation-free.
     pub fn predict_at(&mut self, c: f64, xi: &State, data: &mut QpData) -> f64 {
         let (mut i, mut w) = bracket(&self.grid, c);
-        if !self.schedule.blend && w >= 0.5 {
-            (i, w) = (i + 1, 0.0);
-        } else if !self.schedule.blend {
+        if !self.schedule.blend {
+            if w >= 0.5 {
+                i += 1;
+            }
             w = 0.0;
         }
         self.basis

@@ -120,3 +120,42 @@ fn the_backend_is_active_set_or_clarabel_and_active_set_settings_are_checked() {
         .unwrap_err()
         .contains("unknown QP backend `x`"));
 }
+
+#[test]
+fn the_schedule_section_is_optional_checked_and_its_defaults_are_the_shipped_ones() {
+    use kmpc_controller::config::{ScheduleConfig, ScheduleVariable};
+    assert_eq!(MpcConfig::default().schedule, ScheduleConfig::default());
+    // A file written before the section existed loads with the defaults.
+    let start = DEFAULT_CONFIG_TOML.find("\n[schedule]").unwrap() + 1;
+    let old = &DEFAULT_CONFIG_TOML[..start];
+    assert_eq!(
+        MpcConfig::from_toml_str(old, "old.toml").unwrap(),
+        MpcConfig::default()
+    );
+    assert_eq!(
+        MpcConfig::default().schedule.variable,
+        ScheduleVariable::HorizonMax
+    );
+    let text = DEFAULT_CONFIG_TOML.replace("variable = \"horizon-max\"", "variable = \"current\"");
+    let c = MpcConfig::from_toml_str(&text, "test").unwrap();
+    assert_eq!(c.schedule.variable, ScheduleVariable::Current);
+    for (edit, key) in [
+        (("cr_lo = 40.0 ", "cr_lo = 45.0 "), "key `schedule.cr_lo`"),
+        (("cr_hi = 100.0 ", "cr_hi = 40.0 "), "key `schedule.cr_hi`"),
+        (
+            ("alpha_hi = 0.37 ", "alpha_hi = 0.1 "),
+            "key `schedule.alpha_hi`",
+        ),
+        (
+            ("alpha_lo = 0.19 ", "alpha_lo = -1.0 "),
+            "key `schedule.alpha_lo`",
+        ),
+        (
+            ("subdivisions = 2 ", "subdivisions = 0 "),
+            "key `schedule.subdivisions`",
+        ),
+    ] {
+        let message = refused(edit);
+        assert!(message.contains(key), "{edit:?}: {message}");
+    }
+}

@@ -5,13 +5,13 @@
 use kmpc_alloc_count::count_allocations;
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
+use kmpc_controller::config::ScheduleVariable;
 use kmpc_controller::mpc::{Controller, LinearMpc};
 use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::local::LocalLinearModel;
-use kmpc_controller::predict::PredictionModel;
-use kmpc_controller::config::ScheduleVariable;
 use kmpc_controller::predict::scheduled::ScheduledPredictor;
+use kmpc_controller::predict::PredictionModel;
 use kmpc_koopman::{lhs_name, standard_model};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
@@ -125,7 +125,10 @@ fn scheduled_kmpc_solve_allocates_nothing() {
         let mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
         let (whole, solves) = check(mpc, &scenario);
         println!("scheduled KMPC ({variable:?}): {whole} allocations in {solves} whole solves");
-        assert_eq!(whole, 0, "{variable:?}: {whole} allocations in {solves} solves");
+        assert_eq!(
+            whole, 0,
+            "{variable:?}: {whole} allocations in {solves} solves"
+        );
     }
 }
 

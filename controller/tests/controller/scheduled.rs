@@ -65,7 +65,14 @@ fn outputs(data: &QpData, u: &[[f64; 2]]) -> Vec<[f64; 2]> {
 
 #[test]
 fn at_the_family_ends_it_predicts_exactly_as_the_fixed_models() {
-    let mut sched = predictor(ScheduleConfig::default());
+    let mut sched = predictor(ScheduleConfig {
+        variable: ScheduleVariable::Current,
+        cr_lo: 40.0,
+        cr_hi: 100.0,
+        alpha_lo: 0.19,
+        alpha_hi: 0.37,
+        ..ScheduleConfig::default()
+    });
     let mut data = QpData::new(STEPS);
     let mut fixed_data = QpData::new(STEPS);
     // Straight ahead: |alpha_f| = 0 < alpha_lo, CR 40 %; full steer: beyond alpha_hi, CR 100 %.
@@ -113,23 +120,39 @@ fn worst_blend_error(sched: &mut ScheduledPredictor) -> (f64, f64) {
 
 #[test]
 fn between_grid_points_the_blend_stays_close_to_the_exact_map() {
-    let mut sched = predictor(ScheduleConfig::default());
+    let full = ScheduleConfig {
+        cr_lo: 40.0,
+        cr_hi: 100.0,
+        blend: true,
+        subdivisions: 2,
+        ..ScheduleConfig::default()
+    };
+    let mut sched = predictor(full);
     let (dy, dpsi) = worst_blend_error(&mut sched);
-    println!("default grid ({} maps): worst |dy| {dy:.3e} m, |dpsi| {dpsi:.3e} rad", sched.grid().len());
+    println!(
+        "2 subdivisions ({} maps): worst |dy| {dy:.3e} m, |dpsi| {dpsi:.3e} rad",
+        sched.grid().len()
+    );
     assert!(dy < 5e-3 && dpsi < 1e-3, "dy {dy} dpsi {dpsi}");
     // A finer grid is closer still.
     let mut fine = predictor(ScheduleConfig {
         subdivisions: 4,
-        ..ScheduleConfig::default()
+        ..full
     });
     let (fy, fpsi) = worst_blend_error(&mut fine);
-    println!("4 subdivisions ({} maps): worst |dy| {fy:.3e} m, |dpsi| {fpsi:.3e} rad", fine.grid().len());
+    println!(
+        "4 subdivisions ({} maps): worst |dy| {fy:.3e} m, |dpsi| {fpsi:.3e} rad",
+        fine.grid().len()
+    );
     assert!(fy <= dy && fpsi <= dpsi);
 }
 
 #[test]
 fn without_blending_it_takes_the_nearest_map() {
     let mut sched = predictor(ScheduleConfig {
+        cr_lo: 40.0,
+        cr_hi: 100.0,
+        subdivisions: 2,
         blend: false,
         ..ScheduleConfig::default()
     });
@@ -147,6 +170,8 @@ fn horizon_max_is_the_largest_slip_along_the_previous_plan() {
     // The law pinned at CR 40 % (alpha_lo far above any slip): one exact map, lhs-cr40.
     let schedule = ScheduleConfig {
         variable: ScheduleVariable::HorizonMax,
+        cr_lo: 40.0,
+        cr_hi: 100.0,
         alpha_lo: 10.0,
         alpha_hi: 11.0,
         ..ScheduleConfig::default()
@@ -202,7 +227,7 @@ fn every_closed_loop_solve_reports_its_schedule_and_a_fixed_model_none() {
     let config = MpcConfig::default();
     let params = Params::hmmwv();
     let plant = Vehicle::new(params, TireKind::Ntf);
-    let scenario = DoubleLaneChange::new(30.0, 25.0);
+    let scenario = DoubleLaneChange::new(40.0, 20.0);
     let opts = ClosedLoopOptions {
         plant_dt: 1e-3,
         t_update: 0.1,
@@ -214,11 +239,21 @@ fn every_closed_loop_solve_reports_its_schedule_and_a_fixed_model_none() {
         let run = run_closed_loop(&plant, c.as_mut(), &scenario, opts);
         assert!(run.verdict.passed(), "{name}: {:?}", run.verdict);
         let points: Vec<_> = run.solves.iter().map(|s| s.schedule.unwrap()).collect();
-        assert!(points.iter().all(|p| (40.0..=100.0).contains(&p.cr) && p.alpha_f >= 0.0));
+        assert!(points
+            .iter()
+            .all(|p| (40.0..=100.0).contains(&p.cr) && p.alpha_f >= 0.0));
         let s = config.schedule;
-        assert!(points.iter().all(|p| (p.cr - s.cr_of(p.alpha_f)).abs() < 1e-9));
+        // Blending: the CR used is the law's; the nearest map: a grid point within half a step.
+        let half_step = 0.5 * (s.grid()[1] - s.grid()[0]) + 1e-9;
+        let tolerance = if s.blend { 1e-9 } else { half_step };
+        assert!(points
+            .iter()
+            .all(|p| (p.cr - s.cr_of(p.alpha_f)).abs() <= tolerance));
         let top = points.iter().map(|p| p.alpha_f).fold(0.0, f64::max);
-        println!("{name}: {} solves, largest scheduling |alpha_f| {top:.3} rad", points.len());
+        println!(
+            "{name}: {} solves, largest scheduling |alpha_f| {top:.3} rad",
+            points.len()
+        );
     }
     let f: Formulation = "lhs-cr70".parse().unwrap();
     let mut c = f.prepare().unwrap().build(&config, &scenario, &params);

@@ -239,7 +239,10 @@ mod tests {
         std::fs::write(&path, old).unwrap();
         let rows: Vec<CycleRecord> = crate::run_dir::read_csv(&path).unwrap();
         assert_eq!(rows.len(), 1);
-        assert_eq!((rows[0].cycle, rows[0].sched_alpha_f, rows[0].sched_cr), (3, None, None));
+        assert_eq!(
+            (rows[0].cycle, rows[0].sched_alpha_f, rows[0].sched_cr),
+            (3, None, None)
+        );
     }
 
     #[test]

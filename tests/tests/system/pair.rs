@@ -201,11 +201,18 @@ fn lockstep_pair_logs_the_schedule_of_each_cycle() {
         let scenario = format!("{l}:{u0}");
         let id = run_id(&format!("lockstep-{method}"));
         let common = ["--scenario", &scenario, "--wake", "event"];
-        let plant: Vec<&str> = common.iter().copied().chain(["--clock", "lockstep"]).collect();
+        let plant: Vec<&str> = common
+            .iter()
+            .copied()
+            .chain(["--clock", "lockstep"])
+            .collect();
         let controller: Vec<&str> = common.iter().copied().chain(["--method", method]).collect();
         run_pair(&id, dir.path(), &plant, &controller);
         let reference = harness(method, l, u0);
-        assert_same_trajectory(&read_trajectory(&dir.path().join("trajectory.csv")), &reference);
+        assert_same_trajectory(
+            &read_trajectory(&dir.path().join("trajectory.csv")),
+            &reference,
+        );
         let cycles: Vec<CycleRecord> =
             kmpc_link::run_dir::read_csv(&dir.path().join(cycles_file_name(0))).unwrap();
         assert_eq!(cycles.len(), reference.solves.len(), "{method}");
@@ -214,6 +221,13 @@ fn lockstep_pair_logs_the_schedule_of_each_cycle() {
             assert_eq!(c.sched_cr, s.schedule.map(|p| p.cr), "{method}");
         }
         let scheduled = cycles.iter().filter(|c| c.sched_cr.is_some()).count();
-        assert_eq!(scheduled, if method == "lhs-sched" { cycles.len() } else { 0 });
+        assert_eq!(
+            scheduled,
+            if method == "lhs-sched" {
+                cycles.len()
+            } else {
+                0
+            }
+        );
     }
 }

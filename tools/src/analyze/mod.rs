@@ -238,7 +238,15 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let schedule = kmpc_controller::config::MpcConfig::default().schedule;
     curves.push((
         sched::CURVE.into(),
-        sched::scheduled(&models, &test, &abs_alpha, &ranges, &schedule, bins, args.bin_width),
+        sched::scheduled(
+            &models,
+            &test,
+            &abs_alpha,
+            &ranges,
+            &schedule,
+            bins,
+            args.bin_width,
+        ),
     ));
     write_nrmse(&curves, min_count, &out("nrmse.csv"))?;
     let report = write_minima(
@@ -501,7 +509,8 @@ fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Resu
         &dir.join("fig2d_nrmse_lhs.svg"),
         &axes("Fig. 2D: NRMSE vs |alpha_f|, LHS and eq. (29)"),
         &series(&|n| {
-            ["lhs-cr40", "lhs-cr70", "lhs-cr100"].contains(&n) || n == "lhs-interpolated"
+            ["lhs-cr40", "lhs-cr70", "lhs-cr100"].contains(&n)
+                || n == "lhs-interpolated"
                 || n == "lhs-intersection"
         }),
     )?;

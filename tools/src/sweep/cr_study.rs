@@ -57,7 +57,11 @@ pub fn summarise(summary: &[SummaryEntry]) -> Vec<CrStudyRow> {
     if crs.len() < 2 {
         return Vec::new();
     }
-    rows.sort_by(|a, b| a.t_update.total_cmp(&b.t_update).then(a.cr.total_cmp(&b.cr)));
+    rows.sort_by(|a, b| {
+        a.t_update
+            .total_cmp(&b.t_update)
+            .then(a.cr.total_cmp(&b.cr))
+    });
     for t in t_updates(&rows) {
         let most = rows
             .iter()
@@ -118,10 +122,8 @@ pub fn best_lines(rows: &[CrStudyRow]) -> Vec<String> {
     t_updates(rows)
         .into_iter()
         .map(|t| {
-            let best: Vec<&CrStudyRow> = rows
-                .iter()
-                .filter(|r| r.t_update == t && r.best)
-                .collect();
+            let best: Vec<&CrStudyRow> =
+                rows.iter().filter(|r| r.t_update == t && r.best).collect();
             let crs: Vec<String> = best.iter().map(|r| format!("{}", r.cr)).collect();
             format!(
                 "T_update {t} s: best CR {} % ({}/{})",
