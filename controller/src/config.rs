@@ -278,7 +278,7 @@ impl Default for ScheduleConfig {
             cr_hi: 100.0,
             alpha_lo: 0.19,
             alpha_hi: 0.37,
-            subdivisions: 2,
+            subdivisions: 8,
             blend: true,
         }
     }

@@ -12,7 +12,10 @@ run() { local name=$1; shift; stamp "start $name"; nice "$@" > $R/$name.log 2>&1
 SCHED=lhs-sched,lhs-sched-now,lhs-sched-max
 LHS=lhs-cr40,lhs-cr50,lhs-cr60,lhs-cr70,lhs-cr80,lhs-cr90,lhs-cr100
 # Solve times: lhs-sched against lhs-cr100 in one bench run, pinned to core 1.
-run bench taskset -c 1 $K bench --backends active-set --methods lhs-cr100,lhs-sched,lhs-sched-max --repeats 5 --core 1 --out $R/bench
+# (one run; the pair alternated 8 times after a warm-up method, since this VM's speed drifts by
+# 10-30 % between consecutive blocks of a bench run: compare each pair's medians)
+M=lhs-cr70; for i in 1 2 3 4 5 6 7 8; do M=$M,lhs-cr100,lhs-sched; done
+run bench taskset -c 1 $K bench --backends active-set --methods $M --repeats 3 --core 0 --out $R/bench
 # The CR x T_update study and the scheduled variants, frontier 8 x 6.
 run frontier-8x6 $K sweep --methods $SCHED,$LHS --grid frontier --resolution 8x6 --t-update 0.1,0.2,0.3,0.4,0.5 --out $R/frontier-8x6
 run frontier-8x6-nl $K sweep --methods nl --grid frontier --resolution 8x6 --t-update 0.1,0.2 --out $R/frontier-8x6-nl
