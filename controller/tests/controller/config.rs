@@ -151,7 +151,7 @@ fn the_schedule_section_is_optional_checked_and_its_defaults_are_the_shipped_one
             "key `schedule.alpha_lo`",
         ),
         (
-            ("subdivisions = 2 ", "subdivisions = 0 "),
+            ("subdivisions = 8 ", "subdivisions = 0 "),
             "key `schedule.subdivisions`",
         ),
     ] {
