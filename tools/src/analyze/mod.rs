@@ -10,9 +10,7 @@ use crate::output::write_atomically;
 use crate::plot::{line_plot, Axes, Series};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_koopman::validate::{
-    alpha_of_minimum, binned_nrmse, model_rates, nrmse, predict_lbk, rate_ranges, Binned,
-};
+use kmpc_koopman::validate::{alpha_of_minimum, binned_nrmse, predict_lbk, rate_ranges, Binned};
 use kmpc_koopman::{
     data, file, standard_model, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES,
 };
@@ -378,13 +376,9 @@ fn interpolated(
 ) -> Binned {
     let get = |name: &str| &models.iter().find(|(n, _)| n == name).expect("standard").1;
     let (lo, hi) = (get("lhs-cr40"), get("lhs-cr100"));
-    let mut out = Binned::new(bins, width);
-    for (s, &a) in test.iter().zip(abs_alpha) {
-        let w = ((a - a_lo) / (a_hi - a_lo)).clamp(0.0, 1.0);
-        let rates = model_rates(lo, &s.xi, &s.u) * (1.0 - w) + model_rates(hi, &s.xi, &s.u) * w;
-        out.add(a, nrmse(s, &rates, ranges));
-    }
-    out
+    sched::blended_nrmse(test, abs_alpha, ranges, bins, width, |a| {
+        (lo, hi, ((a - a_lo) / (a_hi - a_lo)).clamp(0.0, 1.0))
+    })
 }
 
 /// nrmse.csv: per |alpha_f| bin the test-point count and each model's mean NRMSE (28).

@@ -37,12 +37,33 @@ pub fn scheduled(
                 .1
         })
         .collect();
+    blended_nrmse(test, abs_alpha, ranges, bins, width, |a| {
+        let (i, w) = bracket(&crs, schedule.cr_of(a));
+        (
+            family[i],
+            family.get(i + 1).copied().unwrap_or(family[i]),
+            w,
+        )
+    })
+}
+
+/// The binned NRMSE over `test` of the model that `pick` gives for each point's |alpha_f|:
+/// `(K_a, K_b, w)` stands for `(1 - w) K_a + w K_b`. The rates are linear in K, so that model's
+/// rates are the blend of the two models' rates (the second is not evaluated when `w` is 0).
+pub fn blended_nrmse<'m>(
+    test: &[Snapshot],
+    abs_alpha: &[f64],
+    ranges: &[f64; 6],
+    bins: usize,
+    width: f64,
+    pick: impl Fn(f64) -> (&'m KoopmanModel, &'m KoopmanModel, f64),
+) -> Binned {
     let mut out = Binned::new(bins, width);
     for (s, &a) in test.iter().zip(abs_alpha) {
-        let (i, w) = bracket(&crs, schedule.cr_of(a));
-        let mut rates = model_rates(family[i], &s.xi, &s.u);
+        let (lo, hi, w) = pick(a);
+        let mut rates = model_rates(lo, &s.xi, &s.u);
         if w > 0.0 {
-            rates = rates * (1.0 - w) + model_rates(family[i + 1], &s.xi, &s.u) * w;
+            rates = rates * (1.0 - w) + model_rates(hi, &s.xi, &s.u) * w;
         }
         out.add(a, nrmse(s, &rates, ranges));
     }

@@ -6,6 +6,7 @@
 use super::report::SummaryEntry;
 use crate::plot::{line_plot, Axes, Series};
 use anyhow::Result;
+use kmpc_koopman::{lhs_name, LHS_CRS};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -29,9 +30,9 @@ pub struct CrStudyRow {
     pub best: bool,
 }
 
-/// The CR of a fixed LHS model's name (`lhs-cr70` -> 70).
+/// The CR of a shipped LHS model's name (`lhs-cr70` -> 70), by the models' own naming.
 fn lhs_cr(method: &str) -> Option<f64> {
-    method.strip_prefix("lhs-cr")?.parse().ok()
+    LHS_CRS.into_iter().find(|&cr| lhs_name(cr) == Some(method))
 }
 
 /// The study's rows from the sweep summary, sorted by T_update and CR; empty unless the sweep ran
