@@ -4,6 +4,7 @@
 //! ([`run_closed_loop_with_budget`]) each plan takes effect only after its measured solve time.
 
 use crate::mpc::{Controller, SolveReport, SolveStatus};
+use kmpc_vehicle::mismatch::PlantMismatch;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
 use kmpc_vehicle::stepper::ManeuverStepper;
@@ -74,7 +75,8 @@ pub fn run_closed_loop(
     scenario: &DoubleLaneChange,
     opts: ClosedLoopOptions,
 ) -> ClosedLoopResult {
-    run(plant, controller, scenario, opts, None)
+    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
+    run(maneuver, controller, opts, None)
 }
 
 /// Runs `scenario` under a real-time budget per solve: the controller is told the budget
@@ -90,8 +92,41 @@ pub fn run_closed_loop_with_budget(
     opts: ClosedLoopOptions,
     budget: Duration,
 ) -> ClosedLoopResult {
-    controller.set_budget(Some(budget));
-    let result = run(plant, controller, scenario, opts, Some(budget));
+    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
+    run_with_budget(maneuver, controller, opts, Some(budget))
+}
+
+/// Runs `scenario` on a plant that differs from `plant` by `mismatch` (issue #19: friction,
+/// mass, CG, actuators, measurement noise seeded by `noise_seed`;
+/// [`ManeuverStepper::with_mismatch`]), with the controller built for the nominal vehicle;
+/// under `budget` as [`run_closed_loop_with_budget`] does, else as [`run_closed_loop`]. Fails
+/// on a mismatch the plant cannot take.
+pub fn run_closed_loop_perturbed(
+    plant: &Vehicle,
+    controller: &mut dyn Controller,
+    scenario: &DoubleLaneChange,
+    opts: ClosedLoopOptions,
+    mismatch: &PlantMismatch,
+    noise_seed: u64,
+    budget: Option<Duration>,
+) -> Result<ClosedLoopResult, String> {
+    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update)
+        .with_mismatch(mismatch, noise_seed)?;
+    Ok(run_with_budget(maneuver, controller, opts, budget))
+}
+
+/// [`run`] with the controller told the budget for the run's length.
+fn run_with_budget(
+    maneuver: ManeuverStepper,
+    controller: &mut dyn Controller,
+    opts: ClosedLoopOptions,
+    budget: Option<Duration>,
+) -> ClosedLoopResult {
+    if budget.is_none() {
+        return run(maneuver, controller, opts, None);
+    }
+    controller.set_budget(budget);
+    let result = run(maneuver, controller, opts, budget);
     controller.set_budget(None);
     result
 }
@@ -99,13 +134,11 @@ pub fn run_closed_loop_with_budget(
 /// The harness: `budget` `None` applies plans at once (no time accounting). The maneuver's step
 /// order is the shared [`ManeuverStepper`]'s; this adds the solves and their timing.
 fn run(
-    plant: &Vehicle,
+    mut maneuver: ManeuverStepper,
     controller: &mut dyn Controller,
-    scenario: &DoubleLaneChange,
     opts: ClosedLoopOptions,
     budget: Option<Duration>,
 ) -> ClosedLoopResult {
-    let mut maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
     let record_every = opts.record_every.max(1);
     let mut result = ClosedLoopResult {
         verdict: Verdict::Pass { t: 0.0 },
@@ -127,7 +160,7 @@ fn run(
             result.trajectory.push(TrajectoryPoint {
                 t: maneuver.t(),
                 state: *maneuver.state(),
-                control: *maneuver.control(),
+                control: *maneuver.applied_control(),
             });
         }
         if let Some(verdict) = verdict.or_else(|| maneuver.advance()) {
@@ -163,9 +196,10 @@ impl Solver<'_> {
         }
         let t = maneuver.t();
         let mut candidate = *maneuver.plan();
+        let measured = maneuver.measured_state();
         let report = self
             .controller
-            .solve(t, maneuver.state(), maneuver.control(), &mut candidate);
+            .solve(t, &measured, maneuver.control(), &mut candidate);
         let delay_steps = match self.budget {
             None => 0,
             Some(_) => (report.solve_time / self.plant_dt).ceil() as usize,

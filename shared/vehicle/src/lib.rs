@@ -3,11 +3,14 @@
 //! Data path: [`params`] (the HMMWV parameter set) -> [`tire`] (eq. (8)) -> [`vehicle`]
 //! (eqs. (3)-(7)) -> [`integrate`] (RK4) -> [`scenario`] (Table III and the success check) ->
 //! [`stepper`] (one maneuver at the plant step, shared by the in-process harness and the plant
-//! process); [`plan`] is what a controller hands the plant (a zero-order hold of future controls).
+//! process); [`plan`] is what a controller hands the plant (a zero-order hold of future controls);
+//! [`mismatch`] makes the plant differ from the nominal vehicle (friction, mass, CG, actuators,
+//! measurement noise).
 #![warn(missing_docs)]
 
 pub mod config_file;
 pub mod integrate;
+pub mod mismatch;
 pub mod params;
 pub mod plan;
 pub mod scenario;

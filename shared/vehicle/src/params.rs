@@ -53,6 +53,16 @@ pub struct PacejkaParams {
     pub phy2: f64,
     pub pvy1: f64,
     pub pvy2: f64,
+    /// Friction scale lambda_muy of PAC2002 on the peak factor D and the vertical shift S_V (1:
+    /// the dry road of the fit, 0.5: a wet one). The cornering stiffness does not change with it.
+    /// Optional in the TOML file (default 1).
+    #[serde(default = "unit_scale")]
+    pub lmuy: f64,
+}
+
+/// The default of a scale factor: 1.
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// Cornering stiffnesses of the linear tire force model (ref. [11]).
@@ -187,6 +197,7 @@ impl Params {
             ("phy2", p.phy2),
             ("pvy1", p.pvy1),
             ("pvy2", p.pvy2),
+            ("lmuy", p.lmuy),
         ];
         all.extend(pac.iter().map(|(k, x)| (format!("pacejka.{k}"), *x)));
         for (i, c) in a.ax_max_coeffs.iter().enumerate() {
@@ -211,6 +222,7 @@ impl Params {
             ("pacejka.fz0", p.fz0),
             ("pacejka.pcy1", p.pcy1),
             ("pacejka.pdy1", p.pdy1),
+            ("pacejka.lmuy", p.lmuy),
             ("actuator.delta_max", a.delta_max),
         ];
         for (key, x) in positive {

@@ -20,6 +20,7 @@
 //! replaces it). Allocation-free.
 
 use crate::integrate::rk4_step;
+use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
@@ -71,6 +72,9 @@ pub struct ManeuverStepper {
     xi: State,
     u: Control,
     plan: Plan,
+    actuators: Actuators,
+    applied: Control,
+    noise: MeasurementNoise,
 }
 
 impl ManeuverStepper {
@@ -95,7 +99,26 @@ impl ManeuverStepper {
             xi: scenario.initial_state(),
             u: Control::zeros(),
             plan: Self::initial_plan(t_update),
+            actuators: Actuators::new(&PlantMismatch::nominal(), plant_dt).expect("no delay fits"),
+            applied: Control::zeros(),
+            noise: MeasurementNoise::new(&PlantMismatch::nominal(), 0),
         }
+    }
+
+    /// The same maneuver on a perturbed plant (issue #19): the vehicle's parameters changed by
+    /// `mismatch` ([`PlantMismatch::plant_params`]), the plan's controls through its
+    /// [`Actuators`], and the state a controller is given ([`ManeuverStepper::measured_state`])
+    /// with its measurement noise, seeded by `noise_seed`. Fails on a mismatch the plant cannot
+    /// take (the reason says which).
+    pub fn with_mismatch(
+        mut self,
+        mismatch: &PlantMismatch,
+        noise_seed: u64,
+    ) -> Result<Self, String> {
+        self.vehicle.params = mismatch.plant_params(&self.vehicle.params)?;
+        self.actuators = Actuators::new(mismatch, self.plant_dt)?;
+        self.noise = MeasurementNoise::new(mismatch, noise_seed);
+        Ok(self)
     }
 
     /// The plan in force before the first answer: zero controls from t = 0, one control period
@@ -154,9 +177,22 @@ impl ManeuverStepper {
         &self.xi
     }
 
-    /// The control in force (set by the last [`ManeuverStepper::apply`]; zero at the start).
+    /// The current state as a controller measures it: with a fresh draw of the measurement
+    /// noise (exact without a mismatch). Call it once per update step.
+    pub fn measured_state(&mut self) -> State {
+        self.noise.measure(&self.xi)
+    }
+
+    /// The control in force as commanded (set by the last [`ManeuverStepper::apply`]; zero at
+    /// the start).
     pub fn control(&self) -> &Control {
         &self.u
+    }
+
+    /// The control the tires got over the current step: the commanded one through the
+    /// actuators (equal to [`ManeuverStepper::control`] without a mismatch).
+    pub fn applied_control(&self) -> &Control {
+        &self.applied
     }
 
     /// The plan in force.
@@ -184,13 +220,14 @@ impl ManeuverStepper {
     /// current state, as [`ManeuverStepper::apply`] does.
     pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
         self.u = u;
+        self.applied = self.actuators.apply(&u);
         self.checker.observe(self.t(), &self.xi)
     }
 
     /// Integrates one plant step with the control in force. Returns the time-limit verdict when
     /// the last step was integrated without a decision (the maneuver is then over).
     pub fn advance(&mut self) -> Option<Verdict> {
-        self.xi = rk4_step(&self.vehicle, &self.xi, &self.u, self.plant_dt);
+        self.xi = rk4_step(&self.vehicle, &self.xi, &self.applied, self.plant_dt);
         self.step += 1;
         if self.step > self.max_steps {
             let t = self.step as f64 * self.plant_dt;

@@ -57,18 +57,19 @@ pub enum Axle {
     Rear,
 }
 
-/// Pacejka lateral force of eq. (8) for slip angle `alpha` [rad] at axle load `fz` [N].
+/// Pacejka lateral force of eq. (8) for slip angle `alpha` [rad] at axle load `fz` [N], with
+/// the friction scale `lmuy` on D and S_V (B = K / (C D), so the cornering stiffness K stays).
 ///
 /// With the PAC2002 HMMWV coefficients the cornering stiffness is negative, so a positive slip
 /// angle gives a negative force.
 pub fn pacejka_fy<T: Real>(p: &PacejkaParams, alpha: T, fz: T) -> T {
     let dfz = (fz - p.fz0) / p.fz0;
     let c = p.pcy1;
-    let d = (dfz * p.pdy2 + p.pdy1) * fz;
+    let d = (dfz * p.pdy2 + p.pdy1) * fz * p.lmuy;
     let k = ((fz / (p.pky2 * p.fz0)).atan() * 2.0).sin() * (p.fz0 * p.pky1);
     let b = k / (d * c);
     let s_h = dfz * p.phy2 + p.phy1;
-    let s_v = fz * (dfz * p.pvy2 + p.pvy1);
+    let s_v = fz * (dfz * p.pvy2 + p.pvy1) * p.lmuy;
     let x = alpha + s_h;
     let sign_x = if x.re() >= 0.0 { 1.0 } else { -1.0 };
     let e = (dfz * p.pey2 + p.pey1) * (1.0 - p.pey3 * sign_x);
