@@ -44,9 +44,18 @@ pub fn control_from_unit(vehicle: &Vehicle, cr: f64, u: f64, w_ax: f64, w_delta:
 /// A Latin hypercube of `n` points in [0, 1]^D: in every dimension each stratum
 /// [i/n, (i+1)/n) holds exactly one point (uniform inside its stratum).
 pub fn latin_hypercube<const D: usize>(n: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; D]> {
-    let mut points = vec![[0.0; D]; n];
+    latin_hypercube_rows(n, D, rng)
+        .into_iter()
+        .map(|row| std::array::from_fn(|d| row[d]))
+        .collect()
+}
+
+/// [`latin_hypercube`] with the dimension `dims` known only at run time (the same points for
+/// the same generator state): `n` rows of `dims` coordinates.
+pub fn latin_hypercube_rows(n: usize, dims: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
+    let mut points = vec![vec![0.0; dims]; n];
     let mut strata: Vec<usize> = (0..n).collect();
-    for d in 0..D {
+    for d in 0..dims {
         strata.shuffle(rng);
         for (p, &s) in points.iter_mut().zip(&strata) {
             let upper = (s as f64 + 1.0) / n as f64 * (1.0 - f64::EPSILON);

@@ -12,6 +12,7 @@ use crate::run::GridSummary;
 use crate::soak::summary::{SoakSummary, SOAK_REPORT_FILE};
 use crate::sweep::budget::{self, BudgetEntry};
 use crate::sweep::report::{SolveTimeRow, SummaryEntry};
+use crate::sweep::robustness::RobustnessBin;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use kmpc_controller::config::MpcConfig;
@@ -99,6 +100,7 @@ fn rebuild_sweep(dir: &Path) -> Result<PathBuf> {
     let summary: Vec<SummaryEntry> = read_if_there(dir, "summary.json", read_json_file)?;
     let solve_times: Vec<SolveTimeRow> = read_if_there(dir, "solve-times.csv", read_csv)?;
     let study: Vec<BudgetEntry> = read_if_there(dir, "budget-study.csv", read_csv)?;
+    let robustness: Vec<RobustnessBin> = read_if_there(dir, "robustness.csv", read_csv)?;
     let mut maps = Vec::new();
     for name in svg_files(dir, "map-")? {
         let caption = name.trim_end_matches(".svg").to_string();
@@ -119,11 +121,19 @@ fn rebuild_sweep(dir: &Path) -> Result<PathBuf> {
             svg,
         ));
     }
+    for name in svg_files(dir, "robustness-")? {
+        let knob = name
+            .trim_start_matches("robustness-")
+            .trim_end_matches(".svg");
+        let caption = format!("Success against {knob} under plant mismatch");
+        figures.push(inlined(dir, &name, &caption)?);
+    }
     let tables = SweepTables {
         description: format!("Rebuilt from the files of {}.", dir.display()),
         summary: &summary,
         solve_times: &solve_times,
         budget: &study,
+        robustness: &robustness,
     };
     sweep_report(dir, &tables, &maps, &figures)
 }

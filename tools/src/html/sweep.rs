@@ -5,6 +5,7 @@
 use super::{fixed, Figure, Page};
 use crate::sweep::budget::BudgetEntry;
 use crate::sweep::report::{SolveTimeRow, SummaryEntry};
+use crate::sweep::robustness::RobustnessBin;
 use anyhow::Result;
 use std::path::{Path, PathBuf};
 
@@ -19,6 +20,8 @@ pub struct SweepTables<'a> {
     pub solve_times: &'a [SolveTimeRow],
     /// The budget study.
     pub budget: &'a [BudgetEntry],
+    /// The robustness study (with `--perturb`).
+    pub robustness: &'a [RobustnessBin],
 }
 
 /// Writes `dir/report.html` for a sweep: `tables`, the success maps `maps`, the other plots
@@ -37,7 +40,8 @@ pub fn sweep_report(
     if !maps.is_empty() {
         page.heading(2, "Success maps");
         page.paragraph(
-            "Green: the maneuver passed; red: it failed. One map per method and T_update.",
+            "Green: the maneuver passed; red: it failed (under plant mismatch, the shade between \
+             them is the share of the plant draws that passed). One map per method and T_update.",
         );
         for map in maps {
             page.figure(map);
@@ -52,6 +56,9 @@ pub fn sweep_report(
     }
     if !tables.budget.is_empty() {
         budget_table(&mut page, tables.budget);
+    }
+    if !tables.robustness.is_empty() {
+        robustness_table(&mut page, tables.robustness);
     }
     page.write(dir)
 }
@@ -170,6 +177,43 @@ fn budget_table(page: &mut Page, study: &[BudgetEntry]) {
             "passed",
             "missed",
             "missed solves",
+        ],
+        &rows,
+    );
+}
+
+/// The robustness study: success and failure kinds per bin of each perturbed knob.
+fn robustness_table(page: &mut Page, bins: &[RobustnessBin]) {
+    page.heading(2, "Robustness under plant mismatch");
+    page.paragraph(
+        "The controllers keep the nominal vehicle; the plant is perturbed per run. Each row is one \
+         bin of one knob's range: the runs whose value fell in it, over every scenario point and \
+         the other knobs' draws.",
+    );
+    let rows: Vec<Vec<String>> = bins
+        .iter()
+        .map(|b| {
+            vec![
+                b.knob.clone(),
+                format!("{:.3} .. {:.3}", b.lo, b.hi),
+                b.label.clone(),
+                format!("{:.2}", b.t_update),
+                format!("{:.1}%", b.success_rate),
+                format!("{}/{}", b.passes, b.runs),
+                b.failures.clone(),
+            ]
+        })
+        .collect();
+    page.table(
+        "Success per bin of each perturbed knob",
+        &[
+            "knob",
+            "bin",
+            "method",
+            "T_update [s]",
+            "success",
+            "passed",
+            "failures",
         ],
         &rows,
     );

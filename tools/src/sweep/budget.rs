@@ -63,7 +63,7 @@ pub fn summarise(
                     .iter()
                     .filter(|r| &r.method == m && r.t_update == t && r.budget_ms == b)
                     .collect();
-                let passes = sel.iter().filter(|r| r.verdict.passed()).count();
+                let passes = sel.iter().filter(|r| r.outcome.passed).count();
                 let solves: usize = sel.iter().map(|r| r.solve_times.len()).sum();
                 let misses: usize = sel.iter().map(|r| r.deadline_misses).sum();
                 out.push(BudgetEntry {

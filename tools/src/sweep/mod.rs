@@ -1,34 +1,50 @@
 //! `kmpc sweep`: closed-loop runs of MPC formulations over the scenario grid of Table III (or
 //! the frontier grid), on both cores, with success maps (Fig. 3, Fig. 4), the success rate across
 //! T_update (Fig. 3D), a solve-time table (Table IV) and, for two or more fixed LHS models, the
-//! CR x T_update study ([`cr_study`]).
+//! CR x T_update study ([`cr_study`]); under plant mismatch ([`perturb`]) the robustness study
+//! ([`robustness`]); sharded, resumable and merged ([`shard`]) for clusters.
+//!
+//! Data path: the run list ([`job_list`]: formulation x T_update x budget x scenario point x
+//! plant draw) -> closed-loop runs on the worker threads -> rows appended to `runs.csv`
+//! ([`runs`]) -> the outputs of the finished sweep ([`outputs`]).
 
 pub mod budget;
 pub mod cr_study;
+pub mod outputs;
+pub mod perturb;
 pub mod plots;
 pub mod report;
+pub mod robustness;
+pub mod runs;
+pub mod shard;
 
-use self::budget::BudgetEntry;
+pub use self::runs::RunRow;
+
+use self::outputs::Layout;
+use self::perturb::{Design, PerturbSpec};
+use self::runs::{Outcome, RunLog};
+use self::shard::{fnv1a, Manifest, MergeArgs, Shard, SweepSettings};
 use crate::formulation_args::FormulationArgs;
-use crate::html::{self, Figure};
 use crate::output::write_atomically;
-use anyhow::{bail, Context, Result};
-use clap::Args;
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use kmpc_controller::closed_loop::{
-    run_closed_loop, run_closed_loop_with_budget, ClosedLoopOptions,
-};
+use kmpc_controller::closed_loop::{run_closed_loop_perturbed, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
-use kmpc_controller::methods::{Formulation, Prepared};
+use kmpc_controller::methods::Prepared;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
 use kmpc_vehicle::params::Params;
-use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, Verdict};
+use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind};
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::Vehicle;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
+
+/// Draws per scenario point when `--perturb` is given without `--draws`.
+pub const DEFAULT_DRAWS: usize = 10;
 
 /// Options of `kmpc sweep`.
 #[derive(Debug, Args)]
@@ -61,6 +77,45 @@ pub struct SweepArgs {
     /// Worker threads (one per core by default), each pinned to its own core.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
+    /// Plant mismatch: comma-separated `name=lo..hi` ranges or `name=value` (the controllers
+    /// keep the nominal vehicle). Names: mu (friction scale on the Pacejka peak), mass, izz
+    /// (scales), cg_shift [m, towards the front], delay_ms (steering delay), steer_rate [deg/s],
+    /// ax_lag_ms (a_x lag), noise (scale on the reference measurement noise), noise_x, noise_y,
+    /// noise_r, noise_v, noise_psi, noise_u (sigma per state). Example:
+    /// "mu=0.5..1.0,mass=0.9..1.3,delay_ms=0..40".
+    #[arg(long, value_name = "RANGES")]
+    pub perturb: Option<String>,
+    /// Plant draws per scenario point with --perturb: a Latin hypercube over the ranges
+    /// (default 10), or with --perturb-grid the levels per range.
+    #[arg(long)]
+    pub draws: Option<usize>,
+    /// With --perturb: every combination of --draws evenly spaced levels per range (ends
+    /// included) instead of a Latin hypercube.
+    #[arg(long)]
+    pub perturb_grid: bool,
+    /// Seed of the plant draws and the measurement noise (each run's from its place in the list).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run only part K of N of the run list (every run whose index is K-1 modulo N); merge the
+    /// N shard directories with `kmpc sweep merge`. A shard writes runs.csv and sweep.json.
+    #[arg(long, value_name = "K/N", value_parser = Shard::parse_arg)]
+    pub shard: Option<Shard>,
+    /// Start over in --out even if it holds rows of this or another sweep (by default a rerun
+    /// resumes this sweep's rows and another sweep's directory is refused).
+    #[arg(long)]
+    pub restart: bool,
+    /// `merge`: join shard directories.
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
+}
+
+/// Subcommands of `kmpc sweep`.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Join the shard directories of one sweep (`--shard K/N`, all N of them) into OUT: runs.csv
+    /// in run order, summary, maps, plots and report.html as an unsharded sweep writes them.
+    /// Refuses shards of different sweeps, unfinished ones and missing ones.
+    Merge(MergeArgs),
 }
 
 /// The scenario grid, as a command-line value.
@@ -81,34 +136,6 @@ impl From<GridArg> for GridKind {
     }
 }
 
-/// The result of one closed-loop run of the sweep.
-#[derive(Debug, Clone)]
-pub struct RunRow {
-    /// Formulation.
-    pub method: Formulation,
-    /// Execution horizon [s].
-    pub t_update: f64,
-    /// Per-solve budget [ms] (infinite: unbounded, plans take effect at once).
-    pub budget_ms: f64,
-    /// Solves that missed the budget.
-    pub deadline_misses: usize,
-    /// L_OBS1 [m].
-    pub l_obs1: f64,
-    /// U0 [m/s].
-    pub u0: f64,
-    /// Pass or the failure.
-    pub verdict: Verdict,
-    /// Solve times [s].
-    pub solve_times: Vec<f64>,
-    /// Iterations per solve.
-    pub iterations: Vec<u32>,
-    /// Solves without a usable solution.
-    pub failed_solves: usize,
-    /// The scheduled KMPC's (scheduling |alpha_f| [rad], CR [%]) per solve; empty for the other
-    /// formulations.
-    pub schedule: Vec<(f64, f64)>,
-}
-
 /// Parses `NLxNU`.
 pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
     let parse = |s: &str| s.trim().parse::<usize>().ok().filter(|&n| n >= 1);
@@ -121,9 +148,12 @@ pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
     }
 }
 
-/// One closed-loop run to do: formulation, configuration (T_update), budget and scenario point.
+/// One closed-loop run to do: formulation, configuration (T_update), budget, scenario point
+/// and plant draw.
 #[derive(Debug, Clone, Copy)]
 struct Job {
+    /// Index in the run list.
+    run: usize,
     /// Index into the formulations.
     method: usize,
     /// Index into the configurations (one per T_update).
@@ -134,29 +164,45 @@ struct Job {
     l_obs1: f64,
     /// U0 [m/s].
     u0: f64,
+    /// Index of the scenario point.
+    point: usize,
+    /// Index of the plant draw at the point.
+    draw: usize,
 }
 
 /// What every run of a sweep shares: the formulations with their data loaded, one controller
-/// configuration per T_update, the plant and the options.
+/// configuration per T_update, the nominal plant, the plant draws per scenario point, the
+/// options.
 struct Sweep<'a> {
     args: &'a SweepArgs,
     prepared: Vec<Prepared>,
     configs: Vec<MpcConfig>,
-    params: Params,
     plant: Vehicle,
+    /// The plant draws of every scenario point.
+    draws: Vec<Vec<PlantMismatch>>,
 }
 
-/// Runs `kmpc sweep`.
+/// Runs `kmpc sweep` (or `kmpc sweep merge`).
 pub fn run(args: &SweepArgs) -> Result<()> {
+    if let Some(SweepCommand::Merge(merge_args)) = &args.command {
+        return merge(merge_args);
+    }
     let (mut config, params) = args.controller.load()?;
     if let Some(backend) = args.backend {
         config.solver.backend = backend;
         config.sqp.qp_solver = backend;
     }
-    let (n_l, n_u) = parse_resolution(&args.resolution)?;
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
+    let (spec, design, draws) = perturbation_args(args)?;
+    let grid = GridKind::from(args.grid);
+    let (n_l, n_u) = parse_resolution(&args.resolution)?;
+    let points = grid.points(n_l, n_u);
+    let plant_draws: Vec<Vec<PlantMismatch>> = (0..points.len())
+        .map(|p| spec.draws(design, draws, args.seed, p))
+        .collect();
+    check_draws(&plant_draws, &params)?;
     let sweep = Sweep {
         args,
         prepared: args
@@ -166,26 +212,153 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
-        params,
         plant: Vehicle::new(params, TireKind::Ntf),
+        draws: plant_draws,
     };
-    let grid = GridKind::from(args.grid);
-    let points = grid.points(n_l, n_u);
     let budgets = if args.budget_ms.is_empty() {
         vec![f64::INFINITY]
     } else {
         args.budget_ms.clone()
     };
-    let jobs = job_list(
-        args.controller.methods.len(),
-        sweep.configs.len(),
-        &budgets,
-        &points,
-    );
+    let jobs = job_list(&sweep, &budgets, &points);
+    let settings = settings_of(args, &config, &params, (&spec, design, draws), jobs.len());
+    let layout = Layout::from_settings(&settings)?;
+    let mine: Vec<Job> = jobs
+        .into_iter()
+        .filter(|j| args.shard.is_none_or(|s| s.includes(j.run)))
+        .collect();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let rows = sweep.run_all(&jobs);
-    write_outputs(args, &rows, &budgets, grid, &points)
+    let manifest = Manifest::new(settings, args.shard, mine.len());
+    let (log, mut rows) = shard::open_log(&args.out, &manifest, args.restart)?;
+    let done: std::collections::HashSet<usize> = rows.iter().map(|r| r.run).collect();
+    let todo: Vec<Job> = mine
+        .into_iter()
+        .filter(|j| !done.contains(&j.run))
+        .collect();
+    if !done.is_empty() {
+        println!(
+            "resuming in {}: {} runs done, {} to go",
+            args.out.display(),
+            done.len(),
+            todo.len()
+        );
+    }
+    rows.extend(sweep.run_all(&todo, log, done.len())?);
+    rows.sort_by_key(|r| r.run);
+    write_atomically(&args.out.join("runs.csv"), |w| {
+        runs::write_runs_csv(w, &rows)
+    })?;
+    if let Some(shard) = args.shard {
+        println!(
+            "shard {shard}: {} runs in {}; join the shards with `kmpc sweep merge OUT DIR...`",
+            rows.len(),
+            args.out.display()
+        );
+        return Ok(());
+    }
+    outputs::write_outputs(&args.out, &layout, &rows)
+}
+
+/// The parsed `--perturb`, `--perturb-grid` and `--draws`.
+fn perturbation_args(args: &SweepArgs) -> Result<(PerturbSpec, Design, usize)> {
+    let spec = PerturbSpec::parse(args.perturb.as_deref().unwrap_or(""))?;
+    if spec.is_empty() && (args.draws.is_some() || args.perturb_grid) {
+        bail!("--draws and --perturb-grid need --perturb (the ranges to draw from)");
+    }
+    let draws = args.draws.unwrap_or(DEFAULT_DRAWS);
+    if draws == 0 {
+        bail!("--draws must be at least 1");
+    }
+    let design = if args.perturb_grid {
+        Design::Grid
+    } else {
+        Design::LatinHypercube
+    };
+    if spec.is_empty() {
+        return Ok((spec, design, 1));
+    }
+    Ok((spec, design, draws))
+}
+
+/// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
+/// than the actuator holds), naming the draw.
+fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params) -> Result<()> {
+    for (point, mine) in draws.iter().enumerate() {
+        for (draw, m) in mine.iter().enumerate() {
+            m.plant_params(params)
+                .and_then(|_| Actuators::new(m, DEFAULT_PLANT_DT).map(|_| ()))
+                .map_err(|e| anyhow!("--perturb: draw {draw} of scenario point {point}: {e}"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The settings that identify this sweep (`sweep.json`).
+fn settings_of(
+    args: &SweepArgs,
+    config: &MpcConfig,
+    params: &Params,
+    (spec, design, draws): (&PerturbSpec, Design, usize),
+    runs: usize,
+) -> SweepSettings {
+    SweepSettings {
+        kmpc_version: env!("CARGO_PKG_VERSION").to_string(),
+        methods: args
+            .controller
+            .methods
+            .iter()
+            .map(|m| m.name().to_string())
+            .collect(),
+        t_update: args.t_update.clone(),
+        budget_ms: args.budget_ms.iter().map(|b| format!("{b}")).collect(),
+        grid: match args.grid {
+            GridArg::Paper => "paper",
+            GridArg::Frontier => "frontier",
+        }
+        .to_string(),
+        resolution: args.resolution.clone(),
+        backend: args.backend.map(|b| b.name().to_string()),
+        perturb: spec.clone(),
+        design,
+        draws,
+        seed: args.seed,
+        config_digest: format!(
+            "{:016x}",
+            fnv1a(format!("{config:?}|{params:?}").as_bytes())
+        ),
+        runs,
+    }
+}
+
+/// `kmpc sweep merge`: the shards' rows into one sweep directory with all its outputs.
+fn merge(args: &MergeArgs) -> Result<()> {
+    let (settings, rows) = shard::gather(&args.shards)?;
+    if Manifest::read(&args.out)
+        .ok()
+        .flatten()
+        .is_some_and(|m| m.shard.is_some())
+    {
+        bail!(
+            "{} is a shard directory; merge into another one",
+            args.out.display()
+        );
+    }
+    let layout = Layout::from_settings(&settings)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let manifest = Manifest::new(settings, None, rows.len());
+    write_atomically(&args.out.join("runs.csv"), |w| {
+        runs::write_runs_csv(w, &rows)
+    })?;
+    manifest.write(&args.out)?;
+    println!(
+        "merged {} shards of sweep {} ({} runs)",
+        args.shards.len(),
+        manifest.sweep_id,
+        rows.len()
+    );
+    outputs::write_outputs(&args.out, &layout, &rows)
 }
 
 /// One configuration per T_update, each validated.
@@ -202,20 +375,26 @@ fn configs_per_t_update(config: MpcConfig, t_updates: &[f64]) -> Result<Vec<MpcC
         .collect()
 }
 
-/// Every run, in the order of the rows: formulation, then T_update, budget, scenario point.
-fn job_list(methods: usize, configs: usize, budgets: &[f64], points: &[(f64, f64)]) -> Vec<Job> {
+/// Every run, in the order of the rows: formulation, then T_update, budget, scenario point,
+/// plant draw; a run's index is its place in this list.
+fn job_list(sweep: &Sweep, budgets: &[f64], points: &[(f64, f64)]) -> Vec<Job> {
     let mut jobs = Vec::new();
-    for method in 0..methods {
-        for config in 0..configs {
+    for method in 0..sweep.prepared.len() {
+        for config in 0..sweep.configs.len() {
             for &budget_ms in budgets {
-                for &(l_obs1, u0) in points {
-                    jobs.push(Job {
-                        method,
-                        config,
-                        budget_ms,
-                        l_obs1,
-                        u0,
-                    });
+                for (point, &(l_obs1, u0)) in points.iter().enumerate() {
+                    for draw in 0..sweep.draws[point].len() {
+                        jobs.push(Job {
+                            run: jobs.len(),
+                            method,
+                            config,
+                            budget_ms,
+                            l_obs1,
+                            u0,
+                            point,
+                            draw,
+                        });
+                    }
                 }
             }
         }
@@ -223,8 +402,8 @@ fn job_list(methods: usize, configs: usize, budgets: &[f64], points: &[(f64, f64
     jobs
 }
 
-/// The progress bar of a sweep of `len` runs.
-fn progress_bar(len: usize) -> ProgressBar {
+/// The progress bar of `len` runs of which `done` are finished (`shard` in its message).
+fn progress_bar(len: usize, done: usize, shard: Option<Shard>) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -233,31 +412,45 @@ fn progress_bar(len: usize) -> ProgressBar {
         .expect("valid template")
         .progress_chars("=> "),
     );
+    if let Some(shard) = shard {
+        bar.set_message(format!("shard {shard}"));
+    }
+    bar.set_position(done as u64);
+    bar.reset_eta();
     bar
 }
 
 impl Sweep<'_> {
-    /// Runs every job on `--jobs` worker threads, each pinned to its own core; the rows come
-    /// back in the order of `jobs`.
-    fn run_all(&self, jobs: &[Job]) -> Vec<RunRow> {
-        let bar = progress_bar(jobs.len());
+    /// Runs every job on `--jobs` worker threads, each pinned to its own core, appending each
+    /// row to `log` as its run ends; the rows come back in the order of `jobs`. `done` runs of
+    /// the shard were finished before (for the progress bar).
+    fn run_all(&self, jobs: &[Job], log: RunLog, done: usize) -> Result<Vec<RunRow>> {
+        let bar = progress_bar(jobs.len() + done, done, self.args.shard);
         let next = AtomicUsize::new(0);
+        let failed = AtomicBool::new(false);
+        let log = Mutex::new((log, None::<anyhow::Error>));
         let rows = Mutex::new(Vec::with_capacity(jobs.len()));
         let cores = core_affinity::get_core_ids().unwrap_or_default();
         std::thread::scope(|scope| {
             for worker in 0..self.args.jobs {
-                let (next, rows, bar) = (&next, &rows, &bar);
+                let (next, rows, bar, log, failed) = (&next, &rows, &bar, &log, &failed);
                 let core = cores.get(worker % cores.len().max(1)).copied();
                 scope.spawn(move || {
                     if let Some(core) = core {
                         core_affinity::set_for_current(core);
                     }
-                    loop {
+                    while !failed.load(Ordering::Relaxed) {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = jobs.get(i) else {
                             break;
                         };
                         let row = self.run_one(job);
+                        let mut log = log.lock().expect("no worker panicked");
+                        if let Err(e) = log.0.append(&row) {
+                            log.1.get_or_insert(e);
+                            failed.store(true, Ordering::Relaxed);
+                        }
+                        drop(log);
                         rows.lock().expect("no worker panicked").push((i, row));
                         bar.inc(1);
                     }
@@ -265,195 +458,78 @@ impl Sweep<'_> {
             }
         });
         bar.finish_and_clear();
+        if let (_, Some(e)) = log.into_inner().expect("no worker panicked") {
+            return Err(e.context("cannot append to runs.csv"));
+        }
         let mut rows = rows.into_inner().expect("no worker panicked");
         rows.sort_by_key(|(i, _)| *i);
-        rows.into_iter().map(|(_, r)| r).collect()
+        Ok(rows.into_iter().map(|(_, r)| r).collect())
     }
 
-    /// One closed-loop run (with its budget, when finite).
+    /// One closed-loop run (with its budget, when finite) on the job's plant draw; the
+    /// measurement noise is seeded by the scenario point and the draw, so every formulation
+    /// sees the same noise.
     fn run_one(&self, job: &Job) -> RunRow {
         let config = &self.configs[job.config];
         let scenario = DoubleLaneChange::new(job.l_obs1, job.u0);
-        let mut controller = self.prepared[job.method].build(config, &scenario, &self.params);
+        let params = &self.plant.params;
+        let mut controller = self.prepared[job.method].build(config, &scenario, params);
         let opts = ClosedLoopOptions {
             plant_dt: DEFAULT_PLANT_DT,
             t_update: config.ocp.t_update,
             record_every: usize::MAX,
         };
-        let result = if job.budget_ms.is_finite() {
-            let budget = Duration::from_secs_f64(job.budget_ms * 1e-3);
-            run_closed_loop_with_budget(&self.plant, controller.as_mut(), &scenario, opts, budget)
-        } else {
-            run_closed_loop(&self.plant, controller.as_mut(), &scenario, opts)
-        };
+        let budget = job
+            .budget_ms
+            .is_finite()
+            .then(|| Duration::from_secs_f64(job.budget_ms * 1e-3));
+        let mismatch = self.draws[job.point][job.draw];
+        let noise_seed =
+            perturb::point_seed(perturb::point_seed(self.args.seed, job.point), job.draw);
+        let result = run_closed_loop_perturbed(
+            &self.plant,
+            controller.as_mut(),
+            &scenario,
+            opts,
+            &mismatch,
+            noise_seed,
+            budget,
+        )
+        .expect("the draws were checked");
+        let solves = &result.solves;
+        let n = solves.len().max(1) as f64;
+        let schedule: Vec<(f64, f64)> = solves
+            .iter()
+            .filter_map(|s| s.schedule.map(|p| (p.alpha_f, p.cr)))
+            .collect();
         RunRow {
+            run: job.run,
             method: self.args.controller.methods[job.method].clone(),
             t_update: config.ocp.t_update,
             budget_ms: job.budget_ms,
-            deadline_misses: result.deadline_misses(),
             l_obs1: job.l_obs1,
             u0: job.u0,
-            verdict: result.verdict,
-            solve_times: result.solves.iter().map(|s| s.solve_time).collect(),
-            iterations: result.solves.iter().map(|s| s.iterations).collect(),
-            failed_solves: result
-                .solves
-                .iter()
-                .filter(|s| !s.status.has_plan())
-                .count(),
-            schedule: result
-                .solves
-                .iter()
-                .filter_map(|s| s.schedule.map(|p| (p.alpha_f, p.cr)))
-                .collect(),
+            draw: job.draw,
+            mismatch,
+            outcome: Outcome::from(&result.verdict),
+            solve_times: solves.iter().map(|s| s.solve_time).collect(),
+            iterations_mean: solves.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / n,
+            iterations_max: solves.iter().map(|s| s.iterations).max().unwrap_or(0),
+            failed_solves: solves.iter().filter(|s| !s.status.has_plan()).count(),
+            deadline_misses: result.deadline_misses(),
+            schedule: schedule_stats(&schedule),
         }
     }
 }
 
-/// Writes `runs.csv`, the budget study (with `--budget-ms`), `summary.json`, the solve-time
-/// table, the plots and `report.html`, and prints the summary.
-/// The budget study of `rows` (`budget-study.csv`, `budget-study.svg`, printed); its entries and
-/// its figure.
-fn write_budget_study(
-    args: &SweepArgs,
-    rows: &[RunRow],
-    budgets: &[f64],
-) -> Result<(Vec<BudgetEntry>, Figure)> {
-    let out = &args.out;
-    let study = budget::summarise(rows, &args.controller.methods, &args.t_update, budgets);
-    write_atomically(&out.join("budget-study.csv"), |w| {
-        budget::write_csv(w, &study)
-    })?;
-    let svg = budget::plot(&out.join("budget-study.svg"), &study)?;
-    budget::print(&study);
-    let figure = Figure::new(
-        "Success and deadline misses against the per-solve budget",
-        "budget-study.svg",
-        svg,
-    );
-    Ok((study, figure))
-}
-
-/// One line on what the sweep ran: formulations, grid, resolution, T_update, budgets.
-fn describe(args: &SweepArgs, grid: GridKind, points: usize) -> String {
-    let labels: Vec<String> = args.controller.methods.iter().map(|m| m.label()).collect();
-    let budgets = if args.budget_ms.is_empty() {
-        String::new()
-    } else {
-        format!(", budgets {:?} ms", args.budget_ms)
-    };
-    format!(
-        "{} over the {grid:?} grid at {} ({points} points), T_update {:?} s{budgets}",
-        labels.join(", "),
-        args.resolution,
-        args.t_update,
-    )
-}
-
-/// `map-<method>-tu<T>.svg` of the unbounded `rows`, one per formulation and T_update (Fig. 3
-/// and Fig. 4), as written and as figures of the report.
-fn success_maps(args: &SweepArgs, grid: GridKind, rows: &[RunRow]) -> Result<Vec<Figure>> {
-    let mut maps = Vec::new();
-    for m in &args.controller.methods {
-        for &t in &args.t_update {
-            let name = format!("map-{}-tu{t}.svg", m.name());
-            let cells: Vec<_> = rows
-                .iter()
-                .filter(|r| &r.method == m && r.t_update == t)
-                .collect();
-            let svg = plots::success_map(&args.out.join(&name), &m.label(), t, grid, &cells)?;
-            maps.push(Figure::new(
-                format!("{}, T_update = {t} s", m.label()),
-                &name,
-                svg,
-            ));
-        }
+/// The scheduled KMPC's largest scheduling |alpha_f| [rad], mean and largest CR [%] over a run;
+/// `None` for the other formulations.
+fn schedule_stats(schedule: &[(f64, f64)]) -> Option<[f64; 3]> {
+    if schedule.is_empty() {
+        return None;
     }
-    Ok(maps)
-}
-
-fn write_outputs(
-    args: &SweepArgs,
-    rows: &[RunRow],
-    budgets: &[f64],
-    grid: GridKind,
-    points: &[(f64, f64)],
-) -> Result<()> {
-    let out = &args.out;
-    let methods = &args.controller.methods;
-    write_atomically(&out.join("runs.csv"), |w| report::write_runs_csv(w, rows))?;
-    let mut figures = Vec::new();
-    let mut study = Vec::new();
-    if !args.budget_ms.is_empty() {
-        let figure;
-        (study, figure) = write_budget_study(args, rows, budgets)?;
-        figures.push(figure);
-    }
-    let description = describe(args, grid, points.len());
-    // The plain outputs describe the unbounded runs (all of them without --budget-ms).
-    let rows: Vec<RunRow> = rows
-        .iter()
-        .filter(|r| r.budget_ms.is_infinite())
-        .cloned()
-        .collect();
-    if rows.is_empty() {
-        let tables = html::SweepTables {
-            description,
-            summary: &[],
-            solve_times: &[],
-            budget: &study,
-        };
-        html::sweep_report(out, &tables, &[], &figures)?;
-        println!("wrote the budget study to {}", out.display());
-        return Ok(());
-    }
-    let summary = report::summarise(&rows, methods, &args.t_update, grid);
-    write_atomically(&out.join("summary.json"), |w| {
-        serde_json::to_writer_pretty(&mut *w, &summary)?;
-        Ok(())
-    })?;
-    let (easy, hard) = report::easy_and_hard(points, &rows);
-    let table = report::solve_time_table(&rows, easy, hard);
-    write_atomically(&out.join("solve-times.csv"), |w| {
-        report::write_solve_time_csv(w, &table)
-    })?;
-    let maps = success_maps(args, grid, &rows)?;
-    let svg = plots::success_vs_t_update(&out.join("success-vs-tupdate.svg"), &summary)?;
-    figures.insert(
-        0,
-        Figure::new(
-            "Success rate against T_update",
-            "success-vs-tupdate.svg",
-            svg,
-        ),
-    );
-    report::print_summary(&summary, &table, grid);
-    let cr_rows = cr_study::summarise(&summary);
-    if !cr_rows.is_empty() {
-        write_atomically(&out.join("cr-study.csv"), |w| {
-            cr_study::write_csv(w, &cr_rows)
-        })?;
-        let svg = cr_study::plot(&out.join("cr-study.svg"), &cr_rows)?;
-        figures.push(Figure::new(
-            "Success of the fixed LHS models against their CR, per T_update",
-            "cr-study.svg",
-            svg,
-        ));
-        for line in cr_study::best_lines(&cr_rows) {
-            println!("{line}");
-        }
-    }
-    let tables = html::SweepTables {
-        description,
-        summary: &summary,
-        solve_times: &table,
-        budget: &study,
-    };
-    html::sweep_report(out, &tables, &maps, &figures)?;
-    println!(
-        "wrote {} runs and report.html to {}",
-        rows.len(),
-        out.display()
-    );
-    Ok(())
+    let alpha_max = schedule.iter().map(|p| p.0).fold(0.0, f64::max);
+    let cr_mean = schedule.iter().map(|p| p.1).sum::<f64>() / schedule.len() as f64;
+    let cr_max = schedule.iter().map(|p| p.1).fold(0.0, f64::max);
+    Some([alpha_max, cr_mean, cr_max])
 }

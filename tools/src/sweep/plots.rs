@@ -1,5 +1,5 @@
 //! SVG plots of a sweep: success maps in the style of Fig. 3 / Fig. 4 (green pass, red fail over
-//! U0 and L_OBS1) and the success rate across T_update of Fig. 3D.
+//! U0 and L_OBS1; the pass share of the plant draws under `--perturb`) and the success rate across T_update of Fig. 3D.
 
 use super::report::SummaryEntry;
 use super::RunRow;
@@ -9,7 +9,8 @@ use kmpc_vehicle::scenario::GridKind;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// One cell per run: green pass, red fail, over U0 (x) and L_OBS1 (y).
+/// One cell per scenario point: green pass, red fail, over U0 (x) and L_OBS1 (y); with several
+/// plant draws per point, the shade between them is the pass share.
 pub fn success_map(
     path: &Path,
     label: &str,
@@ -32,7 +33,7 @@ pub fn success_map(
         }
     };
     let (hl, hu) = (half(&ls, l0, l1), half(&us, u0, u1));
-    let passes = cells.iter().filter(|r| r.verdict.passed()).count();
+    let passes = cells.iter().filter(|r| r.outcome.passed).count();
     let title = format!(
         "{label}, T_update = {t_update} s: {passes}/{} pass ({:.0}%)",
         cells.len(),
@@ -54,23 +55,45 @@ pub fn success_map(
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         chart
-            .draw_series(cells.iter().map(|r| {
-                let color = if r.verdict.passed() {
-                    RGBColor(0, 132, 96)
-                } else {
-                    RGBColor(213, 94, 0)
-                };
+            .draw_series(pass_shares(cells).into_iter().map(|(u, l, share)| {
                 Rectangle::new(
                     [
-                        (r.u0 - hu * 0.95, r.l_obs1 - hl * 0.95),
-                        (r.u0 + hu * 0.95, r.l_obs1 + hl * 0.95),
+                        (u - hu * 0.95, l - hl * 0.95),
+                        (u + hu * 0.95, l + hl * 0.95),
                     ],
-                    color.filled(),
+                    pass_colour(share).filled(),
                 )
             }))
             .map_err(|e| anyhow!("{e}"))?;
         Ok(())
     })
+}
+
+/// The pass share of every scenario point of `cells` as (U0, L_OBS1, share): 0 or 1 for one
+/// run per point, the share of the plant draws under `--perturb`.
+fn pass_shares(cells: &[&RunRow]) -> Vec<(f64, f64, f64)> {
+    let mut points: Vec<(f64, f64, usize, usize)> = Vec::new();
+    for r in cells {
+        let pass = usize::from(r.outcome.passed);
+        match points.iter_mut().find(|p| p.0 == r.u0 && p.1 == r.l_obs1) {
+            Some(p) => {
+                p.2 += pass;
+                p.3 += 1;
+            }
+            None => points.push((r.u0, r.l_obs1, pass, 1)),
+        }
+    }
+    points
+        .into_iter()
+        .map(|(u, l, passes, runs)| (u, l, passes as f64 / runs as f64))
+        .collect()
+}
+
+/// The colour of a pass share: orange-red (all failed) through to green (all passed).
+fn pass_colour(share: f64) -> RGBColor {
+    let (fail, pass) = ([213.0, 94.0, 0.0], [0.0, 132.0, 96.0]);
+    let mix = |i: usize| (fail[i] + share * (pass[i] - fail[i])).round() as u8;
+    RGBColor(mix(0), mix(1), mix(2))
 }
 
 /// Success rate against T_update, one line per formulation (Fig. 3D).

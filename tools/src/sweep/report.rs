@@ -5,7 +5,7 @@ use super::RunRow;
 use crate::stats::quantile;
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
-use kmpc_vehicle::scenario::{GridKind, Verdict};
+use kmpc_vehicle::scenario::GridKind;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 
@@ -100,96 +100,6 @@ pub struct SolveTimeRow {
     pub paper_total: Option<f64>,
 }
 
-/// Writes one CSV row per run.
-pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
-    let mut csv = csv::Writer::from_writer(w);
-    csv.write_record([
-        "method",
-        "label",
-        "cr",
-        "t_update",
-        "budget_ms",
-        "l_obs1",
-        "u0",
-        "pass",
-        "failure",
-        "failure_detail",
-        "fail_t",
-        "fail_x",
-        "solves",
-        "solve_mean_ms",
-        "solve_max_ms",
-        "solve_total_ms",
-        "iterations_mean",
-        "iterations_max",
-        "failed_solves",
-        "deadline_misses",
-        "sched_alpha_f_max",
-        "sched_cr_mean",
-        "sched_cr_max",
-    ])?;
-    for r in rows {
-        let (failure, detail, t, x) = match &r.verdict {
-            Verdict::Pass { .. } => (String::new(), String::new(), String::new(), String::new()),
-            Verdict::Fail(f) => (
-                f.tag().to_string(),
-                f.to_string(),
-                format!("{:.3}", f.t),
-                format!("{:.2}", f.x),
-            ),
-        };
-        let n = r.solve_times.len().max(1) as f64;
-        let total: f64 = r.solve_times.iter().sum();
-        let max = r.solve_times.iter().copied().fold(0.0, f64::max);
-        let it_mean = r.iterations.iter().map(|&i| i as f64).sum::<f64>() / n;
-        let it_max = r.iterations.iter().copied().max().unwrap_or(0);
-        let [alpha_max, cr_mean, cr_max] = schedule_columns(&r.schedule);
-        csv.write_record([
-            r.method.name().to_string(),
-            r.method.label(),
-            format!("{}", r.method.cr()),
-            format!("{}", r.t_update),
-            format!("{}", r.budget_ms),
-            format!("{}", r.l_obs1),
-            format!("{}", r.u0),
-            format!("{}", r.verdict.passed()),
-            failure,
-            detail,
-            t,
-            x,
-            format!("{}", r.solve_times.len()),
-            format!("{:.4}", total / n * 1e3),
-            format!("{:.4}", max * 1e3),
-            format!("{:.3}", total * 1e3),
-            format!("{it_mean:.2}"),
-            format!("{it_max}"),
-            format!("{}", r.failed_solves),
-            format!("{}", r.deadline_misses),
-            alpha_max,
-            cr_mean,
-            cr_max,
-        ])?;
-    }
-    csv.flush()?;
-    Ok(())
-}
-
-/// The scheduled KMPC's columns of a run: the largest scheduling |alpha_f| [rad], the mean and
-/// the largest CR used [%]; empty for the other formulations.
-fn schedule_columns(schedule: &[(f64, f64)]) -> [String; 3] {
-    if schedule.is_empty() {
-        return [String::new(), String::new(), String::new()];
-    }
-    let alpha_max = schedule.iter().map(|p| p.0).fold(0.0, f64::max);
-    let cr_mean = schedule.iter().map(|p| p.1).sum::<f64>() / schedule.len() as f64;
-    let cr_max = schedule.iter().map(|p| p.1).fold(0.0, f64::max);
-    [
-        format!("{alpha_max:.4}"),
-        format!("{cr_mean:.2}"),
-        format!("{cr_max:.2}"),
-    ]
-}
-
 /// Success per formulation and T_update, in the order given.
 /// The paper's figures are given beside ours only on the paper grid, where the paper measured them.
 pub fn summarise(
@@ -205,7 +115,7 @@ pub fn summarise(
                 .iter()
                 .filter(|r| &r.method == m && r.t_update == t)
                 .collect();
-            let passes = sel.iter().filter(|r| r.verdict.passed()).count();
+            let passes = sel.iter().filter(|r| r.outcome.passed).count();
             let times: Vec<f64> = sel
                 .iter()
                 .flat_map(|r| r.solve_times.iter().copied())
@@ -242,21 +152,22 @@ pub fn easy_and_hard(points: &[(f64, f64)], rows: &[RunRow]) -> ((f64, f64), (f6
     let first = rows.first().map(|r| (r.method.clone(), r.t_update));
     let hard = rows
         .iter()
-        .filter(|r| Some((r.method.clone(), r.t_update)) == first && r.verdict.passed())
+        .filter(|r| Some((r.method.clone(), r.t_update)) == first && r.outcome.passed)
         .map(|r| (r.l_obs1, r.u0))
         .min_by(|a, b| (a.0 / a.1).total_cmp(&(b.0 / b.1)))
         .unwrap_or((l_min, u_max));
     ((l_max, u_min), hard)
 }
 
-/// Table IV style statistics of the runs at the easy and hard points (first T_update only).
+/// Table IV style statistics of the runs at the easy and hard points (first T_update only; the
+/// first plant draw under `--perturb`).
 pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> Vec<SolveTimeRow> {
     let first_t = rows.first().map_or(0.0, |r| r.t_update);
     let mut out = Vec::new();
     for (difficulty, (l, u0)) in [("easy", easy), ("hard", hard)] {
         for r in rows
             .iter()
-            .filter(|r| r.t_update == first_t && r.l_obs1 == l && r.u0 == u0)
+            .filter(|r| r.t_update == first_t && r.l_obs1 == l && r.u0 == u0 && r.draw == 0)
         {
             let t = &r.solve_times;
             let total: f64 = t.iter().sum();
@@ -267,7 +178,7 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
                 label: r.method.label(),
                 l_obs1: l,
                 u0,
-                passed: r.verdict.passed(),
+                passed: r.outcome.passed,
                 solves: t.len(),
                 mean: total / t.len().max(1) as f64,
                 p50: quantile(t, 0.5),
