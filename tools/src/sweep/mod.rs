@@ -74,7 +74,9 @@ pub struct SweepArgs {
     /// `clarabel` (the linear MPCs' `solver.backend`; for NL-MPC its subproblems' `sqp.qp_solver`).
     #[arg(long)]
     pub backend: Option<QpBackend>,
-    /// Worker threads (one per core by default), each pinned to its own core.
+    /// Worker threads (one per core by default), each pinned to its own core of the ones the
+    /// process may use (with --shard K/N, shard K starts at core (K-1) x jobs, so shards side
+    /// by side on one machine do not share cores).
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
     /// Plant mismatch: comma-separated `name=lo..hi` ranges or `name=value` (the controllers
@@ -434,7 +436,12 @@ impl Sweep<'_> {
         std::thread::scope(|scope| {
             for worker in 0..self.args.jobs {
                 let (next, rows, bar, log, failed) = (&next, &rows, &bar, &log, &failed);
-                let core = cores.get(worker % cores.len().max(1)).copied();
+                // Shards side by side on one machine take different cores.
+                let offset = self
+                    .args
+                    .shard
+                    .map_or(0, |s| (s.index - 1) * self.args.jobs);
+                let core = cores.get((worker + offset) % cores.len().max(1)).copied();
                 scope.spawn(move || {
                     if let Some(core) = core {
                         core_affinity::set_for_current(core);
