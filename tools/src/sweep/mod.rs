@@ -13,6 +13,7 @@ pub mod cr_study;
 pub mod outputs;
 pub mod perturb;
 pub mod plots;
+pub mod progress;
 pub mod report;
 pub mod robustness;
 pub mod runs;
@@ -22,13 +23,13 @@ pub use self::runs::RunRow;
 
 use self::outputs::Layout;
 use self::perturb::{Design, PerturbSpec};
+use self::progress::SweepProgress;
 use self::runs::{Outcome, RunLog};
 use self::shard::{fnv1a, Manifest, MergeArgs, Shard, SweepSettings};
 use crate::formulation_args::FormulationArgs;
 use crate::output::write_atomically;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_controller::closed_loop::{run_closed_loop_perturbed, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Prepared;
@@ -404,30 +405,16 @@ fn job_list(sweep: &Sweep, budgets: &[f64], points: &[(f64, f64)]) -> Vec<Job> {
     jobs
 }
 
-/// The progress bar of `len` runs of which `done` are finished (`shard` in its message).
-fn progress_bar(len: usize, done: usize, shard: Option<Shard>) -> ProgressBar {
-    let bar = ProgressBar::new(len as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} runs ({eta} left) {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    if let Some(shard) = shard {
-        bar.set_message(format!("shard {shard}"));
-    }
-    bar.set_position(done as u64);
-    bar.reset_eta();
-    bar
-}
-
 impl Sweep<'_> {
     /// Runs every job on `--jobs` worker threads, each pinned to its own core, appending each
     /// row to `log` as its run ends; the rows come back in the order of `jobs`. `done` runs of
     /// the shard were finished before (for the progress bar).
     fn run_all(&self, jobs: &[Job], log: RunLog, done: usize) -> Result<Vec<RunRow>> {
-        let bar = progress_bar(jobs.len() + done, done, self.args.shard);
+        let label = self
+            .args
+            .shard
+            .map_or("runs".to_string(), |s| format!("shard {s}"));
+        let bar = SweepProgress::new(jobs.len() + done, done, label);
         let next = AtomicUsize::new(0);
         let failed = AtomicBool::new(false);
         let log = Mutex::new((log, None::<anyhow::Error>));
@@ -459,12 +446,12 @@ impl Sweep<'_> {
                         }
                         drop(log);
                         rows.lock().expect("no worker panicked").push((i, row));
-                        bar.inc(1);
+                        bar.inc();
                     }
                 });
             }
         });
-        bar.finish_and_clear();
+        bar.finish();
         if let (_, Some(e)) = log.into_inner().expect("no worker panicked") {
             return Err(e.context("cannot append to runs.csv"));
         }

@@ -15,3 +15,4 @@ mod report_html;
 mod run_cli;
 mod simulate_cli;
 mod sweep_cli;
+mod sweep_shards;

@@ -23,23 +23,30 @@ fn sweep_writes_runs_maps_summary_and_solve_times() {
     assert!(out.status.success(), "{}", stderr(&out));
     let runs = std::fs::read_to_string(out_dir.join("runs.csv")).unwrap();
     let lines: Vec<&str> = runs.lines().collect();
-    assert!(lines[0].starts_with("method,label,cr,t_update,budget_ms,l_obs1,u0,pass,failure"));
+    assert!(lines[0].starts_with("run,method,label,cr,t_update,budget_ms,l_obs1,u0,draw,mu,"));
     assert_eq!(
         lines.len(),
         1 + 2 * 4,
         "one row per T_update and grid point"
     );
+    let rows = crate::common::csv_rows(&out_dir.join("runs.csv"));
+    let at = |t: &str, l: &str, u0: &str| {
+        rows.iter()
+            .find(|r| r["t_update"] == t && r["l_obs1"] == l && r["u0"] == u0)
+            .unwrap_or_else(|| panic!("no row at {t} s, {l} m, {u0} m/s: {runs}"))
+    };
     // The easy corner passes (L = 45 m at 15 m/s) and the hard corner (20 m at 30 m/s) fails.
-    assert!(
-        lines
-            .iter()
-            .any(|l| l.starts_with("lhs-cr100,") && l.contains(",0.1,inf,45,15,true,")),
-        "{runs}"
-    );
-    assert!(
-        lines.iter().any(|l| l.contains(",0.1,inf,20,30,false,")),
-        "{runs}"
-    );
+    assert_eq!(at("0.1", "45", "15")["pass"], "true", "{runs}");
+    assert_eq!(at("0.1", "20", "30")["pass"], "false", "{runs}");
+    assert!(rows
+        .iter()
+        .all(|r| r["method"] == "lhs-cr100" && r["budget_ms"] == "inf"));
+    // Without --perturb every run is on the nominal plant.
+    assert!(rows
+        .iter()
+        .all(|r| r["draw"] == "0" && r["mu"] == "1" && r["delay_ms"] == "0"));
+    let indices: Vec<&str> = rows.iter().map(|r| r["run"].as_str()).collect();
+    assert_eq!(indices, ["0", "1", "2", "3", "4", "5", "6", "7"]);
     for f in [
         "map-lhs-cr100-tu0.1.svg",
         "map-lhs-cr100-tu0.2.svg",
@@ -200,23 +207,13 @@ fn budget_study_at_an_unbounded_budget_reproduces_the_plain_sweep() {
     let study = sweep("study", &["--budget-ms", "0.001,inf"]);
     // Per-run rows without the timing columns (solve times differ from run to run).
     let outcome = |dir: &Path, budget: &str| -> Vec<Vec<String>> {
-        let mut reader = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
-        let header = reader.headers().unwrap().clone();
         let keep = [
             "method", "t_update", "l_obs1", "u0", "pass", "failure", "fail_t", "solves",
         ];
-        reader
-            .records()
-            .map(|r| r.unwrap())
-            .filter(|r| &r[4] == budget)
-            .map(|r| {
-                header
-                    .iter()
-                    .zip(r.iter())
-                    .filter(|(h, _)| keep.contains(h))
-                    .map(|(h, v)| format!("{h}={v}"))
-                    .collect()
-            })
+        crate::common::csv_rows(&dir.join("runs.csv"))
+            .iter()
+            .filter(|r| r["budget_ms"] == budget)
+            .map(|r| keep.iter().map(|k| format!("{k}={}", r[*k])).collect())
             .collect()
     };
     assert_eq!(outcome(&plain, "inf").len(), 8);

@@ -41,3 +41,21 @@ pub fn expect_success(out: &Output) -> String {
     assert!(out.status.success(), "{stdout}\n{}", stderr(out));
     stdout
 }
+
+/// The rows of a CSV file with a header, each as column name -> value.
+pub fn csv_rows(path: &std::path::Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    let mut reader = csv::Reader::from_path(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    let header = reader.headers().unwrap().clone();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            header
+                .iter()
+                .zip(r.iter())
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect()
+}
