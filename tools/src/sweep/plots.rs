@@ -7,6 +7,7 @@ use crate::plot::{line_plot, write_svg, Axes, Series};
 use anyhow::{anyhow, Result};
 use kmpc_vehicle::scenario::GridKind;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// One cell per scenario point: green pass, red fail, over U0 (x) and L_OBS1 (y); with several
@@ -54,8 +55,9 @@ pub fn success_map(
             .y_desc("L_OBS1 [m]")
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
+        let shares = pass_shares(cells);
         chart
-            .draw_series(pass_shares(cells).into_iter().map(|(u, l, share)| {
+            .draw_series(shares.iter().map(|&(u, l, share, _)| {
                 Rectangle::new(
                     [
                         (u - hu * 0.95, l - hl * 0.95),
@@ -65,13 +67,25 @@ pub fn success_map(
                 )
             }))
             .map_err(|e| anyhow!("{e}"))?;
+        // With plant draws, each cell also says its pass share.
+        if shares.iter().any(|p| p.3 > 1) {
+            let font = ("sans-serif", 15)
+                .into_font()
+                .color(&WHITE)
+                .pos(Pos::new(HPos::Center, VPos::Center));
+            chart
+                .draw_series(shares.iter().map(|&(u, l, share, _)| {
+                    Text::new(format!("{:.0}%", 100.0 * share), (u, l), font.clone())
+                }))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
         Ok(())
     })
 }
 
-/// The pass share of every scenario point of `cells` as (U0, L_OBS1, share): 0 or 1 for one
-/// run per point, the share of the plant draws under `--perturb`.
-fn pass_shares(cells: &[&RunRow]) -> Vec<(f64, f64, f64)> {
+/// The pass share of every scenario point of `cells` as (U0, L_OBS1, share, runs): 0 or 1 for
+/// one run per point, the share of the plant draws under `--perturb`.
+fn pass_shares(cells: &[&RunRow]) -> Vec<(f64, f64, f64, usize)> {
     let mut points: Vec<(f64, f64, usize, usize)> = Vec::new();
     for r in cells {
         let pass = usize::from(r.outcome.passed);
@@ -85,7 +99,7 @@ fn pass_shares(cells: &[&RunRow]) -> Vec<(f64, f64, f64)> {
     }
     points
         .into_iter()
-        .map(|(u, l, passes, runs)| (u, l, passes as f64 / runs as f64))
+        .map(|(u, l, passes, runs)| (u, l, passes as f64 / runs as f64, runs))
         .collect()
 }
 
