@@ -413,7 +413,7 @@ impl Sweep<'_> {
         let label = self
             .args
             .shard
-            .map_or("runs".to_string(), |s| format!("shard {s}"));
+            .map_or(String::new(), |s| format!("shard {s}"));
         let bar = SweepProgress::new(jobs.len() + done, done, label);
         let next = AtomicUsize::new(0);
         let failed = AtomicBool::new(false);
