@@ -78,9 +78,10 @@ install_packages() {
     if ! apt-cache show "${missing[@]}" >/dev/null 2>&1; then
         apt-get update
     fi
-    if ! apt-get install -y "${missing[@]}"; then
+    # The daemons, the clients and the basic plugins, not the recommended extra plugins.
+    if ! apt-get install -y --no-install-recommends "${missing[@]}"; then
         apt-get update
-        apt-get install -y "${missing[@]}"
+        apt-get install -y --no-install-recommends "${missing[@]}"
     fi
 }
 
@@ -93,11 +94,12 @@ write_config() {
         "NodeName=$host "*) ;;
         *) die "slurmd -C names another node than $(hostname -s): $node" ;;
     esac
+    # Daemons and clients reach each other on the loopback address: no name lookup of the host.
     mkdir -p "$STATE/ctld" "$STATE/spool" "$STATE/run" "$LOG"
     cat >"$CONF" <<CONF
 # Written by tools/slurm/local-cluster.sh: a one-node cluster under $STATE.
 ClusterName=kmpc-local
-SlurmctldHost=$host
+SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$CTLD_PORT
 SlurmdPort=$SLURMD_PORT
 SlurmUser=root
@@ -126,7 +128,7 @@ SlurmdTimeout=30
 InactiveLimit=0
 KillWait=5
 MinJobAge=600
-$node State=UNKNOWN
+$node NodeAddr=127.0.0.1 State=UNKNOWN
 PartitionName=local Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
 }

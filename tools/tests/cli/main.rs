@@ -14,4 +14,5 @@ mod lockstep_golden;
 mod report_html;
 mod run_cli;
 mod simulate_cli;
+mod slurm;
 mod sweep_cli;
