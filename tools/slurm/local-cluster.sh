@@ -55,12 +55,15 @@ SLURMD_PORT=${KMPC_SLURMD_PORT:-16818}
 WAIT=${KMPC_SLURM_WAIT:-60}
 export SLURM_CONF=$CONF
 
-# The pid in pid file $1 if that process is alive, else nothing.
+# The pid in pid file $2 if that process is alive and is daemon $1 (not another process that got
+# the pid of a daemon gone without removing its pid file), else nothing and false.
 live_pid() {
     local pid
-    [ -s "$1" ] || return 1
-    pid=$(tr -dc '0-9' <"$1")
-    [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null && echo "$pid"
+    [ -s "$2" ] || return 1
+    pid=$(tr -dc '0-9' <"$2")
+    [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null || return 1
+    [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$1" ] || return 1
+    echo "$pid"
 }
 
 install_packages() {
@@ -134,7 +137,7 @@ CONF
 }
 
 start_munge() {
-    if live_pid "$MUNGE_PID" >/dev/null; then
+    if live_pid munged "$MUNGE_PID" >/dev/null; then
         return 0
     fi
     mkdir -p "$MUNGE_DIR"
@@ -151,9 +154,8 @@ start_munge() {
         --log-file="$MUNGE_DIR/munged.log" \
         --seed-file="$MUNGE_DIR/munged.seed" ||
         die "munged did not start; its log: $MUNGE_DIR/munged.log"
-    local i
-    for i in $(seq 100); do
-        [ -S "$MUNGE_SOCKET" ] && live_pid "$MUNGE_PID" >/dev/null && return 0
+    for _ in $(seq 100); do
+        [ -S "$MUNGE_SOCKET" ] && live_pid munged "$MUNGE_PID" >/dev/null && return 0
         sleep 0.1
     done
     die "munged did not create $MUNGE_SOCKET; its log: $MUNGE_DIR/munged.log"
@@ -165,7 +167,7 @@ node_state() {
 
 start() {
     install_packages
-    if live_pid "$CTLD_PID" >/dev/null || live_pid "$SLURMD_PID" >/dev/null; then
+    if live_pid slurmctld "$CTLD_PID" >/dev/null || live_pid slurmd "$SLURMD_PID" >/dev/null; then
         echo "local-cluster: already running under $STATE"
     else
         write_config
@@ -190,16 +192,16 @@ start() {
 
 # Sends TERM to the process in pid file $2 (named $1) and waits for it to exit (KILL after 10 s).
 stop_daemon() {
-    local name=$1 pid i
-    pid=$(live_pid "$2") || return 0
+    local name=$1 pid
+    pid=$(live_pid "$name" "$2") || return 0
     kill -TERM "$pid" 2>/dev/null || true
-    for i in $(seq 100); do
+    for _ in $(seq 100); do
         kill -0 "$pid" 2>/dev/null || { echo "local-cluster: stopped $name ($pid)"; return 0; }
         sleep 0.1
     done
     echo "local-cluster: $name ($pid) ignored TERM for 10 s: KILL" >&2
     kill -KILL "$pid" 2>/dev/null || true
-    for i in $(seq 50); do
+    for _ in $(seq 50); do
         kill -0 "$pid" 2>/dev/null || return 0
         sleep 0.1
     done
@@ -207,15 +209,15 @@ stop_daemon() {
 }
 
 stop() {
-    if live_pid "$CTLD_PID" >/dev/null && [ -f "$CONF" ]; then
+    if live_pid slurmctld "$CTLD_PID" >/dev/null && [ -f "$CONF" ]; then
         # This cluster's jobs only (SLURM_CONF is this STATE_DIR's): cancel them, so that no job
         # step outlives its slurmd.
-        local jobs i
+        local jobs
         jobs=$(squeue -h -o '%A' 2>/dev/null | sort -u | tr '\n' ' ')
         if [ -n "${jobs// /}" ]; then
             # shellcheck disable=SC2086
             scancel $jobs 2>/dev/null || true
-            for i in $(seq 100); do
+            for _ in $(seq 100); do
                 [ -z "$(squeue -h -o '%A' 2>/dev/null)" ] && break
                 sleep 0.1
             done
@@ -234,7 +236,7 @@ status() {
             slurmctld) file=$CTLD_PID ;;
             slurmd) file=$SLURMD_PID ;;
         esac
-        if pid=$(live_pid "$file"); then
+        if pid=$(live_pid "$name" "$file"); then
             echo "$name: running ($pid)"
         else
             echo "$name: not running"

@@ -51,7 +51,7 @@ while [ $# -gt 0 ]; do
                 --out) OUT=$2 ;;
                 --sweep-args)
                     SWEEP_ARGS=$2
-                    SWEEP_ARGS_SET=set
+                    SWEEP_ARGS_SET="set"
                     ;;
             esac
             shift 2

@@ -42,8 +42,9 @@ command -v "$KMPC" >/dev/null 2>&1 ||
 [ -n "${SLURM_ARRAY_TASK_ID:-}" ] ||
     die "SLURM_ARRAY_TASK_ID is not set: run this as a job array, sbatch --array=1-$SHARDS $0"
 TASK=$SLURM_ARRAY_TASK_ID
-[[ "$TASK" =~ ^[0-9]+$ ]] && [ "$TASK" -ge 1 ] && [ "$TASK" -le "$SHARDS" ] ||
+if ! [[ "$TASK" =~ ^[0-9]+$ ]] || [ "$TASK" -lt 1 ] || [ "$TASK" -gt "$SHARDS" ]; then
     die "array task id $TASK is outside 1..$SHARDS (submit with --array=1-$SHARDS)"
+fi
 
 read -r -a ARGS <<<"$SWEEP_ARGS"
 JOBS_GIVEN=0

@@ -168,13 +168,15 @@ pass "array job $ARRAY_JOB and merge job $MERGE_JOB left the queue ($(elapsed))"
 
 # Each job's final state, from slurmctld's records (kept MinJobAge=600 s by local-cluster.sh).
 STATES=$(scontrol -o show job "$ARRAY_JOB" 2>/dev/null; scontrol -o show job "$MERGE_JOB" 2>/dev/null) || true
-BAD=$(awk '{ id = ""; st = ""; ec = ""
+BAD=$(awk '{ id = ""; aj = ""; at = ""; st = ""; ec = ""
     for (i = 1; i <= NF; i++) {
-        if ($i ~ /^JobId=/) id = substr($i, 7)
-        if ($i ~ /^ArrayTaskId=/) id = id "_" substr($i, 13)
+        if ($i ~ /^JobId=/ && id == "") id = substr($i, 7)
+        if ($i ~ /^ArrayJobId=/) aj = substr($i, 12)
+        if ($i ~ /^ArrayTaskId=/) at = substr($i, 13)
         if ($i ~ /^JobState=/) st = substr($i, 10)
         if ($i ~ /^ExitCode=/) ec = substr($i, 10)
     }
+    if (aj != "") id = aj "_" at
     if (st != "COMPLETED" || ec != "0:0") print id, st, ec }' <<<"$STATES")
 COUNT=$(grep -c '^JobId=' <<<"$STATES" || true)
 if [ -z "$BAD" ] && [ "$COUNT" -eq $((SHARDS + 1)) ]; then
