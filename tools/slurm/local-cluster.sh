@@ -13,8 +13,9 @@
 # jobs as their submitting user; SlurmUser=root). Installs Debian's slurm-wlm and munge with
 # apt-get when they are missing (tools/scripts/install-test-deps.sh does the same).
 #
-# Environment: KMPC_SLURMCTLD_PORT (default 16817) and KMPC_SLURMD_PORT (default 16818), away
-# from a system Slurm's 6817/6818; KMPC_SLURM_WAIT (seconds to wait for the node, default 60).
+# Environment: KMPC_SLURMCTLD_PORT and KMPC_SLURMD_PORT (default: the first pair of free ports
+# from 16817/16818 on, in steps of 2, away from a system Slurm's 6817/6818, so that two such
+# clusters can run side by side); KMPC_SLURM_WAIT (seconds to wait for the node, default 60).
 set -euo pipefail
 
 usage() {
@@ -50,8 +51,6 @@ MUNGE_PID=$MUNGE_DIR/munged.pid
 CTLD_PID=$STATE/run/slurmctld.pid
 SLURMD_PID=$STATE/run/slurmd.pid
 LOG=$STATE/log
-CTLD_PORT=${KMPC_SLURMCTLD_PORT:-16817}
-SLURMD_PORT=${KMPC_SLURMD_PORT:-16818}
 WAIT=${KMPC_SLURM_WAIT:-60}
 export SLURM_CONF=$CONF
 
@@ -88,8 +87,32 @@ install_packages() {
     fi
 }
 
+# True when something listens on 127.0.0.1 port $1.
+port_busy() {
+    timeout 1 bash -c "exec 3<>/dev/tcp/127.0.0.1/$1" 2>/dev/null
+}
+
+# Sets CTLD_PORT and SLURMD_PORT: the environment's, else the first free pair from 16817/16818.
+choose_ports() {
+    if [ -n "${KMPC_SLURMCTLD_PORT:-}" ] || [ -n "${KMPC_SLURMD_PORT:-}" ]; then
+        CTLD_PORT=${KMPC_SLURMCTLD_PORT:-16817}
+        SLURMD_PORT=${KMPC_SLURMD_PORT:-16818}
+        return 0
+    fi
+    local p
+    for p in $(seq 16817 2 16915); do
+        if ! port_busy "$p" && ! port_busy $((p + 1)); then
+            CTLD_PORT=$p
+            SLURMD_PORT=$((p + 1))
+            return 0
+        fi
+    done
+    die "no free pair of ports in 16817..16916 (set KMPC_SLURMCTLD_PORT and KMPC_SLURMD_PORT)"
+}
+
 write_config() {
     local host node
+    choose_ports
     host=$(hostname -s)
     # `slurmd -C` prints this machine's NodeName line (CPUs, sockets, cores, RealMemory).
     node=$(slurmd -C | grep '^NodeName=') || die "slurmd -C printed no NodeName line"
