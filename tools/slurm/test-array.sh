@@ -4,7 +4,7 @@
 #   1. a small sweep unsharded into one directory;
 #   2. the same sweep as a 4-task array plus the dependent merge (submit.sh); waits for both
 #      jobs, checks their states and outputs; the merged runs.csv must equal the unsharded one
-#      after sorting the rows and removing the wall-clock columns (solve_*_ms);
+#      after sorting the rows and removing the wall-clock columns (solve_*_ms, solve_times_us);
 #   3. kill and rerun: one shard run to the end in one directory, the same shard in another
 #      killed (SIGKILL) after some but not all of its rows, rerun there: its runs.csv must equal
 #      the undisturbed one's (same filtering).
@@ -15,7 +15,7 @@
 # Environment: KMPC (the kmpc binary, when not given as the argument); KMPC_SLURM_TEST_DIR (a
 # directory to work in and keep, default: a temporary one, removed after a pass);
 # KMPC_SLURM_TEST_TIMEOUT (seconds to wait for the jobs, default 300); SWEEP_ARGS (the sweep,
-# default the small LL-MPC sweep below).
+# default the small LL-MPC sweep below) and KILL_SWEEP_ARGS (the kill-and-rerun check's).
 set -euo pipefail
 
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -32,10 +32,14 @@ KMPC=${1:-${KMPC:-}}
 KMPC=$(command -v "$KMPC") || { echo "test-array: kmpc binary '$KMPC' not found" >&2; exit 2; }
 case "$KMPC" in /*) ;; *) KMPC=$PWD/$KMPC ;; esac
 SWEEP_ARGS=${SWEEP_ARGS:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 2 --seed 7 --jobs 1}
+# The kill-and-rerun check's sweep: the same with more draws (an LL-MPC run takes some 25 ms, so
+# that a shard of 4 runs ends before a poll can catch it between its first and its last row).
+KILL_SWEEP_ARGS=${KILL_SWEEP_ARGS:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 16 --seed 7 --jobs 1}
 TIMEOUT=${KMPC_SLURM_TEST_TIMEOUT:-300}
 SHARDS=4
-# The columns that are wall-clock measurements: they differ between any two runs.
-WALL_CLOCK=solve_mean_ms,solve_p50_ms,solve_p99_ms,solve_max_ms,solve_total_ms
+# The columns that are wall-clock measurements: they differ between any two runs (kmpc's
+# sweep::runs::TIMING_COLUMNS).
+WALL_CLOCK=solve_mean_ms,solve_p50_ms,solve_p99_ms,solve_max_ms,solve_total_ms,solve_times_us
 
 if [ -n "${KMPC_SLURM_TEST_DIR:-}" ]; then
     WORK=$KMPC_SLURM_TEST_DIR
@@ -134,6 +138,7 @@ same_runs() {
 echo "test-array: kmpc $KMPC; work directory $WORK"
 echo "test-array: sweep $SWEEP_ARGS"
 read -r -a ARGS <<<"$SWEEP_ARGS"
+read -r -a KILL_ARGS <<<"$KILL_SWEEP_ARGS"
 
 # 1. The cluster and the unsharded sweep.
 bash "$HERE/local-cluster.sh" start "$WORK/cluster" || fatal "the local Slurm cluster did not start"
@@ -203,12 +208,36 @@ fi
 for f in runs.csv summary.json report.html; do
     [ -s "$WORK/sharded/merged/$f" ] || fail "merge: $WORK/sharded/merged/$f missing or empty"
 done
+# The merge writes every file the unsharded sweep writes; the maps and robustness.csv, which
+# hold no wall-clock figure, byte for byte.
+MISSING="" DIFFERENT="" SAME=0
+for path in "$WORK"/unsharded/*; do
+    f=$(basename "$path")
+    if [ ! -e "$WORK/sharded/merged/$f" ]; then
+        MISSING="$MISSING $f"
+    else
+        case "$f" in
+            map-*.svg | robustness.csv)
+                if cmp -s "$path" "$WORK/sharded/merged/$f"; then
+                    SAME=$((SAME + 1))
+                else
+                    DIFFERENT="$DIFFERENT $f"
+                fi
+                ;;
+        esac
+    fi
+done
+if [ -z "$MISSING" ] && [ -z "$DIFFERENT" ]; then
+    pass "the merge wrote every file of the unsharded sweep ($SAME maps and tables byte for byte)"
+else
+    fail "merge: missing:${MISSING:- none}; differing from the unsharded sweep's:${DIFFERENT:- none}"
+fi
 same_runs "$WORK/unsharded/runs.csv" "$WORK/sharded/merged/runs.csv" \
     "merged runs.csv equals the unsharded one"
 
 # 3. Kill and rerun one shard (shard 1 of 2, outside Slurm).
 KILL_SHARD=1/2
-"$KMPC" sweep "${ARGS[@]}" --shard "$KILL_SHARD" --out "$WORK/kill/whole" >"$WORK/kill-whole.log" 2>&1 ||
+"$KMPC" sweep "${KILL_ARGS[@]}" --shard "$KILL_SHARD" --out "$WORK/kill/whole" >"$WORK/kill-whole.log" 2>&1 ||
     { cat "$WORK/kill-whole.log"; fatal "shard $KILL_SHARD failed"; }
 WHOLE=$(rows "$WORK/kill/whole/runs.csv")
 if [ "$WHOLE" -lt 2 ]; then
@@ -217,7 +246,7 @@ else
     KILLED=""
     for attempt in 1 2 3; do
         d=$WORK/kill/killed-$attempt
-        "$KMPC" sweep "${ARGS[@]}" --shard "$KILL_SHARD" --out "$d" >"$d.log" 2>&1 &
+        "$KMPC" sweep "${KILL_ARGS[@]}" --shard "$KILL_SHARD" --out "$d" >"$d.log" 2>&1 &
         CHILD=$!
         n=0
         while kill -0 "$CHILD" 2>/dev/null; do
@@ -241,7 +270,7 @@ else
     if [ -z "$KILLED" ]; then
         fail "could not kill shard $KILL_SHARD between its first and its last run in 3 attempts"
     else
-        "$KMPC" sweep "${ARGS[@]}" --shard "$KILL_SHARD" --out "$KILLED" >>"$KILLED.log" 2>&1 ||
+        "$KMPC" sweep "${KILL_ARGS[@]}" --shard "$KILL_SHARD" --out "$KILLED" >>"$KILLED.log" 2>&1 ||
             { cat "$KILLED.log"; fail "the rerun of the killed shard failed"; }
         same_runs "$WORK/kill/whole/runs.csv" "$KILLED/runs.csv" \
             "killed and rerun shard equals the undisturbed one"
