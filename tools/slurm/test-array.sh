@@ -14,8 +14,9 @@
 #
 # Environment: KMPC (the kmpc binary, when not given as the argument); KMPC_SLURM_TEST_DIR (a
 # directory to work in and keep, default: a temporary one, removed after a pass);
-# KMPC_SLURM_TEST_TIMEOUT (seconds to wait for the jobs, default 300); SWEEP_ARGS (the sweep,
-# default the small LL-MPC sweep below) and KILL_SWEEP_ARGS (the kill-and-rerun check's).
+# KMPC_SLURM_TEST_TIMEOUT (seconds to wait for the jobs, default 300); KMPC_SLURM_TEST_SWEEP
+# (the sweep, default the small LL-MPC sweep below) and KMPC_SLURM_TEST_KILL_SWEEP (the
+# kill-and-rerun check's).
 set -euo pipefail
 
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -31,10 +32,10 @@ KMPC=${1:-${KMPC:-}}
 [ -n "$KMPC" ] || { echo "test-array: give the kmpc binary as the argument or in KMPC" >&2; exit 2; }
 KMPC=$(command -v "$KMPC") || { echo "test-array: kmpc binary '$KMPC' not found" >&2; exit 2; }
 case "$KMPC" in /*) ;; *) KMPC=$PWD/$KMPC ;; esac
-SWEEP_ARGS=${SWEEP_ARGS:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 2 --seed 7 --jobs 1}
+SWEEP_ARGS=${KMPC_SLURM_TEST_SWEEP:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 2 --seed 7 --jobs 1}
 # The kill-and-rerun check's sweep: the same with more draws (an LL-MPC run takes some 25 ms, so
 # that a shard of 4 runs ends before a poll can catch it between its first and its last row).
-KILL_SWEEP_ARGS=${KILL_SWEEP_ARGS:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 16 --seed 7 --jobs 1}
+KILL_SWEEP_ARGS=${KMPC_SLURM_TEST_KILL_SWEEP:---methods ll --grid paper --resolution 2x2 --perturb mu=0.6..1.0,delay_ms=0..20 --draws 16 --seed 7 --jobs 1}
 TIMEOUT=${KMPC_SLURM_TEST_TIMEOUT:-300}
 SHARDS=4
 # The columns that are wall-clock measurements: they differ between any two runs (kmpc's
