@@ -54,7 +54,7 @@ update_once() {
 }
 # apt-get install "$@"; when it fails (stale package lists name versions the mirror no longer
 # has) and the lists were not updated yet, update them and try once more.
-install() {
+apt_install() {
     if ! as_root apt-get install -y "$@"; then
         [ "$UPDATED" -eq 0 ] || return 1
         update_once
@@ -71,7 +71,7 @@ if ! apt-cache show "${WANTED[@]}" >/dev/null 2>&1; then
 fi
 
 if [ "$NEED_CHROMIUM" -eq 1 ]; then
-    install chromium
+    apt_install chromium
     if [ ! -x "$CHROMIUM" ]; then
         echo "install-test-deps: apt-get installed chromium but $CHROMIUM is missing" >&2
         exit 1
@@ -81,7 +81,7 @@ fi
 if [ ${#NEED_SLURM[@]} -gt 0 ]; then
     # The daemons, the clients and the basic plugins; not the recommended extra plugins
     # (HDF5, MySQL, InfluxDB, ...), which the tests do not use.
-    install --no-install-recommends "${NEED_SLURM[@]}"
+    apt_install --no-install-recommends "${NEED_SLURM[@]}"
     for tool in slurmctld slurmd sbatch munged; do
         have "$tool" || {
             echo "install-test-deps: apt-get installed ${NEED_SLURM[*]} but $tool is missing" >&2
