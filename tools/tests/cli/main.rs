@@ -16,3 +16,4 @@ mod run_cli;
 mod simulate_cli;
 mod slurm;
 mod sweep_cli;
+mod sweep_shards;
