@@ -161,22 +161,25 @@ impl Manifest {
 /// manifest (or `restart`), and refuses a directory of another sweep or shard.
 pub fn open_log(dir: &Path, manifest: &Manifest, restart: bool) -> Result<(RunLog, Vec<RunRow>)> {
     let path = dir.join("runs.csv");
-    match Manifest::read(dir)? {
-        Some(found)
-            if !restart && found.sweep_id == manifest.sweep_id && found.shard == manifest.shard =>
-        {
+    if !restart {
+        if let Some(found) = Manifest::read(dir)? {
+            if found.sweep_id != manifest.sweep_id || found.shard != manifest.shard {
+                let why = if found.sweep_id == manifest.sweep_id {
+                    "another shard"
+                } else {
+                    "settings differ"
+                };
+                bail!(
+                    "{} holds {}, not {} ({why}); use another --out, or --restart to replace it",
+                    dir.display(),
+                    found.describe(),
+                    manifest.describe()
+                );
+            }
             if path.exists() {
-                let (log, rows) = RunLog::resume(&path)?;
-                return Ok((log, rows));
+                return RunLog::resume(&path);
             }
         }
-        Some(found) if !restart => bail!(
-            "{} holds {}, not {} (settings differ); use another --out, or --restart to replace it",
-            dir.display(),
-            found.describe(),
-            manifest.describe()
-        ),
-        _ => {}
     }
     manifest.write(dir)?;
     Ok((RunLog::create(&path)?, Vec::new()))
