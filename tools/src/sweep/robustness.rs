@@ -54,6 +54,8 @@ pub fn summarise(
         let knob = range.knob();
         let width = (range.hi - range.lo) / BINS as f64;
         let bin_of = |v: f64| (((v - range.lo) / width).floor() as usize).min(BINS - 1);
+        // Edge i of the bins, computed so that round edges print round (1.8, not 1.7999..).
+        let edge = |i: usize| range.lo + (range.hi - range.lo) * i as f64 / BINS as f64;
         for m in methods {
             for &t in t_updates {
                 let mut bins: Vec<(usize, usize, BTreeMap<String, usize>)> =
@@ -73,8 +75,8 @@ pub fn summarise(
                 for (i, (runs, passes, kinds)) in bins.into_iter().enumerate() {
                     out.push(RobustnessBin {
                         knob: range.knob.clone(),
-                        lo: range.lo + i as f64 * width,
-                        hi: range.lo + (i + 1) as f64 * width,
+                        lo: edge(i),
+                        hi: edge(i + 1),
                         method: m.name().to_string(),
                         label: m.label(),
                         t_update: t,
