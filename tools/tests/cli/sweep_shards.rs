@@ -98,6 +98,13 @@ fn shards_merged_equal_the_unsharded_sweep() {
     }
     let html = std::fs::read_to_string(merged.join("report.html")).unwrap();
     assert!(html.contains("Robustness under plant mismatch"));
+    // `kmpc report` rebuilds the page from the files, the robustness study included.
+    std::fs::remove_file(merged.join("report.html")).unwrap();
+    let o = kmpc(&["report", merged.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rebuilt = std::fs::read_to_string(merged.join("report.html")).unwrap();
+    assert!(rebuilt.contains("Robustness under plant mismatch"));
+    assert!(rebuilt.contains("Success against mu under plant mismatch"));
 }
 
 #[test]
