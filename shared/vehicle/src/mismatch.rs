@@ -202,7 +202,8 @@ impl PlantMismatch {
     /// Mass scales m, the static axle loads and the load-transfer gain kzx = m h / L (same CG
     /// height); Izz scales with the mass (same radius of gyration) times the `izz` scale; a CG
     /// shift d towards the front moves W d / L of the weight W onto the front axle (moment
-    /// balance of the static loads). Fails when the shift leaves the wheelbase.
+    /// balance of the static loads; Izz is not moved to the new CG). Fails when the shift leaves
+    /// the wheelbase.
     pub fn plant_params(&self, nominal: &Params) -> Result<Params, String> {
         let mut p = *nominal;
         let v = &mut p.vehicle;
@@ -253,7 +254,7 @@ impl PlantMismatch {
 /// limit, a_x through a first-order lag. The identity for the nominal mismatch. No heap.
 #[derive(Debug, Clone)]
 pub struct Actuators {
-    /// Commanded delta_f of the last `delay_steps` steps (a ring).
+    /// Commanded delta_f of the last `delay_steps + 1` steps (a ring).
     ring: [f64; MAX_DELAY_STEPS + 1],
     head: usize,
     delay_steps: usize,
@@ -292,7 +293,8 @@ impl Actuators {
 
     /// The control the tires get over the next plant step when `command` is commanded now:
     /// delta_f commanded `delay` ago, moved towards at the rate limit; a_x moved towards the
-    /// command by the lag's exact zero-order-hold step.
+    /// command by the lag's exact zero-order-hold step. The value reached at the end of the step
+    /// is held over the step (a lead of one plant step, 1 ms, on the rate limit and the lag).
     pub fn apply(&mut self, command: &Control) -> Control {
         let delayed = if self.delay_steps == 0 {
             command[DELTA]

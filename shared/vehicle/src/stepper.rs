@@ -73,7 +73,6 @@ pub struct ManeuverStepper {
     u: Control,
     plan: Plan,
     actuators: Actuators,
-    applied: Control,
     noise: MeasurementNoise,
 }
 
@@ -99,8 +98,8 @@ impl ManeuverStepper {
             xi: scenario.initial_state(),
             u: Control::zeros(),
             plan: Self::initial_plan(t_update),
-            actuators: Actuators::new(&PlantMismatch::nominal(), plant_dt).expect("no delay fits"),
-            applied: Control::zeros(),
+            actuators: Actuators::new(&PlantMismatch::nominal(), plant_dt)
+                .expect("the nominal actuators have no delay"),
             noise: MeasurementNoise::new(&PlantMismatch::nominal(), 0),
         }
     }
@@ -178,7 +177,8 @@ impl ManeuverStepper {
     }
 
     /// The current state as a controller measures it: with a fresh draw of the measurement
-    /// noise (exact without a mismatch). Call it once per update step.
+    /// noise (exact without a mismatch). Call it once per solve (the in-process harness does;
+    /// under a budget, no solve starts while one runs, so the draws follow the solve times).
     pub fn measured_state(&mut self) -> State {
         self.noise.measure(&self.xi)
     }
@@ -192,7 +192,7 @@ impl ManeuverStepper {
     /// The control the tires got over the current step: the commanded one through the
     /// actuators (equal to [`ManeuverStepper::control`] without a mismatch).
     pub fn applied_control(&self) -> &Control {
-        &self.applied
+        self.actuators.applied()
     }
 
     /// The plan in force.
@@ -220,14 +220,19 @@ impl ManeuverStepper {
     /// current state, as [`ManeuverStepper::apply`] does.
     pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
         self.u = u;
-        self.applied = self.actuators.apply(&u);
+        self.actuators.apply(&u);
         self.checker.observe(self.t(), &self.xi)
     }
 
     /// Integrates one plant step with the control in force. Returns the time-limit verdict when
     /// the last step was integrated without a decision (the maneuver is then over).
     pub fn advance(&mut self) -> Option<Verdict> {
-        self.xi = rk4_step(&self.vehicle, &self.xi, &self.applied, self.plant_dt);
+        self.xi = rk4_step(
+            &self.vehicle,
+            &self.xi,
+            self.actuators.applied(),
+            self.plant_dt,
+        );
         self.step += 1;
         if self.step > self.max_steps {
             let t = self.step as f64 * self.plant_dt;

@@ -96,7 +96,8 @@ pub struct SweepArgs {
     /// included) instead of a Latin hypercube.
     #[arg(long)]
     pub perturb_grid: bool,
-    /// Seed of the plant draws and the measurement noise (each run's from its place in the list).
+    /// Seed of the plant draws and the measurement noise (a run's noise from its scenario point
+    /// and draw, the same for every formulation).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Run only part K of N of the run list (every run whose index is K-1 modulo N); merge the
@@ -278,9 +279,19 @@ fn perturbation_args(args: &SweepArgs) -> Result<(PerturbSpec, Design, usize)> {
     } else {
         Design::LatinHypercube
     };
-    if spec.is_empty() {
-        return Ok((spec, design, 1));
-    }
+    let Some(count) = spec.draw_count(design, draws) else {
+        bail!(
+            "--draws {draws}{}: more than {} plant draws per scenario point",
+            if args.perturb_grid {
+                " with --perturb-grid"
+            } else {
+                ""
+            },
+            perturb::MAX_DRAWS
+        );
+    };
+    // A grid's --draws are levels per knob; the draws per point are `count`.
+    let draws = if design == Design::Grid { draws } else { count };
     Ok((spec, design, draws))
 }
 
@@ -453,7 +464,7 @@ impl Sweep<'_> {
         });
         bar.finish();
         if let (_, Some(e)) = log.into_inner().expect("no worker panicked") {
-            return Err(e.context("cannot append to runs.csv"));
+            return Err(e);
         }
         let mut rows = rows.into_inner().expect("no worker panicked");
         rows.sort_by_key(|(i, _)| *i);
@@ -506,8 +517,15 @@ impl Sweep<'_> {
             draw: job.draw,
             mismatch,
             outcome: Outcome::from(&result.verdict),
-            solve_times: solves.iter().map(|s| s.solve_time).collect(),
-            iterations_mean: solves.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / n,
+            // Rounded as runs.csv writes them, so a row read back equals the row of the run.
+            solve_times: solves
+                .iter()
+                .map(|s| (s.solve_time * 1e7).round() / 1e7)
+                .collect(),
+            iterations_mean: round_to(
+                solves.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / n,
+                2,
+            ),
             iterations_max: solves.iter().map(|s| s.iterations).max().unwrap_or(0),
             failed_solves: solves.iter().filter(|s| !s.status.has_plan()).count(),
             deadline_misses: result.deadline_misses(),
@@ -525,5 +543,15 @@ fn schedule_stats(schedule: &[(f64, f64)]) -> Option<[f64; 3]> {
     let alpha_max = schedule.iter().map(|p| p.0).fold(0.0, f64::max);
     let cr_mean = schedule.iter().map(|p| p.1).sum::<f64>() / schedule.len() as f64;
     let cr_max = schedule.iter().map(|p| p.1).fold(0.0, f64::max);
-    Some([alpha_max, cr_mean, cr_max])
+    Some([
+        round_to(alpha_max, 4),
+        round_to(cr_mean, 2),
+        round_to(cr_max, 2),
+    ])
+}
+
+/// `x` rounded to `digits` decimals (as runs.csv writes it).
+fn round_to(x: f64, digits: i32) -> f64 {
+    let scale = 10f64.powi(digits);
+    (x * scale).round() / scale
 }

@@ -4,13 +4,13 @@
 //! and for one merged from shards (`kmpc sweep merge`), from the sweep's settings and rows.
 
 use super::budget::{self, BudgetEntry};
-use super::perturb::PerturbSpec;
+use super::perturb::{Design, PerturbSpec};
 use super::runs::RunRow;
 use super::shard::SweepSettings;
 use super::{cr_study, parse_resolution, plots, report, robustness};
 use crate::html::{self, Figure};
 use crate::output::write_atomically;
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use kmpc_controller::methods::Formulation;
 use kmpc_vehicle::scenario::GridKind;
 use std::path::Path;
@@ -34,8 +34,10 @@ pub struct Layout {
     pub points: Vec<(f64, f64)>,
     /// The plant perturbations.
     pub perturb: PerturbSpec,
-    /// Draws per scenario point (with `perturb`), and whether they form a grid.
+    /// `--draws` (with `perturb`): draws per scenario point, or levels per knob of a grid.
     pub draws: usize,
+    /// How the draws cover the ranges.
+    pub design: Design,
 }
 
 impl Layout {
@@ -74,6 +76,7 @@ impl Layout {
             points: grid.points(n_l, n_u),
             perturb: s.perturb.clone(),
             draws: s.draws,
+            design: s.design,
         })
     }
 
@@ -95,10 +98,17 @@ impl Layout {
                 .iter()
                 .map(|r| format!("{} {}..{}", r.knob, r.lo, r.hi))
                 .collect();
+            let count = self
+                .perturb
+                .draw_count(self.design, self.draws)
+                .unwrap_or(0);
+            let design = match self.design {
+                Design::LatinHypercube => "Latin hypercube".to_string(),
+                Design::Grid => format!("grid of {} levels per varied knob", self.draws),
+            };
             format!(
-                ", plant perturbed ({}), {} draws per point",
+                ", plant perturbed ({}), {count} draws per point ({design})",
                 ranges.join(", "),
-                self.draws
             )
         };
         format!(
@@ -163,6 +173,7 @@ fn write_robustness(
     rows: &[RunRow],
 ) -> Result<(Vec<robustness::RobustnessBin>, Vec<Figure>)> {
     let bins = robustness::summarise(rows, &layout.perturb, &layout.methods, &layout.t_update);
+    remove_stale_robustness(out)?;
     if bins.is_empty() {
         return Ok((bins, Vec::new()));
     }
@@ -180,6 +191,21 @@ fn write_robustness(
     }
     robustness::print(&bins);
     Ok((bins, figures))
+}
+
+/// Removes the robustness files an earlier sweep left in `out` (`--restart`, a merge into a
+/// used directory), so the report never shows another sweep's study.
+fn remove_stale_robustness(out: &Path) -> Result<()> {
+    let entries =
+        std::fs::read_dir(out).with_context(|| format!("cannot list {}", out.display()))?;
+    for entry in entries.filter_map(|e| e.ok()) {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name == "robustness.csv" || (name.starts_with("robustness-") && name.ends_with(".svg")) {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("cannot remove {}", entry.path().display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// Writes everything but `runs.csv` for the finished sweep `layout` with `rows` into `out`, and

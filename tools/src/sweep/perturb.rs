@@ -5,7 +5,9 @@
 //! `mu=0.7`); `--draws N` draws a Latin hypercube of N mismatches over the ranges for every
 //! scenario point (seeded by `--seed` and the point's index), or with `--perturb-grid` every
 //! combination of N evenly spaced levels per range. Every formulation flies the same draws
-//! (common random numbers), so their differences are not sampling noise.
+//! (common random numbers), so their differences are not sampling noise; a run's measurement
+//! noise is seeded by its scenario point and draw ([`point_seed`]), the same for every
+//! formulation too.
 
 use anyhow::{bail, Result};
 use kmpc_koopman::data::latin_hypercube_rows;
@@ -13,6 +15,9 @@ use kmpc_vehicle::mismatch::{Knob, PlantMismatch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+/// Most plant draws per scenario point.
+pub const MAX_DRAWS: usize = 100_000;
 
 /// One knob's range: `lo..hi` (equal for a fixed value).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -79,6 +84,25 @@ impl PerturbSpec {
         self.ranges.iter().filter(|r| r.varies())
     }
 
+    /// How many draws each scenario point gets: `draws` for the Latin hypercube, `draws` to the
+    /// power of the varied knobs for the grid, 1 when no knob varies and no noise is set (the
+    /// draws would be the same plant); `None` when that is more than [`MAX_DRAWS`].
+    pub fn draw_count(&self, design: Design, draws: usize) -> Option<usize> {
+        let noisy = self
+            .mismatch_at(&vec![0.0; self.ranges.len()])
+            .noise_sigma()
+            .iter()
+            .any(|&s| s > 0.0);
+        let count = match design {
+            _ if self.is_empty() || (self.varied().count() == 0 && !noisy) => Some(1),
+            Design::LatinHypercube => Some(draws),
+            Design::Grid => u32::try_from(self.varied().count())
+                .ok()
+                .and_then(|k| draws.checked_pow(k)),
+        };
+        count.filter(|&n| n <= MAX_DRAWS)
+    }
+
     /// The draws of scenario point `point`: `draws` mismatches for the Latin hypercube (seeded
     /// by `seed` and `point`), `draws` to the power of the varied knobs for the grid (the same
     /// for every point); one nominal mismatch without ranges.
@@ -91,6 +115,9 @@ impl PerturbSpec {
     ) -> Vec<PlantMismatch> {
         if self.is_empty() {
             return vec![PlantMismatch::nominal()];
+        }
+        if self.draw_count(design, draws) == Some(1) {
+            return vec![self.mismatch_at(&vec![0.0; self.ranges.len()])];
         }
         let unit_points = match design {
             Design::LatinHypercube => {
@@ -156,6 +183,11 @@ fn parse_entry(entry: &str) -> Result<KnobRange> {
     };
     if lo > hi {
         bail!("--perturb entry `{entry}`: the lower end {lo} is above the upper end {hi}");
+    }
+    if lo < hi && !(lo.is_finite() && hi.is_finite()) {
+        bail!(
+            "--perturb entry `{entry}`: a range needs finite ends (give `{name}=inf` alone for no limit)"
+        );
     }
     for end in [lo, hi] {
         if let Err(reason) = knob.check(end) {
@@ -232,6 +264,8 @@ mod tests {
         assert!(err("mu").contains("expected name=lo..hi"));
         assert!(err("mu=0.5,mu=0.6").contains("given twice"));
         assert!(err("delay_ms=0..900").contains("delay_ms = 900"));
+        assert!(err("steer_rate=30..inf").contains("a range needs finite ends"));
+        assert!(PerturbSpec::parse("steer_rate=inf").is_ok());
     }
 
     #[test]
@@ -259,6 +293,13 @@ mod tests {
         let spec = PerturbSpec::parse("mu=0.5..1.0,delay_ms=0..40,mass=1.1").unwrap();
         let draws = spec.draws(Design::Grid, 3, 0, 0);
         assert_eq!(draws.len(), 9, "3 levels of the two varied knobs");
+        assert_eq!(spec.draw_count(Design::Grid, 3), Some(9));
+        assert_eq!(spec.draw_count(Design::LatinHypercube, 3), Some(3));
+        assert_eq!(spec.draw_count(Design::Grid, 1000), None, "10^6 draws");
+        let fixed = PerturbSpec::parse("mu=0.7,mass=1.1").unwrap();
+        assert_eq!(fixed.draw_count(Design::LatinHypercube, 10), Some(1));
+        let noisy = PerturbSpec::parse("noise=1").unwrap();
+        assert_eq!(noisy.draw_count(Design::LatinHypercube, 10), Some(10));
         let mut pairs: Vec<(f64, f64)> = draws
             .iter()
             .map(|m| (m.get(Knob::Mu), m.get(Knob::DelayMs)))

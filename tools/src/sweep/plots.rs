@@ -1,5 +1,6 @@
-//! SVG plots of a sweep: success maps in the style of Fig. 3 / Fig. 4 (green pass, red fail over
-//! U0 and L_OBS1; the pass share of the plant draws under `--perturb`) and the success rate across T_update of Fig. 3D.
+//! SVG plots of a sweep: success maps in the style of Fig. 3 / Fig. 4 (green pass, red fail
+//! over U0 and L_OBS1; the pass share of the plant draws under `--perturb`) and the success
+//! rate across T_update of Fig. 3D.
 
 use super::report::SummaryEntry;
 use super::RunRow;

@@ -53,7 +53,7 @@ impl From<&Verdict> for Outcome {
 /// The result of one closed-loop run of a sweep: a row of `runs.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRow {
-    /// Index in the sweep's run list (the seed of everything random in the run).
+    /// Index in the sweep's run list (formulation x T_update x budget x point x draw).
     pub run: usize,
     /// Formulation.
     pub method: Formulation,
@@ -325,9 +325,17 @@ fn read_rows(input: impl std::io::Read, path: &Path) -> Result<Vec<RunRow>> {
     Ok(rows)
 }
 
+/// The whole rows of a `runs.csv` that may end in a row cut short by a kill, and whether it did.
+pub fn read_whole_rows(path: &Path) -> Result<(Vec<RunRow>, bool)> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let complete = complete_prefix(&bytes);
+    Ok((read_rows(&bytes[..complete], path)?, complete < bytes.len()))
+}
+
 /// `runs.csv` of a sweep in progress: rows appended and flushed one by one.
 pub struct RunLog {
     csv: csv::Writer<File>,
+    path: std::path::PathBuf,
 }
 
 impl RunLog {
@@ -335,42 +343,51 @@ impl RunLog {
     pub fn create(path: &Path) -> Result<Self> {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut csv = csv::WriterBuilder::new()
-            .has_headers(false)
-            .from_writer(file);
-        csv.write_record(header())?;
-        csv.flush()?;
-        Ok(Self { csv })
+        let mut log = Self::appending(file, path);
+        log.write(header())?;
+        Ok(log)
     }
 
     /// Reopens `path` to append to it, with the rows it holds. A last line cut short by a kill
     /// (no newline, or no `end` mark) is dropped from the file first.
     pub fn resume(path: &Path) -> Result<(Self, Vec<RunRow>)> {
-        let mut bytes =
+        let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
         let complete = complete_prefix(&bytes);
-        if complete < bytes.len() {
-            bytes.truncate(complete);
-            let file = OpenOptions::new().write(true).open(path)?;
-            file.set_len(complete as u64)
-                .with_context(|| format!("cannot truncate {}", path.display()))?;
-        }
-        let rows = read_rows(bytes.as_slice(), path)?;
+        let rows = read_rows(&bytes[..complete], path)?;
         let file = OpenOptions::new()
             .append(true)
             .open(path)
             .with_context(|| format!("cannot append to {}", path.display()))?;
-        let csv = csv::WriterBuilder::new()
-            .has_headers(false)
-            .from_writer(file);
-        Ok((Self { csv }, rows))
+        if complete < bytes.len() {
+            file.set_len(complete as u64)
+                .with_context(|| format!("cannot truncate {}", path.display()))?;
+        }
+        Ok((Self::appending(file, path), rows))
+    }
+
+    /// A log writing to `file` (at `path`).
+    fn appending(file: File, path: &Path) -> Self {
+        Self {
+            csv: csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(file),
+            path: path.to_path_buf(),
+        }
     }
 
     /// Appends `row` and flushes it to the file.
     pub fn append(&mut self, row: &RunRow) -> Result<()> {
-        self.csv.write_record(row.record())?;
-        self.csv.flush()?;
-        Ok(())
+        self.write(row.record())
+    }
+
+    /// Writes one record and flushes it; the error names the file.
+    fn write<I: IntoIterator<Item = T>, T: AsRef<[u8]>>(&mut self, record: I) -> Result<()> {
+        self.csv
+            .write_record(record)
+            .map_err(anyhow::Error::from)
+            .and_then(|()| Ok(self.csv.flush()?))
+            .with_context(|| format!("cannot append to {}", self.path.display()))
     }
 }
 

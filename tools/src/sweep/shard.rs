@@ -2,8 +2,8 @@
 //! index is K-1 modulo N), each output directory carries `sweep.json` (the sweep's settings and
 //! their id), a rerun resumes from the rows on disk, and `kmpc sweep merge` joins the shards.
 //!
-//! Every run is seeded by its place in the list (its scenario point and plant draw), never by
-//! the shard, so a shard's rows equal the same rows of the unsharded sweep.
+//! Everything random in a run is seeded by its scenario point and plant draw, never by the
+//! shard, so a shard's rows equal the same rows of the unsharded sweep.
 
 use super::perturb::{Design, PerturbSpec};
 use super::runs::{RunLog, RunRow};
@@ -224,7 +224,13 @@ pub fn gather(shards: &[std::path::PathBuf]) -> Result<(SweepSettings, Vec<RunRo
         if !seen_shards.insert(shard.index) {
             bail!("{}: shard {shard} is given twice", dir.display());
         }
-        let mine = super::runs::read_runs_csv(&dir.join("runs.csv"))?;
+        let (mine, cut) = super::runs::read_whole_rows(&dir.join("runs.csv"))?;
+        if cut {
+            bail!(
+                "{}: shard {shard} is not finished (its last row was cut short: killed?); rerun it to resume",
+                dir.display()
+            );
+        }
         if mine.len() != manifest.runs_here || mine.iter().any(|r| !shard.includes(r.run)) {
             bail!(
                 "{}: shard {shard} is not finished ({} of its {} runs); rerun it to resume",
@@ -247,7 +253,8 @@ pub fn gather(shards: &[std::path::PathBuf]) -> Result<(SweepSettings, Vec<RunRo
     }
     rows.sort_by_key(|r| r.run);
     let distinct: BTreeSet<usize> = rows.iter().map(|r| r.run).collect();
-    if distinct.len() != rows.len() || rows.len() != manifest.settings.runs {
+    let in_range = rows.last().is_none_or(|r| r.run < manifest.settings.runs);
+    if distinct.len() != rows.len() || rows.len() != manifest.settings.runs || !in_range {
         bail!(
             "the shards hold {} rows ({} distinct runs) of a sweep of {} runs",
             rows.len(),
