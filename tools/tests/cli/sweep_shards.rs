@@ -207,6 +207,11 @@ fn merge_refuses_shards_of_other_sweeps_missing_and_unfinished_ones() {
         err.contains("is not finished (3 of its 4 runs); rerun it"),
         "{err}"
     );
+    // A kill in the middle of a row leaves a line cut short.
+    let cut = kept[..kept.len() - 1].join("\n") + "\n" + &kept[kept.len() - 1][..40];
+    std::fs::write(a2.join("runs.csv"), cut).unwrap();
+    let err = merge(&[&a1, &a2]);
+    assert!(err.contains("its last row was cut short"), "{err}");
 }
 
 #[test]
@@ -243,6 +248,20 @@ fn perturbed_sweeps_refuse_bad_input_with_the_reason() {
     refused(
         &["--shard", "3/2"],
         "--shard `3/2`: expected K/N with 1 <= K <= N",
+    );
+    refused(
+        &["--perturb", "steer_rate=30..inf"],
+        "a range needs finite ends",
+    );
+    refused(
+        &[
+            "--perturb",
+            "mu=0.5..1,mass=1..2,delay_ms=0..40",
+            "--perturb-grid",
+            "--draws",
+            "50",
+        ],
+        "--draws 50 with --perturb-grid: more than 100000 plant draws per scenario point",
     );
 }
 
