@@ -39,6 +39,16 @@ where
     Ok(())
 }
 
+/// Writes `rows` as CSV with a header from `T`'s field names (the inverse of [`read_csv`]).
+pub fn write_csv<T: serde::Serialize>(w: &mut dyn Write, rows: &[T]) -> Result<()> {
+    let mut csv = csv::Writer::from_writer(w);
+    for row in rows {
+        csv.serialize(row)?;
+    }
+    csv.flush()?;
+    Ok(())
+}
+
 /// A CSV file with a header, read by column name into `T`; an error names the file and the row.
 pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     let mut reader =

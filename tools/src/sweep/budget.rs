@@ -6,7 +6,6 @@ use crate::plot::{line_plot_panels, Axes, Series};
 use anyhow::Result;
 use kmpc_controller::methods::Formulation;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 
 /// Parses one `--budget-ms` value: a positive number of milliseconds, or `inf` for unbounded.
@@ -82,16 +81,6 @@ pub fn summarise(
         }
     }
     out
-}
-
-/// Writes the study as CSV (an unbounded budget is written `inf`).
-pub fn write_csv(w: &mut dyn Write, study: &[BudgetEntry]) -> Result<()> {
-    let mut csv = csv::Writer::from_writer(w);
-    for entry in study {
-        csv.serialize(entry)?;
-    }
-    csv.flush()?;
-    Ok(())
 }
 
 /// One SVG: success rate (left) and deadline-miss rate (right) against the budget on a log axis,

@@ -8,7 +8,6 @@ use crate::plot::{line_plot, Axes, Series};
 use anyhow::Result;
 use kmpc_koopman::{lhs_name, LHS_CRS};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 
 /// Success of one fixed LHS model at one T_update (a row of `cr-study.csv`).
@@ -83,16 +82,6 @@ fn t_updates(rows: &[CrStudyRow]) -> Vec<f64> {
     ts.sort_by(f64::total_cmp);
     ts.dedup();
     ts
-}
-
-/// Writes `cr-study.csv`.
-pub fn write_csv(w: &mut dyn Write, rows: &[CrStudyRow]) -> Result<()> {
-    let mut csv = csv::Writer::from_writer(w);
-    for r in rows {
-        csv.serialize(r)?;
-    }
-    csv.flush()?;
-    Ok(())
 }
 
 /// Success [%] against CR, one line per T_update; returns the SVG.

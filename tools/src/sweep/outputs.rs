@@ -9,7 +9,7 @@ use super::runs::RunRow;
 use super::shard::SweepSettings;
 use super::{cr_study, parse_resolution, plots, report, robustness};
 use crate::html::{self, Figure};
-use crate::output::write_atomically;
+use crate::output::{write_atomically, write_csv};
 use anyhow::{anyhow, bail, Context, Result};
 use kmpc_controller::methods::Formulation;
 use kmpc_vehicle::scenario::GridKind;
@@ -130,9 +130,7 @@ fn write_budget_study(
     rows: &[RunRow],
 ) -> Result<(Vec<BudgetEntry>, Figure)> {
     let study = budget::summarise(rows, &layout.methods, &layout.t_update, &layout.budgets);
-    write_atomically(&out.join("budget-study.csv"), |w| {
-        budget::write_csv(w, &study)
-    })?;
+    write_atomically(&out.join("budget-study.csv"), |w| write_csv(w, &study))?;
     let svg = budget::plot(&out.join("budget-study.svg"), &study)?;
     budget::print(&study);
     let figure = Figure::new(
@@ -177,9 +175,7 @@ fn write_robustness(
     if bins.is_empty() {
         return Ok((bins, Vec::new()));
     }
-    write_atomically(&out.join("robustness.csv"), |w| {
-        robustness::write_csv(w, &bins)
-    })?;
+    write_atomically(&out.join("robustness.csv"), |w| write_csv(w, &bins))?;
     let mut figures = Vec::new();
     for knob in robustness::knobs(&bins) {
         let svg = robustness::plot(out, &knob, &bins)?;
@@ -244,9 +240,7 @@ pub fn write_outputs(out: &Path, layout: &Layout, rows: &[RunRow]) -> Result<()>
     })?;
     let (easy, hard) = report::easy_and_hard(&layout.points, &rows);
     let table = report::solve_time_table(&rows, easy, hard);
-    write_atomically(&out.join("solve-times.csv"), |w| {
-        report::write_solve_time_csv(w, &table)
-    })?;
+    write_atomically(&out.join("solve-times.csv"), |w| write_csv(w, &table))?;
     let maps = success_maps(out, layout, &rows)?;
     let svg = plots::success_vs_t_update(&out.join("success-vs-tupdate.svg"), &summary)?;
     figures.insert(
@@ -262,9 +256,7 @@ pub fn write_outputs(out: &Path, layout: &Layout, rows: &[RunRow]) -> Result<()>
     figures.extend(robustness_figures);
     let cr_rows = cr_study::summarise(&summary);
     if !cr_rows.is_empty() {
-        write_atomically(&out.join("cr-study.csv"), |w| {
-            cr_study::write_csv(w, &cr_rows)
-        })?;
+        write_atomically(&out.join("cr-study.csv"), |w| write_csv(w, &cr_rows))?;
         let svg = cr_study::plot(&out.join("cr-study.svg"), &cr_rows)?;
         figures.push(Figure::new(
             "Success of the fixed LHS models against their CR, per T_update",

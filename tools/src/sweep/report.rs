@@ -3,11 +3,9 @@
 
 use super::RunRow;
 use crate::stats::quantile;
-use anyhow::Result;
 use kmpc_controller::methods::Formulation;
 use kmpc_vehicle::scenario::GridKind;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 
 /// Success rate the paper reports for a formulation at T_update = 0.1 s (Fig. 3, Fig. 4).
 pub fn paper_success_rate(method: &Formulation) -> Option<f64> {
@@ -206,16 +204,6 @@ pub fn solve_time_table(rows: &[RunRow], easy: (f64, f64), hard: (f64, f64)) -> 
         row.mean_vs_kmpc = kmpc.filter(|&k| k > 0.0).map(|k| row.mean / k);
     }
     out
-}
-
-/// Writes the solve-time table as CSV.
-pub fn write_solve_time_csv(w: &mut dyn Write, table: &[SolveTimeRow]) -> Result<()> {
-    let mut csv = csv::Writer::from_writer(w);
-    for row in table {
-        csv.serialize(row)?;
-    }
-    csv.flush()?;
-    Ok(())
 }
 
 /// Prints the success summary and the solve-time table with the paper's figures beside ours.

@@ -9,7 +9,6 @@ use anyhow::Result;
 use kmpc_controller::methods::Formulation;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::Path;
 
 /// Bins per knob range.
@@ -103,16 +102,6 @@ fn failure_list(kinds: BTreeMap<String, usize>) -> String {
         .join("; ")
 }
 
-/// Writes the bins as CSV.
-pub fn write_csv(w: &mut dyn Write, bins: &[RobustnessBin]) -> Result<()> {
-    let mut csv = csv::Writer::from_writer(w);
-    for b in bins {
-        csv.serialize(b)?;
-    }
-    csv.flush()?;
-    Ok(())
-}
-
 /// The knobs the bins cover, in order.
 pub fn knobs(bins: &[RobustnessBin]) -> Vec<String> {
     let mut names: Vec<String> = Vec::new();
@@ -196,40 +185,9 @@ pub fn print(bins: &[RobustnessBin]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sweep::runs::Outcome;
-    use kmpc_vehicle::mismatch::{Knob, PlantMismatch};
-    use kmpc_vehicle::scenario::Verdict;
 
     fn row(mu: f64, passed: bool) -> RunRow {
-        let mut mismatch = PlantMismatch::nominal();
-        mismatch.set(Knob::Mu, mu).unwrap();
-        RunRow {
-            run: 0,
-            method: Formulation::LocalLinear,
-            t_update: 0.1,
-            budget_ms: f64::INFINITY,
-            l_obs1: 30.0,
-            u0: 20.0,
-            draw: 0,
-            mismatch,
-            outcome: if passed {
-                Outcome::from(&Verdict::Pass { t: 4.0 })
-            } else {
-                Outcome {
-                    passed: false,
-                    failure: "lane".into(),
-                    detail: String::new(),
-                    fail_t: None,
-                    fail_x: None,
-                }
-            },
-            solve_times: vec![],
-            iterations_mean: 0.0,
-            iterations_max: 0,
-            failed_solves: 0,
-            deadline_misses: 0,
-            schedule: None,
-        }
+        crate::sweep::runs::sample_row(0, mu, passed)
     }
 
     #[test]
@@ -242,7 +200,8 @@ mod tests {
             row(0.99, true),
             row(1.0, true),
         ];
-        let bins = summarise(&rows, &spec, &[Formulation::LocalLinear], &[0.1]);
+        let method: Formulation = "lhs-cr70".parse().unwrap();
+        let bins = summarise(&rows, &spec, &[method], &[0.1]);
         assert_eq!(bins.len(), BINS, "one knob varies");
         assert_eq!(bins[0].runs, 2);
         assert_eq!(bins[0].failures, "lane 2");

@@ -411,41 +411,48 @@ fn complete_prefix(bytes: &[u8]) -> usize {
     end
 }
 
+/// A row for unit tests: LHS-CR70 at L 27.5 m, U0 21 m/s, draw 3, friction `mu`, a 17.25 ms
+/// steering delay, passed or failed on `lane` (with a quoted sentence).
+#[cfg(test)]
+pub(crate) fn sample_row(run: usize, mu: f64, passed: bool) -> RunRow {
+    let mut mismatch = PlantMismatch::nominal();
+    mismatch.set(Knob::Mu, mu).unwrap();
+    mismatch.set(Knob::DelayMs, 17.25).unwrap();
+    RunRow {
+        run,
+        method: "lhs-cr70".parse().unwrap(),
+        t_update: 0.1,
+        budget_ms: f64::INFINITY,
+        l_obs1: 27.5,
+        u0: 21.0,
+        draw: 3,
+        mismatch,
+        outcome: if passed {
+            Outcome::from(&Verdict::Pass { t: 4.0 })
+        } else {
+            Outcome {
+                passed: false,
+                failure: "lane".into(),
+                detail: "left the lane, \"upper\" bound".into(),
+                fail_t: Some(2.125),
+                fail_x: Some(40.5),
+            }
+        },
+        solve_times: vec![25.5e-6, 31.0e-6],
+        iterations_mean: 4.5,
+        iterations_max: 7,
+        failed_solves: 0,
+        deadline_misses: 1,
+        schedule: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn row(run: usize, passed: bool) -> RunRow {
-        let mut mismatch = PlantMismatch::nominal();
-        mismatch.set(Knob::Mu, 0.6125).unwrap();
-        mismatch.set(Knob::DelayMs, 17.25).unwrap();
-        RunRow {
-            run,
-            method: "lhs-cr70".parse().unwrap(),
-            t_update: 0.1,
-            budget_ms: f64::INFINITY,
-            l_obs1: 27.5,
-            u0: 21.0,
-            draw: 3,
-            mismatch,
-            outcome: if passed {
-                Outcome::from(&Verdict::Pass { t: 4.0 })
-            } else {
-                Outcome {
-                    passed: false,
-                    failure: "lane".into(),
-                    detail: "left the lane, \"upper\" bound".into(),
-                    fail_t: Some(2.125),
-                    fail_x: Some(40.5),
-                }
-            },
-            solve_times: vec![25.5e-6, 31.0e-6],
-            iterations_mean: 4.5,
-            iterations_max: 7,
-            failed_solves: 0,
-            deadline_misses: 1,
-            schedule: None,
-        }
+        sample_row(run, 0.6125, passed)
     }
 
     #[test]
