@@ -267,6 +267,16 @@ pub struct ScheduleConfig {
     pub subdivisions: usize,
     /// Blend the two neighbouring exact maps linearly (true) or take the nearest (false).
     pub blend: bool,
+    /// At a T_update with a law of its own ([`crate::predict::schedule::T_UPDATE_LAWS`]: 0.1
+    /// and 0.2 s), use that law's family, anchors and variable instead of the keys above
+    /// (the paper's "optimal CR for the given T_update"). Optional in a file (default true).
+    #[serde(default = "by_t_update_default")]
+    pub by_t_update: bool,
+}
+
+/// The default of `schedule.by_t_update`: true.
+fn by_t_update_default() -> bool {
+    true
 }
 
 impl Default for ScheduleConfig {
@@ -280,6 +290,7 @@ impl Default for ScheduleConfig {
             alpha_hi: 0.37,
             subdivisions: 8,
             blend: true,
+            by_t_update: true,
         }
     }
 }

@@ -235,8 +235,8 @@ fn lhs_family() -> Result<Vec<(f64, KoopmanModel)>, ModelFileError> {
     Ok(family)
 }
 
-/// The scheduled predictor for `config` (its `[schedule]`, with `variable` when the formulation
-/// fixes it): the cached one when it fits, else computed afresh.
+/// The scheduled predictor for `config` (its `[schedule]` law at its T_update, with `variable`
+/// when the formulation fixes it): the cached one when it fits, else computed afresh.
 fn scheduled_predictor(
     label: &str,
     variable: Option<ScheduleVariable>,
@@ -245,7 +245,7 @@ fn scheduled_predictor(
     config: &MpcConfig,
     params: &Params,
 ) -> ScheduledPredictor {
-    let mut schedule = config.schedule;
+    let mut schedule = config.schedule.law_for(config.ocp.t_update);
     if let Some(v) = variable {
         schedule.variable = v;
     }

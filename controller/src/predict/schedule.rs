@@ -8,7 +8,7 @@
 //! this is eq. (29) exactly; the members between them make `K(c)` pass through every trained
 //! model instead of along one straight line from `K_L` to `K_U`.
 
-use crate::config::ScheduleConfig;
+use crate::config::{ScheduleConfig, ScheduleVariable};
 use kmpc_koopman::{KoopmanModel, LHS_CRS};
 
 /// What the scheduled model used in one solve: the scheduling variable and the point chosen.
@@ -21,7 +21,62 @@ pub struct SchedulePoint {
     pub cr: f64,
 }
 
+/// A scheduling law for one T_update: the family's CR range, eq. (29)'s anchors and the
+/// scheduling variable.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TUpdateLaw {
+    /// The execution horizon it is for [s].
+    pub t_update: f64,
+    /// The scheduling variable.
+    pub variable: ScheduleVariable,
+    /// Lowest and highest CR of the family [%].
+    pub cr: [f64; 2],
+    /// |alpha_f| of the lowest and of the highest CR [rad].
+    pub alpha: [f64; 2],
+}
+
+/// The laws per T_update (docs/scheduled-kmpc.md#scheduling-on-t_update): the family starts
+/// at the best fixed CR of the CR x T_update study (70 % at 0.1 s, 70-80 % at 0.2 s) and reaches
+/// one member above it, the upper anchor is wide (1 rad: the law leaves the lower member only at
+/// large slips) and the variable is the current slip. Chosen by closed-loop success on the
+/// frontier 8 x 6 grid among 572 laws, then checked on the frontier 11 x 11 and the paper 6 x 6
+/// grids: a law fitted to the benchmark, not derived from the NRMSE curves.
+pub const T_UPDATE_LAWS: [TUpdateLaw; 2] = [
+    TUpdateLaw {
+        t_update: 0.1,
+        variable: ScheduleVariable::Current,
+        cr: [70.0, 80.0],
+        alpha: [0.19, 1.0],
+    },
+    TUpdateLaw {
+        t_update: 0.2,
+        variable: ScheduleVariable::Current,
+        cr: [80.0, 90.0],
+        alpha: [0.31, 1.0],
+    },
+];
+
 impl ScheduleConfig {
+    /// The law in force at `t_update` [s]: with `by_t_update`, the [`T_UPDATE_LAWS`] entry for
+    /// it (family, anchors and variable; the maps' subdivisions and blending stay), else these
+    /// settings.
+    pub fn law_for(&self, t_update: f64) -> ScheduleConfig {
+        let law = T_UPDATE_LAWS
+            .iter()
+            .find(|l| self.by_t_update && (l.t_update - t_update).abs() < 1e-9);
+        match law {
+            Some(l) => ScheduleConfig {
+                variable: l.variable,
+                cr_lo: l.cr[0],
+                cr_hi: l.cr[1],
+                alpha_lo: l.alpha[0],
+                alpha_hi: l.alpha[1],
+                ..*self
+            },
+            None => *self,
+        }
+    }
+
     /// The CR [%] scheduled for |alpha_f| = `alpha`: `cr_lo + w (cr_hi - cr_lo)` with eq. (29)'s
     /// weight `w = clamp((alpha - alpha_lo) / (alpha_hi - alpha_lo), 0, 1)`.
     pub fn cr_of(&self, alpha: f64) -> f64 {
@@ -94,6 +149,28 @@ pub fn model_at(family: &[(f64, KoopmanModel)], c: f64) -> Option<KoopmanModel> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_law_at_a_t_update_with_its_own_replaces_family_anchors_and_variable() {
+        let base = ScheduleConfig::default();
+        let at_01 = base.law_for(0.1);
+        assert_eq!((at_01.cr_lo, at_01.cr_hi), (70.0, 80.0));
+        assert_eq!((at_01.alpha_lo, at_01.alpha_hi), (0.19, 1.0));
+        assert_eq!(at_01.variable, ScheduleVariable::Current);
+        assert_eq!(at_01.subdivisions, base.subdivisions);
+        assert_eq!(base.law_for(0.2).cr_lo, 80.0);
+        assert_eq!(base.law_for(0.3), base, "no law of its own: the keys");
+        let off = ScheduleConfig {
+            by_t_update: false,
+            ..base
+        };
+        assert_eq!(off.law_for(0.1), off);
+        for law in T_UPDATE_LAWS {
+            base.law_for(law.t_update)
+                .validate("T_UPDATE_LAWS")
+                .unwrap();
+        }
+    }
 
     #[test]
     fn the_law_clamps_and_is_linear_between_the_anchors() {

@@ -239,10 +239,12 @@ fn every_closed_loop_solve_reports_its_schedule_and_a_fixed_model_none() {
         let run = run_closed_loop(&plant, c.as_mut(), &scenario, opts);
         assert!(run.verdict.passed(), "{name}: {:?}", run.verdict);
         let points: Vec<_> = run.solves.iter().map(|s| s.schedule.unwrap()).collect();
+        // At T_update 0.1 s the law of its own is in force (family 70-80 %).
+        let s = config.schedule.law_for(opts.t_update);
+        assert_eq!((s.cr_lo, s.cr_hi), (70.0, 80.0));
         assert!(points
             .iter()
-            .all(|p| (40.0..=100.0).contains(&p.cr) && p.alpha_f >= 0.0));
-        let s = config.schedule;
+            .all(|p| (s.cr_lo..=s.cr_hi).contains(&p.cr) && p.alpha_f >= 0.0));
         // Blending: the CR used is the law's; the nearest map: a grid point within half a step.
         let half_step = 0.5 * (s.grid()[1] - s.grid()[0]) + 1e-9;
         let tolerance = if s.blend { 1e-9 } else { half_step };
