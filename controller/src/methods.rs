@@ -16,7 +16,7 @@ use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::Vehicle;
 use std::fmt;
 use std::str::FromStr;
-use std::sync::OnceLock;
+use std::sync::Mutex;
 
 /// One MPC formulation of Sec. IV / V-B.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -143,9 +143,9 @@ pub enum Prepared {
         label: String,
         /// The Koopman model.
         model: Box<KoopmanModel>,
-        /// The predictor with its offline maps (A_d, Gamma, output maps), computed for the first
-        /// controller built and cloned for the next ones with the same prediction step and horizon.
-        offline: Box<OnceLock<KoopmanPredictor>>,
+        /// The predictor with its offline maps (A_d, Gamma, output maps) per prediction step
+        /// and horizon.
+        offline: Box<OfflineCache<KoopmanPredictor>>,
     },
     /// The scheduled KMPC.
     Scheduled {
@@ -156,9 +156,9 @@ pub enum Prepared {
         /// Every shipped LHS model (CR [%], model), ascending in CR; the configuration's
         /// `[schedule]` picks the family from them.
         family: Vec<(f64, KoopmanModel)>,
-        /// The predictor with its exact maps, computed for the first controller built and cloned
-        /// for the next ones with the same step, horizon and schedule.
-        offline: Box<OnceLock<ScheduledPredictor>>,
+        /// The predictor with its exact maps per step, horizon and schedule law (one per
+        /// T_update with a law of its own).
+        offline: Box<OfflineCache<ScheduledPredictor>>,
     },
     /// LL-MPC (at zero control).
     LocalLinear,
@@ -184,13 +184,10 @@ impl Prepared {
                 offline,
             } => {
                 let (dt, steps) = (config.ocp.dt, config.steps());
-                let fresh = || KoopmanPredictor::new(label, (**model).clone(), dt, steps);
-                let cached = offline.get_or_init(fresh);
-                let predictor = if cached.fits(dt, steps) {
-                    cached.clone()
-                } else {
-                    fresh()
-                };
+                let predictor = offline.get(
+                    |p| p.fits(dt, steps),
+                    || KoopmanPredictor::new(label, (**model).clone(), dt, steps),
+                );
                 Box::new(LinearMpc::new(predictor, config, scenario, actuator))
             }
             Prepared::Scheduled {
@@ -241,7 +238,7 @@ fn scheduled_predictor(
     label: &str,
     variable: Option<ScheduleVariable>,
     family: &[(f64, KoopmanModel)],
-    offline: &OnceLock<ScheduledPredictor>,
+    offline: &OfflineCache<ScheduledPredictor>,
     config: &MpcConfig,
     params: &Params,
 ) -> ScheduledPredictor {
@@ -259,11 +256,33 @@ fn scheduled_predictor(
         ScheduledPredictor::new(label, members, schedule, la, config.ocp.u_min, dt, steps)
             .expect("the family is checked when prepared and the schedule when validated")
     };
-    let cached = offline.get_or_init(fresh);
-    if cached.fits(dt, steps, &schedule, (la, config.ocp.u_min)) {
-        cached.clone()
-    } else {
-        fresh()
+    offline.get(
+        |p| p.fits(dt, steps, &schedule, (la, config.ocp.u_min)),
+        fresh,
+    )
+}
+
+/// Predictors with their offline maps, computed once per setting and cloned for every
+/// controller built with the same one (a sweep builds a controller per run, and its T_updates
+/// may need different maps). Locked only while a controller is built, never in a solve.
+pub struct OfflineCache<P>(Mutex<Vec<P>>);
+
+impl<P> Default for OfflineCache<P> {
+    fn default() -> Self {
+        Self(Mutex::new(Vec::new()))
+    }
+}
+
+impl<P: Clone> OfflineCache<P> {
+    /// A clone of the cached predictor that `fits`, or `fresh()` computed, cached and cloned.
+    fn get(&self, fits: impl Fn(&P) -> bool, fresh: impl FnOnce() -> P) -> P {
+        let mut cached = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = cached.iter().find(|p| fits(p)) {
+            return p.clone();
+        }
+        let p = fresh();
+        cached.push(p.clone());
+        p
     }
 }
 
