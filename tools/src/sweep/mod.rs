@@ -24,7 +24,7 @@ pub use self::runs::RunRow;
 use self::outputs::Layout;
 use self::perturb::{Design, PerturbSpec};
 use self::progress::SweepProgress;
-use self::runs::{Outcome, RunLog};
+use self::runs::{round_to, Outcome, RunLog};
 use self::shard::{fnv1a, Manifest, MergeArgs, Shard, SweepSettings};
 use crate::formulation_args::FormulationArgs;
 use crate::output::write_atomically;
@@ -200,10 +200,9 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         bail!("--jobs must be at least 1");
     }
     let (spec, design, draws) = perturbation_args(args)?;
-    let grid = GridKind::from(args.grid);
-    let (n_l, n_u) = parse_resolution(&args.resolution)?;
-    let points = grid.points(n_l, n_u);
-    let plant_draws: Vec<Vec<PlantMismatch>> = (0..points.len())
+    let mut settings = settings_of(args, &config, &params, (&spec, design, draws));
+    let layout = Layout::from_settings(&settings)?;
+    let plant_draws: Vec<Vec<PlantMismatch>> = (0..layout.points.len())
         .map(|p| spec.draws(design, draws, args.seed, p))
         .collect();
     check_draws(&plant_draws, &params)?;
@@ -219,14 +218,8 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         plant: Vehicle::new(params, TireKind::Ntf),
         draws: plant_draws,
     };
-    let budgets = if args.budget_ms.is_empty() {
-        vec![f64::INFINITY]
-    } else {
-        args.budget_ms.clone()
-    };
-    let jobs = job_list(&sweep, &budgets, &points);
-    let settings = settings_of(args, &config, &params, (&spec, design, draws), jobs.len());
-    let layout = Layout::from_settings(&settings)?;
+    let jobs = job_list(&sweep, &layout.budgets, &layout.points);
+    settings.runs = jobs.len();
     let mine: Vec<Job> = jobs
         .into_iter()
         .filter(|j| args.shard.is_none_or(|s| s.includes(j.run)))
@@ -308,13 +301,13 @@ fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params) -> Result<()> {
     Ok(())
 }
 
-/// The settings that identify this sweep (`sweep.json`).
+/// The settings that identify this sweep (`sweep.json`); `runs` is 0 until the run list is
+/// made.
 fn settings_of(
     args: &SweepArgs,
     config: &MpcConfig,
     params: &Params,
     (spec, design, draws): (&PerturbSpec, Design, usize),
-    runs: usize,
 ) -> SweepSettings {
     SweepSettings {
         kmpc_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -326,13 +319,9 @@ fn settings_of(
             .collect(),
         t_update: args.t_update.clone(),
         budget_ms: args.budget_ms.iter().map(|b| format!("{b}")).collect(),
-        grid: match args.grid {
-            GridArg::Paper => "paper",
-            GridArg::Frontier => "frontier",
-        }
-        .to_string(),
+        grid: GridKind::from(args.grid),
         resolution: args.resolution.clone(),
-        backend: args.backend.map(|b| b.name().to_string()),
+        backend: args.backend,
         perturb: spec.clone(),
         design,
         draws,
@@ -341,7 +330,7 @@ fn settings_of(
             "{:016x}",
             fnv1a(format!("{config:?}|{params:?}").as_bytes())
         ),
-        runs,
+        runs: 0,
     }
 }
 
@@ -518,10 +507,7 @@ impl Sweep<'_> {
             mismatch,
             outcome: Outcome::from(&result.verdict),
             // Rounded as runs.csv writes them, so a row read back equals the row of the run.
-            solve_times: solves
-                .iter()
-                .map(|s| (s.solve_time * 1e7).round() / 1e7)
-                .collect(),
+            solve_times: solves.iter().map(|s| round_to(s.solve_time, 7)).collect(),
             iterations_mean: round_to(
                 solves.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / n,
                 2,
@@ -548,10 +534,4 @@ fn schedule_stats(schedule: &[(f64, f64)]) -> Option<[f64; 3]> {
         round_to(cr_mean, 2),
         round_to(cr_max, 2),
     ])
-}
-
-/// `x` rounded to `digits` decimals (as runs.csv writes it).
-fn round_to(x: f64, digits: i32) -> f64 {
-    let scale = 10f64.powi(digits);
-    (x * scale).round() / scale
 }

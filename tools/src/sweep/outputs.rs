@@ -10,7 +10,7 @@ use super::shard::SweepSettings;
 use super::{cr_study, parse_resolution, plots, report, robustness};
 use crate::html::{self, Figure};
 use crate::output::{write_atomically, write_csv};
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, Context, Result};
 use kmpc_controller::methods::Formulation;
 use kmpc_vehicle::scenario::GridKind;
 use std::path::Path;
@@ -51,11 +51,6 @@ impl Layout {
                     .map_err(|e| anyhow!("sweep.json: {e}"))
             })
             .collect::<Result<Vec<_>>>()?;
-        let grid = match s.grid.as_str() {
-            "paper" => GridKind::Paper,
-            "frontier" => GridKind::Frontier,
-            other => bail!("sweep.json: unknown grid `{other}`"),
-        };
         let (n_l, n_u) = parse_resolution(&s.resolution)?;
         let budgets = s
             .budget_ms
@@ -71,9 +66,9 @@ impl Layout {
             } else {
                 budgets
             },
-            grid,
+            grid: s.grid,
             resolution: s.resolution.clone(),
-            points: grid.points(n_l, n_u),
+            points: s.grid.points(n_l, n_u),
             perturb: s.perturb.clone(),
             draws: s.draws,
             design: s.design,

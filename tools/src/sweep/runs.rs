@@ -2,7 +2,7 @@
 //! ([`RunRow`]). A sweep appends each row as its run ends and flushes it ([`RunLog`]), so a
 //! killed sweep loses at most the runs in flight and a rerun resumes from the rows on disk; the
 //! finished file is rewritten in run order ([`write_runs_csv`]); `kmpc sweep merge` reads shards
-//! back ([`read_runs_csv`]).
+//! back ([`read_whole_rows`]).
 
 use crate::stats::quantile;
 use anyhow::{anyhow, bail, Context, Result};
@@ -43,11 +43,18 @@ impl From<&Verdict> for Outcome {
                 failure: f.tag().to_string(),
                 detail: f.to_string(),
                 // As written (3 and 2 decimals), so a row read back equals the row written.
-                fail_t: Some((f.t * 1e3).round() / 1e3),
-                fail_x: Some((f.x * 1e2).round() / 1e2),
+                fail_t: Some(round_to(f.t, 3)),
+                fail_x: Some(round_to(f.x, 2)),
             },
         }
     }
+}
+
+/// `x` rounded to `digits` decimals, as `runs.csv` writes a value with that many: a row holding
+/// rounded values equals the row read back.
+pub fn round_to(x: f64, digits: i32) -> f64 {
+    let scale = 10f64.powi(digits);
+    (x * scale).round() / scale
 }
 
 /// The result of one closed-loop run of a sweep: a row of `runs.csv`.
@@ -196,8 +203,7 @@ impl RunRow {
     }
 
     /// The row of `record` (fields in the order of [`header`]); the error names the column.
-    fn from_record(record: &csv::StringRecord) -> Result<Self> {
-        let names = header();
+    fn from_record(record: &csv::StringRecord, names: &[&str]) -> Result<Self> {
         if record.len() != names.len() {
             bail!("{} fields, expected {}", record.len(), names.len());
         }
@@ -290,12 +296,6 @@ pub fn write_runs_csv(w: &mut dyn Write, rows: &[RunRow]) -> Result<()> {
     Ok(())
 }
 
-/// Reads a whole `runs.csv`; the error names the file, the line and the column.
-pub fn read_runs_csv(path: &Path) -> Result<Vec<RunRow>> {
-    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    read_rows(file, path)
-}
-
 /// The rows of a `runs.csv` read from `input` (`path` names it in errors).
 fn read_rows(input: impl std::io::Read, path: &Path) -> Result<Vec<RunRow>> {
     let mut csv = csv::ReaderBuilder::new().flexible(true).from_reader(input);
@@ -305,12 +305,13 @@ fn read_rows(input: impl std::io::Read, path: &Path) -> Result<Vec<RunRow>> {
         .iter()
         .map(str::to_string)
         .collect();
-    if found != header() {
+    let names = header();
+    if found != names {
         bail!(
             "{}: not a runs.csv of this kmpc (its header differs: {} columns, expected {})",
             path.display(),
             found.len(),
-            header().len()
+            names.len()
         );
     }
     let mut rows = Vec::new();
@@ -318,14 +319,15 @@ fn read_rows(input: impl std::io::Read, path: &Path) -> Result<Vec<RunRow>> {
         let line = i + 2;
         let record = record.with_context(|| format!("{} line {line}", path.display()))?;
         rows.push(
-            RunRow::from_record(&record)
+            RunRow::from_record(&record, &names)
                 .with_context(|| format!("{} line {line}", path.display()))?,
         );
     }
     Ok(rows)
 }
 
-/// The whole rows of a `runs.csv` that may end in a row cut short by a kill, and whether it did.
+/// The whole rows of a `runs.csv` that may end in a row cut short by a kill, and whether it did;
+/// an error names the file, the line and the column.
 pub fn read_whole_rows(path: &Path) -> Result<(Vec<RunRow>, bool)> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let complete = complete_prefix(&bytes);
@@ -488,7 +490,8 @@ mod tests {
         assert_eq!(std::fs::read(&path).unwrap(), whole);
         log.append(&row(2, true)).unwrap();
         drop(log);
-        let all = read_runs_csv(&path).unwrap();
+        let (all, cut) = read_whole_rows(&path).unwrap();
+        assert!(!cut);
         assert_eq!(all, vec![row(0, true), row(1, false), row(2, true)]);
     }
 
@@ -497,7 +500,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("runs.csv");
         std::fs::write(&path, "method,pass\nll,true\n").unwrap();
-        let err = format!("{:#}", read_runs_csv(&path).unwrap_err());
+        let err = format!("{:#}", read_whole_rows(&path).unwrap_err());
         assert!(err.contains("not a runs.csv of this kmpc"), "{err}");
         let mut bytes = Vec::new();
         write_runs_csv(&mut bytes, &[row(0, true)]).unwrap();
@@ -505,7 +508,7 @@ mod tests {
             .unwrap()
             .replace(",0.6125,", ",zero,");
         std::fs::write(&path, text).unwrap();
-        let err = format!("{:#}", read_runs_csv(&path).unwrap_err());
+        let err = format!("{:#}", read_whole_rows(&path).unwrap_err());
         assert!(
             err.contains("line 2") && err.contains("column `mu`: `zero`"),
             "{err}"

@@ -9,6 +9,8 @@ use super::perturb::{Design, PerturbSpec};
 use super::runs::{RunLog, RunRow};
 use crate::output::write_atomically;
 use anyhow::{bail, Context, Result};
+use kmpc_controller::config::QpBackend;
+use kmpc_vehicle::scenario::GridKind;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -64,12 +66,12 @@ pub struct SweepSettings {
     pub t_update: Vec<f64>,
     /// Per-solve budgets [ms] as given (`inf`: unbounded; empty: the plain sweep).
     pub budget_ms: Vec<String>,
-    /// `paper` or `frontier`.
-    pub grid: String,
+    /// The scenario grid (`paper` or `frontier` in the file).
+    pub grid: GridKind,
     /// `N_LxN_U`.
     pub resolution: String,
     /// `--backend`, if given.
-    pub backend: Option<String>,
+    pub backend: Option<QpBackend>,
     /// The plant perturbations.
     pub perturb: PerturbSpec,
     /// How the draws cover them.
@@ -289,7 +291,7 @@ mod tests {
             methods: vec!["ll".into()],
             t_update: vec![0.1],
             budget_ms: vec![],
-            grid: "paper".into(),
+            grid: GridKind::Paper,
             resolution: "2x2".into(),
             backend: None,
             perturb: PerturbSpec::parse("mu=0.5..1").unwrap(),
