@@ -28,10 +28,11 @@
 use crate::mpc::{Controller, SolveReport};
 use kmpc_link::ipc::{ControllerEndpoint, Found, IpcError, Received};
 use kmpc_link::latency::LatencyHistogram;
+use kmpc_link::record::RejectionRecord;
 use kmpc_link::ring::Producer;
 use kmpc_link::rt::{Clock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
-use kmpc_link::sample_check::StateSampleCheck;
+use kmpc_link::sample_check::{Origin, StateSampleCheck};
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use kmpc_vehicle::stepper::ManeuverStepper;
@@ -46,6 +47,16 @@ pub struct InjectedDelay {
     pub delay: Duration,
     /// Period in solves (at least 1).
     pub every: u64,
+}
+
+/// How the controller treats the states it receives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateValidation {
+    /// Every state is checked ([`StateSampleCheck`]); a rejected one is never solved on.
+    Checked,
+    /// States are checked and counted but solved on even when rejected: a deliberately broken
+    /// controller, for the chaos soak's test that its verdict catches one (never the product).
+    Ignored,
 }
 
 /// One missed deadline.
@@ -163,9 +174,11 @@ pub struct ControllerLoop {
     peer_timeout: Duration,
     silence: Duration,
     check: StateSampleCheck,
+    validation: StateValidation,
     last_accepted: Option<u64>,
     inject: Option<InjectedDelay>,
     cycles: Producer<CycleRecord>,
+    rejections: Option<Producer<RejectionRecord>>,
     sequence: u64,
     max_listed: usize,
     clock: Box<dyn Clock + Send>,
@@ -198,9 +211,11 @@ impl ControllerLoop {
             peer_timeout,
             silence: peer_timeout,
             check: StateSampleCheck::new(),
+            validation: StateValidation::Checked,
             last_accepted: None,
             inject,
             cycles,
+            rejections: None,
             sequence: 0,
             max_listed: max_cycles.min(MAX_LISTED_MISSES),
             clock: Box::new(MonotonicClock::default()),
@@ -223,6 +238,19 @@ impl ControllerLoop {
     /// one before the loop stops with [`ControllerLoopError::PlantSilent`].
     pub fn plant_silence(mut self, bound: Duration) -> Self {
         self.silence = bound;
+        self
+    }
+
+    /// Streams every rejected state into `rejections`.
+    pub fn with_rejections(mut self, rejections: Producer<RejectionRecord>) -> Self {
+        self.rejections = Some(rejections);
+        self
+    }
+
+    /// Sets how received states are validated ([`StateValidation::Ignored`] only for the chaos
+    /// soak's test of itself).
+    pub fn with_validation(mut self, validation: StateValidation) -> Self {
+        self.validation = validation;
         self
     }
 
@@ -273,12 +301,23 @@ impl ControllerLoop {
             None => self.peer_timeout,
             Some(_) => self.silence,
         };
-        let check = &mut self.check;
-        let received = self.endpoint.wait_accepted(wait, &mut |s, new_publisher| {
-            if new_publisher {
-                check.order.restart();
+        let (check, validation) = (&mut self.check, self.validation);
+        let (rejections, clock, maneuver) = (&mut self.rejections, &self.clock, self.maneuver);
+        let received = self.endpoint.wait_accepted(wait, &mut |s, origin| {
+            let verdict = check.accept_from(s, origin);
+            let Err(rejection) = verdict else {
+                return true;
+            };
+            if let Some(rejections) = rejections {
+                rejections.push(RejectionRecord {
+                    at_ns: clock.now_ns(),
+                    maneuver,
+                    sequence: s.sequence,
+                    kind: rejection.index(),
+                    foreign: origin == Origin::Foreign,
+                });
             }
-            check.accept(s).is_ok()
+            validation == StateValidation::Ignored
         })?;
         let (state, found) = match received {
             Received::Sample(s, found) => (s, found),

@@ -5,11 +5,11 @@
 
 use crate::args::ControllerProcessArgs;
 use crate::config::MpcConfig;
-use crate::pair::{ControllerLoop, ControllerLoopError, InjectedDelay};
+use crate::pair::{ControllerLoop, ControllerLoopError, InjectedDelay, StateValidation};
 use crate::report::{ControllerReport, DeadlineReport, CONTROLLER_REPORT_FILE};
 use kmpc_link::ipc::{ControllerEndpoint, FoundBy, Side};
 use kmpc_link::process::{Flush, ProcessError, ProcessShell, RecordStream};
-use kmpc_link::record::{cycles_file_name, CycleRecord};
+use kmpc_link::record::{cycles_file_name, rejections_file_name, CycleRecord, RejectionRecord};
 use kmpc_link::ring::ring_slots;
 use kmpc_link::sample_check::ValidationReport;
 use std::time::Duration;
@@ -93,6 +93,15 @@ fn configure(args: &ControllerProcessArgs) -> Result<(ProcessShell, MpcConfig), 
 
 /// Runs the controller process; returns its report (also written as `controller.json`).
 pub fn run(args: &ControllerProcessArgs) -> Result<ControllerReport, ProcessError> {
+    run_with(args, StateValidation::Checked)
+}
+
+/// [`run`] with the states validated as `validation` says ([`StateValidation::Ignored`] makes
+/// the deliberately broken controller of the chaos soak's own test).
+pub fn run_with(
+    args: &ControllerProcessArgs,
+    validation: StateValidation,
+) -> Result<ControllerReport, ProcessError> {
     let (shell, config) = configure(args)?;
     let pair = &shell.pair;
     let scenario = pair.scenario()?;
@@ -111,12 +120,19 @@ pub fn run(args: &ControllerProcessArgs) -> Result<ControllerReport, ProcessErro
     let name = cycles_file_name(args.instance);
     let (cycles_tx, cycles) =
         RecordStream::<CycleRecord>::spawn::<{ ring_slots(1024) }>(&dir, &name, Flush::EachRecord)?;
+    let name = rejections_file_name("controller", args.instance);
+    let (rejections_tx, rejections) = RecordStream::<RejectionRecord>::spawn::<{ ring_slots(1024) }>(
+        &dir,
+        &name,
+        Flush::EachRecord,
+    )?;
 
-    let endpoint = ControllerEndpoint::connect(
+    let endpoint = ControllerEndpoint::connect_admitting(
         Side::Controller,
         &pair.run_id,
         pair.wake,
         pair.peer_timeout(),
+        pair.admit(),
     )?;
     let rt = shell.go_realtime(1);
     let mut lp = ControllerLoop::new(
@@ -130,9 +146,12 @@ pub fn run(args: &ControllerProcessArgs) -> Result<ControllerReport, ProcessErro
         cycles_tx,
     )
     .plant_silence(Duration::from_secs_f64(args.plant_silence_ms * 1e-3))
-    .with_scenario_config(scenario.config);
+    .with_scenario_config(scenario.config)
+    .with_rejections(rejections_tx)
+    .with_validation(validation);
     let end = lp.run();
     cycles.finish()?;
+    rejections.finish()?;
     let end = end.map_err(|e| loop_error(e, &lp, &pair.run_id))?;
 
     let s = lp.stats();

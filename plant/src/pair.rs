@@ -38,10 +38,11 @@ use crate::maneuver::Maneuver;
 use crate::watchdog::{FallbackLaw, Mode, Watchdog, WatchdogConfig};
 use kmpc_link::ipc::{IpcError, PlantEndpoint, Received};
 use kmpc_link::latency::LatencyHistogram;
+use kmpc_link::record::{RejectionRecord, WatchdogRecord};
 use kmpc_link::ring::Producer;
 use kmpc_link::rt::{self, termination_requested, LockstepClock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
-use kmpc_link::sample_check::PlanSampleCheck;
+use kmpc_link::sample_check::{Origin, PlanSampleCheck};
 use kmpc_vehicle::scenario::Verdict;
 use kmpc_vehicle::vehicle::{NU, NX};
 use std::time::Duration;
@@ -152,6 +153,15 @@ pub struct PlantStats {
     pub wakeup_jitter: LatencyHistogram,
 }
 
+/// Where the loop streams the samples it rejects and its watchdog's mode changes (the soak
+/// attributes them to the faults in force).
+pub struct PlantRecords {
+    /// Every rejected plan.
+    pub rejections: Producer<RejectionRecord>,
+    /// Every change of the watchdog's mode, with its time.
+    pub modes: Producer<WatchdogRecord>,
+}
+
 /// The plant's loop with everything it needs allocated.
 pub struct PlantLoop {
     endpoint: PlantEndpoint,
@@ -165,6 +175,8 @@ pub struct PlantLoop {
     record_every: usize,
     rows: Producer<TrajectoryRow>,
     events: Producer<PlanEvent>,
+    records: Option<PlantRecords>,
+    mode: Mode,
     sequence: u64,
     last_answered: Option<u64>,
     stats: PlantStats,
@@ -224,6 +236,8 @@ impl PlantLoop {
             record_every: timing.record_every.max(1),
             rows,
             events,
+            records: None,
+            mode: Mode::Normal,
             sequence: 0,
             last_answered: None,
             stats: PlantStats {
@@ -234,6 +248,12 @@ impl PlantLoop {
                 wakeup_jitter: LatencyHistogram::new("wakeup_jitter"),
             },
         }
+    }
+
+    /// Streams the rejected plans and the watchdog's mode changes into `records`.
+    pub fn with_records(mut self, records: PlantRecords) -> Self {
+        self.records = Some(records);
+        self
     }
 
     /// Runs the loop on `clock` instead: a pacing clock steps in real time, one that does not
@@ -282,6 +302,24 @@ impl PlantLoop {
         self.maneuver = next;
         self.maneuver_index += 1;
         self.watchdog.new_maneuver();
+        let now = self.clock.now_ns();
+        self.note_mode(Mode::Normal, now);
+    }
+
+    /// Records a change of the watchdog's mode to `mode` at `at_ns`.
+    fn note_mode(&mut self, mode: Mode, at_ns: u64) {
+        if mode == self.mode {
+            return;
+        }
+        self.mode = mode;
+        if let Some(records) = &mut self.records {
+            records.modes.push(WatchdogRecord {
+                at_ns,
+                maneuver: self.maneuver_index,
+                t: self.maneuver.t(),
+                mode: mode.code(),
+            });
+        }
     }
 
     /// Publishes the final state sample that stops the controller.
@@ -335,6 +373,7 @@ impl PlantLoop {
             self.adopt(&plan, woke);
         }
         let mode = self.watchdog.mode(self.maneuver.t(), self.maneuver.plan());
+        self.note_mode(mode, woke);
         Ok(StepStart { paced: true, mode })
     }
 
@@ -406,12 +445,16 @@ impl PlantLoop {
     /// newest valid one with the number of valid ones it skipped.
     fn receive_plans(&mut self) -> Result<Option<(PlanSample, u64)>, IpcError> {
         let published = self.sequence.saturating_sub(1);
-        let (check, watchdog) = (&mut self.check, &mut self.watchdog);
+        let mut judge = PlanJudge {
+            check: &mut self.check,
+            watchdog: &mut self.watchdog,
+            records: self.records.as_mut(),
+            clock: self.clock.as_ref(),
+            maneuver: self.maneuver_index,
+        };
         let found = self
             .endpoint
-            .try_receive_accepted(&mut |plan, new_publisher| {
-                accept_plan(check, watchdog, plan, new_publisher, published)
-            })?;
+            .try_receive_accepted(&mut |plan, origin| judge.accept(plan, origin, published))?;
         Ok(found.map(|(plan, found)| (plan, found.skipped)))
     }
 
@@ -419,11 +462,17 @@ impl PlantLoop {
     fn await_answer(&mut self) -> Result<bool, PlantLoopError> {
         let wanted = self.sequence - 1;
         loop {
-            let (check, watchdog) = (&mut self.check, &mut self.watchdog);
+            let mut judge = PlanJudge {
+                check: &mut self.check,
+                watchdog: &mut self.watchdog,
+                records: self.records.as_mut(),
+                clock: self.clock.as_ref(),
+                maneuver: self.maneuver_index,
+            };
             let received = self
                 .endpoint
-                .wait_accepted(self.peer_timeout, &mut |plan, new| {
-                    accept_plan(check, watchdog, plan, new, wanted)
+                .wait_accepted(self.peer_timeout, &mut |plan, origin| {
+                    judge.accept(plan, origin, wanted)
                 })?;
             match received {
                 Received::Sample(plan, found) => {
@@ -503,21 +552,33 @@ impl PlantLoop {
     }
 }
 
-/// The plant's verdict on one received plan: a new publisher (a restarted controller) starts a
-/// new sequence stream; a rejected plan is counted by the check and reported to the watchdog.
-fn accept_plan(
-    check: &mut PlanSampleCheck,
-    watchdog: &mut Watchdog,
-    plan: &PlanSample,
-    new_publisher: bool,
-    published: u64,
-) -> bool {
-    if new_publisher {
-        check.order.restart();
+/// The plant's verdict on received plans, borrowing what it needs from the loop.
+struct PlanJudge<'a> {
+    check: &'a mut PlanSampleCheck,
+    watchdog: &'a mut Watchdog,
+    records: Option<&'a mut PlantRecords>,
+    clock: &'a dyn rt::Clock,
+    maneuver: u64,
+}
+
+impl PlanJudge<'_> {
+    /// Accepts `plan` from `origin` (a new publisher, a restarted controller, starts a new
+    /// sequence stream) when `published` is the last state sent; a rejected plan is counted by
+    /// the check, recorded, and reported to the watchdog.
+    fn accept(&mut self, plan: &PlanSample, origin: Origin, published: u64) -> bool {
+        let Err(rejection) = self.check.accept_from(plan, published, origin) else {
+            return true;
+        };
+        self.watchdog.plan_rejected();
+        if let Some(records) = self.records.as_deref_mut() {
+            records.rejections.push(RejectionRecord {
+                at_ns: self.clock.now_ns(),
+                maneuver: self.maneuver,
+                sequence: plan.sequence,
+                kind: rejection.index(),
+                foreign: origin == Origin::Foreign,
+            });
+        }
+        false
     }
-    let ok = check.accept(plan, published).is_ok();
-    if !ok {
-        watchdog.plan_rejected();
-    }
-    ok
 }

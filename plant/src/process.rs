@@ -4,14 +4,16 @@
 //! histogram. With `--scenarios` it flies many maneuvers back to back on one link.
 
 use crate::args::{PlantArgs, DEFAULT_T_UPDATE};
-use crate::pair::{PlantEnd, PlantLoop, PlantTiming, TrajectoryRow};
+use crate::pair::{PlantEnd, PlantLoop, PlantRecords, PlantTiming, TrajectoryRow};
 use crate::report::{PlantReport, WatchdogReport, PLANT_REPORT_FILE};
 use crate::sequence::{ManeuverResult, ManeuverSequence, SequenceEnd};
 use crate::watchdog::WatchdogConfig;
 use kmpc_link::ipc::{PlantEndpoint, Side};
 use kmpc_link::pair_config::{parse_scenario_point, PairConfig};
 use kmpc_link::process::{Flush, ProcessError, ProcessShell, RecordStream};
-use kmpc_link::record::{CsvRecord, ManeuverRecord, PlanEvent};
+use kmpc_link::record::{
+    rejections_file_name, CsvRecord, ManeuverRecord, PlanEvent, RejectionRecord, WatchdogRecord,
+};
 use kmpc_link::ring::{ring_slots, Producer};
 use kmpc_link::rt::{monotonic_ns, RtStatus};
 use kmpc_link::run_dir::RunDir;
@@ -85,10 +87,11 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         until_ns: None,
     };
     // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
-    let (files, (rows_tx, events_tx, mut results_tx)) = PlantFiles::open(&dir)?;
+    let (files, (rows_tx, events_tx, mut results_tx, records)) = PlantFiles::open(&dir)?;
     let pair = &shell.pair;
+    let (wake, timeout) = (pair.wake, pair.peer_timeout());
     let endpoint =
-        PlantEndpoint::connect(Side::Plant, &pair.run_id, pair.wake, pair.peer_timeout())?;
+        PlantEndpoint::connect_admitting(Side::Plant, &pair.run_id, wake, timeout, pair.admit())?;
     let rt = shell.go_realtime(0);
     let timing = PlantTiming {
         clock: args.clock,
@@ -98,7 +101,8 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
         watchdog,
     };
     let first = sequence.first();
-    let mut plant = PlantLoop::new(endpoint, first, t_update, timing, rows_tx, events_tx);
+    let mut plant =
+        PlantLoop::new(endpoint, first, t_update, timing, rows_tx, events_tx).with_records(records);
     if args.scenarios.is_some() && args.repeat_for > 0.0 {
         sequence.until_ns = Some(monotonic_ns() + (args.repeat_for * 1e9) as u64);
     }
@@ -174,17 +178,22 @@ struct PlantFiles {
     rows: RecordStream<TrajectoryRow>,
     events: RecordStream<PlanEvent>,
     results: RecordStream<ManeuverResult>,
+    rejections: RecordStream<RejectionRecord>,
+    modes: RecordStream<WatchdogRecord>,
 }
 
-/// The producer ends of [`PlantFiles`] for the loop: trajectory rows, plan events, results.
+/// The producer ends of [`PlantFiles`] for the loop: trajectory rows, plan events, results,
+/// and the rejection and watchdog-mode records.
 type PlantProducers = (
     Producer<TrajectoryRow>,
     Producer<PlanEvent>,
     Producer<ManeuverResult>,
+    PlantRecords,
 );
 
 impl PlantFiles {
-    /// Creates `trajectory.csv`, `plant-plans.csv` and `maneuvers.csv` with their writers.
+    /// Creates `trajectory.csv`, `plant-plans.csv`, `maneuvers.csv`, `plant-rejections.csv`
+    /// and `plant-watchdog.csv` with their writers.
     fn open(dir: &RunDir) -> Result<(Self, PlantProducers), ProcessError> {
         let (rows_tx, rows) = RecordStream::spawn_with::<{ ring_slots(8192) }>(
             dir,
@@ -202,12 +211,25 @@ impl PlantFiles {
             Flush::AtEnd,
             write_result,
         )?;
+        let (rejections_tx, rejections) = RecordStream::spawn::<{ ring_slots(4096) }>(
+            dir,
+            &rejections_file_name("plant", 0),
+            Flush::AtEnd,
+        )?;
+        let (modes_tx, modes) =
+            RecordStream::spawn::<{ ring_slots(1024) }>(dir, "plant-watchdog.csv", Flush::AtEnd)?;
         let files = Self {
             rows,
             events,
             results,
+            rejections,
+            modes,
         };
-        Ok((files, (rows_tx, events_tx, results_tx)))
+        let records = PlantRecords {
+            rejections: rejections_tx,
+            modes: modes_tx,
+        };
+        Ok((files, (rows_tx, events_tx, results_tx, records)))
     }
 
     /// Drains and closes the files; returns the trajectory rows dropped on a full ring.
@@ -215,6 +237,8 @@ impl PlantFiles {
         let rows_dropped = self.rows.finish()?;
         self.events.finish()?;
         self.results.finish()?;
+        self.rejections.finish()?;
+        self.modes.finish()?;
         Ok(rows_dropped)
     }
 }

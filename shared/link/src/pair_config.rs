@@ -33,6 +33,11 @@ pub struct PairConfig {
     pub params: Option<PathBuf>,
     /// How long each side waits for the peer at start-up and for each answer [s].
     pub peer_timeout: f64,
+    /// Both services admit a second publisher, the chaos soak's injector
+    /// ([`crate::ipc::Admit::Injector`]; `kmpc soak --chaos` sets it). Default false: one
+    /// publisher each, as the product runs.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub admit_injector: bool,
 }
 
 /// The pair values a process was given on its command line, each optional (with the `cli`
@@ -154,6 +159,7 @@ impl PairConfig {
                 time_limit: given.time_limit,
                 params: given.params.clone(),
                 peer_timeout: given.peer_timeout.unwrap_or(10.0),
+                admit_injector: false,
             },
         };
         config.validate()?;
@@ -252,6 +258,15 @@ impl PairConfig {
         Ok(())
     }
 
+    /// Who may publish on the pair's services.
+    pub fn admit(&self) -> crate::ipc::Admit {
+        if self.admit_injector {
+            crate::ipc::Admit::Injector
+        } else {
+            crate::ipc::Admit::PeerOnly
+        }
+    }
+
     /// The scenario (default geometry, the time limit overridden if set).
     pub fn scenario(&self) -> Result<DoubleLaneChange, PairConfigError> {
         let (l, u0) = parse_scenario_point(&self.scenario)?;
@@ -294,6 +309,7 @@ mod tests {
             time_limit: Some(5.0),
             params: None,
             peer_timeout: 10.0,
+            admit_injector: false,
         }
     }
 

@@ -1,7 +1,8 @@
 //! The records the pair streams into its run directory, one type per file, written by the
 //! writer threads with `csv` and read back by the same types ([`crate::run_dir::read_csv`]):
-//! [`CycleRecord`] (`controller-cycles.csv`), [`PlanEvent`] (`plant-plans.csv`) and
-//! [`ManeuverRecord`] (`maneuvers.csv`). The loops only push the `Copy` records into a ring.
+//! [`CycleRecord`] (`controller-cycles.csv`), [`PlanEvent`] (`plant-plans.csv`),
+//! [`ManeuverRecord`] (`maneuvers.csv`), [`RejectionRecord`] (`*-rejections.csv`) and
+//! [`WatchdogRecord`] (`plant-watchdog.csv`). The loops only push the `Copy` records into a ring.
 //!
 //! Booleans are written `0`/`1` ([`bool01`]) as the files always had them.
 
@@ -126,6 +127,77 @@ impl CsvRecord for ManeuverRecord {
         "maneuver,l_obs1,u0,passed,t_end,start_ns,end_ns,step_overruns,verdict";
 }
 
+/// One received sample the receiver's validation rejected (`plant-rejections.csv`,
+/// `controller-rejections.csv`; [`rejections_file_name`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RejectionRecord {
+    /// When it was rejected (monotonic clock) [ns].
+    pub at_ns: u64,
+    /// The receiver's current maneuver index.
+    pub maneuver: u64,
+    /// The sample's sequence number.
+    pub sequence: u64,
+    /// Why: the kind's tag (`nonfinite`, `range`, `sequence`, `gap`, `foreign`, ...; kept as
+    /// [`crate::sample_check::Rejection::index`]).
+    #[serde(with = "rejection_tag")]
+    pub kind: usize,
+    /// It came from a second publisher while the peer's was alive (an injector).
+    #[serde(with = "bool01")]
+    pub foreign: bool,
+}
+
+impl CsvRecord for RejectionRecord {
+    const HEADER: &'static str = "at_ns,maneuver,sequence,kind,foreign";
+}
+
+/// The rejections file of `side` (`plant` or `controller`) for controller instance `instance`
+/// (the plant has only instance 0): `<side>-rejections.csv`, `-restart-N` for the N-th restart.
+pub fn rejections_file_name(side: &str, instance: u32) -> String {
+    match instance {
+        0 => format!("{side}-rejections.csv"),
+        n => format!("{side}-rejections-restart-{n}.csv"),
+    }
+}
+
+/// One change of the plant watchdog's mode (`plant-watchdog.csv`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct WatchdogRecord {
+    /// When (monotonic clock) [ns].
+    pub at_ns: u64,
+    /// Maneuver index.
+    pub maneuver: u64,
+    /// Plant time [s].
+    pub t: f64,
+    /// The new mode's code (0 normal, 1 the rest of the last plan, 2 fallback).
+    pub mode: u8,
+}
+
+impl CsvRecord for WatchdogRecord {
+    const HEADER: &'static str = "at_ns,maneuver,t,mode";
+}
+
+/// Serde for a rejection kind written as its tag.
+pub mod rejection_tag {
+    use crate::sample_check::TAGS;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes the tag of kind `index`.
+    pub fn serialize<S: Serializer>(index: &usize, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(TAGS.get(*index).copied().unwrap_or("unknown"))
+    }
+
+    /// Reads a tag back into its index.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+        let tag = String::deserialize(d)?;
+        TAGS.iter().position(|t| *t == tag).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "`{tag}`: not a rejection kind ({})",
+                TAGS.join(", ")
+            ))
+        })
+    }
+}
+
 /// Serde for a `bool` written as `0` / `1`.
 pub mod bool01 {
     use serde::{Deserialize, Deserializer, Serializer};
@@ -228,6 +300,23 @@ mod tests {
             verdict: "fail: hit cone \"2\", at x = 40.0".to_string(),
         };
         round_trip(&[maneuver], ManeuverRecord::HEADER);
+        let rejection = RejectionRecord {
+            at_ns: 11,
+            maneuver: 2,
+            sequence: 40,
+            kind: 8,
+            foreign: true,
+        };
+        let text = written(&[rejection]);
+        assert!(text.contains(",foreign,1"), "{text}");
+        round_trip(&[rejection], RejectionRecord::HEADER);
+        let mode = WatchdogRecord {
+            at_ns: 12,
+            maneuver: 1,
+            t: 2.5,
+            mode: 2,
+        };
+        round_trip(&[mode], WatchdogRecord::HEADER);
     }
 
     #[test]

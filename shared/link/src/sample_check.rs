@@ -65,10 +65,30 @@ pub enum Rejection {
         /// The last state sequence published.
         published: u64,
     },
+    /// A well-formed sample from a second publisher while the peer's publisher is alive (see
+    /// [`Origin::Foreign`]); its values and order were fine.
+    ForeignPublisher {
+        /// The sample's sequence number.
+        sequence: u64,
+    },
+}
+
+/// Where a received sample came from, relative to the stream the receiver follows (decided by
+/// the link, [`crate::ipc::Endpoint::try_receive_accepted`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// The publisher of the stream in force.
+    Stream,
+    /// The first sample of a new publisher while the previous one is gone (a restarted peer):
+    /// a new sequence stream starts with it.
+    NewStream,
+    /// Another publisher while the stream's own is alive (only possible on services that admit
+    /// an injector): checked and counted, never accepted, and the stream's order is untouched.
+    Foreign,
 }
 
 /// Tags of the rejection kinds, by [`Rejection::index`].
-const TAGS: [&str; Rejection::KINDS] = [
+pub const TAGS: [&str; Rejection::KINDS] = [
     "layout",
     "nonfinite",
     "range",
@@ -77,11 +97,12 @@ const TAGS: [&str; Rejection::KINDS] = [
     "time",
     "answers",
     "maneuver",
+    "foreign",
 ];
 
 impl Rejection {
     /// Number of rejection kinds ([`Rejection::index`] is below it).
-    pub const KINDS: usize = 8;
+    pub const KINDS: usize = 9;
 
     /// Short tag for reports and counters.
     pub fn tag(&self) -> &'static str {
@@ -99,6 +120,7 @@ impl Rejection {
             Rejection::TimeBackwards { .. } => 5,
             Rejection::AnswersUnknownState { .. } => 6,
             Rejection::ManeuverBackwards { .. } => 7,
+            Rejection::ForeignPublisher { .. } => 8,
         }
     }
 }
@@ -133,6 +155,10 @@ impl fmt::Display for Rejection {
                 f,
                 "answers state {answers}, but the last state published is {published}"
             ),
+            Rejection::ForeignPublisher { sequence } => write!(
+                f,
+                "sample {sequence} comes from a second publisher while the peer's is alive"
+            ),
         }
     }
 }
@@ -162,10 +188,15 @@ impl RejectionCounts {
 pub struct ValidationReport {
     /// All rejected samples.
     pub rejected: u64,
-    /// Rejections by kind (`layout`, `nonfinite`, `range`, `sequence`, `gap`, `time`, `answers`).
+    /// Rejections by kind (`layout`, `nonfinite`, `range`, `sequence`, `gap`, `time`, `answers`,
+    /// `maneuver`, `foreign`).
     pub by_kind: BTreeMap<String, u64>,
     /// Samples lost in sequence gaps.
     pub lost: u64,
+    /// Of the rejected, samples from a second publisher while the peer's was alive (an
+    /// injector's), whatever their kind (0 in files written before it was counted).
+    #[serde(default)]
+    pub foreign: u64,
     /// The last rejection, in words.
     pub last: Option<String>,
 }
@@ -182,6 +213,7 @@ impl ValidationReport {
                 .map(|(k, n)| (k.to_string(), n))
                 .collect(),
             lost: order.lost,
+            foreign: order.foreign,
             last: order.last_rejection.map(|r| r.to_string()),
         }
     }
@@ -223,6 +255,8 @@ pub struct StreamOrder {
     pub rejected: RejectionCounts,
     /// Samples lost in sequence gaps.
     pub lost: u64,
+    /// Rejected samples of a foreign publisher ([`Origin::Foreign`]), also in `rejected`.
+    pub foreign: u64,
     /// The last rejection.
     pub last_rejection: Option<Rejection>,
 }
@@ -233,6 +267,32 @@ impl StreamOrder {
     pub fn restart(&mut self) {
         self.last_sequence = None;
         self.last_time = None;
+    }
+
+    /// The verdict on a sample from `origin` whose values were judged `values`: a new stream
+    /// restarts the order first; a foreign sample is checked like one of the stream (so a
+    /// replayed or gapped number is named as such) and otherwise rejected as
+    /// [`Rejection::ForeignPublisher`], counted, and leaves the order untouched.
+    fn judge(
+        &mut self,
+        origin: Origin,
+        values: Result<(), Rejection>,
+        (sequence, maneuver, t): (u64, u64, f64),
+    ) -> Result<(), Rejection> {
+        if origin == Origin::NewStream {
+            self.restart();
+        }
+        let verdict = values.and_then(|()| self.check(sequence, maneuver, t));
+        if origin != Origin::Foreign {
+            return self.settle(verdict, sequence, maneuver, t);
+        }
+        let r = verdict
+            .err()
+            .unwrap_or(Rejection::ForeignPublisher { sequence });
+        self.rejected.by_kind[r.index()] += 1;
+        self.foreign += 1;
+        self.last_rejection = Some(r);
+        Err(r)
     }
 
     /// Checks the sequence first (a replayed sample is a sequence fault even if its time also
@@ -309,12 +369,16 @@ impl StateSampleCheck {
         Self::default()
     }
 
-    /// Accepts `sample` (then it may be acted on) or says why not, counting the rejection.
+    /// Accepts `sample` of the stream in force (then it may be acted on) or says why not,
+    /// counting the rejection.
     pub fn accept(&mut self, sample: &StateSample) -> Result<(), Rejection> {
-        let (sequence, maneuver, t) = (sample.sequence, sample.maneuver, sample.plant_time);
-        let verdict =
-            Self::check_values(sample).and_then(|()| self.order.check(sequence, maneuver, t));
-        self.order.settle(verdict, sequence, maneuver, t)
+        self.accept_from(sample, Origin::Stream)
+    }
+
+    /// [`StateSampleCheck::accept`] for a sample from `origin`.
+    pub fn accept_from(&mut self, sample: &StateSample, origin: Origin) -> Result<(), Rejection> {
+        let key = (sample.sequence, sample.maneuver, sample.plant_time);
+        self.order.judge(origin, Self::check_values(sample), key)
     }
 
     fn check_values(s: &StateSample) -> Result<(), Rejection> {
@@ -366,11 +430,19 @@ impl PlanSampleCheck {
     /// Accepts `plan` or says why not, counting the rejection; `published` is the sequence of
     /// the last state sample the plant published.
     pub fn accept(&mut self, plan: &PlanSample, published: u64) -> Result<(), Rejection> {
-        let (sequence, maneuver, t) = (plan.sequence, plan.maneuver, plan.t_start);
-        let verdict = self
-            .check_values(plan, published)
-            .and_then(|()| self.order.check(sequence, maneuver, t));
-        self.order.settle(verdict, sequence, maneuver, t)
+        self.accept_from(plan, published, Origin::Stream)
+    }
+
+    /// [`PlanSampleCheck::accept`] for a plan from `origin`.
+    pub fn accept_from(
+        &mut self,
+        plan: &PlanSample,
+        published: u64,
+        origin: Origin,
+    ) -> Result<(), Rejection> {
+        let key = (plan.sequence, plan.maneuver, plan.t_start);
+        let values = self.check_values(plan, published);
+        self.order.judge(origin, values, key)
     }
 
     fn check_values(&self, p: &PlanSample, published: u64) -> Result<(), Rejection> {

@@ -26,6 +26,7 @@ fn validation() -> ValidationReport {
         rejected: 2,
         by_kind: [("range".to_string(), 1), ("gap".to_string(), 1)].into(),
         lost: 3,
+        foreign: 0,
         last: Some("gap of 3".to_string()),
     }
 }

@@ -6,6 +6,7 @@
 //! [`Page`] builds the page (every text escaped); one module per report kind fills it.
 
 mod bench;
+mod chaos;
 pub mod rebuild;
 mod run;
 mod soak;

@@ -53,7 +53,16 @@ pub fn rebuild(dir: &Path) -> Result<PathBuf> {
             "soak.svg",
             "Response, solve, end-to-end and IPC p99 per minute; resident memory",
         )?;
-        soak_report(dir, &summary, &figure, &summary.verdict_line)
+        let mut figures = vec![figure];
+        if has("chaos-timeline.svg") {
+            figures.push(inlined(
+                dir,
+                "chaos-timeline.svg",
+                "Faults and what followed them",
+            )?);
+        }
+        let figures: Vec<&Figure> = figures.iter().collect();
+        soak_report(dir, &summary, &figures, &summary.verdict_line)
     } else if has(BENCH_REPORT_FILE) {
         let report: BenchReport = read_json(&dir.join(BENCH_REPORT_FILE))?;
         let text = format!("Rebuilt from {}.", dir.join(BENCH_REPORT_FILE).display());

@@ -8,11 +8,12 @@ use anyhow::Result;
 use std::path::{Path, PathBuf};
 
 /// Writes `dir/report.html` for the soak `summary` (as `soak.json` has it), with its per-minute
-/// plot `figure` and the `printed` totals; returns its path.
+/// plot (the first of `figures`; the second, of a chaos soak, is its timeline) and the
+/// `printed` totals; returns its path.
 pub fn soak_report(
     dir: &Path,
     summary: &SoakSummary,
-    figure: &Figure,
+    figures: &[&Figure],
     printed: &str,
 ) -> Result<PathBuf> {
     let s = summary;
@@ -60,8 +61,13 @@ pub fn soak_report(
             ("response p99 drift", drift),
         ],
     );
+    if let Some(chaos) = &s.chaos {
+        super::chaos::chaos_section(&mut page, chaos, figures.get(1).copied());
+    }
     page.heading(2, "Per minute");
-    page.figure(figure);
+    if let Some(figure) = figures.first() {
+        page.figure(figure);
+    }
     minutes_table(&mut page, &s.per_minute);
     failed_table(&mut page, s);
     page.heading(2, "Summary as printed");

@@ -73,9 +73,95 @@ pub enum PairExit {
     ControllerCrashed,
 }
 
-fn signal(child: &Child, sig: libc::c_int) {
+fn signal_pid(pid: u32, sig: libc::c_int) {
     // SAFETY: plain kill(2) on our own child's pid (it is not reaped yet, so the pid is ours).
-    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+    unsafe { libc::kill(pid as libc::pid_t, sig) };
+}
+
+/// A controller death by a signal, as the launcher saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControllerDeath {
+    /// When it was reaped.
+    pub at: Instant,
+    /// The signal.
+    pub signal: i32,
+    /// The instance that died (0 the first start, N the N-th restart).
+    pub instance: u32,
+    /// The watcher killed it on purpose ([`PairHandle::kill_controller`]).
+    pub on_purpose: bool,
+}
+
+/// The running pair, as the watcher of [`run_pair_watched`] sees and acts on it.
+pub struct PairHandle<'a> {
+    programs: &'a Programs,
+    controller_args: &'a [String],
+    plant: Child,
+    /// `None` while the controller is down (killed and not restarted yet) or done.
+    controller: Option<Child>,
+    instance: u32,
+    /// Every controller death by a signal so far.
+    pub deaths: Vec<ControllerDeath>,
+}
+
+impl PairHandle<'_> {
+    /// The plant's pid.
+    pub fn plant_pid(&self) -> u32 {
+        self.plant.id()
+    }
+
+    /// The running controller's pid (`None` while it is down).
+    pub fn controller_pid(&self) -> Option<u32> {
+        self.controller.as_ref().map(Child::id)
+    }
+
+    /// The running (or last) controller instance: 0 for the first start, N after N restarts.
+    pub fn instance(&self) -> u32 {
+        self.instance
+    }
+
+    /// Sends `sig` to the running controller; false while it is down.
+    pub fn signal_controller(&self, sig: libc::c_int) -> bool {
+        self.controller_pid()
+            .map(|pid| signal_pid(pid, sig))
+            .is_some()
+    }
+
+    /// Kills the controller with SIGKILL and reaps it (so iceoryx2 can see its node dead); it
+    /// stays down until [`PairHandle::restart_controller`]. False when it was not running.
+    pub fn kill_controller(&mut self) -> Result<bool> {
+        let Some(mut child) = self.controller.take() else {
+            return Ok(false);
+        };
+        let _ = child.kill();
+        let status = child.wait().context("cannot reap the killed controller")?;
+        self.deaths.push(ControllerDeath {
+            at: Instant::now(),
+            signal: status.signal().unwrap_or(0),
+            instance: self.instance,
+            on_purpose: true,
+        });
+        Ok(true)
+    }
+
+    /// Starts the next controller instance (`--instance N`): it rejoins the running plant.
+    pub fn restart_controller(&mut self) -> Result<()> {
+        if self.controller.is_some() {
+            bail!("the controller is running; kill it first");
+        }
+        self.instance += 1;
+        let mut args = self.controller_args.to_vec();
+        args.extend(["--instance".to_string(), self.instance.to_string()]);
+        self.controller = Some(spawn(&self.programs.controller, &args, "controller")?);
+        Ok(())
+    }
+}
+
+fn spawn((program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str) -> Result<Child> {
+    Command::new(program)
+        .args(lead)
+        .args(args)
+        .spawn()
+        .with_context(|| format!("cannot start the {name} ({})", program.display()))
 }
 
 /// Starts both processes with their arguments and waits for both. On Ctrl-C both get SIGINT
@@ -93,78 +179,106 @@ pub fn run_pair(
     run_pair_watched(programs, plant_args, controller_args, restarts, &mut |_| {})
 }
 
-/// [`run_pair`], calling `watch([plant pid, controller pid])` about every 10 ms while both
-/// run (`kmpc soak` samples their resident memory from it).
+/// [`run_pair`], calling `watch` with the [`PairHandle`] about every 10 ms while the plant runs
+/// (`kmpc soak` samples both processes' resident memory from it, and its chaos kills, stops and
+/// restarts the controller through it). A controller the watcher killed is not restarted here
+/// (the watcher restarts it) and is no crash.
 pub fn run_pair_watched(
     programs: &Programs,
     plant_args: &[String],
     controller_args: &[String],
     restarts: u32,
-    watch: &mut dyn FnMut([u32; 2]),
+    watch: &mut dyn FnMut(&mut PairHandle),
 ) -> Result<PairExit> {
-    let spawn = |(program, lead): &(PathBuf, Vec<String>), args: &[String], name: &str| {
-        Command::new(program)
-            .args(lead)
-            .args(args)
-            .spawn()
-            .with_context(|| format!("cannot start the {name} ({})", program.display()))
-    };
-    let mut plant = spawn(&programs.plant, plant_args, "plant")?;
-    let mut controller = match spawn(&programs.controller, controller_args, "controller") {
+    let plant = spawn(&programs.plant, plant_args, "plant")?;
+    let controller = match spawn(&programs.controller, controller_args, "controller") {
         Ok(c) => c,
         Err(e) => {
-            signal(&plant, libc::SIGTERM);
+            signal_pid(plant.id(), libc::SIGTERM);
+            let mut plant = plant;
             let _ = plant.wait();
             return Err(e);
         }
     };
-    let mut status: [Option<ExitStatus>; 2] = [None, None];
+    let mut pair = PairHandle {
+        programs,
+        controller_args,
+        plant,
+        controller: Some(controller),
+        instance: 0,
+        deaths: Vec::new(),
+    };
+    let outcome = wait_for_pair(&mut pair, restarts, watch);
+    // Whatever happened, nothing is left running.
+    for child in std::iter::once(&mut pair.plant).chain(pair.controller.as_mut()) {
+        if child.try_wait().ok().flatten().is_none() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+    outcome
+}
+
+/// The waiting loop of [`run_pair_watched`].
+fn wait_for_pair(
+    pair: &mut PairHandle,
+    restarts: u32,
+    watch: &mut dyn FnMut(&mut PairHandle),
+) -> Result<PairExit> {
+    let mut plant_status: Option<ExitStatus> = None;
+    let mut controller_status: Option<ExitStatus> = None;
     let mut interrupted = false;
     let mut stop_sent: Option<Instant> = None;
     let mut restarts_left = restarts;
     let mut crashed = false;
     let started = Instant::now();
     loop {
-        for (i, child) in [&mut plant, &mut controller].into_iter().enumerate() {
-            if status[i].is_none() {
-                status[i] = child.try_wait().context("cannot wait for a child")?;
+        if plant_status.is_none() {
+            plant_status = pair.plant.try_wait().context("cannot wait for the plant")?;
+        }
+        if let Some(child) = pair.controller.as_mut() {
+            if let Some(s) = child.try_wait().context("cannot wait for the controller")? {
+                pair.controller = None;
+                controller_status = Some(s);
             }
         }
         // The controller crashed (killed by a signal) while the plant runs.
-        if let (None, Some(s)) = (status[0], status[1]) {
+        if let (None, Some(s)) = (plant_status, controller_status) {
             if let Some(sig) = s.signal().filter(|_| !termination_requested()) {
                 let at = started.elapsed().as_secs_f64();
                 eprintln!(
                     "kmpc run: kmpc-controller died (signal {sig}) {at:.3} s after the start; \
                      the plant keeps the car in its watchdog's safe behaviour"
                 );
+                pair.deaths.push(ControllerDeath {
+                    at: Instant::now(),
+                    signal: sig,
+                    instance: pair.instance,
+                    on_purpose: false,
+                });
+                controller_status = None;
                 if restarts_left > 0 {
                     restarts_left -= 1;
-                    let mut args = controller_args.to_vec();
-                    let instance = restarts - restarts_left;
-                    args.extend(["--instance".to_string(), instance.to_string()]);
-                    controller = spawn(&programs.controller, &args, "controller")?;
-                    status[1] = None;
+                    pair.restart_controller()?;
                     eprintln!(
-                        "kmpc run: restarted kmpc-controller ({} restarts left); it rejoins the \
-                         running plant",
-                        restarts_left
+                        "kmpc run: restarted kmpc-controller ({restarts_left} restarts left); it \
+                         rejoins the running plant"
                     );
                     continue;
                 }
                 // No restart: the plant finishes on its own; the run reports the crash.
-                status[1] = Some(ExitStatus::from_raw(1 << 8));
                 crashed = true;
             }
         }
-        if status.iter().all(Option::is_some) {
+        let controller_over = pair.controller.is_none();
+        if plant_status.is_some() && controller_over {
             break;
         }
-        if status.iter().all(Option::is_none) {
-            watch([plant.id(), controller.id()]);
+        if plant_status.is_none() {
+            watch(pair);
         }
-        let failed = status[0].is_some_and(|s| !s.success())
-            || (!crashed && status[1].is_some_and(|s| !s.success()));
+        let failed = plant_status.is_some_and(|s| !s.success())
+            || controller_status.is_some_and(|s| !s.success() && s.signal().is_none());
         if (termination_requested() || failed) && stop_sent.is_none() {
             interrupted |= termination_requested();
             let sig = if interrupted {
@@ -172,20 +286,13 @@ pub fn run_pair_watched(
             } else {
                 libc::SIGTERM
             };
-            for (i, child) in [&plant, &controller].into_iter().enumerate() {
-                if status[i].is_none() {
-                    signal(child, sig);
-                }
+            if plant_status.is_none() {
+                signal_pid(pair.plant.id(), sig);
             }
+            pair.signal_controller(sig);
             stop_sent = Some(Instant::now());
         }
         if stop_sent.is_some_and(|t| t.elapsed() > Duration::from_secs(5)) {
-            for (i, child) in [&mut plant, &mut controller].into_iter().enumerate() {
-                if status[i].is_none() {
-                    let _ = child.kill();
-                    status[i] = Some(child.wait().context("cannot reap a child")?);
-                }
-            }
             break;
         }
         std::thread::sleep(Duration::from_millis(10));
@@ -193,14 +300,12 @@ pub fn run_pair_watched(
     if interrupted {
         return Ok(PairExit::Interrupted);
     }
-    let names = ["kmpc-plant", "kmpc-controller"];
-    for (name, s) in names.iter().zip(&status) {
-        let s = s.expect("both reaped");
-        // A crashed controller was reported when it died; the plant's verdict tells the rest.
-        let excused = crashed && *name == "kmpc-controller";
-        if !(s.success() || excused) {
-            bail!("{name} failed ({s}); see its message above");
-        }
+    let plant_status = plant_status.unwrap_or_else(|| ExitStatus::from_raw(libc::SIGKILL));
+    if !plant_status.success() {
+        bail!("kmpc-plant failed ({plant_status}); see its message above");
+    }
+    if let Some(s) = controller_status.filter(|s| !s.success() && s.signal().is_none()) {
+        bail!("kmpc-controller failed ({s}); see its message above");
     }
     if crashed {
         return Ok(PairExit::ControllerCrashed);

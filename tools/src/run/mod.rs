@@ -210,24 +210,27 @@ pub(crate) fn pair_config(
             .as_ref()
             .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
         peer_timeout: 10.0,
+        admit_injector: false,
     }
 }
 
 /// The command lines of both processes for one pair run of `scenario` (`L:U0`) into `dir` with
-/// run id `run_id`: `(plant, controller)`. Writes the pair configuration `dir/pair.toml` and the
-/// effective controller configuration `dir/controller.toml`, which the processes read.
+/// run id `run_id`: `(plant, controller)`. Writes the pair configuration `dir/pair.toml` (its
+/// services admitting an injector when `admit_injector`) and the effective controller
+/// configuration `dir/controller.toml`, which the processes read.
 pub(crate) fn pair_arguments(
     args: &PairOptions,
     config: &MpcConfig,
-    run_id: &str,
-    scenario: &str,
+    (run_id, scenario): (&str, &str),
+    admit_injector: bool,
     dir: &Path,
 ) -> Result<(Vec<String>, Vec<String>)> {
     let run_dir = RunDir::create(dir)?;
-    run_dir.write_toml(
-        PAIR_CONFIG_FILE,
-        &pair_config(args, config, run_id, scenario),
-    )?;
+    let pair = PairConfig {
+        admit_injector,
+        ..pair_config(args, config, run_id, scenario)
+    };
+    run_dir.write_toml(PAIR_CONFIG_FILE, &pair)?;
     run_dir.write_toml("controller.toml", config)?;
     let mut common: Vec<String> = vec![
         "--run-dir".into(),
@@ -328,7 +331,7 @@ fn run_one(
     scenario: &str,
     dir: &Path,
 ) -> Result<Option<RunReport>> {
-    let (plant, controller) = pair_arguments(&args.pair, config, run_id, scenario, dir)?;
+    let (plant, controller) = pair_arguments(&args.pair, config, (run_id, scenario), false, dir)?;
     let exit = launch::run_pair(programs, &plant, &controller, args.restart_controller)?;
     if exit == PairExit::Interrupted {
         return Ok(None);

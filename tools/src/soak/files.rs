@@ -1,6 +1,7 @@
 //! The soak's report files: `soak.csv` (per minute), `rss.csv`, `maneuver-results.csv`,
 //! `soak.json` (settings, totals, verdict), `soak.svg` and `report.html`; and the printed summary.
 
+use super::chaos::{ChaosReport, ChaosRun};
 use super::minutes::{per_minute, worst_steal, MinuteRow, CSV_HEADER};
 use super::records::{read_cycles, read_maneuvers, read_plans, Cycle, ManeuverRow, ProcSample};
 use super::summary::{
@@ -44,6 +45,8 @@ pub struct Soak<'a> {
     pub interrupted: bool,
     /// Memory samples.
     pub rss: &'a [ProcSample],
+    /// The chaos part, when the soak injected faults.
+    pub chaos: Option<&'a ChaosRun>,
 }
 
 /// What the caller prints and decides on.
@@ -156,11 +159,11 @@ fn write_tables(
     )?;
     write_csv(
         &dir.join("rss.csv"),
-        "t_s,rss_plant_kib,rss_controller_kib,hwm_plant_kib,hwm_controller_kib",
+        "t_s,rss_plant_kib,rss_controller_kib,hwm_plant_kib,hwm_controller_kib,controller_instance",
         rss.iter().map(|s| {
             format!(
-                "{:.3},{},{},{},{}",
-                s.t_s, s.rss_kib[0], s.rss_kib[1], s.hwm_kib[0], s.hwm_kib[1]
+                "{:.3},{},{},{},{},{}",
+                s.t_s, s.rss_kib[0], s.rss_kib[1], s.hwm_kib[0], s.hwm_kib[1], s.instance
             )
         }),
     )?;
@@ -188,7 +191,15 @@ impl Soak<'_> {
     /// Reads the records, writes the files, judges.
     pub fn write(self) -> Result<SoakReport> {
         let dir = self.dir;
-        let cycles = read_cycles(dir)?;
+        let span = [self.start_ns, self.start_ns + (self.elapsed_s * 1e9) as u64];
+        let chaos = match self.chaos {
+            Some(run) => Some(run.report(dir, span, self.rss, self.criteria.warmup_s)?),
+            None => None,
+        };
+        let cycles = match &chaos {
+            Some(c) => c.records.cycles.clone(),
+            None => read_cycles(dir)?,
+        };
         let plans = read_plans(dir)?;
         let maneuvers = read_maneuvers(dir)?;
         let minutes = per_minute(
@@ -205,7 +216,13 @@ impl Soak<'_> {
         let controller: Option<ControllerReport> =
             read_if_written(&dir.join(CONTROLLER_REPORT_FILE))?;
         let processes = (plant.as_ref(), controller.as_ref());
-        let summary = self.summarize(minutes, &results, cycles.len() as u64, processes)?;
+        let summary = self.summarize(
+            minutes,
+            &results,
+            cycles.len() as u64,
+            processes,
+            chaos.as_ref(),
+        )?;
         write_atomically(&dir.join(SOAK_REPORT_FILE), |w| {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
             Ok(())
@@ -229,7 +246,9 @@ impl Soak<'_> {
             "soak.svg",
             svg,
         );
-        soak_report(dir, &summary, &figure, &text)?;
+        let mut figures = vec![&figure];
+        figures.extend(chaos.as_ref().map(|c| &c.figure));
+        soak_report(dir, &summary, &figures, &text)?;
         Ok(SoakReport {
             summary: text,
             verdict_line: summary.verdict_line.clone(),
@@ -245,18 +264,45 @@ impl Soak<'_> {
         results: &[ManeuverResult],
         cycles: u64,
         (plant, controller): (Option<&PlantReport>, Option<&ControllerReport>),
+        chaos: Option<&ChaosReport>,
     ) -> Result<SoakSummary> {
         let lost_in_records: u64 = minutes.iter().map(|m| m.lost).sum();
         let counted = ProcessCounts::read(plant, controller);
         let lost = lost_in_records.max(counted.states_lost) + counted.plans_lost;
         let misses: u64 = minutes.iter().map(|m| m.deadline_misses).sum();
-        let verdict = judge(&self.criteria, &minutes, self.rss, lost, misses);
+        // Under chaos, losses and misses count against the soak only when no fault explains
+        // them (the attribution's reasons say so).
+        let judged = if chaos.is_some() {
+            [0, 0]
+        } else {
+            [lost, misses]
+        };
+        let mut verdict = judge(&self.criteria, &minutes, self.rss, judged[0], judged[1]);
+        if let Some(c) = chaos {
+            verdict.reasons.extend(c.reasons.iter().cloned());
+            verdict.pass = verdict.reasons.is_empty();
+        }
         let done = results
             .iter()
             .filter(|r| r.verdict != "interrupted")
             .count() as u64;
         let successes = results.iter().filter(|r| r.passed).count() as u64;
-        let verdict_line = if verdict.pass {
+        let verdict_line = if let (true, Some(c)) = (verdict.pass, chaos) {
+            let c = &c.summary;
+            format!(
+                "kmpc soak: PASS ({done} maneuvers in {:.0} s under {} faults, each explained \
+                 and survived: {} restarts rejoined within {:.0} ms, {} of {} injected samples \
+                 rejected; memory growth plant {} KiB, controller instances at most {} KiB)",
+                self.elapsed_s,
+                c.faults.len(),
+                c.restarts,
+                c.worst_rejoin_ms.unwrap_or(0.0),
+                c.injected[1],
+                c.injected[0],
+                verdict.rss[0].growth_kib,
+                verdict.rss[1].growth_kib,
+            )
+        } else if verdict.pass {
             format!(
                 "kmpc soak: PASS ({done} maneuvers, {cycles} cycles in {:.0} s: no lost sample, \
                  no deadline miss, memory growth {} / {} KiB, p99 drift {})",
@@ -295,6 +341,7 @@ impl Soak<'_> {
             reasons: verdict.reasons,
             verdict_line,
             per_minute: minutes,
+            chaos: chaos.map(|c| c.summary.clone()),
         })
     }
 

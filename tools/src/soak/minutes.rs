@@ -225,6 +225,7 @@ mod tests {
             rss_kib: [1, 2],
             hwm_kib: [1, 2],
             steal_s,
+            instance: 0,
         }
     }
 

@@ -3,6 +3,7 @@
 //! both processes' resident memory, then buckets the streamed records by minute and gives the
 //! verdict (lost samples, deadline misses, memory growth after the warm-up, p99 drift).
 
+pub mod chaos;
 mod files;
 mod minutes;
 mod records;
@@ -52,7 +53,28 @@ controller-cycles.csv, plant-plans.csv, trajectory.csv every --record-every plan
 plant.json, controller.json, *.hgrm). Ctrl-C stops both processes and still writes the report of \
 what was done (exit status 130).
 
-CI: tests/tests/soak.rs runs `kmpc soak --duration 60s` and asserts the verdict criteria.";
+Chaos (--chaos): faults while the pair flies, one at a time, from a seeded schedule (one per \
+--chaos-every slot at a random time inside it, the kinds of --chaos-faults in shuffled rounds) or \
+a --chaos-schedule file: `kill` (kill -9 of the controller, restarted by the launcher after the \
+fault's 0.1-1.5 s), `bad-plans` / `bad-states` (0.1-1 s of NaN, out-of-range, replayed and \
+forged samples sent to the plant / the controller by a third publisher: the pair's services \
+then admit one, pair.toml `admit_injector = true`), `hog` (0.5-3 s of a SCHED_FIFO thread above \
+the controller's priority, busy on its core; needs root or CAP_SYS_NICE), `stop` (SIGSTOP for \
+0.2-2 s, then SIGCONT). Each fault is in force from its start to the first plan the plant \
+adopts after it ended, plus --chaos-grace; every deadline miss, lost state, watchdog trip, \
+rejected sample and failed maneuver is attributed to the fault in force or to none. FAIL on \
+anything no fault explains (a failed maneuver is explained also when its point fails in the \
+deterministic reference closed loop, or when the host stole more than --max-host-steal-pct while \
+it flew), on a fault whose checks break (a restart rejoining later than --max-rejoin-ms, an \
+injected sample not rejected for its reason by its target), on memory growth of the plant or of \
+any controller instance after its own warm-up, and on iceoryx2 files left in /dev/shm or \
+/tmp/iceoryx2. Extra output: faults.csv (what was done, when), chaos-schedule.csv (replays \
+with --chaos-schedule), chaos-faults.csv (each fault and what it caused), chaos-timeline.svg, \
+plant-rejections.csv, controller-rejections*.csv, plant-watchdog.csv, and the chaos section of \
+soak.json and report.html. See docs/chaos.md.
+
+CI: tests/tests/soak.rs runs `kmpc soak --duration 60s` and asserts the verdict criteria; \
+tests/tests/chaos.rs runs a 75 s chaos soak and one of a deliberately broken controller.";
 
 /// Options of `kmpc soak` (see [`SOAK_NOTES`]).
 #[derive(Debug, Clone, Args)]
@@ -98,6 +120,9 @@ pub struct SoakArgs {
     /// Run id (part of the service names and the run directory's name); a fresh one by default.
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Faults while the pair flies.
+    #[command(flatten)]
+    pub chaos: chaos::ChaosArgs,
 }
 
 /// Parses `90`, `90s`, `10m`, `1h`, `1.5h` into a duration.
@@ -120,23 +145,25 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
 /// Runs `kmpc soak`.
 pub fn run(args: &SoakArgs) -> Result<()> {
     kmpc_link::rt::install_termination_handler();
-    if !(args.rss_every.is_finite() && args.rss_every > 0.0) || args.record_every == 0 {
-        bail!("--rss-every must be positive and --record-every at least 1");
-    }
-    if !(args.max_rss_growth_mib >= 0.0 && args.max_p99_drift >= 1.0) {
-        bail!("--max-rss-growth-mib must be >= 0 and --max-p99-drift >= 1");
-    }
-    if args.max_host_steal_pct.is_nan() || args.max_host_steal_pct < 0.0 {
-        bail!("--max-host-steal-pct must be >= 0");
-    }
+    check_args(args)?;
     let config = load_config(&args.pair)?;
-    let programs = Programs::locate()?;
+    let mut programs = Programs::locate()?;
+    if let Some(program) = &args.chaos.controller_program {
+        programs.controller = (program.clone(), Vec::new());
+    }
+    let chaos = prepare_chaos(args, &config)?;
     let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id("soak"));
     let (n_l, n_u) = parse_resolution(&args.resolution)?;
     let points = GridKind::from(args.grid).points(n_l, n_u);
     let dir = args.out.join(&run_id);
     let list: Vec<String> = points.iter().map(|(l, u)| format!("{l}:{u}")).collect();
-    let (mut plant, controller) = pair_arguments(&args.pair, &config, &run_id, &list[0], &dir)?;
+    let (mut plant, controller) = pair_arguments(
+        &args.pair,
+        &config,
+        (&run_id, &list[0]),
+        chaos.is_some(),
+        &dir,
+    )?;
     plant.extend([
         "--scenarios".into(),
         list.join(","),
@@ -145,57 +172,58 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         "--record-every".into(),
         args.record_every.to_string(),
     ]);
-
-    let bar = ProgressBar::new(args.duration.as_secs());
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} s {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    let mut rss: Vec<ProcSample> = Vec::new();
-    let start = Instant::now();
+    let reference = match &chaos {
+        Some(_) => {
+            let pair: kmpc_link::pair_config::PairConfig =
+                kmpc_link::run_dir::read_toml(&dir.join(kmpc_link::pair_config::PAIR_CONFIG_FILE))?;
+            chaos::reference_passes(&args.pair.method, &config, &pair, &points)?
+        }
+        None => Vec::new(),
+    };
+    let shm_before = chaos::shared_memory_entries();
     let start_ns = monotonic_ns();
-    let mut next_sample = 0.0;
-    let cores = (!args.pair.no_pin).then_some([args.pair.plant_core, args.pair.controller_core]);
-    let exit = run_pair_watched(&programs, &plant, &controller, 0, &mut |pids| {
-        let t_s = start.elapsed().as_secs_f64();
-        bar.set_position(t_s as u64);
-        if t_s < next_sample {
-            return;
-        }
-        next_sample = t_s + args.rss_every;
-        if let (Some(p), Some(c)) = (read_rss(pids[0]), read_rss(pids[1])) {
-            rss.push(ProcSample {
-                t_s,
-                rss_kib: [p.0, c.0],
-                hwm_kib: [p.1, c.1],
-                steal_s: cores.and_then(read_steal),
-            });
-            bar.set_message(format!(
-                "RSS plant {:.1} MiB, controller {:.1} MiB",
-                p.0 as f64 / 1024.0,
-                c.0 as f64 / 1024.0
-            ));
-        }
-    });
-    bar.finish_and_clear();
-    let interrupted = match exit {
-        Ok(PairExit::Done) => false,
-        Ok(PairExit::Interrupted) => true,
+    let flown = fly(args, &programs, (&plant, &controller), chaos, &run_id);
+    let Flown {
+        exit,
+        rss,
+        chaos: chaos_run,
+        elapsed_s,
+    } = flown;
+    // Under chaos a failing pair is a finding: the report is written and the soak FAILs.
+    let (interrupted, pair_failure) = match exit {
+        Ok(PairExit::Done) => (false, None),
+        Ok(PairExit::Interrupted) => (true, None),
+        Ok(PairExit::ControllerCrashed) if chaos_run.is_some() => (
+            false,
+            Some("the controller kept dying; the supervisor stopped restarting it".to_string()),
+        ),
         Ok(PairExit::ControllerCrashed) => anyhow::bail!(
             "soak {run_id}: the controller was killed by a signal; the plant finished in its \
              safe behaviour (see {}/plant.json)",
             dir.display()
         ),
+        Err(e) if chaos_run.is_some() => (false, Some(format!("the pair failed: {e:#}"))),
         Err(e) => return Err(e.context(format!("soak {run_id}: the pair failed"))),
     };
-    let elapsed_s = start.elapsed().as_secs_f64();
-    let criteria = Criteria {
-        warmup_s: args.warmup.as_secs_f64(),
-        max_rss_growth_kib: (args.max_rss_growth_mib * 1024.0) as u64,
-        max_p99_drift: args.max_p99_drift,
-        max_host_steal_pct: args.max_host_steal_pct,
-    };
+    let criteria = criteria(args);
+    let chaos_run = chaos_run.map(
+        |(settings, schedule, log, deaths, instances)| chaos::ChaosRun {
+            settings,
+            schedule,
+            log,
+            unexpected_deaths: deaths,
+            instances,
+            shm_before,
+            limits: chaos::AttributionLimits {
+                t_update: config.ocp.t_update,
+                grace_s: args.chaos.chaos_grace.as_secs_f64(),
+                max_rejoin_ms: args.chaos.max_rejoin_ms,
+                max_host_steal_pct: args.max_host_steal_pct,
+            },
+            reference,
+            pair_failure,
+        },
+    );
     let settings = summary::SoakSettings {
         run: run_settings(&args.pair, &config, &run_id, &programs),
         duration_s: args.duration.as_secs_f64(),
@@ -212,12 +240,18 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         elapsed_s,
         interrupted,
         rss: &rss,
+        chaos: chaos_run.as_ref(),
     }
     .write()?;
     println!("{}", report.summary);
     println!(
-        "run directory: {} (report.html, soak.csv, soak.json, soak.svg)",
-        dir.display()
+        "run directory: {} (report.html, soak.csv, soak.json, soak.svg{})",
+        dir.display(),
+        if chaos_run.is_some() {
+            ", chaos-faults.csv, chaos-timeline.svg"
+        } else {
+            ""
+        }
     );
     println!("{}", report.verdict_line);
     if interrupted {
@@ -227,6 +261,168 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         bail!("the soak failed");
     }
     Ok(())
+}
+
+/// Refuses options out of range.
+fn check_args(args: &SoakArgs) -> Result<()> {
+    if !(args.rss_every.is_finite() && args.rss_every > 0.0) || args.record_every == 0 {
+        bail!("--rss-every must be positive and --record-every at least 1");
+    }
+    if !(args.max_rss_growth_mib >= 0.0 && args.max_p99_drift >= 1.0) {
+        bail!("--max-rss-growth-mib must be >= 0 and --max-p99-drift >= 1");
+    }
+    if args.max_host_steal_pct.is_nan() || args.max_host_steal_pct < 0.0 {
+        bail!("--max-host-steal-pct must be >= 0");
+    }
+    if !(args.chaos.max_rejoin_ms.is_finite() && args.chaos.max_rejoin_ms > 0.0) {
+        bail!("--max-rejoin-ms must be positive");
+    }
+    Ok(())
+}
+
+/// The verdict's limits from the options.
+fn criteria(args: &SoakArgs) -> Criteria {
+    Criteria {
+        warmup_s: args.warmup.as_secs_f64(),
+        max_rss_growth_kib: (args.max_rss_growth_mib * 1024.0) as u64,
+        max_p99_drift: args.max_p99_drift,
+        max_host_steal_pct: args.max_host_steal_pct,
+    }
+}
+
+/// The chaos schedule and how faults reach the pair, when `--chaos` is on (checked before
+/// anything starts: a bad schedule file or a hog without SCHED_FIFO rights is refused).
+fn prepare_chaos(
+    args: &SoakArgs,
+    config: &kmpc_controller::config::MpcConfig,
+) -> Result<Option<(Vec<chaos::PlannedFault>, chaos::ChaosTargets)>> {
+    if !args.chaos.chaos {
+        if args.chaos.chaos_schedule.is_some() {
+            bail!("--chaos-schedule needs --chaos");
+        }
+        return Ok(None);
+    }
+    let schedule = args.chaos.schedule(args.duration)?;
+    let hog_priority = args.pair.fifo.map_or(50, |p| (p + 1).min(99));
+    if schedule.iter().any(|f| f.kind == chaos::FaultKind::Hog) {
+        chaos::faults::check_hog_allowed(hog_priority)?;
+    }
+    let t_update = config.ocp.t_update;
+    let targets = chaos::ChaosTargets {
+        run_id: String::new(),
+        controller_core: (!args.pair.no_pin).then_some(args.pair.controller_core),
+        hog_priority,
+        // Plans four times a plant's tick apart (the plant drains every step); states a quarter
+        // of a period apart (the controller drains each period: its buffer of 8 holds them).
+        periods: [
+            Duration::from_millis(10),
+            Duration::from_secs_f64(t_update / 4.0).max(Duration::from_millis(5)),
+        ],
+        linger: Duration::from_secs_f64(2.0 * t_update + 0.1),
+    };
+    Ok(Some((schedule, targets)))
+}
+
+/// The chaos part as flown: settings, schedule, fault log, unexpected deaths [ns], instances.
+type ChaosFlown = (
+    chaos::ChaosSettings,
+    Vec<chaos::PlannedFault>,
+    Vec<chaos::FaultRecord>,
+    Vec<u64>,
+    u32,
+);
+
+/// What flying the pair left.
+struct Flown {
+    /// How the pair ended.
+    exit: Result<PairExit>,
+    /// The memory samples.
+    rss: Vec<ProcSample>,
+    /// The chaos part, if any.
+    chaos: Option<ChaosFlown>,
+    /// Seconds from the start to the end.
+    elapsed_s: f64,
+}
+
+/// Flies the pair for the soak, sampling memory (and running the chaos, if any).
+fn fly(
+    args: &SoakArgs,
+    programs: &Programs,
+    (plant, controller): (&[String], &[String]),
+    chaos: Option<(Vec<chaos::PlannedFault>, chaos::ChaosTargets)>,
+    run_id: &str,
+) -> Flown {
+    let bar = ProgressBar::new(args.duration.as_secs());
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} s {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let mut rss: Vec<ProcSample> = Vec::new();
+    let start = Instant::now();
+    let mut next_sample = 0.0;
+    let cores = (!args.pair.no_pin).then_some([args.pair.plant_core, args.pair.controller_core]);
+    let schedule = chaos.as_ref().map(|c| c.0.clone());
+    let mut driver = chaos.map(|(schedule, mut targets)| {
+        targets.run_id = run_id.to_string();
+        chaos::ChaosDriver::new(schedule, targets, start)
+    });
+    let mut deaths: Vec<u64> = Vec::new();
+    let mut instances = 1;
+    // A supervisor restarts a controller that died unasked (counted against the soak).
+    let restarts = if driver.is_some() { 100 } else { 0 };
+    let exit = run_pair_watched(programs, plant, controller, restarts, &mut |pair| {
+        if let Some(d) = driver.as_mut() {
+            d.tick(pair);
+        }
+        let unasked = pair.deaths.iter().filter(|d| !d.on_purpose).count();
+        if unasked > deaths.len() {
+            deaths.resize(unasked, monotonic_ns());
+        }
+        instances = pair.instance() + 1;
+        let t_s = start.elapsed().as_secs_f64();
+        bar.set_position(t_s as u64);
+        if t_s < next_sample {
+            return;
+        }
+        next_sample = t_s + args.rss_every;
+        let Some(controller_pid) = pair.controller_pid() else {
+            return;
+        };
+        if let (Some(p), Some(c)) = (read_rss(pair.plant_pid()), read_rss(controller_pid)) {
+            rss.push(ProcSample {
+                t_s,
+                rss_kib: [p.0, c.0],
+                hwm_kib: [p.1, c.1],
+                steal_s: cores.and_then(read_steal),
+                instance: pair.instance(),
+            });
+            bar.set_message(format!(
+                "RSS plant {:.1} MiB, controller {:.1} MiB",
+                p.0 as f64 / 1024.0,
+                c.0 as f64 / 1024.0
+            ));
+        }
+    });
+    bar.finish_and_clear();
+    let elapsed_s = start.elapsed().as_secs_f64();
+    let flown = driver.map(|mut d| {
+        d.finish(None);
+        let settings = args.chaos.settings();
+        (
+            settings,
+            schedule.unwrap_or_default(),
+            d.log,
+            deaths,
+            instances,
+        )
+    });
+    Flown {
+        exit,
+        rss,
+        chaos: flown,
+        elapsed_s,
+    }
 }
 
 #[cfg(test)]

@@ -28,6 +28,8 @@ pub struct ProcSample {
     /// or not reported): time the virtual machine's vCPU wanted to run but the host ran
     /// something else, which no scheduling inside the machine can prevent.
     pub steal_s: Option<[f64; 2]>,
+    /// The controller instance sampled (0 the first start, N the N-th restart).
+    pub instance: u32,
 }
 
 /// Steal time so far of CPUs `cores` [s], from the per-CPU lines of `/proc/stat` (the eighth

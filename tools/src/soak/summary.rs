@@ -174,6 +174,9 @@ pub struct SoakSummary {
     pub verdict_line: String,
     /// One row per minute (as `soak.csv`).
     pub per_minute: Vec<MinuteRow>,
+    /// The faults and their attribution (`kmpc soak --chaos`; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chaos: Option<super::chaos::ChaosSummary>,
 }
 
 #[cfg(test)]
@@ -255,6 +258,7 @@ mod tests {
             reasons: Vec::new(),
             verdict_line: "kmpc soak: PASS".to_string(),
             per_minute: Vec::new(),
+            chaos: None,
         }
     }
 

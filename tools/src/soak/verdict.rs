@@ -65,11 +65,32 @@ pub struct Verdict {
     pub drift: Option<Drift>,
 }
 
+/// Resident memory of one controller instance over its life (a chaos soak restarts it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InstanceMemory {
+    /// 0 for the first start, N for the N-th restart.
+    pub instance: u32,
+    /// Its first and last memory sample, from the start of the soak [s].
+    pub sampled_s: [f64; 2],
+    /// Growth after its own warm-up (`None`: it lived shorter than the warm-up).
+    pub growth: Option<RssGrowth>,
+}
+
 /// Memory growth of process `who` (0 plant, 1 controller) after `warmup_s`.
 pub fn rss_growth(samples: &[ProcSample], who: usize, warmup_s: f64) -> RssGrowth {
+    growth_after(samples.iter(), who, warmup_s)
+}
+
+/// Memory growth of process `who` over `samples` from `from_s` on.
+fn growth_after<'a>(
+    samples: impl Iterator<Item = &'a ProcSample> + Clone,
+    who: usize,
+    from_s: f64,
+) -> RssGrowth {
+    let last_hwm = samples.clone().last().map_or(0, |s| s.hwm_kib[who]);
     let after: Vec<u64> = samples
-        .iter()
-        .filter(|s| s.t_s >= warmup_s)
+        .filter(|s| s.t_s >= from_s)
         .map(|s| s.rss_kib[who])
         .collect();
     let baseline = after.first().copied();
@@ -78,8 +99,36 @@ pub fn rss_growth(samples: &[ProcSample], who: usize, warmup_s: f64) -> RssGrowt
         baseline_kib: baseline,
         max_after_warmup_kib: max,
         growth_kib: baseline.map_or(0, |b| max.saturating_sub(b)),
-        hwm_kib: samples.last().map_or(0, |s| s.hwm_kib[who]),
+        hwm_kib: last_hwm,
     }
+}
+
+/// Each controller instance's memory after its own warm-up: the first instance's from the soak's
+/// `warmup_s`, a restarted one's from its first sample plus `warmup_s`.
+pub fn instance_memory(samples: &[ProcSample], warmup_s: f64) -> Vec<InstanceMemory> {
+    let mut instances: Vec<u32> = samples.iter().map(|s| s.instance).collect();
+    instances.dedup();
+    instances.sort_unstable();
+    instances.dedup();
+    instances
+        .into_iter()
+        .map(|instance| {
+            let mine = samples.iter().filter(move |s| s.instance == instance);
+            let first = mine.clone().next().map_or(0.0, |s| s.t_s);
+            let last = mine.clone().next_back().map_or(0.0, |s| s.t_s);
+            let from = if instance == 0 {
+                warmup_s
+            } else {
+                first + warmup_s
+            };
+            let growth = growth_after(mine, 1, from);
+            InstanceMemory {
+                instance,
+                sampled_s: [first, last],
+                growth: growth.baseline_kib.map(|_| growth),
+            }
+        })
+        .collect()
 }
 
 /// The response p99 drift over the full minutes (at least 59 s covered, with cycles) in which
@@ -119,8 +168,19 @@ pub fn judge(
     if misses > 0 {
         reasons.push(format!("{misses} deadline misses"));
     }
-    let growth = [0, 1].map(|who| rss_growth(rss, who, criteria.warmup_s));
-    for (name, g) in ["plant", "controller"].iter().zip(&growth) {
+    let instances = instance_memory(rss, criteria.warmup_s);
+    // The controller's figure is its worst instance's (one instance without restarts).
+    let worst = instances
+        .iter()
+        .filter_map(|i| Some((i.instance, i.growth?)))
+        .max_by_key(|(_, g)| g.growth_kib);
+    let controller = worst.map_or_else(|| rss_growth(&[], 1, criteria.warmup_s), |w| w.1);
+    let growth = [rss_growth(rss, 0, criteria.warmup_s), controller];
+    let controller_name = match worst {
+        Some((n, _)) if instances.len() > 1 => format!("controller instance {n}"),
+        _ => "controller".to_string(),
+    };
+    for (name, g) in ["plant", controller_name.as_str()].iter().zip(&growth) {
         if g.growth_kib > criteria.max_rss_growth_kib {
             reasons.push(format!(
                 "{name} resident memory grew {} KiB after the warm-up (limit {} KiB)",
@@ -179,6 +239,7 @@ mod tests {
             rss_kib: [plant, controller],
             hwm_kib: [plant, controller],
             steal_s: None,
+            instance: 0,
         }
     }
 

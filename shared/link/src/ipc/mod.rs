@@ -19,8 +19,11 @@
 //! iceoryx2's own signal handling is disabled (it takes a lock on every check); the processes use
 //! [`crate::rt::termination_requested`] instead.
 
+mod inject;
 mod setup;
 mod wait;
+
+pub use inject::Injector;
 
 pub use wait::{
     FoundBy, Wake, HYBRID_APPROACH, HYBRID_APPROACH_STEP, HYBRID_SPIN_AFTER, HYBRID_SPIN_BEFORE,
@@ -28,6 +31,8 @@ pub use wait::{
 
 use crate::rt::monotonic_ns;
 use crate::sample::{PlanSample, StateSample};
+use crate::sample_check::Origin;
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -49,6 +54,28 @@ pub const SUBSCRIBER_BUFFER: usize = 8;
 /// between tries, before it refuses ([`IpcError::Occupied`]): a peer killed a moment ago holds
 /// its slot until iceoryx2 sees its node dead (its parent must have reaped it).
 pub const DEAD_NODE_GRACE: Duration = Duration::from_secs(1);
+
+/// Who may publish on the pair's two services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Admit {
+    /// The peer only (one publisher per service): the product's setting.
+    #[default]
+    PeerOnly,
+    /// The peer and one [`Injector`] (two publishers per service): for the chaos soak, which
+    /// injects bad samples from outside both processes. The receivers follow their peer's
+    /// stream and reject the injector's samples ([`crate::sample_check::Origin::Foreign`]).
+    Injector,
+}
+
+impl Admit {
+    /// Publishers per service.
+    pub fn publishers(self) -> usize {
+        match self {
+            Admit::PeerOnly => 1,
+            Admit::Injector => 2,
+        }
+    }
+}
 
 /// Which side of the pair an endpoint is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,6 +147,17 @@ pub enum IpcError {
     /// Waiting on the wake-up event failed.
     #[error("waiting for the peer's event failed: {0:?}")]
     Wait(ListenerWaitError),
+    /// An [`Injector`] found no second publisher slot.
+    #[error(
+        "{service} admits no second publisher: the pair of run `{run_id}` was not started to \
+         admit an injector (pair.toml `admit_injector = true`; `kmpc soak --chaos` sets it)"
+    )]
+    NoInjectorSlot {
+        /// The service name.
+        service: String,
+        /// The run id.
+        run_id: String,
+    },
 }
 
 /// The service name `kmpc/<run_id>/<topic>`.
@@ -159,8 +197,8 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     wake: Wake,
     // [`Wake::Hybrid`]: the next wait's approach, spin start and spin end [monotonic ns].
     spin_window: std::cell::Cell<Option<[u64; 3]>>,
-    // The publisher of the last received sample: a new one starts a new sequence stream.
-    last_origin: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
+    // The publisher of the stream followed: a new one starts a new stream once it is gone.
+    stream_origin: std::cell::Cell<Option<UniquePublisherId>>,
     // The services outlive the ports; the node outlives everything.
     _out_service: PubSubService<ipc::Service, Out, ()>,
     _in_service: PubSubService<ipc::Service, In, ()>,
@@ -191,6 +229,18 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         wake: Wake,
         timeout: Duration,
     ) -> Result<Self, IpcError> {
+        Self::connect_admitting(side, run_id, wake, timeout, Admit::PeerOnly)
+    }
+
+    /// [`Endpoint::connect`], the service this side creates admitting `admit`'s publishers
+    /// (both sides of a run must pass the same).
+    pub fn connect_admitting(
+        side: Side,
+        run_id: &str,
+        wake: Wake,
+        timeout: Duration,
+        admit: Admit,
+    ) -> Result<Self, IpcError> {
         let (out_topic, in_topic) = side.topics();
         let (me, peer) = match side {
             Side::Plant => ("plant", "controller"),
@@ -219,7 +269,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         use iceoryx2::port::notifier::NotifierCreateError as NotifierFull;
         use iceoryx2::port::publisher::PublisherCreateError as PublisherFull;
         use iceoryx2::port::subscriber::SubscriberCreateError as SubscriberFull;
-        let out_service = pubsub::<Out>(&node, &out_name, true)?.expect("opened or created");
+        let out_service = pubsub::<Out>(&node, &out_name, true, admit)?.expect("opened or created");
         let out_event = event(&node, &out_event_name, true)?.expect("opened or created");
         let publisher = claim.port(
             &out_name,
@@ -240,7 +290,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         let in_event_name = service_name(run_id, &format!("{in_topic}-ready"));
         let deadline = monotonic_ns() + timeout.as_nanos() as u64;
         let (in_service, in_event) = poll_until(deadline, &missing, || {
-            Ok(match pubsub::<In>(&node, &in_name, false)? {
+            Ok(match pubsub::<In>(&node, &in_name, false, admit)? {
                 // The peer creates its event service right after its pub-sub service.
                 Some(s) => event(&node, &in_event_name, false)?.map(|e| (s, e)),
                 None => None,
@@ -292,7 +342,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             listener,
             wake,
             spin_window: std::cell::Cell::new(None),
-            last_origin: std::cell::Cell::new(None),
+            stream_origin: std::cell::Cell::new(None),
             _out_service: out_service,
             _in_service: in_service,
             _events: [out_event, in_event],
@@ -341,19 +391,19 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// Offers every pending sample, oldest first, to `accept` (the receiver's validation, which
     /// counts what it rejects) and returns the newest accepted one with the number of older
     /// accepted ones it skipped ([`FoundBy::Pending`]); without waiting. `accept`'s second
-    /// argument is true for the first sample of a new publisher (a restarted peer: its sequence
-    /// numbers start again). Allocation-free.
+    /// argument says where the sample came from ([`Origin`]): the stream's publisher; a new
+    /// publisher after the stream's one is gone (a restarted peer: its sequence numbers start
+    /// again); or a second publisher while the stream's one is alive (an injector, on a service
+    /// that admits one). Allocation-free.
     pub fn try_receive_accepted(
         &self,
-        accept: &mut impl FnMut(&In, bool) -> bool,
+        accept: &mut impl FnMut(&In, Origin) -> bool,
     ) -> Result<Option<(In, Found)>, IpcError> {
         let mut latest = None;
         let mut skipped = 0u64;
         while let Some(sample) = self.subscriber.receive().map_err(IpcError::Receive)? {
             let s = *sample.payload();
-            let origin = Some(sample.origin());
-            let new_publisher = self.last_origin.replace(origin) != origin;
-            if !accept(&s, new_publisher) {
+            if !accept(&s, self.origin_of(sample.origin())) {
                 continue;
             }
             if latest.is_some() {
@@ -363,6 +413,34 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
         }
         let by = FoundBy::Pending;
         Ok(latest.map(|s| (s, Found { skipped, by })))
+    }
+
+    /// Where a sample of publisher `origin` comes from; a new stream is followed from now on.
+    fn origin_of(&self, origin: UniquePublisherId) -> Origin {
+        match self.stream_origin.get() {
+            Some(stream) if stream == origin => Origin::Stream,
+            Some(stream) if self.publisher_alive(stream) => Origin::Foreign,
+            _ => {
+                self.stream_origin.set(Some(origin));
+                Origin::NewStream
+            }
+        }
+    }
+
+    /// True while publisher `id` is registered on the service this endpoint receives from (a
+    /// killed peer's stays registered until a node removes the dead node's resources, as a
+    /// restarting peer does first). Allocation-free.
+    fn publisher_alive(&self, id: UniquePublisherId) -> bool {
+        let mut alive = false;
+        self._in_service.dynamic_config().list_publishers(|p| {
+            alive = p.publisher_id == id;
+            if alive {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        alive
     }
 
     /// Re-reads who is connected to both services and their events, so a restarted peer's new

@@ -1,6 +1,6 @@
 //! Creating and opening the services and claiming their ports, for [`Endpoint::connect`].
 
-use super::{IpcError, DEAD_NODE_GRACE, SUBSCRIBER_BUFFER};
+use super::{Admit, IpcError, DEAD_NODE_GRACE, SUBSCRIBER_BUFFER};
 use crate::rt::{monotonic_ns, termination_requested};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
@@ -18,11 +18,13 @@ pub(super) fn setup<E: Debug>(step: impl Into<String>) -> impl FnOnce(E) -> IpcE
 }
 
 /// The publish-subscribe service `name`: opened or created when `own` (this side publishes it),
-/// else opened (`None` while the peer has not created it).
+/// else opened (`None` while the peer has not created it). A service this side creates admits
+/// `admit`'s publishers; opening one does not ask for more than one.
 pub(super) fn pubsub<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
     own: bool,
+    admit: Admit,
 ) -> Result<Option<PubSubService<ipc::Service, T, ()>>, IpcError> {
     let service_name: ServiceName = name
         .try_into()
@@ -30,7 +32,7 @@ pub(super) fn pubsub<T: Debug + ZeroCopySend + 'static>(
     let builder = node
         .service_builder(&service_name)
         .publish_subscribe::<T>()
-        .max_publishers(1)
+        .max_publishers(if own { admit.publishers() } else { 1 })
         .max_subscribers(1)
         .history_size(0)
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER);

@@ -179,7 +179,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     pub fn wait_accepted(
         &self,
         timeout: Duration,
-        accept: &mut impl FnMut(&In, bool) -> bool,
+        accept: &mut impl FnMut(&In, crate::sample_check::Origin) -> bool,
     ) -> Result<Received<In>, IpcError> {
         let start = monotonic_ns();
         let deadline = start + timeout.as_nanos() as u64;

@@ -1,0 +1,183 @@
+//! The chaos soak's timeline (`chaos-timeline.svg`): one lane per kind of event over the soak's
+//! minutes, so a reader sees each fault and what followed it: the faults (coloured by kind),
+//! the watchdog (the rest of the last plan, the fallback), deadline misses, rejected plans and
+//! states, and the maneuvers (failed ones tall), with the controller instance in force.
+
+use super::attribution::ChaosRecords;
+use super::schedule::FaultKind;
+use crate::plot::{series_colour, write_svg};
+use anyhow::{anyhow, Result};
+use plotters::prelude::*;
+use std::path::Path;
+
+/// The lanes, bottom to top.
+const LANES: [&str; 7] = [
+    "maneuvers",
+    "rejected states",
+    "rejected plans",
+    "deadline misses",
+    "watchdog",
+    "controller instance",
+    "faults",
+];
+
+/// A bar on lane `lane` from `x0` to `x1` [min], `height` of the lane (1 full).
+struct Bar {
+    lane: usize,
+    x: [f64; 2],
+    height: f64,
+    colour: RGBColor,
+}
+
+/// Colour of a fault kind (the series colours, in [`FaultKind::ALL`]'s order).
+pub fn kind_colour(kind: FaultKind) -> RGBColor {
+    let i = FaultKind::ALL.iter().position(|k| *k == kind).unwrap_or(0);
+    series_colour(i)
+}
+
+/// Every bar of the timeline; `start_ns` is time 0, `end_ns` the end.
+fn bars(r: &ChaosRecords, start_ns: u64, end_ns: u64) -> Vec<Bar> {
+    let min = |ns: u64| ns.saturating_sub(start_ns) as f64 / 60e9;
+    // A tick is at least a tenth of a second wide, so that single events show.
+    let tick = |lane: usize, ns: u64, height: f64, colour: RGBColor| Bar {
+        lane,
+        x: [min(ns), min(ns) + 0.1 / 60.0],
+        height,
+        colour,
+    };
+    let grey = RGBColor(150, 150, 150);
+    let red = RGBColor(200, 0, 0);
+    let mut out = Vec::new();
+    for f in &r.faults {
+        let colour = f.fault_kind().map_or(grey, kind_colour);
+        let end = f.end_ns.max(f.start_ns + 100_000_000);
+        out.push(Bar {
+            lane: 6,
+            x: [min(f.start_ns), min(end)],
+            height: 1.0,
+            colour,
+        });
+    }
+    let mut instance_start = start_ns;
+    let mut restarts: Vec<u64> = r
+        .faults
+        .iter()
+        .filter(|f| f.kind == "kill")
+        .map(|f| f.end_ns)
+        .collect();
+    restarts.push(end_ns);
+    for (instance, t) in restarts.into_iter().enumerate() {
+        let colour = series_colour(instance % 7);
+        out.push(Bar {
+            lane: 5,
+            x: [min(instance_start), min(t)],
+            height: 0.5,
+            colour,
+        });
+        instance_start = t;
+    }
+    let mut open: Option<(u64, u8)> = None;
+    for m in &r.modes {
+        if let Some((t0, mode)) = open.take() {
+            let colour = if mode == 2 {
+                red
+            } else {
+                RGBColor(230, 140, 0)
+            };
+            out.push(Bar {
+                lane: 4,
+                x: [min(t0), min(m.at_ns)],
+                height: 1.0,
+                colour,
+            });
+        }
+        if m.mode != 0 {
+            open = Some((m.at_ns, m.mode));
+        }
+    }
+    for c in r.cycles.iter().filter(|c| c.missed) {
+        out.push(tick(3, c.published_ns, 1.0, red));
+    }
+    for x in &r.plant_rejections {
+        out.push(tick(
+            2,
+            x.at_ns,
+            if x.foreign { 0.5 } else { 1.0 },
+            if x.foreign { grey } else { red },
+        ));
+    }
+    for x in &r.controller_rejections {
+        out.push(tick(
+            1,
+            x.at_ns,
+            if x.foreign { 0.5 } else { 1.0 },
+            if x.foreign { grey } else { red },
+        ));
+    }
+    for m in r.maneuvers.iter().filter(|m| m.verdict != "interrupted") {
+        let (height, colour) = if m.passed { (0.3, grey) } else { (1.0, red) };
+        out.push(tick(0, m.end_ns, height, colour));
+    }
+    out
+}
+
+/// Writes the timeline to `path`; returns the SVG.
+pub fn timeline(
+    path: &Path,
+    r: &ChaosRecords,
+    [start_ns, end_ns]: [u64; 2],
+    title: &str,
+) -> Result<String> {
+    let x_max = (end_ns.saturating_sub(start_ns) as f64 / 60e9).max(0.1);
+    let bars = bars(r, start_ns, end_ns);
+    write_svg(path, (1500, 560), |root| {
+        let err = |e: &dyn std::fmt::Display| anyhow!("{}: {e}", path.display());
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(160)
+            .build_cartesian_2d(0f64..x_max, 0f64..LANES.len() as f64)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .disable_y_mesh()
+            .y_labels(2 * LANES.len() + 1)
+            .y_label_formatter(&|y| {
+                let lane = y.floor() as usize;
+                let centred = (y - y.floor() - 0.5).abs() < 1e-6;
+                match (centred, LANES.get(lane)) {
+                    (true, Some(name)) => (*name).to_string(),
+                    _ => String::new(),
+                }
+            })
+            .x_desc("time since the start [min]")
+            .draw()
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(bars.iter().map(|b| {
+                let y0 = b.lane as f64 + 0.5 - 0.4 * b.height;
+                let y1 = b.lane as f64 + 0.5 + 0.4 * b.height;
+                Rectangle::new([(b.x[0], y0), (b.x[1], y1)], b.colour.filled())
+            }))
+            .map_err(|e| err(&e))?;
+        for kind in FaultKind::ALL {
+            let colour = kind_colour(kind);
+            chart
+                .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+                .map_err(|e| err(&e))?
+                .label(kind.name())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 14, y + 5)], colour.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(&e))?;
+        Ok(())
+    })
+}
