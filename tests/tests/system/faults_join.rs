@@ -1,9 +1,10 @@
 //! Who may join a run (issue #7 item 5): while a pair runs, a second plant or controller of the
 //! same run id is refused (one publisher per service: `IpcError::Occupied` naming the service),
 //! and a controller of another run id never meets this run's plant (`PeerMissing` naming its run
-//! id); the running pair is not disturbed.
+//! id); neither does an injector (the chaos soak's third publisher) get in; the running pair is
+//! not disturbed.
 
-use kmpc_link::ipc::{ControllerEndpoint, IpcError, PlantEndpoint, Side, Wake};
+use kmpc_link::ipc::{ControllerEndpoint, Injector, IpcError, PlantEndpoint, Side, Wake};
 use kmpc_plant::report::PlantReport;
 use kmpc_tests::{pair_options, read_report, run_id, wait_for_lines, Proc};
 use std::time::Duration;
@@ -54,6 +55,15 @@ fn a_second_publisher_on_either_service_is_refused() {
         }
         Err(e) => panic!("a second controller failed otherwise: {e}"),
         Ok(_) => panic!("a second controller was accepted"),
+    }
+    // Nor does the chaos soak's injector get in: a product run's services admit one publisher.
+    match Injector::connect(&id) {
+        Err(e @ IpcError::NoInjectorSlot { .. }) => {
+            let text = e.to_string();
+            assert!(text.contains("admits no second publisher"), "{text}");
+        }
+        Err(e) => panic!("an injector failed otherwise: {e}"),
+        Ok(_) => panic!("an injector was accepted by a run that does not admit one"),
     }
     // The pair went on undisturbed.
     plant.expect_success(Duration::from_secs(60));

@@ -29,6 +29,9 @@ struct Bar {
     colour: RGBColor,
 }
 
+/// Colour of the stretches on the rest of the last plan.
+const STALE: RGBColor = RGBColor(230, 140, 0);
+
 /// Colour of a fault kind (the series colours, in [`FaultKind::ALL`]'s order).
 pub fn kind_colour(kind: FaultKind) -> RGBColor {
     let i = FaultKind::ALL.iter().position(|k| *k == kind).unwrap_or(0);
@@ -67,7 +70,8 @@ fn bars(r: &ChaosRecords, start_ns: u64, end_ns: u64) -> Vec<Bar> {
         .collect();
     restarts.push(end_ns);
     for (instance, t) in restarts.into_iter().enumerate() {
-        let colour = series_colour(instance % 7);
+        // Alternating greys: the colours belong to the fault kinds.
+        let colour = [RGBColor(90, 90, 90), RGBColor(175, 175, 175)][instance % 2];
         out.push(Bar {
             lane: 5,
             x: [min(instance_start), min(t)],
@@ -128,7 +132,8 @@ pub fn timeline(
     [start_ns, end_ns]: [u64; 2],
     title: &str,
 ) -> Result<String> {
-    let x_max = (end_ns.saturating_sub(start_ns) as f64 / 60e9).max(0.1);
+    // Room on the right for the legend, past the end.
+    let x_max = 1.15 * (end_ns.saturating_sub(start_ns) as f64 / 60e9).max(0.1);
     let bars = bars(r, start_ns, end_ns);
     write_svg(path, (1500, 560), |root| {
         let err = |e: &dyn std::fmt::Display| anyhow!("{}: {e}", path.display());
@@ -161,12 +166,19 @@ pub fn timeline(
                 Rectangle::new([(b.x[0], y0), (b.x[1], y1)], b.colour.filled())
             }))
             .map_err(|e| err(&e))?;
-        for kind in FaultKind::ALL {
-            let colour = kind_colour(kind);
+        let legend = FaultKind::ALL
+            .map(|k| (k.name(), kind_colour(k)))
+            .into_iter()
+            .chain([
+                ("rest of the last plan", STALE),
+                ("fallback, miss, failure", RGBColor(200, 0, 0)),
+                ("injected sample, passed maneuver", RGBColor(150, 150, 150)),
+            ]);
+        for (name, colour) in legend {
             chart
                 .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
                 .map_err(|e| err(&e))?
-                .label(kind.name())
+                .label(name)
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 5), (x + 14, y + 5)], colour.filled())
                 });
