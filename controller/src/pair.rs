@@ -32,7 +32,7 @@ use kmpc_link::record::RejectionRecord;
 use kmpc_link::ring::Producer;
 use kmpc_link::rt::{Clock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
-use kmpc_link::sample_check::{Origin, StateSampleCheck};
+use kmpc_link::sample_check::StateSampleCheck;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use kmpc_vehicle::stepper::ManeuverStepper;
@@ -309,13 +309,10 @@ impl ControllerLoop {
                 return true;
             };
             if let Some(rejections) = rejections {
-                rejections.push(RejectionRecord {
-                    at_ns: clock.now_ns(),
-                    maneuver,
-                    sequence: s.sequence,
-                    kind: rejection.index(),
-                    foreign: origin == Origin::Foreign,
-                });
+                let at = clock.now_ns();
+                rejections.push(RejectionRecord::new(
+                    at, maneuver, s.sequence, &rejection, origin,
+                ));
             }
             validation == StateValidation::Ignored
         })?;

@@ -445,15 +445,8 @@ impl PlantLoop {
     /// newest valid one with the number of valid ones it skipped.
     fn receive_plans(&mut self) -> Result<Option<(PlanSample, u64)>, IpcError> {
         let published = self.sequence.saturating_sub(1);
-        let mut judge = PlanJudge {
-            check: &mut self.check,
-            watchdog: &mut self.watchdog,
-            records: self.records.as_mut(),
-            clock: self.clock.as_ref(),
-            maneuver: self.maneuver_index,
-        };
-        let found = self
-            .endpoint
+        let (endpoint, mut judge) = self.judge();
+        let found = endpoint
             .try_receive_accepted(&mut |plan, origin| judge.accept(plan, origin, published))?;
         Ok(found.map(|(plan, found)| (plan, found.skipped)))
     }
@@ -462,18 +455,11 @@ impl PlantLoop {
     fn await_answer(&mut self) -> Result<bool, PlantLoopError> {
         let wanted = self.sequence - 1;
         loop {
-            let mut judge = PlanJudge {
-                check: &mut self.check,
-                watchdog: &mut self.watchdog,
-                records: self.records.as_mut(),
-                clock: self.clock.as_ref(),
-                maneuver: self.maneuver_index,
-            };
-            let received = self
-                .endpoint
-                .wait_accepted(self.peer_timeout, &mut |plan, origin| {
-                    judge.accept(plan, origin, wanted)
-                })?;
+            let timeout = self.peer_timeout;
+            let (endpoint, mut judge) = self.judge();
+            let received = endpoint.wait_accepted(timeout, &mut |plan, origin| {
+                judge.accept(plan, origin, wanted)
+            })?;
             match received {
                 Received::Sample(plan, found) => {
                     self.stats.counters.plans_skipped += found.skipped;
@@ -492,6 +478,18 @@ impl PlantLoop {
                 }
             }
         }
+    }
+
+    /// The link and the judge of the plans it brings, borrowing the loop's parts apart.
+    fn judge(&mut self) -> (&PlantEndpoint, PlanJudge<'_>) {
+        let judge = PlanJudge {
+            check: &mut self.check,
+            watchdog: &mut self.watchdog,
+            records: self.records.as_mut(),
+            clock: self.clock.as_ref(),
+            maneuver: self.maneuver_index,
+        };
+        (&self.endpoint, judge)
     }
 
     fn adopt(&mut self, sample: &PlanSample, received_ns: u64) {
@@ -564,20 +562,19 @@ struct PlanJudge<'a> {
 impl PlanJudge<'_> {
     /// Accepts `plan` from `origin` (a new publisher, a restarted controller, starts a new
     /// sequence stream) when `published` is the last state sent; a rejected plan is counted by
-    /// the check, recorded, and reported to the watchdog.
+    /// the check and recorded, and one of the controller's own is reported to the watchdog (a
+    /// foreign publisher's says nothing about the controller).
     fn accept(&mut self, plan: &PlanSample, origin: Origin, published: u64) -> bool {
         let Err(rejection) = self.check.accept_from(plan, published, origin) else {
             return true;
         };
-        self.watchdog.plan_rejected();
+        if origin != Origin::Foreign {
+            self.watchdog.plan_rejected();
+        }
         if let Some(records) = self.records.as_deref_mut() {
-            records.rejections.push(RejectionRecord {
-                at_ns: self.clock.now_ns(),
-                maneuver: self.maneuver,
-                sequence: plan.sequence,
-                kind: rejection.index(),
-                foreign: origin == Origin::Foreign,
-            });
+            let at = self.clock.now_ns();
+            let record = RejectionRecord::new(at, self.maneuver, plan.sequence, &rejection, origin);
+            records.rejections.push(record);
         }
         false
     }

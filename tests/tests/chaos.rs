@@ -142,7 +142,7 @@ fn a_controller_that_ignores_validation_fails_the_chaos_soak() {
     assert_eq!(report.verdict, SoakVerdict::Fail);
     let reasons = report.reasons.join("\n");
     assert!(
-        reasons.contains("answers to injected states"),
+        reasons.contains("injected samples acted on"),
         "the broken controller must be caught solving on injected states:\n{reasons}"
     );
     assert!(printed.contains("kmpc soak: FAIL"), "{printed}");

@@ -146,6 +146,26 @@ pub struct RejectionRecord {
     pub foreign: bool,
 }
 
+impl RejectionRecord {
+    /// The record of a sample numbered `sequence` from `origin`, rejected for `why` at `at_ns`
+    /// in maneuver `maneuver`.
+    pub fn new(
+        at_ns: u64,
+        maneuver: u64,
+        sequence: u64,
+        why: &crate::sample_check::Rejection,
+        origin: crate::sample_check::Origin,
+    ) -> Self {
+        Self {
+            at_ns,
+            maneuver,
+            sequence,
+            kind: why.index(),
+            foreign: origin == crate::sample_check::Origin::Foreign,
+        }
+    }
+}
+
 impl CsvRecord for RejectionRecord {
     const HEADER: &'static str = "at_ns,maneuver,sequence,kind,foreign";
 }

@@ -4,7 +4,9 @@
 //! id); neither does an injector (the chaos soak's third publisher) get in; the running pair is
 //! not disturbed.
 
-use kmpc_link::ipc::{ControllerEndpoint, Injector, IpcError, PlantEndpoint, Side, Wake};
+use kmpc_link::ipc::{
+    ControllerEndpoint, InjectInto, Injector, IpcError, PlantEndpoint, Side, Wake,
+};
 use kmpc_plant::report::PlantReport;
 use kmpc_tests::{pair_options, read_report, run_id, wait_for_lines, Proc};
 use std::time::Duration;
@@ -57,7 +59,7 @@ fn a_second_publisher_on_either_service_is_refused() {
         Ok(_) => panic!("a second controller was accepted"),
     }
     // Nor does the chaos soak's injector get in: a product run's services admit one publisher.
-    match Injector::connect(&id) {
+    match Injector::connect(&id, InjectInto::Plans) {
         Err(e @ IpcError::NoInjectorSlot { .. }) => {
             let text = e.to_string();
             assert!(text.contains("admits no second publisher"), "{text}");

@@ -41,7 +41,7 @@ pub fn chaos_section(page: &mut Page, c: &ChaosSummary, figure: Option<&Figure>)
                 "unexplained",
                 format!(
                     "{} misses, {} lost states, {} watchdog trips, {} rejected plans, {} rejected \
-                     states, {} failed maneuvers, {} answers to injected states, {} controller \
+                     states, {} failed maneuvers, {} injected samples acted on, {} controller \
                      deaths",
                     u.deadline_misses,
                     u.lost_states,
@@ -49,7 +49,7 @@ pub fn chaos_section(page: &mut Page, c: &ChaosSummary, figure: Option<&Figure>)
                     u.plans_rejected,
                     u.states_rejected,
                     u.failed_maneuvers,
-                    u.injected_states_answered,
+                    u.injected_answered,
                     u.controller_deaths
                 ),
             ),
@@ -74,6 +74,11 @@ pub fn chaos_section(page: &mut Page, c: &ChaosSummary, figure: Option<&Figure>)
             page.paragraph(e);
         }
     }
+    instances_table(page, c);
+}
+
+/// Each controller instance's memory over its life.
+fn instances_table(page: &mut Page, c: &ChaosSummary) {
     let rows: Vec<Vec<String>> = c
         .controller_instances
         .iter()

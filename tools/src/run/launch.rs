@@ -5,7 +5,7 @@
 //! `restarts` times (it rejoins the running plant).
 
 use anyhow::{bail, Context, Result};
-use kmpc_link::rt::termination_requested;
+use kmpc_link::rt::{monotonic_ns, termination_requested};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -81,8 +81,8 @@ fn signal_pid(pid: u32, sig: libc::c_int) {
 /// A controller death by a signal, as the launcher saw it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerDeath {
-    /// When it was reaped.
-    pub at: Instant,
+    /// When it was reaped (monotonic clock, as the processes' records) [ns].
+    pub at_ns: u64,
     /// The signal.
     pub signal: i32,
     /// The instance that died (0 the first start, N the N-th restart).
@@ -127,15 +127,24 @@ impl PairHandle<'_> {
     }
 
     /// Kills the controller with SIGKILL and reaps it (so iceoryx2 can see its node dead); it
-    /// stays down until [`PairHandle::restart_controller`]. False when it was not running.
+    /// stays down until [`PairHandle::restart_controller`]. False when it was not running (one
+    /// that exited on its own just before is left for the waiting loop to see).
     pub fn kill_controller(&mut self) -> Result<bool> {
-        let Some(mut child) = self.controller.take() else {
+        let Some(child) = self.controller.as_mut() else {
             return Ok(false);
         };
+        if child
+            .try_wait()
+            .context("cannot wait for the controller")?
+            .is_some()
+        {
+            return Ok(false);
+        }
         let _ = child.kill();
         let status = child.wait().context("cannot reap the killed controller")?;
+        self.controller = None;
         self.deaths.push(ControllerDeath {
-            at: Instant::now(),
+            at_ns: monotonic_ns(),
             signal: status.signal().unwrap_or(0),
             instance: self.instance,
             on_purpose: true,
@@ -219,80 +228,73 @@ pub fn run_pair_watched(
     outcome
 }
 
+/// What the waiting loop knows of both children.
+#[derive(Default)]
+struct Exits {
+    plant: Option<ExitStatus>,
+    controller: Option<ExitStatus>,
+    /// The controller died by a signal with no restarts left.
+    crashed: bool,
+}
+
+impl Exits {
+    /// A child failed on its own (not a crash the policy handles).
+    fn failed(&self) -> bool {
+        self.plant.is_some_and(|s| !s.success())
+            || self
+                .controller
+                .is_some_and(|s| !s.success() && s.signal().is_none())
+    }
+}
+
+/// Longest wait for the controller after the plant ended (it stops on the plant's final sample
+/// within a period; one still stopped or hung is continued and terminated, then killed).
+const CONTROLLER_AFTER_PLANT: Duration = Duration::from_secs(5);
+
 /// The waiting loop of [`run_pair_watched`].
 fn wait_for_pair(
     pair: &mut PairHandle,
     restarts: u32,
     watch: &mut dyn FnMut(&mut PairHandle),
 ) -> Result<PairExit> {
-    let mut plant_status: Option<ExitStatus> = None;
-    let mut controller_status: Option<ExitStatus> = None;
+    let mut exits = Exits::default();
     let mut interrupted = false;
     let mut stop_sent: Option<Instant> = None;
+    let mut plant_ended: Option<Instant> = None;
     let mut restarts_left = restarts;
-    let mut crashed = false;
     let started = Instant::now();
     loop {
-        if plant_status.is_none() {
-            plant_status = pair.plant.try_wait().context("cannot wait for the plant")?;
+        reap(pair, &mut exits)?;
+        if exits.plant.is_some() && plant_ended.is_none() {
+            plant_ended = Some(Instant::now());
         }
-        if let Some(child) = pair.controller.as_mut() {
-            if let Some(s) = child.try_wait().context("cannot wait for the controller")? {
-                pair.controller = None;
-                controller_status = Some(s);
-            }
+        if restart_crashed(pair, &mut exits, &mut restarts_left, started)? {
+            continue;
         }
-        // The controller crashed (killed by a signal) while the plant runs.
-        if let (None, Some(s)) = (plant_status, controller_status) {
-            if let Some(sig) = s.signal().filter(|_| !termination_requested()) {
-                let at = started.elapsed().as_secs_f64();
-                eprintln!(
-                    "kmpc run: kmpc-controller died (signal {sig}) {at:.3} s after the start; \
-                     the plant keeps the car in its watchdog's safe behaviour"
-                );
-                pair.deaths.push(ControllerDeath {
-                    at: Instant::now(),
-                    signal: sig,
-                    instance: pair.instance,
-                    on_purpose: false,
-                });
-                controller_status = None;
-                if restarts_left > 0 {
-                    restarts_left -= 1;
-                    pair.restart_controller()?;
-                    eprintln!(
-                        "kmpc run: restarted kmpc-controller ({restarts_left} restarts left); it \
-                         rejoins the running plant"
-                    );
-                    continue;
-                }
-                // No restart: the plant finishes on its own; the run reports the crash.
-                crashed = true;
-            }
-        }
-        let controller_over = pair.controller.is_none();
-        if plant_status.is_some() && controller_over {
+        if exits.plant.is_some() && pair.controller.is_none() {
             break;
         }
-        if plant_status.is_none() {
+        if exits.plant.is_none() {
             watch(pair);
         }
-        let failed = plant_status.is_some_and(|s| !s.success())
-            || controller_status.is_some_and(|s| !s.success() && s.signal().is_none());
-        if (termination_requested() || failed) && stop_sent.is_none() {
+        let overdue = plant_ended.is_some_and(|t| t.elapsed() > CONTROLLER_AFTER_PLANT);
+        if (termination_requested() || exits.failed() || overdue) && stop_sent.is_none() {
             interrupted |= termination_requested();
             let sig = if interrupted {
                 libc::SIGINT
             } else {
                 libc::SIGTERM
             };
-            if plant_status.is_none() {
+            if exits.plant.is_none() {
                 signal_pid(pair.plant.id(), sig);
             }
+            // A stopped controller must run to see the signal.
+            pair.signal_controller(libc::SIGCONT);
             pair.signal_controller(sig);
             stop_sent = Some(Instant::now());
         }
         if stop_sent.is_some_and(|t| t.elapsed() > Duration::from_secs(5)) {
+            kill_survivors(pair, &mut exits)?;
             break;
         }
         std::thread::sleep(Duration::from_millis(10));
@@ -300,15 +302,85 @@ fn wait_for_pair(
     if interrupted {
         return Ok(PairExit::Interrupted);
     }
-    let plant_status = plant_status.unwrap_or_else(|| ExitStatus::from_raw(libc::SIGKILL));
-    if !plant_status.success() {
-        bail!("kmpc-plant failed ({plant_status}); see its message above");
-    }
-    if let Some(s) = controller_status.filter(|s| !s.success() && s.signal().is_none()) {
+    // The one that failed on its own first: the controller's error makes the plant stop.
+    if let Some(s) = exits
+        .controller
+        .filter(|s| !s.success() && s.signal().is_none())
+    {
         bail!("kmpc-controller failed ({s}); see its message above");
     }
-    if crashed {
+    if let Some(s) = exits.plant.filter(|s| !s.success()) {
+        bail!("kmpc-plant failed ({s}); see its message above");
+    }
+    if exits.crashed {
         return Ok(PairExit::ControllerCrashed);
     }
     Ok(PairExit::Done)
+}
+
+/// Notes the children that exited.
+fn reap(pair: &mut PairHandle, exits: &mut Exits) -> Result<()> {
+    if exits.plant.is_none() {
+        exits.plant = pair.plant.try_wait().context("cannot wait for the plant")?;
+    }
+    if let Some(child) = pair.controller.as_mut() {
+        if let Some(s) = child.try_wait().context("cannot wait for the controller")? {
+            pair.controller = None;
+            exits.controller = Some(s);
+        }
+    }
+    Ok(())
+}
+
+/// The crash policy: a controller killed by a signal (not asked for) while the plant runs is
+/// reported and restarted while restarts are left. True when it was restarted.
+fn restart_crashed(
+    pair: &mut PairHandle,
+    exits: &mut Exits,
+    restarts_left: &mut u32,
+    started: Instant,
+) -> Result<bool> {
+    let (None, Some(s)) = (exits.plant, exits.controller) else {
+        return Ok(false);
+    };
+    let Some(sig) = s.signal().filter(|_| !termination_requested()) else {
+        return Ok(false);
+    };
+    let at = started.elapsed().as_secs_f64();
+    eprintln!(
+        "kmpc run: kmpc-controller died (signal {sig}) {at:.3} s after the start; the plant \
+         keeps the car in its watchdog's safe behaviour"
+    );
+    pair.deaths.push(ControllerDeath {
+        at_ns: monotonic_ns(),
+        signal: sig,
+        instance: pair.instance,
+        on_purpose: false,
+    });
+    exits.controller = None;
+    if *restarts_left == 0 {
+        // No restart: the plant finishes on its own; the run reports the crash.
+        exits.crashed = true;
+        return Ok(false);
+    }
+    *restarts_left -= 1;
+    pair.restart_controller()?;
+    eprintln!(
+        "kmpc run: restarted kmpc-controller ({restarts_left} restarts left); it rejoins the \
+         running plant"
+    );
+    Ok(true)
+}
+
+/// Kills and reaps whichever child is still running.
+fn kill_survivors(pair: &mut PairHandle, exits: &mut Exits) -> Result<()> {
+    if exits.plant.is_none() {
+        let _ = pair.plant.kill();
+        exits.plant = Some(pair.plant.wait().context("cannot reap the plant")?);
+    }
+    if let Some(mut child) = pair.controller.take() {
+        let _ = child.kill();
+        exits.controller = Some(child.wait().context("cannot reap the controller")?);
+    }
+    Ok(())
 }

@@ -189,41 +189,15 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         chaos: chaos_run,
         elapsed_s,
     } = flown;
-    // Under chaos a failing pair is a finding: the report is written and the soak FAILs.
-    let (interrupted, pair_failure) = match exit {
-        Ok(PairExit::Done) => (false, None),
-        Ok(PairExit::Interrupted) => (true, None),
-        Ok(PairExit::ControllerCrashed) if chaos_run.is_some() => (
-            false,
-            Some("the controller kept dying; the supervisor stopped restarting it".to_string()),
-        ),
-        Ok(PairExit::ControllerCrashed) => anyhow::bail!(
-            "soak {run_id}: the controller was killed by a signal; the plant finished in its \
-             safe behaviour (see {}/plant.json)",
-            dir.display()
-        ),
-        Err(e) if chaos_run.is_some() => (false, Some(format!("the pair failed: {e:#}"))),
-        Err(e) => return Err(e.context(format!("soak {run_id}: the pair failed"))),
-    };
+    let (interrupted, pair_failure) = outcome(exit, chaos_run.is_some(), &run_id, &dir)?;
     let criteria = criteria(args);
-    let chaos_run = chaos_run.map(
-        |(settings, schedule, log, deaths, instances)| chaos::ChaosRun {
-            settings,
-            schedule,
-            log,
-            unexpected_deaths: deaths,
-            instances,
-            shm_before,
-            limits: chaos::AttributionLimits {
-                t_update: config.ocp.t_update,
-                grace_s: args.chaos.chaos_grace.as_secs_f64(),
-                max_rejoin_ms: args.chaos.max_rejoin_ms,
-                max_host_steal_pct: args.max_host_steal_pct,
-            },
-            reference,
-            pair_failure,
-        },
-    );
+    let limits = chaos::AttributionLimits {
+        t_update: config.ocp.t_update,
+        grace_s: args.chaos.chaos_grace.as_secs_f64(),
+        max_rejoin_ms: args.chaos.max_rejoin_ms,
+        max_host_steal_pct: args.max_host_steal_pct,
+    };
+    let chaos_run = chaos_run.map(|c| c.into_run(limits, reference, shm_before, pair_failure));
     let settings = summary::SoakSettings {
         run: run_settings(&args.pair, &config, &run_id, &programs),
         duration_s: args.duration.as_secs_f64(),
@@ -261,6 +235,31 @@ pub fn run(args: &SoakArgs) -> Result<()> {
         bail!("the soak failed");
     }
     Ok(())
+}
+
+/// How the pair ended: interrupted or not, and (under chaos, where a failing pair is a finding:
+/// the report is written and the soak FAILs) how it failed.
+fn outcome(
+    exit: Result<PairExit>,
+    chaos: bool,
+    run_id: &str,
+    dir: &std::path::Path,
+) -> Result<(bool, Option<String>)> {
+    Ok(match exit {
+        Ok(PairExit::Done) => (false, None),
+        Ok(PairExit::Interrupted) => (true, None),
+        Ok(PairExit::ControllerCrashed) if chaos => (
+            false,
+            Some("the controller kept dying; the supervisor stopped restarting it".to_string()),
+        ),
+        Ok(PairExit::ControllerCrashed) => anyhow::bail!(
+            "soak {run_id}: the controller was killed by a signal; the plant finished in its \
+             safe behaviour (see {}/plant.json)",
+            dir.display()
+        ),
+        Err(e) if chaos => (false, Some(format!("the pair failed: {e:#}"))),
+        Err(e) => return Err(e.context(format!("soak {run_id}: the pair failed"))),
+    })
 }
 
 /// Refuses options out of range.
@@ -303,8 +302,15 @@ fn prepare_chaos(
         return Ok(None);
     }
     let schedule = args.chaos.schedule(args.duration)?;
-    let hog_priority = args.pair.fifo.map_or(50, |p| (p + 1).min(99));
+    let hog_priority = args.pair.fifo.map_or(50, |p| p + 1);
     if schedule.iter().any(|f| f.kind == chaos::FaultKind::Hog) {
+        if hog_priority > 99 || args.pair.no_pin {
+            bail!(
+                "the `hog` fault needs a SCHED_FIFO priority above the controller's on the \
+                 controller's core: not with --fifo 99 or --no-pin (leave `hog` out of \
+                 --chaos-faults)"
+            );
+        }
         chaos::faults::check_hog_allowed(hog_priority)?;
     }
     let t_update = config.ocp.t_update;
@@ -312,25 +318,51 @@ fn prepare_chaos(
         run_id: String::new(),
         controller_core: (!args.pair.no_pin).then_some(args.pair.controller_core),
         hog_priority,
-        // Plans four times a plant's tick apart (the plant drains every step); states a quarter
-        // of a period apart (the controller drains each period: its buffer of 8 holds them).
+        // Plans ten plant steps apart (the plant drains every step); states half a period apart
+        // (the controller drains each period: its buffer of 8 overflows only after a stall of
+        // about three periods).
         periods: [
             Duration::from_millis(10),
-            Duration::from_secs_f64(t_update / 4.0).max(Duration::from_millis(5)),
+            Duration::from_secs_f64(t_update / 2.0).max(Duration::from_millis(5)),
         ],
         linger: Duration::from_secs_f64(2.0 * t_update + 0.1),
     };
     Ok(Some((schedule, targets)))
 }
 
-/// The chaos part as flown: settings, schedule, fault log, unexpected deaths [ns], instances.
-type ChaosFlown = (
-    chaos::ChaosSettings,
-    Vec<chaos::PlannedFault>,
-    Vec<chaos::FaultRecord>,
-    Vec<u64>,
-    u32,
-);
+/// The chaos part as flown.
+struct ChaosFlown {
+    settings: chaos::ChaosSettings,
+    schedule: Vec<chaos::PlannedFault>,
+    log: Vec<chaos::FaultRecord>,
+    /// Controller deaths nobody asked for [monotonic ns].
+    unexpected_deaths: Vec<u64>,
+    /// Controller instances started.
+    instances: u32,
+}
+
+impl ChaosFlown {
+    /// The chaos run to report, with what the soak knew before and after.
+    fn into_run(
+        self,
+        limits: chaos::AttributionLimits,
+        reference: Vec<([f64; 2], bool)>,
+        shm_before: std::collections::BTreeSet<String>,
+        pair_failure: Option<String>,
+    ) -> chaos::ChaosRun {
+        chaos::ChaosRun {
+            settings: self.settings,
+            schedule: self.schedule,
+            log: self.log,
+            unexpected_deaths: self.unexpected_deaths,
+            instances: self.instances,
+            shm_before,
+            limits,
+            reference,
+            pair_failure,
+        }
+    }
+}
 
 /// What flying the pair left.
 struct Flown {
@@ -375,10 +407,13 @@ fn fly(
         if let Some(d) = driver.as_mut() {
             d.tick(pair);
         }
-        let unasked = pair.deaths.iter().filter(|d| !d.on_purpose).count();
-        if unasked > deaths.len() {
-            deaths.resize(unasked, monotonic_ns());
-        }
+        deaths.clear();
+        deaths.extend(
+            pair.deaths
+                .iter()
+                .filter(|d| !d.on_purpose)
+                .map(|d| d.at_ns),
+        );
         instances = pair.instance() + 1;
         let t_s = start.elapsed().as_secs_f64();
         bar.set_position(t_s as u64);
@@ -408,14 +443,13 @@ fn fly(
     let elapsed_s = start.elapsed().as_secs_f64();
     let flown = driver.map(|mut d| {
         d.finish(None);
-        let settings = args.chaos.settings();
-        (
-            settings,
-            schedule.unwrap_or_default(),
-            d.log,
-            deaths,
+        ChaosFlown {
+            settings: args.chaos.settings(),
+            schedule: schedule.unwrap_or_default(),
+            log: d.log,
+            unexpected_deaths: deaths,
             instances,
-        )
+        }
     });
     Flown {
         exit,

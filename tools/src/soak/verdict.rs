@@ -174,7 +174,8 @@ pub fn judge(
         .iter()
         .filter_map(|i| Some((i.instance, i.growth?)))
         .max_by_key(|(_, g)| g.growth_kib);
-    let controller = worst.map_or_else(|| rss_growth(&[], 1, criteria.warmup_s), |w| w.1);
+    // Without a judged instance: no baseline (a reason below), the last peak as sampled.
+    let controller = worst.map_or_else(|| rss_growth(rss, 1, f64::INFINITY), |w| w.1);
     let growth = [rss_growth(rss, 0, criteria.warmup_s), controller];
     let controller_name = match worst {
         Some((n, _)) if instances.len() > 1 => format!("controller instance {n}"),

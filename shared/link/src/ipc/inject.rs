@@ -1,4 +1,4 @@
-//! A third publisher on both services of a running pair, for the chaos soak: it sends samples
+//! A third publisher on a service of a running pair, for the chaos soak: it sends samples
 //! from outside both processes (bad ones, replayed ones, forged ones), without notifying, so the
 //! receivers find them the next time they look. Only a pair whose services admit it
 //! ([`Admit::Injector`]) takes one.
@@ -47,38 +47,52 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Port<T> {
     }
 }
 
-/// A publisher of states and of plans on a running pair's services, beside the plant's and the
-/// controller's own.
+/// Which service an [`Injector`] publishes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InjectInto {
+    /// The state service: samples reach the controller.
+    States,
+    /// The plan service: samples reach the plant.
+    Plans,
+}
+
+/// A publisher of states or of plans on a running pair's service, beside the plant's or the
+/// controller's own (only the targeted side sees a new publisher).
 pub struct Injector {
-    states: Port<StateSample>,
-    plans: Port<PlanSample>,
+    states: Option<Port<StateSample>>,
+    plans: Option<Port<PlanSample>>,
     _node: Node<ipc::Service>,
 }
 
 impl Injector {
-    /// Joins run `run_id` as a second publisher of both services; fails with
-    /// [`IpcError::NoInjectorSlot`] when the pair does not admit one.
-    pub fn connect(run_id: &str) -> Result<Self, IpcError> {
+    /// Joins run `run_id` as a second publisher of the service `into`; fails with
+    /// [`IpcError::NoInjectorSlot`] when the pair does not admit one. Sets iceoryx2's log level
+    /// of this process to errors only (as every endpoint does).
+    pub fn connect(run_id: &str, into: InjectInto) -> Result<Self, IpcError> {
         // iceoryx2 warns that it runs on its default configuration (as intended); errors remain.
         set_log_level(LogLevel::Error);
         let node = NodeBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(setup("create node"))?;
+        let (states, plans) = match into {
+            InjectInto::States => (Some(Port::open(&node, run_id, "state")?), None),
+            InjectInto::Plans => (None, Some(Port::open(&node, run_id, "plan")?)),
+        };
         Ok(Self {
-            states: Port::open(&node, run_id, "state")?,
-            plans: Port::open(&node, run_id, "plan")?,
+            states,
+            plans,
             _node: node,
         })
     }
 
-    /// Sends `state` to the controller.
+    /// Sends `state` to the controller (ignored by an injector of plans).
     pub fn send_state(&self, state: StateSample) -> Result<(), IpcError> {
-        self.states.send(state)
+        self.states.as_ref().map_or(Ok(()), |p| p.send(state))
     }
 
-    /// Sends `plan` to the plant.
+    /// Sends `plan` to the plant (ignored by an injector of states).
     pub fn send_plan(&self, plan: PlanSample) -> Result<(), IpcError> {
-        self.plans.send(plan)
+        self.plans.as_ref().map_or(Ok(()), |p| p.send(plan))
     }
 }

@@ -23,7 +23,7 @@ mod inject;
 mod setup;
 mod wait;
 
-pub use inject::Injector;
+pub use inject::{InjectInto, Injector};
 
 pub use wait::{
     FoundBy, Wake, HYBRID_APPROACH, HYBRID_APPROACH_STEP, HYBRID_SPIN_AFTER, HYBRID_SPIN_BEFORE,
@@ -46,6 +46,9 @@ use setup::{event, poll_until, pubsub, setup, Claim};
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::time::Duration;
+
+/// Foreign publishers an endpoint remembers (the oldest is forgotten first).
+const FOREIGN_REMEMBERED: usize = 4;
 
 /// Samples a subscriber buffers before the oldest is overwritten.
 pub const SUBSCRIBER_BUFFER: usize = 8;
@@ -199,6 +202,8 @@ pub struct Endpoint<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + Zero
     spin_window: std::cell::Cell<Option<[u64; 3]>>,
     // The publisher of the stream followed: a new one starts a new stream once it is gone.
     stream_origin: std::cell::Cell<Option<UniquePublisherId>>,
+    // Publishers once found foreign: never followed, even after the stream's own is gone.
+    foreign: std::cell::Cell<[Option<UniquePublisherId>; FOREIGN_REMEMBERED]>,
     // The services outlive the ports; the node outlives everything.
     _out_service: PubSubService<ipc::Service, Out, ()>,
     _in_service: PubSubService<ipc::Service, In, ()>,
@@ -343,6 +348,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
             wake,
             spin_window: std::cell::Cell::new(None),
             stream_origin: std::cell::Cell::new(None),
+            foreign: std::cell::Cell::new([None; FOREIGN_REMEMBERED]),
             _out_service: out_service,
             _in_service: in_service,
             _events: [out_event, in_event],
@@ -394,7 +400,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     /// argument says where the sample came from ([`Origin`]): the stream's publisher; a new
     /// publisher after the stream's one is gone (a restarted peer: its sequence numbers start
     /// again); or a second publisher while the stream's one is alive (an injector, on a service
-    /// that admits one). Allocation-free.
+    /// that admits one). Allocation-free while the publishers stay the same.
     pub fn try_receive_accepted(
         &self,
         accept: &mut impl FnMut(&In, Origin) -> bool,
@@ -416,10 +422,22 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
     }
 
     /// Where a sample of publisher `origin` comes from; a new stream is followed from now on.
+    /// A publisher once found foreign stays foreign. The service's publisher list is read only
+    /// for a publisher not seen before (iceoryx2 allocates for that read: it happens when a peer
+    /// restarts or an injector joins, never in the steady state).
     fn origin_of(&self, origin: UniquePublisherId) -> Origin {
+        let mut foreign = self.foreign.get();
+        if foreign.contains(&Some(origin)) {
+            return Origin::Foreign;
+        }
         match self.stream_origin.get() {
             Some(stream) if stream == origin => Origin::Stream,
-            Some(stream) if self.publisher_alive(stream) => Origin::Foreign,
+            Some(stream) if self.publisher_alive(stream) => {
+                foreign.rotate_right(1);
+                foreign[0] = Some(origin);
+                self.foreign.set(foreign);
+                Origin::Foreign
+            }
             _ => {
                 self.stream_origin.set(Some(origin));
                 Origin::NewStream
@@ -429,7 +447,7 @@ impl<In: Debug + ZeroCopySend + Copy + 'static, Out: Debug + ZeroCopySend + Copy
 
     /// True while publisher `id` is registered on the service this endpoint receives from (a
     /// killed peer's stays registered until a node removes the dead node's resources, as a
-    /// restarting peer does first). Allocation-free.
+    /// restarting peer does first).
     fn publisher_alive(&self, id: UniquePublisherId) -> bool {
         let mut alive = false;
         self._in_service.dynamic_config().list_publishers(|p| {

@@ -7,7 +7,7 @@
 //! for its own reason and counted, by the side it targeted.
 
 use super::faults::FaultRecord;
-use super::inject::{Injected, INJECTED_STATE_TIME};
+use super::inject::{Injected, FORGED_SEQUENCE, INJECTED_STATE_TIME};
 use super::schedule::FaultKind;
 use crate::soak::records::{lost_states, Cycle, ManeuverRow, PlanTaken};
 use kmpc_link::record::{RejectionRecord, WatchdogRecord};
@@ -110,8 +110,9 @@ pub struct Unexplained {
     pub states_rejected: u64,
     /// Failed maneuvers no window overlaps.
     pub failed_maneuvers: u64,
-    /// Cycles that answered an injected state (always a fault of the controller).
-    pub injected_states_answered: u64,
+    /// Injected samples acted on: states the controller answered, forged plans the plant
+    /// adopted (always a fault of the receiver).
+    pub injected_answered: u64,
     /// Controller deaths the chaos did not cause.
     pub controller_deaths: u64,
     /// The first few of them, in words.
@@ -303,12 +304,57 @@ pub fn attribute(
     let mut un = Unexplained::default();
     let at = |ns: u64| ns.saturating_sub(start_ns) as f64 * 1e-9;
     attribute_cycles(records, limits.t_update, &windows, &mut rows, &mut un, &at);
+    attribute_stretches(records, end_ns, &windows, &mut rows, &mut un, &at);
+    attribute_rejections(records, &windows, &mut rows, &mut un, &at);
+    let other = attribute_failures(records, limits, &windows, &mut rows, &mut un, &at);
+    for &t in &records.unexpected_deaths {
+        un.controller_deaths += 1;
+        un.note(format!(
+            "the controller died at {:.3} s, not killed by the chaos",
+            at(t)
+        ));
+    }
+    for p in records
+        .plans
+        .iter()
+        .filter(|p| p.sequence >= FORGED_SEQUENCE)
+    {
+        un.injected_answered += 1;
+        un.note(format!(
+            "the plant adopted plan {} (a forged one) at {:.3} s",
+            p.sequence,
+            at(p.received_ns)
+        ));
+    }
+    for r in rows.iter_mut() {
+        r.stale_plan_s = (r.stale_plan_s * 1e3).round() * 1e-3;
+        r.fallback_s = (r.fallback_s * 1e3).round() * 1e-3;
+    }
+    check_faults(records, limits, &windows, &mut rows);
+    let reasons = reasons(&rows, &un);
+    Attribution {
+        faults: rows,
+        unexplained: un,
+        other_failures: other,
+        reasons,
+    }
+}
+
+/// Watchdog stretches, by their trip.
+fn attribute_stretches(
+    records: &ChaosRecords,
+    end_ns: u64,
+    windows: &[[u64; 2]],
+    rows: &mut [FaultRow],
+    un: &mut Unexplained,
+    at: &dyn Fn(u64) -> f64,
+) {
     for s in stretches(&records.modes, end_ns) {
         let stale = s.fallback.unwrap_or(s.end).saturating_sub(s.start) as f64 * 1e-9;
         let fallback = s
             .fallback
             .map_or(0.0, |f| s.end.saturating_sub(f) as f64 * 1e-9);
-        match holding(&windows, s.start) {
+        match holding(windows, s.start) {
             Some(i) => {
                 rows[i].watchdog_trips += 1;
                 rows[i].stale_plan_s += stale;
@@ -323,7 +369,17 @@ pub fn attribute(
             }
         }
     }
-    attribute_rejections(records, &windows, &mut rows, &mut un, &at);
+}
+
+/// Failed maneuvers: a window overlapping them, else the reference or the host, else none.
+fn attribute_failures(
+    records: &ChaosRecords,
+    limits: &AttributionLimits,
+    windows: &[[u64; 2]],
+    rows: &mut [FaultRow],
+    un: &mut Unexplained,
+    at: &dyn Fn(u64) -> f64,
+) -> OtherFailures {
     let mut other = OtherFailures::default();
     for m in records
         .maneuvers
@@ -352,25 +408,7 @@ pub fn attribute(
             ));
         }
     }
-    for &t in &records.unexpected_deaths {
-        un.controller_deaths += 1;
-        un.note(format!(
-            "the controller died at {:.3} s, not killed by the chaos",
-            at(t)
-        ));
-    }
-    for r in rows.iter_mut() {
-        r.stale_plan_s = (r.stale_plan_s * 1e3).round() * 1e-3;
-        r.fallback_s = (r.fallback_s * 1e3).round() * 1e-3;
-    }
-    check_faults(records, limits, &windows, &mut rows);
-    let reasons = reasons(&rows, &un);
-    Attribution {
-        faults: rows,
-        unexplained: un,
-        other_failures: other,
-        reasons,
-    }
+    other
 }
 
 /// True when the point of `m` fails in the reference closed loop.
@@ -435,7 +473,7 @@ fn attribute_cycles(
         }
         let periods = c.t / t_update;
         if (periods - periods.round()).abs() > 1e-6 || c.t == INJECTED_STATE_TIME {
-            un.injected_states_answered += 1;
+            un.injected_answered += 1;
             un.note(format!(
                 "the controller answered state {} of plant time {} s, which the plant never \
                  published (an injected one), at {:.3} s",
@@ -466,8 +504,13 @@ fn attribute_rejections(
     ];
     for (rejections, burst, what) in sides {
         for r in rejections.iter() {
-            let w = holding(windows, r.at_ns)
-                .filter(|&i| !r.foreign || records.faults[i].fault_kind() == Some(burst));
+            // An injected sample belongs to a burst at its side (windows may overlap).
+            let w = match r.foreign {
+                false => holding(windows, r.at_ns),
+                true => windows.iter().zip(&records.faults).position(|(w, f)| {
+                    f.fault_kind() == Some(burst) && w[0] <= r.at_ns && r.at_ns <= w[1]
+                }),
+            };
             let Some(i) = w else {
                 match burst {
                     FaultKind::BadPlans => un.plans_rejected += 1,
@@ -513,20 +556,13 @@ fn check_faults(
                 )),
                 None => row.problem("the restarted controller never sent a plan".to_string()),
             },
-            Some(FaultKind::BadPlans) => {
-                let mine: Vec<&RejectionRecord> =
-                    records.plant_rejections.iter().filter(inside).collect();
-                if let Some(p) = check_injected(&f.injected(), &mine, "plant") {
-                    row.problem(p);
-                }
-            }
-            Some(FaultKind::BadStates) => {
-                let mine: Vec<&RejectionRecord> = records
-                    .controller_rejections
-                    .iter()
-                    .filter(inside)
-                    .collect();
-                if let Some(p) = check_injected(&f.injected(), &mine, "controller") {
+            Some(kind @ (FaultKind::BadPlans | FaultKind::BadStates)) => {
+                let (rejections, side) = match kind {
+                    FaultKind::BadPlans => (&records.plant_rejections, "plant"),
+                    _ => (&records.controller_rejections, "controller"),
+                };
+                let mine: Vec<&RejectionRecord> = rejections.iter().filter(inside).collect();
+                if let Some(p) = check_injected(&f.injected(), &mine, side) {
                     row.problem(p);
                 }
             }
@@ -555,7 +591,7 @@ fn reasons(rows: &[FaultRow], un: &Unexplained) -> Vec<String> {
         (un.plans_rejected, "rejected plans"),
         (un.states_rejected, "rejected states"),
         (un.failed_maneuvers, "failed maneuvers"),
-        (un.injected_states_answered, "answers to injected states"),
+        (un.injected_answered, "injected samples acted on"),
         (un.controller_deaths, "controller deaths"),
     ];
     let named: Vec<String> = counts

@@ -195,11 +195,7 @@ fn everything_is_given_to_the_fault_in_force_or_to_none() {
         (1, 1, 1, 1)
     );
     assert_eq!(
-        (
-            u.failed_maneuvers,
-            u.injected_states_answered,
-            u.controller_deaths
-        ),
+        (u.failed_maneuvers, u.injected_answered, u.controller_deaths),
         (1, 1, 1)
     );
     assert_eq!(u.lost_states, 0);
@@ -211,7 +207,7 @@ fn everything_is_given_to_the_fault_in_force_or_to_none() {
         "1 rejected plans",
         "1 rejected states",
         "1 failed maneuvers",
-        "1 answers to injected states",
+        "1 injected samples acted on",
         "1 controller deaths",
         "(first: deadline miss at 45.001 s (150.0 ms))",
     ] {

@@ -263,11 +263,6 @@ impl ChaosDriver {
         }
         self.log.push(record);
     }
-
-    /// True while a fault is in force.
-    pub fn in_force(&self) -> bool {
-        self.active.is_some()
-    }
 }
 
 /// The CPU hog: this thread on `core` at SCHED_FIFO `priority`, busy until `until`.

@@ -12,7 +12,7 @@
 //! Well-formed injected states carry the plant time [`INJECTED_STATE_TIME`], which is on no
 //! control period's grid, so a controller that answered one is found in its cycle records.
 
-use kmpc_link::ipc::Injector;
+use kmpc_link::ipc::{InjectInto, Injector};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_vehicle::plan::{Plan, MAX_PLAN_LEN};
 use kmpc_vehicle::vehicle::{Control, State};
@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 pub const INJECTED_STATE_TIME: f64 = 0.0371;
 
 /// Sequence number of a forged sample: far ahead of any real stream.
-const FORGED_SEQUENCE: u64 = 1 << 40;
+pub const FORGED_SEQUENCE: u64 = 1 << 40;
 
 /// The variants of a burst, sent in turn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -131,7 +131,11 @@ pub fn burst(
     until: Instant,
     linger: Duration,
 ) -> Result<Injected, String> {
-    let injector = Injector::connect(run_id).map_err(|e| e.to_string())?;
+    let into = match target {
+        Target::Plant => InjectInto::Plans,
+        Target::Controller => InjectInto::States,
+    };
+    let injector = Injector::connect(run_id, into).map_err(|e| e.to_string())?;
     let mut sent = Injected::default();
     let mut i = 0u64;
     let mut next = Instant::now();

@@ -2,17 +2,17 @@
 //! (`faults.csv`, `chaos-schedule.csv`, `chaos-faults.csv`, `chaos-timeline.svg`) and
 //! summarised for `soak.json` and `report.html`.
 
-use super::attribution::{attribute, AttributionLimits, ChaosRecords};
+use super::attribution::{attribute, Attribution, AttributionLimits, ChaosRecords};
 use super::faults::FaultRecord;
 use super::schedule::{schedule_csv, FaultKind, PlannedFault};
 use super::{
     read_records, shared_memory_check, shared_memory_entries, timeline, write_fault_log,
-    write_fault_table, ChaosSettings, ChaosSummary,
+    write_fault_table, ChaosSettings, ChaosSummary, SharedMemoryCheck,
 };
 use crate::html::Figure;
 use crate::output::write_atomically;
 use crate::soak::records::ProcSample;
-use crate::soak::verdict::instance_memory;
+use crate::soak::verdict::{instance_memory, InstanceMemory};
 use anyhow::Result;
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -108,25 +108,40 @@ impl ChaosRun {
             "chaos-timeline.svg",
             svg,
         );
+        let memory = instance_memory(rss, warmup_s);
+        let summary = self.summary(attribution, memory, shm);
+        Ok(ChaosReport {
+            summary,
+            reasons,
+            figure,
+            records,
+        })
+    }
+
+    /// The summary for `soak.json` of the attributed faults.
+    fn summary(
+        &self,
+        attribution: Attribution,
+        memory: Vec<InstanceMemory>,
+        shared_memory: SharedMemoryCheck,
+    ) -> ChaosSummary {
+        let count = |k: FaultKind| {
+            self.log
+                .iter()
+                .filter(|f| f.fault_kind() == Some(k))
+                .count()
+        };
         let faults_by_kind = FaultKind::ALL
             .into_iter()
-            .map(|k| {
-                (
-                    k,
-                    self.log
-                        .iter()
-                        .filter(|f| f.fault_kind() == Some(k))
-                        .count(),
-                )
-            })
+            .map(|k| (k, count(k)))
             .filter(|(_, n)| *n > 0)
             .collect();
         let rows = &attribution.faults;
         let kills = rows.iter().filter(|r| r.kind == FaultKind::Kill.name());
-        let summary = ChaosSummary {
+        ChaosSummary {
             settings: self.settings.clone(),
             faults_by_kind,
-            restarts: kills.clone().count() as u64,
+            restarts: u64::from(self.instances.saturating_sub(1)),
             worst_rejoin_ms: kills.filter_map(|r| r.recovered_ms).reduce(f64::max),
             injected: [
                 rows.iter().map(|r| r.injected).sum(),
@@ -135,14 +150,8 @@ impl ChaosRun {
             faults: attribution.faults,
             unexplained: attribution.unexplained,
             other_failures: attribution.other_failures,
-            controller_instances: instance_memory(rss, warmup_s),
-            shared_memory: shm,
-        };
-        Ok(ChaosReport {
-            summary,
-            reasons,
-            figure,
-            records,
-        })
+            controller_instances: memory,
+            shared_memory,
+        }
     }
 }

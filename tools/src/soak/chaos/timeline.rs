@@ -38,22 +38,16 @@ pub fn kind_colour(kind: FaultKind) -> RGBColor {
     series_colour(i)
 }
 
+const GREY: RGBColor = RGBColor(150, 150, 150);
+const RED: RGBColor = RGBColor(200, 0, 0);
+
 /// Every bar of the timeline; `start_ns` is time 0, `end_ns` the end.
 fn bars(r: &ChaosRecords, start_ns: u64, end_ns: u64) -> Vec<Bar> {
     let min = |ns: u64| ns.saturating_sub(start_ns) as f64 / 60e9;
-    // A tick is at least a tenth of a second wide, so that single events show.
-    let tick = |lane: usize, ns: u64, height: f64, colour: RGBColor| Bar {
-        lane,
-        x: [min(ns), min(ns) + 0.1 / 60.0],
-        height,
-        colour,
-    };
-    let grey = RGBColor(150, 150, 150);
-    let red = RGBColor(200, 0, 0);
     let mut out = Vec::new();
     for f in &r.faults {
-        let colour = f.fault_kind().map_or(grey, kind_colour);
         let end = f.end_ns.max(f.start_ns + 100_000_000);
+        let colour = f.fault_kind().map_or(GREY, kind_colour);
         out.push(Bar {
             lane: 6,
             x: [min(f.start_ns), min(end)],
@@ -61,67 +55,67 @@ fn bars(r: &ChaosRecords, start_ns: u64, end_ns: u64) -> Vec<Bar> {
             colour,
         });
     }
-    let mut instance_start = start_ns;
-    let mut restarts: Vec<u64> = r
-        .faults
-        .iter()
-        .filter(|f| f.kind == "kill")
-        .map(|f| f.end_ns)
-        .collect();
+    // A new instance at each restart after a kill and after each death nobody asked for.
+    let kills = r.faults.iter().filter(|f| f.kind == FaultKind::Kill.name());
+    let mut restarts: Vec<u64> = kills.map(|f| f.end_ns).collect();
+    restarts.extend(&r.unexpected_deaths);
+    restarts.sort_unstable();
     restarts.push(end_ns);
+    let mut from = start_ns;
     for (instance, t) in restarts.into_iter().enumerate() {
         // Alternating greys: the colours belong to the fault kinds.
         let colour = [RGBColor(90, 90, 90), RGBColor(175, 175, 175)][instance % 2];
         out.push(Bar {
             lane: 5,
-            x: [min(instance_start), min(t)],
+            x: [min(from), min(t)],
             height: 0.5,
             colour,
         });
-        instance_start = t;
+        from = t;
     }
-    let mut open: Option<(u64, u8)> = None;
-    for m in &r.modes {
-        if let Some((t0, mode)) = open.take() {
-            let colour = if mode == 2 {
-                red
-            } else {
-                RGBColor(230, 140, 0)
-            };
-            out.push(Bar {
-                lane: 4,
-                x: [min(t0), min(m.at_ns)],
-                height: 1.0,
-                colour,
-            });
-        }
-        if m.mode != 0 {
-            open = Some((m.at_ns, m.mode));
-        }
+    for pair in r.modes.windows(2).filter(|w| w[0].mode != 0) {
+        let colour = if pair[0].mode == 2 { RED } else { STALE };
+        out.push(Bar {
+            lane: 4,
+            x: [min(pair[0].at_ns), min(pair[1].at_ns)],
+            height: 1.0,
+            colour,
+        });
     }
-    for c in r.cycles.iter().filter(|c| c.missed) {
-        out.push(tick(3, c.published_ns, 1.0, red));
+    out.extend(ticks(r, &min));
+    out
+}
+
+/// The events drawn as ticks (at least a tenth of a second wide, so single ones show): misses,
+/// rejections (injected ones grey and low), maneuvers (failed ones red and tall).
+fn ticks(r: &ChaosRecords, min: &dyn Fn(u64) -> f64) -> Vec<Bar> {
+    let tick = |lane: usize, ns: u64, (height, colour): (f64, RGBColor)| Bar {
+        lane,
+        x: [min(ns), min(ns) + 0.1 / 60.0],
+        height,
+        colour,
+    };
+    let mut out: Vec<Bar> = r
+        .cycles
+        .iter()
+        .filter(|c| c.missed)
+        .map(|c| tick(3, c.published_ns, (1.0, RED)))
+        .collect();
+    for (lane, rejections) in [(2, &r.plant_rejections), (1, &r.controller_rejections)] {
+        out.extend(rejections.iter().map(|x| {
+            let look = if x.foreign { (0.5, GREY) } else { (1.0, RED) };
+            tick(lane, x.at_ns, look)
+        }));
     }
-    for x in &r.plant_rejections {
-        out.push(tick(
-            2,
-            x.at_ns,
-            if x.foreign { 0.5 } else { 1.0 },
-            if x.foreign { grey } else { red },
-        ));
-    }
-    for x in &r.controller_rejections {
-        out.push(tick(
-            1,
-            x.at_ns,
-            if x.foreign { 0.5 } else { 1.0 },
-            if x.foreign { grey } else { red },
-        ));
-    }
-    for m in r.maneuvers.iter().filter(|m| m.verdict != "interrupted") {
-        let (height, colour) = if m.passed { (0.3, grey) } else { (1.0, red) };
-        out.push(tick(0, m.end_ns, height, colour));
-    }
+    out.extend(
+        r.maneuvers
+            .iter()
+            .filter(|m| m.verdict != "interrupted")
+            .map(|m| {
+                let look = if m.passed { (0.3, GREY) } else { (1.0, RED) };
+                tick(0, m.end_ns, look)
+            }),
+    );
     out
 }
 
@@ -171,8 +165,8 @@ pub fn timeline(
             .into_iter()
             .chain([
                 ("rest of the last plan", STALE),
-                ("fallback, miss, failure", RGBColor(200, 0, 0)),
-                ("injected sample, passed maneuver", RGBColor(150, 150, 150)),
+                ("fallback, miss, failure", RED),
+                ("injected sample, passed maneuver", GREY),
             ]);
         for (name, colour) in legend {
             chart
