@@ -247,7 +247,8 @@ impl FaultRow {
     /// The row of fault `f` with window `w`, before anything is attributed to it.
     fn new(f: &FaultRecord, w: [u64; 2], recovered: Option<u64>, start_ns: u64) -> Self {
         // Milliseconds are plenty for a reader; the records keep the nanoseconds.
-        let ms = |ns: u64| (ns as f64 * 1e-6).round() * 1e-3;
+        // Divided, not multiplied by 1e-3, so the CSV shows 45.9 rather than 45.900000000000006.
+        let ms = |ns: u64| (ns as f64 * 1e-6).round() / 1e3;
         let s = |ns: u64| ms(ns.saturating_sub(start_ns));
         Self {
             index: f.index,
@@ -255,7 +256,7 @@ impl FaultRow {
             at_s: s(f.start_ns),
             duration_s: ms(f.end_ns.saturating_sub(f.start_ns)),
             recovered_ms: recovered
-                .map(|r| (r.saturating_sub(f.end_ns) as f64 * 1e-5).round() * 0.1),
+                .map(|r| (r.saturating_sub(f.end_ns) as f64 * 1e-5).round() / 10.0),
             window_end_s: s(w[1]),
             deadline_misses: 0,
             lost_states: 0,
@@ -327,8 +328,8 @@ pub fn attribute(
         ));
     }
     for r in rows.iter_mut() {
-        r.stale_plan_s = (r.stale_plan_s * 1e3).round() * 1e-3;
-        r.fallback_s = (r.fallback_s * 1e3).round() * 1e-3;
+        r.stale_plan_s = (r.stale_plan_s * 1e3).round() / 1e3;
+        r.fallback_s = (r.fallback_s * 1e3).round() / 1e3;
     }
     check_faults(records, limits, &windows, &mut rows);
     let reasons = reasons(&rows, &un);
@@ -371,7 +372,8 @@ fn attribute_stretches(
     }
 }
 
-/// Failed maneuvers: a window overlapping them, else the reference or the host, else none.
+/// Failed maneuvers: the reference if their point fails there too, else a window overlapping
+/// them, else the host, else none.
 fn attribute_failures(
     records: &ChaosRecords,
     limits: &AttributionLimits,
@@ -386,13 +388,14 @@ fn attribute_failures(
         .iter()
         .filter(|m| !m.passed && m.verdict != "interrupted")
     {
-        if let Some(i) = windows
+        // A point that fails without any fault fails for the formulation, fault or not.
+        if fails_in_reference(&records.reference, m) {
+            other.nominal += 1;
+        } else if let Some(i) = windows
             .iter()
             .position(|w| w[0] <= m.end_ns && m.start_ns <= w[1])
         {
             rows[i].failed_maneuvers += 1;
-        } else if fails_in_reference(&records.reference, m) {
-            other.nominal += 1;
         } else if steal_pct(&records.steal, [m.start_ns, m.end_ns]) > limits.max_host_steal_pct {
             other.host_steal += 1;
         } else {

@@ -234,6 +234,10 @@ fn a_failure_outside_the_faults_is_the_formulations_or_the_hosts_if_they_explain
     let mut nominal = maneuver(3, [66.0, 69.0], false);
     (nominal.l_obs1, nominal.u0) = (20.0, 30.0);
     r.maneuvers.push(nominal);
+    // The same point failing during the kill fails for the formulation, not for the kill.
+    let mut during_kill = maneuver(4, [9.0, 12.0], false);
+    (during_kill.l_obs1, during_kill.u0) = (20.0, 30.0);
+    r.maneuvers.push(during_kill);
     // The host took 5 % of the controller's core over 58-67 s: maneuver 2 (60-65 s) is its.
     r.steal = vec![
         (ns(50.0), [1.0, 2.0]),
