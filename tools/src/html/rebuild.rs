@@ -54,6 +54,16 @@ pub fn rebuild(dir: &Path) -> Result<PathBuf> {
             "Response, solve, end-to-end and IPC p99 per minute; resident memory",
         )?;
         let mut figures = vec![figure];
+        let records = [
+            "faults.csv",
+            "plant-watchdog.csv",
+            "plant-plans.csv",
+            "maneuvers.csv",
+        ];
+        if summary.chaos.is_some() && records.iter().all(|f| has(f)) {
+            // The records are all there (a run directory, not a copy without them): redraw.
+            crate::soak::chaos::redraw_timeline(dir, &summary)?;
+        }
         if has("chaos-timeline.svg") {
             figures.push(inlined(
                 dir,

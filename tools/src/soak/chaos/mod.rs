@@ -277,3 +277,28 @@ pub fn write_fault_table(dir: &Path, rows: &[FaultRow]) -> Result<()> {
 }
 
 pub use timeline::timeline;
+
+/// Redraws `chaos-timeline.svg` of the chaos soak in `dir` (summarised by `summary`) from its
+/// records, as the soak drew it (`kmpc report` does, in today's drawing).
+pub fn redraw_timeline(dir: &Path, summary: &super::summary::SoakSummary) -> Result<()> {
+    let Some(chaos) = &summary.chaos else {
+        return Ok(());
+    };
+    let faults: Vec<FaultRecord> = read_csv(&dir.join("faults.csv"))?;
+    let (Some(first), Some(row)) = (faults.first(), chaos.faults.first()) else {
+        return Ok(());
+    };
+    // The soak's start on the records' clock, from the first fault's start and its offset.
+    let start_ns = first.start_ns.saturating_sub((row.at_s * 1e9) as u64);
+    let end_ns = start_ns + (summary.elapsed_s * 1e9) as u64;
+    let instances = chaos.restarts as u32 + 1;
+    let records = read_records(dir, instances, faults, Vec::new())?;
+    let title = format!("chaos soak: {} faults", records.faults.len());
+    timeline(
+        &dir.join("chaos-timeline.svg"),
+        &records,
+        [start_ns, end_ns],
+        &title,
+    )?;
+    Ok(())
+}

@@ -29,6 +29,10 @@ struct Bar {
     colour: RGBColor,
 }
 
+/// Narrowest bar drawn [px], and the plot area's width it is measured on [px].
+const MIN_BAR_PX: f64 = 2.0;
+const PLOT_PX: f64 = 1300.0;
+
 /// Colour of the stretches on the rest of the last plan.
 const STALE: RGBColor = RGBColor(230, 140, 0);
 
@@ -157,7 +161,10 @@ pub fn timeline(
             .draw_series(bars.iter().map(|b| {
                 let y0 = b.lane as f64 + 0.5 - 0.4 * b.height;
                 let y1 = b.lane as f64 + 0.5 + 0.4 * b.height;
-                Rectangle::new([(b.x[0], y0), (b.x[1], y1)], b.colour.filled())
+                // At least two pixels wide: an hour spans 1300 of them, and a renderer drops a
+                // bar narrower than one.
+                let x1 = b.x[1].max(b.x[0] + MIN_BAR_PX * x_max / PLOT_PX);
+                Rectangle::new([(b.x[0], y0), (x1, y1)], b.colour.filled())
             }))
             .map_err(|e| err(&e))?;
         let legend = FaultKind::ALL
@@ -186,4 +193,37 @@ pub fn timeline(
             .map_err(|e| err(&e))?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::soak::chaos::faults::FaultRecord;
+
+    #[test]
+    fn a_short_fault_in_an_hour_is_still_drawn_at_least_two_pixels_wide() {
+        let t0 = 1_000_000_000_000u64;
+        let records = ChaosRecords {
+            faults: vec![FaultRecord {
+                kind: FaultKind::Stop.name().to_string(),
+                start_ns: t0 + 1_800_000_000_000,
+                end_ns: t0 + 1_800_200_000_000,
+                ..FaultRecord::default()
+            }],
+            ..ChaosRecords::default()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.svg");
+        let svg = timeline(&path, &records, [t0, t0 + 3_600_000_000_000], "t").unwrap();
+        let c = kind_colour(FaultKind::Stop);
+        let fill = format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+        // The fault's bar (not the legend's 14 px swatch) is a <rect> with its colour.
+        let widths: Vec<f64> = svg
+            .split("<rect")
+            .filter(|r| r.to_uppercase().contains(&fill))
+            .filter_map(|r| r.split("width=\"").nth(1)?.split('"').next()?.parse().ok())
+            .collect();
+        assert!(!widths.is_empty(), "no bar of the fault's colour in\n{svg}");
+        assert!(widths.iter().all(|w| *w >= 2.0), "{widths:?}");
+    }
 }
