@@ -246,9 +246,13 @@ fn a_failure_outside_the_faults_is_the_formulations_or_the_hosts_if_they_explain
     ];
     let a = attribute(&r, &LIMITS, [T0, ns(70.0)]);
     assert_eq!(
+        a.faults[0].failed_maneuvers, 1,
+        "only the maneuver that passes without faults"
+    );
+    assert_eq!(
         a.other_failures,
         OtherFailures {
-            nominal: 1,
+            nominal: 2,
             host_steal: 1
         }
     );
