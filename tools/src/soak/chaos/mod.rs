@@ -23,7 +23,7 @@ pub use schedule::{FaultKind, PlannedFault};
 use super::verdict::InstanceMemory;
 use anyhow::Result;
 use clap::Args;
-use kmpc_link::record::{rejections_file_name, CsvRecord};
+use kmpc_link::record::rejections_file_name;
 use kmpc_link::run_dir::read_csv;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
@@ -253,27 +253,14 @@ pub fn read_records(
 /// Writes `faults.csv` (what happened), as [`FaultRecord`]s.
 pub fn write_fault_log(dir: &Path, log: &[FaultRecord]) -> Result<()> {
     crate::output::write_atomically(&dir.join("faults.csv"), |w| {
-        let mut csv = csv::Writer::from_writer(w);
-        for r in log {
-            csv.serialize(r)?;
-        }
-        csv.flush()?;
-        Ok(())
-    })?;
-    debug_assert!(FaultRecord::HEADER.starts_with("index,"));
-    Ok(())
+        crate::output::write_csv(w, log)
+    })
 }
 
 /// Writes `chaos-faults.csv`, one row per fault with what it caused.
 pub fn write_fault_table(dir: &Path, rows: &[FaultRow]) -> Result<()> {
-    crate::output::write_atomically(&dir.join("chaos-faults.csv"), |w| {
-        let mut csv = csv::Writer::from_writer(w);
-        for r in rows {
-            csv.serialize(r)?;
-        }
-        csv.flush()?;
-        Ok(())
-    })
+    let path = dir.join("chaos-faults.csv");
+    crate::output::write_atomically(&path, |w| crate::output::write_csv(w, rows))
 }
 
 pub use timeline::timeline;
