@@ -5,7 +5,8 @@
 //! [`stepper`] (one maneuver at the plant step, shared by the in-process harness and the plant
 //! process); [`plan`] is what a controller hands the plant (a zero-order hold of future controls);
 //! [`mismatch`] makes the plant differ from the nominal vehicle (friction, mass, CG, actuators,
-//! measurement noise).
+//! measurement noise); [`roll`] is the rollover-aware plant (per-wheel loads, roll states, the
+//! load transfer ratio; issue #21).
 #![warn(missing_docs)]
 
 pub mod config_file;
@@ -13,6 +14,7 @@ pub mod integrate;
 pub mod mismatch;
 pub mod params;
 pub mod plan;
+pub mod roll;
 pub mod scenario;
 pub mod stepper;
 pub mod tire;

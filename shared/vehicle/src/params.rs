@@ -5,11 +5,17 @@
 //! values with a [`ParamError`] that names the key.
 
 use crate::config_file::{self, ConfigFileError};
+use crate::roll::params::RollParams;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// The shipped HMMWV parameter file, compiled in.
+/// The shipped HMMWV parameter file, compiled in (its `[roll]` section is the nominal roll
+/// model, calibrated to Project Chrono's HMMWV).
 pub const HMMWV_TOML: &str = include_str!("../params/hmmwv.toml");
+
+/// The shipped worst-case roll set: the HMMWV with VehicleModels.jl's quasi-static lateral
+/// transfer (`params/hmmwv-roll-worst.toml`), compiled in.
+pub const HMMWV_ROLL_WORST_TOML: &str = include_str!("../params/hmmwv-roll-worst.toml");
 
 /// Why a parameter set was refused (the shared configuration-file error).
 pub type ParamError = ConfigFileError;
@@ -140,6 +146,10 @@ pub struct Params {
     pub linear_tire: LinearTireParams,
     /// Actuator limits.
     pub actuator: ActuatorParams,
+    /// Left/right load transfer of the rollover-aware plant (`--plant roll`, issue #21); the
+    /// 3-DOF plant and the controllers' planar models ignore it. Optional in the file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll: Option<RollParams>,
 }
 
 impl Params {
@@ -147,6 +157,12 @@ impl Params {
     pub fn hmmwv() -> Self {
         Self::from_toml_str(HMMWV_TOML, "<built-in>")
             .expect("the shipped HMMWV parameters are valid")
+    }
+
+    /// The worst-case roll set (VehicleModels.jl's quasi-static transfer), compiled in.
+    pub fn hmmwv_roll_worst() -> Self {
+        Self::from_toml_str(HMMWV_ROLL_WORST_TOML, "<built-in worst case>")
+            .expect("the shipped worst-case parameters are valid")
     }
 
     /// Parses and validates a parameter set; `origin` names the source in error messages.
@@ -280,6 +296,9 @@ impl Params {
                 ));
             }
         }
-        Ok(())
+        match &self.roll {
+            Some(roll) => roll.validate(v, origin),
+            None => Ok(()),
+        }
     }
 }

@@ -8,5 +8,6 @@ mod integrate;
 mod jacobian;
 mod params;
 mod physics;
+mod roll;
 mod scenario;
 mod tire;

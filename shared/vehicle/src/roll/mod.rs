@@ -1,0 +1,297 @@
+//! The rollover-aware plant (issue #21, docs/rollover.md): the 3-DOF vehicle of
+//! [`crate::vehicle`] with left/right wheel loads per axle, a Pacejka force per wheel at its own
+//! load, and (for the dynamic model) the body's roll angle and rate as two more states.
+//!
+//! State `[x, y, r, V, psi, U, phi, p]` (the planar state, then the roll angle phi, positive
+//! when the body leans to the right, the outside of a left turn, and the roll rate p).
+//! Per axle i (front, rear) with load Fz_i from the longitudinal transfer and the difference
+//! D_i = Fz_iR - Fz_iL:
+//! - dynamic: (t/2) D_i = K_i phi + C_i p + h_rc,i (m_s,i / m_s) F_rc + h_u (m_u / 2) a_y, with
+//!   a_y and phi'' from the coupled lateral and roll equations
+//!   `m a_y - m_s e (phi'' cos phi - p^2 sin phi) = Fyf + Fyr` and
+//!   `(I_xx + m_s e^2) phi'' = m_s e (a_y cos phi + g sin phi) - K phi - C p`,
+//!   F_rc = Fyf + Fyr - m_u a_y the lateral force the sprung mass takes through the roll centres;
+//! - quasi-static: D_i = 2 KZY_i (Fyf + Fyr) / m (VehicleModels.jl), no roll states.
+//!
+//! The tires: the axle's PAC2002 fit of eq. (8) describes two tires at the axle load, so each
+//! wheel is half an axle at twice its own load, Fy_i = (F(alpha_i, Fz_i - D_i) + F(alpha_i,
+//! Fz_i + D_i)) / 2: with no transfer the axle force is the 3-DOF plant's, and transfer costs
+//! grip (F is concave in the load). Since D depends on the tire forces and they on D, the loads
+//! are found by secant steps on the lateral force total ([`LOAD_SWEEPS`] at most) from the 3-DOF
+//! forces.
+//! The load transfer ratio LTR_i = D_i / Fz_i is +-1 when a wheel lifts.
+
+pub mod params;
+
+use crate::tire::{lateral_force, Axle};
+use crate::vehicle::{Vehicle, AX, DELTA, NU, NX, PSI, R, U, V};
+use crate::Real;
+use nalgebra::SVector;
+use params::{RollBody, RollParams, SprungGeometry, GRAVITY};
+
+/// Number of states of the roll plant.
+pub const NXR: usize = NX + 2;
+/// Index of the roll angle phi [rad] in the roll plant's state.
+pub const PHI: usize = NX;
+/// Index of the roll rate p [rad/s].
+pub const P: usize = NX + 1;
+
+/// Most secant steps on the lateral force total per evaluation (the loads' residual is below
+/// 1e-6 N after them; tested).
+pub const LOAD_SWEEPS: usize = 6;
+
+/// The smallest load a tire is evaluated at [N] (a lifted wheel carries nothing; the Pacejka
+/// fit is not defined at zero load).
+pub const MIN_TIRE_LOAD: f64 = 10.0;
+
+/// State of the roll plant `[x, y, r, V, psi, U, phi, p]`.
+pub type RollState = SVector<f64, NXR>;
+
+/// Loads and forces of the roll plant at one state and control.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WheelLoads {
+    /// Axle loads Fz_f, Fz_r with the longitudinal transfer [N].
+    pub axle: [f64; 2],
+    /// Right minus left wheel load D_f, D_r [N] (positive: the right wheels carry more).
+    pub difference: [f64; 2],
+    /// Lateral forces of the front and rear axle (sum of both wheels) [N].
+    pub fy: [f64; 2],
+    /// Lateral acceleration of the roll axis a_y = V' + U r [m/s^2].
+    pub a_y: f64,
+}
+
+impl WheelLoads {
+    /// Load transfer ratio per axle, LTR = (Fz_R - Fz_L) / (Fz_R + Fz_L) = D / Fz.
+    pub fn ltr(&self) -> [f64; 2] {
+        [
+            self.difference[0] / self.axle[0],
+            self.difference[1] / self.axle[1],
+        ]
+    }
+
+    /// The load of each wheel `[front left, front right, rear left, rear right]` [N].
+    pub fn wheels(&self) -> [f64; 4] {
+        let half = |i: usize, sign: f64| 0.5 * (self.axle[i] + sign * self.difference[i]);
+        [half(0, -1.0), half(0, 1.0), half(1, -1.0), half(1, 1.0)]
+    }
+}
+
+/// Generic loads and forces, as [`WheelLoads`] in any [`Real`], with the roll acceleration.
+struct Balance<T> {
+    axle: [T; 2],
+    difference: [T; 2],
+    fy: [T; 2],
+    a_y: T,
+    phi_ddot: T,
+}
+
+/// The 3-DOF vehicle with per-wheel loads: its planar parameters and tire model, and how the
+/// loads transfer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollVehicle {
+    /// The planar vehicle (parameters, tire model).
+    pub planar: Vehicle,
+    /// The lateral transfer model.
+    pub roll: RollParams,
+    geometry: Option<SprungGeometry>,
+}
+
+impl RollVehicle {
+    /// The roll plant of `planar` with the transfer model `roll`.
+    pub fn new(planar: Vehicle, roll: RollParams) -> Self {
+        let geometry = match &roll {
+            RollParams::Dynamic(body) => Some(SprungGeometry::new(body, &planar.params.vehicle)),
+            RollParams::QuasiStatic(_) => None,
+        };
+        Self {
+            planar,
+            roll,
+            geometry,
+        }
+    }
+
+    /// True when the model has roll states (the dynamic model); the quasi-static model keeps
+    /// phi = p = 0.
+    pub fn has_roll_states(&self) -> bool {
+        self.geometry.is_some()
+    }
+
+    /// The body's roll accelerations under a lateral tire force total `fy_total`: `(a_y, phi'')`
+    /// from the coupled lateral and roll equations (module doc); `a_y = fy_total / m` and no roll
+    /// for the quasi-static model. Generic.
+    pub fn body_accelerations<T: Real>(&self, phi: T, p: T, fy_total: T) -> (T, T) {
+        let m = self.planar.params.vehicle.m;
+        let (RollParams::Dynamic(body), Some(g)) = (&self.roll, &self.geometry) else {
+            return (fy_total / m, T::zero());
+        };
+        let mse = body.sprung_mass * g.roll_arm;
+        let (s, c) = phi.sin_cos();
+        let coupling = c * mse;
+        let b_lat = fy_total - s * p * p * mse;
+        let b_roll = s * (mse * GRAVITY)
+            - phi * (body.roll_stiffness[0] + body.roll_stiffness[1])
+            - p * (body.roll_damping[0] + body.roll_damping[1]);
+        let det = -(coupling * coupling) + m * g.roll_inertia;
+        let a_y = (b_lat * g.roll_inertia + coupling * b_roll) / det;
+        let phi_ddot = (coupling * b_lat + b_roll * m) / det;
+        (a_y, phi_ddot)
+    }
+
+    /// Right minus left load per axle for a lateral tire force total `fy_total` (module doc).
+    fn differences<T: Real>(&self, phi: T, p: T, fy_total: T) -> ([T; 2], T, T) {
+        let (a_y, phi_ddot) = self.body_accelerations(phi, p, fy_total);
+        let differences = match (&self.roll, &self.geometry) {
+            (RollParams::QuasiStatic(q), _) => {
+                let per_wheel = fy_total / self.planar.params.vehicle.m;
+                [per_wheel * (2.0 * q.kzy[0]), per_wheel * (2.0 * q.kzy[1])]
+            }
+            (RollParams::Dynamic(body), Some(g)) => {
+                dynamic_differences(body, g, phi, p, fy_total, a_y)
+            }
+            (RollParams::Dynamic(_), None) => unreachable!("built with its geometry"),
+        };
+        (differences, a_y, phi_ddot)
+    }
+
+    /// Loads, forces and accelerations at state `xi`, control `zeta` (module doc), generic.
+    fn balance<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> Balance<T> {
+        let v = &self.planar.params.vehicle;
+        let (r, lat, u) = (xi[R], xi[V], xi[U]);
+        let alpha = [
+            ((lat + r * v.la) / u).atan() - zeta[DELTA],
+            ((lat - r * v.lb) / u).atan(),
+        ];
+        let transfer = (zeta[AX] - lat * r) * v.kzx;
+        let axle = [-transfer + v.fzf0, transfer + v.fzr0];
+        // The lateral force total F the loads are computed for, and the total h(F) the tires
+        // then give: solve h(F) = F by secant steps from the 3-DOF forces.
+        let sweep = |total: T| {
+            let out = self.differences(xi[PHI], xi[P], total);
+            let fy = self.axle_forces(&alpha, &axle, &out.0);
+            (fy, out)
+        };
+        let zero = [T::zero(); 2];
+        let first = self.axle_forces(&alpha, &axle, &zero);
+        let mut x0 = first[0] + first[1];
+        let (mut fy, mut out) = sweep(x0);
+        let mut g0 = fy[0] + fy[1] - x0;
+        let mut x1 = fy[0] + fy[1];
+        for _ in 0..LOAD_SWEEPS {
+            (fy, out) = sweep(x1);
+            let g1 = fy[0] + fy[1] - x1;
+            let slope = g1 - g0;
+            if g1.re().abs() < 1e-9 || slope.re().abs() < 1e-12 {
+                break;
+            }
+            let x2 = x1 - g1 * (x1 - x0) / slope;
+            (x0, g0, x1) = (x1, g1, x2);
+        }
+        let (difference, a_y, phi_ddot) = out;
+        Balance {
+            axle,
+            difference,
+            fy,
+            a_y,
+            phi_ddot,
+        }
+    }
+
+    /// Lateral force of each axle with the load difference `difference`: each wheel half an axle
+    /// at twice its own load (module doc).
+    fn axle_forces<T: Real>(&self, alpha: &[T; 2], axle: &[T; 2], difference: &[T; 2]) -> [T; 2] {
+        let p = &self.planar.params;
+        let kind = self.planar.tire;
+        let wheel = |a: Axle, alpha: T, load: T| {
+            let load = if load.re() < MIN_TIRE_LOAD {
+                T::from(MIN_TIRE_LOAD)
+            } else {
+                load
+            };
+            lateral_force(p, kind, a, alpha, load)
+        };
+        let per_axle = |i: usize, a: Axle| {
+            (wheel(a, alpha[i], axle[i] - difference[i])
+                + wheel(a, alpha[i], axle[i] + difference[i]))
+                * 0.5
+        };
+        [per_axle(0, Axle::Front), per_axle(1, Axle::Rear)]
+    }
+
+    /// Right-hand side of the roll plant (module doc), generic.
+    pub fn derivative_generic<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> [T; NXR] {
+        let v = &self.planar.params.vehicle;
+        let b = self.balance(xi, zeta);
+        let (r, lat, psi, u) = (xi[R], xi[V], xi[PSI], xi[U]);
+        let (s, c) = psi.sin_cos();
+        [
+            u * c - lat * s,
+            u * s + lat * c,
+            (b.fy[0] * v.la - b.fy[1] * v.lb) / v.izz,
+            b.a_y - u * r,
+            r,
+            zeta[AX],
+            xi[P],
+            b.phi_ddot,
+        ]
+    }
+
+    /// Right-hand side at `xi`, `zeta`.
+    pub fn derivative(&self, xi: &RollState, zeta: &[f64; NU]) -> RollState {
+        RollState::from(self.derivative_generic(&xi.data.0[0], zeta))
+    }
+
+    /// Loads and forces at `xi`, `zeta` (what the success check and the reports read).
+    pub fn wheel_loads(&self, xi: &[f64; NXR], zeta: &[f64; NU]) -> WheelLoads {
+        let b = self.balance(xi, zeta);
+        WheelLoads {
+            axle: b.axle,
+            difference: b.difference,
+            fy: b.fy,
+            a_y: b.a_y,
+        }
+    }
+
+    /// The lateral force total's change over one more fixed-point sweep at `xi`, `zeta` [N]: how
+    /// far the loads are from consistent with the forces (tests).
+    pub fn load_residual(&self, xi: &[f64; NXR], zeta: &[f64; NU]) -> f64 {
+        let b = self.balance(xi, zeta);
+        let v = &self.planar.params.vehicle;
+        let alpha = [
+            ((xi[V] + xi[R] * v.la) / xi[U]).atan() - zeta[DELTA],
+            ((xi[V] - xi[R] * v.lb) / xi[U]).atan(),
+        ];
+        let fy = self.axle_forces(&alpha, &b.axle, &b.difference);
+        (fy[0] + fy[1] - b.fy[0] - b.fy[1]).abs()
+    }
+}
+
+/// The dynamic model's right minus left loads per axle (module doc).
+fn dynamic_differences<T: Real>(
+    body: &RollBody,
+    g: &SprungGeometry,
+    phi: T,
+    p: T,
+    fy_total: T,
+    a_y: T,
+) -> [T; 2] {
+    let through_centres = fy_total - a_y * g.unsprung_mass;
+    let unsprung = a_y * (0.5 * g.unsprung_mass * body.unsprung_cg_height);
+    let axle = |i: usize| {
+        let moment = phi * body.roll_stiffness[i]
+            + p * body.roll_damping[i]
+            + through_centres * (g.roll_centre_height[i] * g.sprung_share[i] / body.sprung_mass)
+            + unsprung;
+        moment * (2.0 / body.track)
+    };
+    [axle(0), axle(1)]
+}
+
+/// The planar part of a roll-plant state.
+pub fn planar_part(xi: &RollState) -> crate::vehicle::State {
+    crate::vehicle::State::from_fn(|i, _| xi[i])
+}
+
+/// A roll-plant state from a planar state and `[phi, p]`.
+pub fn with_roll(planar: &crate::vehicle::State, roll: [f64; 2]) -> RollState {
+    RollState::from_fn(|i, _| if i < NX { planar[i] } else { roll[i - NX] })
+}

@@ -1,0 +1,334 @@
+//! The rollover-aware plant (issue #21): the shipped sets, validation, VehicleModels.jl's
+//! quasi-static formula, the consistency of the loads, energy, symmetry, the small-roll limit
+//! and a step steer against the analytic steady roll angle.
+
+use kmpc_vehicle::integrate::{rk4_step, rk4_step_generic};
+use kmpc_vehicle::params::{Params, HMMWV_TOML};
+use kmpc_vehicle::roll::params::{RollBody, RollParams, SprungGeometry, GRAVITY};
+use kmpc_vehicle::roll::{planar_part, with_roll, RollState, RollVehicle, NXR, P, PHI};
+use kmpc_vehicle::tire::{pacejka_fy, TireKind};
+use kmpc_vehicle::vehicle::{Control, State, Vehicle, R, U, V};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn nominal() -> RollVehicle {
+    let params = Params::hmmwv();
+    RollVehicle::new(
+        Vehicle::new(params, TireKind::Ntf),
+        params.roll.expect("hmmwv.toml has a [roll] section"),
+    )
+}
+
+fn worst() -> RollVehicle {
+    let params = Params::hmmwv_roll_worst();
+    RollVehicle::new(Vehicle::new(params, TireKind::Ntf), params.roll.unwrap())
+}
+
+fn body(v: &RollVehicle) -> RollBody {
+    match v.roll {
+        RollParams::Dynamic(b) => b,
+        RollParams::QuasiStatic(_) => panic!("not the dynamic model"),
+    }
+}
+
+/// A random state of a lane change at speed and a random control.
+fn random_point(rng: &mut ChaCha8Rng, roll: bool) -> ([f64; NXR], [f64; 2]) {
+    let mut xi = [0.0; NXR];
+    xi[R] = rng.random_range(-0.6..0.6);
+    xi[V] = rng.random_range(-1.5..1.5);
+    xi[U] = rng.random_range(12.0..35.0);
+    if roll {
+        xi[PHI] = rng.random_range(-0.1..0.1);
+        xi[P] = rng.random_range(-0.5..0.5);
+    }
+    (
+        xi,
+        [rng.random_range(-3.0..2.0), rng.random_range(-0.12..0.12)],
+    )
+}
+
+#[test]
+fn the_shipped_sets_are_the_nominal_dynamic_and_the_worst_case_quasi_static_model() {
+    let n = Params::hmmwv();
+    let w = Params::hmmwv_roll_worst();
+    assert_eq!(n.roll.unwrap().transfer_name(), "dynamic");
+    assert_eq!(w.roll.unwrap().transfer_name(), "quasi-static");
+    // The worst-case file is a copy of hmmwv.toml but for [roll].
+    assert_eq!(Params { roll: None, ..n }, Params { roll: None, ..w });
+    let RollParams::QuasiStatic(q) = w.roll.unwrap() else {
+        unreachable!()
+    };
+    assert_eq!(q.kzy, [675.0, 1076.0]);
+    let b = body(&nominal());
+    assert_eq!(
+        (b.sprung_mass, b.cg_height, b.track),
+        (2097.85, 0.713, 1.82)
+    );
+    // Roll arm at the centre of gravity: (lb 0.379 + la 0.327) / L.
+    let g = SprungGeometry::new(&b, &n.vehicle);
+    assert!((g.roll_arm - (1.7245 * 0.379 + 1.5775 * 0.327) / 3.302).abs() < 1e-12);
+    assert!((g.unsprung_mass - (2688.7 - 2097.85)).abs() < 1e-9);
+}
+
+#[test]
+fn a_bad_roll_section_is_refused_naming_the_key_and_the_reason() {
+    let with = |from: &str, to: &str| {
+        assert!(HMMWV_TOML.contains(from), "{from}");
+        Params::from_toml_str(&HMMWV_TOML.replace(from, to), "f.toml")
+            .unwrap_err()
+            .to_string()
+    };
+    let e = with("sprung_mass = 2097.85", "sprung_mass = 2700.0");
+    assert!(
+        e.contains("roll.sprung_mass") && e.contains("below the vehicle mass"),
+        "{e}"
+    );
+    let e = with("[0.379, 0.327]", "[0.379, 0.8]");
+    assert!(
+        e.contains("roll.roll_centre_depth[1]") && e.contains("below the ground"),
+        "{e}"
+    );
+    let e = with("[31000.0, 31000.0]", "[3000.0, 3000.0]");
+    assert!(
+        e.contains("roll.roll_stiffness") && e.contains("falls over"),
+        "{e}"
+    );
+    let e = with("track = 1.82", "track = -1.82");
+    assert!(e.contains("roll.track") && e.contains("positive"), "{e}");
+    let e = with("transfer = \"dynamic\"", "transfer = \"static\"");
+    assert!(e.contains("f.toml") && e.contains("static"), "{e}");
+    let e = with("ixx = 1289.0", "ixx = 1289.0\nizz = 1.0");
+    assert!(e.contains("izz"), "unknown key: {e}");
+    let worst = include_str!("../../params/hmmwv-roll-worst.toml");
+    let e = Params::from_toml_str(&worst.replace("[675.0, 1076.0]", "[675.0, -1.0]"), "w.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("roll.kzy[1]") && e.contains("not negative"),
+        "{e}"
+    );
+    // The section is optional: the planar file without it loads.
+    let planar = HMMWV_TOML.split("\n[roll]\n").next().unwrap();
+    assert_eq!(Params::from_toml_str(planar, "p.toml").unwrap().roll, None);
+}
+
+#[test]
+fn the_quasi_static_loads_are_vehiclemodels_formula_at_the_models_own_forces() {
+    // VehicleModels.jl, Three_DOF/FZ_*.jl: Fz = 0.5 (FzF0 - KZX (ax - V r)) -+ KZYF (Fyf + Fyr) / m
+    // (front; + KZX for the rear), left with -, right with +.
+    let v = worst();
+    let p = &v.planar.params.vehicle;
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for _ in 0..500 {
+        let (xi, u) = random_point(&mut rng, false);
+        let loads = v.wheel_loads(&xi, &u);
+        let ay = (loads.fy[0] + loads.fy[1]) / p.m;
+        let long = p.kzx * (u[0] - xi[V] * xi[R]);
+        let want = [
+            0.5 * (p.fzf0 - long) - 675.0 * ay,
+            0.5 * (p.fzf0 - long) + 675.0 * ay,
+            0.5 * (p.fzr0 + long) - 1076.0 * ay,
+            0.5 * (p.fzr0 + long) + 1076.0 * ay,
+        ];
+        for (got, want) in loads.wheels().iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{got} vs {want} at {xi:?}");
+        }
+        let residual = v.load_residual(&xi, &u);
+        assert!(residual < 1e-6, "residual {residual} N at {xi:?} {u:?}");
+        assert_eq!(v.derivative(&RollState::from(xi), &u)[PHI], 0.0);
+    }
+    // The rear inner wheel lifts at a_y = FzR0 / (2 KZYR) = 5.9 m/s^2 = 0.60 g (issue #21).
+    assert!((p.fzr0 / (2.0 * 1076.0) / GRAVITY - 0.601).abs() < 1e-3);
+}
+
+#[test]
+fn the_dynamic_loads_are_consistent_with_the_forces_they_produce() {
+    let v = nominal();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..500 {
+        let (xi, u) = random_point(&mut rng, true);
+        let residual = v.load_residual(&xi, &u);
+        assert!(residual < 1e-6, "residual {residual} N at {xi:?} {u:?}");
+        let loads = v.wheel_loads(&xi, &u);
+        let sum: f64 = loads.wheels().iter().sum();
+        assert!((sum - loads.axle[0] - loads.axle[1]).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn with_the_sprung_mass_on_a_roll_axis_on_the_ground_the_roll_plant_is_the_3dof_plant() {
+    // h = d = h_u = 0: no roll moment from a_y, no transfer, so every wheel carries half its axle
+    // and the per-wheel tires give the axle force of eq. (8).
+    let base = nominal();
+    let flat = RollBody {
+        cg_height: 0.0,
+        roll_centre_depth: [0.0, 0.0],
+        unsprung_cg_height: 0.0,
+        ..body(&base)
+    };
+    let v = RollVehicle::new(base.planar, RollParams::Dynamic(flat));
+    let mut planar = State::zeros();
+    planar[U] = 25.0;
+    let mut rolled = with_roll(&planar, [0.0, 0.0]);
+    for k in 0..3000 {
+        let t = k as f64 * 1e-3;
+        let u = Control::new(-0.5, 0.08 * (2.0 * t).sin());
+        planar = rk4_step(&base.planar, &planar, &u, 1e-3);
+        rolled = RollState::from(rk4_step_generic(
+            |x| v.derivative_generic(x, &u.data.0[0]),
+            &rolled.data.0[0],
+            1e-3,
+        ));
+    }
+    let diff = (planar_part(&rolled) - planar).abs().max();
+    assert!(diff < 1e-9, "planar states differ by {diff}");
+    assert_eq!((rolled[PHI], rolled[P]), (0.0, 0.0));
+}
+
+/// The lateral-roll energy of the body with no tire forces and no yaw (module doc of `roll`).
+fn energy(v: &RollVehicle, lat: f64, phi: f64, p: f64) -> f64 {
+    let b = body(v);
+    let g = SprungGeometry::new(&b, &v.planar.params.vehicle);
+    let m = v.planar.params.vehicle.m;
+    let mse = b.sprung_mass * g.roll_arm;
+    let k = b.roll_stiffness[0] + b.roll_stiffness[1];
+    0.5 * m * lat * lat - mse * phi.cos() * lat * p
+        + 0.5 * g.roll_inertia * p * p
+        + mse * GRAVITY * phi.cos()
+        + 0.5 * k * phi * phi
+}
+
+#[test]
+fn the_undamped_body_keeps_its_energy_and_the_damped_one_loses_it() {
+    let base = nominal();
+    let undamped = RollVehicle::new(
+        base.planar,
+        RollParams::Dynamic(RollBody {
+            roll_damping: [0.0, 0.0],
+            ..body(&base)
+        }),
+    );
+    for (v, conserved) in [(undamped, true), (base, false)] {
+        // [V, phi, p] with no tire force: V' = a_y (r = 0), phi' = p, p' = phi''.
+        let f = |x: &[f64; 3]| {
+            let (a_y, phi_ddot) = v.body_accelerations(x[1], x[2], 0.0);
+            [a_y, x[2], phi_ddot]
+        };
+        let mut x = [0.0, 0.08, 0.0];
+        let e0 = energy(&v, x[0], x[1], x[2]);
+        let mut last = e0;
+        for _ in 0..20_000 {
+            x = rk4_step_generic(f, &x, 2.5e-4);
+            let e = energy(&v, x[0], x[1], x[2]);
+            if conserved {
+                assert!((e - e0).abs() < 1e-8 * e0, "energy drifted: {e} vs {e0}");
+            } else {
+                assert!(e <= last + 1e-9, "damping added energy: {e} > {last}");
+            }
+            last = e;
+        }
+        if !conserved {
+            assert!(last < e0 - 1.0, "the damped body kept its energy");
+        }
+    }
+}
+
+#[test]
+fn a_mirrored_state_gives_the_mirrored_motion_and_the_opposite_transfer() {
+    // The PAC2002 set has small offsets (S_H, S_V) and a curvature that depends on the sign of
+    // the slip (PEY3) that break the symmetry; without them the plant is symmetric in y -> -y.
+    let mut params = Params::hmmwv();
+    params.pacejka.pey3 = 0.0;
+    (params.pacejka.phy1, params.pacejka.phy2) = (0.0, 0.0);
+    (params.pacejka.pvy1, params.pacejka.pvy2) = (0.0, 0.0);
+    let mirror = [1.0, -1.0, -1.0, -1.0, -1.0, 1.0, -1.0, -1.0];
+    for roll in [
+        params.roll.unwrap(),
+        Params::hmmwv_roll_worst().roll.unwrap(),
+    ] {
+        let v = RollVehicle::new(Vehicle::new(params, TireKind::Ntf), roll);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..200 {
+            let (mut xi, u) = random_point(&mut rng, v.has_roll_states());
+            xi[4] = rng.random_range(-0.4..0.4);
+            let flipped: [f64; NXR] = std::array::from_fn(|i| xi[i] * mirror[i]);
+            let uf = [u[0], -u[1]];
+            let d = v.derivative(&RollState::from(xi), &u);
+            let df = v.derivative(&RollState::from(flipped), &uf);
+            for i in 0..NXR {
+                assert!((d[i] * mirror[i] - df[i]).abs() < 1e-9 * (1.0 + d[i].abs()));
+            }
+            let (a, b) = (v.wheel_loads(&xi, &u), v.wheel_loads(&flipped, &uf));
+            for axle in 0..2 {
+                assert!((a.ltr()[axle] + b.ltr()[axle]).abs() < 1e-12);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_step_steer_settles_at_the_analytic_steady_roll_angle_and_moment_balance() {
+    let v = nominal();
+    let b = body(&v);
+    let g = SprungGeometry::new(&b, &v.planar.params.vehicle);
+    let m = v.planar.params.vehicle.m;
+    let mut xi = RollState::zeros();
+    xi[U] = 20.0;
+    let u = [0.0, 0.03];
+    for _ in 0..8000 {
+        xi = RollState::from(rk4_step_generic(
+            |x| v.derivative_generic(x, &u),
+            &xi.data.0[0],
+            1e-3,
+        ));
+    }
+    let loads = v.wheel_loads(&xi.data.0[0], &u);
+    let a_y = loads.a_y;
+    assert!(a_y > 3.0, "a left turn of some severity: a_y = {a_y}");
+    // Steady roll: m_s e (a_y cos phi + g sin phi) = K phi, solved by Newton.
+    let (mse, k) = (
+        b.sprung_mass * g.roll_arm,
+        b.roll_stiffness[0] + b.roll_stiffness[1],
+    );
+    let mut phi: f64 = 0.0;
+    for _ in 0..20 {
+        let f = mse * (a_y * phi.cos() + GRAVITY * phi.sin()) - k * phi;
+        let df = mse * (-a_y * phi.sin() + GRAVITY * phi.cos()) - k;
+        phi -= f / df;
+    }
+    assert!(phi > 0.02, "the body leans out of the turn: {phi}");
+    assert!((xi[PHI] - phi).abs() < 1e-6, "phi {} vs {phi}", xi[PHI]);
+    assert!(xi[P].abs() < 1e-6);
+    // In a steady turn the tires carry m a_y, and the load difference holds the overturning
+    // moment of the rigid body: sprung mass at h - e + e cos phi, its weight offset e sin phi,
+    // the unsprung masses at the wheel centre.
+    assert!((loads.fy[0] + loads.fy[1] - m * a_y).abs() < 1e-3);
+    let overturning = b.sprung_mass * a_y * (b.cg_height - g.roll_arm + g.roll_arm * phi.cos())
+        + b.sprung_mass * GRAVITY * g.roll_arm * phi.sin()
+        + g.unsprung_mass * a_y * b.unsprung_cg_height;
+    let held = 0.5 * b.track * (loads.difference[0] + loads.difference[1]);
+    assert!(
+        (held - overturning).abs() < 1e-6 * overturning,
+        "{held} vs {overturning}"
+    );
+    let ltr = loads.ltr();
+    assert!(ltr[0] > 0.0 && ltr[1] > 0.0 && ltr[1] < 1.0, "{ltr:?}");
+}
+
+#[test]
+fn transfer_costs_grip_an_axle_with_unequal_wheel_loads_pushes_less() {
+    let p = Params::hmmwv().pacejka;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..2000 {
+        let alpha: f64 = rng.random_range(-0.3..0.3);
+        let fz: f64 = rng.random_range(8000.0..18000.0);
+        let d = rng.random_range(0.0..0.95) * fz;
+        let even = pacejka_fy(&p, alpha, fz) - pacejka_fy(&p, 0.0, fz);
+        let split = 0.5 * (pacejka_fy(&p, alpha, fz - d) + pacejka_fy(&p, alpha, fz + d))
+            - 0.5 * (pacejka_fy(&p, 0.0, fz - d) + pacejka_fy(&p, 0.0, fz + d));
+        assert!(
+            split.abs() <= even.abs() + 1e-6,
+            "alpha {alpha} Fz {fz} D {d}: {split} vs {even}"
+        );
+    }
+}
