@@ -5,6 +5,7 @@
 //! y in [2.6, 3.6]. The centre of gravity must stay within the lane boundaries and the heading
 //! bound at every plant step until x passes the end of gate 2 plus a tail, within a time limit.
 
+use crate::tire::Axle;
 use crate::vehicle::{State, PSI, U, X, Y};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -28,6 +29,14 @@ pub struct ScenarioConfig {
     pub tail: f64,
     /// Run time limit [s].
     pub time_limit: f64,
+    /// Wheel lift: on a plant with wheel loads (`--plant roll`), a run fails when the load
+    /// transfer ratio |LTR| of an axle reaches this (1: a wheel carries nothing), in (0, 1].
+    pub wheel_lift_ltr: f64,
+}
+
+/// The default wheel-lift threshold: |LTR| = 1, the inner wheel unloaded.
+fn full_lift() -> f64 {
+    1.0
 }
 
 impl Default for ScenarioConfig {
@@ -40,6 +49,7 @@ impl Default for ScenarioConfig {
             psi_max: 0.5,
             tail: 40.0,
             time_limit: 12.0,
+            wheel_lift_ltr: full_lift(),
         }
     }
 }
@@ -141,6 +151,15 @@ pub enum FailureKind {
         /// The bound [rad].
         bound: f64,
     },
+    /// An axle's load transfer ratio reached the wheel-lift threshold (roll plant only).
+    WheelLift {
+        /// The axle whose inner wheel lifted.
+        axle: Axle,
+        /// Its load transfer ratio (positive: the right wheels carry more) [-].
+        ltr: f64,
+        /// The threshold |LTR| [-].
+        limit: f64,
+    },
     /// The state became non-finite (the simulation blew up).
     NotFinite,
     /// The time limit passed before the finish line was reached.
@@ -166,13 +185,15 @@ pub struct Failure {
 }
 
 impl Failure {
-    /// A short machine-friendly tag: `gate1`, `gate2`, `lane`, `heading`, `nonfinite`, `time`.
+    /// A short machine-friendly tag: `gate1`, `gate2`, `lane`, `heading`, `wheel-lift`,
+    /// `nonfinite`, `time`.
     pub fn tag(&self) -> &'static str {
         match self.kind {
             FailureKind::Gate { gate: 1, .. } => "gate1",
             FailureKind::Gate { .. } => "gate2",
             FailureKind::LaneBoundary { .. } => "lane",
             FailureKind::Heading { .. } => "heading",
+            FailureKind::WheelLift { .. } => "wheel-lift",
             FailureKind::NotFinite => "nonfinite",
             FailureKind::TimeLimit { .. } => "time",
         }
@@ -196,6 +217,16 @@ impl fmt::Display for Failure {
                 f,
                 "heading bound {bound} rad exceeded: psi = {:.3} rad at x = {x:.2} m, t = {t:.3} s",
                 self.psi
+            ),
+            FailureKind::WheelLift { axle, ltr, limit } => write!(
+                f,
+                "wheel lift: {} axle LTR = {ltr:.3} reached |LTR| = {limit}, the {} wheel \
+                 unloaded, at x = {x:.2} m, y = {y:.3} m, t = {t:.3} s",
+                match axle {
+                    Axle::Front => "front",
+                    Axle::Rear => "rear",
+                },
+                if ltr > 0.0 { "left" } else { "right" }
             ),
             FailureKind::NotFinite => write!(f, "state became non-finite at t = {t:.3} s"),
             FailureKind::TimeLimit { finish_x } => write!(
@@ -245,14 +276,37 @@ pub struct SuccessChecker {
 impl SuccessChecker {
     /// Checks one plant sample; returns the verdict once it is decided (and keeps returning it).
     pub fn observe(&mut self, t: f64, xi: &State) -> Option<Verdict> {
+        self.observe_with_ltr(t, xi, None)
+    }
+
+    /// [`SuccessChecker::observe`] on a plant with wheel loads: `ltr` holds the load transfer
+    /// ratios `[front, rear]` at the sample, and an axle at |LTR| >= `wheel_lift_ltr` fails the
+    /// run on wheel lift (checked after finiteness, before the lane, heading and gates).
+    pub fn observe_with_ltr(
+        &mut self,
+        t: f64,
+        xi: &State,
+        ltr: Option<[f64; 2]>,
+    ) -> Option<Verdict> {
         if self.verdict.is_some() {
             return self.verdict;
         }
         let cfg = &self.scenario.config;
         let (x, y, psi) = (xi[X], xi[Y], xi[PSI]);
         let fail = |kind| Some(Verdict::Fail(Failure { kind, t, x, y, psi }));
-        self.verdict = if !xi.iter().all(|v| v.is_finite()) || !t.is_finite() {
+        let lifted = ltr.and_then(|ltr| {
+            let axle = (0..2).find(|&i| ltr[i].abs() >= cfg.wheel_lift_ltr)?;
+            Some(FailureKind::WheelLift {
+                axle: [Axle::Front, Axle::Rear][axle],
+                ltr: ltr[axle],
+                limit: cfg.wheel_lift_ltr,
+            })
+        });
+        let finite = ltr.is_none_or(|l| l.iter().all(|v| v.is_finite()));
+        self.verdict = if !xi.iter().all(|v| v.is_finite()) || !t.is_finite() || !finite {
             fail(FailureKind::NotFinite)
+        } else if let Some(kind) = lifted {
+            fail(kind)
         } else if y < cfg.lane_y[0] {
             fail(FailureKind::LaneBoundary {
                 boundary: cfg.lane_y[0],

@@ -19,11 +19,83 @@
 //! is indexed by plant time, so its first move holds for T_update and then the next solve's plan
 //! replaces it). Allocation-free.
 
-use crate::integrate::rk4_step;
+use crate::integrate::{rk4_step, rk4_step_generic};
 use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
+use crate::roll::{planar_part, with_roll, RollState, RollVehicle, P, PHI};
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
+
+/// The vehicle a maneuver is flown on: the 3-DOF plant of the paper, or the rollover-aware plant
+/// with per-wheel loads (issue #21, [`crate::roll`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantModel {
+    /// The 3-DOF single-track vehicle, eqs. (3)-(8).
+    Planar(Vehicle),
+    /// The 3-DOF vehicle with left/right loads per axle (and roll states for the dynamic model).
+    Roll(RollVehicle),
+}
+
+impl PlantModel {
+    /// The planar vehicle (parameters, tire model) of either plant.
+    pub fn vehicle(&self) -> &Vehicle {
+        match self {
+            PlantModel::Planar(v) => v,
+            PlantModel::Roll(r) => &r.planar,
+        }
+    }
+
+    /// `planar` or `roll`, as on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            PlantModel::Planar(_) => "planar",
+            PlantModel::Roll(_) => "roll",
+        }
+    }
+}
+
+impl From<Vehicle> for PlantModel {
+    fn from(v: Vehicle) -> Self {
+        PlantModel::Planar(v)
+    }
+}
+
+impl From<&Vehicle> for PlantModel {
+    fn from(v: &Vehicle) -> Self {
+        PlantModel::Planar(*v)
+    }
+}
+
+/// The roll plant's reading at one plant step: roll angle, rate and the load transfer ratios.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RollReading {
+    /// Roll angle phi [rad] (positive: leaning right, out of a left turn; 0 for the quasi-static
+    /// model).
+    pub phi: f64,
+    /// Roll rate p [rad/s].
+    pub p: f64,
+    /// Load transfer ratios `[front, rear]`, (Fz_R - Fz_L) / (Fz_R + Fz_L) [-].
+    pub ltr: [f64; 2],
+}
+
+/// The largest magnitudes a roll-plant maneuver reached, over every checked step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RollPeaks {
+    /// Largest |LTR| of the front and the rear axle [-].
+    pub ltr: [f64; 2],
+    /// Largest |phi| [rad].
+    pub phi: f64,
+}
+
+impl RollPeaks {
+    /// Takes `reading` into the peaks.
+    fn take(&mut self, reading: &RollReading) {
+        for (peak, ltr) in self.ltr.iter_mut().zip(reading.ltr) {
+            *peak = peak.max(ltr.abs());
+        }
+        self.phi = self.phi.max(reading.phi.abs());
+    }
+}
 
 /// When new plans are due: every `period` plant steps from step 0.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,7 +133,7 @@ impl UpdateSchedule {
 /// force and the control it gave. `Clone`, no heap.
 #[derive(Debug, Clone)]
 pub struct ManeuverStepper {
-    vehicle: Vehicle,
+    plant: PlantModel,
     point: [f64; 2],
     checker: SuccessChecker,
     time_limit: f64,
@@ -74,20 +146,26 @@ pub struct ManeuverStepper {
     plan: Plan,
     actuators: Actuators,
     noise: MeasurementNoise,
+    /// The roll plant's `[phi, p]` (zero on the planar plant).
+    roll: [f64; 2],
+    /// The roll plant's reading at the current step and its peaks so far.
+    reading: RollReading,
+    peaks: RollPeaks,
 }
 
 impl ManeuverStepper {
-    /// The maneuver `scenario` on `vehicle`, integrated at `plant_dt`, with a new plan every
-    /// `t_update` ([`UpdateSchedule::new`]); it starts at the scenario's initial state under the
-    /// initial plan ([`ManeuverStepper::initial_plan`]).
+    /// The maneuver `scenario` on `plant` (a [`Vehicle`] is the planar plant), integrated at
+    /// `plant_dt`, with a new plan every `t_update` ([`UpdateSchedule::new`]); it starts at the
+    /// scenario's initial state, upright, under the initial plan
+    /// ([`ManeuverStepper::initial_plan`]).
     pub fn new(
-        vehicle: Vehicle,
+        plant: impl Into<PlantModel>,
         scenario: &DoubleLaneChange,
         plant_dt: f64,
         t_update: f64,
     ) -> Self {
         Self {
-            vehicle,
+            plant: plant.into(),
             point: [scenario.l_obs1, scenario.u0],
             checker: scenario.checker(),
             time_limit: scenario.config.time_limit,
@@ -101,6 +179,9 @@ impl ManeuverStepper {
             actuators: Actuators::new(&PlantMismatch::nominal(), plant_dt)
                 .expect("the nominal actuators have no delay"),
             noise: MeasurementNoise::new(&PlantMismatch::nominal(), 0),
+            roll: [0.0; 2],
+            reading: RollReading::default(),
+            peaks: RollPeaks::default(),
         }
     }
 
@@ -114,7 +195,18 @@ impl ManeuverStepper {
         mismatch: &PlantMismatch,
         noise_seed: u64,
     ) -> Result<Self, String> {
-        self.vehicle.params = mismatch.plant_params(&self.vehicle.params)?;
+        let params = mismatch.plant_params(&self.plant.vehicle().params)?;
+        self.plant = match self.plant {
+            PlantModel::Planar(v) => PlantModel::Planar(Vehicle { params, ..v }),
+            PlantModel::Roll(r) => {
+                let planar = Vehicle { params, ..r.planar };
+                if let Some(roll) = &planar.params.roll {
+                    roll.validate(&params.vehicle, "the perturbed plant")
+                        .map_err(|e| e.to_string())?;
+                }
+                PlantModel::Roll(RollVehicle::new(planar, r.roll))
+            }
+        };
         self.actuators = Actuators::new(mismatch, self.plant_dt)?;
         self.noise = MeasurementNoise::new(mismatch, noise_seed);
         Ok(self)
@@ -205,9 +297,25 @@ impl ManeuverStepper {
         self.plan = plan;
     }
 
-    /// The vehicle.
+    /// The planar vehicle (parameters, tire model) of the plant.
     pub fn vehicle(&self) -> &Vehicle {
-        &self.vehicle
+        self.plant.vehicle()
+    }
+
+    /// The plant the maneuver is flown on.
+    pub fn plant(&self) -> &PlantModel {
+        &self.plant
+    }
+
+    /// The roll plant's roll angle, rate and load transfer ratios at the current step (as of the
+    /// last [`ManeuverStepper::apply`]); `None` on the planar plant.
+    pub fn roll_reading(&self) -> Option<RollReading> {
+        matches!(self.plant, PlantModel::Roll(_)).then_some(self.reading)
+    }
+
+    /// The largest |LTR| per axle and |phi| so far; `None` on the planar plant.
+    pub fn roll_peaks(&self) -> Option<RollPeaks> {
+        matches!(self.plant, PlantModel::Roll(_)).then_some(self.peaks)
     }
 
     /// Sets the control of the current step from the plan in force (zero-order hold,
@@ -221,18 +329,40 @@ impl ManeuverStepper {
     pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
         self.u = u;
         self.actuators.apply(&u);
-        self.checker.observe(self.t(), &self.xi)
+        let ltr = match &self.plant {
+            PlantModel::Planar(_) => None,
+            PlantModel::Roll(r) => {
+                let x = with_roll(&self.xi, self.roll);
+                let loads = r.wheel_loads(&x.data.0[0], &self.actuators.applied().data.0[0]);
+                self.reading = RollReading {
+                    phi: self.roll[0],
+                    p: self.roll[1],
+                    ltr: loads.ltr(),
+                };
+                self.peaks.take(&self.reading);
+                Some(self.reading.ltr)
+            }
+        };
+        self.checker.observe_with_ltr(self.t(), &self.xi, ltr)
     }
 
     /// Integrates one plant step with the control in force. Returns the time-limit verdict when
     /// the last step was integrated without a decision (the maneuver is then over).
     pub fn advance(&mut self) -> Option<Verdict> {
-        self.xi = rk4_step(
-            &self.vehicle,
-            &self.xi,
-            self.actuators.applied(),
-            self.plant_dt,
-        );
+        let u = self.actuators.applied();
+        match &self.plant {
+            PlantModel::Planar(v) => self.xi = rk4_step(v, &self.xi, u, self.plant_dt),
+            PlantModel::Roll(r) => {
+                let x = with_roll(&self.xi, self.roll);
+                let next = RollState::from(rk4_step_generic(
+                    |x| r.derivative_generic(x, &u.data.0[0]),
+                    &x.data.0[0],
+                    self.plant_dt,
+                ));
+                self.xi = planar_part(&next);
+                self.roll = [next[PHI], next[P]];
+            }
+        }
         self.step += 1;
         if self.step > self.max_steps {
             let t = self.step as f64 * self.plant_dt;

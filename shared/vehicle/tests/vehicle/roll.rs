@@ -4,9 +4,12 @@
 
 use kmpc_vehicle::integrate::{rk4_step, rk4_step_generic};
 use kmpc_vehicle::params::{Params, HMMWV_TOML};
+use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::roll::params::{RollBody, RollParams, SprungGeometry, GRAVITY};
 use kmpc_vehicle::roll::{planar_part, with_roll, RollState, RollVehicle, NXR, P, PHI};
-use kmpc_vehicle::tire::{pacejka_fy, TireKind};
+use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, ScenarioConfig, Verdict};
+use kmpc_vehicle::stepper::{ManeuverStepper, PlantModel, RollPeaks};
+use kmpc_vehicle::tire::{pacejka_fy, Axle, TireKind};
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, R, U, V};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -331,4 +334,67 @@ fn transfer_costs_grip_an_axle_with_unequal_wheel_loads_pushes_less() {
             "alpha {alpha} Fz {fz} D {d}: {split} vs {even}"
         );
     }
+}
+
+/// Flies `plant` under a constant steer of `delta` rad at 25 m/s until the check decides.
+fn steady_turn(plant: PlantModel, delta: f64, wheel_lift_ltr: f64) -> (Verdict, RollPeaks) {
+    let config = ScenarioConfig {
+        wheel_lift_ltr,
+        ..ScenarioConfig::default()
+    };
+    let scenario = DoubleLaneChange::with_config(150.0, 25.0, config);
+    let mut m = ManeuverStepper::new(plant, &scenario, 1e-3, 0.1);
+    m.adopt(Plan::constant(0.0, 12.0, Control::new(0.0, delta)));
+    loop {
+        if let Some(v) = m.apply().or_else(|| m.advance()) {
+            return (v, m.roll_peaks().unwrap_or_default());
+        }
+    }
+}
+
+#[test]
+fn a_hard_turn_fails_on_wheel_lift_with_the_axle_the_place_and_the_time() {
+    let (verdict, peaks) = steady_turn(PlantModel::Roll(worst()), 0.08, 1.0);
+    let Verdict::Fail(f) = verdict else {
+        panic!("{verdict}")
+    };
+    assert_eq!(f.tag(), "wheel-lift", "{f}");
+    let FailureKind::WheelLift { axle, ltr, limit } = f.kind else {
+        unreachable!()
+    };
+    // The rear axle of the worst case lifts first (KZYR / FzR0 > KZYF / FzF0), the left wheel
+    // inside the left turn, while the car is still in its lane.
+    assert_eq!((axle, limit), (Axle::Rear, 1.0));
+    assert!(
+        ltr >= 1.0 && peaks.ltr[1] >= 1.0 && peaks.ltr[0] < 1.0,
+        "{ltr} {peaks:?}"
+    );
+    assert!(f.t > 0.1 && f.t < 1.5 && f.y > 0.0 && f.y < 4.3, "{f}");
+    let text = f.to_string();
+    assert!(
+        text.contains("rear axle") && text.contains("left wheel"),
+        "{text}"
+    );
+    // The planar plant has no loads to lift: the same turn leaves the lane.
+    let (verdict, peaks) = steady_turn(PlantModel::Planar(worst().planar), 0.08, 1.0);
+    assert!(
+        matches!(verdict, Verdict::Fail(f) if f.tag() == "lane"),
+        "{verdict}"
+    );
+    assert_eq!(peaks, RollPeaks::default());
+    // The nominal body keeps its wheels down in the same turn, up to a lower threshold.
+    let (verdict, peaks) = steady_turn(PlantModel::Roll(nominal()), 0.08, 1.0);
+    assert!(
+        matches!(verdict, Verdict::Fail(f) if f.tag() == "lane"),
+        "{verdict}"
+    );
+    assert!(
+        peaks.ltr[1] > 0.3 && peaks.ltr[1] < 1.0 && peaks.phi > 0.01,
+        "{peaks:?}"
+    );
+    let (verdict, _) = steady_turn(PlantModel::Roll(nominal()), 0.08, 0.3);
+    assert!(
+        matches!(verdict, Verdict::Fail(f) if f.tag() == "wheel-lift"),
+        "{verdict}"
+    );
 }
