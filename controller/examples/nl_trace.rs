@@ -87,7 +87,7 @@ fn main() {
         t_update: config.ocp.t_update,
         record_every: 100,
     };
-    let run = run_closed_loop(&plant, &mut mpc, &scenario, opts);
+    let run = run_closed_loop(plant, &mut mpc, &scenario, opts);
     let mut times: Vec<f64> = run.solves.iter().map(|s| s.solve_time * 1e3).collect();
     times.sort_by(f64::total_cmp);
     println!(

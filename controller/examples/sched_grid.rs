@@ -42,7 +42,7 @@ fn cases(config: &MpcConfig, params: &Params) -> Vec<Case> {
             t_update: config.ocp.t_update,
             record_every: 100,
         };
-        let run = run_closed_loop(&plant, c.as_mut(), &scenario, opts);
+        let run = run_closed_loop(plant, c.as_mut(), &scenario, opts);
         let mut solver = prepared.build(config, &scenario, params);
         let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
         for p in run.trajectory.iter().step_by(3) {

@@ -174,7 +174,7 @@ fn main() {
             t_update: base_config.ocp.t_update,
             record_every: (base_config.ocp.t_update / 1e-3).round() as usize,
         };
-        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+        let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
         states.extend(
             run.trajectory
                 .iter()

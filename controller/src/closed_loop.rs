@@ -1,4 +1,5 @@
-//! The in-process closed-loop harness: the plant (RK4 at 1 ms on the ntf vehicle) and a
+//! The in-process closed-loop harness: the plant (RK4 at 1 ms on the ntf vehicle, planar or
+//! rollover-aware, [`PlantModel`]) and a
 //! [`Controller`] re-solving every T_update, its plan applied by zero-order hold. Deterministic:
 //! the same inputs give the same trajectory bit for bit. Under a real-time budget
 //! ([`run_closed_loop_with_budget`]) each plan takes effect only after its measured solve time.
@@ -7,8 +8,8 @@ use crate::mpc::{Controller, SolveReport, SolveStatus};
 use kmpc_vehicle::mismatch::PlantMismatch;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
-use kmpc_vehicle::stepper::ManeuverStepper;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::stepper::{ManeuverStepper, PlantModel, RollPeaks, RollReading};
+use kmpc_vehicle::vehicle::{Control, State};
 use std::time::Duration;
 
 /// Timing of a closed-loop run.
@@ -32,6 +33,8 @@ pub struct TrajectoryPoint {
     pub state: State,
     /// Control applied from `t` on.
     pub control: Control,
+    /// Roll angle, rate and load transfer ratios on the roll plant; `None` on the planar one.
+    pub roll: Option<RollReading>,
 }
 
 /// When a solve's plan takes effect, and whether it met its deadline.
@@ -57,6 +60,8 @@ pub struct ClosedLoopResult {
     pub solves: Vec<SolveReport>,
     /// One timing record per solve, in the order of `solves`.
     pub timings: Vec<SolveTiming>,
+    /// On the roll plant, the largest |LTR| per axle and |phi| of the run.
+    pub roll_peaks: Option<RollPeaks>,
 }
 
 impl ClosedLoopResult {
@@ -70,12 +75,12 @@ impl ClosedLoopResult {
 /// Every plan takes effect at the time of the state it was computed from: the solve time is not
 /// accounted for (the paper's setting, which did not constrain solve time). Deterministic.
 pub fn run_closed_loop(
-    plant: &Vehicle,
+    plant: impl Into<PlantModel>,
     controller: &mut dyn Controller,
     scenario: &DoubleLaneChange,
     opts: ClosedLoopOptions,
 ) -> ClosedLoopResult {
-    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
+    let maneuver = ManeuverStepper::new(plant, scenario, opts.plant_dt, opts.t_update);
     run(maneuver, controller, opts, None)
 }
 
@@ -86,13 +91,13 @@ pub fn run_closed_loop(
 /// While a solve is running no other starts: the next one waits for the first solve instant
 /// (a multiple of T_update) after the plan took effect.
 pub fn run_closed_loop_with_budget(
-    plant: &Vehicle,
+    plant: impl Into<PlantModel>,
     controller: &mut dyn Controller,
     scenario: &DoubleLaneChange,
     opts: ClosedLoopOptions,
     budget: Duration,
 ) -> ClosedLoopResult {
-    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update);
+    let maneuver = ManeuverStepper::new(plant, scenario, opts.plant_dt, opts.t_update);
     run_with_budget(maneuver, controller, opts, Some(budget))
 }
 
@@ -102,7 +107,7 @@ pub fn run_closed_loop_with_budget(
 /// under `budget` as [`run_closed_loop_with_budget`] does, else as [`run_closed_loop`]. Fails
 /// on a mismatch the plant cannot take.
 pub fn run_closed_loop_perturbed(
-    plant: &Vehicle,
+    plant: impl Into<PlantModel>,
     controller: &mut dyn Controller,
     scenario: &DoubleLaneChange,
     opts: ClosedLoopOptions,
@@ -110,7 +115,7 @@ pub fn run_closed_loop_perturbed(
     noise_seed: u64,
     budget: Option<Duration>,
 ) -> Result<ClosedLoopResult, String> {
-    let maneuver = ManeuverStepper::new(*plant, scenario, opts.plant_dt, opts.t_update)
+    let maneuver = ManeuverStepper::new(plant, scenario, opts.plant_dt, opts.t_update)
         .with_mismatch(mismatch, noise_seed)?;
     Ok(run_with_budget(maneuver, controller, opts, budget))
 }
@@ -145,6 +150,7 @@ fn run(
         trajectory: Vec::with_capacity(maneuver.max_steps() / record_every + 2),
         solves: Vec::with_capacity(maneuver.max_updates()),
         timings: Vec::with_capacity(maneuver.max_updates()),
+        roll_peaks: None,
     };
     let mut solver = Solver {
         controller,
@@ -161,10 +167,12 @@ fn run(
                 t: maneuver.t(),
                 state: *maneuver.state(),
                 control: *maneuver.applied_control(),
+                roll: maneuver.roll_reading(),
             });
         }
         if let Some(verdict) = verdict.or_else(|| maneuver.advance()) {
             result.verdict = verdict;
+            result.roll_peaks = maneuver.roll_peaks();
             return result;
         }
     }

@@ -210,7 +210,7 @@ fn reference_states(
             t_update: config.ocp.t_update,
             record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
         };
-        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+        let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
         states.extend(
             run.trajectory
                 .iter()

@@ -171,7 +171,7 @@ fn closed_loop_states() -> Vec<(DoubleLaneChange, State, Control)> {
             t_update: config.ocp.t_update,
             record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
         };
-        let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+        let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
         states.extend(
             run.trajectory
                 .iter()

@@ -92,7 +92,7 @@ fn deadline_misses_and_plan_delays_follow_the_script_exactly() {
     let scenario = DoubleLaneChange::new(45.0, 15.0);
     let budget = Duration::from_millis(20);
     let result =
-        run_closed_loop_with_budget(&plant(), &mut sleeper, &scenario, options(0.1), budget);
+        run_closed_loop_with_budget(plant(), &mut sleeper, &scenario, options(0.1), budget);
     assert_eq!(sleeper.budget, None, "the budget is lifted after the run");
     let n = result.solves.len();
     assert!(n >= 2 * script.len(), "{n} solves");
@@ -142,7 +142,7 @@ fn a_solve_longer_than_the_period_delays_the_next_solve() {
     };
     let scenario = DoubleLaneChange::new(45.0, 15.0);
     let result = run_closed_loop_with_budget(
-        &plant(),
+        plant(),
         &mut sleeper,
         &scenario,
         options(0.01),
@@ -168,7 +168,7 @@ fn without_a_budget_plans_take_effect_at_once_and_nothing_is_missed() {
         budget: None,
     };
     let scenario = DoubleLaneChange::new(45.0, 15.0);
-    let result = run_closed_loop(&plant(), &mut sleeper, &scenario, options(0.1));
+    let result = run_closed_loop(plant(), &mut sleeper, &scenario, options(0.1));
     assert_eq!(result.deadline_misses(), 0);
     for t in &result.timings {
         assert_eq!(t.applied_at, Some(t.t));

@@ -32,7 +32,7 @@ fn run(prepared: &Prepared, l: f64, u0: f64) -> ClosedLoopResult {
         t_update: config.ocp.t_update,
         record_every: 1,
     };
-    run_closed_loop(&plant, controller.as_mut(), &scenario, opts)
+    run_closed_loop(plant, controller.as_mut(), &scenario, opts)
 }
 
 /// One controller reused for a second maneuver (`Controller::start_maneuver`, as the soak's
@@ -53,9 +53,9 @@ fn a_reused_controller_equals_a_fresh_one() {
     );
     for prepared in [lhs(), &Prepared::LocalLinear] {
         let mut reused = prepared.build(&config, &first, &params);
-        run_closed_loop(&plant, reused.as_mut(), &first, opts);
+        run_closed_loop(plant, reused.as_mut(), &first, opts);
         reused.start_maneuver(&second);
-        let again = run_closed_loop(&plant, reused.as_mut(), &second, opts);
+        let again = run_closed_loop(plant, reused.as_mut(), &second, opts);
         let fresh = run(prepared, 25.0, 26.0);
         assert_eq!(again.verdict, fresh.verdict);
         assert_eq!(again.trajectory.len(), fresh.trajectory.len());
@@ -161,7 +161,7 @@ fn t_update_below_the_prediction_step_solves_more_often_and_flies() {
                 t_update,
                 record_every: usize::MAX,
             };
-            let result = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+            let result = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
             assert!(
                 result.verdict.passed(),
                 "T_update {t_update}: {:?}",

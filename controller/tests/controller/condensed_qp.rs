@@ -36,7 +36,7 @@ fn states(mpc: &mut dyn Controller, scenario: &DoubleLaneChange) -> Vec<(State, 
         t_update: 0.1,
         record_every: 100,
     };
-    let run = run_closed_loop(&plant, mpc, scenario, opts);
+    let run = run_closed_loop(plant, mpc, scenario, opts);
     run.trajectory
         .iter()
         .map(|p| (p.state, p.control))

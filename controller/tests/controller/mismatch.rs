@@ -45,7 +45,7 @@ fn perturbed(
     let scenario = DoubleLaneChange::new(l, u0);
     let mut controller = prepared.build(&config, &scenario, &Params::hmmwv());
     run_closed_loop_perturbed(
-        &plant(),
+        plant(),
         controller.as_mut(),
         &scenario,
         opts(),
@@ -84,7 +84,7 @@ fn the_nominal_mismatch_is_the_plain_closed_loop_bit_for_bit() {
         for (l, u0) in [(30.0, 20.0), (22.0, 27.0)] {
             let scenario = DoubleLaneChange::new(l, u0);
             let mut c = prepared.build(&config, &scenario, &Params::hmmwv());
-            let plain = run_closed_loop(&plant(), c.as_mut(), &scenario, opts());
+            let plain = run_closed_loop(plant(), c.as_mut(), &scenario, opts());
             let nominal = perturbed(prepared, l, u0, &PlantMismatch::nominal(), 99);
             assert_eq!(plain.verdict, nominal.verdict);
             assert_eq!(plain.trajectory, nominal.trajectory, "{l} m, {u0} m/s");
@@ -164,7 +164,7 @@ fn a_cg_shift_off_the_wheelbase_is_refused() {
     let scenario = DoubleLaneChange::new(30.0, 20.0);
     let mut c = Prepared::LocalLinear.build(&config, &scenario, &Params::hmmwv());
     let err = run_closed_loop_perturbed(
-        &plant(),
+        plant(),
         c.as_mut(),
         &scenario,
         opts(),
@@ -178,7 +178,7 @@ fn a_cg_shift_off_the_wheelbase_is_refused() {
     short.vehicle.lb = 0.8;
     let short_plant = Vehicle::new(short, TireKind::Ntf);
     let err = run_closed_loop_perturbed(
-        &short_plant,
+        short_plant,
         c.as_mut(),
         &scenario,
         opts(),

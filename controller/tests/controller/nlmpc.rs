@@ -381,7 +381,7 @@ fn run(prepared: &Prepared, l: f64, u0: f64) -> ClosedLoopResult {
         t_update: config.ocp.t_update,
         record_every: 1,
     };
-    run_closed_loop(&vehicle(), controller.as_mut(), &scenario, opts)
+    run_closed_loop(vehicle(), controller.as_mut(), &scenario, opts)
 }
 
 /// NL-MPC passes an easy, a middle and the hardest corner of the paper grid (which LHS-MPC

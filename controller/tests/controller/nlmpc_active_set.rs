@@ -35,7 +35,7 @@ fn run(config: &MpcConfig, scenario: &DoubleLaneChange) -> (ClosedLoopResult, No
         t_update: config.ocp.t_update,
         record_every: 1,
     };
-    let r = run_closed_loop(&vehicle(), &mut mpc, scenario, opts);
+    let r = run_closed_loop(vehicle(), &mut mpc, scenario, opts);
     (r, mpc)
 }
 

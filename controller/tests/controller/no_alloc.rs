@@ -35,7 +35,7 @@ fn closed_loop_states(
         t_update: 0.1,
         record_every: 100,
     };
-    let run = run_closed_loop(&plant, mpc, scenario, opts);
+    let run = run_closed_loop(plant, mpc, scenario, opts);
     run.trajectory
         .iter()
         .map(|p| (p.t, p.state, p.control))

@@ -236,7 +236,7 @@ fn every_closed_loop_solve_reports_its_schedule_and_a_fixed_model_none() {
     for name in ["lhs-sched", "lhs-sched-max"] {
         let f: Formulation = name.parse().unwrap();
         let mut c = f.prepare().unwrap().build(&config, &scenario, &params);
-        let run = run_closed_loop(&plant, c.as_mut(), &scenario, opts);
+        let run = run_closed_loop(plant, c.as_mut(), &scenario, opts);
         assert!(run.verdict.passed(), "{name}: {:?}", run.verdict);
         let points: Vec<_> = run.solves.iter().map(|s| s.schedule.unwrap()).collect();
         // At T_update 0.1 s the law of its own is in force (family 70-80 %).
@@ -259,6 +259,6 @@ fn every_closed_loop_solve_reports_its_schedule_and_a_fixed_model_none() {
     }
     let f: Formulation = "lhs-cr70".parse().unwrap();
     let mut c = f.prepare().unwrap().build(&config, &scenario, &params);
-    let run = run_closed_loop(&plant, c.as_mut(), &scenario, opts);
+    let run = run_closed_loop(plant, c.as_mut(), &scenario, opts);
     assert!(run.solves.iter().all(|s| s.schedule.is_none()));
 }

@@ -58,7 +58,7 @@ fn the_fallback_keeps_the_lane_from_every_moment_of_real_maneuvers() {
             t_update: config.ocp.t_update,
             record_every: 1,
         };
-        let run = run_closed_loop(&vehicle, controller.as_mut(), &scenario, opts);
+        let run = run_closed_loop(vehicle, controller.as_mut(), &scenario, opts);
         for p in run.trajectory.iter().step_by(100) {
             tried += 1;
             let xi = p.state;

@@ -31,7 +31,7 @@ fn harness(method: &str, l: f64, u0: f64) -> ClosedLoopResult {
         record_every: 1,
     };
     run_closed_loop(
-        &Vehicle::new(params, TireKind::Ntf),
+        Vehicle::new(params, TireKind::Ntf),
         controller.as_mut(),
         &scenario,
         opts,

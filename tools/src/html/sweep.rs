@@ -66,10 +66,11 @@ pub fn sweep_report(
 /// Success per formulation and T_update, ours beside the paper's.
 fn summary_table(page: &mut Page, summary: &[SummaryEntry]) {
     page.heading(2, "Success rate");
+    let roll = summary.iter().any(|e| e.wheel_lifts.is_some());
     let rows: Vec<Vec<String>> = summary
         .iter()
         .map(|e| {
-            vec![
+            let mut row = vec![
                 e.label.clone(),
                 format!("{:.2}", e.t_update),
                 format!("{:.1}%", e.success_rate),
@@ -78,20 +79,30 @@ fn summary_table(page: &mut Page, summary: &[SummaryEntry]) {
                     .map_or("-".to_string(), |p| format!("{p:.0}%")),
                 format!("{:.3}", e.solve_median_ms),
                 format!("{:.3}", e.solve_max_ms),
-            ]
+            ];
+            if roll {
+                row.push(e.wheel_lifts.map_or("-".into(), |n| n.to_string()));
+                row.push(e.ltr_max.map_or("-".into(), |x| format!("{x:.3}")));
+            }
+            row
         })
         .collect();
+    let mut header = vec![
+        "method",
+        "T_update [s]",
+        "success",
+        "passed",
+        "paper",
+        "solve median [ms]",
+        "solve max [ms]",
+    ];
+    if roll {
+        header.extend(["wheel lifts", "largest |LTR|"]);
+    }
     page.table(
-        "Success over the grid (the paper's figure: Table III grid at T_update 0.1 s)",
-        &[
-            "method",
-            "T_update [s]",
-            "success",
-            "passed",
-            "paper",
-            "solve median [ms]",
-            "solve max [ms]",
-        ],
+        "Success over the grid (the paper's figure: Table III grid at T_update 0.1 s; on the \
+         roll plant, the runs that failed on wheel lift and the largest load transfer ratio)",
+        &header,
         &rows,
     );
 }

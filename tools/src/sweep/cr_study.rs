@@ -140,6 +140,8 @@ mod tests {
             paper_success_rate: None,
             solve_median_ms: 1.0,
             solve_max_ms: 2.0,
+            wheel_lifts: None,
+            ltr_max: None,
         }
     }
 

@@ -36,7 +36,9 @@ use kmpc_controller::methods::Prepared;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
 use kmpc_vehicle::params::Params;
-use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind};
+use kmpc_vehicle::roll::RollVehicle;
+use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, ScenarioConfig};
+use kmpc_vehicle::stepper::PlantModel;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::Vehicle;
 use std::path::PathBuf;
@@ -56,6 +58,15 @@ pub struct SweepArgs {
     /// Comma-separated execution horizons T_update [s] (whole multiples of the prediction step).
     #[arg(long, value_delimiter = ',', default_value = "0.1")]
     pub t_update: Vec<f64>,
+    /// The plant the runs fly: `planar` (the paper's 3-DOF vehicle) or `roll` (left/right wheel
+    /// loads, roll states and the wheel-lift rule; the `[roll]` section of the parameters: the
+    /// built-in set's is the nominal Chrono-calibrated body, `shared/vehicle/params/
+    /// hmmwv-roll-worst.toml` the worst case; docs/rollover.md).
+    #[arg(long, value_enum, default_value = "planar")]
+    pub plant: PlantArg,
+    /// On `--plant roll`: a run fails on wheel lift when an axle's |LTR| reaches this, in (0, 1].
+    #[arg(long, default_value_t = 1.0, value_name = "LTR")]
+    pub wheel_lift_ltr: f64,
     /// Scenario grid: `paper` (Table III) or `frontier`.
     #[arg(long, value_enum, default_value = "paper")]
     pub grid: GridArg,
@@ -140,6 +151,49 @@ impl From<GridArg> for GridKind {
     }
 }
 
+/// The plant, as a command-line value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantArg {
+    /// The paper's 3-DOF single-track vehicle.
+    Planar,
+    /// The rollover-aware plant: per-wheel loads, roll, wheel lift (issue #21).
+    Roll,
+}
+
+impl PlantArg {
+    /// `planar` or `roll`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantArg::Planar => "planar",
+            PlantArg::Roll => "roll",
+        }
+    }
+}
+
+/// The plant `--plant` names, on `params` (`roll` needs their `[roll]` section).
+pub fn plant_model(plant: PlantArg, params: &Params) -> Result<PlantModel> {
+    let planar = Vehicle::new(*params, TireKind::Ntf);
+    Ok(match (plant, params.roll) {
+        (PlantArg::Planar, _) => PlantModel::Planar(planar),
+        (PlantArg::Roll, Some(roll)) => PlantModel::Roll(RollVehicle::new(planar, roll)),
+        (PlantArg::Roll, None) => bail!(
+            "--plant roll: the vehicle parameters have no [roll] section (the built-in set and \
+             shared/vehicle/params/hmmwv-roll-worst.toml have one; docs/rollover.md)"
+        ),
+    })
+}
+
+/// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked.
+pub fn scenario_config(wheel_lift_ltr: f64) -> Result<ScenarioConfig> {
+    if !(wheel_lift_ltr > 0.0 && wheel_lift_ltr <= 1.0) {
+        bail!("--wheel-lift-ltr {wheel_lift_ltr}: must be in (0, 1] (1: a wheel carries nothing)");
+    }
+    Ok(ScenarioConfig {
+        wheel_lift_ltr,
+        ..ScenarioConfig::default()
+    })
+}
+
 /// Parses `NLxNU`.
 pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
     let parse = |s: &str| s.trim().parse::<usize>().ok().filter(|&n| n >= 1);
@@ -181,7 +235,9 @@ struct Sweep<'a> {
     args: &'a SweepArgs,
     prepared: Vec<Prepared>,
     configs: Vec<MpcConfig>,
-    plant: Vehicle,
+    plant: PlantModel,
+    /// The scenario geometry and criteria (the wheel-lift threshold).
+    scenario: ScenarioConfig,
     /// The plant draws of every scenario point.
     draws: Vec<Vec<PlantMismatch>>,
 }
@@ -215,7 +271,8 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
-        plant: Vehicle::new(params, TireKind::Ntf),
+        plant: plant_model(args.plant, &params)?,
+        scenario: scenario_config(args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
     let jobs = job_list(&sweep, &layout.budgets, &layout.points);
@@ -326,6 +383,11 @@ fn settings_of(
         design,
         draws,
         seed: args.seed,
+        plant: match (args.plant, &params.roll) {
+            (PlantArg::Roll, Some(roll)) => format!("roll ({})", roll.transfer_name()),
+            (plant, _) => plant.name().to_string(),
+        },
+        wheel_lift_ltr: args.wheel_lift_ltr,
         config_digest: format!(
             "{:016x}",
             fnv1a(format!("{config:?}|{params:?}").as_bytes())
@@ -465,8 +527,8 @@ impl Sweep<'_> {
     /// sees the same noise.
     fn run_one(&self, job: &Job) -> RunRow {
         let config = &self.configs[job.config];
-        let scenario = DoubleLaneChange::new(job.l_obs1, job.u0);
-        let params = &self.plant.params;
+        let scenario = DoubleLaneChange::with_config(job.l_obs1, job.u0, self.scenario);
+        let params = &self.plant.vehicle().params;
         let mut controller = self.prepared[job.method].build(config, &scenario, params);
         let opts = ClosedLoopOptions {
             plant_dt: DEFAULT_PLANT_DT,
@@ -481,7 +543,7 @@ impl Sweep<'_> {
         let noise_seed =
             perturb::point_seed(perturb::point_seed(self.args.seed, job.point), job.draw);
         let result = run_closed_loop_perturbed(
-            &self.plant,
+            self.plant,
             controller.as_mut(),
             &scenario,
             opts,
@@ -516,6 +578,9 @@ impl Sweep<'_> {
             failed_solves: solves.iter().filter(|s| !s.status.has_plan()).count(),
             deadline_misses: result.deadline_misses(),
             schedule: schedule_stats(&schedule),
+            roll: result
+                .roll_peaks
+                .map(|p| [p.ltr[0], p.ltr[1], p.phi].map(|x| round_to(x, 4))),
         }
     }
 }

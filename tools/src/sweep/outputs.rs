@@ -38,6 +38,10 @@ pub struct Layout {
     pub draws: usize,
     /// How the draws cover the ranges.
     pub design: Design,
+    /// The plant: `planar`, `roll (dynamic)` or `roll (quasi-static)`.
+    pub plant: String,
+    /// The wheel-lift threshold |LTR| on the roll plant.
+    pub wheel_lift_ltr: f64,
 }
 
 impl Layout {
@@ -72,6 +76,8 @@ impl Layout {
             perturb: s.perturb.clone(),
             draws: s.draws,
             design: s.design,
+            plant: s.plant.clone(),
+            wheel_lift_ltr: s.wheel_lift_ltr,
         })
     }
 
@@ -106,8 +112,16 @@ impl Layout {
                 ranges.join(", "),
             )
         };
+        let plant = if self.plant == "planar" {
+            String::new()
+        } else {
+            format!(
+                " on the {} plant (wheel lift at |LTR| {})",
+                self.plant, self.wheel_lift_ltr
+            )
+        };
         format!(
-            "{} over the {:?} grid at {} ({} points), T_update {:?} s{budgets}{perturb}",
+            "{} over the {:?} grid at {} ({} points){plant}, T_update {:?} s{budgets}{perturb}",
             labels.join(", "),
             self.grid,
             self.resolution,

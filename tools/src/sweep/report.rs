@@ -58,6 +58,12 @@ pub struct SummaryEntry {
     pub solve_median_ms: f64,
     /// Worst solve time [ms].
     pub solve_max_ms: f64,
+    /// On the roll plant: runs that failed on wheel lift; absent on the planar plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_lifts: Option<usize>,
+    /// On the roll plant: the largest |LTR| of any axle in any run [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ltr_max: Option<f64>,
 }
 
 /// One line of the solve-time table (a row of `solve-times.csv`).
@@ -132,6 +138,15 @@ pub fn summarise(
                 },
                 solve_median_ms: quantile(&times, 0.5) * 1e3,
                 solve_max_ms: times.iter().copied().fold(0.0, f64::max) * 1e3,
+                wheel_lifts: sel.iter().any(|r| r.roll.is_some()).then(|| {
+                    sel.iter()
+                        .filter(|r| r.outcome.failure == "wheel-lift")
+                        .count()
+                }),
+                ltr_max: sel
+                    .iter()
+                    .filter_map(|r| r.roll.map(|p| p[0].max(p[1])))
+                    .reduce(f64::max),
             });
         }
     }
@@ -217,6 +232,12 @@ pub fn print_summary(summary: &[SummaryEntry], table: &[SolveTimeRow], grid: Gri
             "  {:<20} T_update {:.2} s: {:>5.1}% ({}/{}) | {:>4}   solve median {:.3} ms, max {:.3} ms",
             e.label, e.t_update, e.success_rate, e.passes, e.runs, paper, e.solve_median_ms, e.solve_max_ms
         );
+        if let (Some(lifts), Some(ltr)) = (e.wheel_lifts, e.ltr_max) {
+            println!(
+                "  {:<20} wheel lifts {lifts}/{}, largest |LTR| {ltr:.3}",
+                "", e.runs
+            );
+        }
     }
     println!("solve times per trajectory (Table IV style; ours in ms, the paper's in brackets):");
     for r in table {

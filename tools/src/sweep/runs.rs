@@ -91,6 +91,9 @@ pub struct RunRow {
     /// The scheduled KMPC's largest scheduling |alpha_f| [rad], mean and largest CR [%]; `None`
     /// for the other formulations.
     pub schedule: Option<[f64; 3]>,
+    /// On the roll plant (`--plant roll`): the largest |LTR| of the front and the rear axle and
+    /// the largest |roll angle| [rad] of the run; `None` on the planar plant.
+    pub roll: Option<[f64; 3]>,
 }
 
 /// The columns before the knobs.
@@ -108,7 +111,7 @@ const LEADING: [&str; 9] = [
 
 /// The columns after the knobs. The `solve_*_ms` and `solve_times_us` columns are wall-clock
 /// measurements ([`TIMING_COLUMNS`]).
-const TRAILING: [&str; 20] = [
+const TRAILING: [&str; 23] = [
     "pass",
     "failure",
     "failure_detail",
@@ -127,6 +130,9 @@ const TRAILING: [&str; 20] = [
     "sched_alpha_f_max",
     "sched_cr_mean",
     "sched_cr_max",
+    "ltr_front_max",
+    "ltr_rear_max",
+    "roll_max",
     "solve_times_us",
     "end",
 ];
@@ -162,6 +168,7 @@ impl RunRow {
         let total: f64 = t.iter().sum();
         let ms = |s: f64| format!("{:.4}", s * 1e3);
         let sched = |i: usize, digits: usize| opt(self.schedule.map(|s| s[i]), digits);
+        let roll = |i: usize| opt(self.roll.map(|s| s[i]), 4);
         let mut r = vec![
             self.run.to_string(),
             self.method.name().to_string(),
@@ -193,6 +200,9 @@ impl RunRow {
             sched(0, 4),
             sched(1, 2),
             sched(2, 2),
+            roll(0),
+            roll(1),
+            roll(2),
             t.iter()
                 .map(|s| format!("{:.1}", s * 1e6))
                 .collect::<Vec<_>>()
@@ -248,6 +258,14 @@ impl RunRow {
             (Some(a), Some(b), Some(c)) => Some([a, b, c]),
             _ => None,
         };
+        let roll = match (
+            opt("ltr_front_max")?,
+            opt("ltr_rear_max")?,
+            opt("roll_max")?,
+        ) {
+            (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+            _ => None,
+        };
         let solve_times = field("solve_times_us")
             .split_whitespace()
             .map(|s| s.parse::<f64>().map(|us| us * 1e-6))
@@ -281,6 +299,7 @@ impl RunRow {
             failed_solves: whole("failed_solves")?,
             deadline_misses: whole("deadline_misses")?,
             schedule,
+            roll,
         })
     }
 }
@@ -446,6 +465,8 @@ pub(crate) fn sample_row(run: usize, mu: f64, passed: bool) -> RunRow {
         failed_solves: 0,
         deadline_misses: 1,
         schedule: None,
+        // A failed sample row flew the roll plant (both forms of the columns are read back).
+        roll: (!passed).then_some([0.8123, 1.0, 0.0612]),
     }
 }
 

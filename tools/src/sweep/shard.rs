@@ -80,10 +80,25 @@ pub struct SweepSettings {
     pub draws: usize,
     /// `--seed`.
     pub seed: u64,
+    /// `--plant`: `planar`, or `roll (dynamic)` / `roll (quasi-static)` by the parameters'
+    /// transfer model (`planar` in a file written before it existed).
+    #[serde(default = "planar_plant")]
+    pub plant: String,
+    /// `--wheel-lift-ltr` (1 in a file written before it existed).
+    #[serde(default = "full_lift")]
+    pub wheel_lift_ltr: f64,
     /// A digest of the controller configuration and the vehicle parameters in use.
     pub config_digest: String,
     /// Runs in the whole sweep.
     pub runs: usize,
+}
+
+fn planar_plant() -> String {
+    "planar".to_string()
+}
+
+fn full_lift() -> f64 {
+    1.0
 }
 
 impl SweepSettings {
@@ -298,6 +313,8 @@ mod tests {
             design: Design::LatinHypercube,
             draws: 2,
             seed: 7,
+            plant: "planar".into(),
+            wheel_lift_ltr: 1.0,
             config_digest: "x".into(),
             runs: 8,
         };

@@ -12,6 +12,7 @@ mod installed;
 mod list_options;
 mod lockstep_golden;
 mod report_html;
+mod roll_cli;
 mod run_cli;
 mod simulate_cli;
 mod slurm;

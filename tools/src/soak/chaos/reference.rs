@@ -39,7 +39,7 @@ pub fn reference_passes(
         .map(|&(l, u0)| {
             let scenario = DoubleLaneChange::with_config(l, u0, pair.scenario_config());
             let mut controller = prepared.build(config, &scenario, &params);
-            let run = run_closed_loop(&plant, controller.as_mut(), &scenario, opts);
+            let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
             ([l, u0], run.verdict.passed())
         })
         .collect())
