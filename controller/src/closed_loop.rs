@@ -7,8 +7,9 @@
 use crate::mpc::{Controller, SolveReport, SolveStatus};
 use kmpc_vehicle::mismatch::PlantMismatch;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::{PlantModel, RollPeaks, RollReading};
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
-use kmpc_vehicle::stepper::{ManeuverStepper, PlantModel, RollPeaks, RollReading};
+use kmpc_vehicle::stepper::ManeuverStepper;
 use kmpc_vehicle::vehicle::{Control, State};
 use std::time::Duration;
 

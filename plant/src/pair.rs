@@ -43,6 +43,7 @@ use kmpc_link::ring::Producer;
 use kmpc_link::rt::{self, termination_requested, LockstepClock, MonotonicClock};
 use kmpc_link::sample::{PlanSample, StateSample};
 use kmpc_link::sample_check::{Origin, PlanSampleCheck};
+use kmpc_vehicle::plant::RollReading;
 use kmpc_vehicle::scenario::Verdict;
 use kmpc_vehicle::vehicle::{NU, NX};
 use std::time::Duration;
@@ -82,6 +83,8 @@ pub struct TrajectoryRow {
     pub control: [f64; NU],
     /// Watchdog mode at `t` ([`Mode::code`]: 0 normal, 1 stale plan, 2 fallback).
     pub watchdog: u8,
+    /// On the roll plant: roll angle, rate and load transfer ratios at `t`.
+    pub roll: Option<RollReading>,
 }
 
 /// One plan the plant received (defined with the other records the pair streams).
@@ -424,6 +427,7 @@ impl PlantLoop {
             state: std::array::from_fn(|i| xi[i]),
             control: [u[0], u[1]],
             watchdog: mode.code(),
+            roll: self.maneuver.roll_reading(),
         });
     }
 

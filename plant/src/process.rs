@@ -18,23 +18,29 @@ use kmpc_link::ring::{ring_slots, Producer};
 use kmpc_link::rt::{monotonic_ns, RtStatus};
 use kmpc_link::run_dir::RunDir;
 use kmpc_link::sample_check::ValidationReport;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::Vehicle;
 use std::fs::File;
 
 /// Header of `trajectory.csv`.
 /// (`watchdog`: 0 normal, 1 following the rest of the last plan, 2 fallback law).
 pub const TRAJECTORY_HEADER: &str = "t,x,y,r,V,psi,U,a_x,delta_f,watchdog";
 
+/// Header of `trajectory.csv` on the roll plant: [`TRAJECTORY_HEADER`], then the roll angle
+/// [rad], rate [rad/s] and the front and rear load transfer ratios.
+pub const ROLL_TRAJECTORY_HEADER: &str =
+    "t,x,y,r,V,psi,U,a_x,delta_f,watchdog,phi,p,ltr_front,ltr_rear";
+
 /// One trajectory row; `{}` prints the shortest text that parses back to the same f64, so the
-/// CSV is exact.
+/// CSV is exact. A roll-plant row has the roll columns.
 fn write_row(w: &mut csv::Writer<File>, r: &TrajectoryRow) -> csv::Result<()> {
     let values = std::iter::once(r.t).chain(r.state).chain(r.control);
+    let roll = r.roll.map(|g| [g.phi, g.p, g.ltr[0], g.ltr[1]]);
     w.write_record(
         values
             .map(|v| v.to_string())
-            .chain([r.watchdog.to_string()]),
+            .chain([r.watchdog.to_string()])
+            .chain(roll.into_iter().flatten().map(|v| v.to_string())),
     )
 }
 
@@ -77,17 +83,26 @@ pub fn run(args: &PlantArgs) -> Result<PlantReport, ProcessError> {
     let scenarios = scenarios(args, &shell.pair)?;
     let scenario = scenarios[0];
     let params = shell.pair.params()?;
+    let plant_model = shell
+        .pair
+        .plant
+        .model(&params)
+        .map_err(ProcessError::Invalid)?;
     let dir = shell.start()?;
 
     let mut sequence = ManeuverSequence {
         scenarios,
-        vehicle: Vehicle::new(params, TireKind::Ntf),
+        plant: plant_model,
         plant_dt: args.plant_dt,
         t_update,
         until_ns: None,
     };
     // The writers start before the loop thread turns SCHED_FIFO, so they stay below it.
-    let (files, (rows_tx, events_tx, mut results_tx, records)) = PlantFiles::open(&dir)?;
+    let header = match shell.pair.plant {
+        PlantKind::Planar => TRAJECTORY_HEADER,
+        PlantKind::Roll => ROLL_TRAJECTORY_HEADER,
+    };
+    let (files, (rows_tx, events_tx, mut results_tx, records)) = PlantFiles::open(&dir, header)?;
     let pair = &shell.pair;
     let (wake, timeout) = (pair.wake, pair.peer_timeout());
     let endpoint =
@@ -192,13 +207,13 @@ type PlantProducers = (
 );
 
 impl PlantFiles {
-    /// Creates `trajectory.csv`, `plant-plans.csv`, `maneuvers.csv`, `plant-rejections.csv`
+    /// Creates `trajectory.csv` (with `header`), `plant-plans.csv`, `maneuvers.csv`, `plant-rejections.csv`
     /// and `plant-watchdog.csv` with their writers.
-    fn open(dir: &RunDir) -> Result<(Self, PlantProducers), ProcessError> {
+    fn open(dir: &RunDir, header: &str) -> Result<(Self, PlantProducers), ProcessError> {
         let (rows_tx, rows) = RecordStream::spawn_with::<{ ring_slots(8192) }>(
             dir,
             "trajectory.csv",
-            TRAJECTORY_HEADER,
+            header,
             Flush::AtEnd,
             write_row,
         )?;

@@ -5,8 +5,8 @@
 use crate::maneuver::Maneuver;
 use crate::pair::{PlantEnd, PlantLoop, PlantLoopError};
 use kmpc_link::ring::Producer;
+use kmpc_vehicle::plant::PlantModel;
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
-use kmpc_vehicle::vehicle::Vehicle;
 
 /// The result of one maneuver of a sequence.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -64,8 +64,8 @@ pub struct SequenceEnd {
 pub struct ManeuverSequence {
     /// The scenarios, in order (at least one).
     pub scenarios: Vec<DoubleLaneChange>,
-    /// The plant vehicle.
-    pub vehicle: Vehicle,
+    /// The plant (planar or roll) with its vehicle.
+    pub plant: PlantModel,
     /// Plant integration step [s].
     pub plant_dt: f64,
     /// Control period T_update [s].
@@ -83,7 +83,7 @@ impl ManeuverSequence {
 
     fn maneuver(&self, index: u64) -> Maneuver {
         let scenario = &self.scenarios[index as usize % self.scenarios.len()];
-        Maneuver::new(self.vehicle, scenario, self.plant_dt, self.t_update)
+        Maneuver::new(self.plant, scenario, self.plant_dt, self.t_update)
     }
 
     /// Flies the sequence on `plant` (built with [`ManeuverSequence::first`]), pushing each

@@ -6,6 +6,7 @@
 
 use crate::ipc::Wake;
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -38,6 +39,13 @@ pub struct PairConfig {
     /// publisher each, as the product runs.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub admit_injector: bool,
+    /// The plant the plant process flies: `planar` (the default, also when absent) or `roll`
+    /// (the parameters' `[roll]` section; docs/rollover.md).
+    #[serde(default, skip_serializing_if = "PlantKind::is_planar")]
+    pub plant: PlantKind,
+    /// On the roll plant, the wheel-lift threshold |LTR| in (0, 1] (1 when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_lift_ltr: Option<f64>,
 }
 
 /// The pair values a process was given on its command line, each optional (with the `cli`
@@ -68,6 +76,12 @@ pub struct PairValues {
     /// How long to wait for the peer at start-up and for each answer [s] (default 10).
     #[cfg_attr(feature = "cli", arg(long))]
     pub peer_timeout: Option<f64>,
+    /// The plant: `planar` (default) or `roll` (per-wheel loads, roll, wheel lift).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub plant: Option<PlantKind>,
+    /// On the roll plant, the wheel-lift threshold |LTR| in (0, 1] (default 1).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "LTR"))]
+    pub wheel_lift_ltr: Option<f64>,
 }
 
 /// A pair configuration that cannot be used.
@@ -160,6 +174,8 @@ impl PairConfig {
                 params: given.params.clone(),
                 peer_timeout: given.peer_timeout.unwrap_or(10.0),
                 admit_injector: false,
+                plant: given.plant.unwrap_or_default(),
+                wheel_lift_ltr: given.wheel_lift_ltr,
             },
         };
         config.validate()?;
@@ -205,6 +221,17 @@ impl PairConfig {
         if let Some(v) = given.peer_timeout.filter(|v| *v != self.peer_timeout) {
             return conflict("peer_timeout", self.peer_timeout.to_string(), v.to_string());
         }
+        if let Some(v) = given.plant.filter(|v| *v != self.plant) {
+            return conflict("plant", self.plant.to_string(), v.to_string());
+        }
+        if given.wheel_lift_ltr.is_some() && given.wheel_lift_ltr != self.wheel_lift_ltr {
+            let show = |t: Option<f64>| t.map_or("none".to_string(), |t| t.to_string());
+            return conflict(
+                "wheel_lift_ltr",
+                show(self.wheel_lift_ltr),
+                show(given.wheel_lift_ltr),
+            );
+        }
         Ok(())
     }
 
@@ -248,6 +275,9 @@ impl PairConfig {
         if let Some(t) = self.time_limit.filter(|t| !positive(*t)) {
             return bad("time-limit", t.to_string(), "must be positive");
         }
+        if let Some(l) = self.wheel_lift_ltr.filter(|l| !(*l > 0.0 && *l <= 1.0)) {
+            return bad("wheel-lift-ltr", l.to_string(), "must be in (0, 1]");
+        }
         if !positive(self.peer_timeout) {
             return bad(
                 "peer-timeout",
@@ -273,11 +303,14 @@ impl PairConfig {
         Ok(DoubleLaneChange::with_config(l, u0, self.scenario_config()))
     }
 
-    /// The scenario geometry and time limit.
+    /// The scenario geometry, time limit and wheel-lift threshold.
     pub fn scenario_config(&self) -> ScenarioConfig {
         let mut config = ScenarioConfig::default();
         if let Some(t) = self.time_limit {
             config.time_limit = t;
+        }
+        if let Some(l) = self.wheel_lift_ltr {
+            config.wheel_lift_ltr = l;
         }
         config
     }
@@ -310,6 +343,8 @@ mod tests {
             params: None,
             peer_timeout: 10.0,
             admit_injector: false,
+            plant: PlantKind::Planar,
+            wheel_lift_ltr: None,
         }
     }
 

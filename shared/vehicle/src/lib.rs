@@ -14,6 +14,7 @@ pub mod integrate;
 pub mod mismatch;
 pub mod params;
 pub mod plan;
+pub mod plant;
 pub mod roll;
 pub mod scenario;
 pub mod stepper;

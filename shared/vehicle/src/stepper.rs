@@ -22,80 +22,10 @@
 use crate::integrate::{rk4_step, rk4_step_generic};
 use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
+use crate::plant::{PlantModel, RollPeaks, RollReading};
 use crate::roll::{planar_part, with_roll, RollState, RollVehicle, P, PHI};
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
-
-/// The vehicle a maneuver is flown on: the 3-DOF plant of the paper, or the rollover-aware plant
-/// with per-wheel loads (issue #21, [`crate::roll`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum PlantModel {
-    /// The 3-DOF single-track vehicle, eqs. (3)-(8).
-    Planar(Vehicle),
-    /// The 3-DOF vehicle with left/right loads per axle (and roll states for the dynamic model).
-    Roll(RollVehicle),
-}
-
-impl PlantModel {
-    /// The planar vehicle (parameters, tire model) of either plant.
-    pub fn vehicle(&self) -> &Vehicle {
-        match self {
-            PlantModel::Planar(v) => v,
-            PlantModel::Roll(r) => &r.planar,
-        }
-    }
-
-    /// `planar` or `roll`, as on the command line.
-    pub fn name(&self) -> &'static str {
-        match self {
-            PlantModel::Planar(_) => "planar",
-            PlantModel::Roll(_) => "roll",
-        }
-    }
-}
-
-impl From<Vehicle> for PlantModel {
-    fn from(v: Vehicle) -> Self {
-        PlantModel::Planar(v)
-    }
-}
-
-impl From<&Vehicle> for PlantModel {
-    fn from(v: &Vehicle) -> Self {
-        PlantModel::Planar(*v)
-    }
-}
-
-/// The roll plant's reading at one plant step: roll angle, rate and the load transfer ratios.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RollReading {
-    /// Roll angle phi [rad] (positive: leaning right, out of a left turn; 0 for the quasi-static
-    /// model).
-    pub phi: f64,
-    /// Roll rate p [rad/s].
-    pub p: f64,
-    /// Load transfer ratios `[front, rear]`, (Fz_R - Fz_L) / (Fz_R + Fz_L) [-].
-    pub ltr: [f64; 2],
-}
-
-/// The largest magnitudes a roll-plant maneuver reached, over every checked step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RollPeaks {
-    /// Largest |LTR| of the front and the rear axle [-].
-    pub ltr: [f64; 2],
-    /// Largest |phi| [rad].
-    pub phi: f64,
-}
-
-impl RollPeaks {
-    /// Takes `reading` into the peaks.
-    fn take(&mut self, reading: &RollReading) {
-        for (peak, ltr) in self.ltr.iter_mut().zip(reading.ltr) {
-            *peak = peak.max(ltr.abs());
-        }
-        self.phi = self.phi.max(reading.phi.abs());
-    }
-}
 
 /// When new plans are due: every `period` plant steps from step 0.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

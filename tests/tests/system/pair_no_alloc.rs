@@ -23,9 +23,9 @@ use kmpc_plant::sequence::ManeuverSequence;
 use kmpc_plant::watchdog::WatchdogConfig;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::vehicle::{Control, State};
 use std::cell::Cell;
 use std::time::Duration;
 
@@ -119,12 +119,11 @@ fn fly_controller(
     )
 }
 
-/// The plant's side: the real `PlantLoop` flying `scenarios` back to back on `clock`; (loop
-/// allocations, publications, recorded rows, plant steps, maneuvers).
+/// The plant's side: the real `PlantLoop` flying `scenarios` back to back on `clock` with
+/// `plant`; (loop allocations, publications, recorded rows, plant steps, maneuvers).
 fn fly_plant(
     id: &str,
-    wake: Wake,
-    clock: Clock,
+    (wake, clock, plant): (Wake, Clock, PlantKind),
     scenarios: [DoubleLaneChange; 2],
     timeout: Duration,
 ) -> (u64, u64, u64, usize, u64) {
@@ -132,7 +131,7 @@ fn fly_plant(
     let t_update = MpcConfig::default().ocp.t_update;
     let sequence = ManeuverSequence {
         scenarios: scenarios.to_vec(),
-        vehicle: Vehicle::new(params, TireKind::Ntf),
+        plant: plant.model(&params).unwrap(),
         plant_dt: 1e-3,
         t_update,
         until_ns: None,
@@ -192,7 +191,7 @@ fn fly_plant(
 
 fn run_pair_in_threads(
     tag: &str,
-    clock: Clock,
+    (clock, plant): (Clock, PlantKind),
     scenarios: [DoubleLaneChange; 2],
     wake: Wake,
 ) -> Counts {
@@ -201,7 +200,7 @@ fn run_pair_in_threads(
     std::thread::scope(|s| {
         let id = run_id.as_str();
         let controller = s.spawn(move || fly_controller(id, wake, scenarios[0], timeout));
-        let plant = s.spawn(move || fly_plant(id, wake, clock, scenarios, timeout));
+        let plant = s.spawn(move || fly_plant(id, (wake, clock, plant), scenarios, timeout));
         let (plant_loop, plant_publishes, rows, plant_steps, plant_maneuvers) =
             plant.join().unwrap();
         let (controller_loop, solver, solves, controller_maneuvers) = controller.join().unwrap();
@@ -254,18 +253,19 @@ fn assert_allocation_free(name: &str, c: &Counts) {
     );
 }
 
+/// On the roll plant (issue #21): its loads, roll states and wheel-lift check allocate nothing.
 #[test]
 fn lockstep_loops_allocate_nothing_but_the_iceoryx2_loans() {
     let counts = run_pair_in_threads(
         "lockstep",
-        Clock::Lockstep,
+        (Clock::Lockstep, PlantKind::Roll),
         [
             DoubleLaneChange::new(30.0, 22.0),
             DoubleLaneChange::new(25.0, 28.0),
         ],
         Wake::Event,
     );
-    assert_allocation_free("lockstep, event wake-ups", &counts);
+    assert_allocation_free("lockstep on the roll plant, event wake-ups", &counts);
 }
 
 /// Two maneuvers of 1.5 s of wall clock each: each ends on the (shortened) time limit.
@@ -285,7 +285,7 @@ fn real_time_loops_allocate_nothing_but_the_iceoryx2_loans() {
     let _cores = kmpc_tests::cores_exclusive();
     let counts = run_pair_in_threads(
         "real-time",
-        Clock::RealTime,
+        (Clock::RealTime, PlantKind::Planar),
         real_time_maneuvers(),
         Wake::Poll,
     );
@@ -297,7 +297,7 @@ fn hybrid_wake_ups_allocate_nothing_but_the_iceoryx2_loans() {
     let _cores = kmpc_tests::cores_shared();
     let counts = run_pair_in_threads(
         "hybrid",
-        Clock::RealTime,
+        (Clock::RealTime, PlantKind::Planar),
         real_time_maneuvers(),
         Wake::Hybrid,
     );

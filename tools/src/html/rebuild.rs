@@ -94,7 +94,13 @@ fn rebuild_run(dir: &Path) -> Result<()> {
     let pair: PairConfig = read_toml(&dir.join(PAIR_CONFIG_FILE))?;
     let config: MpcConfig = read_toml(&dir.join("controller.toml"))?;
     let params = pair.params()?;
-    crate::run::write_run_report(dir, &report, pair.time_limit, &params, config.ocp.u_min)
+    crate::run::write_run_report(
+        dir,
+        &report,
+        pair.scenario_config(),
+        &params,
+        config.ocp.u_min,
+    )
 }
 
 /// The grid root `dir`: every point's page, then the grid's.

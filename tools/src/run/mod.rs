@@ -19,6 +19,7 @@ use kmpc_link::pair_config::{parse_scenario_point, PairConfig, PAIR_CONFIG_FILE}
 use kmpc_link::run_dir::RunDir;
 use kmpc_plant::pair::Clock;
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use launch::{PairExit, Programs};
 use report::{RunReport, RunSettings, RUN_REPORT_FILE};
@@ -118,6 +119,14 @@ pub struct PairOptions {
     /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// The plant: `planar` (the paper's 3-DOF vehicle) or `roll` (left/right wheel loads, roll
+    /// and the wheel-lift rule, from the parameters' `[roll]` section; docs/rollover.md). The
+    /// trajectory then has the roll angle, rate and both axles' LTR.
+    #[arg(long, default_value = "planar")]
+    pub plant: PlantKind,
+    /// On `--plant roll`: a run fails on wheel lift when an axle's |LTR| reaches this, in (0, 1].
+    #[arg(long, default_value_t = 1.0, value_name = "LTR")]
+    pub wheel_lift_ltr: f64,
     /// Test/diagnostic: add this delay [ms] to every `--inject-every`-th solve.
     #[arg(long, default_value_t = 0.0)]
     pub inject_delay_ms: f64,
@@ -211,6 +220,8 @@ pub(crate) fn pair_config(
             .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
         peer_timeout: 10.0,
         admit_injector: false,
+        plant: args.plant,
+        wheel_lift_ltr: (args.wheel_lift_ltr != 1.0).then_some(args.wheel_lift_ltr),
     }
 }
 
@@ -350,10 +361,11 @@ fn run_one(
         Some(path) => Params::load(path)?,
         None => Params::hmmwv(),
     };
+    let pair = pair_config(&args.pair, config, run_id, scenario);
     write_run_report(
         dir,
         &report,
-        args.pair.time_limit,
+        pair.scenario_config(),
         &params,
         config.ocp.u_min,
     )?;
@@ -361,12 +373,13 @@ fn run_one(
 }
 
 /// The plots of the run directory `dir` and its `report.html`, from its `report` (which must
-/// name the scenario), `trajectory.csv` and `.hgrm` files; the scenario's time limit, the
-/// vehicle `params` and the lowest speed `u_min` give the bounds.
+/// name the scenario), `trajectory.csv` and `.hgrm` files; the scenario's criteria (the pair's
+/// time limit and wheel-lift threshold), the vehicle `params` and the lowest speed `u_min` give
+/// the bounds.
 pub(crate) fn write_run_report(
     dir: &Path,
     report: &RunReport,
-    time_limit: Option<f64>,
+    scenario_config: ScenarioConfig,
     params: &Params,
     u_min: f64,
 ) -> Result<()> {
@@ -377,10 +390,6 @@ pub(crate) fn write_run_report(
             dir.join(RUN_REPORT_FILE).display()
         );
     };
-    let mut scenario_config = ScenarioConfig::default();
-    if let Some(t) = time_limit {
-        scenario_config.time_limit = t;
-    }
     let scenario = DoubleLaneChange::with_config(l, u0, scenario_config);
     let label = report
         .controller
@@ -395,6 +404,7 @@ pub(crate) fn write_run_report(
         u_min,
         psi_max: scenario.config.psi_max,
         lane_y: scenario.config.lane_y,
+        wheel_lift_ltr: scenario.config.wheel_lift_ltr,
     };
     let figures = plot_run(dir, &title, &scenario, &bounds)?;
     crate::html::run_report(dir, report, &figures)?;
@@ -426,7 +436,12 @@ fn plot_run(
     Ok(RunFigures {
         trajectory: Figure::new("The path through the gates", "trajectory.svg", trajectory),
         states: Figure::new(
-            "delta_f, a_x, U, psi and y against time, with their bounds",
+            if rows.first().is_some_and(|r| r.ltr_front.is_some()) {
+                "delta_f, a_x, U, psi, y, the roll angle and both axles' LTR against time, with \
+                 their bounds"
+            } else {
+                "delta_f, a_x, U, psi and y against time, with their bounds"
+            },
             "states.svg",
             states,
         ),

@@ -13,7 +13,8 @@ use plotters::prelude::*;
 use serde::Deserialize;
 use std::path::Path;
 
-/// One row of the plant's `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f,watchdog`).
+/// One row of the plant's `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f,watchdog`, on
+/// the roll plant also `phi,p,ltr_front,ltr_rear`).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryCsvRow {
@@ -39,6 +40,18 @@ pub struct TrajectoryCsvRow {
     pub delta_f: f64,
     /// Watchdog mode: 0 normal, 1 following the rest of the last plan, 2 fallback law.
     pub watchdog: u8,
+    /// Roll plant: roll angle [rad].
+    #[serde(default)]
+    pub phi: Option<f64>,
+    /// Roll plant: roll rate [rad/s].
+    #[serde(default)]
+    pub p: Option<f64>,
+    /// Roll plant: front axle load transfer ratio [-].
+    #[serde(default)]
+    pub ltr_front: Option<f64>,
+    /// Roll plant: rear axle load transfer ratio [-].
+    #[serde(default)]
+    pub ltr_rear: Option<f64>,
 }
 
 /// Reads `trajectory.csv` through [`TrajectoryCsvRow`]; an error names the file and the row, or
@@ -139,6 +152,8 @@ pub struct Bounds {
     pub psi_max: f64,
     /// Lane boundaries [m].
     pub lane_y: [f64; 2],
+    /// Wheel-lift threshold |LTR| (drawn on the roll plant's LTR panel).
+    pub wheel_lift_ltr: f64,
 }
 
 /// One panel of [`states_and_controls`]: a signal and its bounds against time.
@@ -148,8 +163,38 @@ struct Panel {
     bounds: Vec<Vec<(f64, f64)>>,
 }
 
-/// The five panels delta_f, a_x, U, psi and y against time, with their bounds.
+/// The five panels delta_f, a_x, U, psi and y against time, with their bounds; on the roll
+/// plant also the roll angle and both axles' LTR against the wheel-lift threshold.
 fn panels(rows: &[TrajectoryCsvRow], b: &Bounds) -> Vec<Panel> {
+    let curve = |f: &dyn Fn(&TrajectoryCsvRow) -> f64| rows.iter().map(|r| (r.t, f(r))).collect();
+    let constant = |v: f64| curve(&|_| v);
+    let mut panels = planar_panels(rows, b);
+    if rows.first().is_some_and(|r| r.ltr_front.is_some()) {
+        let value = |v: Option<f64>| v.unwrap_or(f64::NAN);
+        panels.push(Panel {
+            label: "roll phi [rad]",
+            signal: curve(&|r| value(r.phi)),
+            bounds: vec![],
+        });
+        for (label, pick) in [
+            (
+                "LTR front [-]",
+                (|r: &TrajectoryCsvRow| r.ltr_front) as fn(&_) -> _,
+            ),
+            ("LTR rear [-]", |r: &TrajectoryCsvRow| r.ltr_rear),
+        ] {
+            panels.push(Panel {
+                label,
+                signal: curve(&|r| value(pick(r))),
+                bounds: vec![constant(-b.wheel_lift_ltr), constant(b.wheel_lift_ltr)],
+            });
+        }
+    }
+    panels
+}
+
+/// The panels every plant has: delta_f, a_x, U, psi and y.
+fn planar_panels(rows: &[TrajectoryCsvRow], b: &Bounds) -> Vec<Panel> {
     let curve = |f: &dyn Fn(&TrajectoryCsvRow) -> f64| rows.iter().map(|r| (r.t, f(r))).collect();
     let constant = |v: f64| curve(&|_| v);
     let a = b.actuator;
@@ -349,6 +394,10 @@ mod tests {
             a_x: 0.0,
             delta_f: 0.0,
             watchdog,
+            phi: None,
+            p: None,
+            ltr_front: None,
+            ltr_rear: None,
         }
     }
 

@@ -36,11 +36,8 @@ use kmpc_controller::methods::Prepared;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
 use kmpc_vehicle::params::Params;
-use kmpc_vehicle::roll::RollVehicle;
+use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, ScenarioConfig};
-use kmpc_vehicle::stepper::PlantModel;
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::Vehicle;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -62,8 +59,8 @@ pub struct SweepArgs {
     /// loads, roll states and the wheel-lift rule; the `[roll]` section of the parameters: the
     /// built-in set's is the nominal Chrono-calibrated body, `shared/vehicle/params/
     /// hmmwv-roll-worst.toml` the worst case; docs/rollover.md).
-    #[arg(long, value_enum, default_value = "planar")]
-    pub plant: PlantArg,
+    #[arg(long, default_value = "planar")]
+    pub plant: PlantKind,
     /// On `--plant roll`: a run fails on wheel lift when an axle's |LTR| reaches this, in (0, 1].
     #[arg(long, default_value_t = 1.0, value_name = "LTR")]
     pub wheel_lift_ltr: f64,
@@ -149,38 +146,6 @@ impl From<GridArg> for GridKind {
             GridArg::Frontier => GridKind::Frontier,
         }
     }
-}
-
-/// The plant, as a command-line value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlantArg {
-    /// The paper's 3-DOF single-track vehicle.
-    Planar,
-    /// The rollover-aware plant: per-wheel loads, roll, wheel lift (issue #21).
-    Roll,
-}
-
-impl PlantArg {
-    /// `planar` or `roll`.
-    pub fn name(self) -> &'static str {
-        match self {
-            PlantArg::Planar => "planar",
-            PlantArg::Roll => "roll",
-        }
-    }
-}
-
-/// The plant `--plant` names, on `params` (`roll` needs their `[roll]` section).
-pub fn plant_model(plant: PlantArg, params: &Params) -> Result<PlantModel> {
-    let planar = Vehicle::new(*params, TireKind::Ntf);
-    Ok(match (plant, params.roll) {
-        (PlantArg::Planar, _) => PlantModel::Planar(planar),
-        (PlantArg::Roll, Some(roll)) => PlantModel::Roll(RollVehicle::new(planar, roll)),
-        (PlantArg::Roll, None) => bail!(
-            "--plant roll: the vehicle parameters have no [roll] section (the built-in set and \
-             shared/vehicle/params/hmmwv-roll-worst.toml have one; docs/rollover.md)"
-        ),
-    })
 }
 
 /// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked.
@@ -271,7 +236,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
-        plant: plant_model(args.plant, &params)?,
+        plant: args.plant.model(&params).map_err(|e| anyhow!(e))?,
         scenario: scenario_config(args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
@@ -384,7 +349,7 @@ fn settings_of(
         draws,
         seed: args.seed,
         plant: match (args.plant, &params.roll) {
-            (PlantArg::Roll, Some(roll)) => format!("roll ({})", roll.transfer_name()),
+            (PlantKind::Roll, Some(roll)) => format!("roll ({})", roll.transfer_name()),
             (plant, _) => plant.name().to_string(),
         },
         wheel_lift_ltr: args.wheel_lift_ltr,

@@ -6,19 +6,21 @@
 //! when the body leans to the right, the outside of a left turn, and the roll rate p).
 //! Per axle i (front, rear) with load Fz_i from the longitudinal transfer and the difference
 //! D_i = Fz_iR - Fz_iL:
-//! - dynamic: (t/2) D_i = K_i phi + C_i p + h_rc,i (m_s,i / m_s) F_rc + h_u (m_u / 2) a_y, with
-//!   a_y and phi'' from the coupled lateral and roll equations
+//! - dynamic: (t/2) D_i = K_i phi + C_i p + h_rc,i (Fy_i - m_u a_y / 2) + h_u (m_u / 2) a_y
+//!   (the axle's lateral force, less its unsprung mass's inertia, passes through its roll centre
+//!   at height h_rc,i; the unsprung masses, a quarter of m_u per wheel, sit at h_u), with a_y and
+//!   phi'' from the coupled lateral and roll equations
 //!   `m a_y - m_s e (phi'' cos phi - p^2 sin phi) = Fyf + Fyr` and
-//!   `(I_xx + m_s e^2) phi'' = m_s e (a_y cos phi + g sin phi) - K phi - C p`,
-//!   F_rc = Fyf + Fyr - m_u a_y the lateral force the sprung mass takes through the roll centres;
+//!   `(I_xx + m_s e^2) phi'' = m_s e (a_y cos phi + g sin phi) - K phi - C p`;
 //! - quasi-static: D_i = 2 KZY_i (Fyf + Fyr) / m (VehicleModels.jl), no roll states.
 //!
 //! The tires: the axle's PAC2002 fit of eq. (8) describes two tires at the axle load, so each
 //! wheel is half an axle at twice its own load, Fy_i = (F(alpha_i, Fz_i - D_i) + F(alpha_i,
 //! Fz_i + D_i)) / 2: with no transfer the axle force is the 3-DOF plant's, and transfer costs
 //! grip (F is concave in the load). Since D depends on the tire forces and they on D, the loads
-//! are found by secant steps on the lateral force total ([`LOAD_SWEEPS`] at most) from the 3-DOF
-//! forces.
+//! are iterated from the 3-DOF forces: [`LOAD_SWEEPS`] fixed-point sweeps for the dynamic model
+//! (each changes the forces by a second-order amount), secant steps on the lateral force total for
+//! the quasi-static one (whose transfer is first order in the force).
 //! The load transfer ratio LTR_i = D_i / Fz_i is +-1 when a wheel lifts.
 
 pub mod params;
@@ -36,8 +38,8 @@ pub const PHI: usize = NX;
 /// Index of the roll rate p [rad/s].
 pub const P: usize = NX + 1;
 
-/// Most secant steps on the lateral force total per evaluation (the loads' residual is below
-/// 1e-6 N after them; tested).
+/// Fixed-point sweeps (dynamic model) or most secant steps (quasi-static model) per evaluation
+/// (the loads' residual is below 1e-6 N after them; tested).
 pub const LOAD_SWEEPS: usize = 6;
 
 /// The smallest load a tire is evaluated at [N] (a lifted wheel carries nothing; the Pacejka
@@ -137,17 +139,17 @@ impl RollVehicle {
         (a_y, phi_ddot)
     }
 
-    /// Right minus left load per axle for a lateral tire force total `fy_total` (module doc).
-    fn differences<T: Real>(&self, phi: T, p: T, fy_total: T) -> ([T; 2], T, T) {
+    /// Right minus left load per axle for the axle lateral forces `fy` (module doc), with the
+    /// body's accelerations `(a_y, phi'')`.
+    fn differences<T: Real>(&self, phi: T, p: T, fy: [T; 2]) -> ([T; 2], T, T) {
+        let fy_total = fy[0] + fy[1];
         let (a_y, phi_ddot) = self.body_accelerations(phi, p, fy_total);
         let differences = match (&self.roll, &self.geometry) {
             (RollParams::QuasiStatic(q), _) => {
                 let per_wheel = fy_total / self.planar.params.vehicle.m;
                 [per_wheel * (2.0 * q.kzy[0]), per_wheel * (2.0 * q.kzy[1])]
             }
-            (RollParams::Dynamic(body), Some(g)) => {
-                dynamic_differences(body, g, phi, p, fy_total, a_y)
-            }
+            (RollParams::Dynamic(body), Some(g)) => dynamic_differences(body, g, phi, p, fy, a_y),
             (RollParams::Dynamic(_), None) => unreachable!("built with its geometry"),
         };
         (differences, a_y, phi_ddot)
@@ -163,30 +165,22 @@ impl RollVehicle {
         ];
         let transfer = (zeta[AX] - lat * r) * v.kzx;
         let axle = [-transfer + v.fzf0, transfer + v.fzr0];
-        // The lateral force total F the loads are computed for, and the total h(F) the tires
-        // then give: solve h(F) = F by secant steps from the 3-DOF forces.
-        let sweep = |total: T| {
-            let out = self.differences(xi[PHI], xi[P], total);
-            let fy = self.axle_forces(&alpha, &axle, &out.0);
-            (fy, out)
+        // One sweep: the loads for the axle forces `fy`, and the forces the tires then give.
+        let sweep = |fy: [T; 2]| {
+            let out = self.differences(xi[PHI], xi[P], fy);
+            (self.axle_forces(&alpha, &axle, &out.0), out)
         };
-        let zero = [T::zero(); 2];
-        let first = self.axle_forces(&alpha, &axle, &zero);
-        let mut x0 = first[0] + first[1];
-        let (mut fy, mut out) = sweep(x0);
-        let mut g0 = fy[0] + fy[1] - x0;
-        let mut x1 = fy[0] + fy[1];
-        for _ in 0..LOAD_SWEEPS {
-            (fy, out) = sweep(x1);
-            let g1 = fy[0] + fy[1] - x1;
-            let slope = g1 - g0;
-            if g1.re().abs() < 1e-9 || slope.re().abs() < 1e-12 {
-                break;
+        let first = self.axle_forces(&alpha, &axle, &[T::zero(); 2]);
+        let (fy, (difference, a_y, phi_ddot)) = match self.roll {
+            RollParams::QuasiStatic(_) => secant_on_total(first, sweep),
+            RollParams::Dynamic(_) => {
+                let mut step = sweep(first);
+                for _ in 0..LOAD_SWEEPS {
+                    step = sweep(step.0);
+                }
+                step
             }
-            let x2 = x1 - g1 * (x1 - x0) / slope;
-            (x0, g0, x1) = (x1, g1, x2);
-        }
-        let (difference, a_y, phi_ddot) = out;
+        };
         Balance {
             axle,
             difference,
@@ -265,22 +259,47 @@ impl RollVehicle {
     }
 }
 
-/// The dynamic model's right minus left loads per axle (module doc).
+/// The quasi-static model's loads depend on the lateral force total only: solve
+/// h(F) = F for the total by secant steps from the 3-DOF forces `first` (`sweep` maps axle
+/// forces to the forces the tires give at their loads, and those loads).
+fn secant_on_total<T: Real, O>(
+    first: [T; 2],
+    sweep: impl Fn([T; 2]) -> ([T; 2], O),
+) -> ([T; 2], O) {
+    let mut x0 = first[0] + first[1];
+    let (mut fy, mut out) = sweep(first);
+    let mut g0 = fy[0] + fy[1] - x0;
+    let mut x1 = fy[0] + fy[1];
+    for _ in 0..LOAD_SWEEPS {
+        // Only the total matters to the quasi-static loads: split it evenly.
+        (fy, out) = sweep([x1 * 0.5, x1 * 0.5]);
+        let g1 = fy[0] + fy[1] - x1;
+        let slope = g1 - g0;
+        if g1.re().abs() < 1e-9 || slope.re().abs() < 1e-12 {
+            break;
+        }
+        let x2 = x1 - g1 * (x1 - x0) / slope;
+        (x0, g0, x1) = (x1, g1, x2);
+    }
+    (fy, out)
+}
+
+/// The dynamic model's right minus left loads per axle (module doc): each axle's lateral force,
+/// less its unsprung mass's inertia, passes through its roll centre.
 fn dynamic_differences<T: Real>(
     body: &RollBody,
     g: &SprungGeometry,
     phi: T,
     p: T,
-    fy_total: T,
+    fy: [T; 2],
     a_y: T,
 ) -> [T; 2] {
-    let through_centres = fy_total - a_y * g.unsprung_mass;
-    let unsprung = a_y * (0.5 * g.unsprung_mass * body.unsprung_cg_height);
+    let unsprung = 0.5 * g.unsprung_mass;
     let axle = |i: usize| {
         let moment = phi * body.roll_stiffness[i]
             + p * body.roll_damping[i]
-            + through_centres * (g.roll_centre_height[i] * g.sprung_share[i] / body.sprung_mass)
-            + unsprung;
+            + (fy[i] - a_y * unsprung) * g.roll_centre_height[i]
+            + a_y * (unsprung * body.unsprung_cg_height);
         moment * (2.0 / body.track)
     };
     [axle(0), axle(1)]

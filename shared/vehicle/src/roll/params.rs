@@ -134,6 +134,19 @@ impl RollBody {
             }
         }
         let geometry = SprungGeometry::new(self, vehicle);
+        for (i, share) in geometry.sprung_share.iter().enumerate() {
+            if *share <= 0.0 {
+                return Err(bad(
+                    "sprung_mass",
+                    self.sprung_mass,
+                    &format!(
+                        "leaves axle {} with a sprung share of {share:.1} kg (its unsprung half \
+                         outweighs its static share)",
+                        i + 1
+                    ),
+                ));
+            }
+        }
         let gravity_moment = self.sprung_mass * GRAVITY * geometry.roll_arm;
         let stiffness = self.roll_stiffness[0] + self.roll_stiffness[1];
         if stiffness <= gravity_moment {
@@ -154,9 +167,11 @@ impl RollBody {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SprungGeometry {
     /// Roll arm e: height of the sprung centre of gravity above the roll axis at its station,
-    /// (lb d_f + la d_r) / L [m].
+    /// (m_s,f d_f + m_s,r d_r) / m_s [m].
     pub roll_arm: f64,
-    /// Sprung mass carried by the front and rear axle, m_s lb / L and m_s la / L [kg].
+    /// Sprung mass carried by the front and rear axle: the vehicle's static share m lb / L,
+    /// m la / L less the axle's unsprung half m_u / 2 (so the sprung centre of gravity sits where
+    /// the whole vehicle's is at la, lb) [kg].
     pub sprung_share: [f64; 2],
     /// Roll-centre heights above the ground, h - d [m].
     pub roll_centre_height: [f64; 2],
@@ -171,13 +186,18 @@ impl SprungGeometry {
     pub fn new(body: &RollBody, vehicle: &VehicleParams) -> Self {
         let wheelbase = vehicle.la + vehicle.lb;
         let [d_f, d_r] = body.roll_centre_depth;
-        let roll_arm = (vehicle.lb * d_f + vehicle.la * d_r) / wheelbase;
         let ms = body.sprung_mass;
+        let unsprung_mass = vehicle.m - ms;
+        let share = [
+            vehicle.m * vehicle.lb / wheelbase - 0.5 * unsprung_mass,
+            vehicle.m * vehicle.la / wheelbase - 0.5 * unsprung_mass,
+        ];
+        let roll_arm = (share[0] * d_f + share[1] * d_r) / ms;
         Self {
             roll_arm,
-            sprung_share: [ms * vehicle.lb / wheelbase, ms * vehicle.la / wheelbase],
+            sprung_share: share,
             roll_centre_height: [body.cg_height - d_f, body.cg_height - d_r],
-            unsprung_mass: vehicle.m - ms,
+            unsprung_mass,
             roll_inertia: body.ixx + ms * roll_arm * roll_arm,
         }
     }

@@ -5,10 +5,11 @@
 use kmpc_vehicle::integrate::{rk4_step, rk4_step_generic};
 use kmpc_vehicle::params::{Params, HMMWV_TOML};
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::{PlantModel, RollPeaks};
 use kmpc_vehicle::roll::params::{RollBody, RollParams, SprungGeometry, GRAVITY};
 use kmpc_vehicle::roll::{planar_part, with_roll, RollState, RollVehicle, NXR, P, PHI};
 use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, ScenarioConfig, Verdict};
-use kmpc_vehicle::stepper::{ManeuverStepper, PlantModel, RollPeaks};
+use kmpc_vehicle::stepper::ManeuverStepper;
 use kmpc_vehicle::tire::{pacejka_fy, Axle, TireKind};
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, R, U, V};
 use rand::{Rng, SeedableRng};
@@ -67,10 +68,17 @@ fn the_shipped_sets_are_the_nominal_dynamic_and_the_worst_case_quasi_static_mode
         (b.sprung_mass, b.cg_height, b.track),
         (2097.85, 0.713, 1.82)
     );
-    // Roll arm at the centre of gravity: (lb 0.379 + la 0.327) / L.
+    // The sprung mass sits where the vehicle's centre of gravity must be with a quarter of the
+    // unsprung mass at each wheel: its moments about the front axle add up to m la.
     let g = SprungGeometry::new(&b, &n.vehicle);
-    assert!((g.roll_arm - (1.7245 * 0.379 + 1.5775 * 0.327) / 3.302).abs() < 1e-12);
-    assert!((g.unsprung_mass - (2688.7 - 2097.85)).abs() < 1e-9);
+    let mu = 2688.7 - 2097.85;
+    assert!((g.unsprung_mass - mu).abs() < 1e-9);
+    assert!((g.sprung_share[0] + g.sprung_share[1] - 2097.85).abs() < 1e-9);
+    let moment = g.sprung_share[1] * 3.302 + 0.5 * mu * 3.302;
+    assert!((moment - 2688.7 * 1.5775).abs() < 1e-6);
+    // Roll arm: the roll axis between the roll centres at the sprung station.
+    let want = (g.sprung_share[0] * 0.379 + g.sprung_share[1] * 0.327) / 2097.85;
+    assert!((g.roll_arm - want).abs() < 1e-12 && (g.roll_arm - 0.354).abs() < 0.002);
 }
 
 #[test]

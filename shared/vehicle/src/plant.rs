@@ -1,0 +1,140 @@
+//! Which plant a maneuver flies (issue #21): the paper's 3-DOF vehicle or the rollover-aware one
+//! ([`crate::roll`]), chosen by name ([`PlantKind`], `--plant`) and built on a parameter set
+//! ([`PlantModel`]); what the roll plant reports per step ([`RollReading`]) and per maneuver
+//! ([`RollPeaks`]).
+
+use crate::params::Params;
+use crate::roll::RollVehicle;
+use crate::tire::TireKind;
+use crate::vehicle::Vehicle;
+use serde::{Deserialize, Serialize};
+
+/// The plant by name: `planar` (the default) or `roll`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantKind {
+    /// The paper's 3-DOF single-track vehicle.
+    #[default]
+    Planar,
+    /// The rollover-aware plant: per-wheel loads, roll, wheel lift.
+    Roll,
+}
+
+impl PlantKind {
+    /// `planar` or `roll`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantKind::Planar => "planar",
+            PlantKind::Roll => "roll",
+        }
+    }
+
+    /// True for the default, the planar plant.
+    pub fn is_planar(&self) -> bool {
+        *self == PlantKind::Planar
+    }
+
+    /// This plant on `params` with the ntf tires; `roll` needs their `[roll]` section (the
+    /// error says so).
+    pub fn model(self, params: &Params) -> Result<PlantModel, String> {
+        let planar = Vehicle::new(*params, TireKind::Ntf);
+        match (self, params.roll) {
+            (PlantKind::Planar, _) => Ok(PlantModel::Planar(planar)),
+            (PlantKind::Roll, Some(roll)) => Ok(PlantModel::Roll(RollVehicle::new(planar, roll))),
+            (PlantKind::Roll, None) => Err("--plant roll: the vehicle parameters have no [roll] \
+                 section (the built-in set and shared/vehicle/params/hmmwv-roll-worst.toml have \
+                 one; docs/rollover.md)"
+                .to_string()),
+        }
+    }
+}
+
+impl std::fmt::Display for PlantKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PlantKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "planar" => Ok(PlantKind::Planar),
+            "roll" => Ok(PlantKind::Roll),
+            other => Err(format!(
+                "unknown plant `{other}` (expected `planar` or `roll`)"
+            )),
+        }
+    }
+}
+
+/// The vehicle a maneuver is flown on: the 3-DOF plant of the paper, or the rollover-aware plant
+/// with per-wheel loads (issue #21, [`crate::roll`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantModel {
+    /// The 3-DOF single-track vehicle, eqs. (3)-(8).
+    Planar(Vehicle),
+    /// The 3-DOF vehicle with left/right loads per axle (and roll states for the dynamic model).
+    Roll(RollVehicle),
+}
+
+impl PlantModel {
+    /// The planar vehicle (parameters, tire model) of either plant.
+    pub fn vehicle(&self) -> &Vehicle {
+        match self {
+            PlantModel::Planar(v) => v,
+            PlantModel::Roll(r) => &r.planar,
+        }
+    }
+
+    /// Which plant this is.
+    pub fn kind(&self) -> PlantKind {
+        match self {
+            PlantModel::Planar(_) => PlantKind::Planar,
+            PlantModel::Roll(_) => PlantKind::Roll,
+        }
+    }
+}
+
+impl From<Vehicle> for PlantModel {
+    fn from(v: Vehicle) -> Self {
+        PlantModel::Planar(v)
+    }
+}
+
+impl From<&Vehicle> for PlantModel {
+    fn from(v: &Vehicle) -> Self {
+        PlantModel::Planar(*v)
+    }
+}
+
+/// The roll plant's reading at one plant step: roll angle, rate and the load transfer ratios.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RollReading {
+    /// Roll angle phi [rad] (positive: leaning right, out of a left turn; 0 for the quasi-static
+    /// model).
+    pub phi: f64,
+    /// Roll rate p [rad/s].
+    pub p: f64,
+    /// Load transfer ratios `[front, rear]`, (Fz_R - Fz_L) / (Fz_R + Fz_L) [-].
+    pub ltr: [f64; 2],
+}
+
+/// The largest magnitudes a roll-plant maneuver reached, over every checked step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RollPeaks {
+    /// Largest |LTR| of the front and the rear axle [-].
+    pub ltr: [f64; 2],
+    /// Largest |phi| [rad].
+    pub phi: f64,
+}
+
+impl RollPeaks {
+    /// Takes `reading` into the peaks.
+    pub fn take(&mut self, reading: &RollReading) {
+        for (peak, ltr) in self.ltr.iter_mut().zip(reading.ltr) {
+            *peak = peak.max(ltr.abs());
+        }
+        self.phi = self.phi.max(reading.phi.abs());
+    }
+}
