@@ -66,7 +66,8 @@ pub fn run_pair(run_id: &str, dir: &Path, plant: &[&str], controller: &[&str]) -
     (p, c)
 }
 
-/// The rows of a `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f,watchdog`) as numbers:
+/// The rows of a `trajectory.csv` (header `t,x,y,r,V,psi,U,a_x,delta_f,watchdog`, on the roll
+/// plant followed by `phi,p,ltr_front,ltr_rear`) as numbers:
 /// the first nine columns (the watchdog mode: [`read_watchdog_modes`]).
 pub fn read_trajectory(path: &Path) -> Vec<[f64; 9]> {
     read_rows(path)
@@ -83,11 +84,17 @@ pub fn read_watchdog_modes(path: &Path) -> Vec<u8> {
 fn read_rows(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).expect("the trajectory exists");
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,x,y,r,V,psi,U,a_x,delta_f,watchdog"));
+    let header = lines.next().expect("a header");
+    let columns = match header {
+        "t,x,y,r,V,psi,U,a_x,delta_f,watchdog" => 10,
+        // The roll plant's (issue #21).
+        "t,x,y,r,V,psi,U,a_x,delta_f,watchdog,phi,p,ltr_front,ltr_rear" => 14,
+        other => panic!("unexpected trajectory header {other}"),
+    };
     lines
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("a number")).collect();
-            assert_eq!(v.len(), 10, "10 columns: {l}");
+            assert_eq!(v.len(), columns, "{columns} columns: {l}");
             v
         })
         .collect()

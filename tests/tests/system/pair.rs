@@ -14,14 +14,17 @@ use kmpc_controller::report::ControllerReport;
 use kmpc_plant::report::PlantReport;
 use kmpc_tests::{read_report, read_trajectory, run_id, run_pair};
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::Vehicle;
 use std::time::Instant;
 
 fn harness(method: &str, l: f64, u0: f64) -> ClosedLoopResult {
+    harness_on(method, l, u0, PlantKind::Planar, Params::hmmwv())
+}
+
+/// The in-process run of `method` at `(l, u0)` on `plant` with `params`.
+fn harness_on(method: &str, l: f64, u0: f64, plant: PlantKind, params: Params) -> ClosedLoopResult {
     let config = MpcConfig::default();
-    let params = Params::hmmwv();
     let scenario = DoubleLaneChange::new(l, u0);
     let method: Formulation = method.parse().unwrap();
     let mut controller = method.prepare().unwrap().build(&config, &scenario, &params);
@@ -31,7 +34,7 @@ fn harness(method: &str, l: f64, u0: f64) -> ClosedLoopResult {
         record_every: 1,
     };
     run_closed_loop(
-        Vehicle::new(params, TireKind::Ntf),
+        plant.model(&params).unwrap(),
         controller.as_mut(),
         &scenario,
         opts,
@@ -88,6 +91,58 @@ fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
         assert_eq!(plant.counters.plans_late, 0);
         assert_eq!(controller.end, ControllerEnd::PlantFinished);
     }
+}
+
+/// Issue #21: the plant process flies the roll plant as the harness does, roll columns and the
+/// wheel-lift verdict included.
+#[test]
+fn lockstep_pair_on_the_roll_plant_reproduces_the_harness_with_its_roll_columns() {
+    let worst = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/vehicle/params/hmmwv-roll-worst.toml");
+    let worst = worst.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let id = run_id("lockstep-roll");
+    let common = [
+        "--scenario",
+        "20:30",
+        "--wake",
+        "event",
+        "--plant",
+        "roll",
+        "--params",
+        worst,
+    ];
+    let plant: Vec<&str> = common
+        .iter()
+        .copied()
+        .chain(["--clock", "lockstep"])
+        .collect();
+    let controller: Vec<&str> = common.iter().copied().chain(["--method", "ll"]).collect();
+    run_pair(&id, dir.path(), &plant, &controller);
+
+    let params = Params::hmmwv_roll_worst();
+    let reference = harness_on("ll", 20.0, 30.0, PlantKind::Roll, params);
+    let path = dir.path().join("trajectory.csv");
+    assert_same_trajectory(&read_trajectory(&path), &reference);
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.starts_with("t,x,y,r,V,psi,U,a_x,delta_f,watchdog,phi,p,ltr_front,ltr_rear\n"));
+    for (line, p) in text.lines().skip(1).zip(&reference.trajectory) {
+        let roll: Vec<f64> = line
+            .split(',')
+            .skip(10)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let want = p.roll.expect("the harness flew the roll plant");
+        assert_eq!(
+            roll,
+            [want.phi, want.p, want.ltr[0], want.ltr[1]],
+            "at t = {}",
+            p.t
+        );
+    }
+    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+    assert_eq!(report.verdict, reference.verdict.to_string());
+    assert!(report.verdict.contains("wheel lift"), "{}", report.verdict);
 }
 
 #[test]
