@@ -226,7 +226,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let plant_draws: Vec<Vec<PlantMismatch>> = (0..layout.points.len())
         .map(|p| spec.draws(design, draws, args.seed, p))
         .collect();
-    check_draws(&plant_draws, &params)?;
+    check_draws(&plant_draws, &params, args.plant)?;
     let sweep = Sweep {
         args,
         prepared: args
@@ -312,10 +312,17 @@ fn perturbation_args(args: &SweepArgs) -> Result<(PerturbSpec, Design, usize)> {
 
 /// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
 /// than the actuator holds), naming the draw.
-fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params) -> Result<()> {
+/// On the roll plant, also a draw that leaves the vehicle lighter than its sprung mass.
+fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params, plant: PlantKind) -> Result<()> {
     for (point, mine) in draws.iter().enumerate() {
         for (draw, m) in mine.iter().enumerate() {
             m.plant_params(params)
+                .and_then(|perturbed| match (plant, perturbed.roll) {
+                    (PlantKind::Roll, Some(roll)) => roll
+                        .validate(&perturbed.vehicle, "the perturbed plant")
+                        .map_err(|e| e.to_string()),
+                    _ => Ok(()),
+                })
                 .and_then(|_| Actuators::new(m, DEFAULT_PLANT_DT).map(|_| ()))
                 .map_err(|e| anyhow!("--perturb: draw {draw} of scenario point {point}: {e}"))?;
         }

@@ -107,7 +107,7 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         "--out",
         never.to_str().unwrap(),
     ];
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (
             &["--plant", "roll", "--params", planar.to_str().unwrap()],
             "no [roll] section",
@@ -119,6 +119,10 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         (
             &["--plant", "roll", "--wheel-lift-ltr", "1.5"],
             "--wheel-lift-ltr 1.5: must be in (0, 1]",
+        ),
+        (
+            &["--plant", "roll", "--perturb", "mass=0.7"],
+            "below the vehicle mass",
         ),
     ];
     for (extra, want) in cases {
