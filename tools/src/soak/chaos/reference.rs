@@ -4,20 +4,18 @@
 //! the formulation's own limit (the 20:30 point of the paper grid misses gate 2 by 2 mm in every
 //! soak), not something a fault must explain.
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Context, Result};
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::methods::Formulation;
 use kmpc_link::pair_config::PairConfig;
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::Vehicle;
 
 /// The plant's integration step (the pair's default) [s].
 const PLANT_DT: f64 = kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 
 /// Whether each of `points` (`[L_OBS1, U0]`) passes in the reference closed loop of `method`
-/// with `config`, on the pair's vehicle and scenario geometry.
+/// with `config`, on the pair's plant (planar or roll), vehicle and scenario criteria.
 pub fn reference_passes(
     method: &Formulation,
     config: &MpcConfig,
@@ -28,7 +26,7 @@ pub fn reference_passes(
     let prepared = method
         .prepare()
         .with_context(|| format!("the reference closed loop of `{method}`"))?;
-    let plant = Vehicle::new(params, TireKind::Ntf);
+    let plant = pair.plant.model(&params).map_err(|e| anyhow!(e))?;
     let opts = ClosedLoopOptions {
         plant_dt: PLANT_DT,
         t_update: config.ocp.t_update,
