@@ -1,8 +1,8 @@
 //! Open-loop replay: a piecewise-constant control schedule applied to the plant by zero-order
 //! hold, integrated with fixed-step RK4 and sampled at a fixed period.
 
-use kmpc_vehicle::integrate::rk4_step;
-use kmpc_vehicle::vehicle::{Control, State, TireState, Vehicle, U};
+use kmpc_vehicle::plant::{PlantModel, RollReading};
+use kmpc_vehicle::vehicle::{Control, State, TireState, U};
 
 /// Lowest speed at which the single-track model is still meaningful: the slip angles (6)-(7)
 /// divide by U [m/s].
@@ -132,19 +132,26 @@ pub struct Sample {
     pub state: State,
     /// Control in force at `t`.
     pub control: Control,
-    /// Slip angles, loads and forces at `(state, control)`.
+    /// Slip angles, axle loads and axle forces at `(state, control)`.
     pub tire: TireState,
+    /// On the roll plant: roll angle, rate and the load transfer ratios.
+    pub roll: Option<RollReading>,
+    /// On the roll plant: the wheel loads `[front left, front right, rear left, rear right]` [N].
+    pub wheels: Option<[f64; 4]>,
 }
 
-/// Replays `schedule` from `xi0` and returns the samples at `0, sample_dt, 2 sample_dt, ...,
-/// t_end`. A control switch that falls inside an integration step splits that step, so the
-/// result does not depend on how the switch times align with `dt`.
+/// Replays `schedule` on `plant` (a [`kmpc_vehicle::vehicle::Vehicle`] is the planar plant;
+/// the roll plant starts upright) from `xi0` and returns the samples at `0, sample_dt,
+/// 2 sample_dt, ..., t_end`. A control switch that falls inside an integration step splits that
+/// step, so the result does not depend on how the switch times align with `dt`.
 pub fn replay(
-    vehicle: &Vehicle,
+    plant: impl Into<PlantModel>,
     schedule: &ControlSchedule,
     xi0: State,
     opts: ReplayOptions,
 ) -> Result<Vec<Sample>, ReplayError> {
+    let plant = plant.into();
+    let vehicle = plant.vehicle();
     let ReplayOptions {
         dt,
         sample_dt,
@@ -169,6 +176,7 @@ pub fn replay(
     let steps_per_sample = ratio.round() as usize;
     let n_steps = (t_end / dt).round() as usize;
     let mut xi = xi0;
+    let mut roll = [0.0; 2];
     let mut next = 0; // next schedule row to switch to
     let mut zeta = Control::zeros();
     let mut out = Vec::with_capacity(n_steps / steps_per_sample + 1);
@@ -196,12 +204,14 @@ pub fn replay(
             return Err(ReplayError::TooSlow { t, u: xi[U] });
         }
         if k % steps_per_sample == 0 {
-            let tire = vehicle.tire_state(&xi, &zeta);
+            let reading = plant.roll_reading(&xi, roll, &zeta);
             out.push(Sample {
                 t,
                 state: xi,
                 control: zeta,
-                tire,
+                tire: plant.tire_state(&xi, roll, &zeta),
+                roll: reading.map(|r| r.0),
+                wheels: reading.map(|r| r.1.wheels()),
             });
         }
         if k == n_steps {
@@ -212,11 +222,11 @@ pub fn replay(
         let mut t_cur = t;
         while next < schedule.len() && schedule.times[next] < t_next - 1e-12 {
             let t_switch = schedule.times[next];
-            xi = rk4_step(vehicle, &xi, &zeta, t_switch - t_cur);
+            (xi, roll) = plant.rk4_step(&xi, roll, &zeta, t_switch - t_cur);
             t_cur = t_switch;
             apply_due(t_cur, &xi, &mut next, &mut zeta)?;
         }
-        xi = rk4_step(vehicle, &xi, &zeta, t_next - t_cur);
+        (xi, roll) = plant.rk4_step(&xi, roll, &zeta, t_next - t_cur);
     }
     Ok(out)
 }

@@ -1,14 +1,15 @@
 //! `kmpc simulate`: open-loop replay of a control CSV through the plant model.
 
 use crate::output::write_atomically;
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use kmpc_plant::control_csv::{read_control_rows, ControlRows};
 use kmpc_plant::replay::{replay, ControlSchedule, ReplayError, ReplayOptions};
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{State, Vehicle, PSI, R, U, V, X, Y};
+use kmpc_vehicle::vehicle::{State, PSI, R, U, V, X, Y};
 use std::path::PathBuf;
 
 /// Options of `kmpc simulate`.
@@ -18,8 +19,9 @@ pub struct SimulateArgs {
     /// the first row at t = 0, times strictly increasing, values inside the actuator limits.
     #[arg(long, value_name = "IN.csv")]
     pub controls: PathBuf,
-    /// Output CSV (header `t,x,y,r,V,psi,U,alpha_f,alpha_r,Fyf,Fyr,Fzf,Fzr`); written only if the
-    /// whole replay succeeds.
+    /// Output CSV (header `t,x,y,r,V,psi,U,alpha_f,alpha_r,Fyf,Fyr,Fzf,Fzr`, on the roll plant
+    /// followed by `phi,p,ltr_front,ltr_rear,Fz_fl,Fz_fr,Fz_rl,Fz_rr`); written only if the whole
+    /// replay succeeds.
     #[arg(long, value_name = "OUT.csv")]
     pub out: PathBuf,
     /// Initial longitudinal speed U0 [m/s].
@@ -55,11 +57,27 @@ pub struct SimulateArgs {
     /// Parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// The plant: `planar` (the 3-DOF vehicle) or `roll` (per-wheel loads and roll from the
+    /// parameters' `[roll]` section, starting upright; docs/rollover.md).
+    #[arg(long, default_value = "planar")]
+    pub plant: PlantKind,
 }
 
 /// Header of the output CSV.
 pub const OUTPUT_HEADER: [&str; 13] = [
     "t", "x", "y", "r", "V", "psi", "U", "alpha_f", "alpha_r", "Fyf", "Fyr", "Fzf", "Fzr",
+];
+
+/// The columns the roll plant adds to [`OUTPUT_HEADER`].
+pub const ROLL_HEADER: [&str; 8] = [
+    "phi",
+    "p",
+    "ltr_front",
+    "ltr_rear",
+    "Fz_fl",
+    "Fz_fr",
+    "Fz_rl",
+    "Fz_rr",
 ];
 
 /// Runs `kmpc simulate`.
@@ -68,7 +86,10 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         Some(path) => Params::load(path)?,
         None => Params::hmmwv(),
     };
-    let vehicle = Vehicle::new(params, args.tire);
+    let plant = args
+        .plant
+        .model_with_tire(&params, args.tire)
+        .map_err(|e| anyhow!(e))?;
     let name = args.controls.display().to_string();
     let file = std::fs::File::open(&args.controls)
         .with_context(|| format!("cannot read control file {name}"))?;
@@ -97,10 +118,15 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         sample_dt: args.sample_dt,
         t_end: args.t_end,
     };
-    let samples = replay(&vehicle, &schedule, xi0, opts).map_err(|e| explain(e, &at_line))?;
+    let samples = replay(plant, &schedule, xi0, opts).map_err(|e| explain(e, &at_line))?;
     write_atomically(&args.out, |w| {
         let mut csv = csv::Writer::from_writer(w);
-        csv.write_record(OUTPUT_HEADER)?;
+        let roll_columns = if plant.kind() == PlantKind::Roll {
+            &ROLL_HEADER[..]
+        } else {
+            &[]
+        };
+        csv.write_record(OUTPUT_HEADER.iter().chain(roll_columns))?;
         for s in &samples {
             let x = &s.state;
             let tire = &s.tire;
@@ -119,7 +145,12 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
                 tire.fzf,
                 tire.fzr,
             ];
-            csv.write_record(values.iter().map(|v| format!("{v}")))?;
+            let roll = s
+                .roll
+                .zip(s.wheels)
+                .map(|(r, w)| [r.phi, r.p, r.ltr[0], r.ltr[1], w[0], w[1], w[2], w[3]]);
+            let values = values.iter().chain(roll.iter().flatten());
+            csv.write_record(values.map(|v| format!("{v}")))?;
         }
         csv.flush()?;
         Ok(())

@@ -28,7 +28,7 @@ fn diff(a: &State, b: &State) -> f64 {
 #[test]
 fn samples_every_sample_dt_from_zero_to_t_end() {
     let schedule = ControlSchedule::new(&[(0.0, -1.0, 0.02)]).unwrap();
-    let out = replay(&vehicle(), &schedule, start(20.0), OPTS).unwrap();
+    let out = replay(vehicle(), &schedule, start(20.0), OPTS).unwrap();
     assert_eq!(out.len(), 21);
     for (k, s) in out.iter().enumerate() {
         assert!(
@@ -66,7 +66,7 @@ fn off_grid_switch_time_is_honoured_exactly() {
     };
     let reference = piecewise(ts, 1e-5);
     let schedule = ControlSchedule::new(&[(0.0, 0.0, 0.0), (ts, -2.0, 0.08)]).unwrap();
-    let out = replay(&vehicle(), &schedule, start(20.0), OPTS).unwrap();
+    let out = replay(vehicle(), &schedule, start(20.0), OPTS).unwrap();
     let end = out.last().unwrap().state;
     let err = diff(&end, &reference);
     let early = diff(&piecewise(0.123, 1e-5), &reference);
@@ -90,9 +90,9 @@ fn off_grid_switch_time_is_honoured_exactly() {
 #[test]
 fn ltf_and_ntf_give_different_trajectories() {
     let schedule = ControlSchedule::new(&[(0.0, 0.0, 0.05)]).unwrap();
-    let ntf = replay(&vehicle(), &schedule, start(20.0), OPTS).unwrap();
+    let ntf = replay(vehicle(), &schedule, start(20.0), OPTS).unwrap();
     let ltf = replay(
-        &Vehicle::new(Params::hmmwv(), TireKind::Ltf),
+        Vehicle::new(Params::hmmwv(), TireKind::Ltf),
         &schedule,
         start(20.0),
         OPTS,
@@ -135,8 +135,8 @@ fn controls_outside_the_limits_are_refused_at_the_speed_they_are_applied() {
     // a_x,max falls with speed: 1.4 m/s^2 is allowed at 10 m/s but not at 20 m/s.
     assert!(act.ax_max(10.0) > 1.4 && act.ax_max(20.0) < 1.4);
     let schedule = ControlSchedule::new(&[(0.0, 1.4, 0.0)]).unwrap();
-    assert!(replay(&v, &schedule, start(10.0), OPTS).is_ok());
-    match replay(&v, &schedule, start(20.0), OPTS) {
+    assert!(replay(v, &schedule, start(10.0), OPTS).is_ok());
+    match replay(v, &schedule, start(20.0), OPTS) {
         Err(ReplayError::OutOfLimits {
             index: 0,
             t,
@@ -151,7 +151,7 @@ fn controls_outside_the_limits_are_refused_at_the_speed_they_are_applied() {
         other => panic!("{other:?}"),
     }
     let schedule = ControlSchedule::new(&[(0.0, 0.0, 0.0), (0.05, 0.0, -0.6)]).unwrap();
-    match replay(&v, &schedule, start(20.0), OPTS) {
+    match replay(v, &schedule, start(20.0), OPTS) {
         Err(ReplayError::OutOfLimits {
             index: 1,
             t,
@@ -168,7 +168,7 @@ fn controls_outside_the_limits_are_refused_at_the_speed_they_are_applied() {
 fn stopping_below_the_minimum_speed_is_an_error() {
     let schedule = ControlSchedule::new(&[(0.0, -3.0, 0.0)]).unwrap();
     let opts = ReplayOptions { t_end: 2.0, ..OPTS };
-    match replay(&vehicle(), &schedule, start(2.0), opts) {
+    match replay(vehicle(), &schedule, start(2.0), opts) {
         Err(ReplayError::TooSlow { t, u }) => {
             assert!(u < MIN_SPEED && (t - 0.5).abs() < 2e-3, "t = {t}, u = {u}");
         }
@@ -201,7 +201,7 @@ fn bad_options_are_refused() {
     ] {
         assert!(
             matches!(
-                replay(&vehicle(), &schedule, start(20.0), opts),
+                replay(vehicle(), &schedule, start(20.0), opts),
                 Err(ReplayError::BadOption(_))
             ),
             "{opts:?}"

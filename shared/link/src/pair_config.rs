@@ -278,6 +278,13 @@ impl PairConfig {
         if let Some(l) = self.wheel_lift_ltr.filter(|l| !(*l > 0.0 && *l <= 1.0)) {
             return bad("wheel-lift-ltr", l.to_string(), "must be in (0, 1]");
         }
+        if let Some(l) = self.wheel_lift_ltr.filter(|_| self.plant.is_planar()) {
+            return bad(
+                "wheel-lift-ltr",
+                l.to_string(),
+                "needs --plant roll (the planar plant has no wheel loads)",
+            );
+        }
         if !positive(self.peer_timeout) {
             return bad(
                 "peer-timeout",

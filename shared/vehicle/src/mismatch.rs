@@ -200,7 +200,8 @@ impl PlantMismatch {
 
     /// The plant's parameters: `nominal` with the friction, mass, inertia and CG changes.
     /// Mass scales m, the static axle loads and the load-transfer gain kzx = m h / L (same CG
-    /// height); Izz scales with the mass (same radius of gyration) times the `izz` scale; a CG
+    /// height), and the roll section's sprung mass, roll inertia and quasi-static gains
+    /// ([`crate::roll::params::RollParams::scaled_by_mass`]); Izz scales with the mass (same radius of gyration) times the `izz` scale; a CG
     /// shift d towards the front moves W d / L of the weight W onto the front axle (moment
     /// balance of the static loads; Izz is not moved to the new CG). Fails when the shift leaves
     /// the wheelbase.
@@ -213,6 +214,7 @@ impl PlantMismatch {
         v.fzf0 *= mass;
         v.fzr0 *= mass;
         v.kzx *= mass;
+        p.roll = p.roll.map(|r| r.scaled_by_mass(mass));
         let d = self.get(Knob::CgShift);
         let wheelbase = v.la + v.lb;
         if d >= v.la || -d >= v.lb {

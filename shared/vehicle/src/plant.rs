@@ -3,10 +3,11 @@
 //! ([`PlantModel`]); what the roll plant reports per step ([`RollReading`]) and per maneuver
 //! ([`RollPeaks`]).
 
+use crate::integrate::{rk4_step, rk4_step_generic};
 use crate::params::Params;
-use crate::roll::RollVehicle;
+use crate::roll::{planar_part, with_roll, RollState, RollVehicle, WheelLoads, P, PHI};
 use crate::tire::TireKind;
-use crate::vehicle::Vehicle;
+use crate::vehicle::{Control, State, TireState, Vehicle};
 use serde::{Deserialize, Serialize};
 
 /// The plant by name: `planar` (the default) or `roll`.
@@ -37,7 +38,12 @@ impl PlantKind {
     /// This plant on `params` with the ntf tires; `roll` needs their `[roll]` section (the
     /// error says so).
     pub fn model(self, params: &Params) -> Result<PlantModel, String> {
-        let planar = Vehicle::new(*params, TireKind::Ntf);
+        self.model_with_tire(params, TireKind::Ntf)
+    }
+
+    /// [`PlantKind::model`] with the tire model `tire`.
+    pub fn model_with_tire(self, params: &Params, tire: TireKind) -> Result<PlantModel, String> {
+        let planar = Vehicle::new(*params, tire);
         match (self, params.roll) {
             (PlantKind::Planar, _) => Ok(PlantModel::Planar(planar)),
             (PlantKind::Roll, Some(roll)) => Ok(PlantModel::Roll(RollVehicle::new(planar, roll))),
@@ -92,6 +98,59 @@ impl PlantModel {
         match self {
             PlantModel::Planar(_) => PlantKind::Planar,
             PlantModel::Roll(_) => PlantKind::Roll,
+        }
+    }
+
+    /// One RK4 step of length `h` from the planar state `xi` and the roll states `roll`
+    /// (`[phi, p]`, ignored and returned unchanged by the planar plant) under `u`.
+    pub fn rk4_step(&self, xi: &State, roll: [f64; 2], u: &Control, h: f64) -> (State, [f64; 2]) {
+        match self {
+            PlantModel::Planar(v) => (rk4_step(v, xi, u, h), roll),
+            PlantModel::Roll(r) => {
+                let x = with_roll(xi, roll);
+                let next = RollState::from(rk4_step_generic(
+                    |x| r.derivative_generic(x, &u.data.0[0]),
+                    &x.data.0[0],
+                    h,
+                ));
+                (planar_part(&next), [next[PHI], next[P]])
+            }
+        }
+    }
+
+    /// The roll plant's reading and wheel loads at `(xi, roll)` under `u`; `None` on the planar
+    /// plant.
+    pub fn roll_reading(
+        &self,
+        xi: &State,
+        roll: [f64; 2],
+        u: &Control,
+    ) -> Option<(RollReading, WheelLoads)> {
+        let PlantModel::Roll(r) = self else {
+            return None;
+        };
+        let loads = r.wheel_loads(&with_roll(xi, roll).data.0[0], &u.data.0[0]);
+        let reading = RollReading {
+            phi: roll[0],
+            p: roll[1],
+            ltr: loads.ltr(),
+        };
+        Some((reading, loads))
+    }
+
+    /// Slip angles, axle loads and axle lateral forces at `(xi, roll)` under `u`: the roll
+    /// plant's per-wheel forces summed per axle, the planar plant's eqs. (6)-(8).
+    pub fn tire_state(&self, xi: &State, roll: [f64; 2], u: &Control) -> TireState {
+        let planar = self.vehicle().tire_state(xi, u);
+        match self.roll_reading(xi, roll, u) {
+            None => planar,
+            Some((_, loads)) => TireState {
+                fyf: loads.fy[0],
+                fyr: loads.fy[1],
+                fzf: loads.axle[0],
+                fzr: loads.axle[1],
+                ..planar
+            },
         }
     }
 }

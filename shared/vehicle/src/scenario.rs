@@ -35,9 +35,7 @@ pub struct ScenarioConfig {
 }
 
 /// The default wheel-lift threshold: |LTR| = 1, the inner wheel unloaded.
-fn full_lift() -> f64 {
-    1.0
-}
+pub const FULL_LIFT_LTR: f64 = 1.0;
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
@@ -49,7 +47,7 @@ impl Default for ScenarioConfig {
             psi_max: 0.5,
             tail: 40.0,
             time_limit: 12.0,
-            wheel_lift_ltr: full_lift(),
+            wheel_lift_ltr: FULL_LIFT_LTR,
         }
     }
 }

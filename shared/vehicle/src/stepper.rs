@@ -19,11 +19,10 @@
 //! is indexed by plant time, so its first move holds for T_update and then the next solve's plan
 //! replaces it). Allocation-free.
 
-use crate::integrate::{rk4_step, rk4_step_generic};
-use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
+use crate::mismatch::{Actuators, Knob, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
 use crate::plant::{PlantModel, RollPeaks, RollReading};
-use crate::roll::{planar_part, with_roll, RollState, RollVehicle, P, PHI};
+use crate::roll::RollVehicle;
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
 
@@ -129,12 +128,10 @@ impl ManeuverStepper {
         self.plant = match self.plant {
             PlantModel::Planar(v) => PlantModel::Planar(Vehicle { params, ..v }),
             PlantModel::Roll(r) => {
-                let planar = Vehicle { params, ..r.planar };
-                if let Some(roll) = &planar.params.roll {
-                    roll.validate(&params.vehicle, "the perturbed plant")
-                        .map_err(|e| e.to_string())?;
-                }
-                PlantModel::Roll(RollVehicle::new(planar, r.roll))
+                let roll = r.roll.scaled_by_mass(mismatch.get(Knob::Mass));
+                roll.validate(&params.vehicle, "the perturbed plant")
+                    .map_err(|e| e.to_string())?;
+                PlantModel::Roll(RollVehicle::new(Vehicle { params, ..r.planar }, roll))
             }
         };
         self.actuators = Actuators::new(mismatch, self.plant_dt)?;
@@ -259,20 +256,14 @@ impl ManeuverStepper {
     pub fn apply_control(&mut self, u: Control) -> Option<Verdict> {
         self.u = u;
         self.actuators.apply(&u);
-        let ltr = match &self.plant {
-            PlantModel::Planar(_) => None,
-            PlantModel::Roll(r) => {
-                let x = with_roll(&self.xi, self.roll);
-                let loads = r.wheel_loads(&x.data.0[0], &self.actuators.applied().data.0[0]);
-                self.reading = RollReading {
-                    phi: self.roll[0],
-                    p: self.roll[1],
-                    ltr: loads.ltr(),
-                };
-                self.peaks.take(&self.reading);
-                Some(self.reading.ltr)
-            }
-        };
+        let reading = self
+            .plant
+            .roll_reading(&self.xi, self.roll, self.actuators.applied());
+        if let Some((reading, _)) = reading {
+            self.reading = reading;
+            self.peaks.take(&reading);
+        }
+        let ltr = reading.map(|(r, _)| r.ltr);
         self.checker.observe_with_ltr(self.t(), &self.xi, ltr)
     }
 
@@ -280,19 +271,7 @@ impl ManeuverStepper {
     /// the last step was integrated without a decision (the maneuver is then over).
     pub fn advance(&mut self) -> Option<Verdict> {
         let u = self.actuators.applied();
-        match &self.plant {
-            PlantModel::Planar(v) => self.xi = rk4_step(v, &self.xi, u, self.plant_dt),
-            PlantModel::Roll(r) => {
-                let x = with_roll(&self.xi, self.roll);
-                let next = RollState::from(rk4_step_generic(
-                    |x| r.derivative_generic(x, &u.data.0[0]),
-                    &x.data.0[0],
-                    self.plant_dt,
-                ));
-                self.xi = planar_part(&next);
-                self.roll = [next[PHI], next[P]];
-            }
-        }
+        (self.xi, self.roll) = self.plant.rk4_step(&self.xi, self.roll, u, self.plant_dt);
         self.step += 1;
         if self.step > self.max_steps {
             let t = self.step as f64 * self.plant_dt;

@@ -31,7 +31,7 @@ fn run(tire: TireKind) -> Vec<kmpc_plant::replay::Sample> {
         sample_dt: 0.01,
         t_end: 7.0,
     };
-    replay(&vehicle, &schedule, scenario.initial_state(), opts).unwrap()
+    replay(vehicle, &schedule, scenario.initial_state(), opts).unwrap()
 }
 
 #[test]

@@ -10,7 +10,7 @@ pub mod report;
 pub use grid::{GridRow, GridSummary};
 
 use crate::html::{Figure, RunFigures};
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;
@@ -20,6 +20,7 @@ use kmpc_link::run_dir::RunDir;
 use kmpc_plant::pair::Clock;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::scenario::FULL_LIFT_LTR;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use launch::{PairExit, Programs};
 use report::{RunReport, RunSettings, RUN_REPORT_FILE};
@@ -221,7 +222,7 @@ pub(crate) fn pair_config(
         peer_timeout: 10.0,
         admit_injector: false,
         plant: args.plant,
-        wheel_lift_ltr: (args.wheel_lift_ltr != 1.0).then_some(args.wheel_lift_ltr),
+        wheel_lift_ltr: (args.wheel_lift_ltr != FULL_LIFT_LTR).then_some(args.wheel_lift_ltr),
     }
 }
 
@@ -449,9 +450,30 @@ fn plot_run(
     })
 }
 
+/// Refuses a plant the pair could not fly before anything starts: `--plant roll` on parameters
+/// without a `[roll]` section, a wheel-lift threshold outside (0, 1] or on the planar plant.
+pub(crate) fn check_plant(args: &PairOptions) -> Result<()> {
+    let origin = args
+        .params
+        .as_ref()
+        .map_or("the built-in parameters".to_string(), |p| {
+            format!("--params {}", p.display())
+        });
+    let params = match &args.params {
+        Some(path) => Params::load(path)?,
+        None => Params::hmmwv(),
+    };
+    args.plant
+        .model(&params)
+        .map_err(|e| anyhow!("{origin}: {e}"))?;
+    crate::sweep::scenario_config(args.plant, args.wheel_lift_ltr)?;
+    Ok(())
+}
+
 /// Runs `kmpc run`.
 pub fn run(args: &RunArgs) -> Result<()> {
     kmpc_link::rt::install_termination_handler();
+    check_plant(&args.pair)?;
     let config = load_config(&args.pair)?;
     let programs = Programs::locate()?;
     let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id("run"));

@@ -163,30 +163,41 @@ struct Panel {
     bounds: Vec<Vec<(f64, f64)>>,
 }
 
+/// `f` of every row against time.
+fn curve(rows: &[TrajectoryCsvRow], f: impl Fn(&TrajectoryCsvRow) -> f64) -> Vec<(f64, f64)> {
+    rows.iter().map(|r| (r.t, f(r))).collect()
+}
+
+/// The constant `v` over the rows' times (a bound).
+fn constant(rows: &[TrajectoryCsvRow], v: f64) -> Vec<(f64, f64)> {
+    curve(rows, |_| v)
+}
+
 /// The five panels delta_f, a_x, U, psi and y against time, with their bounds; on the roll
 /// plant also the roll angle and both axles' LTR against the wheel-lift threshold.
 fn panels(rows: &[TrajectoryCsvRow], b: &Bounds) -> Vec<Panel> {
-    let curve = |f: &dyn Fn(&TrajectoryCsvRow) -> f64| rows.iter().map(|r| (r.t, f(r))).collect();
-    let constant = |v: f64| curve(&|_| v);
     let mut panels = planar_panels(rows, b);
     if rows.first().is_some_and(|r| r.ltr_front.is_some()) {
         let value = |v: Option<f64>| v.unwrap_or(f64::NAN);
         panels.push(Panel {
             label: "roll phi [rad]",
-            signal: curve(&|r| value(r.phi)),
+            signal: curve(rows, |r| value(r.phi)),
             bounds: vec![],
         });
         for (label, pick) in [
             (
                 "LTR front [-]",
-                (|r: &TrajectoryCsvRow| r.ltr_front) as fn(&_) -> _,
+                (|r: &TrajectoryCsvRow| r.ltr_front) as fn(&TrajectoryCsvRow) -> Option<f64>,
             ),
             ("LTR rear [-]", |r: &TrajectoryCsvRow| r.ltr_rear),
         ] {
             panels.push(Panel {
                 label,
-                signal: curve(&|r| value(pick(r))),
-                bounds: vec![constant(-b.wheel_lift_ltr), constant(b.wheel_lift_ltr)],
+                signal: curve(rows, |r| value(pick(r))),
+                bounds: vec![
+                    constant(rows, -b.wheel_lift_ltr),
+                    constant(rows, b.wheel_lift_ltr),
+                ],
             });
         }
     }
@@ -195,34 +206,35 @@ fn panels(rows: &[TrajectoryCsvRow], b: &Bounds) -> Vec<Panel> {
 
 /// The panels every plant has: delta_f, a_x, U, psi and y.
 fn planar_panels(rows: &[TrajectoryCsvRow], b: &Bounds) -> Vec<Panel> {
-    let curve = |f: &dyn Fn(&TrajectoryCsvRow) -> f64| rows.iter().map(|r| (r.t, f(r))).collect();
-    let constant = |v: f64| curve(&|_| v);
     let a = b.actuator;
     vec![
         Panel {
             label: "delta_f [rad]",
-            signal: curve(&|r| r.delta_f),
-            bounds: vec![constant(-a.delta_max), constant(a.delta_max)],
+            signal: curve(rows, |r| r.delta_f),
+            bounds: vec![constant(rows, -a.delta_max), constant(rows, a.delta_max)],
         },
         Panel {
             label: "a_x [m/s^2]",
-            signal: curve(&|r| r.a_x),
-            bounds: vec![curve(&|r| a.ax_min(r.u)), curve(&|r| a.ax_max(r.u))],
+            signal: curve(rows, |r| r.a_x),
+            bounds: vec![
+                curve(rows, |r| a.ax_min(r.u)),
+                curve(rows, |r| a.ax_max(r.u)),
+            ],
         },
         Panel {
             label: "U [m/s]",
-            signal: curve(&|r| r.u),
-            bounds: vec![constant(b.u_min)],
+            signal: curve(rows, |r| r.u),
+            bounds: vec![constant(rows, b.u_min)],
         },
         Panel {
             label: "psi [rad]",
-            signal: curve(&|r| r.psi),
-            bounds: vec![constant(-b.psi_max), constant(b.psi_max)],
+            signal: curve(rows, |r| r.psi),
+            bounds: vec![constant(rows, -b.psi_max), constant(rows, b.psi_max)],
         },
         Panel {
             label: "y [m]",
-            signal: curve(&|r| r.y),
-            bounds: vec![constant(b.lane_y[0]), constant(b.lane_y[1])],
+            signal: curve(rows, |r| r.y),
+            bounds: vec![constant(rows, b.lane_y[0]), constant(rows, b.lane_y[1])],
         },
     ]
 }

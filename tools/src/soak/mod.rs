@@ -146,6 +146,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
 pub fn run(args: &SoakArgs) -> Result<()> {
     kmpc_link::rt::install_termination_handler();
     check_args(args)?;
+    crate::run::check_plant(&args.pair)?;
     let config = load_config(&args.pair)?;
     let mut programs = Programs::locate()?;
     if let Some(program) = &args.chaos.controller_program {

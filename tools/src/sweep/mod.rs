@@ -148,10 +148,23 @@ impl From<GridArg> for GridKind {
     }
 }
 
-/// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked.
-pub fn scenario_config(wheel_lift_ltr: f64) -> Result<ScenarioConfig> {
+/// Where the vehicle parameters came from, for messages: `--params FILE` or the built-in set.
+fn params_origin(args: &FormulationArgs) -> String {
+    args.params
+        .as_ref()
+        .map_or("the built-in parameters".to_string(), |p| {
+            format!("--params {}", p.display())
+        })
+}
+
+/// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked (a threshold
+/// other than 1 needs the roll plant, the only one with wheel loads).
+pub fn scenario_config(plant: PlantKind, wheel_lift_ltr: f64) -> Result<ScenarioConfig> {
     if !(wheel_lift_ltr > 0.0 && wheel_lift_ltr <= 1.0) {
         bail!("--wheel-lift-ltr {wheel_lift_ltr}: must be in (0, 1] (1: a wheel carries nothing)");
+    }
+    if plant == PlantKind::Planar && wheel_lift_ltr != 1.0 {
+        bail!("--wheel-lift-ltr {wheel_lift_ltr}: needs --plant roll (the planar plant has no wheel loads)");
     }
     Ok(ScenarioConfig {
         wheel_lift_ltr,
@@ -236,8 +249,11 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
-        plant: args.plant.model(&params).map_err(|e| anyhow!(e))?,
-        scenario: scenario_config(args.wheel_lift_ltr)?,
+        plant: args
+            .plant
+            .model(&params)
+            .map_err(|e| anyhow!("{}: {e}", params_origin(&args.controller)))?,
+        scenario: scenario_config(args.plant, args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
     let jobs = job_list(&sweep, &layout.budgets, &layout.points);
@@ -360,10 +376,21 @@ fn settings_of(
             (plant, _) => plant.name().to_string(),
         },
         wheel_lift_ltr: args.wheel_lift_ltr,
-        config_digest: format!(
-            "{:016x}",
-            fnv1a(format!("{config:?}|{params:?}").as_bytes())
-        ),
+        // The planar plant ignores the roll section: leave it out, so the digest is the one of
+        // a sweep from before the roll plant existed.
+        config_digest: {
+            let params = match args.plant {
+                PlantKind::Planar => Params {
+                    roll: None,
+                    ..*params
+                },
+                PlantKind::Roll => *params,
+            };
+            format!(
+                "{:016x}",
+                fnv1a(format!("{config:?}|{params:?}").as_bytes())
+            )
+        },
         runs: 0,
     }
 }

@@ -81,11 +81,12 @@ pub struct SweepSettings {
     /// `--seed`.
     pub seed: u64,
     /// `--plant`: `planar`, or `roll (dynamic)` / `roll (quasi-static)` by the parameters'
-    /// transfer model (`planar` in a file written before it existed).
-    #[serde(default = "planar_plant")]
+    /// transfer model. Left out of the file (and so of the id) for the planar plant, so a sweep
+    /// started before the roll plant existed keeps its id.
+    #[serde(default = "planar_plant", skip_serializing_if = "is_planar")]
     pub plant: String,
-    /// `--wheel-lift-ltr` (1 in a file written before it existed).
-    #[serde(default = "full_lift")]
+    /// `--wheel-lift-ltr`; left out of the file when it is the default 1.
+    #[serde(default = "full_lift", skip_serializing_if = "is_full_lift")]
     pub wheel_lift_ltr: f64,
     /// A digest of the controller configuration and the vehicle parameters in use.
     pub config_digest: String,
@@ -97,8 +98,16 @@ fn planar_plant() -> String {
     "planar".to_string()
 }
 
+fn is_planar(plant: &str) -> bool {
+    plant == "planar"
+}
+
 fn full_lift() -> f64 {
-    1.0
+    kmpc_vehicle::scenario::FULL_LIFT_LTR
+}
+
+fn is_full_lift(ltr: &f64) -> bool {
+    *ltr == full_lift()
 }
 
 impl SweepSettings {

@@ -107,7 +107,7 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         "--out",
         never.to_str().unwrap(),
     ];
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 3] = [
         (
             &["--plant", "roll", "--params", planar.to_str().unwrap()],
             "no [roll] section",
@@ -120,10 +120,6 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
             &["--plant", "roll", "--wheel-lift-ltr", "1.5"],
             "--wheel-lift-ltr 1.5: must be in (0, 1]",
         ),
-        (
-            &["--plant", "roll", "--perturb", "mass=0.7"],
-            "below the vehicle mass",
-        ),
     ];
     for (extra, want) in cases {
         let out = kmpc(&[&base[..], extra].concat());
@@ -131,4 +127,12 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         assert!(stderr(&out).contains(want), "{extra:?}: {}", stderr(&out));
     }
     assert!(!never.exists(), "a refused sweep wrote its directory");
+    // A threshold needs the roll plant.
+    let out = kmpc(&[&base[..], &["--wheel-lift-ltr", "0.9"]].concat());
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("needs --plant roll"),
+        "{}",
+        stderr(&out)
+    );
 }

@@ -96,6 +96,43 @@ fn a_bad_scenario_is_refused_before_any_process_starts() {
 }
 
 #[test]
+fn a_plant_the_pair_cannot_fly_is_refused_before_any_process_starts() {
+    let out = tempfile::tempdir().unwrap();
+    let planar = out.path().join("planar.toml");
+    let params = kmpc_vehicle::params::HMMWV_TOML;
+    std::fs::write(&planar, params.split("\n[roll]\n").next().unwrap()).unwrap();
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &["--plant", "roll", "--params", planar.to_str().unwrap()],
+            "no [roll] section",
+        ),
+        (&["--wheel-lift-ltr", "0.9"], "needs --plant roll"),
+        (
+            &["--plant", "roll", "--wheel-lift-ltr", "2"],
+            "must be in (0, 1]",
+        ),
+    ];
+    for (extra, want) in cases {
+        let run = kmpc_command()
+            .args(["run", "--run-id", "cli-bad-plant"])
+            .args(extra)
+            .arg("--out")
+            .arg(out.path())
+            .output()
+            .unwrap();
+        let err = stderr(&run);
+        assert!(
+            !run.status.success() && err.contains(want),
+            "{extra:?}: {err}"
+        );
+        assert!(
+            !out.path().join("cli-bad-plant").exists(),
+            "no run directory"
+        );
+    }
+}
+
+#[test]
 fn ctrl_c_stops_both_processes_cleanly() {
     let _cores = crate::common::cores();
     let out = tempfile::tempdir().unwrap();

@@ -291,3 +291,79 @@ fn negative_initial_values_are_accepted_as_values() {
     // A negative speed parses, then is refused by kmpc with a reason.
     Case::new("t,a_x,delta_f\n0,0,0\n").refused(&["--u0", "-5"], &["--u0 -5", "must be positive"]);
 }
+
+/// The shipped worst-case roll set.
+fn worst_case() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/vehicle/params/hmmwv-roll-worst.toml")
+}
+
+#[test]
+fn the_roll_plant_adds_roll_ltr_and_wheel_loads_consistent_with_its_forces() {
+    // Issue #21: a step steer to the left at 20 m/s.
+    let case = Case::new("t,a_x,delta_f\n0.0,0.0,0.0\n0.5,0.0,0.04\n");
+    let worst = worst_case();
+    let run = |extra: &[&str]| {
+        let out = case.run(&[&["--t-end", "4"][..], extra].concat());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        parse(&case.out())
+    };
+    let (header, nominal) = run(&["--plant", "roll"]);
+    assert_eq!(
+        header,
+        format!("{HEADER},phi,p,ltr_front,ltr_rear,Fz_fl,Fz_fr,Fz_rl,Fz_rr")
+    );
+    let last = nominal.last().unwrap();
+    assert_eq!(last.len(), 21);
+    // The body leans out of the left turn, the right wheels carry more, and every wheel load
+    // adds up to its axle's.
+    assert!(
+        last[13] > 0.01 && last[15] > 0.1 && last[16] > 0.1,
+        "{last:?}"
+    );
+    for row in &nominal {
+        assert!(
+            (row[17] + row[18] - row[11]).abs() < 1e-6
+                && (row[19] + row[20] - row[12]).abs() < 1e-6
+        );
+        assert!(
+            ((row[18] - row[17]) / row[11] - row[15]).abs() < 1e-9,
+            "front LTR"
+        );
+    }
+    // The worst case: VehicleModels.jl's rear wheel load from the written forces.
+    let (_, worst) = run(&["--plant", "roll", "--params", worst.to_str().unwrap()]);
+    for row in &worst {
+        let rear_right = 0.5 * row[12] + 1076.0 * (row[9] + row[10]) / 2688.7;
+        assert!(
+            (row[20] - rear_right).abs() < 1e-6,
+            "{} vs {rear_right}",
+            row[20]
+        );
+        assert_eq!((row[13], row[14]), (0.0, 0.0), "no roll states");
+    }
+    // The planar plant has neither the columns nor the transfer, which changes the motion.
+    let (header, planar) = run(&[]);
+    assert_eq!(header, HEADER);
+    let yaw = (planar.last().unwrap()[3], worst.last().unwrap()[3]);
+    assert!((yaw.0 - yaw.1).abs() > 1e-4, "yaw rates {yaw:?}");
+}
+
+#[test]
+fn the_roll_plant_needs_a_roll_section() {
+    let case = Case::new(GOOD);
+    let planar = case.dir.path().join("planar.toml");
+    let text = fs::read_to_string(worst_case()).unwrap();
+    fs::write(&planar, text.split("\n[roll]\n").next().unwrap()).unwrap();
+    let args = ["--plant", "roll", "--params", planar.to_str().unwrap()];
+    let out = case.run(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("no [roll] section"),
+        "{stderr}"
+    );
+    assert!(!case.out().exists(), "nothing written");
+}

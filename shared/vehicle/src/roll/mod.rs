@@ -21,7 +21,9 @@
 //! are iterated from the 3-DOF forces: [`LOAD_SWEEPS`] fixed-point sweeps for the dynamic model
 //! (each changes the forces by a second-order amount), secant steps on the lateral force total for
 //! the quasi-static one (whose transfer is first order in the force).
-//! The load transfer ratio LTR_i = D_i / Fz_i is +-1 when a wheel lifts.
+//! The load transfer ratio LTR_i = D_i / Fz_i is +-1 when a wheel lifts; past that D_i is capped at
+//! Fz_i (the outer wheel carries the whole axle; the model does not follow the body tipping over
+//! its outer wheels, and a run has failed on wheel lift by then).
 
 pub mod params;
 
@@ -38,8 +40,8 @@ pub const PHI: usize = NX;
 /// Index of the roll rate p [rad/s].
 pub const P: usize = NX + 1;
 
-/// Fixed-point sweeps (dynamic model) or most secant steps (quasi-static model) per evaluation
-/// (the loads' residual is below 1e-6 N after them; tested).
+/// Fixed-point sweeps (dynamic model), or most secant steps after a first sweep (quasi-static
+/// model), per evaluation (the loads' residual is below 1e-6 N after them; tested).
 pub const LOAD_SWEEPS: usize = 6;
 
 /// The smallest load a tire is evaluated at [N] (a lifted wheel carries nothing; the Pacejka
@@ -139,24 +141,24 @@ impl RollVehicle {
         (a_y, phi_ddot)
     }
 
-    /// Right minus left load per axle for the axle lateral forces `fy` (module doc), with the
-    /// body's accelerations `(a_y, phi'')`.
-    fn differences<T: Real>(&self, phi: T, p: T, fy: [T; 2]) -> ([T; 2], T, T) {
+    /// Right minus left load per axle for the axle lateral forces `fy` (module doc).
+    fn differences<T: Real>(&self, phi: T, p: T, fy: [T; 2]) -> [T; 2] {
         let fy_total = fy[0] + fy[1];
-        let (a_y, phi_ddot) = self.body_accelerations(phi, p, fy_total);
-        let differences = match (&self.roll, &self.geometry) {
+        match (&self.roll, &self.geometry) {
             (RollParams::QuasiStatic(q), _) => {
-                let per_wheel = fy_total / self.planar.params.vehicle.m;
-                [per_wheel * (2.0 * q.kzy[0]), per_wheel * (2.0 * q.kzy[1])]
+                let tire_acceleration = fy_total / self.planar.params.vehicle.m;
+                q.kzy.map(|k| tire_acceleration * (2.0 * k))
             }
-            (RollParams::Dynamic(body), Some(g)) => dynamic_differences(body, g, phi, p, fy, a_y),
+            (RollParams::Dynamic(body), Some(g)) => {
+                let (a_y, _) = self.body_accelerations(phi, p, fy_total);
+                dynamic_differences(body, g, phi, p, fy, a_y)
+            }
             (RollParams::Dynamic(_), None) => unreachable!("built with its geometry"),
-        };
-        (differences, a_y, phi_ddot)
+        }
     }
 
-    /// Loads, forces and accelerations at state `xi`, control `zeta` (module doc), generic.
-    fn balance<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> Balance<T> {
+    /// Slip angles (6)-(7) and axle loads with the longitudinal transfer, as the 3-DOF plant.
+    fn slips_and_axle_loads<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> ([T; 2], [T; 2]) {
         let v = &self.planar.params.vehicle;
         let (r, lat, u) = (xi[R], xi[V], xi[U]);
         let alpha = [
@@ -164,23 +166,40 @@ impl RollVehicle {
             ((lat - r * v.lb) / u).atan(),
         ];
         let transfer = (zeta[AX] - lat * r) * v.kzx;
-        let axle = [-transfer + v.fzf0, transfer + v.fzr0];
-        // One sweep: the loads for the axle forces `fy`, and the forces the tires then give.
-        let sweep = |fy: [T; 2]| {
-            let out = self.differences(xi[PHI], xi[P], fy);
-            (self.axle_forces(&alpha, &axle, &out.0), out)
-        };
+        (alpha, [-transfer + v.fzf0, transfer + v.fzr0])
+    }
+
+    /// One sweep: the load differences for the axle forces `fy` (capped at the axle loads: past
+    /// lift the outer wheel carries the whole axle), and the forces the tires then give.
+    fn sweep<T: Real>(
+        &self,
+        xi: &[T; NXR],
+        fy: [T; 2],
+        alpha: &[T; 2],
+        axle: &[T; 2],
+    ) -> ([T; 2], [T; 2]) {
+        let d = self.differences(xi[PHI], xi[P], fy);
+        let d = [capped(d[0], axle[0]), capped(d[1], axle[1])];
+        (self.axle_forces(alpha, axle, &d), d)
+    }
+
+    /// Loads, forces and accelerations at state `xi`, control `zeta` (module doc), generic.
+    fn balance<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> Balance<T> {
+        let (alpha, axle) = self.slips_and_axle_loads(xi, zeta);
+        let sweep = |fy: [T; 2]| self.sweep(xi, fy, &alpha, &axle);
         let first = self.axle_forces(&alpha, &axle, &[T::zero(); 2]);
-        let (fy, (difference, a_y, phi_ddot)) = match self.roll {
+        let (fy, difference) = match self.roll {
             RollParams::QuasiStatic(_) => secant_on_total(first, sweep),
             RollParams::Dynamic(_) => {
                 let mut step = sweep(first);
-                for _ in 0..LOAD_SWEEPS {
+                for _ in 1..LOAD_SWEEPS {
                     step = sweep(step.0);
                 }
                 step
             }
         };
+        // The body's accelerations from the same forces the yaw equation uses.
+        let (a_y, phi_ddot) = self.body_accelerations(xi[PHI], xi[P], fy[0] + fy[1]);
         Balance {
             axle,
             difference,
@@ -245,17 +264,25 @@ impl RollVehicle {
         }
     }
 
-    /// The lateral force total's change over one more fixed-point sweep at `xi`, `zeta` [N]: how
-    /// far the loads are from consistent with the forces (tests).
+    /// How far the loads are from consistent with the forces at `xi`, `zeta` [N]: the change of
+    /// the lateral force total over one more sweep (the load differences recomputed from the
+    /// returned forces, and the forces from them; tests).
     pub fn load_residual(&self, xi: &[f64; NXR], zeta: &[f64; NU]) -> f64 {
         let b = self.balance(xi, zeta);
-        let v = &self.planar.params.vehicle;
-        let alpha = [
-            ((xi[V] + xi[R] * v.la) / xi[U]).atan() - zeta[DELTA],
-            ((xi[V] - xi[R] * v.lb) / xi[U]).atan(),
-        ];
-        let fy = self.axle_forces(&alpha, &b.axle, &b.difference);
+        let (alpha, axle) = self.slips_and_axle_loads(xi, zeta);
+        let (fy, _) = self.sweep(xi, b.fy, &alpha, &axle);
         (fy[0] + fy[1] - b.fy[0] - b.fy[1]).abs()
+    }
+}
+
+/// `d` limited to `[-limit, limit]` (generic: the limit's derivative past it).
+fn capped<T: Real>(d: T, limit: T) -> T {
+    if d.re() > limit.re() {
+        limit
+    } else if d.re() < -limit.re() {
+        -limit
+    } else {
+        d
     }
 }
 

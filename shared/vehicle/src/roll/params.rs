@@ -65,6 +65,22 @@ impl RollParams {
         }
     }
 
+    /// The transfer of a vehicle `scale` times as heavy (the plant-mismatch mass knob): the
+    /// sprung mass and its roll inertia scale with it (same radius of gyration), and so do the
+    /// quasi-static gains (the same transfer per unit lateral acceleration per kilogram).
+    pub fn scaled_by_mass(self, scale: f64) -> Self {
+        match self {
+            RollParams::Dynamic(b) => RollParams::Dynamic(RollBody {
+                sprung_mass: b.sprung_mass * scale,
+                ixx: b.ixx * scale,
+                ..b
+            }),
+            RollParams::QuasiStatic(q) => RollParams::QuasiStatic(QuasiStaticTransfer {
+                kzy: q.kzy.map(|k| k * scale),
+            }),
+        }
+    }
+
     /// Checks every value for finiteness and physical sense against the planar set `vehicle`
     /// (the sprung mass must be lighter than the vehicle, the roll centres above the ground, the
     /// suspension stiff enough to hold the body up).
@@ -110,7 +126,11 @@ impl RollBody {
             if !x.is_finite() {
                 return Err(bad(key, x, "must be a finite number"));
             }
-            if x < 0.0 || (x == 0.0 && !key.starts_with("roll_damping")) {
+            let damping = key.starts_with("roll_damping");
+            if damping && x < 0.0 {
+                return Err(bad(key, x, "must not be negative"));
+            }
+            if !damping && x <= 0.0 {
                 return Err(bad(key, x, "must be positive"));
             }
         }
@@ -170,8 +190,8 @@ pub struct SprungGeometry {
     /// (m_s,f d_f + m_s,r d_r) / m_s [m].
     pub roll_arm: f64,
     /// Sprung mass carried by the front and rear axle: the vehicle's static share m lb / L,
-    /// m la / L less the axle's unsprung half m_u / 2 (so the sprung centre of gravity sits where
-    /// the whole vehicle's is at la, lb) [kg].
+    /// m la / L less the axle's unsprung half m_u / 2, so that the whole vehicle's centre of
+    /// gravity stays at la, lb (the sprung one then sits slightly behind it) [kg].
     pub sprung_share: [f64; 2],
     /// Roll-centre heights above the ground, h - d [m].
     pub roll_centre_height: [f64; 2],

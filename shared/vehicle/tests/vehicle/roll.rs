@@ -107,7 +107,15 @@ fn a_bad_roll_section_is_refused_naming_the_key_and_the_reason() {
     let e = with("track = 1.82", "track = -1.82");
     assert!(e.contains("roll.track") && e.contains("positive"), "{e}");
     let e = with("transfer = \"dynamic\"", "transfer = \"static\"");
-    assert!(e.contains("f.toml") && e.contains("static"), "{e}");
+    assert!(
+        e.contains("f.toml") && e.contains("unknown variant `static`"),
+        "{e}"
+    );
+    let e = with("[3300.0, 3300.0]", "[3300.0, -1.0]");
+    assert!(
+        e.contains("roll.roll_damping[1]") && e.contains("not be negative"),
+        "{e}"
+    );
     let e = with("ixx = 1289.0", "ixx = 1289.0\nizz = 1.0");
     assert!(e.contains("izz"), "unknown key: {e}");
     let worst = include_str!("../../params/hmmwv-roll-worst.toml");
@@ -141,6 +149,12 @@ fn the_quasi_static_loads_are_vehiclemodels_formula_at_the_models_own_forces() {
             0.5 * (p.fzr0 + long) - 1076.0 * ay,
             0.5 * (p.fzr0 + long) + 1076.0 * ay,
         ];
+        if want.iter().any(|w| *w < 0.0) {
+            // Past lift the outer wheel carries the whole axle.
+            let ltr = loads.ltr();
+            assert!(ltr.iter().any(|l| l.abs() == 1.0), "{ltr:?} at {xi:?}");
+            continue;
+        }
         for (got, want) in loads.wheels().iter().zip(want) {
             assert!((got - want).abs() < 1e-6, "{got} vs {want} at {xi:?}");
         }
@@ -160,14 +174,56 @@ fn the_dynamic_loads_are_consistent_with_the_forces_they_produce() {
         let (xi, u) = random_point(&mut rng, true);
         let residual = v.load_residual(&xi, &u);
         assert!(residual < 1e-6, "residual {residual} N at {xi:?} {u:?}");
-        let loads = v.wheel_loads(&xi, &u);
-        let sum: f64 = loads.wheels().iter().sum();
-        assert!((sum - loads.axle[0] - loads.axle[1]).abs() < 1e-9);
+        let ltr = v.wheel_loads(&xi, &u).ltr();
+        assert!(ltr.iter().all(|l| l.abs() <= 1.0), "{ltr:?}");
     }
 }
 
+/// 3 s of sinusoidal steering at 25 m/s on `v` and on its planar vehicle: the largest difference
+/// of the planar states, and the roll plant's final roll states.
+fn against_the_planar_plant(v: &RollVehicle) -> (f64, [f64; 2]) {
+    let mut planar = State::zeros();
+    planar[U] = 25.0;
+    let mut rolled = with_roll(&planar, [0.0, 0.0]);
+    let mut diff: f64 = 0.0;
+    for k in 0..3000 {
+        let t = k as f64 * 1e-3;
+        let u = Control::new(-0.5, 0.08 * (2.0 * t).sin());
+        planar = rk4_step(&v.planar, &planar, &u, 1e-3);
+        rolled = RollState::from(rk4_step_generic(
+            |x| v.derivative_generic(x, &u.data.0[0]),
+            &rolled.data.0[0],
+            1e-3,
+        ));
+        diff = diff.max((planar_part(&rolled) - planar).abs().max());
+    }
+    (diff, [rolled[PHI], rolled[P]])
+}
+
 #[test]
-fn with_the_sprung_mass_on_a_roll_axis_on_the_ground_the_roll_plant_is_the_3dof_plant() {
+fn the_roll_plant_tends_to_the_3dof_plant_as_the_body_stops_rolling_and_transferring() {
+    // Stiffer suspension and a wider track: the roll and the transfer vanish, and with them the
+    // difference to the 3-DOF plant.
+    let base = nominal();
+    let b = body(&base);
+    let diffs: Vec<f64> = [1.0, 10.0, 100.0, 1000.0]
+        .iter()
+        .map(|&s| {
+            let stiff = RollBody {
+                roll_stiffness: b.roll_stiffness.map(|k| k * s),
+                roll_damping: b.roll_damping.map(|c| c * s.sqrt()),
+                track: b.track * s,
+                ..b
+            };
+            against_the_planar_plant(&RollVehicle::new(base.planar, RollParams::Dynamic(stiff))).0
+        })
+        .collect();
+    assert!(diffs.windows(2).all(|w| w[1] < 0.5 * w[0]), "{diffs:?}");
+    assert!(diffs[0] > 1e-2 && diffs[3] < 1e-4, "{diffs:?}");
+}
+
+#[test]
+fn with_no_roll_moment_and_no_transfer_the_roll_plant_is_the_3dof_plant_exactly() {
     // h = d = h_u = 0: no roll moment from a_y, no transfer, so every wheel carries half its axle
     // and the per-wheel tires give the axle force of eq. (8).
     let base = nominal();
@@ -178,22 +234,9 @@ fn with_the_sprung_mass_on_a_roll_axis_on_the_ground_the_roll_plant_is_the_3dof_
         ..body(&base)
     };
     let v = RollVehicle::new(base.planar, RollParams::Dynamic(flat));
-    let mut planar = State::zeros();
-    planar[U] = 25.0;
-    let mut rolled = with_roll(&planar, [0.0, 0.0]);
-    for k in 0..3000 {
-        let t = k as f64 * 1e-3;
-        let u = Control::new(-0.5, 0.08 * (2.0 * t).sin());
-        planar = rk4_step(&base.planar, &planar, &u, 1e-3);
-        rolled = RollState::from(rk4_step_generic(
-            |x| v.derivative_generic(x, &u.data.0[0]),
-            &rolled.data.0[0],
-            1e-3,
-        ));
-    }
-    let diff = (planar_part(&rolled) - planar).abs().max();
+    let (diff, roll) = against_the_planar_plant(&v);
     assert!(diff < 1e-9, "planar states differ by {diff}");
-    assert_eq!((rolled[PHI], rolled[P]), (0.0, 0.0));
+    assert_eq!(roll, [0.0, 0.0]);
 }
 
 /// The lateral-roll energy of the body with no tire forces and no yaw (module doc of `roll`).
@@ -405,4 +448,63 @@ fn a_hard_turn_fails_on_wheel_lift_with_the_axle_the_place_and_the_time() {
         matches!(verdict, Verdict::Fail(f) if f.tag() == "wheel-lift"),
         "{verdict}"
     );
+}
+
+#[test]
+fn a_heavier_plant_has_a_heavier_body_and_rolls_at_least_as_much_per_g() {
+    use kmpc_vehicle::mismatch::{Knob, PlantMismatch};
+    // Steady LTR of the rear axle per unit lateral acceleration after a step steer.
+    let ltr_per_ay = |v: &RollVehicle| {
+        let mut xi = RollState::zeros();
+        xi[U] = 20.0;
+        let u = [0.0, 0.02];
+        for _ in 0..8000 {
+            xi = RollState::from(rk4_step_generic(
+                |x| v.derivative_generic(x, &u),
+                &xi.data.0[0],
+                1e-3,
+            ));
+        }
+        let loads = v.wheel_loads(&xi.data.0[0], &u);
+        loads.ltr()[1] / loads.a_y
+    };
+    let mut heavy = PlantMismatch::nominal();
+    heavy.set(Knob::Mass, 1.3).unwrap();
+    for set in [Params::hmmwv(), Params::hmmwv_roll_worst()] {
+        let perturbed = heavy.plant_params(&set).unwrap();
+        let roll = perturbed.roll.unwrap();
+        let before = RollVehicle::new(Vehicle::new(set, TireKind::Ntf), set.roll.unwrap());
+        let after = RollVehicle::new(Vehicle::new(perturbed, TireKind::Ntf), roll);
+        let ratio = ltr_per_ay(&after) / ltr_per_ay(&before);
+        // The quasi-static transfer per g stays (the same centre of gravity height); the dynamic
+        // body rolls more on the same springs.
+        assert!(
+            (0.999..1.2).contains(&ratio),
+            "{}: {ratio}",
+            roll.transfer_name()
+        );
+        if let RollParams::Dynamic(b) = roll {
+            assert!((b.sprung_mass - 1.3 * 2097.85).abs() < 1e-9);
+        }
+    }
+    // The stepper applies the same scaling to the plant it flies.
+    let scenario = DoubleLaneChange::new(150.0, 25.0);
+    let fly = |m: ManeuverStepper| {
+        let mut m = m;
+        m.adopt(Plan::constant(0.0, 12.0, Control::new(0.0, 0.03)));
+        for _ in 0..1500 {
+            assert!(m.apply().is_none() && m.advance().is_none());
+        }
+        (*m.state(), m.roll_reading().unwrap())
+    };
+    let perturbed = heavy.plant_params(&Params::hmmwv()).unwrap();
+    let direct = RollVehicle::new(
+        Vehicle::new(perturbed, TireKind::Ntf),
+        perturbed.roll.unwrap(),
+    );
+    let by_stepper = ManeuverStepper::new(PlantModel::Roll(nominal()), &scenario, 1e-3, 0.1)
+        .with_mismatch(&heavy, 0)
+        .unwrap();
+    let built = ManeuverStepper::new(PlantModel::Roll(direct), &scenario, 1e-3, 0.1);
+    assert_eq!(fly(by_stepper), fly(built));
 }
