@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The rollover study's table (results/rollover/verdicts.md) from the six sweep directories:
 per grid and method, the passes on the planar plant, and on each roll set the passes, the wheel
-lifts, the planar passes lost (and how many of them to wheel lift) and the largest |LTR|."""
+lifts, the planar passes lost (and how many of them to wheel lift) and the largest |LTR| of a
+pass (how close the passes come to lifting a wheel; a lift is |LTR| = 1)."""
 import csv
 import sys
 
@@ -19,7 +20,7 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
     methods = list(dict.fromkeys(k[0] for k in planar))
     print(f"### {grid} grid ({size})\n")
     print("| method | planar passes | " + " | ".join(
-        f"{label}: passes | wheel lifts | planar passes lost (to wheel lift) | largest \\|LTR\\|"
+        f"{label}: passes | wheel lifts | planar passes lost (to wheel lift) | largest \\|LTR\\| of a pass"
         for _, label in SETS) + " |")
     print("| --- | --- | " + " | ".join(["--- | --- | --- | ---"] * len(SETS)) + " |")
     for m in methods:
@@ -32,7 +33,9 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
             lifts = sum(d[k]["failure"] == "wheel-lift" for k in keys)
             lost = [k for k in passed if d[k]["pass"] != "true"]
             to_lift = sum(d[k]["failure"] == "wheel-lift" for k in lost)
-            ltr = max(max(float(d[k]["ltr_front_max"]), float(d[k]["ltr_rear_max"])) for k in keys)
-            cells += [f"{p}/{len(keys)}", str(lifts), f"{len(lost)} ({to_lift})", f"{ltr:.3f}"]
+            passes = [k for k in keys if d[k]["pass"] == "true"]
+            ltr = max((max(float(d[k]["ltr_front_max"]), float(d[k]["ltr_rear_max"])) for k in passes), default=None)
+            shown = "-" if ltr is None else f"{ltr:.3f}"
+            cells += [f"{p}/{len(keys)}", str(lifts), f"{len(lost)} ({to_lift})", shown]
         print("| " + " | ".join(cells) + " |")
     print()
