@@ -89,33 +89,38 @@ fn a_bad_roll_section_is_refused_naming_the_key_and_the_reason() {
             .unwrap_err()
             .to_string()
     };
-    let e = with("sprung_mass = 2097.85", "sprung_mass = 2700.0");
-    assert!(
-        e.contains("roll.sprung_mass") && e.contains("below the vehicle mass"),
-        "{e}"
-    );
-    let e = with("[0.379, 0.327]", "[0.379, 0.8]");
-    assert!(
-        e.contains("roll.roll_centre_depth[1]") && e.contains("below the ground"),
-        "{e}"
-    );
-    let e = with("[31000.0, 31000.0]", "[3000.0, 3000.0]");
-    assert!(
-        e.contains("roll.roll_stiffness") && e.contains("falls over"),
-        "{e}"
-    );
-    let e = with("track = 1.82", "track = -1.82");
-    assert!(e.contains("roll.track") && e.contains("positive"), "{e}");
-    let e = with("transfer = \"dynamic\"", "transfer = \"static\"");
-    assert!(
-        e.contains("f.toml") && e.contains("unknown variant `static`"),
-        "{e}"
-    );
-    let e = with("[3300.0, 3300.0]", "[3300.0, -1.0]");
-    assert!(
-        e.contains("roll.roll_damping[1]") && e.contains("not be negative"),
-        "{e}"
-    );
+    let cases = [
+        (
+            "sprung_mass = 2097.85",
+            "sprung_mass = 2700.0",
+            ["roll.sprung_mass", "below the vehicle mass"],
+        ),
+        (
+            "[0.379, 0.327]",
+            "[0.379, 0.8]",
+            ["roll.roll_centre_depth[1]", "below the ground"],
+        ),
+        (
+            "[31000.0, 31000.0]",
+            "[3000.0, 3000.0]",
+            ["roll.roll_stiffness", "falls over"],
+        ),
+        ("track = 1.82", "track = -1.82", ["roll.track", "positive"]),
+        (
+            "transfer = \"dynamic\"",
+            "transfer = \"static\"",
+            ["f.toml", "unknown variant `static`"],
+        ),
+        (
+            "[3300.0, 3300.0]",
+            "[3300.0, -1.0]",
+            ["roll.roll_damping[1]", "not be negative"],
+        ),
+    ];
+    for (from, to, needles) in cases {
+        let e = with(from, to);
+        assert!(needles.iter().all(|n| e.contains(n)), "{to}: {e}");
+    }
     let e = with("ixx = 1289.0", "ixx = 1289.0\nizz = 1.0");
     assert!(e.contains("izz"), "unknown key: {e}");
     let worst = include_str!("../../params/hmmwv-roll-worst.toml");
@@ -320,15 +325,10 @@ fn a_mirrored_state_gives_the_mirrored_motion_and_the_opposite_transfer() {
     }
 }
 
-#[test]
-fn a_step_steer_settles_at_the_analytic_steady_roll_angle_and_moment_balance() {
-    let v = nominal();
-    let b = body(&v);
-    let g = SprungGeometry::new(&b, &v.planar.params.vehicle);
-    let m = v.planar.params.vehicle.m;
+/// 8 s of the constant control `u` from 20 m/s straight ahead: the final state and its loads.
+fn step_steer(v: &RollVehicle, u: [f64; 2]) -> (RollState, kmpc_vehicle::roll::WheelLoads) {
     let mut xi = RollState::zeros();
     xi[U] = 20.0;
-    let u = [0.0, 0.03];
     for _ in 0..8000 {
         xi = RollState::from(rk4_step_generic(
             |x| v.derivative_generic(x, &u),
@@ -336,7 +336,17 @@ fn a_step_steer_settles_at_the_analytic_steady_roll_angle_and_moment_balance() {
             1e-3,
         ));
     }
-    let loads = v.wheel_loads(&xi.data.0[0], &u);
+    (xi, v.wheel_loads(&xi.data.0[0], &u))
+}
+
+#[test]
+fn a_step_steer_settles_at_the_analytic_steady_roll_angle_and_moment_balance() {
+    let v = nominal();
+    let b = body(&v);
+    let g = SprungGeometry::new(&b, &v.planar.params.vehicle);
+    let m = v.planar.params.vehicle.m;
+    let u = [0.0, 0.03];
+    let (xi, loads) = step_steer(&v, u);
     let a_y = loads.a_y;
     assert!(a_y > 3.0, "a left turn of some severity: a_y = {a_y}");
     // Steady roll: m_s e (a_y cos phi + g sin phi) = K phi, solved by Newton.
@@ -455,17 +465,7 @@ fn a_heavier_plant_has_a_heavier_body_and_rolls_at_least_as_much_per_g() {
     use kmpc_vehicle::mismatch::{Knob, PlantMismatch};
     // Steady LTR of the rear axle per unit lateral acceleration after a step steer.
     let ltr_per_ay = |v: &RollVehicle| {
-        let mut xi = RollState::zeros();
-        xi[U] = 20.0;
-        let u = [0.0, 0.02];
-        for _ in 0..8000 {
-            xi = RollState::from(rk4_step_generic(
-                |x| v.derivative_generic(x, &u),
-                &xi.data.0[0],
-                1e-3,
-            ));
-        }
-        let loads = v.wheel_loads(&xi.data.0[0], &u);
+        let (_, loads) = step_steer(v, [0.0, 0.02]);
         loads.ltr()[1] / loads.a_y
     };
     let mut heavy = PlantMismatch::nominal();
