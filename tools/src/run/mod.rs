@@ -466,7 +466,7 @@ pub(crate) fn check_plant(args: &PairOptions) -> Result<()> {
     args.plant
         .model(&params)
         .map_err(|e| anyhow!("{origin}: {e}"))?;
-    crate::sweep::scenario_config(args.plant, args.wheel_lift_ltr)?;
+    crate::sweep::plant::scenario_config(args.plant, args.wheel_lift_ltr)?;
     Ok(())
 }
 

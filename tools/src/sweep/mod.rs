@@ -12,6 +12,7 @@ pub mod budget;
 pub mod cr_study;
 pub mod outputs;
 pub mod perturb;
+pub mod plant;
 pub mod plots;
 pub mod progress;
 pub mod report;
@@ -34,7 +35,7 @@ use kmpc_controller::closed_loop::{run_closed_loop_perturbed, ClosedLoopOptions}
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Prepared;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
-use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
+use kmpc_vehicle::mismatch::PlantMismatch;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::scenario::{DoubleLaneChange, GridKind, ScenarioConfig};
@@ -148,30 +149,6 @@ impl From<GridArg> for GridKind {
     }
 }
 
-/// Where the vehicle parameters came from, for messages: `--params FILE` or the built-in set.
-fn params_origin(args: &FormulationArgs) -> String {
-    args.params
-        .as_ref()
-        .map_or("the built-in parameters".to_string(), |p| {
-            format!("--params {}", p.display())
-        })
-}
-
-/// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked (a threshold
-/// other than 1 needs the roll plant, the only one with wheel loads).
-pub fn scenario_config(plant: PlantKind, wheel_lift_ltr: f64) -> Result<ScenarioConfig> {
-    if !(wheel_lift_ltr > 0.0 && wheel_lift_ltr <= 1.0) {
-        bail!("--wheel-lift-ltr {wheel_lift_ltr}: must be in (0, 1] (1: a wheel carries nothing)");
-    }
-    if plant == PlantKind::Planar && wheel_lift_ltr != 1.0 {
-        bail!("--wheel-lift-ltr {wheel_lift_ltr}: needs --plant roll (the planar plant has no wheel loads)");
-    }
-    Ok(ScenarioConfig {
-        wheel_lift_ltr,
-        ..ScenarioConfig::default()
-    })
-}
-
 /// Parses `NLxNU`.
 pub fn parse_resolution(text: &str) -> Result<(usize, usize)> {
     let parse = |s: &str| s.trim().parse::<usize>().ok().filter(|&n| n >= 1);
@@ -239,7 +216,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let plant_draws: Vec<Vec<PlantMismatch>> = (0..layout.points.len())
         .map(|p| spec.draws(design, draws, args.seed, p))
         .collect();
-    check_draws(&plant_draws, &params, args.plant)?;
+    plant::check_draws(&plant_draws, &params, args.plant)?;
     let sweep = Sweep {
         args,
         prepared: args
@@ -252,8 +229,8 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         plant: args
             .plant
             .model(&params)
-            .map_err(|e| anyhow!("{}: {e}", params_origin(&args.controller)))?,
-        scenario: scenario_config(args.plant, args.wheel_lift_ltr)?,
+            .map_err(|e| anyhow!("{}: {e}", plant::params_origin(&args.controller)))?,
+        scenario: plant::scenario_config(args.plant, args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
     let jobs = job_list(&sweep, &layout.budgets, &layout.points);
@@ -324,26 +301,6 @@ fn perturbation_args(args: &SweepArgs) -> Result<(PerturbSpec, Design, usize)> {
     // A grid's --draws are levels per knob; the draws per point are `count`.
     let draws = if design == Design::Grid { draws } else { count };
     Ok((spec, design, draws))
-}
-
-/// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
-/// than the actuator holds), naming the draw.
-/// On the roll plant, also a draw that leaves the vehicle lighter than its sprung mass.
-fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params, plant: PlantKind) -> Result<()> {
-    for (point, mine) in draws.iter().enumerate() {
-        for (draw, m) in mine.iter().enumerate() {
-            m.plant_params(params)
-                .and_then(|perturbed| match (plant, perturbed.roll) {
-                    (PlantKind::Roll, Some(roll)) => roll
-                        .validate(&perturbed.vehicle, "the perturbed plant")
-                        .map_err(|e| e.to_string()),
-                    _ => Ok(()),
-                })
-                .and_then(|_| Actuators::new(m, DEFAULT_PLANT_DT).map(|_| ()))
-                .map_err(|e| anyhow!("--perturb: draw {draw} of scenario point {point}: {e}"))?;
-        }
-    }
-    Ok(())
 }
 
 /// The settings that identify this sweep (`sweep.json`); `runs` is 0 until the run list is

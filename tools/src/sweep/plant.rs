@@ -1,0 +1,54 @@
+//! The plant side of a sweep's options: the wheel-lift criterion, where the parameters came from
+//! (for messages), and the plant draws checked against the plant before any run.
+
+use crate::formulation_args::FormulationArgs;
+use anyhow::{anyhow, bail, Result};
+use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
+use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::scenario::ScenarioConfig;
+
+/// Where the vehicle parameters came from, for messages: `--params FILE` or the built-in set.
+pub fn params_origin(args: &FormulationArgs) -> String {
+    args.params
+        .as_ref()
+        .map_or("the built-in parameters".to_string(), |p| {
+            format!("--params {}", p.display())
+        })
+}
+
+/// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked (a threshold
+/// other than 1 needs the roll plant, the only one with wheel loads).
+pub fn scenario_config(plant: PlantKind, wheel_lift_ltr: f64) -> Result<ScenarioConfig> {
+    if !(wheel_lift_ltr > 0.0 && wheel_lift_ltr <= 1.0) {
+        bail!("--wheel-lift-ltr {wheel_lift_ltr}: must be in (0, 1] (1: a wheel carries nothing)");
+    }
+    if plant == PlantKind::Planar && wheel_lift_ltr != 1.0 {
+        bail!("--wheel-lift-ltr {wheel_lift_ltr}: needs --plant roll (the planar plant has no wheel loads)");
+    }
+    Ok(ScenarioConfig {
+        wheel_lift_ltr,
+        ..ScenarioConfig::default()
+    })
+}
+
+/// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
+/// than the actuator holds), naming the draw.
+/// On the roll plant, also a draw that leaves the vehicle lighter than its sprung mass.
+pub fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params, plant: PlantKind) -> Result<()> {
+    for (point, mine) in draws.iter().enumerate() {
+        for (draw, m) in mine.iter().enumerate() {
+            m.plant_params(params)
+                .and_then(|perturbed| match (plant, perturbed.roll) {
+                    (PlantKind::Roll, Some(roll)) => roll
+                        .validate(&perturbed.vehicle, "the perturbed plant")
+                        .map_err(|e| e.to_string()),
+                    _ => Ok(()),
+                })
+                .and_then(|_| Actuators::new(m, DEFAULT_PLANT_DT).map(|_| ()))
+                .map_err(|e| anyhow!("--perturb: draw {draw} of scenario point {point}: {e}"))?;
+        }
+    }
+    Ok(())
+}
