@@ -28,9 +28,9 @@
 pub mod params;
 
 use crate::tire::{lateral_force, Axle};
-use crate::vehicle::{Vehicle, AX, DELTA, NU, NX, PSI, R, U, V};
+use crate::vehicle::{seed_duals, split_jacobian, Vehicle, AX, DELTA, NU, NX, PSI, R, U, V};
 use crate::Real;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use params::{RollBody, RollParams, SprungGeometry, GRAVITY};
 
 /// Number of states of the roll plant.
@@ -50,6 +50,17 @@ pub const MIN_TIRE_LOAD: f64 = 10.0;
 
 /// State of the roll plant `[x, y, r, V, psi, U, phi, p]`.
 pub type RollState = SVector<f64, NXR>;
+
+/// The roll plant's right-hand side and its Jacobians at one state and control.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollJacobians {
+    /// `f(xi, zeta)`.
+    pub f: RollState,
+    /// `df/dxi` (8 x 8).
+    pub a: SMatrix<f64, NXR, NXR>,
+    /// `df/dzeta` (8 x 2).
+    pub b: SMatrix<f64, NXR, NU>,
+}
 
 /// Loads and forces of the roll plant at one state and control.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -262,6 +273,30 @@ impl RollVehicle {
             fy: b.fy,
             a_y: b.a_y,
         }
+    }
+
+    /// `f(xi, zeta)` with its exact Jacobians `df/dxi` (8 x 8) and `df/dzeta` (8 x 2), by
+    /// forward-mode dual numbers through the load iteration (no heap allocation): what a
+    /// controller linearising the roll plant needs.
+    pub fn jacobians(&self, xi: &RollState, zeta: &[f64; NU]) -> RollJacobians {
+        let xd = seed_duals::<{ NXR + NU }, NXR>(&xi.data.0[0], 0);
+        let ud = seed_duals::<{ NXR + NU }, NU>(zeta, NXR);
+        let (f, a, b) = split_jacobian(&self.derivative_generic(&xd, &ud));
+        RollJacobians { f, a, b }
+    }
+
+    /// The load transfer ratios `[front, rear]` at `xi`, `zeta` with their exact Jacobians
+    /// (2 x 8 and 2 x 2): the rows an LTR bound is linearised from.
+    pub fn ltr_jacobians(
+        &self,
+        xi: &RollState,
+        zeta: &[f64; NU],
+    ) -> (SVector<f64, 2>, SMatrix<f64, 2, NXR>, SMatrix<f64, 2, NU>) {
+        let xd = seed_duals::<{ NXR + NU }, NXR>(&xi.data.0[0], 0);
+        let ud = seed_duals::<{ NXR + NU }, NU>(zeta, NXR);
+        let b = self.balance(&xd, &ud);
+        let ltr = [b.difference[0] / b.axle[0], b.difference[1] / b.axle[1]];
+        split_jacobian(&ltr)
     }
 
     /// How far the loads are from consistent with the forces at `xi`, `zeta` [N]: the change of

@@ -508,3 +508,66 @@ fn a_heavier_plant_has_a_heavier_body_and_rolls_at_least_as_much_per_g() {
     let built = ManeuverStepper::new(PlantModel::Roll(direct), &scenario, 1e-3, 0.1);
     assert_eq!(fly(by_stepper), fly(built));
 }
+
+#[test]
+fn the_jacobians_through_the_load_iteration_match_central_differences() {
+    // Away from lift (where the transfer is capped and the tire load clamped, both kinks).
+    for v in [nominal(), worst()] {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut checked = 0;
+        while checked < 100 {
+            let (x, u) = random_point(&mut rng, v.has_roll_states());
+            let xi = RollState::from(x);
+            if v.wheel_loads(&x, &u).ltr().iter().any(|l| l.abs() > 0.9) {
+                continue;
+            }
+            checked += 1;
+            let j = v.jacobians(&xi, &u);
+            // The dual numbers' values are the plain evaluation's (to rounding).
+            let f = v.derivative(&xi, &u);
+            assert!((j.f - f).abs().max() < 1e-12 * (1.0 + f.abs().max()));
+            let (ltr, c, d) = v.ltr_jacobians(&xi, &u);
+            let plain = v.wheel_loads(&x, &u).ltr();
+            assert!((ltr[0] - plain[0]).abs() < 1e-12 && (ltr[1] - plain[1]).abs() < 1e-12);
+            let h = 1e-6;
+            for k in 0..NXR + 2 {
+                let (mut xp, mut xm, mut up, mut um) = (xi, xi, u, u);
+                if k < NXR {
+                    xp[k] += h;
+                    xm[k] -= h;
+                } else {
+                    up[k - NXR] += h;
+                    um[k - NXR] -= h;
+                }
+                let df = (v.derivative(&xp, &up) - v.derivative(&xm, &um)) / (2.0 * h);
+                let lp = v.wheel_loads(&xp.data.0[0], &up).ltr();
+                let lm = v.wheel_loads(&xm.data.0[0], &um).ltr();
+                for row in 0..NXR {
+                    let exact = if k < NXR {
+                        j.a[(row, k)]
+                    } else {
+                        j.b[(row, k - NXR)]
+                    };
+                    let tol = 1e-4 * (1.0 + exact.abs());
+                    assert!(
+                        (df[row] - exact).abs() < tol,
+                        "df{row}/d{k}: {} vs {exact}",
+                        df[row]
+                    );
+                }
+                for axle in 0..2 {
+                    let exact = if k < NXR {
+                        c[(axle, k)]
+                    } else {
+                        d[(axle, k - NXR)]
+                    };
+                    let fd = (lp[axle] - lm[axle]) / (2.0 * h);
+                    assert!(
+                        (fd - exact).abs() < 1e-5 * (1.0 + exact.abs()),
+                        "dLTR{axle}/d{k}: {fd} vs {exact}"
+                    );
+                }
+            }
+        }
+    }
+}
