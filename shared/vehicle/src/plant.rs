@@ -4,6 +4,7 @@
 //! ([`RollPeaks`]).
 
 use crate::integrate::{rk4_step, rk4_step_generic};
+use crate::mismatch::PlantMismatch;
 use crate::params::Params;
 use crate::roll::{planar_part, with_roll, RollState, RollVehicle, WheelLoads, P, PHI};
 use crate::tire::TireKind;
@@ -99,6 +100,29 @@ impl PlantModel {
             PlantModel::Planar(_) => PlantKind::Planar,
             PlantModel::Roll(_) => PlantKind::Roll,
         }
+    }
+
+    /// This plant differing by `mismatch` ([`PlantMismatch::plant_params`]: on the roll plant
+    /// its roll section is scaled with the mass and validated against the perturbed vehicle).
+    /// Fails on a mismatch the plant cannot take (the reason says which).
+    pub fn perturbed(&self, mismatch: &PlantMismatch) -> Result<PlantModel, String> {
+        Ok(match self {
+            PlantModel::Planar(v) => PlantModel::Planar(Vehicle {
+                params: mismatch.plant_params(&v.params)?,
+                ..*v
+            }),
+            PlantModel::Roll(r) => {
+                let with_roll = Params {
+                    roll: Some(r.roll),
+                    ..r.planar.params
+                };
+                let params = mismatch.plant_params(&with_roll)?;
+                let roll = params.roll.expect("plant_params keeps the roll section");
+                roll.validate(&params.vehicle, "the perturbed plant")
+                    .map_err(|e| e.to_string())?;
+                PlantModel::Roll(RollVehicle::new(Vehicle { params, ..r.planar }, roll))
+            }
+        })
     }
 
     /// One RK4 step of length `h` from the planar state `xi` and the roll states `roll`

@@ -19,10 +19,9 @@
 //! is indexed by plant time, so its first move holds for T_update and then the next solve's plan
 //! replaces it). Allocation-free.
 
-use crate::mismatch::{Actuators, Knob, MeasurementNoise, PlantMismatch};
+use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
 use crate::plant::{PlantModel, RollPeaks, RollReading};
-use crate::roll::RollVehicle;
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
 
@@ -124,16 +123,7 @@ impl ManeuverStepper {
         mismatch: &PlantMismatch,
         noise_seed: u64,
     ) -> Result<Self, String> {
-        let params = mismatch.plant_params(&self.plant.vehicle().params)?;
-        self.plant = match self.plant {
-            PlantModel::Planar(v) => PlantModel::Planar(Vehicle { params, ..v }),
-            PlantModel::Roll(r) => {
-                let roll = r.roll.scaled_by_mass(mismatch.get(Knob::Mass));
-                roll.validate(&params.vehicle, "the perturbed plant")
-                    .map_err(|e| e.to_string())?;
-                PlantModel::Roll(RollVehicle::new(Vehicle { params, ..r.planar }, roll))
-            }
-        };
+        self.plant = self.plant.perturbed(mismatch)?;
         self.actuators = Actuators::new(mismatch, self.plant_dt)?;
         self.noise = MeasurementNoise::new(mismatch, noise_seed);
         Ok(self)

@@ -216,7 +216,11 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let plant_draws: Vec<Vec<PlantMismatch>> = (0..layout.points.len())
         .map(|p| spec.draws(design, draws, args.seed, p))
         .collect();
-    plant::check_draws(&plant_draws, &params, args.plant)?;
+    let plant_model = args
+        .plant
+        .model(&params)
+        .map_err(|e| anyhow!("{}: {e}", plant::params_origin(&args.controller)))?;
+    plant::check_draws(&plant_draws, &plant_model)?;
     let sweep = Sweep {
         args,
         prepared: args
@@ -226,10 +230,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
-        plant: args
-            .plant
-            .model(&params)
-            .map_err(|e| anyhow!("{}: {e}", plant::params_origin(&args.controller)))?,
+        plant: plant_model,
         scenario: plant::scenario_config(args.plant, args.wheel_lift_ltr)?,
         draws: plant_draws,
     };

@@ -5,8 +5,7 @@ use crate::formulation_args::FormulationArgs;
 use anyhow::{anyhow, bail, Result};
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
-use kmpc_vehicle::params::Params;
-use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::scenario::ScenarioConfig;
 
 /// Where the vehicle parameters came from, for messages: `--params FILE` or the built-in set.
@@ -34,18 +33,13 @@ pub fn scenario_config(plant: PlantKind, wheel_lift_ltr: f64) -> Result<Scenario
 }
 
 /// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
-/// than the actuator holds), naming the draw.
-/// On the roll plant, also a draw that leaves the vehicle lighter than its sprung mass.
-pub fn check_draws(draws: &[Vec<PlantMismatch>], params: &Params, plant: PlantKind) -> Result<()> {
+/// than the actuator holds, a roll section the perturbed vehicle cannot carry), naming the draw:
+/// the same checks as the run's own ([`PlantModel::perturbed`], [`Actuators::new`]).
+pub fn check_draws(draws: &[Vec<PlantMismatch>], plant: &PlantModel) -> Result<()> {
     for (point, mine) in draws.iter().enumerate() {
         for (draw, m) in mine.iter().enumerate() {
-            m.plant_params(params)
-                .and_then(|perturbed| match (plant, perturbed.roll) {
-                    (PlantKind::Roll, Some(roll)) => roll
-                        .validate(&perturbed.vehicle, "the perturbed plant")
-                        .map_err(|e| e.to_string()),
-                    _ => Ok(()),
-                })
+            plant
+                .perturbed(m)
                 .and_then(|_| Actuators::new(m, DEFAULT_PLANT_DT).map(|_| ()))
                 .map_err(|e| anyhow!("--perturb: draw {draw} of scenario point {point}: {e}"))?;
         }
