@@ -84,15 +84,27 @@ impl Vehicle {
         Self { params, tire }
     }
 
+    /// Slip angles `[alpha_f, alpha_r]` (6)-(7) and axle loads `[Fz_f, Fz_r]` with the
+    /// longitudinal transfer from yaw rate `r`, lateral speed `lat`, longitudinal speed `u` and
+    /// the control, generic (the roll plant splits these loads per wheel).
+    pub fn slips_and_axle_loads<T: Real>(
+        &self,
+        (r, lat, u): (T, T, T),
+        zeta: &[T; NU],
+    ) -> ([T; 2], [T; 2]) {
+        let v = &self.params.vehicle;
+        let alpha = [
+            ((lat + r * v.la) / u).atan() - zeta[DELTA],
+            ((lat - r * v.lb) / u).atan(),
+        ];
+        let transfer = (zeta[AX] - lat * r) * v.kzx;
+        (alpha, [-transfer + v.fzf0, transfer + v.fzr0])
+    }
+
     /// Slip angles (6)-(7), load transfer and lateral forces (8), generic.
     fn forces<T: Real>(&self, xi: &[T; NX], zeta: &[T; NU]) -> Forces<T> {
-        let v = &self.params.vehicle;
-        let (r, lat, u) = (xi[R], xi[V], xi[U]);
-        let alpha_f = ((lat + r * v.la) / u).atan() - zeta[DELTA];
-        let alpha_r = ((lat - r * v.lb) / u).atan();
-        let transfer = (zeta[AX] - lat * r) * v.kzx;
-        let fzf = -transfer + v.fzf0;
-        let fzr = transfer + v.fzr0;
+        let ([alpha_f, alpha_r], [fzf, fzr]) =
+            self.slips_and_axle_loads((xi[R], xi[V], xi[U]), zeta);
         let fyf = lateral_force(&self.params, self.tire, Axle::Front, alpha_f, fzf);
         let fyr = lateral_force(&self.params, self.tire, Axle::Rear, alpha_r, fzr);
         Forces {

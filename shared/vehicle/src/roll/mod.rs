@@ -28,7 +28,7 @@
 pub mod params;
 
 use crate::tire::{lateral_force, Axle};
-use crate::vehicle::{seed_duals, split_jacobian, Vehicle, AX, DELTA, NU, NX, PSI, R, U, V};
+use crate::vehicle::{seed_duals, split_jacobian, Vehicle, AX, NU, NX, PSI, R, U, V};
 use crate::Real;
 use nalgebra::{SMatrix, SVector};
 use params::{RollBody, RollParams, SprungGeometry, GRAVITY};
@@ -168,16 +168,10 @@ impl RollVehicle {
         }
     }
 
-    /// Slip angles (6)-(7) and axle loads with the longitudinal transfer, as the 3-DOF plant.
+    /// Slip angles (6)-(7) and axle loads with the longitudinal transfer: the 3-DOF plant's.
     fn slips_and_axle_loads<T: Real>(&self, xi: &[T; NXR], zeta: &[T; NU]) -> ([T; 2], [T; 2]) {
-        let v = &self.planar.params.vehicle;
-        let (r, lat, u) = (xi[R], xi[V], xi[U]);
-        let alpha = [
-            ((lat + r * v.la) / u).atan() - zeta[DELTA],
-            ((lat - r * v.lb) / u).atan(),
-        ];
-        let transfer = (zeta[AX] - lat * r) * v.kzx;
-        (alpha, [-transfer + v.fzf0, transfer + v.fzr0])
+        self.planar
+            .slips_and_axle_loads((xi[R], xi[V], xi[U]), zeta)
     }
 
     /// One sweep: the load differences for the axle forces `fy` (capped at the axle loads: past
