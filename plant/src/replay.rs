@@ -204,12 +204,12 @@ pub fn replay(
             return Err(ReplayError::TooSlow { t, u: xi[U] });
         }
         if k % steps_per_sample == 0 {
-            let reading = plant.roll_reading(&xi, roll, &zeta);
+            let (tire, reading) = plant.tire_state(&xi, roll, &zeta);
             out.push(Sample {
                 t,
                 state: xi,
                 control: zeta,
-                tire: plant.tire_state(&xi, roll, &zeta),
+                tire,
                 roll: reading.map(|r| r.0),
                 wheels: reading.map(|r| r.1.wheels()),
             });

@@ -39,10 +39,7 @@ impl FormulationArgs {
             Some(path) => MpcConfig::load(path)?,
             None => MpcConfig::default(),
         };
-        let params = match &self.params {
-            Some(path) => Params::load(path)?,
-            None => Params::hmmwv(),
-        };
+        let params = Params::load_or_builtin(self.params.as_deref())?;
         Ok((config, params))
     }
 }

@@ -82,14 +82,11 @@ pub const ROLL_HEADER: [&str; 8] = [
 
 /// Runs `kmpc simulate`.
 pub fn run(args: &SimulateArgs) -> Result<()> {
-    let params = match &args.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let params = Params::load_or_builtin(args.params.as_deref())?;
     let plant = args
         .plant
         .model_with_tire(&params, args.tire)
-        .map_err(|e| anyhow!(e))?;
+        .map_err(|e| anyhow!("{}: {e}", Params::origin(args.params.as_deref())))?;
     let name = args.controls.display().to_string();
     let file = std::fs::File::open(&args.controls)
         .with_context(|| format!("cannot read control file {name}"))?;

@@ -69,10 +69,7 @@ pub fn parse_method(s: &str) -> Result<Method, String> {
 
 /// Runs `kmpc train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
-    let params = match &args.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let params = Params::load_or_builtin(args.params.as_deref())?;
     let jobs: Vec<(String, TrainSpec, PathBuf)> = if args.all {
         std::fs::create_dir_all(&args.out_dir)
             .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;

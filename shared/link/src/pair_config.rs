@@ -324,10 +324,7 @@ impl PairConfig {
 
     /// The vehicle parameters.
     pub fn params(&self) -> Result<Params, kmpc_vehicle::config_file::ConfigFileError> {
-        match &self.params {
-            Some(path) => Params::load(path),
-            None => Ok(Params::hmmwv()),
-        }
+        Params::load_or_builtin(self.params.as_deref())
     }
 
     /// The peer timeout.

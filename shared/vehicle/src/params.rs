@@ -179,6 +179,23 @@ impl Params {
         Ok(params)
     }
 
+    /// The parameter file at `path`, or the built-in HMMWV set when there is none (what every
+    /// `--params` option means).
+    pub fn load_or_builtin(path: Option<&Path>) -> Result<Self, ParamError> {
+        match path {
+            Some(path) => Self::load(path),
+            None => Ok(Self::hmmwv()),
+        }
+    }
+
+    /// Where [`Params::load_or_builtin`] takes the set from, for messages: `--params FILE` or
+    /// the built-in parameters.
+    pub fn origin(path: Option<&Path>) -> String {
+        path.map_or("the built-in parameters".to_string(), |p| {
+            format!("--params {}", p.display())
+        })
+    }
+
     /// Checks every value for finiteness and physical sense.
     pub fn validate(&self, origin: &str) -> Result<(), ParamError> {
         let bad = |key: &str, value: f64, reason: &str| {

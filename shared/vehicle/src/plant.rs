@@ -162,11 +162,18 @@ impl PlantModel {
         Some((reading, loads))
     }
 
-    /// Slip angles, axle loads and axle lateral forces at `(xi, roll)` under `u`: the roll
-    /// plant's per-wheel forces summed per axle, the planar plant's eqs. (6)-(8).
-    pub fn tire_state(&self, xi: &State, roll: [f64; 2], u: &Control) -> TireState {
+    /// Slip angles, axle loads and axle lateral forces at `(xi, roll)` under `u` (the roll
+    /// plant's per-wheel forces summed per axle, the planar plant's eqs. (6)-(8)), with the roll
+    /// plant's reading and wheel loads: one evaluation of the loads for both.
+    pub fn tire_state(
+        &self,
+        xi: &State,
+        roll: [f64; 2],
+        u: &Control,
+    ) -> (TireState, Option<(RollReading, WheelLoads)>) {
         let planar = self.vehicle().tire_state(xi, u);
-        match self.roll_reading(xi, roll, u) {
+        let reading = self.roll_reading(xi, roll, u);
+        let tire = match reading {
             None => planar,
             Some((_, loads)) => TireState {
                 fyf: loads.fy[0],
@@ -175,7 +182,8 @@ impl PlantModel {
                 fzr: loads.axle[1],
                 ..planar
             },
-        }
+        };
+        (tire, reading)
     }
 }
 

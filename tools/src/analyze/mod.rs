@@ -156,10 +156,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     if args.test_samples < 300 || args.starts == 0 {
         bail!("--test-samples must be >= 300 and --starts >= 1");
     }
-    let params = match &args.params {
-        Some(p) => Params::load(p)?,
-        None => Params::hmmwv(),
-    };
+    let params = Params::load_or_builtin(args.params.as_deref())?;
     let models: Vec<(String, KoopmanModel)> = STANDARD_NAMES
         .iter()
         .map(|n| {

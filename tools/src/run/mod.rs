@@ -358,10 +358,7 @@ fn run_one(
     };
     let report = RunReport::merge(dir, settings)?;
     RunDir::create(dir)?.write_json(RUN_REPORT_FILE, &report)?;
-    let params = match &args.pair.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let params = Params::load_or_builtin(args.pair.params.as_deref())?;
     let pair = pair_config(&args.pair, config, run_id, scenario);
     write_run_report(
         dir,
@@ -453,16 +450,8 @@ fn plot_run(
 /// Refuses a plant the pair could not fly before anything starts: `--plant roll` on parameters
 /// without a `[roll]` section, a wheel-lift threshold outside (0, 1] or on the planar plant.
 pub(crate) fn check_plant(args: &PairOptions) -> Result<()> {
-    let origin = args
-        .params
-        .as_ref()
-        .map_or("the built-in parameters".to_string(), |p| {
-            format!("--params {}", p.display())
-        });
-    let params = match &args.params {
-        Some(path) => Params::load(path)?,
-        None => Params::hmmwv(),
-    };
+    let origin = Params::origin(args.params.as_deref());
+    let params = Params::load_or_builtin(args.params.as_deref())?;
     args.plant
         .model(&params)
         .map_err(|e| anyhow!("{origin}: {e}"))?;

@@ -219,7 +219,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let plant_model = args
         .plant
         .model(&params)
-        .map_err(|e| anyhow!("{}: {e}", plant::params_origin(&args.controller)))?;
+        .map_err(|e| anyhow!("{}: {e}", Params::origin(args.controller.params.as_deref())))?;
     plant::check_draws(&plant_draws, &plant_model)?;
     let sweep = Sweep {
         args,

@@ -1,21 +1,11 @@
-//! The plant side of a sweep's options: the wheel-lift criterion, where the parameters came from
-//! (for messages), and the plant draws checked against the plant before any run.
+//! The plant side of a sweep's options: the wheel-lift criterion and the plant draws checked
+//! against the plant before any run.
 
-use crate::formulation_args::FormulationArgs;
 use anyhow::{anyhow, bail, Result};
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::mismatch::{Actuators, PlantMismatch};
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::scenario::ScenarioConfig;
-
-/// Where the vehicle parameters came from, for messages: `--params FILE` or the built-in set.
-pub fn params_origin(args: &FormulationArgs) -> String {
-    args.params
-        .as_ref()
-        .map_or("the built-in parameters".to_string(), |p| {
-            format!("--params {}", p.display())
-        })
-}
 
 /// The scenario criteria with the wheel-lift threshold `--wheel-lift-ltr`, checked (a threshold
 /// other than 1 needs the roll plant, the only one with wheel loads).
