@@ -18,6 +18,7 @@ use kmpc_koopman::standard_model;
 use kmpc_vehicle::integrate::rk4_step;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::State;
@@ -68,7 +69,7 @@ fn run<M: PredictionModel>(
             if let Some(h) = &hook {
                 h.set(plan.control_at(t));
             }
-            let rep = mpc.solve(t, &xi, &u, &mut plan);
+            let rep = mpc.solve(t, &xi.into(), &u, &mut plan);
             if !quiet {
                 // open-loop plant response to the plan, from xi
                 let mut z = xi;
@@ -146,7 +147,8 @@ impl PredictionModel for LlVariant {
     fn name(&self) -> &str {
         self.mode
     }
-    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData) {
+    fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData) {
+        let xi = &measured.state;
         let u = match self.mode {
             "ll0" => Control::zeros(),
             "lld0" => Control::new(u_applied[0], 0.0),
@@ -154,7 +156,7 @@ impl PredictionModel for LlVariant {
             "llax0" => Control::new(0.0, u_applied[1]),
             _ => *u_applied,
         };
-        self.inner.predict(xi, &u, data);
+        self.inner.predict(&(*xi).into(), &u, data);
     }
 }
 
@@ -225,7 +227,7 @@ fn main() {
             let mut xi = State::zeros();
             xi[U] = u0;
             let mut d = QpData::new(config.steps());
-            p.predict(&xi, &Control::zeros(), &mut d);
+            p.predict(&xi.into(), &Control::zeros(), &mut d);
             println!("  U0 {u0}: free response (zero control, straight) y/psi at 1 s {:.3}/{:.4}, 2 s {:.3}/{:.4}, 3 s {:.3}/{:.4}",
                 d.free[9][0], d.free[9][1], d.free[19][0], d.free[19][1], d.free[29][0], d.free[29][1]);
         }

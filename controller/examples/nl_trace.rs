@@ -9,9 +9,10 @@ use kmpc_controller::mpc::{Controller, SolveReport};
 use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::vehicle::{Control, Vehicle};
 
 /// Wraps NL-MPC to print every solve.
 struct Traced(NonlinearMpc);
@@ -26,8 +27,15 @@ impl Controller for Traced {
     fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
         self.0.start_maneuver(scenario);
     }
-    fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
-        let r = self.0.solve(t, xi, u, plan);
+    fn solve(
+        &mut self,
+        t: f64,
+        measured: &Measurement,
+        u: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport {
+        let xi = &measured.state;
+        let r = self.0.solve(t, measured, u, plan);
         let s = self.0.last_summary().expect("solved");
         let hist: Vec<String> = self
             .0

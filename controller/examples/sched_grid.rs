@@ -47,7 +47,7 @@ fn cases(config: &MpcConfig, params: &Params) -> Vec<Case> {
         let mut plan = Plan::constant(0.0, config.ocp.dt, Control::zeros());
         for p in run.trajectory.iter().step_by(3) {
             if solver
-                .solve(p.t, &p.state, &p.control, &mut plan)
+                .solve(p.t, &p.state.into(), &p.control, &mut plan)
                 .status
                 .has_plan()
             {
@@ -113,8 +113,8 @@ fn main() {
     for (lo, hi) in [(40.0, 50.0), (90.0, 100.0)] {
         let (mut a, mut b) = (fixed(lo), fixed(hi));
         let (dy, dpsi) = worst(
-            &mut |x, d| a.predict(x, &Control::zeros(), d),
-            &mut |x, d| b.predict(x, &Control::zeros(), d),
+            &mut |x, d| a.predict(&(*x).into(), &Control::zeros(), d),
+            &mut |x, d| b.predict(&(*x).into(), &Control::zeros(), d),
             &cases,
             steps,
         );
@@ -149,7 +149,7 @@ fn main() {
                     &mut |x, d| {
                         sched.predict_at(c, x, d);
                     },
-                    &mut |x, d| exact.predict(x, &Control::zeros(), d),
+                    &mut |x, d| exact.predict(&(*x).into(), &Control::zeros(), d),
                     &cases,
                     steps,
                 );

@@ -109,7 +109,7 @@ fn measure(
     for (i, (scenario, xi, u)) in states.iter().enumerate() {
         let bounds = OcpBounds::new(v.config.ocp, scenario, params.actuator);
         let start = Instant::now();
-        run.predictor.predict(xi, u, &mut run.data);
+        run.predictor.predict(&(*xi).into(), u, &mut run.data);
         bounds.fill(xi, &mut run.data);
         run.qp.update(&run.data);
         let mid = Instant::now();

@@ -7,7 +7,7 @@
 use crate::mpc::{Controller, SolveReport, SolveStatus};
 use kmpc_vehicle::mismatch::PlantMismatch;
 use kmpc_vehicle::plan::Plan;
-use kmpc_vehicle::plant::{PlantModel, RollPeaks, RollReading};
+use kmpc_vehicle::plant::{Measurement, PlantModel, RollPeaks, RollReading};
 use kmpc_vehicle::scenario::{DoubleLaneChange, Verdict};
 use kmpc_vehicle::stepper::ManeuverStepper;
 use kmpc_vehicle::vehicle::{Control, State};
@@ -36,6 +36,16 @@ pub struct TrajectoryPoint {
     pub control: Control,
     /// Roll angle, rate and load transfer ratios on the roll plant; `None` on the planar one.
     pub roll: Option<RollReading>,
+}
+
+impl TrajectoryPoint {
+    /// The sample as a controller would measure it (exact: no noise).
+    pub fn measurement(&self) -> Measurement {
+        Measurement {
+            state: self.state,
+            roll: self.roll.map(|r| [r.phi, r.p]),
+        }
+    }
 }
 
 /// When a solve's plan takes effect, and whether it met its deadline.

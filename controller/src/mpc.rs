@@ -8,8 +8,9 @@ use crate::qp::linear::LinearQp;
 use crate::qp::{QpData, QpOutcome};
 use kmpc_vehicle::params::ActuatorParams;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::vehicle::{Control, State};
+use kmpc_vehicle::vehicle::Control;
 use std::time::{Duration, Instant};
 
 /// How a solve ended (defined with the plan sample it travels in).
@@ -70,10 +71,16 @@ pub trait Controller {
     /// maneuvers back to back (the soak) with one controller.
     fn start_maneuver(&mut self, scenario: &DoubleLaneChange);
 
-    /// Computes a plan from the state `xi` measured at plant time `t`, with `u_applied` the control
+    /// Computes a plan from the state `measured` at plant time `t`, with `u_applied` the control
     /// in force then. On success `plan` is overwritten (starting at `t`); on failure it is left
     /// as it was, so the previous plan goes on, shifted.
-    fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport;
+    fn solve(
+        &mut self,
+        t: f64,
+        measured: &Measurement,
+        u_applied: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport;
 }
 
 /// A linear MPC: the shared OCP with a linear prediction model `M`, solved on the configured QP
@@ -128,9 +135,9 @@ impl<M: PredictionModel> LinearMpc<M> {
 
     /// The state-dependent part of a solve, before the QP solver runs: prediction (model), bounds
     /// and tube (OCP), and the in-place update of the QP. Allocation-free.
-    pub fn prepare(&mut self, xi: &State, u_applied: &Control) {
-        self.model.predict(xi, u_applied, &mut self.data);
-        self.bounds.fill(xi, &mut self.data);
+    pub fn prepare(&mut self, measured: &Measurement, u_applied: &Control) {
+        self.model.predict(measured, u_applied, &mut self.data);
+        self.bounds.fill(&measured.state, &mut self.data);
         self.qp.update(&self.data);
     }
 }
@@ -151,9 +158,15 @@ impl<M: PredictionModel> Controller for LinearMpc<M> {
         self.model.start_maneuver();
     }
 
-    fn solve(&mut self, t: f64, xi: &State, u_applied: &Control, plan: &mut Plan) -> SolveReport {
+    fn solve(
+        &mut self,
+        t: f64,
+        measured: &Measurement,
+        u_applied: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport {
         let start = Instant::now();
-        self.prepare(xi, u_applied);
+        self.prepare(measured, u_applied);
         let outcome: QpOutcome = self.qp.solve(start);
         let status = match outcome.status {
             clarabel::solver::SolverStatus::Solved => SolveStatus::Optimal,

@@ -351,7 +351,7 @@ impl ControllerLoop {
         }
         let report = self.controller.solve(
             state.plant_time,
-            &state.state(),
+            &state.measurement(),
             &state.applied_control(),
             &mut self.plan,
         );

@@ -355,6 +355,7 @@ impl PlantLoop {
             self.clock.now_ns(),
         )
         .in_maneuver(self.maneuver_index, self.maneuver.scenario_point())
+        .with_roll(self.maneuver.roll_states())
     }
 
     /// Receive, at the start of a step due at `due_ns`: a pacing clock sleeps until then (the

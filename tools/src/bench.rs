@@ -16,9 +16,10 @@ use kmpc_controller::mpc::Controller;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::vehicle::{Control, Vehicle};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -214,7 +215,7 @@ fn reference_states(
         states.extend(
             run.trajectory
                 .iter()
-                .map(|p| (scenario, p.t, p.state, p.control)),
+                .map(|p| (scenario, p.t, p.measurement(), p.control)),
         );
     }
     Ok(states)
@@ -230,8 +231,9 @@ fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> Mpc
     c
 }
 
-/// One benchmark state: the scenario it came from, the time, the state and the control in force.
-type BenchState = (DoubleLaneChange, f64, State, Control);
+/// One benchmark state: the scenario it came from, the time, the measurement and the control in
+/// force.
+type BenchState = (DoubleLaneChange, f64, Measurement, Control);
 
 fn parse_point(text: &str) -> Result<(f64, f64)> {
     let bad = || format!("--scenarios: `{text}` is not L:U0 (e.g. 30:22)");

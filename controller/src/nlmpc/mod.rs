@@ -30,9 +30,10 @@ use crate::ocp::OcpBounds;
 use crate::qp::QpData;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::vehicle::{Control, Vehicle};
 use shooting::{reduce, ShootState, ShootingMap, NZ, Z_PSI, Z_U, Z_Y};
 use sqp::{Sqp, SqpExit, SqpSummary};
 use std::time::{Duration, Instant};
@@ -159,7 +160,14 @@ impl Controller for NonlinearMpc {
         self.reset();
     }
 
-    fn solve(&mut self, t: f64, xi: &State, _u_applied: &Control, plan: &mut Plan) -> SolveReport {
+    fn solve(
+        &mut self,
+        t: f64,
+        measured: &Measurement,
+        _u_applied: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport {
+        let xi = &measured.state;
         let start = Instant::now();
         let deadline = self.budget.map(|b| start + b);
         let z0 = reduce(xi);

@@ -12,7 +12,8 @@
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
 use kmpc_koopman::{KoopmanModel, PHI0};
-use kmpc_vehicle::vehicle::{Control, State, NU, Y};
+use kmpc_vehicle::plant::Measurement;
+use kmpc_vehicle::vehicle::{Control, NU, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 /// Index of psi among the lifted coordinates (r, V, psi, U) of the basis.
@@ -137,7 +138,8 @@ impl PredictionModel for KoopmanPredictor {
         &self.name
     }
 
-    fn predict(&mut self, xi: &State, _u_applied: &Control, data: &mut QpData) {
+    fn predict(&mut self, measured: &Measurement, _u_applied: &Control, data: &mut QpData) {
+        let xi = &measured.state;
         self.model
             .basis
             .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);

@@ -12,7 +12,8 @@
 
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
-use kmpc_vehicle::vehicle::{Control, State, Vehicle, NU, NX, PSI, Y};
+use kmpc_vehicle::plant::Measurement;
+use kmpc_vehicle::vehicle::{Control, Vehicle, NU, NX, PSI, Y};
 use nalgebra::{Matrix2, SMatrix, SVector};
 
 /// Size of the augmented matrix `[[A, B, c], [0, 0, 0]]` used for the exact discretisation.
@@ -63,7 +64,8 @@ impl PredictionModel for LocalLinearModel {
     /// `d' = A d + B u + c`, `c = f(xi_c, u_a) - B u_a`. The exponential of
     /// the augmented matrix gives `d_{k+1} = Phi d_k + Gamma_B u_k + gamma_c` exactly for
     /// piecewise-constant `u`; outputs `o_k = C (xi_c + d_k)` with C selecting y and psi.
-    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData) {
+    fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData) {
+        let xi = &measured.state;
         let u_a = match self.point {
             LinearisationPoint::ZeroControl => Control::zeros(),
             LinearisationPoint::AppliedControl => *u_applied,

@@ -9,7 +9,8 @@ pub mod scheduled;
 
 use crate::qp::QpData;
 use kmpc_vehicle::plan::Plan;
-use kmpc_vehicle::vehicle::{Control, State};
+use kmpc_vehicle::plant::Measurement;
+use kmpc_vehicle::vehicle::Control;
 pub use schedule::SchedulePoint;
 
 /// A linear prediction of the outputs `[y, psi]` over the horizon, re-derived at every solve.
@@ -19,7 +20,7 @@ pub trait PredictionModel {
 
     /// Fills `data.markov` and `data.free` for a solve from state `xi`, with `u_applied` the
     /// control in force when the state was measured. Must not allocate.
-    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData);
+    fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData);
 
     /// Sees the plan a solve made from the last prediction (a scheduled model reads the slip it
     /// predicts from it). Must not allocate. The default does nothing.

@@ -19,6 +19,7 @@ use crate::config::{ScheduleConfig, ScheduleVariable};
 use crate::qp::QpData;
 use kmpc_koopman::{KoopmanModel, MonomialBasis, PHI0};
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::vehicle::{Control, State, AX, DELTA, NU, R, U, V};
 use nalgebra::{DMatrix, DVector};
 
@@ -223,7 +224,8 @@ impl PredictionModel for ScheduledPredictor {
 
     /// Chooses the CR from the scheduling variable (eq. (29) by [`ScheduleConfig::cr_of`]) and
     /// predicts with the blended exact maps ([`Self::predict_at`]).
-    fn predict(&mut self, xi: &State, u_applied: &Control, data: &mut QpData) {
+    fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData) {
+        let xi = &measured.state;
         let q0 = xi[V] + self.la * xi[R];
         self.now = (q0, xi[U]);
         let current = self.slip(q0, xi[U], u_applied[DELTA]);

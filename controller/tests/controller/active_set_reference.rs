@@ -113,8 +113,8 @@ fn compare_on<M: PredictionModel, F: Fn() -> M>(
             active.start_maneuver(scenario);
             current = *scenario;
         }
-        let rc = clarabel.solve(0.0, xi, u, &mut plan);
-        let ra = active.solve(0.0, xi, u, &mut plan);
+        let rc = clarabel.solve(0.0, &(*xi).into(), u, &mut plan);
+        let ra = active.solve(0.0, &(*xi).into(), u, &mut plan);
         assert_eq!(ra.status, SolveStatus::Optimal, "state {i}: {ra:?}");
         assert!(rc.status.has_plan(), "state {i}: Clarabel {rc:?}");
         let qp = dense_qp(&config, active.data());
@@ -235,7 +235,7 @@ fn at_the_iteration_cap_or_the_budget_the_previous_plan_stays() {
     config.active_set.max_iter = 1;
     let mut capped = LinearMpc::new(koopman(), &config, &scenario, params.actuator);
     let mut plan = sentinel_plan();
-    let report = capped.solve(0.0, &xi, &u, &mut plan);
+    let report = capped.solve(0.0, &xi.into(), &u, &mut plan);
     assert_eq!(report.status, SolveStatus::Failed, "{report:?}");
     assert!(report.hit_iteration_cap(), "{report:?}");
     assert_eq!(
@@ -247,7 +247,7 @@ fn at_the_iteration_cap_or_the_budget_the_previous_plan_stays() {
     config.active_set.max_iter = 200;
     let mut budgeted = LinearMpc::new(koopman(), &config, &scenario, params.actuator);
     budgeted.set_budget(Some(std::time::Duration::from_nanos(1)));
-    let report = budgeted.solve(0.0, &xi, &u, &mut plan);
+    let report = budgeted.solve(0.0, &xi.into(), &u, &mut plan);
     assert_eq!(report.status, SolveStatus::OverBudget, "{report:?}");
     assert_eq!(
         plan,
@@ -255,7 +255,7 @@ fn at_the_iteration_cap_or_the_budget_the_previous_plan_stays() {
         "an over-budget solve must not replace the plan"
     );
     budgeted.set_budget(None);
-    let report = budgeted.solve(0.0, &xi, &u, &mut plan);
+    let report = budgeted.solve(0.0, &xi.into(), &u, &mut plan);
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
     assert_ne!(plan, sentinel_plan());
 }

@@ -10,9 +10,10 @@ use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, SolveReport, SolveStatus};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle};
+use kmpc_vehicle::vehicle::{Control, Vehicle};
 use std::time::{Duration, Instant};
 
 /// Sleeps for scripted durations; stopped by the budget like a real solver. Solve `i` plans the
@@ -38,7 +39,13 @@ impl Controller for Sleeper {
         self.calls = 0;
     }
 
-    fn solve(&mut self, t: f64, _xi: &State, _u: &Control, plan: &mut Plan) -> SolveReport {
+    fn solve(
+        &mut self,
+        t: f64,
+        _measured: &Measurement,
+        _u: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport {
         let start = Instant::now();
         let wanted =
             Duration::from_secs_f64(self.script_ms[self.calls % self.script_ms.len()] * 1e-3);
@@ -187,11 +194,11 @@ fn a_kmpc_budget_reaches_clarabel_and_a_stopped_solve_keeps_the_plan() {
     let before = Plan::constant(0.0, 0.1, Control::new(0.5, 0.01));
     let mut plan = before;
     kmpc.set_budget(Some(Duration::from_nanos(1)));
-    let report = kmpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = kmpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     assert_eq!(report.status, SolveStatus::OverBudget, "{report:?}");
     assert_eq!(plan, before, "a stopped solve leaves the plan alone");
     kmpc.set_budget(None);
-    let report = kmpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = kmpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
     assert_ne!(plan, before);
 }

@@ -126,7 +126,7 @@ proptest! {
         let mut xi = State::zeros();
         (xi[X], xi[Y], xi[R], xi[V], xi[PSI], xi[U]) = (x, y, r, v, psi, u);
         let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-        let report = kmpc_controller::mpc::Controller::solve(&mut mpc, 0.0, &xi, &Control::zeros(), &mut plan);
+        let report = kmpc_controller::mpc::Controller::solve(&mut mpc, 0.0, &xi.into(), &Control::zeros(), &mut plan);
         prop_assert!(report.status.has_plan(), "{:?}", report);
         let a = &params.actuator;
         // Exact: the plant rejects a plan a hair outside the bounds.

@@ -99,7 +99,7 @@ fn compare<M: PredictionModel>(name: &str, mpc: LinearMpc<M>, mut model: M) {
     let mut backend = ClarabelDense::default();
     let mut x = vec![0.0; condensed.data().n];
     for (xi, u) in &trajectory {
-        model.predict(xi, u, &mut data);
+        model.predict(&(*xi).into(), u, &mut data);
         bounds.fill(xi, &mut data);
         let reference = semi.solve(&data);
         assert!(reference.usable(), "{name}: semi-condensed {reference:?}");

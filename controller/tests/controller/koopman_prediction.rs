@@ -32,7 +32,7 @@ fn prediction_matches_a_direct_simulation_of_the_linearised_model() {
         xi[V] = rng.random_range(-1.0..1.0);
         xi[PSI] = rng.random_range(-0.3..0.3);
         xi[U] = rng.random_range(10.0..30.0);
-        predictor.predict(&xi, &Control::zeros(), &mut data);
+        predictor.predict(&xi.into(), &Control::zeros(), &mut data);
 
         let mut z0 = vec![0.0; nz];
         model.basis.lift_into(&xi, &mut z0);

@@ -198,7 +198,7 @@ fn infeasible_problem_is_reported_and_the_plan_kept() {
     let xi = state(0.0, 0.0, 0.0, 0.0, 0.0, 0.3);
     let mut plan = Plan::constant(1.0, 0.1, Control::new(0.5, 0.01));
     let before = plan;
-    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = mpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     assert_eq!(report.status, SolveStatus::Failed, "{report:?}");
     let summary = mpc.last_summary().expect("solved");
     assert!(
@@ -224,7 +224,7 @@ fn iteration_cap_and_budget_are_reported() {
     let mut mpc = default_nl(&scenario, &config);
     let xi = scenario.initial_state();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = mpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     let summary = *mpc.last_summary().expect("solved");
     assert_eq!(summary.exit, SqpExit::IterationCap, "{summary:?}");
     assert_eq!(report.iterations, 1);
@@ -239,7 +239,7 @@ fn iteration_cap_and_budget_are_reported() {
     mpc.set_budget(Some(Duration::from_nanos(1)));
     let mut plan = Plan::constant(3.0, 0.1, Control::new(0.1, 0.2));
     let before = plan;
-    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = mpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     let summary = *mpc.last_summary().expect("solved");
     assert_eq!(summary.exit, SqpExit::Budget, "{summary:?}");
     assert!(report.iterations <= 1, "{report:?}");
@@ -251,7 +251,7 @@ fn iteration_cap_and_budget_are_reported() {
     // Unbounded again: solved to convergence from the same state.
     mpc.set_budget(None);
     mpc.reset();
-    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = mpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
     assert!(report.kkt_residual <= config.sqp.kkt_tol);
 }
@@ -314,13 +314,13 @@ fn optimum_matches_an_independent_solve() {
         main.reset();
         let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
         if let Some(p) = previous {
-            main.solve(0.0, &p, &Control::zeros(), &mut plan);
+            main.solve(0.0, &p.into(), &Control::zeros(), &mut plan);
         }
         previous = Some(*xi);
-        let a = main.solve(0.1, xi, &Control::zeros(), &mut plan);
+        let a = main.solve(0.1, &(*xi).into(), &Control::zeros(), &mut plan);
         reference.reset();
         let mut ref_plan = Plan::constant(0.0, 0.1, Control::zeros());
-        let b = reference.solve(0.1, xi, &Control::zeros(), &mut ref_plan);
+        let b = reference.solve(0.1, &(*xi).into(), &Control::zeros(), &mut ref_plan);
         assert_eq!(a.status, SolveStatus::Optimal, "{a:?}");
         assert_eq!(b.status, SolveStatus::Optimal, "{b:?}");
         let rel = (a.objective - b.objective).abs() / b.objective.abs().max(1e-3);

@@ -123,7 +123,7 @@ fn one_subproblem_solved_both_ways_agrees() {
         let mut mpc = NonlinearMpc::new(&tight, &scenario, &Params::hmmwv());
         let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
         for (t, xi) in states(&scenario, 250) {
-            mpc.solve(t, &xi, &Control::zeros(), &mut plan);
+            mpc.solve(t, &xi.into(), &Control::zeros(), &mut plan);
             let (w, y) = (
                 mpc.sqp().iterate().to_vec(),
                 mpc.sqp().multipliers().to_vec(),
@@ -230,8 +230,8 @@ fn same_controls(points: &[(f64, f64)]) {
         for (t, xi) in states(&scenario, 300) {
             mc.reset();
             ma.reset();
-            let rc = mc.solve(t, &xi, &Control::zeros(), &mut pc);
-            let ra = ma.solve(t, &xi, &Control::zeros(), &mut pa);
+            let rc = mc.solve(t, &xi.into(), &Control::zeros(), &mut pc);
+            let ra = ma.solve(t, &xi.into(), &Control::zeros(), &mut pa);
             if rc.status != SolveStatus::Optimal {
                 continue;
             }

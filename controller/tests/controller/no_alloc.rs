@@ -50,10 +50,10 @@ fn check<M: PredictionModel>(mut mpc: LinearMpc<M>, scenario: &DoubleLaneChange)
     let states = closed_loop_states(&mut mpc, scenario);
     assert!(states.len() > 20, "the closed-loop run produced states");
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    mpc.solve(states[0].0, &states[0].1.into(), &states[0].2, &mut plan); // warm-up
     let ours = allocations_during(|| {
         for (_, xi, u) in &states {
-            mpc.prepare(xi, u);
+            mpc.prepare(&(*xi).into(), u);
         }
     });
     assert_eq!(
@@ -62,7 +62,7 @@ fn check<M: PredictionModel>(mut mpc: LinearMpc<M>, scenario: &DoubleLaneChange)
     );
     let whole = allocations_during(|| {
         for (t, xi, u) in &states {
-            mpc.solve(*t, xi, u, &mut plan);
+            mpc.solve(*t, &(*xi).into(), u, &mut plan);
         }
     });
     (whole, states.len())
@@ -154,11 +154,11 @@ fn nl_mpc_solve_allocates_only_inside_clarabel() {
     let states = closed_loop_states(&mut mpc, &scenario);
     assert!(states.len() > 20, "the closed-loop run produced states");
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    mpc.solve(states[0].0, &states[0].1.into(), &states[0].2, &mut plan); // warm-up
     let mut qps = 0;
     let whole = allocations_during(|| {
         for (t, xi, u) in &states {
-            qps += mpc.solve(*t, xi, u, &mut plan).iterations as usize;
+            qps += mpc.solve(*t, &(*xi).into(), u, &mut plan).iterations as usize;
         }
     });
     // Everything of ours (shooting map and its derivatives, Hessian projection, QP updates,
@@ -186,7 +186,7 @@ fn condensed_qp_write_allocates_nothing() {
     let bounds = kmpc_controller::ocp::OcpBounds::new(config.ocp, &scenario, params.actuator);
     let count = allocations_during(|| {
         for (_, xi, u) in &states {
-            model.predict(xi, u, &mut data);
+            model.predict(&(*xi).into(), u, &mut data);
             bounds.fill(xi, &mut data);
             qp.write(&data);
         }
@@ -204,10 +204,10 @@ fn nl_mpc_with_the_active_set_subproblem_allocates_nothing() {
     let states = closed_loop_states(&mut mpc, &scenario);
     assert!(states.len() > 20, "the closed-loop run produced states");
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan); // warm-up
+    mpc.solve(states[0].0, &states[0].1.into(), &states[0].2, &mut plan); // warm-up
     let whole = allocations_during(|| {
         for (t, xi, u) in &states {
-            mpc.solve(*t, xi, u, &mut plan);
+            mpc.solve(*t, &(*xi).into(), u, &mut plan);
         }
     });
     assert_eq!(

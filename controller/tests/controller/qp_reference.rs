@@ -13,8 +13,9 @@ use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::QpData;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::vehicle::{Control, State, U, X, Y};
+use kmpc_vehicle::vehicle::{Control, U, X, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 use crate::dense_ocp::dense_qp;
@@ -31,7 +32,8 @@ impl PredictionModel for LinearPlant {
         "linear test plant"
     }
 
-    fn predict(&mut self, xi: &State, _u: &Control, data: &mut QpData) {
+    fn predict(&mut self, measured: &Measurement, _u: &Control, data: &mut QpData) {
+        let xi = &measured.state;
         let (dt, speed) = (self.dt, xi[U]);
         for (m, e) in data.markov.iter_mut().enumerate() {
             let steps = m as f64 + 0.5;
@@ -102,7 +104,7 @@ fn check_backend(
     xi[X] = x_c;
     xi[Y] = y_free;
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    let report = mpc.solve(0.0, &xi, &Control::zeros(), &mut plan);
+    let report = mpc.solve(0.0, &xi.into(), &Control::zeros(), &mut plan);
     assert_eq!(report.status, SolveStatus::Optimal, "{report:?}");
 
     let n = config.steps();

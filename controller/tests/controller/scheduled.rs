@@ -78,9 +78,9 @@ fn at_the_family_ends_it_predicts_exactly_as_the_fixed_models() {
     // Straight ahead: |alpha_f| = 0 < alpha_lo, CR 40 %; full steer: beyond alpha_hi, CR 100 %.
     for (delta, name) in [(0.0, "lhs-cr40"), (-0.5, "lhs-cr100")] {
         let xi = state(0.1, 0.05, 0.02, 22.0);
-        sched.predict(&xi, &Control::new(0.0, delta), &mut data);
+        sched.predict(&xi.into(), &Control::new(0.0, delta), &mut data);
         let mut fixed = KoopmanPredictor::new(name, standard_model(name).unwrap(), DT, STEPS);
-        fixed.predict(&xi, &Control::zeros(), &mut fixed_data);
+        fixed.predict(&xi.into(), &Control::zeros(), &mut fixed_data);
         assert_eq!(data.markov, fixed_data.markov, "{name}");
         assert_eq!(data.free, fixed_data.free, "{name}");
         let point = sched.schedule_point().unwrap();
@@ -108,7 +108,7 @@ fn worst_blend_error(sched: &mut ScheduledPredictor) -> (f64, f64) {
         for xi in &states {
             let used = sched.predict_at(c, xi, &mut blended);
             assert!((used - c).abs() < 1e-9);
-            reference.predict(xi, &Control::zeros(), &mut exact);
+            reference.predict(&(*xi).into(), &Control::zeros(), &mut exact);
             for (b, e) in outputs(&blended, &u).iter().zip(outputs(&exact, &u)) {
                 dy = dy.max((b[0] - e[0]).abs());
                 dpsi = dpsi.max((b[1] - e[1]).abs());
@@ -180,7 +180,7 @@ fn horizon_max_is_the_largest_slip_along_the_previous_plan() {
     let la = Params::hmmwv().vehicle.la;
     let xi = state(0.3, 0.1, 0.05, 24.0);
     let mut data = QpData::new(STEPS);
-    sched.predict(&xi, &Control::new(0.0, 0.02), &mut data);
+    sched.predict(&xi.into(), &Control::new(0.0, 0.02), &mut data);
     let current = sched.schedule_point().unwrap().alpha_f;
     let mut plan = Plan::constant(0.0, DT, Control::zeros());
     plan.len = STEPS;
@@ -188,7 +188,7 @@ fn horizon_max_is_the_largest_slip_along_the_previous_plan() {
         plan.controls[k] = [-0.5, 0.08 * (k as f64 * 0.3).cos()];
     }
     sched.observe_plan(&plan);
-    sched.predict(&xi, &Control::new(0.0, 0.02), &mut data);
+    sched.predict(&xi.into(), &Control::new(0.0, 0.02), &mut data);
     let from_plan = sched.schedule_point().unwrap().alpha_f;
 
     let model = standard_model("lhs-cr40").unwrap();
@@ -218,7 +218,7 @@ fn horizon_max_is_the_largest_slip_along_the_previous_plan() {
     );
     assert!(from_plan >= current - 1e-12);
     sched.start_maneuver();
-    sched.predict(&xi, &Control::new(0.0, 0.02), &mut data);
+    sched.predict(&xi.into(), &Control::new(0.0, 0.02), &mut data);
     assert_eq!(sched.schedule_point().unwrap().alpha_f, current);
 }
 

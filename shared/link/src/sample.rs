@@ -6,15 +6,16 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use kmpc_vehicle::plan::{Plan, MAX_PLAN_LEN};
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::vehicle::{Control, State, NU, NX};
 
 /// Version of the sample layout; also part of each type name.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// The plant's measurement: published every control period.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.StateSample.v3")]
+#[type_name("kmpc.StateSample.v4")]
 pub struct StateSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,
@@ -34,6 +35,9 @@ pub struct StateSample {
     pub state: [f64; NX],
     /// The control in force when the state was measured `[a_x, delta_f]`.
     pub applied_control: [f64; NU],
+    /// The roll plant's roll angle and rate `[phi [rad], p [rad/s]]` when the flag
+    /// [`StateSample::ROLL`] is set; zero on the planar plant.
+    pub roll: [f64; 2],
     /// Plant wall-clock stamp at publication (monotonic clock) [ns].
     pub published_ns: u64,
 }
@@ -42,6 +46,9 @@ impl StateSample {
     /// Flag of the last sample of a run: the maneuver is decided, no plan is expected; the
     /// controller stops.
     pub const FINAL: u32 = 1;
+
+    /// Flag of a sample of the roll plant: [`StateSample::roll`] holds its roll states.
+    pub const ROLL: u32 = 2;
 
     /// True for the last sample of a run.
     pub fn is_final(&self) -> bool {
@@ -66,6 +73,7 @@ impl StateSample {
             plant_time,
             state: std::array::from_fn(|i| state[i]),
             applied_control: [applied[0], applied[1]],
+            roll: [0.0; 2],
             published_ns,
         }
     }
@@ -76,6 +84,27 @@ impl StateSample {
             maneuver: index,
             scenario,
             ..self
+        }
+    }
+
+    /// The same sample carrying the roll plant's `[phi, p]` (flag [`StateSample::ROLL`]);
+    /// `None` leaves it a planar sample.
+    pub fn with_roll(self, roll: Option<[f64; 2]>) -> Self {
+        match roll {
+            Some(roll) => Self {
+                flags: self.flags | Self::ROLL,
+                roll,
+                ..self
+            },
+            None => self,
+        }
+    }
+
+    /// What the controller is given: the state and, on the roll plant, its roll states.
+    pub fn measurement(&self) -> Measurement {
+        Measurement {
+            state: self.state(),
+            roll: (self.flags & Self::ROLL != 0).then_some(self.roll),
         }
     }
 
@@ -142,7 +171,7 @@ impl TryFrom<u32> for SolveStatus {
 /// The controller's answer: a plan computed from one state sample.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("kmpc.PlanSample.v3")]
+#[type_name("kmpc.PlanSample.v4")]
 pub struct PlanSample {
     /// [`LAYOUT_VERSION`] of the writer.
     pub layout_version: u32,

@@ -395,7 +395,10 @@ impl StateSampleCheck {
         }
         finite_in("U", s.state[5], 0.0, STATE_LIMITS[5].1)?;
         finite_in("applied a_x", s.applied_control[0], -100.0, 100.0)?;
-        finite_in("applied delta_f", s.applied_control[1], -1.5, 1.5)
+        finite_in("applied delta_f", s.applied_control[1], -1.5, 1.5)?;
+        // Roll states: the body cannot lean past a right angle; 50 rad/s is far past any roll rate.
+        finite_in("phi", s.roll[0], -1.6, 1.6)?;
+        finite_in("p", s.roll[1], -50.0, 50.0)
     }
 }
 

@@ -199,6 +199,34 @@ impl From<&Vehicle> for PlantModel {
     }
 }
 
+/// What a controller is given at a solve: the planar state `[x, y, r, V, psi, U]` and, on the
+/// roll plant, the roll angle and rate `[phi, p]` (the roll-aware formulations predict from them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// The planar state.
+    pub state: State,
+    /// `[phi [rad], p [rad/s]]` on the roll plant; `None` on the planar one.
+    pub roll: Option<[f64; 2]>,
+}
+
+impl Measurement {
+    /// A measurement of the planar plant (no roll states).
+    pub fn planar(state: State) -> Self {
+        Self { state, roll: None }
+    }
+
+    /// The roll states, zero (upright) when the plant has none.
+    pub fn roll_or_upright(&self) -> [f64; 2] {
+        self.roll.unwrap_or([0.0; 2])
+    }
+}
+
+impl From<State> for Measurement {
+    fn from(state: State) -> Self {
+        Self::planar(state)
+    }
+}
+
 /// The roll plant's reading at one plant step: roll angle, rate and the load transfer ratios.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RollReading {

@@ -21,7 +21,7 @@
 
 use crate::mismatch::{Actuators, MeasurementNoise, PlantMismatch};
 use crate::plan::Plan;
-use crate::plant::{PlantModel, RollPeaks, RollReading};
+use crate::plant::{Measurement, PlantModel, RollPeaks, RollReading};
 use crate::scenario::{DoubleLaneChange, SuccessChecker, Verdict};
 use crate::vehicle::{Control, State, Vehicle};
 
@@ -188,8 +188,12 @@ impl ManeuverStepper {
     /// The current state as a controller measures it: with a fresh draw of the measurement
     /// noise (exact without a mismatch). Call it once per solve (the in-process harness does;
     /// under a budget, no solve starts while one runs, so the draws follow the solve times).
-    pub fn measured_state(&mut self) -> State {
-        self.noise.measure(&self.xi)
+    /// On the roll plant the measurement carries the roll angle and rate (without noise).
+    pub fn measured_state(&mut self) -> Measurement {
+        Measurement {
+            state: self.noise.measure(&self.xi),
+            roll: self.roll_states(),
+        }
     }
 
     /// The control in force as commanded (set by the last [`ManeuverStepper::apply`]; zero at
@@ -228,6 +232,11 @@ impl ManeuverStepper {
     /// last [`ManeuverStepper::apply`]); `None` on the planar plant.
     pub fn roll_reading(&self) -> Option<RollReading> {
         matches!(self.plant, PlantModel::Roll(_)).then_some(self.reading)
+    }
+
+    /// The roll plant's `[phi, p]` at the current step; `None` on the planar plant.
+    pub fn roll_states(&self) -> Option<[f64; 2]> {
+        matches!(self.plant, PlantModel::Roll(_)).then_some(self.roll)
     }
 
     /// The largest |LTR| per axle and |phi| so far; `None` on the planar plant.

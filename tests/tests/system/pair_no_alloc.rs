@@ -23,9 +23,10 @@ use kmpc_plant::sequence::ManeuverSequence;
 use kmpc_plant::watchdog::WatchdogConfig;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
-use kmpc_vehicle::vehicle::{Control, State};
+use kmpc_vehicle::vehicle::Control;
 use std::cell::Cell;
 use std::time::Duration;
 
@@ -52,8 +53,14 @@ impl Controller for SolverCountedApart {
     fn start_maneuver(&mut self, scenario: &DoubleLaneChange) {
         self.0.start_maneuver(scenario);
     }
-    fn solve(&mut self, t: f64, xi: &State, u: &Control, plan: &mut Plan) -> SolveReport {
-        let (report, allocs) = count_allocations(|| self.0.solve(t, xi, u, plan));
+    fn solve(
+        &mut self,
+        t: f64,
+        measured: &Measurement,
+        u: &Control,
+        plan: &mut Plan,
+    ) -> SolveReport {
+        let (report, allocs) = count_allocations(|| self.0.solve(t, measured, u, plan));
         SOLVER_ALLOCS.with(|c| c.set(c.get() + allocs));
         report
     }
