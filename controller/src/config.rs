@@ -34,6 +34,47 @@ pub struct Weights {
     pub heading_slack: f64,
     /// Linear heading-slack weight.
     pub heading_slack_linear: f64,
+    /// Quadratic LTR-slack weight (the load-transfer bound softened with an exact penalty,
+    /// like the heading bound; issue #21). Optional, default [`DEFAULT_LTR_SLACK`].
+    #[serde(
+        default = "default_ltr_slack",
+        skip_serializing_if = "is_default_ltr_slack"
+    )]
+    pub ltr_slack: f64,
+    /// Linear LTR-slack weight (exact penalty). Optional, default [`DEFAULT_LTR_SLACK_LINEAR`].
+    #[serde(
+        default = "default_ltr_slack_linear",
+        skip_serializing_if = "is_default_ltr_slack_linear"
+    )]
+    pub ltr_slack_linear: f64,
+}
+
+/// Default bound on each axle's |LTR| of the roll-aware formulations (issue #21).
+pub const DEFAULT_LTR_MAX: f64 = 0.8;
+/// Default quadratic LTR-slack weight.
+pub const DEFAULT_LTR_SLACK: f64 = 1.0e4;
+/// Default linear LTR-slack weight.
+pub const DEFAULT_LTR_SLACK_LINEAR: f64 = 1.0e3;
+
+fn default_ltr_max() -> f64 {
+    DEFAULT_LTR_MAX
+}
+fn default_ltr_slack() -> f64 {
+    DEFAULT_LTR_SLACK
+}
+fn default_ltr_slack_linear() -> f64 {
+    DEFAULT_LTR_SLACK_LINEAR
+}
+// Left out of the serialised form at their defaults, so the settings (and ids) of sweeps
+// recorded before the bound existed stay the same.
+fn is_default_ltr_max(v: &f64) -> bool {
+    *v == DEFAULT_LTR_MAX
+}
+fn is_default_ltr_slack(v: &f64) -> bool {
+    *v == DEFAULT_LTR_SLACK
+}
+fn is_default_ltr_slack_linear(v: &f64) -> bool {
+    *v == DEFAULT_LTR_SLACK_LINEAR
 }
 
 /// The optimal control problem of Sec. IV.
@@ -61,8 +102,33 @@ pub struct OcpConfig {
     /// With `move_block` > 1: this many leading steps keep one free move each before the
     /// blocks of `move_block` steps start (partial move blocking; 0 blocks the whole horizon).
     pub free_moves: usize,
+    /// Load-transfer bound `|LTR_axle| <= ltr_max` on every step of the roll-aware
+    /// formulations (`--plant roll`; issue #21), softened with an exact penalty; 0 switches it
+    /// off. The planar formulations predict no LTR and ignore it. Optional, default
+    /// [`DEFAULT_LTR_MAX`].
+    #[serde(
+        default = "default_ltr_max",
+        skip_serializing_if = "is_default_ltr_max"
+    )]
+    pub ltr_max: f64,
     /// Cost weights.
     pub weights: Weights,
+}
+
+impl OcpConfig {
+    /// The load-transfer bound in force, `None` when switched off (`ltr_max = 0`).
+    pub fn ltr_bound(&self) -> Option<f64> {
+        (self.ltr_max > 0.0).then_some(self.ltr_max)
+    }
+
+    /// The same OCP without the load-transfer bound: what a formulation that predicts no LTR
+    /// solves.
+    pub fn without_ltr(self) -> Self {
+        Self {
+            ltr_max: 0.0,
+            ..self
+        }
+    }
 }
 
 /// A QP solver: of the linear MPCs (KMPC, LTF-MPC, LL-MPC, `solver.backend`) or of NL-MPC's SQP
@@ -393,6 +459,14 @@ impl MpcConfig {
         (self.ocp.t_update / self.ocp.dt + 1e-6).floor() as usize
     }
 
+    /// The same configuration without the load-transfer bound (see [`OcpConfig::without_ltr`]).
+    pub fn without_ltr(&self) -> Self {
+        Self {
+            ocp: self.ocp.without_ltr(),
+            ..*self
+        }
+    }
+
     /// Checks every value.
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         let o = &self.ocp;
@@ -402,7 +476,7 @@ impl MpcConfig {
             ConfigFileError::invalid(origin, key, value, reason)
         };
         let q = &self.sqp;
-        let values: [(&'static str, f64); 21] = [
+        let values: [(&'static str, f64); 24] = [
             ("ocp.horizon", o.horizon),
             ("ocp.dt", o.dt),
             ("ocp.t_update", o.t_update),
@@ -418,6 +492,9 @@ impl MpcConfig {
             ("ocp.weights.slack_linear", w.slack_linear),
             ("ocp.weights.heading_slack", w.heading_slack),
             ("ocp.weights.heading_slack_linear", w.heading_slack_linear),
+            ("ocp.ltr_max", o.ltr_max),
+            ("ocp.weights.ltr_slack", w.ltr_slack),
+            ("ocp.weights.ltr_slack_linear", w.ltr_slack_linear),
             ("solver.time_limit", s.time_limit),
             ("solver.tol_gap", s.tol_gap),
             ("solver.tol_feas", s.tol_feas),
@@ -483,6 +560,20 @@ impl MpcConfig {
         }
         if o.psi_max <= 0.0 || o.psi_max >= std::f64::consts::FRAC_PI_2 {
             return Err(bad("ocp.psi_max", o.psi_max, "must be in (0, pi/2)"));
+        }
+        if o.ltr_max > 1.0 {
+            return Err(bad(
+                "ocp.ltr_max",
+                o.ltr_max,
+                "must be at most 1 (a wheel lifts at |LTR| = 1; 0 switches the bound off)",
+            ));
+        }
+        if o.ltr_bound().is_some() && w.ltr_slack <= 0.0 {
+            return Err(bad(
+                "ocp.weights.ltr_slack",
+                w.ltr_slack,
+                "must be positive while ocp.ltr_max bounds the load transfer",
+            ));
         }
         if o.move_block == 0 || o.move_block > n.round() as usize {
             return Err(bad(

@@ -11,9 +11,9 @@ use kmpc_koopman::{
     lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::Vehicle;
 use std::fmt;
 use std::str::FromStr;
 use std::sync::Mutex;
@@ -169,14 +169,32 @@ pub enum Prepared {
 }
 
 impl Prepared {
-    /// Builds a controller for `scenario` (setup allocates everything; the solves do not).
+    /// Builds a controller for `scenario` on the planar plant (setup allocates everything; the
+    /// solves do not).
     pub fn build(
         &self,
         config: &MpcConfig,
         scenario: &DoubleLaneChange,
         params: &Params,
     ) -> Box<dyn Controller> {
+        self.build_on(PlantKind::Planar, config, scenario, params)
+            .expect("the planar plant needs no [roll] section")
+    }
+
+    /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
+    /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
+    /// bound `ocp.ltr_max` (issue #21): today LL-MPC ([`Prepared::is_roll_aware`]); the others
+    /// plan with their planar models, unbounded. Fails when `plant` needs a `[roll]` section
+    /// that `params` lacks.
+    pub fn build_on(
+        &self,
+        plant: PlantKind,
+        config: &MpcConfig,
+        scenario: &DoubleLaneChange,
+        params: &Params,
+    ) -> Result<Box<dyn Controller>, String> {
         let actuator = params.actuator;
+        let predicted = plant.model(params)?;
         match self {
             Prepared::Koopman {
                 label,
@@ -188,7 +206,9 @@ impl Prepared {
                     |p| p.fits(dt, steps),
                     || KoopmanPredictor::new(label, (**model).clone(), dt, steps),
                 );
-                Box::new(LinearMpc::new(predictor, config, scenario, actuator))
+                Ok(Box::new(LinearMpc::new(
+                    predictor, config, scenario, actuator,
+                )))
             }
             Prepared::Scheduled {
                 label,
@@ -198,19 +218,26 @@ impl Prepared {
             } => {
                 let predictor =
                     scheduled_predictor(label, *variable, family, offline, config, params);
-                Box::new(LinearMpc::new(predictor, config, scenario, actuator))
+                Ok(Box::new(LinearMpc::new(
+                    predictor, config, scenario, actuator,
+                )))
             }
             Prepared::LocalLinear | Prepared::LocalLinearApplied => {
                 let point = match self {
                     Prepared::LocalLinearApplied => LinearisationPoint::AppliedControl,
                     _ => LinearisationPoint::ZeroControl,
                 };
-                let vehicle = Vehicle::new(*params, TireKind::Ntf);
-                let model = LocalLinearModel::with_point(vehicle, config.ocp.dt, point);
-                Box::new(LinearMpc::new(model, config, scenario, actuator))
+                let model = LocalLinearModel::with_point(predicted, config.ocp.dt, point);
+                Ok(Box::new(LinearMpc::new(model, config, scenario, actuator)))
             }
-            Prepared::Nonlinear => Box::new(NonlinearMpc::new(config, scenario, params)),
+            Prepared::Nonlinear => Ok(Box::new(NonlinearMpc::new(config, scenario, params))),
         }
+    }
+
+    /// True when the formulation predicts with the rollover-aware model (and has the
+    /// load-transfer bound) on the roll plant: LL-MPC today.
+    pub fn is_roll_aware(&self) -> bool {
+        matches!(self, Prepared::LocalLinear | Prepared::LocalLinearApplied)
     }
 }
 

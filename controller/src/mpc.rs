@@ -103,6 +103,12 @@ impl<M: PredictionModel> LinearMpc<M> {
         scenario: &DoubleLaneChange,
         actuator: ActuatorParams,
     ) -> Self {
+        // The load-transfer bound needs a model that predicts the LTRs.
+        let config = &if model.predicts_ltr() {
+            *config
+        } else {
+            config.without_ltr()
+        };
         Self {
             model,
             bounds: OcpBounds::new(config.ocp, scenario, actuator),

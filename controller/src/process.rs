@@ -115,7 +115,9 @@ pub fn run_with(
             what: format!("method `{}`", args.method),
             source: Box::new(source),
         })?;
-    let controller = prepared.build(&config, &scenario, &params);
+    let controller = prepared
+        .build_on(pair.plant, &config, &scenario, &params)
+        .map_err(ProcessError::Invalid)?;
     let dir = shell.start()?;
     let name = cycles_file_name(args.instance);
     let (cycles_tx, cycles) =

@@ -16,10 +16,9 @@ use kmpc_controller::mpc::Controller;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
-use kmpc_vehicle::plant::Measurement;
+use kmpc_vehicle::plant::{Measurement, PlantKind};
 use kmpc_vehicle::scenario::DoubleLaneChange;
-use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, Vehicle};
+use kmpc_vehicle::vehicle::Control;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -42,6 +41,12 @@ pub struct BenchArgs {
     /// Times each state is solved per formulation.
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
+    /// The plant the reference runs fly and the controllers are built for: `planar` or `roll`
+    /// (the rollover-aware plant, which needs a `[roll]` section in the parameters). On `roll`
+    /// each roll-aware formulation (LL-MPC) is timed twice: with the configuration's
+    /// load-transfer bound `ocp.ltr_max` and without it, for the cost of its rows.
+    #[arg(long, default_value = "planar")]
+    pub plant: PlantKind,
     /// Core to pin the benchmark to (`none` to leave it unpinned).
     #[arg(long, default_value = "1")]
     pub core: String,
@@ -99,6 +104,10 @@ pub struct BenchRow {
     pub failed: usize,
     /// Median relative to the first row's median.
     pub p50_ratio: f64,
+    /// The load-transfer bound the formulation's QP had (`--plant roll`, roll-aware
+    /// formulations); 0 for none.
+    #[serde(default)]
+    pub ltr_max: f64,
 }
 
 /// The solve times [ms], iterations and failures of one formulation over every pass.
@@ -111,11 +120,21 @@ struct Timed {
 
 impl BenchRow {
     /// The statistics of `timed` for `method` (the ratio is filled in later).
-    fn new(method: &Formulation, backend: QpBackend, timed: &Timed, cold: &Timed) -> Self {
+    fn new(
+        method: &Formulation,
+        backend: QpBackend,
+        ltr_max: f64,
+        timed: &Timed,
+        cold: &Timed,
+    ) -> Self {
         let (times, iterations) = (&timed.times, &timed.iterations);
         Self {
             method: method.name().to_string(),
-            label: method.label(),
+            label: if ltr_max > 0.0 {
+                format!("{} (LTR <= {ltr_max})", method.label())
+            } else {
+                method.label()
+            },
             backend: backend.name().to_string(),
             solves: times.len(),
             mean_ms: mean(times),
@@ -130,6 +149,7 @@ impl BenchRow {
             cap_hits: timed.cap_hits,
             failed: timed.failed,
             p50_ratio: 0.0,
+            ltr_max,
         }
     }
 }
@@ -139,6 +159,7 @@ impl BenchRow {
 /// so a solver that warm-starts from the previous solve sees what it sees in closed loop.
 fn time_method(
     prepared: &Prepared,
+    plant: PlantKind,
     config: &MpcConfig,
     params: &Params,
     states: &[BenchState],
@@ -156,7 +177,10 @@ fn time_method(
         let mut current: Option<(DoubleLaneChange, Box<dyn Controller>)> = None;
         for (scenario, t, xi, u) in states {
             if current.as_ref().is_none_or(|(s, _)| s != scenario) {
-                current = Some((*scenario, prepared.build(config, scenario, params)));
+                let controller = prepared
+                    .build_on(plant, config, scenario, params)
+                    .expect("the plant was built on these parameters");
+                current = Some((*scenario, controller));
             }
             let controller = &mut current.as_mut().expect("just built").1;
             let report = controller.solve(*t, xi, u, &mut plan);
@@ -196,7 +220,7 @@ fn reference_states(
     params: &Params,
     points: &[(f64, f64)],
 ) -> Result<Vec<BenchState>> {
-    let plant = Vehicle::new(*params, TireKind::Ntf);
+    let plant = args.plant.model(params).map_err(|e| anyhow::anyhow!(e))?;
     // The fixed states: every solve instant of the reference formulation's closed-loop runs.
     let reference = args
         .reference
@@ -205,7 +229,9 @@ fn reference_states(
     let mut states: Vec<BenchState> = Vec::new();
     for &(l, u0) in points {
         let scenario = DoubleLaneChange::new(l, u0);
-        let mut controller = reference.build(config, &scenario, params);
+        let mut controller = reference
+            .build_on(args.plant, config, &scenario, params)
+            .map_err(|e| anyhow::anyhow!(e))?;
         let opts = ClosedLoopOptions {
             plant_dt: DEFAULT_PLANT_DT,
             t_update: config.ocp.t_update,
@@ -229,6 +255,18 @@ fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> Mpc
     c.sqp.qp_solver = backend;
     c.active_set.warm_start = warm_start;
     c
+}
+
+/// The configurations a formulation is timed with: on the roll plant a roll-aware formulation
+/// with its load-transfer bound and without it; otherwise `config` alone, without the bound
+/// (which such a formulation's QP does not have).
+fn bound_variants(config: &MpcConfig, plant: PlantKind, prepared: &Prepared) -> Vec<MpcConfig> {
+    let without = config.without_ltr();
+    if plant == PlantKind::Roll && prepared.is_roll_aware() && config.ocp.ltr_bound().is_some() {
+        vec![*config, without]
+    } else {
+        vec![without]
+    }
 }
 
 /// One benchmark state: the scenario it came from, the time, the measurement and the control in
@@ -264,7 +302,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if args.backends.is_empty() {
         bail!("--backends: name at least one of active-set, clarabel");
     }
-    let runs = args.controller.methods.len() * args.backends.len();
+    let variants: usize = args
+        .controller
+        .methods
+        .iter()
+        .map(|m| {
+            m.prepare()
+                .map_or(1, |p| bound_variants(&config, args.plant, &p).len())
+        })
+        .sum();
+    let runs = variants * args.backends.len();
     let total = (runs * states.len() * (args.repeats + 1)) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -278,12 +325,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .prepare()
             .with_context(|| format!("method `{method}`"))?;
         for &backend in &args.backends {
-            bar.set_message(format!("{} on {backend}", method.label()));
-            let on_backend = with_backend(&config, backend, true);
-            let timed = time_method(&prepared, &on_backend, &params, &states, args.repeats, &bar);
-            let cold_config = with_backend(&config, backend, false);
-            let cold = time_method(&prepared, &cold_config, &params, &states, 1, &bar);
-            rows.push(BenchRow::new(method, backend, &timed, &cold));
+            for config in bound_variants(&config, args.plant, &prepared) {
+                let ltr_max = config.ocp.ltr_max;
+                bar.set_message(format!("{} on {backend}", method.label()));
+                let on_backend = with_backend(&config, backend, true);
+                let (plant, reps) = (args.plant, args.repeats);
+                let timed =
+                    time_method(&prepared, plant, &on_backend, &params, &states, reps, &bar);
+                let cold_config = with_backend(&config, backend, false);
+                let cold = time_method(&prepared, plant, &cold_config, &params, &states, 1, &bar);
+                rows.push(BenchRow::new(method, backend, ltr_max, &timed, &cold));
+            }
         }
     }
     let machine = watch.finish();
@@ -308,10 +360,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     })?;
     let BenchReport { machine, rows } = report;
     let description = format!(
-        "{} states from {} closed-loop runs of {}, {} repeats, core {}",
+        "{} states from {} closed-loop runs of {} on the {} plant, {} repeats, core {}",
         states.len(),
         points.len(),
         args.reference.label(),
+        args.plant,
         args.repeats,
         args.core
     );

@@ -27,6 +27,11 @@ pub struct FormulationArgs {
     /// Vehicle parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// Load-transfer bound of the roll-aware formulations on `--plant roll`, overriding the
+    /// configuration's `ocp.ltr_max` (default 0.8): `0` switches it off (the "without the
+    /// bound" study; docs/rollover.md).
+    #[arg(long, value_name = "LTR")]
+    pub ltr_max: Option<f64>,
 }
 
 impl FormulationArgs {
@@ -35,10 +40,14 @@ impl FormulationArgs {
         if self.methods.is_empty() {
             bail!("--methods: name at least one formulation");
         }
-        let config = match &self.config {
+        let mut config = match &self.config {
             Some(path) => MpcConfig::load(path)?,
             None => MpcConfig::default(),
         };
+        if let Some(ltr_max) = self.ltr_max {
+            config.ocp.ltr_max = ltr_max;
+            config.validate("--ltr-max")?;
+        }
         let params = Params::load_or_builtin(self.params.as_deref())?;
         Ok((config, params))
     }

@@ -117,8 +117,8 @@ impl CondensedQp {
     pub fn new(config: &MpcConfig) -> Self {
         let n = config.steps();
         let layout = Layout { n };
-        let full_rows = OcpRows::new(Form::Shooting, n, n, &config.ocp);
-        let rows = OcpRows::new(Form::Condensed, n, n, &config.ocp);
+        let full_rows = OcpRows::new(Form::Shooting, n, n, &config.ocp.without_ltr());
+        let rows = OcpRows::new(Form::Condensed, n, n, &config.ocp.without_ltr());
         let (nx, m) = (NU * n + 2, rows.len());
         let settings = Settings {
             max_iter: 1000,

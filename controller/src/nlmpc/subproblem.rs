@@ -86,7 +86,7 @@ impl Layout {
 
     /// Number of equality rows (the shooting constraints).
     pub fn equalities(&self) -> usize {
-        Block::Dynamics.count(self.n, self.n)
+        Block::Dynamics.count(self.n, self.n, false)
     }
 
     /// Number of rows.
@@ -94,7 +94,7 @@ impl Layout {
         Form::Shooting
             .blocks()
             .iter()
-            .map(|b| b.count(self.n, self.n))
+            .map(|b| b.count(self.n, self.n, false))
             .sum()
     }
 }
@@ -108,6 +108,9 @@ impl VarIndex for Layout {
             Var::Speed(k) => self.z(k, Z_U),
             Var::Slack => self.s(),
             Var::HeadingSlack => self.s_psi(),
+            Var::Ltr(..) | Var::LtrSlack => {
+                unreachable!("NL-MPC's OCP has no load-transfer bound (OcpConfig::without_ltr)")
+            }
         }
     }
 }
@@ -261,7 +264,7 @@ impl ShootingQp {
     pub fn new(config: &MpcConfig, a0: &[ShootStateJacobian], b0: &[ShootControlJacobian]) -> Self {
         let n = config.steps();
         let layout = Layout { n };
-        let rows = OcpRows::new(Form::Shooting, n, n, &config.ocp);
+        let rows = OcpRows::new(Form::Shooting, n, n, &config.ocp.without_ltr());
         debug_assert_eq!(rows.len(), layout.rows());
         let (p_diag, q) = cost_terms(&layout, &CostDiagonal::new(&config.ocp));
         let (p, p_slots) = hessian_matrix(&layout, &p_diag);

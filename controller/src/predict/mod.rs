@@ -22,6 +22,13 @@ pub trait PredictionModel {
     /// control in force when the state was measured. Must not allocate.
     fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData);
 
+    /// True when the model predicts the load transfer ratios (`QpData::ltr_markov`,
+    /// `ltr_free`; the roll-aware formulations, issue #21): only then does the OCP get the
+    /// load-transfer bound. The default is false.
+    fn predicts_ltr(&self) -> bool {
+        false
+    }
+
     /// Sees the plan a solve made from the last prediction (a scheduled model reads the slip it
     /// predicts from it). Must not allocate. The default does nothing.
     fn observe_plan(&mut self, _plan: &Plan) {}

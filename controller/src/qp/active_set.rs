@@ -5,8 +5,8 @@
 //! Warm start (the paper's KMPC used warm-started active-set QP): the plan of the previous solve,
 //! shifted by `s` whole prediction steps (`s = floor(T_update / dt)`), is the natural guess for
 //! this one, and so is its working set shifted the same way: a bound on move `m` becomes a bound
-//! on move `m - s`, a row of step `k` (heading (26), tube (27), speed bound) the same block's row
-//! of step `k - s`; entries that fall off the front are dropped, the slack signs are kept. With
+//! on move `m - s`, a row of step `k` (heading (26), load transfer, tube (27), speed bound) the
+//! same block's row of step `k - s`; entries that fall off the front are dropped, the slack signs are kept. With
 //! `T_update < dt`, `s = 0` and the working set is reused as it is. With move blocking the moves
 //! do not shift by whole steps, so the previous working set is reused unshifted. The solver
 //! drops entries that have become dependent or sit at an infinite side (a row outside every
@@ -33,8 +33,9 @@ pub struct ActiveSetBackend {
     moves: usize,
     /// Whole steps the working set shifts by; `None` with move blocking (reused unshifted).
     shift: Option<usize>,
-    /// The row ranges of the per-step blocks (heading, tube, speed), in row order.
-    step_blocks: Vec<Range<usize>>,
+    /// The row ranges of the per-step blocks (heading, LTR, tube, speed), in row order, with
+    /// their rows per step.
+    step_blocks: Vec<(Range<usize>, usize)>,
     /// Deadline of the next solve (the controller's budget), if any.
     deadline: Option<Instant>,
 }
@@ -43,7 +44,7 @@ impl ActiveSetBackend {
     /// A solver for the condensed QP described by `rows`, shifting warm starts by
     /// `steps_per_update` whole steps (see the module doc).
     pub fn new(rows: &OcpRows, steps_per_update: usize, config: &ActiveSetConfig) -> Self {
-        let n = 2 * rows.moves() + 2;
+        let n = 2 * rows.moves() + rows.slacks();
         let m = rows.len();
         let settings = Settings {
             max_iter: config.max_iter,
@@ -60,7 +61,10 @@ impl ActiveSetBackend {
             has_previous: false,
             moves: rows.moves(),
             shift: (!blocked).then_some(steps_per_update),
-            step_blocks: rows.inequality_blocks().map(|(_, r)| r).collect(),
+            step_blocks: rows
+                .inequality_blocks()
+                .map(|(b, r)| (r, b.rows_per_step()))
+                .collect(),
             deadline: None,
         }
     }
@@ -93,8 +97,11 @@ impl ActiveSetBackend {
                 ConstraintId::Row(r) => self
                     .step_blocks
                     .iter()
-                    .find(|b| b.contains(&r))
-                    .and_then(|b| (r - b.start >= shift).then(|| ConstraintId::Row(r - shift))),
+                    .find(|(b, _)| b.contains(&r))
+                    .and_then(|(b, per_step)| {
+                        let by = shift * per_step;
+                        (r - b.start >= by).then(|| ConstraintId::Row(r - by))
+                    }),
             };
             if let Some(id) = id {
                 self.warm.push(Active {

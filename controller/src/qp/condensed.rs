@@ -4,7 +4,9 @@
 //!
 //! Elimination: outputs `o = G u + h` (`o_k = h_k + sum_m G_{k,m} u_m`,
 //! [`super::toeplitz::move_column`]) and speeds `U_k = U_c + dt sum_{j<k} a_x,move(j)`.
-//! Variables `x = [u_0, .., u_{M-1}, s, s_psi]` (`n = 2M + 2`). The cost (23) becomes
+//! Variables `x = [u_0, .., u_{M-1}, s, s_psi]` (`n = 2M + 2`; with the load-transfer bound of
+//! issue #21 its slack `s_L` follows, `n = 2M + 3`, and the predicted LTRs
+//! `l = G_L u + h_L` are eliminated like the outputs). The cost (23) becomes
 //! `1/2 x'Hx + f'x + c` with
 //! - `H = diag(2 dt w_u held, 2 T_p w_s) + G'QG` (`Q = diag(2 dt w_y, 2 dt w_psi)` per step;
 //!   `G'QG` by prefix sums over the Markov parameters, [`super::toeplitz`]);
@@ -28,10 +30,10 @@
 use super::cost::CostDiagonal;
 use super::rows::{Block, Form, OcpRows, Row, Term, Var};
 use super::toeplitz::{move_column, ToeplitzWork};
-use super::{QpData, QpOutcome, OUT_PSI, OUT_Y};
+use super::{LtrMarkov, QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
 use crate::config::MpcConfig;
 use crate::moves::MoveBlocking;
-use nalgebra::Matrix2;
+use nalgebra::{Matrix2, SMatrix};
 
 /// A dense QP `min 1/2 x'Hx + f'x` s.t. `lb <= x <= ub`, `bl <= A x <= bu` (layout in the
 /// module doc).
@@ -106,6 +108,8 @@ pub struct CondensedQp {
     work: ToeplitzWork,
     /// `G_{k,m}` at `M (k - 1) + m`.
     g: Vec<Matrix2<f64>>,
+    /// The LTR prediction's `G_L,{k,m}`, laid out as `g` (empty without the LTR bound).
+    g_ltr: Vec<LtrMarkov>,
 }
 
 impl CondensedQp {
@@ -115,7 +119,8 @@ impl CondensedQp {
         let blocking = MoveBlocking::new(&config.ocp, n);
         let moves = blocking.moves();
         let rows = OcpRows::new(Form::Condensed, n, moves, &config.ocp);
-        let nvar = 2 * moves + 2;
+        let nvar = 2 * moves + rows.slacks();
+        let ltr_blocks = if rows.has_ltr() { n * moves } else { 0 };
         Self {
             qp: DenseQp::zeros(nvar, rows.len()),
             rows,
@@ -126,6 +131,7 @@ impl CondensedQp {
             constant: 0.0,
             work: ToeplitzWork::new(n),
             g: vec![Matrix2::zeros(); n * moves],
+            g_ltr: vec![LtrMarkov::zeros(); ltr_blocks],
         }
     }
 
@@ -154,7 +160,7 @@ impl CondensedQp {
         2 * m + c
     }
 
-    /// Index of the tube slack `s` (`s_psi` follows).
+    /// Index of the tube slack `s` (`s_psi` and, with the LTR bound, `s_L` follow).
     pub fn s(&self) -> usize {
         2 * self.blocking.moves()
     }
@@ -187,6 +193,24 @@ impl CondensedQp {
         o
     }
 
+    /// The predicted load transfer ratios `l_k = h_L,k + sum_m G_L,{k,m} u_m` (k = 1..N) of the
+    /// unscaled solution `x`; `None` without the LTR bound.
+    pub fn ltr_output(&self, data: &QpData, x: &[f64], k: usize) -> Option<[f64; LTR_OUTPUTS]> {
+        if !self.rows.has_ltr() {
+            return None;
+        }
+        let moves = self.blocking.moves();
+        let mut l = data.ltr_free[k - 1];
+        for m in 0..moves {
+            let g = &self.g_ltr[moves * (k - 1) + m];
+            let u = [x[self.u(m, 0)], x[self.u(m, 1)]];
+            for (row, l_row) in l.iter_mut().enumerate() {
+                *l_row += g[(row, 0)] * u[0] + g[(row, 1)] * u[1];
+            }
+        }
+        Some(l)
+    }
+
     /// Solves the stored problem with `backend` and unscales: `x` (length n) gets the solution.
     pub fn solve(&self, backend: &mut impl DenseBackend, x: &mut [f64]) -> QpOutcome {
         let outcome = backend.solve(&self.qp, x);
@@ -205,12 +229,17 @@ impl CondensedQp {
         self.scale();
     }
 
-    /// `G_{k,m}` for all output rows and moves.
+    /// `G_{k,m}` for all output rows and moves (and `G_L,{k,m}` with the LTR bound).
     fn write_g(&mut self, data: &QpData) {
         let (n, moves) = (self.blocking.steps(), self.blocking.moves());
+        let ltr = self.rows.has_ltr();
         for k in 1..=n {
             for m in 0..moves {
-                self.g[moves * (k - 1) + m] = move_column(&data.markov, &self.blocking, k, m);
+                let i = moves * (k - 1) + m;
+                self.g[i] = move_column(&data.markov, &self.blocking, k, m);
+                if ltr {
+                    self.g_ltr[i] = move_column(&data.ltr_markov, &self.blocking, k, m);
+                }
             }
         }
     }
@@ -234,7 +263,7 @@ impl CondensedQp {
             }
         }
         let s = self.s();
-        for i in 0..2 {
+        for i in 0..self.rows.slacks() {
             self.qp.h[(s + i) * (nv + 1)] = self.cost.slack[i];
             self.qp.f[s + i] = self.cost.slack_linear[i];
         }
@@ -263,8 +292,14 @@ impl CondensedQp {
                 let a = &mut self.qp.a[nv * r..nv * (r + 1)];
                 a.fill(0.0);
                 let mut rhs = bound.value;
+                let g = Eliminated {
+                    outputs: &self.g,
+                    ltr: &self.g_ltr,
+                    blocking: &self.blocking,
+                    dt: self.dt,
+                };
                 for t in std::iter::once(row.first).chain(row.second) {
-                    rhs -= eliminate(t, a, &self.g, &self.blocking, self.dt, data);
+                    rhs -= g.term(t, a, data);
                 }
                 self.qp.bl[r] = f64::NEG_INFINITY;
                 self.qp.bu[r] = if bound.active { rhs } else { f64::INFINITY };
@@ -276,13 +311,15 @@ impl CondensedQp {
     fn write_bounds(&mut self, data: &QpData) {
         let moves = self.blocking.moves();
         for block in [Block::ControlUpper, Block::ControlLower, Block::SlackSigns] {
-            for i in 0..block.count(0, moves) {
+            for i in 0..self.rows.count(block) {
                 let t = self.rows.row(block, i).first;
                 let value = self.rows.bound(block, i, data).value;
                 let v = match t.var {
                     Var::Control(m, c) => 2 * m + c,
                     Var::Slack => 2 * moves,
-                    _ => 2 * moves + 1,
+                    Var::HeadingSlack => 2 * moves + 1,
+                    Var::LtrSlack => 2 * moves + 2,
+                    other => unreachable!("{other:?} has no simple bound"),
                 };
                 // coef * x_v <= value with coef = +-1.
                 if t.coef > 0.0 {
@@ -318,44 +355,65 @@ impl CondensedQp {
     }
 }
 
-/// Adds term `t`'s linear part in `x` to the row `a` and returns its constant part: an output
-/// `o_k,c = h_k,c + sum_m G_{k,m}[c, :] u_m`, a speed `U_k = U_c + dt sum_{j<k} a_x,move(j)`, a
-/// control or a slack itself.
-fn eliminate(
-    t: Term,
-    a: &mut [f64],
-    g: &[Matrix2<f64>],
-    blocking: &MoveBlocking,
+/// The eliminated variables' maps: `G_{k,m}` of the outputs, `G_L,{k,m}` of the LTRs, the moves
+/// and the step (for the speeds).
+struct Eliminated<'a> {
+    outputs: &'a [Matrix2<f64>],
+    ltr: &'a [LtrMarkov],
+    blocking: &'a MoveBlocking,
     dt: f64,
-    data: &QpData,
-) -> f64 {
-    let moves = blocking.moves();
-    match t.var {
-        Var::Output(k, c) => {
-            for m in 0..blocking.moves_before(k) {
-                for c_in in 0..2 {
-                    a[2 * m + c_in] += t.coef * g[moves * (k - 1) + m][(c, c_in)];
+}
+
+impl Eliminated<'_> {
+    /// Adds term `t`'s linear part in `x` to the row `a` and returns its constant part: an
+    /// output `o_k,c = h_k,c + sum_m G_{k,m}[c, :] u_m` (an LTR alike with `G_L`, `h_L`), a speed
+    /// `U_k = U_c + dt sum_{j<k} a_x,move(j)`, a control or a slack itself.
+    fn term(&self, t: Term, a: &mut [f64], data: &QpData) -> f64 {
+        let moves = self.blocking.moves();
+        match t.var {
+            Var::Output(k, c) => {
+                self.through(self.outputs, t.coef, a, k, c);
+                t.coef * data.free[k - 1][c]
+            }
+            Var::Ltr(k, c) => {
+                self.through(self.ltr, t.coef, a, k, c);
+                t.coef * data.ltr_free[k - 1][c]
+            }
+            Var::Speed(k) => {
+                for j in 0..k {
+                    a[2 * self.blocking.move_of(j)] += t.coef * self.dt;
                 }
+                t.coef * data.speed
             }
-            t.coef * data.free[k - 1][c]
-        }
-        Var::Speed(k) => {
-            for j in 0..k {
-                a[2 * blocking.move_of(j)] += t.coef * dt;
+            Var::Control(m, c) => {
+                a[2 * m + c] += t.coef;
+                0.0
             }
-            t.coef * data.speed
+            Var::Slack | Var::HeadingSlack | Var::LtrSlack => {
+                let i = [Var::Slack, Var::HeadingSlack, Var::LtrSlack]
+                    .iter()
+                    .position(|&v| v == t.var)
+                    .expect("a slack");
+                a[2 * moves + i] += t.coef;
+                0.0
+            }
         }
-        Var::Control(m, c) => {
-            a[2 * m + c] += t.coef;
-            0.0
-        }
-        Var::Slack => {
-            a[2 * moves] += t.coef;
-            0.0
-        }
-        Var::HeadingSlack => {
-            a[2 * moves + 1] += t.coef;
-            0.0
+    }
+
+    /// Adds `coef` times row `c` of `sum_m G_{k,m} u_m` (`g` the outputs' or the LTRs') to `a`.
+    fn through<const R: usize>(
+        &self,
+        g: &[SMatrix<f64, R, 2>],
+        coef: f64,
+        a: &mut [f64],
+        k: usize,
+        c: usize,
+    ) {
+        let moves = self.blocking.moves();
+        for m in 0..self.blocking.moves_before(k) {
+            for c_in in 0..2 {
+                a[2 * m + c_in] += coef * g[moves * (k - 1) + m][(c, c_in)];
+            }
         }
     }
 }

@@ -123,6 +123,21 @@ impl LinearQp {
         }
     }
 
+    /// The LTR slack of the last solve (0 without the load-transfer bound).
+    pub fn ltr_slack(&self) -> f64 {
+        match self {
+            LinearQp::Clarabel(qp) => qp.ltr_slack(),
+            LinearQp::ActiveSet(a) => {
+                let s = a.qp.s();
+                if a.qp.rows().has_ltr() {
+                    a.x[s + 2]
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
     /// The semi-condensed QP, when Clarabel is the backend (for tests and diagnostics).
     pub fn semi(&self) -> Option<&SemiCondensedQp> {
         match self {

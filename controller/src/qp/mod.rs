@@ -21,12 +21,20 @@ pub mod toeplitz;
 pub use semi::SemiCondensedQp;
 
 use clarabel::solver::SolverStatus;
-use nalgebra::Matrix2;
+use nalgebra::{Matrix2, SMatrix};
 
 /// Output index of y in `o_k`.
 pub const OUT_Y: usize = 0;
 /// Output index of psi in `o_k`.
 pub const OUT_PSI: usize = 1;
+/// Axles whose load transfer ratio the roll-aware formulations predict: front (0) and rear (1).
+pub const LTR_AXLES: usize = 2;
+/// LTR outputs per prediction step: each axle's LTR at the start of the step (under its new
+/// control: the quasi-static transfer reacts to steering at once) and at its end (the state has
+/// moved on under the same control), output `2 sample + axle`.
+pub const LTR_OUTPUTS: usize = 2 * LTR_AXLES;
+/// The LTR outputs' Markov parameter (LTR outputs x controls).
+pub type LtrMarkov = SMatrix<f64, LTR_OUTPUTS, 2>;
 
 /// Everything that changes between solves: filled by the prediction model and the OCP.
 #[derive(Debug, Clone)]
@@ -35,6 +43,14 @@ pub struct QpData {
     pub markov: Vec<Matrix2<f64>>,
     /// Free response `h_k` (outputs with zero control), `k = 1..N` stored at `k - 1`.
     pub free: Vec<[f64; 2]>,
+    /// The load transfer ratios' prediction over step `k = 1..N` (issue #21):
+    /// `l_k = [LTR_f, LTR_r at (k - 1) dt; LTR_f, LTR_r at k dt]`, both under the step's control
+    /// `u_{k-1}` ([`LTR_OUTPUTS`]), in the same Toeplitz form as the outputs:
+    /// `l_k = h_L,k + sum_{j<k} L_{k-1-j} u_j`, so `L_0` holds the direct feedthrough of
+    /// `u_{k-1}`. Written by the roll-aware models; zero (and unused) for the others.
+    pub ltr_markov: Vec<LtrMarkov>,
+    /// Free LTR response `h_L,k`, `k = 1..N` stored at `k - 1`.
+    pub ltr_free: Vec<[f64; LTR_OUTPUTS]>,
     /// Control bounds `[a_x,min, delta_min]` and `[a_x,max, delta_max]` for the whole horizon.
     pub u_lo: [f64; 2],
     /// Upper control bounds.
@@ -51,6 +67,8 @@ impl QpData {
         Self {
             markov: vec![Matrix2::zeros(); n],
             free: vec![[0.0; 2]; n],
+            ltr_markov: vec![LtrMarkov::zeros(); n],
+            ltr_free: vec![[0.0; LTR_OUTPUTS]; n],
             u_lo: [0.0; 2],
             u_hi: [0.0; 2],
             tube: vec![[-TUBE_OFF, TUBE_OFF]; n],

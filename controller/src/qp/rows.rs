@@ -2,12 +2,16 @@
 //! how many rows each has as a function of N and the number of moves M, their cone, and what
 //! each inequality row says (its terms in the OCP's variables and its bound).
 //!
+//! The load-transfer bound of the roll-aware formulations (issue #21, `ocp.ltr_max`) adds its
+//! blocks only when the OCP has it ([`OcpRows::has_ltr`]): without it every block count, row and
+//! variable is the planar OCP's.
+//!
 //! Every QP asks this module for its rows instead of counting by hand: the semi-condensed QP
 //! ([`super::SemiCondensedQp`]), the NL-MPC subproblem ([`crate::nlmpc::subproblem`]) and the
 //! dense condensed QP ([`super::condensed`]). The inequality rows read `a'w <= b` in terms of
 //! [`Var`]s; a QP maps each [`Var`] to its own variable (or, condensed, eliminates it).
 
-use super::{QpData, OUT_PSI, OUT_Y, TUBE_OFF};
+use super::{QpData, LTR_OUTPUTS, OUT_PSI, OUT_Y, TUBE_OFF};
 use crate::nlmpc::shooting::NZ;
 use std::ops::Range;
 
@@ -16,6 +20,9 @@ use std::ops::Range;
 pub enum Block {
     /// `2N` prediction equalities `G u - o = -h` (semi-condensed QP).
     Prediction,
+    /// `4N` LTR prediction equalities `G_L u - l = -h_L`, row `4(k - 1) + c` (semi-condensed
+    /// QP, with the LTR bound only; `c` as in [`Var::Ltr`]).
+    LtrPrediction,
     /// `N` speed-chain equalities `U_k - U_{k-1} - dt a_x,k-1 = 0`, `U_0 = U_c`.
     SpeedChain,
     /// `5N` linearised shooting equalities `z_{k+1} - A_k z_k - B_k u_k = c_k` (NL-MPC).
@@ -28,11 +35,16 @@ pub enum Block {
     HeadingUpper,
     /// `N` heading bounds (26): `-psi_k - s_psi <= psi_max`.
     HeadingLower,
+    /// `4N` load-transfer bounds `l_k,c - s_L <= ltr_max`, row `4(k - 1) + c` (with the LTR
+    /// bound only; `c` as in [`Var::Ltr`]).
+    LtrUpper,
+    /// `4N` load-transfer bounds `-l_k,c - s_L <= ltr_max`.
+    LtrLower,
     /// `N` tube rows (27): `y_k - s <= y_hi,k`.
     TubeUpper,
     /// `N` tube rows (27): `-y_k - s <= -y_lo,k`.
     TubeLower,
-    /// `2` slack signs: `-s <= 0`, `-s_psi <= 0`.
+    /// `2` slack signs: `-s <= 0`, `-s_psi <= 0` (and `-s_L <= 0` with the LTR bound).
     SlackSigns,
     /// `N` speed bounds `-U_k <= -u_min`.
     SpeedBounds,
@@ -48,11 +60,13 @@ pub enum Cone {
 }
 
 /// The inequality blocks every form shares, in their order.
-const INEQUALITIES: [Block; 8] = [
+const INEQUALITIES: [Block; 10] = [
     Block::ControlUpper,
     Block::ControlLower,
     Block::HeadingUpper,
     Block::HeadingLower,
+    Block::LtrUpper,
+    Block::LtrLower,
     Block::TubeUpper,
     Block::TubeLower,
     Block::SlackSigns,
@@ -60,23 +74,42 @@ const INEQUALITIES: [Block; 8] = [
 ];
 
 impl Block {
-    /// Number of rows for `n` steps and `moves` control moves.
-    pub fn count(self, n: usize, moves: usize) -> usize {
+    /// Number of rows for `n` steps and `moves` control moves, `ltr` when the OCP has the
+    /// load-transfer bound.
+    pub fn count(self, n: usize, moves: usize, ltr: bool) -> usize {
+        let with_ltr = |rows| if ltr { rows } else { 0 };
         match self {
             Block::Prediction => 2 * n,
+            Block::LtrPrediction | Block::LtrUpper | Block::LtrLower => with_ltr(LTR_OUTPUTS * n),
             Block::SpeedChain => n,
             Block::Dynamics => NZ * n,
             Block::ControlUpper | Block::ControlLower => 2 * moves,
             Block::HeadingUpper | Block::HeadingLower => n,
             Block::TubeUpper | Block::TubeLower | Block::SpeedBounds => n,
-            Block::SlackSigns => 2,
+            Block::SlackSigns => 2 + usize::from(ltr),
+        }
+    }
+
+    /// Rows per prediction step of a per-step block (heading, LTR, tube, speed): how far a
+    /// working set shifts per step; 0 for the others.
+    pub fn rows_per_step(self) -> usize {
+        match self {
+            Block::HeadingUpper
+            | Block::HeadingLower
+            | Block::TubeUpper
+            | Block::TubeLower
+            | Block::SpeedBounds => 1,
+            Block::LtrUpper | Block::LtrLower => LTR_OUTPUTS,
+            _ => 0,
         }
     }
 
     /// The block's cone.
     pub fn cone(self) -> Cone {
         match self {
-            Block::Prediction | Block::SpeedChain | Block::Dynamics => Cone::Equality,
+            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
+                Cone::Equality
+            }
             _ => Cone::Inequality,
         }
     }
@@ -98,7 +131,7 @@ pub enum Form {
     SemiCondensed,
     /// Variables `[u, z, s, s_psi]`; equalities: the shooting dynamics (NL-MPC).
     Shooting,
-    /// Variables `[u, s, s_psi]`: outputs and speeds eliminated; only the general rows (heading,
+    /// Variables `[u, s, s_psi (, s_L)]`: outputs and speeds eliminated; only the general rows (heading,
     /// tube, speed) are rows, the simple bounds are variable bounds ([`super::condensed`]).
     Condensed,
 }
@@ -106,8 +139,9 @@ pub enum Form {
 impl Form {
     /// The form's row blocks, in row order (equalities first).
     pub fn blocks(self) -> &'static [Block] {
-        const SEMI: [Block; 10] = [
+        const SEMI: [Block; 13] = [
             Block::Prediction,
+            Block::LtrPrediction,
             Block::SpeedChain,
             INEQUALITIES[0],
             INEQUALITIES[1],
@@ -117,8 +151,10 @@ impl Form {
             INEQUALITIES[5],
             INEQUALITIES[6],
             INEQUALITIES[7],
+            INEQUALITIES[8],
+            INEQUALITIES[9],
         ];
-        const SHOOTING: [Block; 9] = [
+        const SHOOTING: [Block; 11] = [
             Block::Dynamics,
             INEQUALITIES[0],
             INEQUALITIES[1],
@@ -128,10 +164,14 @@ impl Form {
             INEQUALITIES[5],
             INEQUALITIES[6],
             INEQUALITIES[7],
+            INEQUALITIES[8],
+            INEQUALITIES[9],
         ];
-        const CONDENSED: [Block; 5] = [
+        const CONDENSED: [Block; 7] = [
             Block::HeadingUpper,
             Block::HeadingLower,
+            Block::LtrUpper,
+            Block::LtrLower,
             Block::TubeUpper,
             Block::TubeLower,
             Block::SpeedBounds,
@@ -157,6 +197,12 @@ pub enum Var {
     Slack,
     /// Heading slack `s_psi`.
     HeadingSlack,
+    /// LTR output `c` of step `k = 1..N` (with the LTR bound only): `c = 2 sample + axle`, the
+    /// axle's (0 front, 1 rear) LTR at the step's start `(k - 1) dt` (sample 0) or end `k dt`
+    /// (sample 1), both under the step's control `u_{k-1}` ([`super::LTR_OUTPUTS`]).
+    Ltr(usize, usize),
+    /// LTR slack `s_L` (with the LTR bound only).
+    LtrSlack,
 }
 
 /// One term `coef * var` of an inequality row.
@@ -214,15 +260,19 @@ pub struct OcpRows {
     dt: f64,
     psi_max: f64,
     u_min: f64,
+    /// The load-transfer bound, when the OCP has it.
+    ltr_max: Option<f64>,
 }
 
 impl OcpRows {
-    /// The rows of `form` for `n` steps and `moves` moves with the OCP's `dt`, `psi_max` and
-    /// `u_min`.
+    /// The rows of `form` for `n` steps and `moves` moves with the OCP's `dt`, `psi_max`,
+    /// `u_min` and load-transfer bound (`ocp.ltr_bound()`: a formulation that predicts no LTR
+    /// passes [`crate::config::OcpConfig::without_ltr`]).
     pub fn new(form: Form, n: usize, moves: usize, ocp: &crate::config::OcpConfig) -> Self {
+        let ltr_max = ocp.ltr_bound();
         let mut starts = vec![0];
         for b in form.blocks() {
-            starts.push(starts[starts.len() - 1] + b.count(n, moves));
+            starts.push(starts[starts.len() - 1] + b.count(n, moves, ltr_max.is_some()));
         }
         debug_assert!(form
             .blocks()
@@ -236,7 +286,23 @@ impl OcpRows {
             dt: ocp.dt,
             psi_max: ocp.psi_max,
             u_min: ocp.u_min,
+            ltr_max,
         }
+    }
+
+    /// True when the OCP has the load-transfer bound (its LTR blocks, variables and slack).
+    pub fn has_ltr(&self) -> bool {
+        self.ltr_max.is_some()
+    }
+
+    /// Number of slack variables: tube, heading and, with the LTR bound, LTR.
+    pub fn slacks(&self) -> usize {
+        2 + usize::from(self.has_ltr())
+    }
+
+    /// Rows of `block` in this form's shape (also for a block the form keeps as simple bounds).
+    pub fn count(&self, block: Block) -> usize {
+        block.count(self.n, self.moves, self.has_ltr())
     }
 
     /// The form.
@@ -314,6 +380,11 @@ impl OcpRows {
                 term(Var::Output(k, OUT_PSI), -1.0),
                 slack(Var::HeadingSlack),
             ),
+            Block::LtrUpper | Block::LtrLower => {
+                let sign = if block == Block::LtrUpper { 1.0 } else { -1.0 };
+                let var = Var::Ltr(i / LTR_OUTPUTS + 1, i % LTR_OUTPUTS);
+                (term(var, sign), slack(Var::LtrSlack))
+            }
             Block::TubeUpper | Block::TubeLower => {
                 let sign = if block == Block::TubeUpper { 1.0 } else { -1.0 };
                 let mut t = term(Var::Output(k, OUT_Y), sign);
@@ -321,11 +392,7 @@ impl OcpRows {
                 (t, slack(Var::Slack))
             }
             Block::SlackSigns => {
-                let var = if i == 0 {
-                    Var::Slack
-                } else {
-                    Var::HeadingSlack
-                };
+                let var = [Var::Slack, Var::HeadingSlack, Var::LtrSlack][i];
                 (term(var, -1.0), None)
             }
             Block::SpeedBounds => {
@@ -333,7 +400,7 @@ impl OcpRows {
                 t.droppable = true;
                 (t, None)
             }
-            Block::Prediction | Block::SpeedChain | Block::Dynamics => {
+            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
                 unreachable!("Row describes inequality rows only")
             }
         };
@@ -351,6 +418,9 @@ impl OcpRows {
             Block::ControlUpper => active(data.u_hi[i % 2]),
             Block::ControlLower => active(-data.u_lo[i % 2]),
             Block::HeadingUpper | Block::HeadingLower => active(self.psi_max),
+            Block::LtrUpper | Block::LtrLower => {
+                active(self.ltr_max.expect("LTR rows exist with the bound only"))
+            }
             Block::TubeUpper => RowBound {
                 value: data.tube[i][1],
                 active: data.tube[i][1] < TUBE_OFF,
@@ -369,7 +439,7 @@ impl OcpRows {
                     active: !implied,
                 }
             }
-            Block::Prediction | Block::SpeedChain | Block::Dynamics => {
+            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
                 unreachable!("RowBound describes inequality rows only")
             }
         }

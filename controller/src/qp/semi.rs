@@ -31,24 +31,31 @@
 //! - `N` speed bounds `U_k >= u_min`; a row the control bounds already imply
 //!   (`U_c + k dt a_x,min >= u_min`, since `U_k >= U_c + k dt a_x,min`) is dropped the same way
 //!   (`0 <= 1`), which saves iterations too.
+//!
+//! With the load-transfer bound (issue #21; [`OcpRows::has_ltr`]) the predicted load transfer
+//! ratios `l_k` ([`super::LTR_OUTPUTS`] per step) are variables too, after the outputs, with their
+//! own `4N` prediction equalities `G_L u - l = -h_L` (after `G u - o = -h`), `8N` bounds
+//! `+-l_k,a - s_L <= ltr_max` and an LTR slack `s_L` after `s_psi`.
 
 use super::cost::CostDiagonal;
 use super::csc::{CscBuilder, Slots};
 use super::rows::{Block, Form, OcpRows, Var, VarIndex};
-use super::{QpData, QpOutcome, OUT_PSI, OUT_Y};
+use super::{QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
 use crate::config::MpcConfig;
 use crate::moves::MoveBlocking;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultInfo, DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT,
 };
-use nalgebra::Matrix2;
+use nalgebra::SMatrix;
 
-/// The semi-condensed variable layout `[u_0..u_{M-1}, o_1..o_N, s, s_psi, U_1..U_N]`.
+/// The semi-condensed variable layout `[u_0..u_{M-1}, o_1..o_N, (l_1..l_N,) s, s_psi, (s_L,)
+/// U_1..U_N]` (the LTR variables with the bound only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct SemiVars {
     moves: usize,
     n: usize,
+    ltr: bool,
 }
 
 impl SemiVars {
@@ -60,17 +67,25 @@ impl SemiVars {
     fn o(&self, k: usize, c: usize) -> usize {
         2 * self.moves + 2 * (k - 1) + c
     }
-    /// The tube slack.
+    /// LTR output `c` of step `k = 1..N` (with the bound only).
+    fn l(&self, k: usize, c: usize) -> usize {
+        2 * self.moves + 2 * self.n + LTR_OUTPUTS * (k - 1) + c
+    }
+    /// Number of slacks: tube, heading (and LTR).
+    fn slacks(&self) -> usize {
+        2 + usize::from(self.ltr)
+    }
+    /// The tube slack (the heading slack and the LTR slack follow).
     fn s(&self) -> usize {
-        2 * self.moves + 2 * self.n
+        2 * self.moves + 2 * self.n + if self.ltr { LTR_OUTPUTS * self.n } else { 0 }
     }
     /// The speed `U_k`, `k = 1..N`.
     fn speed(&self, k: usize) -> usize {
-        self.s() + 2 + (k - 1)
+        self.s() + self.slacks() + (k - 1)
     }
     /// Number of variables.
     fn count(&self) -> usize {
-        2 * self.moves + 3 * self.n + 2
+        self.speed(self.n + 1)
     }
 }
 
@@ -82,6 +97,8 @@ impl VarIndex for SemiVars {
             Var::Speed(k) => self.speed(k),
             Var::Slack => self.s(),
             Var::HeadingSlack => self.s() + 1,
+            Var::Ltr(k, a) => self.l(k, a),
+            Var::LtrSlack => self.s() + 2,
         }
     }
 }
@@ -103,8 +120,10 @@ struct QpArrays {
     vars: SemiVars,
     /// Non-zero values of A in CSC order (updated in place).
     a_values: Vec<f64>,
-    /// Slot keys: `G[(k, c_out), (m, c_in)]` at `g_row_start[k - 1] + 4 m + 2 c_out + c_in`,
-    /// then the droppable coefficient of row `r` at `g_row_start[N] + r`.
+    /// Slot keys: `G[(k, c_out), (m, c_in)]` at `g_row_start[k - 1] + 4 m + 2 c_out + c_in`;
+    /// with the LTR bound `G_L`'s (four outputs) at `g_row_start[N] + 2 g_row_start[k - 1] +
+    /// 8 m + 2 c_out + c_in`; then the droppable coefficient of row `r` at
+    /// [`QpArrays::drop_base`] `+ r`.
     slots: Slots,
     /// First G slot of output row block `k` (k = 1..N at `k - 1`), and the slot count at `N`.
     g_row_start: Vec<usize>,
@@ -131,7 +150,8 @@ fn cost_matrices(
         }
     }
     let mut q = vec![0.0; nvar];
-    for (i, v) in [Var::Slack, Var::HeadingSlack].into_iter().enumerate() {
+    let slacks = [Var::Slack, Var::HeadingSlack, Var::LtrSlack];
+    for (i, &v) in slacks[..vars.slacks()].iter().enumerate() {
         p_diag[vars.index(v)] = cost.slack[i];
         q[vars.index(v)] = cost.slack_linear[i];
     }
@@ -156,21 +176,28 @@ fn g_row_starts(blocking: &MoveBlocking) -> Vec<usize> {
     g_row_start
 }
 
-/// The equality rows' entries: prediction `G u - o = -h` (G slotted, values written per solve)
-/// and the speed chain `U_k - U_{k-1} - dt a_x,move(k-1) = 0`.
+/// The equality rows' entries: prediction `G u - o = -h` and, with the LTR bound,
+/// `G_L u - l = -h_L` (G slotted, values written per solve) and the speed chain
+/// `U_k - U_{k-1} - dt a_x,move(k-1) = 0`.
 fn push_equalities(a: &mut CscBuilder, arrays: &QpArrays, dt: f64) {
     let (vars, blocking) = (arrays.vars, arrays.blocking);
-    let prediction = arrays.rows.rows(Block::Prediction).start;
-    for k in 1..=vars.n {
-        for c_out in 0..2 {
-            let row = prediction + 2 * (k - 1) + c_out;
-            for m in 0..blocking.moves_before(k) {
-                for c_in in 0..2 {
-                    let key = arrays.g_row_start[k - 1] + 4 * m + 2 * c_out + c_in;
-                    a.push_slot(row, vars.u(m, c_in), 0.0, key);
+    for (block, width) in arrays.prediction_blocks() {
+        let first = arrays.rows.rows(block).start;
+        for k in 1..=vars.n {
+            for c_out in 0..width {
+                let row = first + width * (k - 1) + c_out;
+                for m in 0..blocking.moves_before(k) {
+                    for c_in in 0..2 {
+                        let key = arrays.g_slot(block, k, m) + 2 * c_out + c_in;
+                        a.push_slot(row, vars.u(m, c_in), 0.0, key);
+                    }
                 }
+                let output = match block {
+                    Block::Prediction => vars.o(k, c_out),
+                    _ => vars.l(k, c_out),
+                };
+                a.push(row, output, -1.0);
             }
-            a.push(row, vars.o(k, c_out), -1.0);
         }
     }
     let chain = arrays.rows.rows(Block::SpeedChain).start;
@@ -200,6 +227,7 @@ impl SemiCondensedQp {
         let vars = SemiVars {
             moves: blocking.moves(),
             n,
+            ltr: ocp.ltr_bound().is_some(),
         };
         let rows = OcpRows::new(Form::SemiCondensed, n, vars.moves, ocp);
         let (p, q) = cost_matrices(&vars, &blocking, &CostDiagonal::new(ocp));
@@ -213,13 +241,16 @@ impl SemiCondensedQp {
             g_row_start,
             rows,
         };
-        let g_slots = arrays.g_row_start[n];
-        let mut builder =
-            CscBuilder::new(arrays.rows.len(), vars.count(), g_slots + arrays.rows.len());
+        let drop_base = arrays.drop_base();
+        let mut builder = CscBuilder::new(
+            arrays.rows.len(),
+            vars.count(),
+            drop_base + arrays.rows.len(),
+        );
         push_equalities(&mut builder, &arrays, ocp.dt);
         arrays
             .rows
-            .push_inequalities(&vars, &mut builder, Some(g_slots));
+            .push_inequalities(&vars, &mut builder, Some(drop_base));
         let (a, slots) = builder.build();
         arrays.a_values = a.nzval.clone();
         arrays.slots = slots;
@@ -329,6 +360,23 @@ impl SemiCondensedQp {
         self.solver.solution.x[self.arrays.vars.s() + 1]
     }
 
+    /// The LTR slack of the last solve (0 without the LTR bound).
+    pub fn ltr_slack(&self) -> f64 {
+        let v = self.arrays.vars;
+        if v.ltr {
+            self.solver.solution.x[v.s() + 2]
+        } else {
+            0.0
+        }
+    }
+
+    /// The predicted load transfer ratios `l_k = [LTR_f, LTR_r]` (k = 1..N) of the last solve;
+    /// `None` without the LTR bound.
+    pub fn ltr_output(&self, k: usize) -> Option<[f64; 2]> {
+        let (x, v) = (&self.solver.solution.x, self.arrays.vars);
+        v.ltr.then(|| [x[v.l(k, 0)], x[v.l(k, 1)]])
+    }
+
     /// Clarabel's information on the last solve (iterations, residuals, the KKT factor's size).
     pub fn solver_info(&self) -> &DefaultInfo<f64> {
         &self.solver.info
@@ -341,38 +389,69 @@ impl SemiCondensedQp {
 }
 
 impl QpArrays {
+    /// The prediction blocks with their outputs per step: the outputs' and, with the LTR
+    /// bound, the load transfer ratios'.
+    fn prediction_blocks(&self) -> impl Iterator<Item = (Block, usize)> {
+        let ltr = self.vars.ltr.then_some((Block::LtrPrediction, LTR_OUTPUTS));
+        std::iter::once((Block::Prediction, 2)).chain(ltr)
+    }
+
+    /// The first G slot of move `m` in step `k`'s rows of the prediction `block` (module doc of
+    /// [`QpArrays::slots`]).
+    fn g_slot(&self, block: Block, k: usize, m: usize) -> usize {
+        match block {
+            Block::Prediction => self.g_row_start[k - 1] + 4 * m,
+            _ => self.g_row_start[self.vars.n] + 2 * self.g_row_start[k - 1] + 8 * m,
+        }
+    }
+
+    /// First slot key of the droppable coefficients (after every G slot).
+    fn drop_base(&self) -> usize {
+        self.g_row_start[self.vars.n] * if self.vars.ltr { 3 } else { 1 }
+    }
+
     /// Writes `data` into A's values and b; no allocation.
     fn write(&mut self, data: &QpData) {
-        self.write_g(data);
-        let prediction = self.rows.rows(Block::Prediction).start;
-        for (i, h) in data.free.iter().flatten().enumerate() {
-            self.b[prediction + i] = -h;
+        self.write_g(Block::Prediction, &data.markov);
+        self.write_free(Block::Prediction, &data.free);
+        if self.vars.ltr {
+            self.write_g(Block::LtrPrediction, &data.ltr_markov);
+            self.write_free(Block::LtrPrediction, &data.ltr_free);
         }
         let chain = self.rows.rows(Block::SpeedChain);
         for (k, row) in chain.enumerate() {
             self.b[row] = if k == 0 { data.speed } else { 0.0 };
         }
+        let base = self.drop_base();
         let (slots, a_values) = (&self.slots, &mut self.a_values);
-        let base = self.g_row_start[self.vars.n];
         self.rows
             .write_bounds_dropping(data, &mut self.b, |row, coef| {
                 slots.set(a_values, base + row, coef)
             });
     }
 
-    /// Writes G (block lower-triangular Toeplitz in the Markov parameters, columns summed over
-    /// the steps each move holds) into A's values.
-    fn write_g(&mut self, data: &QpData) {
+    /// Writes `-h` of the prediction `block` into b.
+    fn write_free<const R: usize>(&mut self, block: Block, free: &[[f64; R]]) {
+        let first = self.rows.rows(block).start;
+        for (i, h) in free.iter().flatten().enumerate() {
+            self.b[first + i] = -h;
+        }
+    }
+
+    /// Writes the prediction `block`'s G (block lower-triangular Toeplitz in the Markov
+    /// parameters `markov` of `R` outputs, columns summed over the steps each move holds) into
+    /// A's values.
+    fn write_g<const R: usize>(&mut self, block: Block, markov: &[SMatrix<f64, R, 2>]) {
         let blocking = self.blocking;
         for k in 1..=self.vars.n {
             for m in 0..blocking.moves_before(k) {
                 // Steps j < k held by move m act on o_k through E_{k-1-j}.
-                let mut e = Matrix2::zeros();
+                let mut e = SMatrix::<f64, R, 2>::zeros();
                 for j in blocking.steps_of(m).take_while(|&j| j < k) {
-                    e += data.markov[k - 1 - j];
+                    e += markov[k - 1 - j];
                 }
-                let start = self.g_row_start[k - 1] + 4 * m;
-                for c_out in 0..2 {
+                let start = self.g_slot(block, k, m);
+                for c_out in 0..R {
                     for c_in in 0..2 {
                         self.slots.set(
                             &mut self.a_values,

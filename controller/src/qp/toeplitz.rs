@@ -12,7 +12,7 @@
 //! added once, O(N^2) blocks in all.
 
 use crate::moves::MoveBlocking;
-use nalgebra::Matrix2;
+use nalgebra::{Matrix2, SMatrix};
 
 /// Workspace of the products, sized for N steps once.
 #[derive(Debug, Clone)]
@@ -61,15 +61,15 @@ impl ToeplitzWork {
     }
 }
 
-/// `G_{k,m}`: the block of move `m` in output row `k` (k = 1..N): the Markov parameters of the
+/// `G_{k,m}`: the block of move `m` in output row `k` (k = 1..N; `R` outputs): the Markov parameters of the
 /// steps `j < k` that move `m` holds, `sum_j E_{k-1-j}`.
-pub fn move_column(
-    e: &[Matrix2<f64>],
+pub fn move_column<const R: usize>(
+    e: &[SMatrix<f64, R, 2>],
     blocking: &MoveBlocking,
     k: usize,
     m: usize,
-) -> Matrix2<f64> {
-    let mut sum = Matrix2::zeros();
+) -> SMatrix<f64, R, 2> {
+    let mut sum = SMatrix::zeros();
     for j in blocking.steps_of(m).take_while(|&j| j < k) {
         sum += e[k - 1 - j];
     }

@@ -80,7 +80,8 @@ fn kkt_residual(qp: &DenseQp, x: &[f64], backend: &ClarabelDense) -> f64 {
 
 /// Solves both QPs on every closed-loop state of `mpc`'s run, the data from `model`.
 fn compare<M: PredictionModel>(name: &str, mpc: LinearMpc<M>, mut model: M) {
-    let config = MpcConfig::default();
+    // What the planar controllers solve: no load-transfer bound.
+    let config = MpcConfig::default().without_ltr();
     let params = Params::hmmwv();
     let mut mpc = mpc;
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -157,7 +158,8 @@ fn ll_condensed_qp_matches_the_semi_condensed_qp() {
 
 /// The structured `G'QG + diag` against an explicit `G` (2N x 2M) for random `E_m`.
 fn check_hessian(free: usize, block: usize) {
-    let mut config = MpcConfig::default();
+    // Outputs only: the load-transfer bound's slack would add a variable.
+    let mut config = MpcConfig::default().without_ltr();
     config.ocp.free_moves = free;
     config.ocp.move_block = block;
     let n = config.steps();

@@ -17,6 +17,7 @@ mod closed_loop;
 mod condensed_qp;
 mod config;
 mod koopman_prediction;
+mod ltr_bound;
 mod mismatch;
 mod nlmpc;
 mod nlmpc_active_set;

@@ -27,7 +27,11 @@ fn harness_on(method: &str, l: f64, u0: f64, plant: PlantKind, params: Params) -
     let config = MpcConfig::default();
     let scenario = DoubleLaneChange::new(l, u0);
     let method: Formulation = method.parse().unwrap();
-    let mut controller = method.prepare().unwrap().build(&config, &scenario, &params);
+    let mut controller = method
+        .prepare()
+        .unwrap()
+        .build_on(plant, &config, &scenario, &params)
+        .unwrap();
     let opts = ClosedLoopOptions {
         plant_dt: 1e-3,
         t_update: config.ocp.t_update,
@@ -94,55 +98,69 @@ fn lockstep_pair_reproduces_the_in_process_harness_bit_for_bit() {
 }
 
 /// Issue #21: the plant process flies the roll plant as the harness does, roll columns and the
-/// wheel-lift verdict included.
+/// wheel-lift verdict included, and its state samples carry the roll states to the roll-aware
+/// LL-MPC (bit-for-bit equality needs them: on the nominal set the body rolls).
 #[test]
 fn lockstep_pair_on_the_roll_plant_reproduces_the_harness_with_its_roll_columns() {
     let worst = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/vehicle/params/hmmwv-roll-worst.toml");
     let worst = worst.to_str().unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let id = run_id("lockstep-roll");
-    let common = [
-        "--scenario",
-        "20:30",
-        "--wake",
-        "event",
-        "--plant",
-        "roll",
-        "--params",
-        worst,
+    let cases = [
+        (Some(worst), Params::hmmwv_roll_worst(), (20.0, 30.0)),
+        (None, Params::hmmwv(), (25.0, 27.0)),
     ];
-    let plant: Vec<&str> = common
-        .iter()
-        .copied()
-        .chain(["--clock", "lockstep"])
-        .collect();
-    let controller: Vec<&str> = common.iter().copied().chain(["--method", "ll"]).collect();
-    run_pair(&id, dir.path(), &plant, &controller);
-
-    let params = Params::hmmwv_roll_worst();
-    let reference = harness_on("ll", 20.0, 30.0, PlantKind::Roll, params);
-    let path = dir.path().join("trajectory.csv");
-    assert_same_trajectory(&read_trajectory(&path), &reference);
-    let text = std::fs::read_to_string(&path).unwrap();
-    assert!(text.starts_with("t,x,y,r,V,psi,U,a_x,delta_f,watchdog,phi,p,ltr_front,ltr_rear\n"));
-    for (line, p) in text.lines().skip(1).zip(&reference.trajectory) {
-        let roll: Vec<f64> = line
-            .split(',')
-            .skip(10)
-            .map(|v| v.parse().unwrap())
+    for (file, params, (l, u0)) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let id = run_id(&format!("lockstep-roll-{}", file.is_some()));
+        let scenario = format!("{l}:{u0}");
+        let mut common = vec![
+            "--scenario",
+            &scenario,
+            "--wake",
+            "event",
+            "--plant",
+            "roll",
+        ];
+        if let Some(file) = file {
+            common.extend(["--params", file]);
+        }
+        let plant: Vec<&str> = common
+            .iter()
+            .copied()
+            .chain(["--clock", "lockstep"])
             .collect();
-        let want = p.roll.expect("the harness flew the roll plant");
-        assert_eq!(
-            roll,
-            [want.phi, want.p, want.ltr[0], want.ltr[1]],
-            "at t = {}",
-            p.t
-        );
+        let controller: Vec<&str> = common.iter().copied().chain(["--method", "ll"]).collect();
+        run_pair(&id, dir.path(), &plant, &controller);
+
+        let reference = harness_on("ll", l, u0, PlantKind::Roll, params);
+        let path = dir.path().join("trajectory.csv");
+        assert_same_trajectory(&read_trajectory(&path), &reference);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("t,x,y,r,V,psi,U,a_x,delta_f,watchdog,phi,p,ltr_front,ltr_rear\n"));
+        let mut rolled: f64 = 0.0;
+        for (line, p) in text.lines().skip(1).zip(&reference.trajectory) {
+            let roll: Vec<f64> = line
+                .split(',')
+                .skip(10)
+                .map(|v| v.parse().unwrap())
+                .collect();
+            let want = p.roll.expect("the harness flew the roll plant");
+            assert_eq!(
+                roll,
+                [want.phi, want.p, want.ltr[0], want.ltr[1]],
+                "at t = {}",
+                p.t
+            );
+            rolled = rolled.max(want.phi.abs());
+        }
+        let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
+        assert_eq!(report.verdict, reference.verdict.to_string());
+        if file.is_some() {
+            assert!(report.verdict.contains("wheel lift"), "{}", report.verdict);
+        } else {
+            assert!(rolled > 0.01, "the nominal body rolled {rolled} rad");
+        }
     }
-    let report = read_report::<PlantReport>(&dir.path().join("plant.json"));
-    assert_eq!(report.verdict, reference.verdict.to_string());
-    assert!(report.verdict.contains("wheel lift"), "{}", report.verdict);
 }
 
 #[test]

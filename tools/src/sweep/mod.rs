@@ -486,7 +486,9 @@ impl Sweep<'_> {
         let config = &self.configs[job.config];
         let scenario = DoubleLaneChange::with_config(job.l_obs1, job.u0, self.scenario);
         let params = &self.plant.vehicle().params;
-        let mut controller = self.prepared[job.method].build(config, &scenario, params);
+        let mut controller = self.prepared[job.method]
+            .build_on(self.plant.kind(), config, &scenario, params)
+            .expect("the plant was built on these parameters");
         let opts = ClosedLoopOptions {
             plant_dt: DEFAULT_PLANT_DT,
             t_update: config.ocp.t_update,

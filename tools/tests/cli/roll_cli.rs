@@ -1,6 +1,6 @@
 //! `kmpc sweep --plant roll` (issue #21): the wheel-lift verdicts and the roll columns on both
-//! shipped roll sets, and the refusals of a set without a `[roll]` section and of a bad
-//! threshold.
+//! shipped roll sets, LL-MPC's load-transfer bound (on by default, `--ltr-max 0` switches it
+//! off), and the refusals of a set without a `[roll]` section and of a bad threshold or bound.
 
 use crate::common::{csv_rows, expect_success, kmpc, stderr};
 use std::path::{Path, PathBuf};
@@ -107,7 +107,7 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         "--out",
         never.to_str().unwrap(),
     ];
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (
             &["--plant", "roll", "--params", planar.to_str().unwrap()],
             "no [roll] section",
@@ -119,6 +119,10 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         (
             &["--plant", "roll", "--wheel-lift-ltr", "1.5"],
             "--wheel-lift-ltr 1.5: must be in (0, 1]",
+        ),
+        (
+            &["--plant", "roll", "--ltr-max", "1.5"],
+            "--ltr-max: key `ocp.ltr_max` = 1.5: must be at most 1",
         ),
     ];
     for (extra, want) in cases {
@@ -135,4 +139,31 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
         "{}",
         stderr(&out)
     );
+}
+
+/// On the worst case the roll-aware LL-MPC keeps the wheels down at both 45 m corners with its
+/// default bound, and lifts one at both without it (`--ltr-max 0`, the "without the bound" study).
+#[test]
+fn ll_mpc_has_the_ltr_bound_by_default_and_ltr_max_0_switches_it_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let worst = worst_case();
+    let params = ["--params", worst.to_str().unwrap()];
+    let (bounded, _) = corners(dir.path(), "roll", &params);
+    let (free, _) = corners(
+        dir.path(),
+        "roll",
+        &[&params[..], &["--ltr-max", "0"]].concat(),
+    );
+    let at = |rows: &[std::collections::BTreeMap<String, String>], u0: &str| {
+        rows.iter()
+            .find(|r| r["l_obs1"] == "45" && r["u0"] == u0)
+            .unwrap()
+            .clone()
+    };
+    for u0 in ["15", "40"] {
+        let (b, f) = (at(&bounded, u0), at(&free, u0));
+        assert_eq!(b["pass"], "true", "bounded: {b:?}");
+        assert!(b["ltr_rear_max"].parse::<f64>().unwrap() < 1.0, "{b:?}");
+        assert_eq!(f["failure"], "wheel-lift", "unbounded: {f:?}");
+    }
 }

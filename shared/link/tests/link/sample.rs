@@ -16,8 +16,8 @@ fn type_names_carry_the_layout_version_and_no_module_path() {
 
 #[test]
 fn layouts_are_fixed_and_free_of_implicit_padding() {
-    // 4 + 4 + 8 + 8 + 2*8 + 8 + 6*8 + 2*8 + 8 bytes.
-    assert_eq!(size_of::<StateSample>(), 120);
+    // 4 + 4 + 8 + 8 + 2*8 + 8 + 6*8 + 2*8 + 2*8 + 8 bytes.
+    assert_eq!(size_of::<StateSample>(), 136);
     // 4 + 4 + 8 + 8 + 8 + 8 + 8 + 4 + 4 + 64*2*8 + 8 + 3*8 bytes.
     assert_eq!(size_of::<PlanSample>(), 88 + 16 * MAX_PLAN_LEN);
     assert_eq!(
@@ -42,6 +42,14 @@ fn samples_round_trip_states_and_plans() {
         ..s
     };
     assert!(last.is_final());
+    // A planar sample has no roll states; the roll plant's carries them, flagged.
+    assert_eq!(s.measurement().roll, None);
+    assert_eq!(s.measurement().state, xi);
+    let rolled = s.with_roll(Some([0.05, -0.2]));
+    assert_eq!(rolled.flags, StateSample::ROLL);
+    assert_eq!(rolled.measurement().roll, Some([0.05, -0.2]));
+    assert!(!rolled.is_final());
+    assert_eq!(s.with_roll(None), s);
     let tagged = s.in_maneuver(4, [25.0, 18.0]);
     assert_eq!((tagged.maneuver, tagged.scenario), (4, [25.0, 18.0]));
     assert_eq!((s.maneuver, tagged.sequence), (0, 7));

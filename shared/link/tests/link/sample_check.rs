@@ -235,4 +235,18 @@ fn a_new_maneuver_restarts_time_and_an_old_one_is_rejected() {
         states.accept(&bad),
         Err(Rejection::NotFinite { field: "U0" })
     );
+    // So are corrupt roll states.
+    let bad = in_maneuver(16, 3.5, 2).with_roll(Some([f64::NAN, 0.0]));
+    assert_eq!(
+        states.accept(&bad),
+        Err(Rejection::NotFinite { field: "phi" })
+    );
+    let bad = in_maneuver(16, 3.5, 2).with_roll(Some([0.1, 80.0]));
+    assert!(
+        matches!(
+            states.accept(&bad),
+            Err(Rejection::OutOfRange { field: "p", .. })
+        ),
+        "a roll rate of 80 rad/s"
+    );
 }

@@ -36,7 +36,9 @@ pub fn reference_passes(
         .iter()
         .map(|&(l, u0)| {
             let scenario = DoubleLaneChange::with_config(l, u0, pair.scenario_config());
-            let mut controller = prepared.build(config, &scenario, &params);
+            let mut controller = prepared
+                .build_on(pair.plant, config, &scenario, &params)
+                .expect("the plant was built on these parameters");
             let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
             ([l, u0], run.verdict.passed())
         })
