@@ -1,5 +1,9 @@
-//! Diagnostic: LL-MPC on the roll plant, per solve the predicted largest |LTR| of its plan
-//! against the plant's over the next T_update.
+//! Diagnostic (issue #21): the roll-aware LL-MPC with the load-transfer bound on the worst-case
+//! roll set at `L U0` (default 20 15). Per solve it prints the status, the first steer, the roll
+//! states, the predicted LTRs of the first step and the largest over the horizon, the LTR slack,
+//! then the plant's largest |LTR| over the following T_update; at the end the verdict.
+//!
+//!     cargo run --release -p kmpc-controller --example ltr_trace -- 40 15
 use kmpc_controller::config::MpcConfig;
 use kmpc_controller::mpc::{Controller, LinearMpc};
 use kmpc_controller::predict::local::LocalLinearModel;

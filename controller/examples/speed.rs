@@ -16,7 +16,7 @@ use kmpc_controller::methods::Formulation;
 use kmpc_controller::ocp::OcpBounds;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
-use kmpc_controller::qp::{QpData, SemiCondensedQp};
+use kmpc_controller::qp::{LtrRows, QpData, SemiCondensedQp};
 use kmpc_koopman::standard_model;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::DoubleLaneChange;
@@ -186,7 +186,8 @@ fn main() {
         .iter()
         .map(|v| {
             let n = v.config.steps();
-            let qp = SemiCondensedQp::with_settings(&v.config, v.settings.clone());
+            let qp =
+                SemiCondensedQp::with_settings(&v.config, v.settings.clone(), LtrRows::Without);
             Run {
                 predictor: KoopmanPredictor::new(&method, model.clone(), v.config.ocp.dt, n),
                 data: QpData::new(n),

@@ -5,7 +5,7 @@ use crate::config::MpcConfig;
 use crate::ocp::OcpBounds;
 use crate::predict::{PredictionModel, SchedulePoint};
 use crate::qp::linear::LinearQp;
-use crate::qp::{QpData, QpOutcome};
+use crate::qp::{LtrRows, QpData, QpOutcome};
 use kmpc_vehicle::params::ActuatorParams;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::plant::Measurement;
@@ -104,15 +104,11 @@ impl<M: PredictionModel> LinearMpc<M> {
         actuator: ActuatorParams,
     ) -> Self {
         // The load-transfer bound needs a model that predicts the LTRs.
-        let config = &if model.predicts_ltr() {
-            *config
-        } else {
-            config.without_ltr()
-        };
+        let ltr = LtrRows::for_model(model.predicts_ltr());
         Self {
-            model,
             bounds: OcpBounds::new(config.ocp, scenario, actuator),
-            qp: LinearQp::new(config),
+            qp: LinearQp::new(config, ltr),
+            model,
             data: QpData::new(config.steps()),
             dt: config.ocp.dt,
             steps: config.steps(),

@@ -257,6 +257,39 @@ fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> Mpc
     c
 }
 
+/// One row per formulation, backend and bound variant ([`bound_variants`]): warm-started
+/// timings over `args.repeats` passes and the iterations of one cold pass.
+fn time_all(
+    args: &BenchArgs,
+    config: &MpcConfig,
+    params: &Params,
+    states: &[BenchState],
+    prepared: &[Prepared],
+    bar: &ProgressBar,
+) -> Vec<BenchRow> {
+    let (plant, reps) = (args.plant, args.repeats);
+    let mut rows = Vec::new();
+    for (method, prepared) in args.controller.methods.iter().zip(prepared) {
+        for &backend in &args.backends {
+            for config in bound_variants(config, plant, prepared) {
+                bar.set_message(format!("{} on {backend}", method.label()));
+                let warm = with_backend(&config, backend, true);
+                let timed = time_method(prepared, plant, &warm, params, states, reps, bar);
+                let cold = with_backend(&config, backend, false);
+                let cold = time_method(prepared, plant, &cold, params, states, 1, bar);
+                rows.push(BenchRow::new(
+                    method,
+                    backend,
+                    config.ocp.ltr_max,
+                    &timed,
+                    &cold,
+                ));
+            }
+        }
+    }
+    rows
+}
+
 /// The configurations a formulation is timed with: on the roll plant a roll-aware formulation
 /// with its load-transfer bound and without it; otherwise `config` alone, without the bound
 /// (which such a formulation's QP does not have).
@@ -302,42 +335,24 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if args.backends.is_empty() {
         bail!("--backends: name at least one of active-set, clarabel");
     }
-    let variants: usize = args
+    let prepared: Vec<Prepared> = args
         .controller
         .methods
         .iter()
-        .map(|m| {
-            m.prepare()
-                .map_or(1, |p| bound_variants(&config, args.plant, &p).len())
-        })
+        .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
+        .collect::<Result<_>>()?;
+    let variants: usize = prepared
+        .iter()
+        .map(|p| bound_variants(&config, args.plant, p).len())
         .sum();
-    let runs = variants * args.backends.len();
-    let total = (runs * states.len() * (args.repeats + 1)) as u64;
+    let total = (variants * args.backends.len() * states.len() * (args.repeats + 1)) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solves {msg}")
             .expect("valid template"),
     );
     let watch = MachineWatch::start();
-    let mut rows: Vec<BenchRow> = Vec::new();
-    for method in &args.controller.methods {
-        let prepared = method
-            .prepare()
-            .with_context(|| format!("method `{method}`"))?;
-        for &backend in &args.backends {
-            for config in bound_variants(&config, args.plant, &prepared) {
-                let ltr_max = config.ocp.ltr_max;
-                bar.set_message(format!("{} on {backend}", method.label()));
-                let on_backend = with_backend(&config, backend, true);
-                let (plant, reps) = (args.plant, args.repeats);
-                let timed =
-                    time_method(&prepared, plant, &on_backend, &params, &states, reps, &bar);
-                let cold_config = with_backend(&config, backend, false);
-                let cold = time_method(&prepared, plant, &cold_config, &params, &states, 1, &bar);
-                rows.push(BenchRow::new(method, backend, ltr_max, &timed, &cold));
-            }
-        }
-    }
+    let mut rows = time_all(args, &config, &params, &states, &prepared, &bar);
     let machine = watch.finish();
     bar.finish_and_clear();
     let base = rows.first().map_or(1.0, |r| r.p50_ms);

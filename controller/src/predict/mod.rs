@@ -18,7 +18,8 @@ pub trait PredictionModel {
     /// Short name for reports, e.g. `LL-MPC`.
     fn name(&self) -> &str;
 
-    /// Fills `data.markov` and `data.free` for a solve from state `xi`, with `u_applied` the
+    /// Fills `data.markov` and `data.free` (and, when it [`Self::predicts_ltr`],
+    /// `data.ltr_markov` and `data.ltr_free`) for a solve from `measured`, with `u_applied` the
     /// control in force when the state was measured. Must not allocate.
     fn predict(&mut self, measured: &Measurement, u_applied: &Control, data: &mut QpData);
 

@@ -6,8 +6,8 @@
 //! shifted by `s` whole prediction steps (`s = floor(T_update / dt)`), is the natural guess for
 //! this one, and so is its working set shifted the same way: a bound on move `m` becomes a bound
 //! on move `m - s`, a row of step `k` (heading (26), load transfer, tube (27), speed bound) the
-//! same block's row of step `k - s`; entries that fall off the front are dropped, the slack signs are kept. With
-//! `T_update < dt`, `s = 0` and the working set is reused as it is. With move blocking the moves
+//! same block's row of step `k - s` (an LTR block has four rows per step); entries that fall off
+//! the front are dropped, the slack signs are kept. With `T_update < dt`, `s = 0` and the working set is reused as it is. With move blocking the moves
 //! do not shift by whole steps, so the previous working set is reused unshifted. The solver
 //! drops entries that have become dependent or sit at an infinite side (a row outside every
 //! gate window) and lets dual-infeasible ones leave, so any guess gives the optimum.

@@ -10,12 +10,14 @@
 //! `1/2 x'Hx + f'x + c` with
 //! - `H = diag(2 dt w_u held, 2 T_p w_s) + G'QG` (`Q = diag(2 dt w_y, 2 dt w_psi)` per step;
 //!   `G'QG` by prefix sums over the Markov parameters, [`super::toeplitz`]);
-//! - `f_u = G'Qh`, `f_s = [w_sy,1, w_spsi,1]`, `c = 1/2 h'Qh` ([`CondensedQp::constant`]).
+//! - `f_u = G'Qh`, `f_s = [w_sy,1, w_spsi,1 (, w_sL,1)]`, `c = 1/2 h'Qh`
+//!   ([`CondensedQp::constant`]).
 //!
-//! Constraints: the general rows (heading (26), tube (27), speed bounds) are dense rows
-//! `bl <= A x <= bu` (one-sided: `bl = -inf`); an inactive row (tube outside every gate window, a
-//! speed bound the control bounds imply) gets `bu = +inf` and stays in place, so the structure
-//! is fixed. Control bounds (24)-(25) and `s, s_psi >= 0` are simple bounds `lb <= x <= ub`.
+//! Constraints: the general rows (heading (26), load transfer, tube (27), speed bounds) are dense
+//! rows `bl <= A x <= bu` (one-sided: `bl = -inf`); an inactive row (tube outside every gate
+//! window, a speed bound the control bounds imply) gets `bu = +inf` and stays in place, so the
+//! structure is fixed. Control bounds (24)-(25) and `s, s_psi (, s_L) >= 0` are simple bounds
+//! `lb <= x <= ub`.
 //!
 //! Scaling: `H_ii` spans about 0.002 (a_x) to 6e4, so the stored problem is in `x = D x~` with
 //! `D = diag(1/sqrt(H_ii))` (1 where `H_ii <= 0`): `H~ = D H D` (unit diagonal), `f~ = D f`,
@@ -30,7 +32,7 @@
 use super::cost::CostDiagonal;
 use super::rows::{Block, Form, OcpRows, Row, Term, Var};
 use super::toeplitz::{move_column, ToeplitzWork};
-use super::{LtrMarkov, QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
+use super::{LtrMarkov, LtrRows, QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
 use crate::config::MpcConfig;
 use crate::moves::MoveBlocking;
 use nalgebra::{Matrix2, SMatrix};
@@ -113,8 +115,10 @@ pub struct CondensedQp {
 }
 
 impl CondensedQp {
-    /// Sizes everything for `config` (N steps, M moves of its blocking).
-    pub fn new(config: &MpcConfig) -> Self {
+    /// Sizes everything for `config` (N steps, M moves of its blocking), with the LTR rows as
+    /// `ltr` says.
+    pub fn new(config: &MpcConfig, ltr: LtrRows) -> Self {
+        let config = &ltr.apply(config);
         let n = config.steps();
         let blocking = MoveBlocking::new(&config.ocp, n);
         let moves = blocking.moves();
@@ -163,6 +167,15 @@ impl CondensedQp {
     /// Index of the tube slack `s` (`s_psi` and, with the LTR bound, `s_L` follow).
     pub fn s(&self) -> usize {
         2 * self.blocking.moves()
+    }
+
+    /// The LTR slack of the unscaled solution `x` (0 without the LTR bound).
+    pub fn ltr_slack(&self, x: &[f64]) -> f64 {
+        if self.rows.has_ltr() {
+            x[self.s() + 2]
+        } else {
+            0.0
+        }
     }
 
     /// `x = D x~`: the solution in the OCP's units from the stored problem's.
@@ -316,10 +329,7 @@ impl CondensedQp {
                 let value = self.rows.bound(block, i, data).value;
                 let v = match t.var {
                     Var::Control(m, c) => 2 * m + c,
-                    Var::Slack => 2 * moves,
-                    Var::HeadingSlack => 2 * moves + 1,
-                    Var::LtrSlack => 2 * moves + 2,
-                    other => unreachable!("{other:?} has no simple bound"),
+                    slack => 2 * moves + slack.slack_index().expect("a simple bound"),
                 };
                 // coef * x_v <= value with coef = +-1.
                 if t.coef > 0.0 {
@@ -390,10 +400,7 @@ impl Eliminated<'_> {
                 0.0
             }
             Var::Slack | Var::HeadingSlack | Var::LtrSlack => {
-                let i = [Var::Slack, Var::HeadingSlack, Var::LtrSlack]
-                    .iter()
-                    .position(|&v| v == t.var)
-                    .expect("a slack");
+                let i = t.var.slack_index().expect("a slack");
                 a[2 * moves + i] += t.coef;
                 0.0
             }

@@ -4,7 +4,7 @@
 
 use super::active_set::ActiveSetBackend;
 use super::condensed::CondensedQp;
-use super::{QpData, QpOutcome, SemiCondensedQp};
+use super::{LtrRows, QpData, QpOutcome, SemiCondensedQp};
 use crate::config::{MpcConfig, QpBackend};
 use std::time::{Duration, Instant};
 
@@ -26,17 +26,17 @@ pub enum LinearQp {
 }
 
 impl LinearQp {
-    /// The QP of `config` on `config.solver.backend`.
-    pub fn new(config: &MpcConfig) -> Self {
-        Self::with_backend(config, config.solver.backend)
+    /// The QP of `config` (with the LTR rows as `ltr` says) on `config.solver.backend`.
+    pub fn new(config: &MpcConfig, ltr: LtrRows) -> Self {
+        Self::with_backend(config, config.solver.backend, ltr)
     }
 
     /// The QP of `config` on `backend`.
-    pub fn with_backend(config: &MpcConfig, backend: QpBackend) -> Self {
+    pub fn with_backend(config: &MpcConfig, backend: QpBackend, ltr: LtrRows) -> Self {
         match backend {
-            QpBackend::Clarabel => LinearQp::Clarabel(Box::new(SemiCondensedQp::new(config))),
+            QpBackend::Clarabel => LinearQp::Clarabel(Box::new(SemiCondensedQp::new(config, ltr))),
             QpBackend::ActiveSet => {
-                let qp = CondensedQp::new(config);
+                let qp = CondensedQp::new(config, ltr);
                 let backend =
                     ActiveSetBackend::new(qp.rows(), config.steps_per_update(), &config.active_set);
                 let n = qp.data().n;
@@ -127,14 +127,7 @@ impl LinearQp {
     pub fn ltr_slack(&self) -> f64 {
         match self {
             LinearQp::Clarabel(qp) => qp.ltr_slack(),
-            LinearQp::ActiveSet(a) => {
-                let s = a.qp.s();
-                if a.qp.rows().has_ltr() {
-                    a.x[s + 2]
-                } else {
-                    0.0
-                }
-            }
+            LinearQp::ActiveSet(a) => a.qp.ltr_slack(&a.x),
         }
     }
 

@@ -20,6 +20,7 @@ pub mod toeplitz;
 
 pub use semi::SemiCondensedQp;
 
+use crate::config::MpcConfig;
 use clarabel::solver::SolverStatus;
 use nalgebra::{Matrix2, SMatrix};
 
@@ -35,6 +36,37 @@ pub const LTR_AXLES: usize = 2;
 pub const LTR_OUTPUTS: usize = 2 * LTR_AXLES;
 /// The LTR outputs' Markov parameter (LTR outputs x controls).
 pub type LtrMarkov = SMatrix<f64, LTR_OUTPUTS, 2>;
+
+/// Whether a QP has the load-transfer bound's rows (issue #21). A QP is built for a prediction
+/// model, and only one that predicts the LTRs gets them: the choice is explicit at every
+/// constructor, so a QP built from the default configuration (`ocp.ltr_max` 0.8) for a planar
+/// model stays the planar OCP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LtrRows {
+    /// The planar OCP: no LTR variables, rows or slack, whatever `ocp.ltr_max` says.
+    Without,
+    /// The configuration's bound, when `ocp.ltr_max` > 0 (none at 0).
+    FromConfig,
+}
+
+impl LtrRows {
+    /// [`LtrRows::FromConfig`] for a model that predicts the LTRs, else [`LtrRows::Without`].
+    pub fn for_model(predicts_ltr: bool) -> Self {
+        if predicts_ltr {
+            LtrRows::FromConfig
+        } else {
+            LtrRows::Without
+        }
+    }
+
+    /// `config` with the bound kept or removed accordingly.
+    pub fn apply(self, config: &MpcConfig) -> MpcConfig {
+        match self {
+            LtrRows::Without => config.without_ltr(),
+            LtrRows::FromConfig => *config,
+        }
+    }
+}
 
 /// Everything that changes between solves: filled by the prediction model and the OCP.
 #[derive(Debug, Clone)]

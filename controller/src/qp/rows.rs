@@ -127,12 +127,14 @@ impl Block {
 /// The QP forms of the OCP, each with its list of blocks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Form {
-    /// Variables `[u, o, s, s_psi, U]`; equalities: prediction, speed chain ([`super::semi`]).
+    /// Variables `[u, o, (l,) s, s_psi, (s_L,) U]`; equalities: prediction (and LTR prediction),
+    /// speed chain ([`super::semi`]).
     SemiCondensed,
     /// Variables `[u, z, s, s_psi]`; equalities: the shooting dynamics (NL-MPC).
     Shooting,
-    /// Variables `[u, s, s_psi (, s_L)]`: outputs and speeds eliminated; only the general rows (heading,
-    /// tube, speed) are rows, the simple bounds are variable bounds ([`super::condensed`]).
+    /// Variables `[u, s, s_psi (, s_L)]`: outputs, LTRs and speeds eliminated; only the general
+    /// rows (heading, LTR, tube, speed) are rows, the simple bounds are variable bounds
+    /// ([`super::condensed`]).
     Condensed,
 }
 
@@ -203,6 +205,18 @@ pub enum Var {
     Ltr(usize, usize),
     /// LTR slack `s_L` (with the LTR bound only).
     LtrSlack,
+}
+
+/// The slack variables in their order (tube, heading, LTR): the order of their cost entries
+/// ([`super::cost::CostDiagonal::slack`]), of the slack-sign rows and of every QP's slacks. The
+/// LTR slack exists with the bound only ([`OcpRows::slacks`]).
+pub const SLACKS: [Var; 3] = [Var::Slack, Var::HeadingSlack, Var::LtrSlack];
+
+impl Var {
+    /// The position of a slack in [`SLACKS`]; `None` for the other variables.
+    pub fn slack_index(self) -> Option<usize> {
+        SLACKS.iter().position(|&v| v == self)
+    }
 }
 
 /// One term `coef * var` of an inequality row.
@@ -392,7 +406,7 @@ impl OcpRows {
                 (t, slack(Var::Slack))
             }
             Block::SlackSigns => {
-                let var = [Var::Slack, Var::HeadingSlack, Var::LtrSlack][i];
+                let var = SLACKS[i];
                 (term(var, -1.0), None)
             }
             Block::SpeedBounds => {

@@ -39,8 +39,8 @@
 
 use super::cost::CostDiagonal;
 use super::csc::{CscBuilder, Slots};
-use super::rows::{Block, Form, OcpRows, Var, VarIndex};
-use super::{QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
+use super::rows::{Block, Form, OcpRows, Var, VarIndex, SLACKS};
+use super::{LtrRows, QpData, QpOutcome, LTR_OUTPUTS, OUT_PSI, OUT_Y};
 use crate::config::MpcConfig;
 use crate::moves::MoveBlocking;
 use clarabel::algebra::CscMatrix;
@@ -150,8 +150,7 @@ fn cost_matrices(
         }
     }
     let mut q = vec![0.0; nvar];
-    let slacks = [Var::Slack, Var::HeadingSlack, Var::LtrSlack];
-    for (i, &v) in slacks[..vars.slacks()].iter().enumerate() {
+    for (i, &v) in SLACKS[..vars.slacks()].iter().enumerate() {
         p_diag[vars.index(v)] = cost.slack[i];
         q[vars.index(v)] = cost.slack_linear[i];
     }
@@ -212,15 +211,16 @@ fn push_equalities(a: &mut CscBuilder, arrays: &QpArrays, dt: f64) {
 }
 
 impl SemiCondensedQp {
-    /// Builds P, q, A, b and the cones for `config` and creates the solver (presolve off, so
-    /// that data updates are accepted).
-    pub fn new(config: &MpcConfig) -> Self {
-        Self::with_settings(config, Self::settings(config))
+    /// Builds P, q, A, b and the cones for `config` (with the LTR rows as `ltr` says) and
+    /// creates the solver (presolve off, so that data updates are accepted).
+    pub fn new(config: &MpcConfig, ltr: LtrRows) -> Self {
+        Self::with_settings(config, Self::settings(config), ltr)
     }
 
     /// As [`Self::new`] with explicit Clarabel settings (for solver experiments; presolve must
     /// stay off so that data updates are accepted).
-    pub fn with_settings(config: &MpcConfig, settings: DefaultSettings<f64>) -> Self {
+    pub fn with_settings(config: &MpcConfig, settings: DefaultSettings<f64>, ltr: LtrRows) -> Self {
+        let config = &ltr.apply(config);
         let ocp = &config.ocp;
         let n = config.steps();
         let blocking = MoveBlocking::new(ocp, n);
@@ -370,11 +370,11 @@ impl SemiCondensedQp {
         }
     }
 
-    /// The predicted load transfer ratios `l_k = [LTR_f, LTR_r]` (k = 1..N) of the last solve;
-    /// `None` without the LTR bound.
-    pub fn ltr_output(&self, k: usize) -> Option<[f64; 2]> {
+    /// The predicted LTR outputs `l_k` (k = 1..N; [`super::LTR_OUTPUTS`], `Var::Ltr`) of the
+    /// last solve; `None` without the LTR bound.
+    pub fn ltr_output(&self, k: usize) -> Option<[f64; LTR_OUTPUTS]> {
         let (x, v) = (&self.solver.solution.x, self.arrays.vars);
-        v.ltr.then(|| [x[v.l(k, 0)], x[v.l(k, 1)]])
+        v.ltr.then(|| std::array::from_fn(|c| x[v.l(k, c)]))
     }
 
     /// Clarabel's information on the last solve (iterations, residuals, the KKT factor's size).

@@ -61,8 +61,8 @@ impl ToeplitzWork {
     }
 }
 
-/// `G_{k,m}`: the block of move `m` in output row `k` (k = 1..N; `R` outputs): the Markov parameters of the
-/// steps `j < k` that move `m` holds, `sum_j E_{k-1-j}`.
+/// `G_{k,m}`: the block of move `m` in output row `k` (k = 1..N; `R` outputs): the Markov
+/// parameters of the steps `j < k` that move `m` holds, `sum_j E_{k-1-j}`.
 pub fn move_column<const R: usize>(
     e: &[SMatrix<f64, R, 2>],
     blocking: &MoveBlocking,

@@ -14,7 +14,7 @@ use kmpc_controller::predict::local::LocalLinearModel;
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::condensed::{CondensedQp, DenseQp};
 use kmpc_controller::qp::dense_clarabel::ClarabelDense;
-use kmpc_controller::qp::{QpData, SemiCondensedQp};
+use kmpc_controller::qp::{LtrRows, QpData, SemiCondensedQp};
 use kmpc_koopman::standard_model;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::scenario::DoubleLaneChange;
@@ -80,8 +80,7 @@ fn kkt_residual(qp: &DenseQp, x: &[f64], backend: &ClarabelDense) -> f64 {
 
 /// Solves both QPs on every closed-loop state of `mpc`'s run, the data from `model`.
 fn compare<M: PredictionModel>(name: &str, mpc: LinearMpc<M>, mut model: M) {
-    // What the planar controllers solve: no load-transfer bound.
-    let config = MpcConfig::default().without_ltr();
+    let config = MpcConfig::default();
     let params = Params::hmmwv();
     let mut mpc = mpc;
     let scenario = DoubleLaneChange::new(30.0, 22.0);
@@ -94,8 +93,8 @@ fn compare<M: PredictionModel>(name: &str, mpc: LinearMpc<M>, mut model: M) {
         settings.tol_gap_rel,
         settings.tol_feas,
     ) = (1e-11, 1e-11, 1e-11);
-    let mut semi = SemiCondensedQp::with_settings(&config, settings);
-    let mut condensed = CondensedQp::new(&config);
+    let mut semi = SemiCondensedQp::with_settings(&config, settings, LtrRows::Without);
+    let mut condensed = CondensedQp::new(&config, LtrRows::Without);
     let mut data = QpData::new(config.steps());
     let mut backend = ClarabelDense::default();
     let mut x = vec![0.0; condensed.data().n];
@@ -158,8 +157,7 @@ fn ll_condensed_qp_matches_the_semi_condensed_qp() {
 
 /// The structured `G'QG + diag` against an explicit `G` (2N x 2M) for random `E_m`.
 fn check_hessian(free: usize, block: usize) {
-    // Outputs only: the load-transfer bound's slack would add a variable.
-    let mut config = MpcConfig::default().without_ltr();
+    let mut config = MpcConfig::default();
     config.ocp.free_moves = free;
     config.ocp.move_block = block;
     let n = config.steps();
@@ -174,7 +172,7 @@ fn check_hessian(free: usize, block: usize) {
         *h = [rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)];
     }
     (data.u_lo, data.u_hi, data.speed) = ([-5.0, -0.5], [3.0, 0.5], 20.0);
-    let mut qp = CondensedQp::new(&config);
+    let mut qp = CondensedQp::new(&config, LtrRows::Without);
     qp.write(&data);
     let w = &config.ocp.weights;
     let (dt, tp) = (config.ocp.dt, config.ocp.horizon);

@@ -11,10 +11,10 @@ use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;
 use kmpc_controller::mpc::{Controller, LinearMpc};
 use kmpc_controller::ocp::OcpBounds;
-use kmpc_controller::predict::local::LocalLinearModel;
+use kmpc_controller::predict::local::{LinearisationPoint, LocalLinearModel};
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::linear::LinearQp;
-use kmpc_controller::qp::{QpData, SemiCondensedQp, LTR_OUTPUTS};
+use kmpc_controller::qp::{LtrRows, QpData, SemiCondensedQp, LTR_OUTPUTS};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::plant::{Measurement, PlantKind, PlantModel};
@@ -49,13 +49,13 @@ fn predicted_ltr(data: &QpData, controls: &[Control], k: usize) -> [f64; LTR_OUT
 /// `controls` held step by step (RK4 at 1 ms): `[front, rear at start; front, rear at end]`.
 fn simulated_ltr(
     plant: &PlantModel,
-    xi: &State,
+    (xi, roll): (&State, [f64; 2]),
     controls: &[Control],
     dt: f64,
     steps: usize,
 ) -> Vec<[f64; LTR_OUTPUTS]> {
     let substeps = (dt / PLANT_DT).round() as usize;
-    let (mut x, mut roll) = (*xi, [0.0; 2]);
+    let (mut x, mut roll) = (*xi, roll);
     let ltr = |x: &State, roll, u: &Control| plant.roll_reading(x, roll, u).expect("roll").0.ltr;
     (0..steps)
         .map(|k| {
@@ -110,7 +110,7 @@ fn ll_roll_ltr_prediction_is_exact_to_first_order() {
                     .iter()
                     .map(|u| Control::new(scale * u[0], scale * u[1]))
                     .collect();
-                let truth = simulated_ltr(&plant, &xi, &controls, dt, steps);
+                let truth = simulated_ltr(&plant, (&xi, [0.0; 2]), &controls, dt, steps);
                 let (mut err, mut size): (f64, f64) = (0.0, 0.0);
                 for k in 1..=steps {
                     let p = predicted_ltr(&data, &controls, k);
@@ -129,6 +129,50 @@ fn ll_roll_ltr_prediction_is_exact_to_first_order() {
             assert!(
                 (3.5..4.6).contains(&ratio),
                 "halving the controls divides the error by {ratio} (want about 4: {e1} -> {e2})"
+            );
+        }
+    }
+}
+
+/// Off equilibrium, in the transient of a step steer, `ll-u` linearises at the applied
+/// control: the LTR it predicts for the step's start under that control is the plant's exactly
+/// (the `- D_L u_a` of the free response), and for the step's end it follows the plant's to a
+/// small fraction of how far the LTR moves over the step (the end sample reads the state at the
+/// step's end).
+#[test]
+fn ll_u_roll_ltr_prediction_holds_off_equilibrium() {
+    let config = MpcConfig::default();
+    let dt = config.ocp.dt;
+    for params in [Params::hmmwv(), Params::hmmwv_roll_worst()] {
+        let plant = roll_plant(&params);
+        let u_a = Control::new(0.5, 0.06);
+        let (mut xi, mut roll) = (DoubleLaneChange::new(30.0, 20.0).initial_state(), [0.0; 2]);
+        for _ in 0..150 {
+            (xi, roll) = plant.rk4_step(&xi, roll, &u_a, PLANT_DT);
+        }
+        let mut model = LocalLinearModel::with_point(plant, dt, LinearisationPoint::AppliedControl);
+        let mut data = QpData::new(config.steps());
+        let measured = Measurement {
+            state: xi,
+            roll: Some(roll),
+        };
+        model.predict(&measured, &u_a, &mut data);
+        let controls = vec![u_a; config.steps()];
+        let predicted = predicted_ltr(&data, &controls, 1);
+        let truth = simulated_ltr(&plant, (&xi, roll), &controls, dt, 1)[0];
+        for c in 0..2 {
+            assert!(
+                (predicted[c] - truth[c]).abs() < 1e-9,
+                "start, axle {c}: {} vs {}",
+                predicted[c],
+                truth[c]
+            );
+            let moved = (truth[2 + c] - truth[c]).abs();
+            let error = (predicted[2 + c] - truth[2 + c]).abs();
+            assert!(moved > 0.01, "the LTR moves over the step ({moved})");
+            assert!(
+                error < 0.2 * moved,
+                "end, axle {c}: error {error}, moved {moved}"
             );
         }
     }
@@ -171,28 +215,49 @@ fn fly(
 /// On the worst-case set's closed-loop states the bound is active: Clarabel (semi-condensed)
 /// and the warm-started active-set solver (condensed) return the same controls, and those
 /// controls keep every predicted LTR (computed here from the QP data) within `ltr_max` plus the
-/// reported slack, which is zero where the bound can be met.
+/// reported slack, which is zero where the bound can be met. The semi-condensed QP's LTR
+/// variables equal the prediction. With and without move blocking.
 #[test]
 fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
-    let config = MpcConfig::default();
-    let ltr_max = config.ocp.ltr_max;
     let params = Params::hmmwv_roll_worst();
     let scenario = DoubleLaneChange::new(20.0, 15.0);
-    let states = roll_states(&params, &config, &scenario);
+    let states = roll_states(&params, &MpcConfig::default(), &scenario);
     assert!(states.len() > 30);
-    let mut model = LocalLinearModel::new(roll_plant(&params), config.ocp.dt);
-    let bounds = OcpBounds::new(config.ocp, &scenario, params.actuator);
+    let mut blocked = MpcConfig::default();
+    (blocked.ocp.move_block, blocked.ocp.free_moves) = (3, 4);
+    for config in [MpcConfig::default(), blocked] {
+        let at_bound = compare_forms(&config, &params, &scenario, &states);
+        assert!(
+            at_bound >= 4,
+            "move_block {}: the bound was active in {at_bound} states",
+            config.ocp.move_block
+        );
+    }
+}
+
+/// Solves both forms on every state (module doc of the test above); returns the number of
+/// states where the bound is active in both with zero slack.
+fn compare_forms(
+    config: &MpcConfig,
+    params: &Params,
+    scenario: &DoubleLaneChange,
+    states: &[(f64, Measurement, Control)],
+) -> usize {
+    let ltr_max = config.ocp.ltr_max;
+    let mut model = LocalLinearModel::new(roll_plant(params), config.ocp.dt);
+    let bounds = OcpBounds::new(config.ocp, scenario, params.actuator);
     let mut data = QpData::new(config.steps());
-    let mut settings = SemiCondensedQp::settings(&config);
+    let mut settings = SemiCondensedQp::settings(config);
     (
         settings.tol_gap_abs,
         settings.tol_gap_rel,
         settings.tol_feas,
     ) = (1e-11, 1e-11, 1e-11);
-    let mut clarabel = SemiCondensedQp::with_settings(&config, settings);
-    let mut active_set = LinearQp::with_backend(&config, QpBackend::ActiveSet);
+    let ltr = LtrRows::FromConfig;
+    let mut clarabel = SemiCondensedQp::with_settings(config, settings, ltr);
+    let mut active_set = LinearQp::with_backend(config, QpBackend::ActiveSet, ltr);
     let mut at_bound = 0;
-    for (_, measured, u) in &states {
+    for (_, measured, u) in states {
         model.predict(measured, u, &mut data);
         bounds.fill(&measured.state, &mut data);
         let reference = clarabel.solve(&data);
@@ -200,37 +265,47 @@ fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
         active_set.update(&data);
         let outcome = active_set.solve(Instant::now());
         assert!(outcome.usable(), "active set: {outcome:?}");
-        let mut controls = Vec::new();
-        for (name, control, slack) in [
+        let solutions = [
             (
                 "Clarabel",
-                &(|k| clarabel.control(k)) as &dyn Fn(usize) -> [f64; 2],
+                plan_of(config, |k| clarabel.control(k)),
                 clarabel.ltr_slack(),
             ),
             (
                 "active set",
-                &|k| active_set.control(k),
+                plan_of(config, |k| active_set.control(k)),
                 active_set.ltr_slack(),
             ),
-        ] {
-            let c: Vec<Control> = (0..config.steps())
-                .map(|k| Control::from(control(k)))
-                .collect();
+        ];
+        let mut active = true;
+        for (name, c, slack) in &solutions {
             let worst = (1..=config.steps())
-                .flat_map(|k| predicted_ltr(&data, &c, k))
+                .flat_map(|k| predicted_ltr(&data, c, k))
                 .fold(0.0_f64, |m, l| m.max(l.abs()));
             assert!(
                 worst <= ltr_max + slack + 1e-5,
                 "{name}: predicted |LTR| {worst} over {ltr_max} + slack {slack}"
             );
-            if slack < 1e-6 && worst > ltr_max - 1e-4 {
-                at_bound += 1;
+            active &= *slack < 1e-6 && worst > ltr_max - 1e-4;
+        }
+        at_bound += usize::from(active);
+        for k in 1..=config.steps() {
+            let (l, want) = (
+                clarabel.ltr_output(k).unwrap(),
+                predicted_ltr(&data, &solutions[0].1, k),
+            );
+            for c in 0..LTR_OUTPUTS {
+                assert!(
+                    (l[c] - want[c]).abs() < 1e-6,
+                    "l_{k},{c}: {} vs {}",
+                    l[c],
+                    want[c]
+                );
             }
-            controls.push(c);
         }
         for k in 0..config.steps() {
             for i in 0..2 {
-                let (a, b) = (controls[0][k][i], controls[1][k][i]);
+                let (a, b) = (solutions[0].1[k][i], solutions[1].1[k][i]);
                 assert!(
                     (a - b).abs() <= 1e-6 * a.abs().max(b.abs()).max(1.0),
                     "u_{k}[{i}]: Clarabel {a} vs active set {b}"
@@ -238,7 +313,14 @@ fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
             }
         }
     }
-    assert!(at_bound >= 4, "the bound was active in {at_bound} solves");
+    at_bound
+}
+
+/// The per-step controls of a solution.
+fn plan_of(config: &MpcConfig, control: impl Fn(usize) -> [f64; 2]) -> Vec<Control> {
+    (0..config.steps())
+        .map(|k| Control::from(control(k)))
+        .collect()
 }
 
 /// LL-MPC without the bound lifts a wheel on the worst case at (20 m, 15 m/s); with the default

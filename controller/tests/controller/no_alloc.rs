@@ -180,7 +180,10 @@ fn condensed_qp_write_allocates_nothing() {
     let model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
     let mut mpc = LinearMpc::new(model, &config, &scenario, params.actuator);
     let states = closed_loop_states(&mut mpc, &scenario);
-    let mut qp = kmpc_controller::qp::condensed::CondensedQp::new(&config.without_ltr());
+    let mut qp = kmpc_controller::qp::condensed::CondensedQp::new(
+        &config,
+        kmpc_controller::qp::LtrRows::Without,
+    );
     let mut data = mpc.data().clone();
     let mut model = LocalLinearModel::new(Vehicle::new(params, TireKind::Ntf), config.ocp.dt);
     let bounds = kmpc_controller::ocp::OcpBounds::new(config.ocp, &scenario, params.actuator);
