@@ -194,34 +194,35 @@ impl CondensedQp {
     /// The predicted outputs `o_k = h_k + sum_m G_{k,m} u_m = [y_k, psi_k]` (k = 1..N) of the
     /// unscaled solution `x`, with `data` the QP data the problem was written from.
     pub fn output(&self, data: &QpData, x: &[f64], k: usize) -> [f64; 2] {
+        self.predicted(&self.g, data.free[k - 1], x, k)
+    }
+
+    /// The predicted load transfer ratios `l_k = h_L,k + sum_m G_L,{k,m} u_m` (k = 1..N) of the
+    /// unscaled solution `x`; `None` without the LTR bound.
+    pub fn ltr_output(&self, data: &QpData, x: &[f64], k: usize) -> Option<[f64; LTR_OUTPUTS]> {
+        self.rows
+            .has_ltr()
+            .then(|| self.predicted(&self.g_ltr, data.ltr_free[k - 1], x, k))
+    }
+
+    /// `free + sum_m G_{k,m} u_m` over the moves of `x`, with `g` the outputs' or the LTRs'.
+    fn predicted<const R: usize>(
+        &self,
+        g: &[SMatrix<f64, R, 2>],
+        free: [f64; R],
+        x: &[f64],
+        k: usize,
+    ) -> [f64; R] {
         let moves = self.blocking.moves();
-        let mut o = data.free[k - 1];
+        let mut o = free;
         for m in 0..moves {
-            let g = &self.g[moves * (k - 1) + m];
+            let g = &g[moves * (k - 1) + m];
             let u = [x[self.u(m, 0)], x[self.u(m, 1)]];
             for (row, o_row) in o.iter_mut().enumerate() {
                 *o_row += g[(row, 0)] * u[0] + g[(row, 1)] * u[1];
             }
         }
         o
-    }
-
-    /// The predicted load transfer ratios `l_k = h_L,k + sum_m G_L,{k,m} u_m` (k = 1..N) of the
-    /// unscaled solution `x`; `None` without the LTR bound.
-    pub fn ltr_output(&self, data: &QpData, x: &[f64], k: usize) -> Option<[f64; LTR_OUTPUTS]> {
-        if !self.rows.has_ltr() {
-            return None;
-        }
-        let moves = self.blocking.moves();
-        let mut l = data.ltr_free[k - 1];
-        for m in 0..moves {
-            let g = &self.g_ltr[moves * (k - 1) + m];
-            let u = [x[self.u(m, 0)], x[self.u(m, 1)]];
-            for (row, l_row) in l.iter_mut().enumerate() {
-                *l_row += g[(row, 0)] * u[0] + g[(row, 1)] * u[1];
-            }
-        }
-        Some(l)
     }
 
     /// Solves the stored problem with `backend` and unscales: `x` (length n) gets the solution.

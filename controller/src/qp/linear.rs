@@ -112,6 +112,15 @@ impl LinearQp {
         }
     }
 
+    /// The predicted LTR outputs `l_k` (k = 1..N) of the last solve; `None` without the
+    /// load-transfer bound. `data` is what the QP was written from.
+    pub fn ltr_output(&self, data: &QpData, k: usize) -> Option<[f64; super::LTR_OUTPUTS]> {
+        match self {
+            LinearQp::Clarabel(qp) => qp.ltr_output(k),
+            LinearQp::ActiveSet(a) => a.qp.ltr_output(data, &a.x, k),
+        }
+    }
+
     /// The tube slack and the heading slack of the last solve.
     pub fn slacks(&self) -> [f64; 2] {
         match self {

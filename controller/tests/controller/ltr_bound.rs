@@ -290,10 +290,16 @@ fn compare_forms(
         }
         at_bound += usize::from(active);
         for k in 1..=config.steps() {
-            let (l, want) = (
-                clarabel.ltr_output(k).unwrap(),
-                predicted_ltr(&data, &solutions[0].1, k),
-            );
+            let want = predicted_ltr(&data, &solutions[0].1, k);
+            let l = clarabel.ltr_output(k).unwrap();
+            let from_active_set = active_set.ltr_output(&data, k).unwrap();
+            let own = predicted_ltr(&data, &solutions[1].1, k);
+            for c in 0..LTR_OUTPUTS {
+                assert!(
+                    (from_active_set[c] - own[c]).abs() < 1e-9,
+                    "active set l_{k},{c}"
+                );
+            }
             for c in 0..LTR_OUTPUTS {
                 assert!(
                     (l[c] - want[c]).abs() < 1e-6,
