@@ -5,8 +5,14 @@
 //! The global x position is dropped from the shooting state: no right-hand side of (3) depends
 //! on it and the OCP does not use it (the tube windows are timed from the current x and U), so
 //! leaving it out is an exact elimination, not an approximation.
+//!
+//! The vector field is the planar vehicle's or the quasi-static rollover-aware one's (issue #21,
+//! [`PlantModel`]): the latter has no roll states, so the shooting state is the same, and its
+//! load transfer ratios are algebraic in `(z, u)` ([`ShootingMap::ltr_with_jacobians`]).
 
 use kmpc_vehicle::integrate::rk4_step_generic;
+use kmpc_vehicle::plant::PlantModel;
+use kmpc_vehicle::roll::{RollState, NXR};
 use kmpc_vehicle::vehicle::{
     seed_duals, split_jacobian, Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y,
 };
@@ -55,7 +61,7 @@ pub fn expand(z: &ShootState, x: f64) -> State {
 /// The discrete dynamics `z_{k+1} = F(z_k, u_k)`: RK4 over one prediction step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShootingMap {
-    vehicle: Vehicle,
+    plant: PlantModel,
     /// Prediction step [s].
     dt: f64,
     /// RK4 substeps per prediction step.
@@ -66,10 +72,34 @@ impl ShootingMap {
     /// The map of `vehicle` over `dt` with `substeps` RK4 substeps.
     pub fn new(vehicle: Vehicle, dt: f64, substeps: u32) -> Self {
         Self {
-            vehicle,
+            plant: PlantModel::Planar(vehicle),
             dt,
             substeps: substeps.max(1),
         }
+    }
+
+    /// The map of `plant` (the planar vehicle or the quasi-static roll model); `Err` for a roll
+    /// model with roll states, whose shooting state would need `phi` and `p`.
+    pub fn on_plant(plant: PlantModel, dt: f64, substeps: u32) -> Result<Self, String> {
+        if let PlantModel::Roll(r) = &plant {
+            if r.has_roll_states() {
+                return Err(
+                    "NL-MPC shoots on [y, r, V, psi, U]: the dynamic roll model's roll \
+                            states are not in it (the quasi-static one has none)"
+                        .to_string(),
+                );
+            }
+        }
+        Ok(Self {
+            plant,
+            dt,
+            substeps: substeps.max(1),
+        })
+    }
+
+    /// True when the map predicts the load transfer ratios (the quasi-static roll model).
+    pub fn predicts_ltr(&self) -> bool {
+        matches!(self.plant, PlantModel::Roll(_))
     }
 
     /// Prediction step [s].
@@ -84,7 +114,7 @@ impl ShootingMap {
         for (i, &s) in Z_OF_STATE.iter().enumerate() {
             xi[s] = z[i];
         }
-        let f = |xi: &[T; NX]| self.vehicle.derivative_generic(xi, &u);
+        let f = |xi: &[T; NX]| derivative(&self.plant, xi, &u);
         for _ in 0..self.substeps {
             xi = rk4_step_generic(f, &xi, h);
         }
@@ -142,5 +172,36 @@ impl ShootingMap {
         let mut full = StageHessian::zeros();
         full.fixed_view_mut::<NH, NH>(1, 1).copy_from(&h);
         full
+    }
+}
+
+/// The vector field of `plant` on the planar state `xi` under `u`: the planar vehicle's, or the
+/// quasi-static roll model's (no roll states: they stay zero and are dropped).
+fn derivative<T: Real>(plant: &PlantModel, xi: &[T; NX], u: &[T; NU]) -> [T; NX] {
+    match plant {
+        PlantModel::Planar(v) => v.derivative_generic(xi, u),
+        PlantModel::Roll(r) => {
+            let full: [T; NXR] = std::array::from_fn(|i| if i < NX { xi[i] } else { T::from(0.0) });
+            let d = r.derivative_generic(&full, u);
+            std::array::from_fn(|i| d[i])
+        }
+    }
+}
+
+impl ShootingMap {
+    /// The load transfer ratios `[front, rear]` at `(z, u)` with their Jacobians over `z` and
+    /// `u` (the quasi-static roll model; `None` on the planar vehicle).
+    pub fn ltr_with_jacobians(
+        &self,
+        z: &ShootState,
+        u: &Control,
+    ) -> Option<(SVector<f64, 2>, SMatrix<f64, 2, NZ>, SMatrix<f64, 2, NU>)> {
+        let PlantModel::Roll(r) = &self.plant else {
+            return None;
+        };
+        let xi = RollState::from_fn(|i, _| if i < NX { expand(z, 0.0)[i] } else { 0.0 });
+        let (l, c, d) = r.ltr_jacobians(&xi, &u.data.0[0]);
+        let c_z = SMatrix::<f64, 2, NZ>::from_fn(|a, i| c[(a, Z_OF_STATE[i])]);
+        Some((l, c_z, d))
     }
 }

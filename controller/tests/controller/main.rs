@@ -19,6 +19,7 @@ mod config;
 mod koopman_prediction;
 mod ltr_bound;
 mod mismatch;
+mod nl_roll;
 mod nlmpc;
 mod nlmpc_active_set;
 mod no_alloc;
