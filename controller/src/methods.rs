@@ -11,7 +11,7 @@ use kmpc_koopman::{
     lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
-use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use std::fmt;
@@ -183,8 +183,8 @@ impl Prepared {
 
     /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
     /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
-    /// bound `ocp.ltr_max` (issue #21): today LL-MPC ([`Prepared::is_roll_aware`]); the others
-    /// plan with their planar models, unbounded. Fails when `plant` needs a `[roll]` section
+    /// bound `ocp.ltr_max` (issue #21): LL-MPC, and NL-MPC on the quasi-static roll model
+    /// ([`Prepared::is_roll_aware`]); the others plan with their planar models, unbounded. Fails when `plant` needs a `[roll]` section
     /// that `params` lacks.
     pub fn build_on(
         &self,
@@ -230,14 +230,27 @@ impl Prepared {
                 let model = LocalLinearModel::with_point(predicted, config.ocp.dt, point);
                 Ok(Box::new(LinearMpc::new(model, config, scenario, actuator)))
             }
-            Prepared::Nonlinear => Ok(Box::new(NonlinearMpc::new(config, scenario, params))),
+            // The quasi-static roll model has no roll states: NL-MPC shoots on it with the
+            // bound; on the dynamic one it keeps the planar model (its shooting state has no
+            // roll states yet).
+            Prepared::Nonlinear => match predicted {
+                PlantModel::Roll(r) if !r.has_roll_states() => Ok(Box::new(
+                    NonlinearMpc::on_plant(config, scenario, predicted)?,
+                )),
+                _ => Ok(Box::new(NonlinearMpc::new(config, scenario, params))),
+            },
         }
     }
 
     /// True when the formulation predicts with the rollover-aware model (and has the
-    /// load-transfer bound) on the roll plant: LL-MPC today.
-    pub fn is_roll_aware(&self) -> bool {
-        matches!(self, Prepared::LocalLinear | Prepared::LocalLinearApplied)
+    /// load-transfer bound) on `plant`: LL-MPC on either roll model, NL-MPC on the quasi-static
+    /// one (no roll states).
+    pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
+        match (self, plant) {
+            (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,
+            (Prepared::Nonlinear, PlantModel::Roll(r)) => !r.has_roll_states(),
+            _ => false,
+        }
     }
 }
 

@@ -21,6 +21,11 @@ for grid in paper:6x6 frontier:8x6; do
     $K sweep --methods $M --grid $g --resolution $r --plant roll "${P[@]}" --ltr-max 0 --restart --out $OUT/$g-$set-free
   done
 done
+# NL-MPC is roll-aware on the quasi-static (worst-case) model only: its paper grid, both ways.
+for b in bound free; do
+  X=(); [ $b = free ] && X=(--ltr-max 0)
+  $K sweep --methods nl --grid paper --resolution 6x6 --plant roll --params $W "${X[@]}" --restart --out $OUT/paper-worst-nl-$b
+done
 echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 $K bench --plant roll --params $W --methods ll --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
 $K bench --plant roll --methods ll --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal

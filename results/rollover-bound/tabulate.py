@@ -40,6 +40,13 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
             else:
                 row += ["-", "-"]
             print("| " + " | ".join(row) + " |")
+        nl = f"{out}/{grid}-{s}-nl-bound/runs.csv"
+        if os.path.exists(nl):
+            bound, free = rows(nl), rows(nl.replace("-bound/", "-free/"))
+            keys = list(bound)
+            row = [s, "nl"] + cells(bound, keys) + cells(free, keys)
+            row += cells(planar, keys)[:2] if all(k in planar for k in keys) else ["-", "-"]
+            print("| " + " | ".join(row) + " |")
     print()
 
 print("### Solve time of the LTR rows (kmpc bench, LL-MPC on the roll plant)\n")

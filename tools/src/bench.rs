@@ -16,7 +16,7 @@ use kmpc_controller::mpc::Controller;
 use kmpc_vehicle::integrate::DEFAULT_PLANT_DT;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
-use kmpc_vehicle::plant::{Measurement, PlantKind};
+use kmpc_vehicle::plant::{Measurement, PlantKind, PlantModel};
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::vehicle::Control;
 use serde::{Deserialize, Serialize};
@@ -43,8 +43,9 @@ pub struct BenchArgs {
     pub repeats: usize,
     /// The plant the reference runs fly and the controllers are built for: `planar` or `roll`
     /// (the rollover-aware plant, which needs a `[roll]` section in the parameters). On `roll`
-    /// each roll-aware formulation (LL-MPC) is timed twice: with the configuration's
-    /// load-transfer bound `ocp.ltr_max` and without it, for the cost of its rows.
+    /// each roll-aware formulation (LL-MPC; NL-MPC on the quasi-static set) is timed twice:
+    /// with the configuration's load-transfer bound `ocp.ltr_max` and without it, for the cost
+    /// of its rows.
     #[arg(long, default_value = "planar")]
     pub plant: PlantKind,
     /// Core to pin the benchmark to (`none` to leave it unpinned).
@@ -268,10 +269,11 @@ fn time_all(
     bar: &ProgressBar,
 ) -> Vec<BenchRow> {
     let (plant, reps) = (args.plant, args.repeats);
+    let plant_model = &plant.model(params).expect("the reference runs flew it");
     let mut rows = Vec::new();
     for (method, prepared) in args.controller.methods.iter().zip(prepared) {
         for &backend in &args.backends {
-            for config in bound_variants(config, plant, prepared) {
+            for config in bound_variants(config, plant_model, prepared) {
                 bar.set_message(format!("{} on {backend}", method.label()));
                 let warm = with_backend(&config, backend, true);
                 let timed = time_method(prepared, plant, &warm, params, states, reps, bar);
@@ -293,9 +295,9 @@ fn time_all(
 /// The configurations a formulation is timed with: on the roll plant a roll-aware formulation
 /// with its load-transfer bound and without it; otherwise `config` alone, without the bound
 /// (which such a formulation's QP does not have).
-fn bound_variants(config: &MpcConfig, plant: PlantKind, prepared: &Prepared) -> Vec<MpcConfig> {
+fn bound_variants(config: &MpcConfig, plant: &PlantModel, prepared: &Prepared) -> Vec<MpcConfig> {
     let without = config.without_ltr();
-    if plant == PlantKind::Roll && prepared.is_roll_aware() && config.ocp.ltr_bound().is_some() {
+    if prepared.is_roll_aware(plant) && config.ocp.ltr_bound().is_some() {
         vec![*config, without]
     } else {
         vec![without]
@@ -335,6 +337,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if args.backends.is_empty() {
         bail!("--backends: name at least one of active-set, clarabel");
     }
+    let plant_model = args.plant.model(&params).map_err(|e| anyhow::anyhow!(e))?;
     let prepared: Vec<Prepared> = args
         .controller
         .methods
@@ -343,7 +346,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .collect::<Result<_>>()?;
     let variants: usize = prepared
         .iter()
-        .map(|p| bound_variants(&config, args.plant, p).len())
+        .map(|p| bound_variants(&config, &plant_model, p).len())
         .sum();
     let total = (variants * args.backends.len() * states.len() * (args.repeats + 1)) as u64;
     let bar = ProgressBar::new(total);

@@ -116,7 +116,7 @@ impl CondensedQp {
     /// scaled variables).
     pub fn new(config: &MpcConfig) -> Self {
         let n = config.steps();
-        let layout = Layout { n };
+        let layout = Layout { n, ltr: false };
         let full_rows = OcpRows::new(Form::Shooting, n, n, &config.ocp.without_ltr());
         let rows = OcpRows::new(Form::Condensed, n, n, &config.ocp.without_ltr());
         let (nx, m) = (NU * n + 2, rows.len());

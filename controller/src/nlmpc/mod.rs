@@ -30,7 +30,7 @@ use crate::ocp::OcpBounds;
 use crate::qp::QpData;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
-use kmpc_vehicle::plant::Measurement;
+use kmpc_vehicle::plant::{Measurement, PlantModel};
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, Vehicle};
@@ -63,6 +63,23 @@ impl NonlinearMpc {
     /// NL-MPC on `vehicle` (its tire model is the one predicted with).
     pub fn with_vehicle(config: &MpcConfig, scenario: &DoubleLaneChange, vehicle: Vehicle) -> Self {
         let map = ShootingMap::new(vehicle, config.ocp.dt, config.sqp.rk4_substeps);
+        Self::with_map(config, scenario, map)
+    }
+
+    /// NL-MPC predicting with `plant`: the planar vehicle, or the quasi-static roll model, whose
+    /// LTRs the load-transfer bound `ocp.ltr_max` then keeps (issue #21). `Err` for the dynamic
+    /// roll model (its roll states are not in the shooting state).
+    pub fn on_plant(
+        config: &MpcConfig,
+        scenario: &DoubleLaneChange,
+        plant: PlantModel,
+    ) -> Result<Self, String> {
+        let map = ShootingMap::on_plant(plant, config.ocp.dt, config.sqp.rk4_substeps)?;
+        Ok(Self::with_map(config, scenario, map))
+    }
+
+    fn with_map(config: &MpcConfig, scenario: &DoubleLaneChange, map: ShootingMap) -> Self {
+        let vehicle = *map.vehicle();
         let sqp = Sqp::new(config, map, &reduce(&scenario.initial_state()));
         Self {
             sqp,
@@ -141,6 +158,7 @@ impl NonlinearMpc {
         }
         w[l.s()] = s;
         w[l.s_psi()] = s_psi;
+        self.sqp.fill_ltr(z0);
     }
 }
 

@@ -97,6 +97,11 @@ impl ShootingMap {
         })
     }
 
+    /// The planar vehicle of the map (parameters, actuator limits).
+    pub fn vehicle(&self) -> &Vehicle {
+        self.plant.vehicle()
+    }
+
     /// True when the map predicts the load transfer ratios (the quasi-static roll model).
     pub fn predicts_ltr(&self) -> bool {
         matches!(self.plant, PlantModel::Roll(_))

@@ -36,9 +36,9 @@ use super::globalisation::{Filter, LineSearchPoint, Merit};
 use super::shooting::{
     ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap, StageHessian, NZ, NZU,
 };
-use super::subproblem::{Layout, ShootingQp};
+use super::subproblem::{Layout, LtrLinearisation, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, QpBackend, SqpConfig};
-use crate::qp::{QpData, QpOutcome};
+use crate::qp::{QpData, QpOutcome, LTR_OUTPUTS};
 use clarabel::solver::SolverStatus;
 use kmpc_vehicle::vehicle::Control;
 use nalgebra::SymmetricEigen;
@@ -128,6 +128,10 @@ pub struct Sqp {
     trial: Vec<f64>,
     direction: Vec<f64>,
     f: Vec<ShootState>,
+    /// Per step, the LTRs linearised at its start and end (with the bound only).
+    ltr: Vec<[LtrLinearisation; 2]>,
+    /// The load-transfer bound, when the subproblem has it.
+    ltr_max: Option<f64>,
     jac_z: Vec<ShootStateJacobian>,
     jac_u: Vec<ShootControlJacobian>,
     hess: Vec<StageHessian>,
@@ -144,7 +148,16 @@ impl Sqp {
     /// equilibration is computed from and the first iterate.
     pub fn new(config: &MpcConfig, map: ShootingMap, z_ref: &ShootState) -> Self {
         let n = config.steps();
-        let layout = Layout { n };
+        // The LTR rows need a map that predicts them and Clarabel's subproblem (the condensed
+        // active-set one has none yet).
+        let ltr_max = config
+            .ocp
+            .ltr_bound()
+            .filter(|_| map.predicts_ltr() && config.sqp.qp_solver == QpBackend::Clarabel);
+        let layout = Layout {
+            n,
+            ltr: ltr_max.is_some(),
+        };
         let mut w = vec![0.0; layout.vars()];
         let mut f = vec![ShootState::zeros(); n];
         let mut jac_z = vec![ShootStateJacobian::zeros(); n];
@@ -157,7 +170,7 @@ impl Sqp {
                 w[layout.z(k + 1, i)] = z[i];
             }
         }
-        let qp = ShootingQp::new(config, &jac_z, &jac_u);
+        let qp = ShootingQp::new(config, &jac_z, &jac_u, layout.ltr);
         let solver = match config.sqp.qp_solver {
             QpBackend::Clarabel => SubproblemSolver::Clarabel,
             QpBackend::ActiveSet => SubproblemSolver::ActiveSet(Box::new(CondensedQp::new(config))),
@@ -172,6 +185,8 @@ impl Sqp {
             w,
             y: vec![0.0; layout.rows()],
             f,
+            ltr: vec![[(Default::default(), Default::default(), Default::default()); 2]; n],
+            ltr_max,
             jac_z,
             jac_u,
             hess: vec![StageHessian::zeros(); n],
@@ -215,9 +230,19 @@ impl Sqp {
         let n_eq = self.layout().equalities();
         match shift {
             Some(s) if s < n => {
-                self.y.copy_within(NZ * s..n_eq, 0);
-                for k in n - s..n {
-                    self.y.copy_within(NZ * (n - s - 1)..NZ * (n - s), NZ * k);
+                // Per equality block (the shooting rows, then any LTR definitions): shift by
+                // its rows per stage, the tail repeating the last stage's.
+                let mut start = 0;
+                for per in [NZ, LTR_OUTPUTS] {
+                    let end = (start + per * n).min(n_eq);
+                    if end > start {
+                        self.y.copy_within(start + per * s..end, start);
+                        for k in n - s..n {
+                            let last = start + per * (n - s - 1);
+                            self.y.copy_within(last..last + per, start + per * k);
+                        }
+                    }
+                    start = end;
                 }
                 self.y[n_eq..].fill(0.0);
             }
@@ -244,14 +269,54 @@ impl Sqp {
         for k in 0..l.n {
             let u = Control::new(w[l.u(k, 0)], w[l.u(k, 1)]);
             let next = self.map.step(&z, &u);
+            let start = z;
             for i in 0..NZ {
                 z[i] = w[l.z(k + 1, i)];
                 let c = (z[i] - next[i]).abs();
                 worst = worst.max(c);
                 sum += c;
             }
+            if l.ltr {
+                for (sample, at) in [start, z].iter().enumerate() {
+                    let (value, _, _) = self.map.ltr_with_jacobians(at, &u).expect("a roll map");
+                    for axle in 0..2 {
+                        let c = (w[l.l(k + 1, 2 * sample + axle)] - value[axle]).abs();
+                        worst = worst.max(c);
+                        sum += c;
+                    }
+                }
+            }
         }
         (worst, sum)
+    }
+
+    /// Sets the iterate's LTR outputs to the LTRs of its states and controls, and the LTR slack
+    /// to their largest excess over the bound, so that the iterate keeps the (linear) LTR rows.
+    /// No effect without the bound.
+    pub fn fill_ltr(&mut self, z0: &ShootState) {
+        let (l, Some(ltr_max)) = (self.layout(), self.ltr_max) else {
+            return;
+        };
+        let mut excess: f64 = 0.0;
+        for k in 1..=l.n {
+            let u = Control::new(self.w[l.u(k - 1, 0)], self.w[l.u(k - 1, 1)]);
+            let at = |j: usize| {
+                if j == 0 {
+                    *z0
+                } else {
+                    ShootState::from_fn(|i, _| self.w[l.z(j, i)])
+                }
+            };
+            let samples = [at(k - 1), at(k)];
+            for (sample, z) in samples.iter().enumerate() {
+                let (value, _, _) = self.map.ltr_with_jacobians(z, &u).expect("a roll map");
+                for axle in 0..2 {
+                    self.w[l.l(k, 2 * sample + axle)] = value[axle];
+                    excess = excess.max(value[axle].abs() - ltr_max);
+                }
+            }
+        }
+        self.w[l.s_ltr()] = excess.max(0.0);
     }
 
     /// Linearises at the iterate and pushes the QP data; returns the largest defect and the l1
@@ -272,7 +337,20 @@ impl Sqp {
                 worst = worst.max(c);
                 sum += c;
             }
+            if l.ltr {
+                let end = ShootState::from_fn(|i, _| self.w[l.z(k + 1, i)]);
+                for (sample, at) in [z, end].iter().enumerate() {
+                    let lin = self.map.ltr_with_jacobians(at, &u).expect("a roll map");
+                    for axle in 0..2 {
+                        let c = (self.w[l.l(k + 1, 2 * sample + axle)] - lin.0[axle]).abs();
+                        worst = worst.max(c);
+                        sum += c;
+                    }
+                    self.ltr[k][sample] = lin;
+                }
+            }
         }
+        self.qp.update_ltr(&self.w, &self.ltr);
         self.qp
             .update_dynamics(&self.w, &self.f, &self.jac_z, &self.jac_u);
         (worst, sum)

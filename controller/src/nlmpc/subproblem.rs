@@ -33,7 +33,7 @@ use crate::config::{MpcConfig, QpBackend};
 use crate::qp::cost::CostDiagonal;
 use crate::qp::csc::{CscBuilder, Slots};
 use crate::qp::rows::{Block, Form, OcpRows, Var, VarIndex};
-use crate::qp::{QpData, QpOutcome, SemiCondensedQp, OUT_Y};
+use crate::qp::{QpData, QpOutcome, SemiCondensedQp, LTR_OUTPUTS, OUT_Y};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, SupportedConeT};
 use kmpc_vehicle::vehicle::NU;
@@ -41,11 +41,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Positions of the variables in `w` for `n` prediction steps.
+/// Positions of the variables in `w` for `n` prediction steps: `[u, z, (l,) s, s_psi, (s_L)]`,
+/// the LTR outputs `l_k` and their slack with the load-transfer bound only (`ltr`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Layout {
     /// Number of prediction steps N.
     pub n: usize,
+    /// True with the load-transfer bound (NL-MPC on the quasi-static roll model).
+    pub ltr: bool,
 }
 
 impl Layout {
@@ -69,9 +72,19 @@ impl Layout {
         NU * self.n + NZ * (k - 1) + i
     }
 
+    /// LTR output `c` of step `k = 1..N` (with the bound only; `c` as in [`Var::Ltr`]).
+    pub fn l(&self, k: usize, c: usize) -> usize {
+        (NU + NZ) * self.n + LTR_OUTPUTS * (k - 1) + c
+    }
+
     /// The tube slack `s`.
     pub fn s(&self) -> usize {
-        (NU + NZ) * self.n
+        (NU + NZ) * self.n + if self.ltr { LTR_OUTPUTS * self.n } else { 0 }
+    }
+
+    /// The LTR slack `s_L` (with the bound only).
+    pub fn s_ltr(&self) -> usize {
+        self.s() + 2
     }
 
     /// The heading slack `s_psi`.
@@ -79,14 +92,23 @@ impl Layout {
         self.s() + 1
     }
 
-    /// Number of variables.
-    pub fn vars(&self) -> usize {
-        self.s() + 2
+    /// The slacks in their order ([`crate::qp::rows::SLACKS`]): `s`, `s_psi` (and `s_L`).
+    pub fn slacks(&self) -> std::ops::Range<usize> {
+        self.s()..self.s() + 2 + usize::from(self.ltr)
     }
 
-    /// Number of equality rows (the shooting constraints).
+    /// Number of variables.
+    pub fn vars(&self) -> usize {
+        self.s() + 2 + usize::from(self.ltr)
+    }
+
+    /// Number of equality rows (the shooting constraints and, with the bound, the LTR
+    /// definitions).
     pub fn equalities(&self) -> usize {
-        Block::Dynamics.count(self.n, self.n, false)
+        [Block::Dynamics, Block::LtrDefinition]
+            .iter()
+            .map(|b| b.count(self.n, self.n, self.ltr))
+            .sum()
     }
 
     /// Number of rows.
@@ -94,7 +116,7 @@ impl Layout {
         Form::Shooting
             .blocks()
             .iter()
-            .map(|b| b.count(self.n, self.n, false))
+            .map(|b| b.count(self.n, self.n, self.ltr))
             .sum()
     }
 }
@@ -108,12 +130,19 @@ impl VarIndex for Layout {
             Var::Speed(k) => self.z(k, Z_U),
             Var::Slack => self.s(),
             Var::HeadingSlack => self.s_psi(),
-            Var::Ltr(..) | Var::LtrSlack => {
-                unreachable!("NL-MPC's OCP has no load-transfer bound (OcpConfig::without_ltr)")
-            }
+            Var::Ltr(k, c) => self.l(k, c),
+            Var::LtrSlack => self.s_ltr(),
         }
     }
 }
+
+/// Both axles' LTRs linearised at one sample: the values and their Jacobians over `z` and `u`
+/// ([`super::shooting::ShootingMap::ltr_with_jacobians`]).
+pub type LtrLinearisation = (
+    nalgebra::SVector<f64, 2>,
+    nalgebra::SMatrix<f64, 2, NZ>,
+    nalgebra::SMatrix<f64, 2, NU>,
+);
 
 /// KKT residuals of a primal-dual pair for the QP subproblem ([`ShootingQp::qp_kkt`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -178,6 +207,19 @@ fn b_key(n: usize, k: usize, i: usize, c: usize) -> usize {
     NZ * NZ * n + NZ * NU * k + NU * i + c
 }
 
+/// Slot key of the LTR definition row of step `k` (1..N), output `c`: its coefficient on input
+/// `a` of the stage it reads (`a < NZ`: `z[a]`, else `u[a - NZ]`), after the dynamics' keys.
+fn ltr_key(n: usize, k: usize, c: usize, a: usize) -> usize {
+    (NZ * NZ + NZ * NU) * n + NZU * (LTR_OUTPUTS * (k - 1) + c) + a
+}
+
+/// The stage an LTR output reads: the step's start (`c < 2`, `z_{k-1}`) or end (`z_k`), both
+/// under `u_{k-1}`; `None` for `z_0`, the fixed current state.
+fn ltr_state(k: usize, c: usize) -> Option<usize> {
+    let j = if c < 2 { k - 1 } else { k };
+    (j > 0).then_some(j)
+}
+
 /// Slot key of stage `k`'s Hessian entry `(a, c)` in P.
 fn p_key(k: usize, a: usize, c: usize) -> usize {
     NZU * NZU * k + NZU * a + c
@@ -194,7 +236,7 @@ fn cost_terms(layout: &Layout, cost: &CostDiagonal) -> (Vec<f64>, Vec<f64>) {
         p_diag[layout.z(k + 1, Z_PSI)] = cost.output[crate::qp::OUT_PSI];
     }
     let mut q = vec![0.0; layout.vars()];
-    for (i, v) in [layout.s(), layout.s_psi()].into_iter().enumerate() {
+    for (i, v) in layout.slacks().enumerate() {
         p_diag[v] = cost.slack[i];
         q[v] = cost.slack_linear[i];
     }
@@ -218,10 +260,7 @@ fn hessian_matrix(layout: &Layout, p_diag: &[f64]) -> (CscMatrix<f64>, Slots) {
             }
         }
     }
-    for v in (0..NZ)
-        .map(|i| layout.z(n, i))
-        .chain([layout.s(), layout.s_psi()])
-    {
+    for v in (0..NZ).map(|i| layout.z(n, i)).chain(layout.slacks()) {
         p.push(v, v, value(v, v));
     }
     p.build()
@@ -236,7 +275,7 @@ fn constraint_matrix(
     b0: &[ShootControlJacobian],
 ) -> (CscMatrix<f64>, Slots) {
     let n = layout.n;
-    let keys = NZ * NZ * n + NZ * NU * n;
+    let keys = NZ * NZ * n + NZ * NU * n + NZU * LTR_OUTPUTS * n;
     let mut a = CscBuilder::new(rows.len(), layout.vars(), keys);
     let dynamics = rows.rows(Block::Dynamics).start;
     for k in 0..n {
@@ -253,6 +292,23 @@ fn constraint_matrix(
             }
         }
     }
+    if layout.ltr {
+        let first = rows.rows(Block::LtrDefinition).start;
+        for k in 1..=n {
+            for c in 0..LTR_OUTPUTS {
+                let row = first + LTR_OUTPUTS * (k - 1) + c;
+                a.push(row, layout.l(k, c), 1.0);
+                if let Some(j) = ltr_state(k, c) {
+                    for i in 0..NZ {
+                        a.push_slot(row, layout.z(j, i), 0.0, ltr_key(n, k, c, i));
+                    }
+                }
+                for i in 0..NU {
+                    a.push_slot(row, layout.u(k - 1, i), 0.0, ltr_key(n, k, c, NZ + i));
+                }
+            }
+        }
+    }
     rows.push_inequalities(layout, &mut a, None);
     a.build()
 }
@@ -261,10 +317,20 @@ impl ShootingQp {
     /// Builds P, q, A, b and the cones and, with `sqp.qp_solver = "clarabel"`, creates the solver
     /// (presolve off, so that data updates are accepted). `a0`, `b0` are stage Jacobians the solver's equilibration is computed from
     /// (a representative linearisation, e.g. of a rollout from the scenario's initial state).
-    pub fn new(config: &MpcConfig, a0: &[ShootStateJacobian], b0: &[ShootControlJacobian]) -> Self {
+    pub fn new(
+        config: &MpcConfig,
+        a0: &[ShootStateJacobian],
+        b0: &[ShootControlJacobian],
+        ltr: bool,
+    ) -> Self {
         let n = config.steps();
-        let layout = Layout { n };
-        let rows = OcpRows::new(Form::Shooting, n, n, &config.ocp.without_ltr());
+        let layout = Layout { n, ltr };
+        let ocp = if ltr {
+            config.ocp
+        } else {
+            config.ocp.without_ltr()
+        };
+        let rows = OcpRows::new(Form::Shooting, n, n, &ocp);
         debug_assert_eq!(rows.len(), layout.rows());
         let (p_diag, q) = cost_terms(&layout, &CostDiagonal::new(&config.ocp));
         let (p, p_slots) = hessian_matrix(&layout, &p_diag);
@@ -403,6 +469,37 @@ impl ShootingQp {
         }
     }
 
+    /// Writes the LTR definitions linearised at the iterate `w` into A's slots and b, before
+    /// [`Self::update_dynamics`] pushes them: `ltr[k - 1]` holds step `k`'s `[start, end]`
+    /// linearisations. No effect without the bound.
+    pub fn update_ltr(&mut self, w: &[f64], ltr: &[[LtrLinearisation; 2]]) {
+        let l = self.layout;
+        if !l.ltr {
+            return;
+        }
+        let first = self.rows.rows(Block::LtrDefinition).start;
+        for k in 1..=l.n {
+            for c in 0..LTR_OUTPUTS {
+                let (value, jz, ju) = &ltr[k - 1][c / 2];
+                let axle = c % 2;
+                let mut rhs = value[axle];
+                if let Some(j) = ltr_state(k, c) {
+                    for i in 0..NZ {
+                        let key = ltr_key(l.n, k, c, i);
+                        self.a_slots.set(&mut self.a_values, key, -jz[(axle, i)]);
+                        rhs -= jz[(axle, i)] * w[l.z(j, i)];
+                    }
+                }
+                for i in 0..NU {
+                    let key = ltr_key(l.n, k, c, NZ + i);
+                    self.a_slots.set(&mut self.a_values, key, -ju[(axle, i)]);
+                    rhs -= ju[(axle, i)] * w[l.u(k - 1, i)];
+                }
+                self.b[first + LTR_OUTPUTS * (k - 1) + c] = rhs;
+            }
+        }
+    }
+
     /// Writes the stage blocks `h[k]` of the QP's Hessian (over `(z_k, u_k)`, including the cost
     /// Hessian; only the `u` block is read for `k = 0`) into P, and the linear term that centres
     /// the model at the iterate `w`: `q + (diag - H) w`, so that the QP's objective is the cost's
@@ -431,7 +528,7 @@ impl ShootingQp {
             let v = l.z(l.n, i);
             self.q_qp[v] -= self.p_diag[v] * w[v];
         }
-        for v in [l.s(), l.s_psi()] {
+        for v in l.slacks() {
             self.q_qp[v] -= self.p_diag[v] * w[v];
         }
         if let Some(solver) = self.solver.as_mut() {

@@ -27,6 +27,9 @@ pub enum Block {
     SpeedChain,
     /// `5N` linearised shooting equalities `z_{k+1} - A_k z_k - B_k u_k = c_k` (NL-MPC).
     Dynamics,
+    /// `4N` linearised LTR definitions `l_k,c - C z - D u = L - C zb - D ub` (NL-MPC on the
+    /// quasi-static roll model, with the LTR bound only; `c` as in [`Var::Ltr`]).
+    LtrDefinition,
     /// `2M` upper control bounds (24)-(25): `u_m,c <= u_hi,c`, row `2m + c`.
     ControlUpper,
     /// `2M` lower control bounds (24)-(25): `-u_m,c <= -u_lo,c`, row `2m + c`.
@@ -80,7 +83,9 @@ impl Block {
         let with_ltr = |rows| if ltr { rows } else { 0 };
         match self {
             Block::Prediction => 2 * n,
-            Block::LtrPrediction | Block::LtrUpper | Block::LtrLower => with_ltr(LTR_OUTPUTS * n),
+            Block::LtrPrediction | Block::LtrDefinition | Block::LtrUpper | Block::LtrLower => {
+                with_ltr(LTR_OUTPUTS * n)
+            }
             Block::SpeedChain => n,
             Block::Dynamics => NZ * n,
             Block::ControlUpper | Block::ControlLower => 2 * moves,
@@ -107,9 +112,11 @@ impl Block {
     /// The block's cone.
     pub fn cone(self) -> Cone {
         match self {
-            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
-                Cone::Equality
-            }
+            Block::Prediction
+            | Block::LtrPrediction
+            | Block::LtrDefinition
+            | Block::SpeedChain
+            | Block::Dynamics => Cone::Equality,
             _ => Cone::Inequality,
         }
     }
@@ -156,8 +163,9 @@ impl Form {
             INEQUALITIES[8],
             INEQUALITIES[9],
         ];
-        const SHOOTING: [Block; 11] = [
+        const SHOOTING: [Block; 12] = [
             Block::Dynamics,
+            Block::LtrDefinition,
             INEQUALITIES[0],
             INEQUALITIES[1],
             INEQUALITIES[2],
@@ -414,9 +422,11 @@ impl OcpRows {
                 t.droppable = true;
                 (t, None)
             }
-            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
-                unreachable!("Row describes inequality rows only")
-            }
+            Block::Prediction
+            | Block::LtrPrediction
+            | Block::LtrDefinition
+            | Block::SpeedChain
+            | Block::Dynamics => unreachable!("Row describes inequality rows only"),
         };
         Row { first, second }
     }
@@ -453,9 +463,11 @@ impl OcpRows {
                     active: !implied,
                 }
             }
-            Block::Prediction | Block::LtrPrediction | Block::SpeedChain | Block::Dynamics => {
-                unreachable!("RowBound describes inequality rows only")
-            }
+            Block::Prediction
+            | Block::LtrPrediction
+            | Block::LtrDefinition
+            | Block::SpeedChain
+            | Block::Dynamics => unreachable!("RowBound describes inequality rows only"),
         }
     }
 }

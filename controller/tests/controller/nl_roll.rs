@@ -74,3 +74,91 @@ fn the_quasi_static_shooting_map_is_the_roll_plants_rk4_with_exact_ltr_jacobians
     let err = ShootingMap::on_plant(nominal, dt, substeps).unwrap_err();
     assert!(err.contains("roll states"), "{err}");
 }
+
+/// NL-MPC on the worst case's quasi-static roll model: at (25 m, 24 m/s) it lifts a wheel
+/// without the bound and passes with it; every solve's iterate keeps its LTR outputs equal to
+/// the model's (to the usable defect) and within the bound plus the slack; its solves allocate
+/// only inside Clarabel (at most one per QP).
+#[test]
+fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
+    use kmpc_alloc_count::count_allocations;
+    use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+    use kmpc_controller::config::MpcConfig;
+    use kmpc_controller::mpc::Controller;
+    use kmpc_controller::nlmpc::NonlinearMpc;
+    use kmpc_vehicle::plan::Plan;
+    use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(25.0, 24.0);
+    let bounded = MpcConfig::default();
+    let unbounded = MpcConfig {
+        ocp: bounded.ocp.without_ltr(),
+        ..bounded
+    };
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: bounded.ocp.t_update,
+        record_every: 100,
+    };
+    let fly = |config: &MpcConfig| {
+        let mut nl = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        run_closed_loop(plant, &mut nl, &scenario, opts)
+    };
+    let free = fly(&unbounded);
+    assert!(
+        matches!(&free.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
+        "unbounded: {:?}",
+        free.verdict
+    );
+    let kept = fly(&bounded);
+    assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
+
+    // The iterate of every solve along the bounded run.
+    let mut nl = NonlinearMpc::on_plant(&bounded, &scenario, plant).unwrap();
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    let ltr_max = bounded.ocp.ltr_max;
+    let map = *nl.sqp().map();
+    let first = &kept.trajectory[0];
+    nl.solve(first.t, &first.measurement(), &first.control, &mut plan); // warm-up
+    nl.start_maneuver(&scenario);
+    let mut qps = 0;
+    let mut allocations = 0;
+    for p in &kept.trajectory {
+        let m = p.measurement();
+        let (report, allocs) = count_allocations(|| nl.solve(p.t, &m, &p.control, &mut plan));
+        allocations += allocs;
+        qps += report.iterations as u64;
+        if !report.status.has_plan() {
+            continue;
+        }
+        let (l, w) = (nl.sqp().layout(), nl.sqp().iterate());
+        assert!(l.ltr, "the subproblem has the LTR rows");
+        for k in 1..=l.n {
+            let u = Control::new(w[l.u(k - 1, 0)], w[l.u(k - 1, 1)]);
+            for (sample, j) in [k - 1, k].into_iter().enumerate() {
+                let z = if j == 0 {
+                    reduce(&m.state)
+                } else {
+                    ShootState::from_fn(|i, _| w[l.z(j, i)])
+                };
+                let model = map.ltr_with_jacobians(&z, &u).unwrap().0;
+                for axle in 0..2 {
+                    let v = w[l.l(k, 2 * sample + axle)];
+                    assert!(
+                        (v - model[axle]).abs() <= bounded.sqp.usable_defect,
+                        "t {}",
+                        p.t
+                    );
+                    assert!(
+                        v.abs() <= ltr_max + w[l.s_ltr()] + 1e-6,
+                        "t {}: |LTR| {v}",
+                        p.t
+                    );
+                }
+            }
+        }
+    }
+    assert!(allocations <= qps, "{allocations} allocations in {qps} QPs");
+}
