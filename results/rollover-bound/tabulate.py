@@ -42,7 +42,7 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
             print("| " + " | ".join(row) + " |")
         nl = f"{out}/{grid}-{s}-nl-bound/runs.csv"
         if os.path.exists(nl):
-            bound, free = rows(nl), rows(nl.replace("-bound/", "-free/"))
+            bound, free = rows(nl), rows(f"{out}/{grid}-{s}-nl-free/runs.csv")
             keys = list(bound)
             row = [s, "nl"] + cells(bound, keys) + cells(free, keys)
             row += cells(planar, keys)[:2] if all(k in planar for k in keys) else ["-", "-"]
