@@ -184,8 +184,8 @@ impl Prepared {
     /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
     /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
     /// bound `ocp.ltr_max` (issue #21): LL-MPC, and NL-MPC on the quasi-static roll model
-    /// ([`Prepared::is_roll_aware`]); the others plan with their planar models, unbounded. Fails when `plant` needs a `[roll]` section
-    /// that `params` lacks.
+    /// ([`Prepared::is_roll_aware`]); the others plan with their planar models, unbounded.
+    /// Fails when `plant` needs a `[roll]` section that `params` lacks.
     pub fn build_on(
         &self,
         plant: PlantKind,
@@ -230,15 +230,16 @@ impl Prepared {
                 let model = LocalLinearModel::with_point(predicted, config.ocp.dt, point);
                 Ok(Box::new(LinearMpc::new(model, config, scenario, actuator)))
             }
-            // The quasi-static roll model has no roll states: NL-MPC shoots on it with the
-            // bound; on the dynamic one it keeps the planar model (its shooting state has no
+            // On the dynamic roll model NL-MPC keeps the planar one (its shooting state has no
             // roll states yet).
-            Prepared::Nonlinear => match predicted {
-                PlantModel::Roll(r) if !r.has_roll_states() => Ok(Box::new(
-                    NonlinearMpc::on_plant(config, scenario, predicted)?,
-                )),
-                _ => Ok(Box::new(NonlinearMpc::new(config, scenario, params))),
-            },
+            Prepared::Nonlinear => {
+                let plant = if self.is_roll_aware(&predicted) {
+                    predicted
+                } else {
+                    PlantModel::Planar(*predicted.vehicle())
+                };
+                Ok(Box::new(NonlinearMpc::on_plant(config, scenario, plant)?))
+            }
         }
     }
 

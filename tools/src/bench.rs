@@ -214,14 +214,14 @@ fn pin_to(core: &str) -> Result<()> {
 }
 
 /// The fixed states: every solve instant of the reference formulation's closed-loop runs at
-/// `points`.
+/// `points` on `plant`.
 fn reference_states(
     args: &BenchArgs,
     config: &MpcConfig,
     params: &Params,
+    plant: &PlantModel,
     points: &[(f64, f64)],
 ) -> Result<Vec<BenchState>> {
-    let plant = args.plant.model(params).map_err(|e| anyhow::anyhow!(e))?;
     // The fixed states: every solve instant of the reference formulation's closed-loop runs.
     let reference = args
         .reference
@@ -238,7 +238,7 @@ fn reference_states(
             t_update: config.ocp.t_update,
             record_every: (config.ocp.t_update / DEFAULT_PLANT_DT).round() as usize,
         };
-        let run = run_closed_loop(plant, controller.as_mut(), &scenario, opts);
+        let run = run_closed_loop(*plant, controller.as_mut(), &scenario, opts);
         states.extend(
             run.trajectory
                 .iter()
@@ -263,13 +263,12 @@ fn with_backend(config: &MpcConfig, backend: QpBackend, warm_start: bool) -> Mpc
 fn time_all(
     args: &BenchArgs,
     config: &MpcConfig,
-    params: &Params,
+    (params, plant_model): (&Params, &PlantModel),
     states: &[BenchState],
     prepared: &[Prepared],
     bar: &ProgressBar,
 ) -> Vec<BenchRow> {
     let (plant, reps) = (args.plant, args.repeats);
-    let plant_model = &plant.model(params).expect("the reference runs flew it");
     let mut rows = Vec::new();
     for (method, prepared) in args.controller.methods.iter().zip(prepared) {
         for &backend in &args.backends {
@@ -332,12 +331,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .iter()
         .map(|s| parse_point(s))
         .collect::<Result<_>>()?;
+    let plant_model = args.plant.model(&params).map_err(|e| anyhow::anyhow!(e))?;
     pin_to(&args.core)?;
-    let states = reference_states(args, &config, &params, &points)?;
+    let states = reference_states(args, &config, &params, &plant_model, &points)?;
     if args.backends.is_empty() {
         bail!("--backends: name at least one of active-set, clarabel");
     }
-    let plant_model = args.plant.model(&params).map_err(|e| anyhow::anyhow!(e))?;
     let prepared: Vec<Prepared> = args
         .controller
         .methods
@@ -355,7 +354,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .expect("valid template"),
     );
     let watch = MachineWatch::start();
-    let mut rows = time_all(args, &config, &params, &states, &prepared, &bar);
+    let mut rows = time_all(
+        args,
+        &config,
+        (&params, &plant_model),
+        &states,
+        &prepared,
+        &bar,
+    );
     let machine = watch.finish();
     bar.finish_and_clear();
     let base = rows.first().map_or(1.0, |r| r.p50_ms);

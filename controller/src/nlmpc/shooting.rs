@@ -12,7 +12,7 @@
 
 use kmpc_vehicle::integrate::rk4_step_generic;
 use kmpc_vehicle::plant::PlantModel;
-use kmpc_vehicle::roll::{RollState, NXR};
+use kmpc_vehicle::roll::{with_roll, NXR};
 use kmpc_vehicle::vehicle::{
     seed_duals, split_jacobian, Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y,
 };
@@ -40,6 +40,10 @@ pub type ShootControlJacobian = SMatrix<f64, NZ, NU>;
 
 /// Number of inputs of the shooting map, `(z, u)`.
 pub const NZU: usize = NZ + NU;
+/// Both axles' LTRs at one `(z, u)` with their Jacobians over `z` and `u`
+/// ([`ShootingMap::ltr_with_jacobians`]).
+pub type LtrLinearisation = (SVector<f64, 2>, SMatrix<f64, 2, NZ>, SMatrix<f64, 2, NU>);
+
 /// Hessian over the inputs `(z, u)` of the shooting map (z first).
 pub type StageHessian = SMatrix<f64, NZU, NZU>;
 
@@ -71,11 +75,8 @@ pub struct ShootingMap {
 impl ShootingMap {
     /// The map of `vehicle` over `dt` with `substeps` RK4 substeps.
     pub fn new(vehicle: Vehicle, dt: f64, substeps: u32) -> Self {
-        Self {
-            plant: PlantModel::Planar(vehicle),
-            dt,
-            substeps: substeps.max(1),
-        }
+        Self::on_plant(PlantModel::Planar(vehicle), dt, substeps)
+            .expect("the planar vehicle has no roll states")
     }
 
     /// The map of `plant` (the planar vehicle or the quasi-static roll model); `Err` for a roll
@@ -196,15 +197,11 @@ fn derivative<T: Real>(plant: &PlantModel, xi: &[T; NX], u: &[T; NU]) -> [T; NX]
 impl ShootingMap {
     /// The load transfer ratios `[front, rear]` at `(z, u)` with their Jacobians over `z` and
     /// `u` (the quasi-static roll model; `None` on the planar vehicle).
-    pub fn ltr_with_jacobians(
-        &self,
-        z: &ShootState,
-        u: &Control,
-    ) -> Option<(SVector<f64, 2>, SMatrix<f64, 2, NZ>, SMatrix<f64, 2, NU>)> {
+    pub fn ltr_with_jacobians(&self, z: &ShootState, u: &Control) -> Option<LtrLinearisation> {
         let PlantModel::Roll(r) = &self.plant else {
             return None;
         };
-        let xi = RollState::from_fn(|i, _| if i < NX { expand(z, 0.0)[i] } else { 0.0 });
+        let xi = with_roll(&expand(z, 0.0), [0.0; 2]);
         let (l, c, d) = r.ltr_jacobians(&xi, &u.data.0[0]);
         let c_z = SMatrix::<f64, 2, NZ>::from_fn(|a, i| c[(a, Z_OF_STATE[i])]);
         Some((l, c_z, d))

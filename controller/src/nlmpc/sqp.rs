@@ -34,9 +34,10 @@
 use super::condensed::CondensedQp;
 use super::globalisation::{Filter, LineSearchPoint, Merit};
 use super::shooting::{
-    ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap, StageHessian, NZ, NZU,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap,
+    StageHessian, NZ, NZU,
 };
-use super::subproblem::{Layout, LtrLinearisation, ShootingQp};
+use super::subproblem::{Layout, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, QpBackend, SqpConfig};
 use crate::qp::{QpData, QpOutcome, LTR_OUTPUTS};
 use clarabel::solver::SolverStatus;
@@ -277,14 +278,11 @@ impl Sqp {
                 sum += c;
             }
             if l.ltr {
-                for (sample, at) in [start, z].iter().enumerate() {
-                    let (value, _, _) = self.map.ltr_with_jacobians(at, &u).expect("a roll map");
-                    for axle in 0..2 {
-                        let c = (w[l.l(k + 1, 2 * sample + axle)] - value[axle]).abs();
-                        worst = worst.max(c);
-                        sum += c;
-                    }
-                }
+                let ltr = |z: &ShootState| {
+                    let (v, _, _) = self.map.ltr_with_jacobians(z, &u).expect("a roll map");
+                    [v[0], v[1]]
+                };
+                l.add_ltr_defects(w, k + 1, [ltr(&start), ltr(&z)], (&mut worst, &mut sum));
             }
         }
         (worst, sum)
@@ -299,20 +297,13 @@ impl Sqp {
         };
         let mut excess: f64 = 0.0;
         for k in 1..=l.n {
-            let u = Control::new(self.w[l.u(k - 1, 0)], self.w[l.u(k - 1, 1)]);
-            let at = |j: usize| {
-                if j == 0 {
-                    *z0
-                } else {
-                    ShootState::from_fn(|i, _| self.w[l.z(j, i)])
-                }
-            };
-            let samples = [at(k - 1), at(k)];
-            for (sample, z) in samples.iter().enumerate() {
-                let (value, _, _) = self.map.ltr_with_jacobians(z, &u).expect("a roll map");
-                for axle in 0..2 {
-                    self.w[l.l(k, 2 * sample + axle)] = value[axle];
-                    excess = excess.max(value[axle].abs() - ltr_max);
+            let u = l.control(&self.w, k - 1);
+            for (sample, j) in [k - 1, k].into_iter().enumerate() {
+                let z = l.state(&self.w, z0, j);
+                let (value, _, _) = self.map.ltr_with_jacobians(&z, &u).expect("a roll map");
+                for (axle, &v) in value.iter().enumerate() {
+                    self.w[l.l(k, 2 * sample + axle)] = v;
+                    excess = excess.max(v.abs() - ltr_max);
                 }
             }
         }
@@ -325,12 +316,8 @@ impl Sqp {
         let l = self.layout();
         let (mut worst, mut sum): (f64, f64) = (0.0, 0.0);
         for k in 0..l.n {
-            let z = if k == 0 {
-                *z0
-            } else {
-                ShootState::from_fn(|i, _| self.w[l.z(k, i)])
-            };
-            let u = Control::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
+            let z = l.state(&self.w, z0, k);
+            let u = l.control(&self.w, k);
             (self.f[k], self.jac_z[k], self.jac_u[k]) = self.map.step_with_jacobians(&z, &u);
             for i in 0..NZ {
                 let c = (self.w[l.z(k + 1, i)] - self.f[k][i]).abs();
@@ -338,16 +325,12 @@ impl Sqp {
                 sum += c;
             }
             if l.ltr {
-                let end = ShootState::from_fn(|i, _| self.w[l.z(k + 1, i)]);
+                let end = l.state(&self.w, z0, k + 1);
                 for (sample, at) in [z, end].iter().enumerate() {
-                    let lin = self.map.ltr_with_jacobians(at, &u).expect("a roll map");
-                    for axle in 0..2 {
-                        let c = (self.w[l.l(k + 1, 2 * sample + axle)] - lin.0[axle]).abs();
-                        worst = worst.max(c);
-                        sum += c;
-                    }
-                    self.ltr[k][sample] = lin;
+                    self.ltr[k][sample] = self.map.ltr_with_jacobians(at, &u).expect("a roll map");
                 }
+                let [start, end] = self.ltr[k].map(|(v, _, _)| [v[0], v[1]]);
+                l.add_ltr_defects(&self.w, k + 1, [start, end], (&mut worst, &mut sum));
             }
         }
         self.qp.update_ltr(&self.w, &self.ltr);
@@ -366,12 +349,8 @@ impl Sqp {
         for k in 0..l.n {
             let mut h = StageHessian::from_fn(|a, c| self.qp.cost_hessian(k, a, c));
             if exact {
-                let z = if k == 0 {
-                    *z0
-                } else {
-                    ShootState::from_fn(|i, _| self.w[l.z(k, i)])
-                };
-                let u = Control::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
+                let z = l.state(&self.w, z0, k);
+                let u = l.control(&self.w, k);
                 let lambda = ShootState::from_fn(|i, _| self.y[NZ * k + i]);
                 if lambda != ShootState::zeros() {
                     h -= self.map.weighted_hessian(&z, &u, &lambda);

@@ -27,7 +27,8 @@
 //! gives the NLP's KKT residual ([`ShootingQp::stationarity`], [`ShootingQp::inequality_residual`]).
 
 use super::shooting::{
-    ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU, Z_PSI, Z_U, Z_Y,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU,
+    Z_PSI, Z_U, Z_Y,
 };
 use crate::config::{MpcConfig, QpBackend};
 use crate::qp::cost::CostDiagonal;
@@ -70,6 +71,39 @@ impl Layout {
     /// Component `i` of the shooting state `z_k`, `k = 1..N`.
     pub fn z(&self, k: usize, i: usize) -> usize {
         NU * self.n + NZ * (k - 1) + i
+    }
+
+    /// The shooting state `z_k` of the iterate `w` (`k = 0..N`): `z0`, the fixed current state,
+    /// for `k = 0`.
+    pub fn state(&self, w: &[f64], z0: &ShootState, k: usize) -> ShootState {
+        if k == 0 {
+            *z0
+        } else {
+            ShootState::from_fn(|i, _| w[self.z(k, i)])
+        }
+    }
+
+    /// The control `u_k` of the iterate `w`, `k = 0..N-1`.
+    pub fn control(&self, w: &[f64], k: usize) -> kmpc_vehicle::vehicle::Control {
+        kmpc_vehicle::vehicle::Control::new(w[self.u(k, 0)], w[self.u(k, 1)])
+    }
+
+    /// Adds the LTR definition defects `|l - L|` of step `k = 1..N` to `(worst, sum)`, with
+    /// `values` the model's LTRs at the step's start and end.
+    pub fn add_ltr_defects(
+        &self,
+        w: &[f64],
+        k: usize,
+        values: [[f64; 2]; 2],
+        (worst, sum): (&mut f64, &mut f64),
+    ) {
+        for (sample, value) in values.iter().enumerate() {
+            for (axle, &v) in value.iter().enumerate() {
+                let c = (w[self.l(k, 2 * sample + axle)] - v).abs();
+                *worst = worst.max(c);
+                *sum += c;
+            }
+        }
     }
 
     /// LTR output `c` of step `k = 1..N` (with the bound only; `c` as in [`Var::Ltr`]).
@@ -135,14 +169,6 @@ impl VarIndex for Layout {
         }
     }
 }
-
-/// Both axles' LTRs linearised at one sample: the values and their Jacobians over `z` and `u`
-/// ([`super::shooting::ShootingMap::ltr_with_jacobians`]).
-pub type LtrLinearisation = (
-    nalgebra::SVector<f64, 2>,
-    nalgebra::SMatrix<f64, 2, NZ>,
-    nalgebra::SMatrix<f64, 2, NU>,
-);
 
 /// KKT residuals of a primal-dual pair for the QP subproblem ([`ShootingQp::qp_kkt`]).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -138,11 +138,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
         for k in 1..=l.n {
             let u = Control::new(w[l.u(k - 1, 0)], w[l.u(k - 1, 1)]);
             for (sample, j) in [k - 1, k].into_iter().enumerate() {
-                let z = if j == 0 {
-                    reduce(&m.state)
-                } else {
-                    ShootState::from_fn(|i, _| w[l.z(j, i)])
-                };
+                let z = l.state(w, &reduce(&m.state), j);
                 let model = map.ltr_with_jacobians(&z, &u).unwrap().0;
                 for axle in 0..2 {
                     let v = w[l.l(k, 2 * sample + axle)];
