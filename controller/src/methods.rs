@@ -8,7 +8,8 @@ use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use crate::predict::scheduled::ScheduledPredictor;
 use kmpc_koopman::{
-    lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, STANDARD_NAMES,
+    lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, ROLL_MODELS,
+    STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
@@ -93,8 +94,12 @@ impl Formulation {
         Ok(match self {
             Formulation::Koopman(name) => Prepared::Koopman {
                 label: self.label(),
-                model: Box::new(standard_model(name)?),
-                offline: Box::default(),
+                planar: KoopmanVersion::load(name)?,
+                roll: ROLL_MODELS
+                    .iter()
+                    .filter(|m| m.base == name)
+                    .map(|m| KoopmanVersion::load(m.name))
+                    .collect::<Result<_, _>>()?,
             },
             Formulation::Scheduled(variable) => Prepared::Scheduled {
                 label: self.label(),
@@ -141,11 +146,11 @@ pub enum Prepared {
     Koopman {
         /// Its name in reports.
         label: String,
-        /// The Koopman model.
-        model: Box<KoopmanModel>,
-        /// The predictor with its offline maps (A_d, Gamma, output maps) per prediction step
-        /// and horizon.
-        offline: Box<OfflineCache<KoopmanPredictor>>,
+        /// The model of the 3-DOF plant's data.
+        planar: KoopmanVersion,
+        /// Its versions trained on the roll plant (`lhs-cr100` has one per roll set), which it
+        /// predicts with on a roll plant of the same transfer kind (issue #21).
+        roll: Vec<KoopmanVersion>,
     },
     /// The scheduled KMPC.
     Scheduled {
@@ -198,13 +203,14 @@ impl Prepared {
         match self {
             Prepared::Koopman {
                 label,
-                model,
-                offline,
+                planar,
+                roll,
             } => {
                 let (dt, steps) = (config.ocp.dt, config.steps());
-                let predictor = offline.get(
+                let version = roll_version(roll, &predicted).unwrap_or(planar);
+                let predictor = version.offline.get(
                     |p| p.fits(dt, steps),
-                    || KoopmanPredictor::new(label, (**model).clone(), dt, steps),
+                    || KoopmanPredictor::new(label, (*version.model).clone(), dt, steps),
                 );
                 Ok(Box::new(LinearMpc::new(
                     predictor, config, scenario, actuator,
@@ -245,14 +251,46 @@ impl Prepared {
 
     /// True when the formulation predicts with the rollover-aware model (and has the
     /// load-transfer bound) on `plant`: LL-MPC on either roll model, NL-MPC on the quasi-static
-    /// one (no roll states).
+    /// one (no roll states), a KMPC with a roll model of the plant's transfer kind
+    /// (`lhs-cr100`).
     pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
         match (self, plant) {
             (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,
             (Prepared::Nonlinear, PlantModel::Roll(r)) => !r.has_roll_states(),
+            (Prepared::Koopman { roll, .. }, _) => roll_version(roll, plant).is_some(),
             _ => false,
         }
     }
+}
+
+/// A Koopman model with its offline cache.
+pub struct KoopmanVersion {
+    /// The model.
+    pub model: Box<KoopmanModel>,
+    /// The predictor with its offline maps (A_d, Gamma, output maps) per prediction step and
+    /// horizon.
+    offline: Box<OfflineCache<KoopmanPredictor>>,
+}
+
+impl KoopmanVersion {
+    /// Standard model `name`, with an empty cache.
+    fn load(name: &str) -> Result<Self, ModelFileError> {
+        Ok(Self {
+            model: Box::new(standard_model(name)?),
+            offline: Box::default(),
+        })
+    }
+}
+
+/// The version among `roll` trained on a roll plant of `plant`'s transfer kind (`None` on the
+/// planar plant or when there is none).
+fn roll_version<'a>(roll: &'a [KoopmanVersion], plant: &PlantModel) -> Option<&'a KoopmanVersion> {
+    let PlantModel::Roll(r) = plant else {
+        return None;
+    };
+    let kind = r.roll.transfer_name();
+    roll.iter()
+        .find(|v| v.model.meta.roll_plant.as_deref() == Some(kind))
 }
 
 /// Every shipped LHS model (CR [%], model), ascending in CR; `Err` when one does not load or the

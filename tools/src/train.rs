@@ -7,9 +7,11 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use kmpc_koopman as koopman;
 use kmpc_koopman::{
-    self, file, KoopmanModel, Method, Snapshot, TrainSpec, TrainingBox, MODEL_EXT, STANDARD_NAMES,
+    self, file, KoopmanModel, Method, Snapshot, TrainSpec, TrainingBox, MODEL_EXT, ROLL_MODELS,
+    STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::Vehicle;
 use std::path::{Path, PathBuf};
@@ -19,8 +21,9 @@ use std::time::Instant;
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Train the standard set (OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle, plus `ltf`:
-    /// LHS CR 100 % on the linear-tire vehicle) into --out-dir as <name>.kmodel.
-    #[arg(long, conflicts_with_all = ["method", "cr", "tire", "out", "export_data"])]
+    /// LHS CR 100 % on the linear-tire vehicle, and the roll plant's `lhs-cr100-roll` and
+    /// `lhs-cr100-roll-worst` on their own parameter sets) into --out-dir as <name>.kmodel.
+    #[arg(long, conflicts_with_all = ["method", "cr", "tire", "out", "export_data", "params", "plant"])]
     pub all: bool,
     /// Data generation method: ol1 (random knots, cubic interpolation), ol2 (new random control
     /// every step) or lhs (Latin hypercube of state and control).
@@ -53,6 +56,11 @@ pub struct TrainArgs {
     /// Parameter file (TOML); the built-in HMMWV set when absent.
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// The plant that generates the data: `planar` (the 3-DOF vehicle) or `roll` (the
+    /// rollover-aware plant of the parameters' `[roll]` section, LHS only: the model also gets
+    /// the roll coordinates on the dynamic set and the LTR read-out; docs/rollover.md).
+    #[arg(long, default_value = "planar")]
+    pub plant: PlantKind,
 }
 
 /// Parses a method name for clap.
@@ -70,18 +78,21 @@ pub fn parse_method(s: &str) -> Result<Method, String> {
 /// Runs `kmpc train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
     let params = Params::load_or_builtin(args.params.as_deref())?;
-    let jobs: Vec<(String, TrainSpec, PathBuf)> = if args.all {
+    let jobs: Vec<(String, TrainSpec, PathBuf, Params)> = if args.all {
         std::fs::create_dir_all(&args.out_dir)
             .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
+        let roll = ROLL_MODELS.iter().map(|m| (m.name, (m.params)()));
         STANDARD_NAMES
             .iter()
-            .map(|name| {
+            .map(|name| (*name, params))
+            .chain(roll)
+            .map(|(name, params)| {
                 let mut spec = TrainSpec::standard(name).expect("standard names have specs");
                 spec.samples = args.samples;
                 spec.seed = args.seed;
                 spec.ridge = args.ridge;
                 let path = args.out_dir.join(format!("{name}.{MODEL_EXT}"));
-                (name.to_string(), spec, path)
+                (name.to_string(), spec, path, params)
             })
             .collect()
     } else {
@@ -93,19 +104,32 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             tire: args.tire,
             ridge: args.ridge,
             training_box: TrainingBox::standard(),
+            roll: None,
+        };
+        let spec = match args.plant {
+            PlantKind::Planar => spec,
+            PlantKind::Roll => {
+                let Some(roll) = params.roll else {
+                    bail!("--plant roll: the parameters have no [roll] section (the built-in set and shared/vehicle/params/hmmwv-roll-worst.toml have one)");
+                };
+                spec.on_roll_plant(roll)
+            }
         };
         let out = args.out.clone().expect("clap requires --out without --all");
-        let name = format!("{}-cr{}-{}", spec.method, spec.cr, spec.tire);
-        vec![(name, spec, out)]
+        let plant = spec
+            .roll
+            .map_or(String::new(), |r| format!("-roll-{}", r.transfer_name()));
+        let name = format!("{}-cr{}-{}{plant}", spec.method, spec.cr, spec.tire);
+        vec![(name, spec, out, params)]
     };
-    for (name, spec, path) in &jobs {
+    for (name, spec, path, params) in &jobs {
         if let Err(reason) = spec.validate() {
             bail!("invalid training options for {name}: {reason}");
         }
         let started = Instant::now();
-        let snapshots = spec.snapshots(&params);
+        let snapshots = spec.snapshots(params);
         if let Some(csv) = &args.export_data {
-            export(csv, &Vehicle::new(params, spec.tire), &snapshots)?;
+            export(csv, &Vehicle::new(*params, spec.tire), &snapshots)?;
         }
         let model = fit_with_progress(name, spec, &snapshots)?;
         let text = file::to_text(&model)?;
@@ -135,8 +159,15 @@ fn fit_with_progress(name: &str, spec: &TrainSpec, snapshots: &[Snapshot]) -> Re
 /// The one-line summary printed per model.
 fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
     let r = &m.meta.fit_residual;
+    let roll = match (&m.meta.roll_plant, m.meta.roll_fit_residual) {
+        (Some(plant), Some(q)) => format!(
+            ", {plant} roll plant: p' {:.2e} LTR front {:.2e} rear {:.2e}",
+            q[1], q[2], q[3]
+        ),
+        _ => String::new(),
+    };
     format!(
-        "{name}: {} CR {}% {} tire, {} snapshots, seed {}, cond {:.2e}, rel. residual r' {:.2e} V' {:.2e} x' {:.2e} y' {:.2e}, {seconds:.2} s -> {}",
+        "{name}: {} CR {}% {} tire, {} snapshots, seed {}, cond {:.2e}, rel. residual r' {:.2e} V' {:.2e} x' {:.2e} y' {:.2e}{roll}, {seconds:.2} s -> {}",
         m.meta.method,
         m.meta.cr,
         m.meta.tire,
@@ -153,19 +184,28 @@ fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
 
 /// Header of the exported snapshot CSV.
 pub const EXPORT_HEADER: &str = "x,y,r,V,psi,U,a_x,delta_f,dx,dy,dr,dV,dpsi,dU,alpha_f";
+/// The columns a roll plant's snapshots add to [`EXPORT_HEADER`].
+pub const EXPORT_ROLL_HEADER: &str = ",phi,p,dphi,dp,ltr_front,ltr_rear";
 
 /// Writes the snapshot pairs (state, control, exact state derivative) and alpha_f as CSV, with
-/// shortest round-trip floats.
+/// shortest round-trip floats; a roll plant's snapshots add their roll states, rates and LTRs.
 fn export(path: &Path, vehicle: &Vehicle, snapshots: &[Snapshot]) -> Result<()> {
+    let roll = snapshots.first().is_some_and(|s| s.roll.is_some());
     write_atomically(path, |w| {
-        writeln!(w, "{EXPORT_HEADER}")?;
+        let extra = if roll { EXPORT_ROLL_HEADER } else { "" };
+        writeln!(w, "{EXPORT_HEADER}{extra}")?;
         for s in snapshots {
             let alpha = vehicle.tire_state(&s.xi, &s.u).alpha_f;
+            let roll = s
+                .roll
+                .iter()
+                .flat_map(|r| r.state.iter().chain(&r.rate).chain(&r.ltr));
             let fields: Vec<String> =
                 s.xi.iter()
                     .chain(s.u.iter())
                     .chain(s.xi_dot.iter())
                     .chain(std::iter::once(&alpha))
+                    .chain(roll)
                     .map(|v| v.to_string())
                     .collect();
             writeln!(w, "{}", fields.join(","))?;

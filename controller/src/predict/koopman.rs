@@ -8,10 +8,16 @@
 //! so is the free response `h_k = M_k z0`. Both come from one precomputed map applied to
 //! `[1, z0]`: a single matrix-vector product into a preallocated buffer (`B_lin` and
 //! `B_d = Gamma B_lin` are never formed; this halves the prediction's arithmetic).
+//!
+//! A roll model (issue #21, docs/rollover.md) also predicts the load transfer ratios from its
+//! read-out `LTR = C_L z + D_lin u` with `D_lin = D_L + sum_j z0_j E_j`, linearised at `z0` as
+//! `B_lin` is: at step k's start `C_L z_k + D_lin u_k` and at its end `C_L z_{k+1} + D_lin u_k`.
+//! Their Markov parameters and free responses come from the same map applied to `[1, z0]`
+//! ([`ltr_map`]), so the prediction stays one matrix-vector product.
 
 use super::PredictionModel;
 use crate::qp::{QpData, OUT_PSI, OUT_Y};
-use kmpc_koopman::{KoopmanModel, PHI0};
+use kmpc_koopman::{KoopmanModel, LtrReadout, PHI0};
 use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::vehicle::{Control, NU, Y};
 use nalgebra::{DMatrix, DVector, Matrix2};
@@ -26,7 +32,8 @@ pub struct KoopmanPredictor {
     dt: f64,
     model: KoopmanModel,
     /// The prediction map applied to `[1, z0]`: row `4m + 2c_out + c_in` gives entry
-    /// `(c_out, c_in)` of `E_m`, row `4N + 2(k-1) + c` output `c` of `h_k` (without the offset).
+    /// `(c_out, c_in)` of `E_m`, row `4N + 2(k-1) + c` output `c` of `h_k` (without the offset);
+    /// for a roll model followed by the [`ltr_map`] rows.
     map: DMatrix<f64>,
     /// Constant part of the outputs (psi is stored scaled and shifted in the basis).
     offset: [f64; 2],
@@ -42,23 +49,33 @@ impl KoopmanPredictor {
     pub fn new(name: &str, model: KoopmanModel, dt: f64, steps: usize) -> Self {
         let (a_d, gamma) = model.discretize(dt);
         let (c, offset) = y_psi_rows(&model);
-        let map = output_map(&model, &a_d, &gamma, c, steps);
+        let outputs = output_map(&model, &a_d, &gamma, c, steps);
+        let map = match &model.ltr {
+            Some(readout) => {
+                let ltr = ltr_map(&model, readout, &a_d, &gamma, steps);
+                let mut both = DMatrix::zeros(outputs.nrows() + ltr.nrows(), outputs.ncols());
+                both.rows_mut(0, outputs.nrows()).copy_from(&outputs);
+                both.rows_mut(outputs.nrows(), ltr.nrows()).copy_from(&ltr);
+                both
+            }
+            None => outputs,
+        };
         let mut one_z0 = DVector::zeros(1 + model.nz());
         one_z0[0] = 1.0;
         Self {
             name: name.to_string(),
             dt,
             model,
+            stacked: DVector::zeros(map.nrows()),
             map,
             offset,
             one_z0,
-            stacked: DVector::zeros(6 * steps),
         }
     }
 
     /// True when the offline maps were computed for prediction step `dt` and `steps` steps.
     pub fn fits(&self, dt: f64, steps: usize) -> bool {
-        self.dt == dt && self.stacked.len() == 6 * steps
+        self.dt == dt && self.stacked.len() == stacked_len(steps, self.model.ltr.is_some())
     }
 
     /// The Koopman model.
@@ -117,6 +134,70 @@ pub fn output_map(
     map
 }
 
+/// Length of the stacked prediction over `steps` steps: `[y, psi]` (6 per step) and, with an
+/// LTR read-out, the [`ltr_map`] rows (6 per step and 6 more).
+fn stacked_len(steps: usize, ltr: bool) -> usize {
+    6 * steps + if ltr { 6 * steps + 6 } else { 0 }
+}
+
+/// The LTR prediction map of a roll model, applied to `[1, z0]` as [`output_map`]'s: first
+/// [`output_map`] of `C_L` (rows `4m + 2c + j`: entry `(c, j)` of `C_L A_d^m Gamma B_lin`,
+/// m = 0..N-1; rows `4N + 2(k-1) + c`: `C_L A_d^k z0`, k = 1..N), then the feedthrough
+/// `D_lin = D_L + sum_j z0_j E_j` (rows `6N + 2c + j`) and the read-out at the start,
+/// `C_L z0` (rows `6N + 4 + c`).
+pub fn ltr_map(
+    model: &KoopmanModel,
+    readout: &LtrReadout,
+    a_d: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    steps: usize,
+) -> DMatrix<f64> {
+    let through = output_map(model, a_d, gamma, readout.c.clone(), steps);
+    let first = through.nrows();
+    let mut map = DMatrix::zeros(first + 6, 1 + model.nz());
+    map.rows_mut(0, first).copy_from(&through);
+    for (col, e) in std::iter::once(&readout.d).chain(&readout.e).enumerate() {
+        for c in 0..2 {
+            for j in 0..NU {
+                map[(first + NU * c + j, col)] = e[(c, j)];
+            }
+        }
+    }
+    for c in 0..2 {
+        for j in 0..model.nz() {
+            map[(first + 4 + c, 1 + j)] = readout.c[(c, j)];
+        }
+    }
+    map
+}
+
+/// Writes the LTR part of a stacked prediction (laid out as [`ltr_map`]) into the QP data's
+/// `ltr_markov` and `ltr_free` (rows: front and rear at the step's start, then at its end).
+pub fn fill_ltr(stacked: &[f64], data: &mut QpData) {
+    let n = data.ltr_markov.len();
+    let (through, rest) = stacked.split_at(4 * n);
+    let (free, extra) = rest.split_at(2 * n);
+    let block = |e: &[f64]| Matrix2::new(e[0], e[1], e[2], e[3]);
+    let d_lin = block(&extra[..4]);
+    for k in 0..n {
+        let e_k = block(&through[4 * k..4 * k + 4]);
+        let (start, end) = match k {
+            0 => (d_lin, e_k + d_lin),
+            _ => (block(&through[4 * (k - 1)..4 * k]), e_k),
+        };
+        let l = &mut data.ltr_markov[k];
+        l.fixed_view_mut::<2, NU>(0, 0).copy_from(&start);
+        l.fixed_view_mut::<2, NU>(2, 0).copy_from(&end);
+        let at_start = if k == 0 {
+            &extra[4..6]
+        } else {
+            &free[2 * (k - 1)..2 * k]
+        };
+        let at_end = &free[2 * k..2 * k + 2];
+        data.ltr_free[k] = [at_start[0], at_start[1], at_end[0], at_end[1]];
+    }
+}
+
 /// Writes the `[y, psi]` part of a stacked prediction (`map * [1, z0]`, laid out as
 /// [`output_map`] with two outputs) into the QP data, adding the constant `offset`.
 pub fn fill_outputs(stacked: &[f64], offset: &[f64; 2], data: &mut QpData) {
@@ -139,11 +220,20 @@ impl PredictionModel for KoopmanPredictor {
     }
 
     fn predict(&mut self, measured: &Measurement, _u_applied: &Control, data: &mut QpData) {
-        let xi = &measured.state;
-        self.model
-            .basis
-            .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);
+        self.model.basis.lift_with_roll_into(
+            &measured.state,
+            measured.roll_or_upright(),
+            &mut self.one_z0.as_mut_slice()[1..],
+        );
         self.map.mul_to(&self.one_z0, &mut self.stacked);
-        fill_outputs(self.stacked.as_slice(), &self.offset, data);
+        let (outputs, ltr) = self.stacked.as_slice().split_at(6 * data.markov.len());
+        fill_outputs(outputs, &self.offset, data);
+        if self.model.ltr.is_some() {
+            fill_ltr(ltr, data);
+        }
+    }
+
+    fn predicts_ltr(&self) -> bool {
+        self.model.ltr.is_some()
     }
 }

@@ -120,8 +120,8 @@ proptest! {
         let config = MpcConfig::default();
         let params = Params::hmmwv();
         let scenario = DoubleLaneChange::new(25.0, 20.0);
-        let Prepared::Koopman { label, model, .. } = lhs() else { unreachable!() };
-        let predictor = kmpc_controller::predict::koopman::KoopmanPredictor::new(label, (**model).clone(), config.ocp.dt, config.steps());
+        let Prepared::Koopman { label, planar, .. } = lhs() else { unreachable!() };
+        let predictor = kmpc_controller::predict::koopman::KoopmanPredictor::new(label, (*planar.model).clone(), config.ocp.dt, config.steps());
         let mut mpc = kmpc_controller::mpc::LinearMpc::new(predictor, &config, &scenario, params.actuator);
         let mut xi = State::zeros();
         (xi[X], xi[Y], xi[R], xi[V], xi[PSI], xi[U]) = (x, y, r, v, psi, u);

@@ -16,6 +16,7 @@ mod budget;
 mod closed_loop;
 mod condensed_qp;
 mod config;
+mod kmpc_roll;
 mod koopman_prediction;
 mod ltr_bound;
 mod mismatch;

@@ -2,6 +2,12 @@
 //! monomials of the scaled states up to total degree 4 (eq. (16) uses "fourth-order polynomials";
 //! with the constant there are C(8, 4) = 70 of them).
 //!
+//! A basis trained on the dynamic roll plant (issue #21, docs/rollover.md) appends the scaled
+//! roll angle and rate: z = [x, y, Phi_xi, s_phi, s_p] ([`TrainingBox::roll`]). They enter
+//! linearly, as the roll dynamics do to first order (a spring, a damper and the lateral
+//! acceleration's moment); the lateral acceleration itself, a_y = V' + r U, depends on the steer
+//! and is read off the fitted model, not lifted.
+//!
 //! Each lifted coordinate state `s_k = (xi_k - center_k) / half_width_k` is in [-1, 1] over the
 //! training box ([`TrainingBox`]); raw U^4 would be about 1e6 and ruin the conditioning of the
 //! fit. Evaluation writes into a caller-owned slice and never allocates.
@@ -15,8 +21,12 @@ pub const NS: usize = 4;
 pub const DEGREE: usize = 4;
 /// Number of monomials of degree <= 4 in 4 variables, the constant included: C(8, 4).
 pub const NPHI: usize = 70;
-/// Length of the lifted state z = [x, y, Phi] (eq. (15)'s n-tilde).
+/// Length of the planar lifted state z = [x, y, Phi] (eq. (15)'s n-tilde).
 pub const NZ: usize = NPHI + 2;
+/// Number of lifted roll coordinates (phi, p) of a roll basis.
+pub const NROLL: usize = 2;
+/// Length of the lifted state of a roll basis, z = [x, y, Phi, s_phi, s_p].
+pub const NZ_ROLL: usize = NZ + NROLL;
 /// Position of Phi's first entry (the constant 1) inside z.
 pub const PHI0: usize = 2;
 /// State indices of the lifted coordinates, in the order of the exponents.
@@ -35,6 +45,32 @@ pub struct TrainingBox {
     pub lo: [f64; NS],
     /// Upper bounds of (r, V, psi, U).
     pub hi: [f64; NS],
+    /// The range of the roll angle and rate of a basis with roll coordinates (the dynamic roll
+    /// plant's models); `None` for the planar lifting.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll: Option<RollRange>,
+}
+
+/// The range of (phi [rad], p [rad/s]) a roll basis is scaled over and LHS samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RollRange {
+    /// Lower bounds of (phi, p).
+    pub lo: [f64; NROLL],
+    /// Upper bounds of (phi, p).
+    pub hi: [f64; NROLL],
+}
+
+impl RollRange {
+    /// The standard range: |phi| <= 0.15 rad and |p| <= 0.8 rad/s. The largest roll angle of
+    /// any method's paper-grid run on the nominal set, failed runs included, is 0.138 rad
+    /// (results/rollover).
+    pub fn standard() -> Self {
+        Self {
+            lo: [-0.15, -0.8],
+            hi: [0.15, 0.8],
+        }
+    }
 }
 
 impl TrainingBox {
@@ -43,6 +79,15 @@ impl TrainingBox {
         Self {
             lo: [-0.8, -2.5, -0.6, 10.0],
             hi: [0.8, 2.5, 0.6, 40.0],
+            roll: None,
+        }
+    }
+
+    /// The standard box with the standard roll range (the dynamic roll plant's models).
+    pub fn standard_roll() -> Self {
+        Self {
+            roll: Some(RollRange::standard()),
+            ..Self::standard()
         }
     }
 
@@ -66,11 +111,16 @@ impl TrainingBox {
 
     /// `Err(reason)` unless every bound is finite and lo < hi.
     pub fn validate(&self) -> Result<(), String> {
-        for k in 0..NS {
-            if !(self.lo[k].is_finite() && self.hi[k].is_finite() && self.lo[k] < self.hi[k]) {
+        let roll = self.roll.map(|r| (r.lo, r.hi));
+        let pairs = self
+            .lo
+            .iter()
+            .zip(&self.hi)
+            .chain(roll.iter().flat_map(|(lo, hi)| lo.iter().zip(hi)));
+        for (k, (lo, hi)) in pairs.enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
                 return Err(format!(
-                    "training box coordinate {k} has bounds [{}, {}]; need finite lo < hi",
-                    self.lo[k], self.hi[k]
+                    "training box coordinate {k} has bounds [{lo}, {hi}]; need finite lo < hi"
                 ));
             }
         }
@@ -88,6 +138,8 @@ pub struct MonomialBasis {
     pub exponents: Vec<[u8; NS]>,
     center: [f64; NS],
     inv_half: [f64; NS],
+    /// Centre and inverse half width of (phi, p) of a roll basis.
+    roll: Option<([f64; NROLL], [f64; NROLL])>,
 }
 
 impl MonomialBasis {
@@ -112,12 +164,40 @@ impl MonomialBasis {
     pub fn with_exponents(scaling: TrainingBox, exponents: Vec<[u8; NS]>) -> Self {
         let center = std::array::from_fn(|k| scaling.center(k));
         let inv_half = std::array::from_fn(|k| 1.0 / scaling.half_width(k));
+        let roll = scaling.roll.map(|r| {
+            (
+                std::array::from_fn(|k| 0.5 * (r.lo[k] + r.hi[k])),
+                std::array::from_fn(|k| 2.0 / (r.hi[k] - r.lo[k])),
+            )
+        });
         Self {
             scaling,
             exponents,
             center,
             inv_half,
+            roll,
         }
+    }
+
+    /// True when the lifted state carries the roll coordinates (a dynamic roll plant's basis).
+    pub fn has_roll(&self) -> bool {
+        self.roll.is_some()
+    }
+
+    /// Number of observables after `[x, y]`: the monomials and the roll coordinates.
+    pub fn observables(&self) -> usize {
+        self.exponents.len() + if self.has_roll() { NROLL } else { 0 }
+    }
+
+    /// Length of the lifted state: [`NZ`], or [`NZ_ROLL`] with roll coordinates.
+    pub fn nz(&self) -> usize {
+        PHI0 + self.observables()
+    }
+
+    /// Index of the scaled roll angle (`c` = 0) or rate (`c` = 1) in z; `None` without roll
+    /// coordinates.
+    pub fn roll_index(&self, c: usize) -> Option<usize> {
+        self.roll.map(|_| PHI0 + self.exponents.len() + c)
     }
 
     /// The scaled lifted coordinates s_k = (xi_k - c_k) / h_k of (r, V, psi, U).
@@ -148,15 +228,48 @@ impl MonomialBasis {
         }
     }
 
-    /// The lifted state z = [x, y, Phi_xi(r, V, psi, U)] into `z` (length [`NZ`]); no allocation.
+    /// The lifted state z = [x, y, Phi_xi(r, V, psi, U)] into `z` (length [`Self::nz`]), upright
+    /// (phi = p = 0) for a roll basis; no allocation.
     pub fn lift_into(&self, xi: &State, z: &mut [f64]) {
+        self.lift_with_roll_into(xi, [0.0; NROLL], z);
+    }
+
+    /// The lifted state at the roll angle and rate `roll` = `[phi, p]` (ignored by a planar
+    /// basis) into `z` (length [`Self::nz`]); no allocation.
+    pub fn lift_with_roll_into(&self, xi: &State, roll: [f64; NROLL], z: &mut [f64]) {
         z[0] = xi[X];
         z[1] = xi[Y];
         self.phi_into(xi, &mut z[PHI0..PHI0 + NPHI]);
+        if let Some((center, inv_half)) = self.roll {
+            for c in 0..NROLL {
+                z[PHI0 + NPHI + c] = (roll[c] - center[c]) * inv_half[c];
+            }
+        }
     }
 
-    /// Time derivative of z along `xi_dot` by the chain rule, dz/dt = dz/dxi * xi_dot (eq. (9)),
-    /// into `zdot` (length [`NZ`]); no allocation. This is the exact snapshot derivative q of
+    /// The rate of the roll coordinates, `[phi', p'] / h` (the chain rule of a linear term), into
+    /// the last [`NROLL`] entries of `zdot`; nothing for a planar basis.
+    pub fn roll_derivative_into(&self, roll_dot: [f64; NROLL], zdot: &mut [f64]) {
+        if let Some((_, inv_half)) = self.roll {
+            for c in 0..NROLL {
+                zdot[PHI0 + NPHI + c] = roll_dot[c] * inv_half[c];
+            }
+        }
+    }
+
+    /// Recovers `[phi, p]` from a lifted state (upright for a planar basis).
+    pub fn roll_from_lifted(&self, z: &[f64]) -> [f64; NROLL] {
+        match self.roll {
+            Some((center, inv_half)) => {
+                std::array::from_fn(|c| z[PHI0 + NPHI + c] / inv_half[c] + center[c])
+            }
+            None => [0.0; NROLL],
+        }
+    }
+
+    /// Time derivative of [x, y, Phi] along `xi_dot` by the chain rule, dz/dt = dz/dxi * xi_dot
+    /// (eq. (9)), into `zdot` (its first [`NZ`] entries; a roll basis's rates come from
+    /// [`Self::roll_derivative_into`]); no allocation. This is the exact snapshot derivative q of
     /// eq. (10).
     pub fn lift_derivative_into(&self, xi: &State, xi_dot: &State, zdot: &mut [f64]) {
         let p = self.powers(xi);

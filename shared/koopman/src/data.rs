@@ -11,8 +11,9 @@
 //! (2 w - 1). The a_x limits are U-dependent (eq. (25)), so the map uses the sampled U.
 
 use super::basis::TrainingBox;
-use super::edmd::Snapshot;
+use super::edmd::{RollSnapshot, Snapshot};
 use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::roll::{planar_part, with_roll, RollVehicle, P, PHI};
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -81,9 +82,60 @@ pub fn lhs(vehicle: &Vehicle, cr: f64, bx: &TrainingBox, n: usize, seed: u64) ->
                 xi,
                 u,
                 xi_dot: vehicle.derivative(&xi, &u),
+                roll: None,
             }
         })
         .collect()
+}
+
+/// LHS snapshots of the roll plant (issue #21): as [`lhs`], with the roll angle and rate drawn
+/// from `bx.roll` as two more dimensions when the plant has roll states (the quasi-static plant
+/// stays upright), and each snapshot's roll rates and LTRs from the roll plant.
+pub fn lhs_roll(
+    plant: &RollVehicle,
+    cr: f64,
+    bx: &TrainingBox,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Snapshot>, String> {
+    let range = match (plant.has_roll_states(), bx.roll) {
+        (true, Some(range)) => Some(range),
+        (false, None) => None,
+        (true, None) => return Err("the dynamic roll plant needs a training box with a roll range".into()),
+        (false, Some(_)) => {
+            return Err("the quasi-static roll plant has no roll states: the training box must have no roll range".into())
+        }
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dims = 6 + if range.is_some() { 2 } else { 0 };
+    let points = latin_hypercube_rows(n, dims, &mut rng);
+    Ok(points
+        .iter()
+        .map(|w| {
+            let mut xi = State::zeros();
+            for (k, &i) in [R, V, PSI, U].iter().enumerate() {
+                xi[i] = bx.lo[k] + w[k] * (bx.hi[k] - bx.lo[k]);
+            }
+            let roll: [f64; 2] = match range {
+                Some(r) => std::array::from_fn(|c| r.lo[c] + w[6 + c] * (r.hi[c] - r.lo[c])),
+                None => [0.0; 2],
+            };
+            let u = control_from_unit(&plant.planar, cr, xi[U], w[4], w[5]);
+            let x = with_roll(&xi, roll);
+            let f = plant.derivative(&x, &u.data.0[0]);
+            let loads = plant.wheel_loads(&x.data.0[0], &u.data.0[0]);
+            Snapshot {
+                xi,
+                u,
+                xi_dot: planar_part(&f),
+                roll: Some(RollSnapshot {
+                    state: roll,
+                    rate: [f[PHI], f[P]],
+                    ltr: loads.ltr(),
+                }),
+            }
+        })
+        .collect())
 }
 
 /// How an open-loop generator chooses the control in unit coordinates over a trajectory.
@@ -159,6 +211,7 @@ pub fn open_loop(
                 xi,
                 u,
                 xi_dot: vehicle.derivative(&xi, &u),
+                roll: None,
             });
             for _ in 0..OL_SUBSTEPS {
                 xi = rk4_step(vehicle, &xi, &u, h);

@@ -5,18 +5,29 @@
 //! `[Phi (70), Phi[1..] a_x (69), Phi[1..] delta_f (69), a_x, delta_f]`, [`NP`] = 210.
 //! Targets q = dz/dt = [x', y', dPhi/dxi * f(xi, zeta)] (exact time derivatives, eq. (9)).
 //!
+//! On the roll plant (issue #21) the observables after [x, y] are Phi and, for a basis with roll
+//! coordinates, (s_phi, s_p): the regressors are built from all of them the same way (216 with
+//! roll coordinates), and two more targets, the snapshot's front and rear LTR, give the LTR
+//! read-out ([`super::model::LtrReadout`]) from the same normal equations.
+//!
 //! The normal equations G k = c with G = P^T P, c = P^T Q are accumulated chunk by chunk in a
 //! fixed order on one thread, so the same snapshots give the same bits on every run on the same
 //! machine (the blocked matrix product picks its kernel by CPU features, and libm's sin/atan may
 //! differ between platforms, so bit-identity across different machines is not promised).
 
-use super::basis::{MonomialBasis, NPHI, NZ, PHI0};
-use super::model::{KoopmanModel, TrainingMeta, NU};
+use super::basis::{MonomialBasis, NPHI, NROLL, NZ_ROLL, PHI0};
+use super::model::{KoopmanModel, LtrReadout, TrainingMeta, NU};
 use kmpc_vehicle::vehicle::{Control, State, AX, DELTA};
 use nalgebra::{Cholesky, DMatrix};
 
-/// Number of regressors: 70 + 69 + 69 + 2.
-pub const NP: usize = NPHI + 2 * (NPHI - 1) + NU;
+/// Number of regressors of the planar basis: 70 + 69 + 69 + 2.
+pub const NP: usize = regressor_count(NPHI);
+
+/// Number of regressors of `observables` observables after [x, y] (the constant among them):
+/// `[w, w[1..] a_x, w[1..] delta_f, a_x, delta_f]`.
+pub const fn regressor_count(observables: usize) -> usize {
+    observables + 2 * (observables - 1) + NU
+}
 /// Snapshots folded into G per matrix product.
 const CHUNK: usize = 512;
 
@@ -29,6 +40,34 @@ pub struct Snapshot {
     pub u: Control,
     /// State derivative f(xi, zeta) of eq. (3).
     pub xi_dot: State,
+    /// On the roll plant: its roll states, their rates and the LTRs; `None` on the planar plant.
+    pub roll: Option<RollSnapshot>,
+}
+
+/// The roll plant's part of a snapshot (issue #21).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollSnapshot {
+    /// `[phi, p]` (zero on the quasi-static plant).
+    pub state: [f64; NROLL],
+    /// `[phi', p']`.
+    pub rate: [f64; NROLL],
+    /// The load transfer ratios `[front, rear]` at the snapshot's state and control.
+    pub ltr: [f64; 2],
+}
+
+impl Snapshot {
+    /// The snapshot's numbers, all of which must be finite.
+    fn values(&self) -> impl Iterator<Item = &f64> {
+        let roll = self
+            .roll
+            .iter()
+            .flat_map(|r| r.state.iter().chain(&r.rate).chain(&r.ltr));
+        self.xi
+            .iter()
+            .chain(self.u.iter())
+            .chain(&self.xi_dot)
+            .chain(roll)
+    }
 }
 
 /// Why a fit failed.
@@ -49,6 +88,14 @@ pub enum FitError {
         /// Column index in the regressor layout.
         index: usize,
     },
+    /// The snapshots do not fit the basis: roll data and roll coordinates must come together.
+    #[error("snapshot {index}: {reason}")]
+    RollMismatch {
+        /// Index of the snapshot.
+        index: usize,
+        /// What does not fit.
+        reason: &'static str,
+    },
     /// The scaled normal equations are not numerically positive definite.
     #[error("the regressors are linearly dependent (condition number {condition:.3e}); add a ridge term or more varied data")]
     Singular {
@@ -57,16 +104,19 @@ pub enum FitError {
     },
 }
 
-/// Writes the regressor vector p of eq. (16) (duplicates dropped) for lifted Phi and control u.
-pub fn regressors_into(phi: &[f64], u: &Control, p: &mut [f64]) {
-    let (ax, delta) = (u[AX], u[DELTA]);
-    p[..NPHI].copy_from_slice(&phi[..NPHI]);
-    for t in 1..NPHI {
-        p[NPHI + t - 1] = phi[t] * ax;
-        p[2 * NPHI - 1 + t - 1] = phi[t] * delta;
+/// Writes the regressor vector p of eq. (16) (duplicates dropped) for the observables `w`
+/// (Phi, then any roll coordinates; `w[0]` is the constant) and control u into `p` (length
+/// [`regressor_count`] of `w.len()`).
+pub fn regressors_into(w: &[f64], u: &Control, p: &mut [f64]) {
+    let (ax, delta, nw) = (u[AX], u[DELTA], w.len());
+    let np = regressor_count(nw);
+    p[..nw].copy_from_slice(w);
+    for t in 1..nw {
+        p[nw + t - 1] = w[t] * ax;
+        p[2 * nw - 1 + t - 1] = w[t] * delta;
     }
-    p[NP - 2] = ax;
-    p[NP - 1] = delta;
+    p[np - 2] = ax;
+    p[np - 1] = delta;
 }
 
 /// Running sums of the normal equations: G = P^T P, c = P^T Q and the squared norms of the
@@ -76,35 +126,55 @@ pub fn regressors_into(phi: &[f64], u: &Control, p: &mut [f64]) {
 pub struct Accumulator {
     g: DMatrix<f64>,
     c: DMatrix<f64>,
-    qq: [f64; NZ],
+    qq: Vec<f64>,
     count: usize,
     pt: DMatrix<f64>,
     qt: DMatrix<f64>,
     in_chunk: usize,
-}
-
-impl Default for Accumulator {
-    fn default() -> Self {
-        Self {
-            g: DMatrix::zeros(NP, NP),
-            c: DMatrix::zeros(NP, NZ),
-            qq: [0.0; NZ],
-            count: 0,
-            pt: DMatrix::zeros(NP, CHUNK),
-            qt: DMatrix::zeros(NZ, CHUNK),
-            in_chunk: 0,
-        }
-    }
+    /// Targets: the lifted rates, then the two LTRs when the read-out is fitted.
+    nz: usize,
+    ltr: bool,
 }
 
 impl Accumulator {
-    /// Adds one snapshot, lifted with `basis`.
+    /// Empty sums for `basis`, with the LTR targets when `ltr` (roll data).
+    pub fn new(basis: &MonomialBasis, ltr: bool) -> Self {
+        let (np, nz) = (regressor_count(basis.observables()), basis.nz());
+        let targets = nz + if ltr { 2 } else { 0 };
+        Self {
+            g: DMatrix::zeros(np, np),
+            c: DMatrix::zeros(np, targets),
+            qq: vec![0.0; targets],
+            count: 0,
+            pt: DMatrix::zeros(np, CHUNK),
+            qt: DMatrix::zeros(targets, CHUNK),
+            in_chunk: 0,
+            nz,
+            ltr,
+        }
+    }
+
+    /// Adds one snapshot, lifted with `basis` (its roll part must be there exactly when the
+    /// accumulator fits the LTRs; [`fit`] checks).
     pub fn add(&mut self, basis: &MonomialBasis, s: &Snapshot) {
-        let mut phi = [0.0; NPHI];
-        basis.phi_into(&s.xi, &mut phi);
+        let mut z = [0.0; NZ_ROLL];
+        let roll = s.roll.map_or([0.0; NROLL], |r| r.state);
+        basis.lift_with_roll_into(&s.xi, roll, &mut z[..self.nz]);
         let k = self.in_chunk;
-        regressors_into(&phi, &s.u, self.pt.column_mut(k).as_mut_slice());
-        basis.lift_derivative_into(&s.xi, &s.xi_dot, self.qt.column_mut(k).as_mut_slice());
+        regressors_into(
+            &z[PHI0..self.nz],
+            &s.u,
+            self.pt.column_mut(k).as_mut_slice(),
+        );
+        let mut q = self.qt.column_mut(k);
+        let q = q.as_mut_slice();
+        basis.lift_derivative_into(&s.xi, &s.xi_dot, q);
+        if let Some(r) = s.roll {
+            basis.roll_derivative_into(r.rate, q);
+            if self.ltr {
+                q[self.nz..].copy_from_slice(&r.ltr);
+            }
+        }
         self.in_chunk += 1;
         self.count += 1;
         if self.in_chunk == CHUNK {
@@ -143,6 +213,8 @@ pub struct FitReport {
     pub condition: f64,
     /// Relative RMS residual of the physical state rates (x, y, r, V, psi, U).
     pub fit_residual: [f64; 6],
+    /// With roll data: that of phi', p' (0 without roll coordinates) and the two LTRs.
+    pub roll_fit_residual: Option<[f64; 4]>,
 }
 
 /// Fits the bilinear model (15) to `snapshots` (eqs. (11)-(14)) with a ridge term `ridge` on
@@ -157,11 +229,19 @@ pub fn fit(
     if snapshots.is_empty() {
         return Err(FitError::NoSamples);
     }
-    let mut acc = Accumulator::default();
+    let ltr = snapshots[0].roll.is_some();
+    if basis.has_roll() && !ltr {
+        return Err(FitError::RollMismatch {
+            index: 0,
+            reason: "the basis has roll coordinates but the snapshot has no roll data",
+        });
+    }
+    let mut acc = Accumulator::new(basis, ltr);
     for (index, s) in snapshots.iter().enumerate() {
-        if !(s.xi.iter().chain(s.u.iter()).chain(s.xi_dot.iter())).all(|v| v.is_finite()) {
+        if !s.values().all(|v| v.is_finite()) {
             return Err(FitError::NonFinite { index });
         }
+        check_roll(basis, ltr, index, s)?;
         acc.add(basis, s);
         if index % 4096 == 4095 {
             progress(index + 1);
@@ -173,29 +253,50 @@ pub fn fit(
     meta.ridge = ridge;
     meta.condition = report.condition;
     meta.fit_residual = report.fit_residual;
-    Ok(assemble(basis, &k, meta))
+    meta.roll_fit_residual = report.roll_fit_residual;
+    Ok(assemble(basis, &k, ltr, meta))
 }
 
-/// Solves the accumulated normal equations; returns K^T (NP x NZ) and the report.
+/// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`), and
+/// rolls only when the basis has roll coordinates.
+fn check_roll(
+    basis: &MonomialBasis,
+    ltr: bool,
+    index: usize,
+    s: &Snapshot,
+) -> Result<(), FitError> {
+    let reason = match s.roll {
+        Some(_) if !ltr => "roll data in a library whose first snapshot has none",
+        None if ltr => "no roll data in a library whose first snapshot has it",
+        Some(r) if !basis.has_roll() && r.state.iter().chain(&r.rate).any(|v| *v != 0.0) => {
+            "the body rolls but the basis has no roll coordinates"
+        }
+        _ => return Ok(()),
+    };
+    Err(FitError::RollMismatch { index, reason })
+}
+
+/// Solves the accumulated normal equations; returns K^T (regressors x targets) and the report.
 pub fn solve(
     basis: &MonomialBasis,
     acc: &mut Accumulator,
     ridge: f64,
 ) -> Result<(DMatrix<f64>, FitReport), FitError> {
     acc.flush();
+    let (np, targets) = acc.c.shape();
     // Symmetrise from the upper triangle (the product may round G_ij and G_ji differently).
-    let g = DMatrix::from_fn(NP, NP, |i, j| acc.g[(i.min(j), i.max(j))]);
+    let g = DMatrix::from_fn(np, np, |i, j| acc.g[(i.min(j), i.max(j))]);
     let c = &acc.c;
     // Column scaling D = diag(1 / ||P_i||): D G D has a unit diagonal.
-    let mut d = vec![0.0; NP];
+    let mut d = vec![0.0; np];
     for (i, di) in d.iter_mut().enumerate() {
         if g[(i, i)] <= 0.0 {
             return Err(FitError::DeadRegressor { index: i });
         }
         *di = 1.0 / g[(i, i)].sqrt();
     }
-    let mut gs = DMatrix::from_fn(NP, NP, |i, j| d[i] * g[(i, j)] * d[j]);
-    for i in 0..NP {
+    let mut gs = DMatrix::from_fn(np, np, |i, j| d[i] * g[(i, j)] * d[j]);
+    for i in 0..np {
         gs[(i, i)] += ridge;
     }
     let eig = gs.symmetric_eigenvalues();
@@ -208,10 +309,19 @@ pub fn solve(
         f64::INFINITY
     };
     let chol = Cholesky::new(gs).ok_or(FitError::Singular { condition })?;
-    let rhs = DMatrix::from_fn(NP, NZ, |i, o| d[i] * c[(i, o)]);
+    let rhs = DMatrix::from_fn(np, targets, |i, o| d[i] * c[(i, o)]);
     let ks = chol.solve(&rhs);
-    let kt = DMatrix::from_fn(NP, NZ, |i, o| d[i] * ks[(i, o)]);
-    // Residual sum of squares per target row: q.q - 2 k.c + k^T G k.
+    let kt = DMatrix::from_fn(np, targets, |i, o| d[i] * ks[(i, o)]);
+    // Relative RMS residual of target row o: sqrt(q.q - 2 k.c + k^T G k) / ||q||.
+    let residual = |o: usize| {
+        let k = kt.column(o);
+        let rss = acc.qq[o] - 2.0 * k.dot(&c.column(o)) + (&g * k).dot(&k);
+        if acc.qq[o] > 0.0 {
+            (rss.max(0.0) / acc.qq[o]).sqrt()
+        } else {
+            0.0
+        }
+    };
     let rows = [
         0,
         1,
@@ -220,46 +330,70 @@ pub fn solve(
         PHI0 + basis.linear_term(2),
         PHI0 + basis.linear_term(3),
     ];
-    let mut fit_residual = [0.0; 6];
-    for (out, &o) in fit_residual.iter_mut().zip(&rows) {
-        let k = kt.column(o);
-        let rss = acc.qq[o] - 2.0 * k.dot(&c.column(o)) + (&g * k).dot(&k);
-        *out = if acc.qq[o] > 0.0 {
-            (rss.max(0.0) / acc.qq[o]).sqrt()
-        } else {
-            0.0
-        };
-    }
+    let fit_residual = rows.map(residual);
+    let roll_rate = |c: usize| basis.roll_index(c).map_or(0.0, residual);
+    let roll_fit_residual = acc.ltr.then(|| {
+        let nz = acc.nz;
+        [roll_rate(0), roll_rate(1), residual(nz), residual(nz + 1)]
+    });
     Ok((
         kt,
         FitReport {
             condition,
             fit_residual,
+            roll_fit_residual,
         },
     ))
 }
 
-/// Splits K (given as K^T, NP x NZ) into A, B and N of eq. (15).
-fn assemble(basis: &MonomialBasis, kt: &DMatrix<f64>, meta: TrainingMeta) -> KoopmanModel {
-    let mut a = DMatrix::zeros(NZ, NZ);
-    let mut b = DMatrix::zeros(NZ, NU);
-    let mut n = vec![DMatrix::zeros(NZ, NU); NZ];
-    for o in 0..NZ {
-        for t in 0..NPHI {
-            a[(o, PHI0 + t)] = kt[(t, o)];
+/// Splits K (given as K^T, regressors x targets) into A, B and N of eq. (15), and the LTR
+/// read-out from the two last targets when `ltr`.
+fn assemble(
+    basis: &MonomialBasis,
+    kt: &DMatrix<f64>,
+    ltr: bool,
+    meta: TrainingMeta,
+) -> KoopmanModel {
+    let (nz, nw) = (basis.nz(), basis.observables());
+    let np = regressor_count(nw);
+    // Target `o` as the row of a state matrix (over z), a control matrix and bilinear terms.
+    let split = |o: usize, a: &mut [f64], b: &mut [f64; NU], n: &mut [[f64; NU]]| {
+        for t in 0..nw {
+            a[PHI0 + t] = kt[(t, o)];
         }
-        for t in 1..NPHI {
-            n[PHI0 + t][(o, 0)] = kt[(NPHI + t - 1, o)];
-            n[PHI0 + t][(o, 1)] = kt[(2 * NPHI - 1 + t - 1, o)];
+        for t in 1..nw {
+            n[PHI0 + t] = [kt[(nw + t - 1, o)], kt[(2 * nw - 1 + t - 1, o)]];
         }
-        b[(o, 0)] = kt[(NP - 2, o)];
-        b[(o, 1)] = kt[(NP - 1, o)];
-    }
+        *b = [kt[(np - 2, o)], kt[(np - 1, o)]];
+    };
+    let rows = |count: usize, first: usize| {
+        let mut a = DMatrix::zeros(count, nz);
+        let mut b = DMatrix::zeros(count, NU);
+        let mut n = vec![DMatrix::zeros(count, NU); nz];
+        let (mut row, mut bi, mut ni) = (vec![0.0; nz], [0.0; NU], vec![[0.0; NU]; nz]);
+        for i in 0..count {
+            split(first + i, &mut row, &mut bi, &mut ni);
+            for j in 0..nz {
+                a[(i, j)] = row[j];
+                n[j][(i, 0)] = ni[j][0];
+                n[j][(i, 1)] = ni[j][1];
+            }
+            b[(i, 0)] = bi[0];
+            b[(i, 1)] = bi[1];
+        }
+        (a, b, n)
+    };
+    let (a, b, n) = rows(nz, 0);
+    let ltr = ltr.then(|| {
+        let (c, d, e) = rows(2, nz);
+        LtrReadout { c, d, e }
+    });
     KoopmanModel {
         basis: basis.clone(),
         a,
         b,
         n,
+        ltr,
         meta,
     }
 }

@@ -7,7 +7,9 @@
 //!
 //! The payload is self-describing: the lifting (`z = [x, y, Phi]`, the lifted states, the
 //! monomial exponents and the scaling box), the training metadata, and A, B and every N_j of
-//! eq. (15) as row-major arrays with their shapes. Floats are written by serde_json in the
+//! eq. (15) as row-major arrays with their shapes; a roll model (issue #21) also the roll range of
+//! its basis and its LTR read-out `C_L`, `D_L`, `E_j` (optional fields: a planar model's file is
+//! as before). Floats are written by serde_json in the
 //! shortest form that parses back to the same bits and read back with its exact
 //! (`float_roundtrip`) parser, so a save/load round trip is bit-exact.
 //!
@@ -15,8 +17,8 @@
 //! not a model file, another format version, a truncated or damaged payload (length and
 //! checksum), malformed JSON, wrong dimensions, and non-finite entries.
 
-use super::basis::{MonomialBasis, TrainingBox, DEGREE, NPHI, NS, NZ};
-use super::model::{KoopmanModel, TrainingMeta, NU};
+use super::basis::{MonomialBasis, TrainingBox, DEGREE, NPHI, NS};
+use super::model::{KoopmanModel, LtrReadout, TrainingMeta, NU};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -143,6 +145,17 @@ struct Payload {
     a: StoredMatrix,
     b: StoredMatrix,
     n: Vec<StoredMatrix>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ltr: Option<StoredLtr>,
+}
+
+/// The LTR read-out as stored: `LTR = C_L z + (D_L + sum_j z_j E_j) u`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredLtr {
+    c: StoredMatrix,
+    d: StoredMatrix,
+    e: Vec<StoredMatrix>,
 }
 
 fn store(m: &DMatrix<f64>) -> StoredMatrix {
@@ -187,7 +200,7 @@ pub fn to_text(model: &KoopmanModel) -> Result<String, ModelFileError> {
         nu: NU,
         basis: StoredBasis {
             lifting: "z = [x, y, Phi]; Phi = prod_k s_k^e_k, s_k = (xi_k - (lo_k + hi_k)/2) / ((hi_k - lo_k)/2)".into(),
-            lifted_states: ["r", "V", "psi", "U"].map(String::from).to_vec(),
+            lifted_states: lifted_state_names(&model.basis),
             degree: DEGREE,
             scaling: model.basis.scaling,
             exponents: model.basis.exponents.clone(),
@@ -196,12 +209,27 @@ pub fn to_text(model: &KoopmanModel) -> Result<String, ModelFileError> {
         a: store(&model.a),
         b: store(&model.b),
         n: model.n.iter().map(store).collect(),
+        ltr: model.ltr.as_ref().map(|l| StoredLtr {
+            c: store(&l.c),
+            d: store(&l.d),
+            e: l.e.iter().map(store).collect(),
+        }),
     };
     let json = serde_json::to_string(&payload).map_err(|e| ModelFileError::Invalid {
         path: "<model being saved>".into(),
         reason: e.to_string(),
     })?;
     Ok(seal(&json))
+}
+
+/// The names of the lifted states of `basis`: (r, V, psi, U), then (phi, p) for a roll basis.
+fn lifted_state_names(basis: &MonomialBasis) -> Vec<String> {
+    let roll: &[&str] = if basis.has_roll() { &["phi", "p"] } else { &[] };
+    ["r", "V", "psi", "U"]
+        .iter()
+        .chain(roll)
+        .map(|s| s.to_string())
+        .collect()
 }
 
 /// Parses a model file's text; `path` names it in errors.
@@ -258,12 +286,6 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
         path: path.to_string(),
         reason,
     };
-    if s.nz != NZ || s.nu != NU {
-        return Err(dims(format!(
-            "nz = {}, nu = {}; this kmpc uses nz = {NZ}, nu = {NU}",
-            s.nz, s.nu
-        )));
-    }
     if s.basis.exponents.len() != NPHI || s.basis.degree != DEGREE {
         return Err(dims(format!(
             "basis has {} terms of degree {}; expected {NPHI} of degree {DEGREE}",
@@ -278,6 +300,21 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
             path: path.to_string(),
             reason,
         })?;
+    let basis = MonomialBasis::with_exponents(s.basis.scaling, s.basis.exponents);
+    let nz = basis.nz();
+    if s.nz != nz || s.nu != NU {
+        return Err(dims(format!(
+            "nz = {}, nu = {}; the basis gives nz = {nz}, and this kmpc uses nu = {NU}",
+            s.nz, s.nu
+        )));
+    }
+    if s.basis.lifted_states != lifted_state_names(&basis) {
+        return Err(dims(format!(
+            "lifted states {:?}; the basis lifts {:?}",
+            s.basis.lifted_states,
+            lifted_state_names(&basis)
+        )));
+    }
     let load = |name: String, m: StoredMatrix, rows: usize, cols: usize| {
         if m.rows != rows || m.cols != cols || m.row_major.len() != rows * cols {
             return Err(dims(format!(
@@ -302,21 +339,41 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
         }
         Ok(out)
     };
-    if s.n.len() != NZ {
-        return Err(dims(format!("N has {} entries; expected {NZ}", s.n.len())));
-    }
-    let a = load("A".into(), s.a, NZ, NZ)?;
-    let b = load("B".into(), s.b, NZ, NU)?;
-    let n =
-        s.n.into_iter()
+    let load_all = |name: &str, ms: Vec<StoredMatrix>, rows: usize| {
+        if ms.len() != nz {
+            return Err(dims(format!(
+                "{name} has {} entries; expected {nz}",
+                ms.len()
+            )));
+        }
+        ms.into_iter()
             .enumerate()
-            .map(|(j, m)| load(format!("N[{j}]"), m, NZ, NU))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|(j, m)| load(format!("{name}[{j}]"), m, rows, NU))
+            .collect::<Result<Vec<_>, _>>()
+    };
+    let a = load("A".into(), s.a, nz, nz)?;
+    let b = load("B".into(), s.b, nz, NU)?;
+    let n = load_all("N", s.n, nz)?;
+    let ltr = match s.ltr {
+        Some(l) => Some(LtrReadout {
+            c: load("C_L".into(), l.c, 2, nz)?,
+            d: load("D_L".into(), l.d, 2, NU)?,
+            e: load_all("E", l.e, 2)?,
+        }),
+        None => None,
+    };
+    if ltr.is_some() != s.meta.roll_plant.is_some() {
+        return Err(ModelFileError::Invalid {
+            path: path.to_string(),
+            reason: "an LTR read-out needs the roll plant in the metadata, and the roll plant's model needs its read-out".into(),
+        });
+    }
     Ok(KoopmanModel {
-        basis: MonomialBasis::with_exponents(s.basis.scaling, s.basis.exponents),
+        basis,
         a,
         b,
         n,
+        ltr,
         meta: s.meta,
     })
 }

@@ -18,14 +18,16 @@ pub mod model;
 #[cfg(feature = "training")]
 pub mod validate;
 
-pub use basis::{MonomialBasis, TrainingBox, NPHI, NZ, PHI0};
+pub use basis::{MonomialBasis, RollRange, TrainingBox, NPHI, NZ, NZ_ROLL, PHI0};
 #[cfg(feature = "training")]
-pub use edmd::{FitError, Snapshot};
+pub use edmd::{FitError, RollSnapshot, Snapshot};
 pub use file::ModelFileError;
-pub use model::{KoopmanModel, Method, TrainingMeta};
+pub use model::{KoopmanModel, LtrReadout, Method, TrainingMeta};
 
-#[cfg(feature = "training")]
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::roll::params::RollParams;
+#[cfg(feature = "training")]
+use kmpc_vehicle::roll::RollVehicle;
 use kmpc_vehicle::tire::TireKind;
 #[cfg(feature = "training")]
 use kmpc_vehicle::vehicle::Vehicle;
@@ -57,13 +59,23 @@ pub struct TrainSpec {
     pub tire: TireKind,
     /// Ridge term on the scaled normal equations.
     pub ridge: f64,
-    /// The box of (r, V, psi, U) the data covers and the basis is scaled over.
+    /// The box of (r, V, psi, U) the data covers and the basis is scaled over (with the roll
+    /// range for the dynamic roll plant).
     pub training_box: TrainingBox,
+    /// The roll plant's transfer model when the data come from the rollover-aware plant (issue
+    /// #21; LHS only); `None` for the 3-DOF plant.
+    pub roll: Option<RollParams>,
 }
 
 impl TrainSpec {
-    /// The spec of standard model `name` (see [`STANDARD_NAMES`]).
+    /// The spec of standard model `name` (see [`STANDARD_NAMES`] and [`ROLL_MODELS`]).
     pub fn standard(name: &str) -> Option<Self> {
+        if let Some(m) = ROLL_MODELS.iter().find(|m| m.name == name) {
+            let roll = (m.params)()
+                .roll
+                .expect("the roll sets have a [roll] section");
+            return Some(Self::standard(m.base)?.on_roll_plant(roll));
+        }
         let (method, cr, tire) = match name {
             "ltf" => (Method::Lhs, 100.0, TireKind::Ltf),
             _ => {
@@ -93,7 +105,22 @@ impl TrainSpec {
             tire,
             ridge: STANDARD_RIDGE,
             training_box: TrainingBox::standard(),
+            roll: None,
         })
+    }
+
+    /// This spec with its data from the roll plant of transfer `roll`, with the standard roll
+    /// range in the box when that plant has roll states.
+    pub fn on_roll_plant(self, roll: RollParams) -> Self {
+        let training_box = TrainingBox {
+            roll: matches!(roll, RollParams::Dynamic(_)).then(RollRange::standard),
+            ..self.training_box
+        };
+        Self {
+            roll: Some(roll),
+            training_box,
+            ..self
+        }
     }
 
     #[cfg(feature = "training")]
@@ -115,14 +142,35 @@ impl TrainSpec {
         if !(self.ridge >= 0.0 && self.ridge.is_finite()) {
             return Err(format!("ridge = {}: must be finite and >= 0", self.ridge));
         }
+        if let Some(roll) = &self.roll {
+            if self.method != Method::Lhs {
+                return Err(format!(
+                    "method {}: the roll plant's models are trained on LHS data only",
+                    self.method
+                ));
+            }
+            let dynamic = matches!(roll, RollParams::Dynamic(_));
+            if dynamic != self.training_box.roll.is_some() {
+                return Err(format!(
+                    "the {} roll plant needs a training box {} a roll range",
+                    roll.transfer_name(),
+                    if dynamic { "with" } else { "without" }
+                ));
+            }
+        }
         self.training_box.validate()
     }
 
     #[cfg(feature = "training")]
-    /// Generates the snapshot library of this spec with the HMMWV parameters `params`.
+    /// Generates the snapshot library of this spec (which must pass [`Self::validate`]) with the
+    /// HMMWV parameters `params` (on the roll plant with the spec's transfer model).
     pub fn snapshots(&self, params: &Params) -> Vec<Snapshot> {
         let vehicle = Vehicle::new(*params, self.tire);
         let (cr, bx, n, seed) = (self.cr / 100.0, &self.training_box, self.samples, self.seed);
+        if let Some(roll) = self.roll {
+            return data::lhs_roll(&RollVehicle::new(vehicle, roll), cr, bx, n, seed)
+                .unwrap_or_else(|e| panic!("TrainSpec::validate checks the roll range: {e}"));
+        }
         match self.method {
             Method::Lhs => data::lhs(&vehicle, cr, bx, n, seed),
             Method::Ol1 => data::open_loop(&vehicle, data::OpenLoop::Knots, cr, bx, n, seed),
@@ -132,8 +180,15 @@ impl TrainSpec {
 
     /// The `kmpc train` command that trains this spec (stored as the model's note).
     pub fn command(&self) -> String {
+        let plant = match &self.roll {
+            Some(RollParams::Dynamic(_)) => " --plant roll",
+            Some(RollParams::QuasiStatic(_)) => {
+                " --plant roll --params shared/vehicle/params/hmmwv-roll-worst.toml"
+            }
+            None => "",
+        };
         format!(
-            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}",
+            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}{plant}",
             self.method, self.cr, self.samples, self.seed, self.tire, self.ridge
         )
     }
@@ -151,6 +206,8 @@ impl TrainSpec {
             condition: 0.0,
             training_box: self.training_box,
             note: self.command(),
+            roll_plant: self.roll.map(|r| r.transfer_name().to_string()),
+            roll_fit_residual: None,
         }
     }
 }
@@ -216,7 +273,7 @@ pub const STANDARD_NAMES: [&str; 14] = [
 
 /// The shipped model files, compiled in (`models/<name>.kmodel` of this crate), so that an
 /// installed binary finds them from any directory.
-const EMBEDDED_MODELS: [(&str, &str); 14] = [
+const EMBEDDED_MODELS: [(&str, &str); 20] = [
     ("ol1-cr40", include_str!("../models/ol1-cr40.kmodel")),
     ("ol1-cr70", include_str!("../models/ol1-cr70.kmodel")),
     ("ol1-cr100", include_str!("../models/ol1-cr100.kmodel")),
@@ -231,7 +288,94 @@ const EMBEDDED_MODELS: [(&str, &str); 14] = [
     ("lhs-cr90", include_str!("../models/lhs-cr90.kmodel")),
     ("lhs-cr100", include_str!("../models/lhs-cr100.kmodel")),
     ("ltf", include_str!("../models/ltf.kmodel")),
+    (
+        "lhs-cr40-roll",
+        include_str!("../models/lhs-cr40-roll.kmodel"),
+    ),
+    (
+        "lhs-cr40-roll-worst",
+        include_str!("../models/lhs-cr40-roll-worst.kmodel"),
+    ),
+    (
+        "lhs-cr70-roll",
+        include_str!("../models/lhs-cr70-roll.kmodel"),
+    ),
+    (
+        "lhs-cr70-roll-worst",
+        include_str!("../models/lhs-cr70-roll-worst.kmodel"),
+    ),
+    (
+        "lhs-cr100-roll",
+        include_str!("../models/lhs-cr100-roll.kmodel"),
+    ),
+    (
+        "lhs-cr100-roll-worst",
+        include_str!("../models/lhs-cr100-roll-worst.kmodel"),
+    ),
 ];
+
+/// A shipped model of the roll plant (issue #21): an LHS-MPC model retrained with the same spec on
+/// the rollover-aware plant of one parameter set, which that LHS-MPC (e.g. `lhs-cr70`) predicts
+/// with on `--plant roll`.
+#[derive(Debug, Clone, Copy)]
+pub struct RollModel {
+    /// The model's name, e.g. `lhs-cr100-roll`.
+    pub name: &'static str,
+    /// The standard model it is the roll version of.
+    pub base: &'static str,
+    /// The parameter set its data come from.
+    pub params: fn() -> Params,
+}
+
+/// The shipped roll models of LHS-MPC at CR 40, 70 and 100 %: each on the nominal
+/// (Chrono-calibrated, dynamic) set and on the worst case (VehicleModels.jl's quasi-static
+/// transfer).
+pub const ROLL_MODELS: [RollModel; 6] = [
+    RollModel {
+        name: "lhs-cr40-roll",
+        base: "lhs-cr40",
+        params: Params::hmmwv,
+    },
+    RollModel {
+        name: "lhs-cr40-roll-worst",
+        base: "lhs-cr40",
+        params: Params::hmmwv_roll_worst,
+    },
+    RollModel {
+        name: "lhs-cr70-roll",
+        base: "lhs-cr70",
+        params: Params::hmmwv,
+    },
+    RollModel {
+        name: "lhs-cr70-roll-worst",
+        base: "lhs-cr70",
+        params: Params::hmmwv_roll_worst,
+    },
+    RollModel {
+        name: "lhs-cr100-roll",
+        base: "lhs-cr100",
+        params: Params::hmmwv,
+    },
+    RollModel {
+        name: "lhs-cr100-roll-worst",
+        base: "lhs-cr100",
+        params: Params::hmmwv_roll_worst,
+    },
+];
+
+/// The name of the shipped roll model of standard model `base` for a roll plant of transfer
+/// `roll` (matched by transfer kind: dynamic or quasi-static); `None` when none is shipped.
+pub fn roll_model_name(base: &str, roll: &RollParams) -> Option<&'static str> {
+    ROLL_MODELS
+        .iter()
+        .find(|m| {
+            let set = (m.params)()
+                .roll
+                .expect("the roll sets have a [roll] section");
+            m.base == base && set.transfer_name() == roll.transfer_name()
+        })
+        .map(|m| m.name)
+}
 
 /// The directory `$KMPC_MODELS` names, if it is set: standard models are then read from there
 /// instead of the compiled-in copies.
@@ -247,7 +391,8 @@ pub fn embedded_model_text(name: &str) -> Option<&'static str> {
         .map(|(_, text)| *text)
 }
 
-/// Loads standard model `name` (one of [`STANDARD_NAMES`], e.g. `lhs-cr100`): from
+/// Loads standard model `name` (one of [`STANDARD_NAMES`] or [`ROLL_MODELS`], e.g. `lhs-cr100`):
+/// from
 /// `$KMPC_MODELS/<name>.kmodel` when `KMPC_MODELS` is set, else the compiled-in copy.
 pub fn standard_model(name: &str) -> Result<KoopmanModel, ModelFileError> {
     if let Some(dir) = models_dir_override() {

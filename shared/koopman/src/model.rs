@@ -9,8 +9,12 @@
 //! drops the duplicate (the constant's products) and keeps the explicit a_x, delta_f columns:
 //! B carries the control-affine part and `n[PHI0]` (the constant's N) is identically zero, as are
 //! `n[0]` and `n[1]` (x and y are outputs, not regressors), and the columns 0 and 1 of A.
+//!
+//! A model of the roll plant (issue #21) also reads the load transfer ratios off the lifted
+//! state and the control, with the same regressors ([`LtrReadout`]):
+//! `LTR = C_L z + (D_L + sum_j z_j E_j) u`, linear in z for a fixed control.
 
-use super::basis::{MonomialBasis, TrainingBox, NZ};
+use super::basis::{MonomialBasis, TrainingBox, NZ, NZ_ROLL};
 use kmpc_vehicle::tire::TireKind;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -80,6 +84,65 @@ pub struct TrainingMeta {
     pub training_box: TrainingBox,
     /// Free-form provenance (e.g. the command that produced it).
     pub note: String,
+    /// The roll plant the data came from (`"dynamic"` or `"quasi-static"`, after
+    /// [`kmpc_vehicle::roll::params::RollParams::transfer_name`]); `None` for the planar plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll_plant: Option<String>,
+    /// Relative RMS fit residual of the roll rates (phi', p'; 0 without roll coordinates) and of
+    /// the front and rear LTR read-outs, as `fit_residual`; `None` for the planar plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll_fit_residual: Option<[f64; 4]>,
+}
+
+/// The load transfer ratios `[front, rear]` read off a roll model's lifted state and control:
+/// `LTR = C_L z + (D_L + sum_j z_j E_j) u`, fitted on the regressors of eq. (16).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LtrReadout {
+    /// `C_L` (2 x nz).
+    pub c: DMatrix<f64>,
+    /// `D_L` (2 x 2).
+    pub d: DMatrix<f64>,
+    /// `E_j` (nz entries of 2 x 2; zero for x, y and the constant, as the N_j).
+    pub e: Vec<DMatrix<f64>>,
+}
+
+impl LtrReadout {
+    /// The feedthrough at `z0`, `D_L + sum_j z0_j E_j`, into `out` (2 x 2); no allocation.
+    pub fn d_lin_into(&self, z0: &[f64], out: &mut DMatrix<f64>) {
+        out.copy_from(&self.d);
+        for (zj, ej) in z0.iter().zip(&self.e) {
+            if *zj != 0.0 {
+                for (o, v) in out.iter_mut().zip(ej.iter()) {
+                    *o += zj * v;
+                }
+            }
+        }
+    }
+
+    /// The LTRs `[front, rear]` at lifted state `z` under `u` (validation; no allocation).
+    pub fn ltr(&self, z: &[f64], u: &[f64; NU]) -> [f64; 2] {
+        std::array::from_fn(|i| {
+            let mut acc = self.d[(i, 0)] * u[0] + self.d[(i, 1)] * u[1];
+            for (j, zj) in z.iter().enumerate() {
+                acc += zj * (self.c[(i, j)] + self.e[j][(i, 0)] * u[0] + self.e[j][(i, 1)] * u[1]);
+            }
+            acc
+        })
+    }
+
+    fn blend(&self, upper: &LtrReadout, w: f64) -> LtrReadout {
+        let mix = |l: &DMatrix<f64>, u: &DMatrix<f64>| l + (u - l) * w;
+        LtrReadout {
+            c: mix(&self.c, &upper.c),
+            d: mix(&self.d, &upper.d),
+            e: self
+                .e
+                .iter()
+                .zip(&upper.e)
+                .map(|(l, u)| mix(l, u))
+                .collect(),
+        }
+    }
 }
 
 /// A bilinear Koopman model, eq. (15).
@@ -93,6 +156,8 @@ pub struct KoopmanModel {
     pub b: DMatrix<f64>,
     /// Bilinear terms N_j (NZ entries of NZ x 2).
     pub n: Vec<DMatrix<f64>>,
+    /// The LTR read-out of a roll model (issue #21); `None` for a planar one.
+    pub ltr: Option<LtrReadout>,
     /// How the model was trained.
     pub meta: TrainingMeta,
 }
@@ -155,11 +220,15 @@ impl KoopmanModel {
 
     /// The linear interpolation of eq. (29) between `self` (K_L) and `upper` (K_U) with weight
     /// `w` = (alpha_f - alpha_f,L,min) / (alpha_f,U,min - alpha_f,L,min): K_L + w (K_U - K_L).
-    /// `None` when the two models do not share the basis.
+    /// `None` when the two models do not share the basis or only one has an LTR read-out.
     pub fn blend(&self, upper: &KoopmanModel, w: f64) -> Option<KoopmanModel> {
-        if self.basis != upper.basis {
+        if self.basis != upper.basis || self.ltr.is_some() != upper.ltr.is_some() {
             return None;
         }
+        let ltr = match (&self.ltr, &upper.ltr) {
+            (Some(l), Some(u)) => Some(l.blend(u, w)),
+            _ => None,
+        };
         let mix = |l: &DMatrix<f64>, u: &DMatrix<f64>| l + (u - l) * w;
         let mut meta = self.meta.clone();
         meta.method = Method::Interpolated;
@@ -177,15 +246,19 @@ impl KoopmanModel {
                 .zip(&upper.n)
                 .map(|(l, u)| mix(l, u))
                 .collect(),
+            ltr,
             meta,
         })
     }
 
     /// `Err(reason)` unless the matrices have the dimensions of the basis and are finite.
     pub fn check_shape(&self) -> Result<(), String> {
-        let nz = self.basis.exponents.len() + 2;
-        if nz != NZ {
-            return Err(format!("basis has {} terms, expected {}", nz - 2, NZ - 2));
+        let nz = self.basis.nz();
+        let expected = if self.basis.has_roll() { NZ_ROLL } else { NZ };
+        if nz != expected {
+            return Err(format!(
+                "the lifted state has {nz} entries, expected {expected}"
+            ));
         }
         let check = |name: &str, m: &DMatrix<f64>, r: usize, c: usize| {
             if m.shape() != (r, c) {
@@ -207,6 +280,16 @@ impl KoopmanModel {
         }
         for (j, nj) in self.n.iter().enumerate() {
             check(&format!("N[{j}]"), nj, nz, NU)?;
+        }
+        if let Some(l) = &self.ltr {
+            check("C_L", &l.c, 2, nz)?;
+            check("D_L", &l.d, 2, NU)?;
+            if l.e.len() != nz {
+                return Err(format!("E has {} entries, expected {nz}", l.e.len()));
+            }
+            for (j, ej) in l.e.iter().enumerate() {
+                check(&format!("E[{j}]"), ej, 2, NU)?;
+            }
         }
         Ok(())
     }

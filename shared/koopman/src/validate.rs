@@ -1,7 +1,7 @@
 //! Model validation: the one-step rate error NRMSE of eq. (28), binned by |alpha_f| (Fig. 2), and
 //! the multi-step open-loop prediction of the linearised model (17), discretised exactly.
 
-use super::basis::{NS, NZ};
+use super::basis::{NROLL, NS, NZ_ROLL};
 use super::edmd::Snapshot;
 use super::model::KoopmanModel;
 use kmpc_vehicle::vehicle::{Control, State, NX};
@@ -10,9 +10,10 @@ use nalgebra::DMatrix;
 /// Physical state rates [x', y', r', V', psi', U'] predicted by the bilinear model (15) at
 /// (xi, u).
 pub fn model_rates(model: &KoopmanModel, xi: &State, u: &Control) -> State {
-    let (mut z, mut zdot) = ([0.0; NZ], [0.0; NZ]);
-    model.basis.lift_into(xi, &mut z);
-    model.derivative_into(&z, &[u[0], u[1]], &mut zdot);
+    let nz = model.nz();
+    let (mut z, mut zdot) = ([0.0; NZ_ROLL], [0.0; NZ_ROLL]);
+    model.basis.lift_into(xi, &mut z[..nz]);
+    model.derivative_into(&z[..nz], &[u[0], u[1]], &mut zdot[..nz]);
     let mut out = State::zeros();
     out[0] = zdot[0];
     out[1] = zdot[1];
@@ -139,17 +140,62 @@ pub fn predict_lbk(
     xi0: &State,
     controls: &[Control],
 ) -> Vec<State> {
+    predict_lbk_roll(model, ad, gamma, xi0, [0.0; NROLL], controls)
+        .into_iter()
+        .map(|p| p.state)
+        .collect()
+}
+
+/// One step of a roll model's open-loop prediction ([`predict_lbk_roll`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictedStep {
+    /// The planar state after the step.
+    pub state: State,
+    /// `[phi, p]` after the step (upright for a basis without roll coordinates).
+    pub roll: [f64; NROLL],
+    /// The LTRs `[front, rear]` at the step's end under its control, from the read-out
+    /// linearised at z0 (`C_L z + D_lin u`, as the controller predicts them); `None` without a
+    /// read-out.
+    pub ltr: Option<[f64; 2]>,
+}
+
+/// [`predict_lbk`] from the roll states `roll0` too, with the roll states and the LTRs of a roll
+/// model (issue #21): what the KMPC's QP predicts, for the multi-step roll and LTR error.
+pub fn predict_lbk_roll(
+    model: &KoopmanModel,
+    ad: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    xi0: &State,
+    roll0: [f64; NROLL],
+    controls: &[Control],
+) -> Vec<PredictedStep> {
     let nz = model.nz();
     let mut z = nalgebra::DVector::zeros(nz);
-    model.basis.lift_into(xi0, z.as_mut_slice());
+    model
+        .basis
+        .lift_with_roll_into(xi0, roll0, z.as_mut_slice());
     let mut b_lin = DMatrix::zeros(nz, 2);
     model.b_lin_into(z.as_slice(), &mut b_lin);
     let bd = gamma * b_lin;
+    let d_lin = model.ltr.as_ref().map(|l| {
+        let mut d = DMatrix::zeros(2, 2);
+        l.d_lin_into(z.as_slice(), &mut d);
+        d
+    });
     controls
         .iter()
         .map(|u| {
-            z = ad * &z + &bd * nalgebra::DVector::from_column_slice(u.as_slice());
-            model.basis.state_from_lifted(z.as_slice())
+            let u = nalgebra::DVector::from_column_slice(u.as_slice());
+            z = ad * &z + &bd * &u;
+            let ltr = model.ltr.as_ref().zip(d_lin.as_ref()).map(|(l, d)| {
+                let v = &l.c * &z + d * &u;
+                [v[0], v[1]]
+            });
+            PredictedStep {
+                state: model.basis.state_from_lifted(z.as_slice()),
+                roll: model.basis.roll_from_lifted(z.as_slice()),
+                ltr,
+            }
         })
         .collect()
 }

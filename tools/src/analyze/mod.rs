@@ -300,6 +300,7 @@ fn histograms(
             tire: m.meta.tire,
             ridge: m.meta.ridge,
             training_box: m.meta.training_box,
+            roll: None,
         };
         let vehicle = Vehicle::new(*params, spec.tire);
         let mut h = vec![0.0; 2 * half];
@@ -428,6 +429,7 @@ fn write_minima(
                     tire: m.meta.tire,
                     ridge: m.meta.ridge,
                     training_box: m.meta.training_box,
+                    roll: None,
                 };
                 let v = Vehicle::new(*params, spec.tire);
                 let s = spec.snapshots(params);

@@ -125,3 +125,58 @@ fn analyze_refuses_a_damaged_model_naming_it() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn train_on_the_roll_plant_writes_a_roll_model_and_refuses_open_loop_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, csv) = (dir.path().join("roll.kmodel"), dir.path().join("roll.csv"));
+    let o = train_small(
+        &out,
+        &["--plant", "roll", "--export-data", csv.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        summary.contains("-roll-dynamic") && summary.contains("dynamic roll plant: p'"),
+        "{summary}"
+    );
+    let model = kmpc_koopman::file::load(&out).unwrap();
+    assert!(model.basis.has_roll() && model.ltr.is_some());
+    assert_eq!(model.meta.roll_plant.as_deref(), Some("dynamic"));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",alpha_f,phi,p,dphi,dp,ltr_front,ltr_rear"));
+    assert_eq!(text.lines().nth(1).unwrap().split(',').count(), 21);
+    // The worst case's quasi-static plant: no roll coordinates, but the read-out.
+    let worst = dir.path().join("worst.kmodel");
+    let params = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/vehicle/params/hmmwv-roll-worst.toml"
+    );
+    let o = train_small(&worst, &["--plant", "roll", "--params", params]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let model = kmpc_koopman::file::load(&worst).unwrap();
+    assert!(!model.basis.has_roll() && model.ltr.is_some());
+    // Open-loop data are not generated on the roll plant.
+    let bad = dir.path().join("bad.kmodel");
+    let o = kmpc(&[
+        "train",
+        "--method",
+        "ol2",
+        "--plant",
+        "roll",
+        "--samples",
+        "600",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("trained on LHS data only"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!bad.exists());
+}

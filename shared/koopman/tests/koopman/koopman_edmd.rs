@@ -70,6 +70,7 @@ fn edmd_recovers_an_exactly_representable_system() {
                 xi,
                 u,
                 xi_dot: sys.rates(&basis, &xi, &u),
+                roll: None,
             }
         })
         .collect();
@@ -123,6 +124,7 @@ fn rank_deficient_data_are_refused() {
         xi,
         u: Control::new(0.5, 0.1),
         xi_dot: State::zeros(),
+        roll: None,
     };
     let spec = TrainSpec::standard("lhs-cr100").unwrap();
     let err = edmd::fit(&basis, &vec![s; 500], 0.0, spec.meta(), &mut |_| {}).unwrap_err();

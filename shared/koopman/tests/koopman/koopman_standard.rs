@@ -3,8 +3,8 @@
 
 use kmpc_koopman::validate::predict_lbk;
 use kmpc_koopman::{
-    embedded_model_text, file, standard_model, train, Method, TrainSpec, STANDARD_NAMES,
-    STANDARD_SAMPLES, STANDARD_SEED,
+    embedded_model_text, file, roll_model_name, standard_model, train, Method, TrainSpec,
+    ROLL_MODELS, STANDARD_NAMES, STANDARD_SAMPLES, STANDARD_SEED,
 };
 use kmpc_vehicle::integrate::rk4_span;
 use kmpc_vehicle::params::Params;
@@ -32,6 +32,32 @@ fn every_standard_model_loads_with_its_metadata() {
         Method::Lhs
     );
     assert!(TrainSpec::standard("lhs-cr55").is_none());
+}
+
+#[test]
+fn the_roll_models_carry_their_plant_their_roll_coordinates_and_the_ltr_read_out() {
+    for m in ROLL_MODELS {
+        let model = standard_model(m.name).unwrap_or_else(|e| panic!("{e}"));
+        let roll = (m.params)().roll.unwrap();
+        let dynamic = model.meta.roll_plant.as_deref() == Some("dynamic");
+        assert_eq!(model.meta.roll_plant.as_deref(), Some(roll.transfer_name()));
+        assert_eq!(model.basis.has_roll(), dynamic, "{}", m.name);
+        assert_eq!(model.nz(), if dynamic { 74 } else { 72 });
+        assert!(model.ltr.is_some(), "{}", m.name);
+        assert_eq!(roll_model_name(m.base, &roll), Some(m.name));
+        let base = standard_model(m.base).unwrap();
+        assert_eq!(
+            (model.meta.method, model.meta.cr, model.meta.tire),
+            (base.meta.method, base.meta.cr, base.meta.tire)
+        );
+        let r = model.meta.roll_fit_residual.unwrap();
+        // phi' is p exactly (a linear term of the basis); the rest is a fit.
+        if dynamic {
+            assert!(r[0] < 1e-6, "{r:?}");
+        }
+        assert!(r.iter().all(|v| *v < 0.5), "{}: {r:?}", m.name);
+    }
+    assert_eq!(roll_model_name("ltf", &Params::hmmwv().roll.unwrap()), None);
 }
 
 #[test]
@@ -89,6 +115,15 @@ fn retraining_reproduces_the_shipped_files() {
         assert!(
             fresh == shipped,
             "{name}: retrained file differs from the shipped one"
+        );
+    }
+    for m in ROLL_MODELS {
+        let spec = TrainSpec::standard(m.name).unwrap();
+        let fresh = file::to_text(&train(&spec, &(m.params)()).unwrap()).unwrap();
+        assert!(
+            fresh == embedded_model_text(m.name).unwrap(),
+            "{}: retrained file differs from the shipped one",
+            m.name
         );
     }
 }

@@ -8,4 +8,5 @@ mod koopman_discretize;
 mod koopman_edmd;
 mod koopman_file;
 mod koopman_repro;
+mod koopman_roll;
 mod koopman_standard;

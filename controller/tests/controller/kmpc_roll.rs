@@ -1,0 +1,212 @@
+//! The roll-aware KMPC (issue #21): its LTR prediction against the discretised model and read-out
+//! stepped here on their own, which formulations get their roll models, the bound keeping a
+//! wheel down where the unbounded KMPC lifts one, and no allocation in its solves.
+#![allow(clippy::needless_range_loop)] // index loops read as the prediction formulas
+
+use kmpc_alloc_count::count_allocations;
+use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+use kmpc_controller::config::{MpcConfig, QpBackend};
+use kmpc_controller::methods::Formulation;
+use kmpc_controller::mpc::{Controller, LinearMpc};
+use kmpc_controller::predict::koopman::KoopmanPredictor;
+use kmpc_controller::predict::PredictionModel;
+use kmpc_controller::qp::{QpData, LTR_OUTPUTS};
+use kmpc_koopman::{standard_model, ROLL_MODELS};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::{Measurement, PlantKind, PlantModel};
+use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+use kmpc_vehicle::vehicle::{Control, State};
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The LTR outputs of step k (0-based) from the QP data: `h_L,k + sum_{j<=k} L_{k-j} u_j`.
+fn from_qp_data(data: &QpData, controls: &[Control], k: usize) -> [f64; LTR_OUTPUTS] {
+    let mut l = data.ltr_free[k];
+    for j in 0..=k {
+        let e = data.ltr_markov[k - j];
+        for a in 0..LTR_OUTPUTS {
+            l[a] += e[(a, 0)] * controls[j][0] + e[(a, 1)] * controls[j][1];
+        }
+    }
+    l
+}
+
+/// For every shipped roll model at random roll-plant measurements and random controls, the QP
+/// data's LTRs equal the model stepped here: z_{k+1} = A_d z_k + Gamma B_lin u_k from the lifted
+/// measurement, LTR = C_L z + D_lin u at each step's start (z_k) and end (z_{k+1}), with
+/// B_lin and D_lin at z0 (eq. (17) and its read-out).
+#[test]
+fn the_kmpc_ltr_prediction_equals_the_model_stepped_on_its_own() {
+    let config = MpcConfig::default();
+    let (dt, n) = (config.ocp.dt, config.steps());
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for m in ROLL_MODELS {
+        let model = standard_model(m.name).unwrap();
+        let readout = model.ltr.clone().unwrap();
+        let mut predictor = KoopmanPredictor::new(m.name, model.clone(), dt, n);
+        assert!(predictor.predicts_ltr());
+        let (a_d, gamma) = model.discretize(dt);
+        let nz = model.nz();
+        for _ in 0..5 {
+            let state = State::from([
+                rng.random_range(-5.0..50.0),
+                rng.random_range(-2.0..5.0),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(15.0..30.0),
+            ]);
+            let roll = [rng.random_range(-0.1..0.1), rng.random_range(-0.5..0.5)];
+            let measured = Measurement {
+                state,
+                roll: Some(roll),
+            };
+            let controls: Vec<Control> = (0..n)
+                .map(|_| Control::new(rng.random_range(-3.0..1.0), rng.random_range(-0.2..0.2)))
+                .collect();
+            let mut data = QpData::new(n);
+            predictor.predict(&measured, &Control::zeros(), &mut data);
+            let mut z = DVector::zeros(nz);
+            model
+                .basis
+                .lift_with_roll_into(&state, roll, z.as_mut_slice());
+            let (mut b_lin, mut d_lin) = (DMatrix::zeros(nz, 2), DMatrix::zeros(2, 2));
+            model.b_lin_into(z.as_slice(), &mut b_lin);
+            readout.d_lin_into(z.as_slice(), &mut d_lin);
+            let bd = &gamma * &b_lin;
+            for k in 0..n {
+                let u = DVector::from_column_slice(controls[k].as_slice());
+                let start = &readout.c * &z + &d_lin * &u;
+                z = &a_d * &z + &bd * &u;
+                let end = &readout.c * &z + &d_lin * &u;
+                let expected = [start[0], start[1], end[0], end[1]];
+                let got = from_qp_data(&data, &controls, k);
+                for a in 0..LTR_OUTPUTS {
+                    assert!(
+                        (got[a] - expected[a]).abs() < 1e-9 * (1.0 + expected[a].abs()),
+                        "{}: step {k} output {a}: {} vs {}",
+                        m.name,
+                        got[a],
+                        expected[a]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `lhs-cr40`, `lhs-cr70` and `lhs-cr100` are roll-aware on either roll set (their roll models
+/// match the set's transfer kind); on the planar plant they are not, nor are `ltf`, OL2 or the
+/// scheduled KMPC anywhere.
+#[test]
+fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
+    let nominal = PlantKind::Roll.model(&Params::hmmwv()).unwrap();
+    let worst = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
+    let planar = PlantKind::Planar.model(&Params::hmmwv()).unwrap();
+    for name in ["lhs-cr40", "lhs-cr70", "lhs-cr100"] {
+        let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
+        assert!(
+            p.is_roll_aware(&nominal) && p.is_roll_aware(&worst),
+            "{name}"
+        );
+        assert!(!p.is_roll_aware(&planar), "{name}");
+    }
+    for name in ["ltf", "ol2-cr100", "lhs-cr50", "lhs-sched"] {
+        let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
+        assert!(
+            !p.is_roll_aware(&nominal) && !p.is_roll_aware(&worst),
+            "{name}"
+        );
+    }
+}
+
+fn fly(
+    plant: &PlantModel,
+    c: &mut dyn Controller,
+    s: &DoubleLaneChange,
+    config: &MpcConfig,
+) -> kmpc_controller::closed_loop::ClosedLoopResult {
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: config.ocp.t_update,
+        record_every: 100,
+    };
+    run_closed_loop(*plant, c, s, opts)
+}
+
+/// On the worst-case set at (30 m, 21 m/s) `lhs-cr40` lifts a wheel without the bound and keeps
+/// every wheel down with it, its largest |LTR| below 0.9.
+#[test]
+fn the_bound_keeps_the_wheels_down_where_the_unbounded_kmpc_lifts_one() {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(30.0, 21.0);
+    let prepared = "lhs-cr40"
+        .parse::<Formulation>()
+        .unwrap()
+        .prepare()
+        .unwrap();
+    let bounded = MpcConfig::default();
+    let unbounded = MpcConfig {
+        ocp: bounded.ocp.without_ltr(),
+        ..bounded
+    };
+    let run = |config: &MpcConfig| {
+        let mut c = prepared
+            .build_on(PlantKind::Roll, config, &scenario, &params)
+            .unwrap();
+        fly(&plant, c.as_mut(), &scenario, config)
+    };
+    let free = run(&unbounded);
+    assert!(
+        matches!(&free.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
+        "unbounded: {:?}",
+        free.verdict
+    );
+    let kept = run(&bounded);
+    assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
+    let ltr = kept.roll_peaks.expect("roll plant").ltr;
+    assert!(ltr.iter().all(|&l| l < 0.9), "{ltr:?}");
+}
+
+/// The roll-aware KMPC's solves allocate nothing on the active-set backend and only Clarabel's
+/// own (at most two per solve) on Clarabel, on the dynamic set (roll coordinates in the lift).
+#[test]
+fn roll_aware_kmpc_solves_allocate_nothing_of_ours() {
+    let params = Params::hmmwv();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(25.0, 20.0);
+    for backend in [QpBackend::ActiveSet, QpBackend::Clarabel] {
+        let mut config = MpcConfig::default();
+        config.solver.backend = backend;
+        let model = standard_model("lhs-cr70-roll").unwrap();
+        let predictor = KoopmanPredictor::new("roll", model, config.ocp.dt, config.steps());
+        let mut mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
+        let states: Vec<(f64, Measurement, Control)> = fly(&plant, &mut mpc, &scenario, &config)
+            .trajectory
+            .iter()
+            .map(|p| (p.t, p.measurement(), p.control))
+            .collect();
+        assert!(states
+            .iter()
+            .any(|(_, m, _)| m.roll.unwrap()[0].abs() > 0.01));
+        let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+        mpc.solve(states[0].0, &states[0].1, &states[0].2, &mut plan);
+        let (_, allocs) = count_allocations(|| {
+            for (t, m, u) in &states {
+                mpc.solve(*t, m, u, &mut plan);
+            }
+        });
+        let limit = match backend {
+            QpBackend::ActiveSet => 0,
+            QpBackend::Clarabel => 2 * states.len() as u64,
+        };
+        assert!(
+            allocs <= limit,
+            "{backend:?}: {allocs} allocations in {} solves",
+            states.len()
+        );
+    }
+}

@@ -1,0 +1,275 @@
+//! The roll plant's Koopman models (issue #21): the roll basis's lifting, an exactly
+//! representable roll system with its LTR read-out recovered by EDMD, the refusals of data that
+//! do not fit the basis, the spec's checks, and the file round trip of a roll model.
+
+use kmpc_koopman::basis::{LIFTED_STATES, NROLL, PHI0};
+use kmpc_koopman::edmd::{self, FitError, RollSnapshot, Snapshot};
+use kmpc_koopman::file::{self, ModelFileError};
+use kmpc_koopman::{train, Method, MonomialBasis, TrainSpec, TrainingBox, NZ_ROLL};
+use kmpc_vehicle::params::Params;
+use kmpc_vehicle::vehicle::{Control, State};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A random state in the box, roll states in its roll range, and a control.
+fn draw(bx: &TrainingBox, rng: &mut ChaCha8Rng) -> (State, [f64; NROLL], Control) {
+    let mut xi = State::zeros();
+    for (k, &i) in LIFTED_STATES.iter().enumerate() {
+        xi[i] = rng.random_range(bx.lo[k]..bx.hi[k]);
+    }
+    let r = bx.roll.unwrap();
+    let roll = std::array::from_fn(|c| rng.random_range(r.lo[c]..r.hi[c]));
+    let u = Control::new(rng.random_range(-4.0..1.5), rng.random_range(-0.5..0.5));
+    (xi, roll, u)
+}
+
+#[test]
+fn the_roll_coordinates_lift_and_differentiate_linearly() {
+    let basis = MonomialBasis::new(TrainingBox::standard_roll());
+    assert!(basis.has_roll());
+    assert_eq!(basis.nz(), NZ_ROLL);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..50 {
+        let (xi, roll, _) = draw(&basis.scaling, &mut rng);
+        let mut z = [0.0; NZ_ROLL];
+        basis.lift_with_roll_into(&xi, roll, &mut z);
+        let back = basis.roll_from_lifted(&z);
+        assert!((back[0] - roll[0]).abs() < 1e-15 && (back[1] - roll[1]).abs() < 1e-15);
+        assert!((basis.state_from_lifted(&z) - xi).norm() < 1e-12);
+        // Along a roll rate the lift changes only in its roll coordinates, at the rate / h.
+        let rate = [rng.random_range(-1.0..1.0), rng.random_range(-5.0..5.0)];
+        let mut zdot = [0.0; NZ_ROLL];
+        basis.roll_derivative_into(rate, &mut zdot);
+        let h = 1e-6;
+        let (mut zp, mut zm) = ([0.0; NZ_ROLL], [0.0; NZ_ROLL]);
+        basis.lift_with_roll_into(&xi, [roll[0] + h * rate[0], roll[1] + h * rate[1]], &mut zp);
+        basis.lift_with_roll_into(&xi, [roll[0] - h * rate[0], roll[1] - h * rate[1]], &mut zm);
+        for i in 0..NZ_ROLL {
+            let fd = (zp[i] - zm[i]) / (2.0 * h);
+            let expected = if i >= NZ_ROLL - NROLL { zdot[i] } else { 0.0 };
+            assert!(
+                (fd - expected).abs() < 1e-6,
+                "entry {i}: {fd} vs {expected}"
+            );
+        }
+    }
+    // A planar basis ignores the roll states.
+    let planar = MonomialBasis::new(TrainingBox::standard());
+    assert!(!planar.has_roll() && planar.roll_index(0).is_none());
+}
+
+/// A system exactly in the span of the roll basis's regressors: the roll coordinates' rates and
+/// both LTRs are `g . w + (h_a . w) a_x + (h_d . w) delta` over the observables w (the constant,
+/// the monomials and the roll coordinates), with random coefficients.
+struct LinearInRegressors {
+    rows: Vec<[Vec<f64>; 3]>,
+}
+
+impl LinearInRegressors {
+    fn random(nw: usize, outputs: usize, rng: &mut ChaCha8Rng) -> Self {
+        let mut vec = || {
+            (0..nw)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect::<Vec<_>>()
+        };
+        Self {
+            rows: (0..outputs).map(|_| [vec(), vec(), vec()]).collect(),
+        }
+    }
+
+    fn eval(&self, w: &[f64], u: &Control) -> Vec<f64> {
+        let dot = |c: &[f64]| c.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
+        self.rows
+            .iter()
+            .map(|[g, ha, hd]| dot(g) + dot(ha) * u[0] + dot(hd) * u[1])
+            .collect()
+    }
+}
+
+#[test]
+fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_system() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let bx = TrainingBox::standard_roll();
+    let basis = MonomialBasis::new(bx);
+    let (nz, nw) = (basis.nz(), basis.observables());
+    // Planar rates zero, roll rates (scaled) and LTRs from the linear system.
+    let sys = LinearInRegressors::random(nw, 2 + 2, &mut rng);
+    let half = |c: usize| 0.5 * (bx.roll.unwrap().hi[c] - bx.roll.unwrap().lo[c]);
+    let sample = |rng: &mut ChaCha8Rng| {
+        let (xi, roll, u) = draw(&bx, rng);
+        let mut z = [0.0; NZ_ROLL];
+        basis.lift_with_roll_into(&xi, roll, &mut z);
+        let out = sys.eval(&z[PHI0..nz], &u);
+        let rate = [out[0] * half(0), out[1] * half(1)];
+        let ltr = [out[2], out[3]];
+        (xi, roll, u, rate, ltr, z)
+    };
+    let snapshots: Vec<Snapshot> = (0..1500)
+        .map(|_| {
+            let (xi, state, u, rate, ltr, _) = sample(&mut rng);
+            let roll = Some(RollSnapshot { state, rate, ltr });
+            Snapshot {
+                xi,
+                u,
+                xi_dot: State::zeros(),
+                roll,
+            }
+        })
+        .collect();
+    let mut spec = TrainSpec::standard("lhs-cr100").unwrap();
+    spec.method = Method::External;
+    let model = edmd::fit(&basis, &snapshots, 0.0, spec.meta(), &mut |_| {}).unwrap();
+    let readout = model.ltr.as_ref().expect("roll data give a read-out");
+    let r = model.meta.roll_fit_residual.unwrap();
+    // The residual is computed from the normal equations (q.q - 2 k.c + k'Gk), whose
+    // cancellation leaves about sqrt(eps); the pointwise checks below are the tight ones.
+    assert!(r.iter().all(|v| *v < 1e-6), "{r:?}");
+    for _ in 0..200 {
+        let (_, _, u, rate, ltr, z) = sample(&mut rng);
+        let zdot = model.derivative(&z[..nz], &[u[0], u[1]]);
+        for c in 0..NROLL {
+            let fitted = zdot[basis.roll_index(c).unwrap()] * half(c);
+            assert!(
+                (fitted - rate[c]).abs() < 1e-9 * (1.0 + rate[c].abs()),
+                "rate {c}"
+            );
+        }
+        let fitted = readout.ltr(&z[..nz], &[u[0], u[1]]);
+        for c in 0..2 {
+            assert!(
+                (fitted[c] - ltr[c]).abs() < 1e-9 * (1.0 + ltr[c].abs()),
+                "LTR {c}"
+            );
+        }
+    }
+    // x and y are not regressors; the constant's E is zero (its product duplicates u).
+    for j in [0, 1, PHI0] {
+        assert!(readout.e[j].iter().all(|v| *v == 0.0), "E[{j}]");
+    }
+    for j in [0, 1] {
+        assert!(
+            readout.c.column(j).iter().all(|v| *v == 0.0),
+            "C_L column {j}"
+        );
+    }
+}
+
+#[test]
+fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let bx = TrainingBox::standard_roll();
+    let spec = TrainSpec::standard("lhs-cr100").unwrap();
+    let (xi, state, u) = draw(&bx, &mut rng);
+    let planar = Snapshot {
+        xi,
+        u,
+        xi_dot: State::zeros(),
+        roll: None,
+    };
+    let rolling = Snapshot {
+        roll: Some(RollSnapshot {
+            state,
+            rate: [0.1, 0.2],
+            ltr: [0.3, 0.4],
+        }),
+        ..planar
+    };
+    let fit = |basis: &MonomialBasis, s: &[Snapshot]| {
+        edmd::fit(basis, s, 1e-6, spec.meta(), &mut |_| {}).unwrap_err()
+    };
+    let roll_basis = MonomialBasis::new(bx);
+    let planar_basis = MonomialBasis::new(TrainingBox::standard());
+    let cases = [
+        (
+            fit(&roll_basis, &[planar; 3]),
+            "snapshot 0: the basis has roll coordinates",
+        ),
+        (
+            fit(&planar_basis, &[rolling; 3]),
+            "snapshot 0: the body rolls but the basis has no roll coordinates",
+        ),
+        (
+            fit(&roll_basis, &[rolling, planar]),
+            "snapshot 1: no roll data in a library",
+        ),
+        (
+            fit(&planar_basis, &[planar, rolling]),
+            "snapshot 1: roll data in a library",
+        ),
+    ];
+    for (err, expected) in cases {
+        assert!(matches!(err, FitError::RollMismatch { .. }), "{err:?}");
+        assert!(err.to_string().starts_with(expected), "{err}");
+    }
+}
+
+#[test]
+fn a_roll_spec_is_checked_and_names_its_command() {
+    let nominal = TrainSpec::standard("lhs-cr100-roll").unwrap();
+    assert!(nominal.validate().is_ok());
+    assert!(nominal.training_box.roll.is_some());
+    assert!(
+        nominal.command().ends_with("--plant roll"),
+        "{}",
+        nominal.command()
+    );
+    let worst = TrainSpec::standard("lhs-cr100-roll-worst").unwrap();
+    assert!(worst.validate().is_ok() && worst.training_box.roll.is_none());
+    assert!(worst
+        .command()
+        .contains("--params shared/vehicle/params/hmmwv-roll-worst.toml"));
+    let ol2 = TrainSpec {
+        method: Method::Ol2,
+        ..nominal
+    };
+    assert!(ol2.validate().unwrap_err().contains("LHS data only"));
+    let no_range = TrainSpec {
+        training_box: TrainingBox::standard(),
+        ..nominal
+    };
+    let err = no_range.validate().unwrap_err();
+    assert!(
+        err.contains("dynamic roll plant needs a training box with a roll range"),
+        "{err}"
+    );
+    let mut bad = TrainingBox::standard_roll();
+    bad.roll.as_mut().unwrap().hi[1] = bad.roll.unwrap().lo[1];
+    assert!(bad.validate().unwrap_err().contains("coordinate 5"));
+}
+
+#[test]
+fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is_refused() {
+    let mut spec = TrainSpec::standard("lhs-cr100-roll").unwrap();
+    spec.samples = 800;
+    let model = train(&spec, &Params::hmmwv()).unwrap();
+    assert!(model.basis.has_roll() && model.ltr.is_some());
+    let text = file::to_text(&model).unwrap();
+    let back = file::from_text(&text, "roll.kmodel").unwrap();
+    assert_eq!(back, model);
+    let bits = |m: &kmpc_koopman::KoopmanModel| {
+        let l = m.ltr.as_ref().unwrap();
+        l.c.iter()
+            .chain(l.d.iter())
+            .chain(l.e.iter().flat_map(|e| e.iter()))
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&back), bits(&model));
+    assert_eq!(file::to_text(&back).unwrap(), text);
+    // The same payload without the metadata's plant: refused, naming the file.
+    let payload = text.split_once('\n').unwrap().1;
+    let stripped = payload.replacen("\"roll_plant\":\"dynamic\",", "", 1);
+    assert_ne!(stripped, payload);
+    let err = file::from_text(&file::seal(&stripped), "edited.kmodel").unwrap_err();
+    assert!(matches!(err, ModelFileError::Invalid { .. }), "{err:?}");
+    assert!(
+        err.to_string()
+            .starts_with("edited.kmodel: invalid model: an LTR read-out needs"),
+        "{err}"
+    );
+    // A roll basis whose lifted states do not list phi and p.
+    let renamed = payload.replacen("\"psi\",\"U\",\"phi\",\"p\"", "\"psi\",\"U\"", 1);
+    assert_ne!(renamed, payload);
+    let err = file::from_text(&file::seal(&renamed), "edited.kmodel").unwrap_err();
+    assert!(err.to_string().contains("lifted states"), "{err}");
+}
