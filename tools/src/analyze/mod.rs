@@ -2,8 +2,9 @@
 //! NRMSE of eq. (28) binned by |alpha_f| on a common held-out test set, the alpha_f of the error
 //! minimum per CR, the interpolated model of eq. (29), the scheduled KMPC's model ([`sched`])) and
 //! a multi-step validation of the linearised bilinear model (17), discretised exactly, against
-//! the RK4 plant.
+//! the RK4 plant; for the roll plant's models the multi-step roll and LTR error ([`roll`]).
 
+mod roll;
 mod sched;
 
 use crate::output::write_atomically;
@@ -62,9 +63,13 @@ pub struct AnalyzeArgs {
     /// Snapshots per extra LHS model of the Fig. 2E sweep.
     #[arg(long, default_value_t = 30_000)]
     pub sweep_samples: usize,
-    /// Parameter file (TOML); the built-in HMMWV set when absent.
+    /// Parameter file (TOML); the built-in HMMWV set when absent (the roll models are checked
+    /// on the roll plant of their own sets).
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
+    /// Only the roll models' multi-step roll and LTR error (`roll_multistep.csv`, issue #21).
+    #[arg(long)]
+    pub roll_only: bool,
 }
 
 /// The "intersection" curve of Fig. 2D: per bin the lowest mean NRMSE of the given curves
@@ -157,6 +162,15 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         bail!("--test-samples must be >= 300 and --starts >= 1");
     }
     let params = Params::load_or_builtin(args.params.as_deref())?;
+    if args.roll_only {
+        let roll_models = roll::load(args.models_dir.as_deref())?;
+        std::fs::create_dir_all(&args.out_dir)
+            .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
+        let path = args.out_dir.join("roll_multistep.csv");
+        roll::multistep(&roll_models, args.starts, args.seed, &path)?;
+        println!("wrote {}", args.out_dir.display());
+        return Ok(());
+    }
     let models: Vec<(String, KoopmanModel)> = STANDARD_NAMES
         .iter()
         .map(|n| {
@@ -168,6 +182,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         })
         .collect::<Result<_>>()
         .context("kmpc analyze needs the standard models (ship them or run `kmpc train --all`)")?;
+    let roll_models = roll::load(args.models_dir.as_deref())?;
     if models.iter().any(|(_, m)| m.meta.seed == args.seed) {
         bail!(
             "--seed {} equals a training seed; the test set must be held out",
@@ -261,6 +276,12 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         args.starts,
         args.seed,
         &out("multistep.csv"),
+    )?;
+    roll::multistep(
+        &roll_models,
+        args.starts,
+        args.seed,
+        &out("roll_multistep.csv"),
     )?;
     println!("wrote {}", args.out_dir.display());
     Ok(())

@@ -180,3 +180,57 @@ fn train_on_the_roll_plant_writes_a_roll_model_and_refuses_open_loop_data() {
     );
     assert!(!bad.exists());
 }
+
+#[test]
+fn analyze_roll_only_writes_the_roll_models_ltr_and_roll_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = kmpc(&[
+        "analyze",
+        "--roll-only",
+        "--starts",
+        "4",
+        "--out-dir",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(out.join("roll_multistep.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2 * kmpc_koopman::ROLL_MODELS.len());
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for row in &rows {
+        assert_eq!(row.len(), header.len());
+        let v = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        assert!(
+            v("ltr_rms_rear_median") > 0.0 && v("ltr_rms_rear_median") < 1.0,
+            "{row:?}"
+        );
+        assert!(
+            v("ltr_gain_rear") > 0.0 && v("ltr_gain_rear") < 2.0,
+            "{row:?}"
+        );
+        // The quasi-static plant and its models stay upright; the dynamic set's body rolls.
+        let upright = row[col("plant")] == "quasi-static";
+        assert_eq!(v("phi_err_1s_median") == 0.0, upright, "{row:?}");
+    }
+    // A missing roll model is named, and nothing is written.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let out2 = dir.path().join("out2");
+    let o = kmpc(&[
+        "analyze",
+        "--roll-only",
+        "--models-dir",
+        empty.to_str().unwrap(),
+        "--out-dir",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("lhs-cr40-roll.kmodel"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out2.exists());
+}
