@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""The bound study's table (results/rollover-bound/verdicts.md): per grid, roll set and method,
+"""The bound study's table (results/rollover-bound/verdicts.md): per grid, roll set and method
+(LL-MPC, the roll-aware KMPCs, NL-MPC on the worst case),
 passes, wheel lifts and the largest |LTR| of any run with the bound (ocp.ltr_max 0.8) and
 without it (--ltr-max 0), and the same method with its planar model (results/rollover, recorded
 before the roll-aware model existed); then the bench rows (the cost of the LTR rows)."""
@@ -49,10 +50,10 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
             print("| " + " | ".join(row) + " |")
     print()
 
-print("### Solve time of the LTR rows (kmpc bench, LL-MPC on the roll plant)\n")
+print("### Solve time of the LTR rows (kmpc bench on the roll plant)\n")
 print("| set | row | backend | p50 [ms] | p99 [ms] | max [ms] | iterations mean | failed |")
 print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-for s in ["nominal", "worst"]:
+for s in ["nominal", "worst", "worst-nl"]:
     path = f"{out}/bench-{s}/bench.json"
     if not os.path.exists(path):
         continue
