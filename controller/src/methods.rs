@@ -8,8 +8,8 @@ use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use crate::predict::scheduled::ScheduledPredictor;
 use kmpc_koopman::{
-    lhs_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS, ROLL_MODELS,
-    STANDARD_NAMES,
+    lhs_name, roll_model_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS,
+    ROLL_MODELS, STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
@@ -17,7 +17,7 @@ use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use std::fmt;
 use std::str::FromStr;
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 
 /// One MPC formulation of Sec. IV / V-B.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -95,11 +95,10 @@ impl Formulation {
             Formulation::Koopman(name) => Prepared::Koopman {
                 label: self.label(),
                 planar: KoopmanVersion::load(name)?,
-                roll: ROLL_MODELS
-                    .iter()
-                    .filter(|m| m.base == name)
-                    .map(|m| KoopmanVersion::load(m.name))
-                    .collect::<Result<_, _>>()?,
+                roll: RollVersions {
+                    base: name.clone(),
+                    loaded: OnceLock::new(),
+                },
             },
             Formulation::Scheduled(variable) => Prepared::Scheduled {
                 label: self.label(),
@@ -148,9 +147,9 @@ pub enum Prepared {
         label: String,
         /// The model of the 3-DOF plant's data.
         planar: KoopmanVersion,
-        /// Its versions trained on the roll plant (`lhs-cr100` has one per roll set), which it
-        /// predicts with on a roll plant of the same transfer kind (issue #21).
-        roll: Vec<KoopmanVersion>,
+        /// Its versions trained on the roll plant (`lhs-cr40`, `-70`, `-100` have one per roll
+        /// set), which it predicts with on a roll plant of the same transfer kind (issue #21).
+        roll: RollVersions,
     },
     /// The scheduled KMPC.
     Scheduled {
@@ -188,9 +187,10 @@ impl Prepared {
 
     /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
     /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
-    /// bound `ocp.ltr_max` (issue #21): LL-MPC, and NL-MPC on the quasi-static roll model
-    /// ([`Prepared::is_roll_aware`]); the others plan with their planar models, unbounded.
-    /// Fails when `plant` needs a `[roll]` section that `params` lacks.
+    /// bound `ocp.ltr_max` (issue #21): LL-MPC, the KMPCs with roll models, and NL-MPC on the
+    /// quasi-static roll model ([`Prepared::is_roll_aware`]); the others plan with their planar
+    /// models, unbounded. Fails when `plant` needs a `[roll]` section that `params` lacks, or
+    /// when a KMPC's roll model does not load.
     pub fn build_on(
         &self,
         plant: PlantKind,
@@ -207,7 +207,7 @@ impl Prepared {
                 roll,
             } => {
                 let (dt, steps) = (config.ocp.dt, config.steps());
-                let version = roll_version(roll, &predicted).unwrap_or(planar);
+                let version = roll.for_plant(&predicted)?.unwrap_or(planar);
                 let predictor = version.offline.get(
                     |p| p.fits(dt, steps),
                     || KoopmanPredictor::new(label, (*version.model).clone(), dt, steps),
@@ -251,13 +251,15 @@ impl Prepared {
 
     /// True when the formulation predicts with the rollover-aware model (and has the
     /// load-transfer bound) on `plant`: LL-MPC on either roll model, NL-MPC on the quasi-static
-    /// one (no roll states), a KMPC with a roll model of the plant's transfer kind
-    /// (`lhs-cr100`).
+    /// one (no roll states), a KMPC with a shipped roll model of the plant's transfer kind
+    /// (`lhs-cr40`, `lhs-cr70`, `lhs-cr100`).
     pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
         match (self, plant) {
             (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,
             (Prepared::Nonlinear, PlantModel::Roll(r)) => !r.has_roll_states(),
-            (Prepared::Koopman { roll, .. }, _) => roll_version(roll, plant).is_some(),
+            (Prepared::Koopman { roll, .. }, PlantModel::Roll(r)) => {
+                roll_model_name(&roll.base, &r.roll).is_some()
+            }
             _ => false,
         }
     }
@@ -282,15 +284,38 @@ impl KoopmanVersion {
     }
 }
 
-/// The version among `roll` trained on a roll plant of `plant`'s transfer kind (`None` on the
-/// planar plant or when there is none).
-fn roll_version<'a>(roll: &'a [KoopmanVersion], plant: &PlantModel) -> Option<&'a KoopmanVersion> {
-    let PlantModel::Roll(r) = plant else {
-        return None;
-    };
-    let kind = r.roll.transfer_name();
-    roll.iter()
-        .find(|v| v.model.meta.roll_plant.as_deref() == Some(kind))
+/// A KMPC's roll models, loaded when a controller for the roll plant is first built (a planar
+/// study needs none of them, nor a `KMPC_MODELS` directory that holds them).
+pub struct RollVersions {
+    /// The standard model they are the roll versions of.
+    base: String,
+    loaded: OnceLock<Result<Vec<KoopmanVersion>, String>>,
+}
+
+impl RollVersions {
+    /// The version for `plant`: trained on a roll plant of its transfer kind; `None` on the
+    /// planar plant or when none is shipped; `Err` when the model does not load.
+    fn for_plant(&self, plant: &PlantModel) -> Result<Option<&KoopmanVersion>, String> {
+        let PlantModel::Roll(r) = plant else {
+            return Ok(None);
+        };
+        if roll_model_name(&self.base, &r.roll).is_none() {
+            return Ok(None);
+        }
+        let loaded = self.loaded.get_or_init(|| {
+            ROLL_MODELS
+                .iter()
+                .filter(|m| m.base == self.base)
+                .map(|m| KoopmanVersion::load(m.name).map_err(|e| e.to_string()))
+                .collect()
+        });
+        let kind = r.roll.transfer_name();
+        Ok(loaded
+            .as_ref()
+            .map_err(Clone::clone)?
+            .iter()
+            .find(|v| v.model.meta.roll_plant.as_deref() == Some(kind)))
+    }
 }
 
 /// Every shipped LHS model (CR [%], model), ascending in CR; `Err` when one does not load or the

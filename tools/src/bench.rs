@@ -344,6 +344,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .iter()
         .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
         .collect::<Result<_>>()?;
+    // Every formulation must build on the plant (a KMPC's roll model must load) before the
+    // reference runs and the timing start.
+    let probe = DoubleLaneChange::new(30.0, 20.0);
+    for (method, p) in args.controller.methods.iter().zip(&prepared) {
+        p.build_on(args.plant, &config, &probe, &params)
+            .map_err(|e| {
+                anyhow::anyhow!("method `{method}` on the {} plant: {e}", args.plant.name())
+            })?;
+    }
     let variants: usize = prepared
         .iter()
         .map(|p| bound_variants(&config, &plant_model, p).len())

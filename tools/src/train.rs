@@ -21,8 +21,9 @@ use std::time::Instant;
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Train the standard set (OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle, plus `ltf`:
-    /// LHS CR 100 % on the linear-tire vehicle, and the roll plant's `lhs-cr100-roll` and
-    /// `lhs-cr100-roll-worst` on their own parameter sets) into --out-dir as <name>.kmodel.
+    /// LHS CR 100 % on the linear-tire vehicle, and the roll plant's `lhs-cr40|70|100-roll` and
+    /// `lhs-cr40|70|100-roll-worst` on their own parameter sets) into --out-dir as
+    /// <name>.kmodel.
     #[arg(long, conflicts_with_all = ["method", "cr", "tire", "out", "export_data", "params", "plant"])]
     pub all: bool,
     /// Data generation method: ol1 (random knots, cubic interpolation), ol2 (new random control
@@ -110,7 +111,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             PlantKind::Planar => spec,
             PlantKind::Roll => {
                 let Some(roll) = params.roll else {
-                    bail!("--plant roll: the parameters have no [roll] section (the built-in set and shared/vehicle/params/hmmwv-roll-worst.toml have one)");
+                    let file = args
+                        .params
+                        .as_deref()
+                        .map_or("the built-in set".into(), |p| p.display().to_string());
+                    bail!("--plant roll: {file} has no [roll] section (the built-in set and shared/vehicle/params/hmmwv-roll-worst.toml have one)");
                 };
                 spec.on_roll_plant(roll)
             }
@@ -131,7 +136,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         if let Some(csv) = &args.export_data {
             export(csv, &Vehicle::new(*params, spec.tire), &snapshots)?;
         }
-        let model = fit_with_progress(name, spec, &snapshots)?;
+        let mut model = fit_with_progress(name, spec, &snapshots)?;
+        if let (false, Some(file)) = (args.all, &args.params) {
+            model.meta.note = spec.command_with(Some(&file.display().to_string()));
+        }
         let text = file::to_text(&model)?;
         write_atomically(path, |w| Ok(w.write_all(text.as_bytes())?))?;
         println!(
@@ -196,10 +204,7 @@ fn export(path: &Path, vehicle: &Vehicle, snapshots: &[Snapshot]) -> Result<()> 
         writeln!(w, "{EXPORT_HEADER}{extra}")?;
         for s in snapshots {
             let alpha = vehicle.tire_state(&s.xi, &s.u).alpha_f;
-            let roll = s
-                .roll
-                .iter()
-                .flat_map(|r| r.state.iter().chain(&r.rate).chain(&r.ltr));
+            let roll = s.roll.iter().flat_map(koopman::RollSnapshot::values);
             let fields: Vec<String> =
                 s.xi.iter()
                     .chain(s.u.iter())

@@ -117,10 +117,11 @@ impl TrainingBox {
             .iter()
             .zip(&self.hi)
             .chain(roll.iter().flat_map(|(lo, hi)| lo.iter().zip(hi)));
-        for (k, (lo, hi)) in pairs.enumerate() {
+        let names = ["r", "V", "psi", "U", "phi (roll range)", "p (roll range)"];
+        for (name, (lo, hi)) in names.iter().zip(pairs) {
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
                 return Err(format!(
-                    "training box coordinate {k} has bounds [{lo}, {hi}]; need finite lo < hi"
+                    "training box coordinate {name} has bounds [{lo}, {hi}]; need finite lo < hi"
                 ));
             }
         }
@@ -197,7 +198,12 @@ impl MonomialBasis {
     /// Index of the scaled roll angle (`c` = 0) or rate (`c` = 1) in z; `None` without roll
     /// coordinates.
     pub fn roll_index(&self, c: usize) -> Option<usize> {
-        self.roll.map(|_| PHI0 + self.exponents.len() + c)
+        self.roll.map(|_| self.roll0() + c)
+    }
+
+    /// Where the roll coordinates start in z (after the monomials).
+    fn roll0(&self) -> usize {
+        PHI0 + self.exponents.len()
     }
 
     /// The scaled lifted coordinates s_k = (xi_k - c_k) / h_k of (r, V, psi, U).
@@ -242,7 +248,7 @@ impl MonomialBasis {
         self.phi_into(xi, &mut z[PHI0..PHI0 + NPHI]);
         if let Some((center, inv_half)) = self.roll {
             for c in 0..NROLL {
-                z[PHI0 + NPHI + c] = (roll[c] - center[c]) * inv_half[c];
+                z[self.roll0() + c] = (roll[c] - center[c]) * inv_half[c];
             }
         }
     }
@@ -252,7 +258,7 @@ impl MonomialBasis {
     pub fn roll_derivative_into(&self, roll_dot: [f64; NROLL], zdot: &mut [f64]) {
         if let Some((_, inv_half)) = self.roll {
             for c in 0..NROLL {
-                zdot[PHI0 + NPHI + c] = roll_dot[c] * inv_half[c];
+                zdot[self.roll0() + c] = roll_dot[c] * inv_half[c];
             }
         }
     }
@@ -261,7 +267,7 @@ impl MonomialBasis {
     pub fn roll_from_lifted(&self, z: &[f64]) -> [f64; NROLL] {
         match self.roll {
             Some((center, inv_half)) => {
-                std::array::from_fn(|c| z[PHI0 + NPHI + c] / inv_half[c] + center[c])
+                std::array::from_fn(|c| z[self.roll0() + c] / inv_half[c] + center[c])
             }
             None => [0.0; NROLL],
         }

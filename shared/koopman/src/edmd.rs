@@ -7,8 +7,10 @@
 //!
 //! On the roll plant (issue #21) the observables after [x, y] are Phi and, for a basis with roll
 //! coordinates, (s_phi, s_p): the regressors are built from all of them the same way (216 with
-//! roll coordinates), and two more targets, the snapshot's front and rear LTR, give the LTR
-//! read-out ([`super::model::LtrReadout`]) from the same normal equations.
+//! roll coordinates). A second least squares over the same regressors, with the snapshots'
+//! front and rear LTR as targets, gives the LTR read-out ([`super::model::LtrReadout`]); it
+//! takes only the snapshots with every wheel on the ground (|LTR| < 1), since the plant caps the
+//! LTR at +-1 past a lift.
 //!
 //! The normal equations G k = c with G = P^T P, c = P^T Q are accumulated chunk by chunk in a
 //! fixed order on one thread, so the same snapshots give the same bits on every run on the same
@@ -55,13 +57,17 @@ pub struct RollSnapshot {
     pub ltr: [f64; 2],
 }
 
+impl RollSnapshot {
+    /// `[phi, p, phi', p', LTR_front, LTR_rear]`.
+    pub fn values(&self) -> impl Iterator<Item = &f64> {
+        self.state.iter().chain(&self.rate).chain(&self.ltr)
+    }
+}
+
 impl Snapshot {
     /// The snapshot's numbers, all of which must be finite.
     fn values(&self) -> impl Iterator<Item = &f64> {
-        let roll = self
-            .roll
-            .iter()
-            .flat_map(|r| r.state.iter().chain(&r.rate).chain(&r.ltr));
+        let roll = self.roll.iter().flat_map(RollSnapshot::values);
         self.xi
             .iter()
             .chain(self.u.iter())
@@ -131,50 +137,27 @@ pub struct Accumulator {
     pt: DMatrix<f64>,
     qt: DMatrix<f64>,
     in_chunk: usize,
-    /// Targets: the lifted rates, then the two LTRs when the read-out is fitted.
-    nz: usize,
-    ltr: bool,
 }
 
 impl Accumulator {
-    /// Empty sums for `basis`, with the LTR targets when `ltr` (roll data).
-    pub fn new(basis: &MonomialBasis, ltr: bool) -> Self {
-        let (np, nz) = (regressor_count(basis.observables()), basis.nz());
-        let targets = nz + if ltr { 2 } else { 0 };
+    /// Empty sums of `regressors` regressors and `targets` targets.
+    pub fn new(regressors: usize, targets: usize) -> Self {
         Self {
-            g: DMatrix::zeros(np, np),
-            c: DMatrix::zeros(np, targets),
+            g: DMatrix::zeros(regressors, regressors),
+            c: DMatrix::zeros(regressors, targets),
             qq: vec![0.0; targets],
             count: 0,
-            pt: DMatrix::zeros(np, CHUNK),
+            pt: DMatrix::zeros(regressors, CHUNK),
             qt: DMatrix::zeros(targets, CHUNK),
             in_chunk: 0,
-            nz,
-            ltr,
         }
     }
 
-    /// Adds one snapshot, lifted with `basis` (its roll part must be there exactly when the
-    /// accumulator fits the LTRs; [`fit`] checks).
-    pub fn add(&mut self, basis: &MonomialBasis, s: &Snapshot) {
-        let mut z = [0.0; NZ_ROLL];
-        let roll = s.roll.map_or([0.0; NROLL], |r| r.state);
-        basis.lift_with_roll_into(&s.xi, roll, &mut z[..self.nz]);
+    /// Adds one sample: `fill` writes its regressors and its targets.
+    pub fn push(&mut self, fill: impl FnOnce(&mut [f64], &mut [f64])) {
         let k = self.in_chunk;
-        regressors_into(
-            &z[PHI0..self.nz],
-            &s.u,
-            self.pt.column_mut(k).as_mut_slice(),
-        );
-        let mut q = self.qt.column_mut(k);
-        let q = q.as_mut_slice();
-        basis.lift_derivative_into(&s.xi, &s.xi_dot, q);
-        if let Some(r) = s.roll {
-            basis.roll_derivative_into(r.rate, q);
-            if self.ltr {
-                q[self.nz..].copy_from_slice(&r.ltr);
-            }
-        }
+        let (mut p, mut q) = (self.pt.column_mut(k), self.qt.column_mut(k));
+        fill(p.as_mut_slice(), q.as_mut_slice());
         self.in_chunk += 1;
         self.count += 1;
         if self.in_chunk == CHUNK {
@@ -200,25 +183,22 @@ impl Accumulator {
         self.in_chunk = 0;
     }
 
-    /// Number of snapshots added.
+    /// Number of samples added.
     pub fn count(&self) -> usize {
         self.count
     }
 }
 
-/// Result of a fit besides the matrices: conditioning and residuals.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FitReport {
-    /// Condition number of the column-scaled regressor matrix.
-    pub condition: f64,
-    /// Relative RMS residual of the physical state rates (x, y, r, V, psi, U).
-    pub fit_residual: [f64; 6],
-    /// With roll data: that of phi', p' (0 without roll coordinates) and the two LTRs.
-    pub roll_fit_residual: Option<[f64; 4]>,
+/// True when every wheel of the snapshot is on the ground (|LTR| < 1 on both axles): only those
+/// snapshots fit the LTR read-out. Past a lift the plant caps the LTR at +-1, and the bound
+/// needs the slope below it, not an average flattened by the cap.
+fn on_the_ground(r: &RollSnapshot) -> bool {
+    r.ltr.iter().all(|l| l.abs() < 1.0)
 }
 
 /// Fits the bilinear model (15) to `snapshots` (eqs. (11)-(14)) with a ridge term `ridge` on
-/// the unit-diagonal scaled normal equations. `meta` receives the report fields.
+/// the unit-diagonal scaled normal equations, and with roll data also the LTR read-out (on the
+/// snapshots with every wheel on the ground). `meta` receives the report fields.
 pub fn fit(
     basis: &MonomialBasis,
     snapshots: &[Snapshot],
@@ -236,25 +216,60 @@ pub fn fit(
             reason: "the basis has roll coordinates but the snapshot has no roll data",
         });
     }
-    let mut acc = Accumulator::new(basis, ltr);
+    let (nz, np) = (basis.nz(), regressor_count(basis.observables()));
+    let mut dynamics = Accumulator::new(np, nz);
+    let mut readout = Accumulator::new(np, if ltr { 2 } else { 0 });
     for (index, s) in snapshots.iter().enumerate() {
         if !s.values().all(|v| v.is_finite()) {
             return Err(FitError::NonFinite { index });
         }
         check_roll(basis, ltr, index, s)?;
-        acc.add(basis, s);
+        let mut z = [0.0; NZ_ROLL];
+        let roll = s.roll.map_or([0.0; NROLL], |r| r.state);
+        basis.lift_with_roll_into(&s.xi, roll, &mut z[..nz]);
+        dynamics.push(|p, q| {
+            regressors_into(&z[PHI0..nz], &s.u, p);
+            basis.lift_derivative_into(&s.xi, &s.xi_dot, q);
+            if let Some(r) = s.roll {
+                basis.roll_derivative_into(r.rate, q);
+            }
+        });
+        if let Some(r) = s.roll.filter(on_the_ground) {
+            readout.push(|p, q| {
+                regressors_into(&z[PHI0..nz], &s.u, p);
+                q.copy_from_slice(&r.ltr);
+            });
+        }
         if index % 4096 == 4095 {
             progress(index + 1);
         }
     }
     progress(snapshots.len());
-    let (k, report) = solve(basis, &mut acc, ridge)?;
-    meta.samples = acc.count;
+    let (k, condition, residual) = solve(&mut dynamics, ridge)?;
+    // The physical rates' rows: x, y, then the linear terms of r, V, psi, U.
+    meta.fit_residual = std::array::from_fn(|i| match i {
+        0 | 1 => residual[i],
+        _ => residual[PHI0 + basis.linear_term(i - 2)],
+    });
+    let k_ltr = if ltr {
+        if readout.count() == 0 {
+            return Err(FitError::RollMismatch {
+                index: 0,
+                reason: "no snapshot keeps every wheel on the ground: the LTR read-out has no data",
+            });
+        }
+        let (k_ltr, _, ltr_residual) = solve(&mut readout, ridge)?;
+        let roll_rate = |c: usize| basis.roll_index(c).map_or(0.0, |i| residual[i]);
+        meta.roll_fit_residual =
+            Some([roll_rate(0), roll_rate(1), ltr_residual[0], ltr_residual[1]]);
+        Some(k_ltr)
+    } else {
+        None
+    };
+    meta.samples = dynamics.count;
     meta.ridge = ridge;
-    meta.condition = report.condition;
-    meta.fit_residual = report.fit_residual;
-    meta.roll_fit_residual = report.roll_fit_residual;
-    Ok(assemble(basis, &k, ltr, meta))
+    meta.condition = condition;
+    Ok(assemble(basis, &k, k_ltr.as_ref(), meta))
 }
 
 /// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`), and
@@ -276,12 +291,10 @@ fn check_roll(
     Err(FitError::RollMismatch { index, reason })
 }
 
-/// Solves the accumulated normal equations; returns K^T (regressors x targets) and the report.
-pub fn solve(
-    basis: &MonomialBasis,
-    acc: &mut Accumulator,
-    ridge: f64,
-) -> Result<(DMatrix<f64>, FitReport), FitError> {
+/// Solves the accumulated normal equations: K^T (regressors x targets), the condition number
+/// of the column-scaled regressor matrix and each target's relative RMS residual
+/// `sqrt(q.q - 2 k.c + k^T G k) / ||q||`.
+pub fn solve(acc: &mut Accumulator, ridge: f64) -> Result<(DMatrix<f64>, f64, Vec<f64>), FitError> {
     acc.flush();
     let (np, targets) = acc.c.shape();
     // Symmetrise from the upper triangle (the product may round G_ij and G_ji differently).
@@ -312,80 +325,31 @@ pub fn solve(
     let rhs = DMatrix::from_fn(np, targets, |i, o| d[i] * c[(i, o)]);
     let ks = chol.solve(&rhs);
     let kt = DMatrix::from_fn(np, targets, |i, o| d[i] * ks[(i, o)]);
-    // Relative RMS residual of target row o: sqrt(q.q - 2 k.c + k^T G k) / ||q||.
-    let residual = |o: usize| {
-        let k = kt.column(o);
-        let rss = acc.qq[o] - 2.0 * k.dot(&c.column(o)) + (&g * k).dot(&k);
-        if acc.qq[o] > 0.0 {
-            (rss.max(0.0) / acc.qq[o]).sqrt()
-        } else {
-            0.0
-        }
-    };
-    let rows = [
-        0,
-        1,
-        PHI0 + basis.linear_term(0),
-        PHI0 + basis.linear_term(1),
-        PHI0 + basis.linear_term(2),
-        PHI0 + basis.linear_term(3),
-    ];
-    let fit_residual = rows.map(residual);
-    let roll_rate = |c: usize| basis.roll_index(c).map_or(0.0, residual);
-    let roll_fit_residual = acc.ltr.then(|| {
-        let nz = acc.nz;
-        [roll_rate(0), roll_rate(1), residual(nz), residual(nz + 1)]
-    });
-    Ok((
-        kt,
-        FitReport {
-            condition,
-            fit_residual,
-            roll_fit_residual,
-        },
-    ))
+    let residual = (0..targets)
+        .map(|o| {
+            let k = kt.column(o);
+            let rss = acc.qq[o] - 2.0 * k.dot(&c.column(o)) + (&g * k).dot(&k);
+            if acc.qq[o] > 0.0 {
+                (rss.max(0.0) / acc.qq[o]).sqrt()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    Ok((kt, condition, residual))
 }
 
 /// Splits K (given as K^T, regressors x targets) into A, B and N of eq. (15), and the LTR
-/// read-out from the two last targets when `ltr`.
+/// read-out from `kt_ltr` (regressors x 2) when given.
 fn assemble(
     basis: &MonomialBasis,
     kt: &DMatrix<f64>,
-    ltr: bool,
+    kt_ltr: Option<&DMatrix<f64>>,
     meta: TrainingMeta,
 ) -> KoopmanModel {
-    let (nz, nw) = (basis.nz(), basis.observables());
-    let np = regressor_count(nw);
-    // Target `o` as the row of a state matrix (over z), a control matrix and bilinear terms.
-    let split = |o: usize, a: &mut [f64], b: &mut [f64; NU], n: &mut [[f64; NU]]| {
-        for t in 0..nw {
-            a[PHI0 + t] = kt[(t, o)];
-        }
-        for t in 1..nw {
-            n[PHI0 + t] = [kt[(nw + t - 1, o)], kt[(2 * nw - 1 + t - 1, o)]];
-        }
-        *b = [kt[(np - 2, o)], kt[(np - 1, o)]];
-    };
-    let rows = |count: usize, first: usize| {
-        let mut a = DMatrix::zeros(count, nz);
-        let mut b = DMatrix::zeros(count, NU);
-        let mut n = vec![DMatrix::zeros(count, NU); nz];
-        let (mut row, mut bi, mut ni) = (vec![0.0; nz], [0.0; NU], vec![[0.0; NU]; nz]);
-        for i in 0..count {
-            split(first + i, &mut row, &mut bi, &mut ni);
-            for j in 0..nz {
-                a[(i, j)] = row[j];
-                n[j][(i, 0)] = ni[j][0];
-                n[j][(i, 1)] = ni[j][1];
-            }
-            b[(i, 0)] = bi[0];
-            b[(i, 1)] = bi[1];
-        }
-        (a, b, n)
-    };
-    let (a, b, n) = rows(nz, 0);
-    let ltr = ltr.then(|| {
-        let (c, d, e) = rows(2, nz);
+    let (a, b, n) = split(kt, basis.nz(), basis.observables());
+    let ltr = kt_ltr.map(|kt| {
+        let (c, d, e) = split(kt, basis.nz(), basis.observables());
         LtrReadout { c, d, e }
     });
     KoopmanModel {
@@ -396,4 +360,31 @@ fn assemble(
         ltr,
         meta,
     }
+}
+
+/// The coefficients of each target (a column of K^T over the regressors of `nw` observables) as
+/// a row of a state matrix over z (`nz` wide), a control matrix and bilinear terms: `(A, B, N)`
+/// with one row per target. x, y and the constant's products are not regressors: their entries
+/// stay zero.
+fn split(
+    kt: &DMatrix<f64>,
+    nz: usize,
+    nw: usize,
+) -> (DMatrix<f64>, DMatrix<f64>, Vec<DMatrix<f64>>) {
+    let (np, targets) = kt.shape();
+    let mut a = DMatrix::zeros(targets, nz);
+    let mut b = DMatrix::zeros(targets, NU);
+    let mut n = vec![DMatrix::zeros(targets, NU); nz];
+    for o in 0..targets {
+        for t in 0..nw {
+            a[(o, PHI0 + t)] = kt[(t, o)];
+        }
+        for t in 1..nw {
+            n[PHI0 + t][(o, 0)] = kt[(nw + t - 1, o)];
+            n[PHI0 + t][(o, 1)] = kt[(2 * nw - 1 + t - 1, o)];
+        }
+        b[(o, 0)] = kt[(np - 2, o)];
+        b[(o, 1)] = kt[(np - 1, o)];
+    }
+    (a, b, n)
 }

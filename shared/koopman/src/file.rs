@@ -286,6 +286,10 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
         path: path.to_string(),
         reason,
     };
+    let invalid = |reason: String| ModelFileError::Invalid {
+        path: path.to_string(),
+        reason,
+    };
     if s.basis.exponents.len() != NPHI || s.basis.degree != DEGREE {
         return Err(dims(format!(
             "basis has {} terms of degree {}; expected {NPHI} of degree {DEGREE}",
@@ -293,13 +297,7 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
             s.basis.degree
         )));
     }
-    s.basis
-        .scaling
-        .validate()
-        .map_err(|reason| ModelFileError::Invalid {
-            path: path.to_string(),
-            reason,
-        })?;
+    s.basis.scaling.validate().map_err(invalid)?;
     let basis = MonomialBasis::with_exponents(s.basis.scaling, s.basis.exponents);
     let nz = basis.nz();
     if s.nz != nz || s.nu != NU {
@@ -315,59 +313,18 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
             lifted_state_names(&basis)
         )));
     }
-    let load = |name: String, m: StoredMatrix, rows: usize, cols: usize| {
-        if m.rows != rows || m.cols != cols || m.row_major.len() != rows * cols {
-            return Err(dims(format!(
-                "{name} is {}x{} with {} entries; expected {rows}x{cols}",
-                m.rows,
-                m.cols,
-                m.row_major.len()
-            )));
-        }
-        let mut out = DMatrix::zeros(rows, cols);
-        for (index, v) in m.row_major.iter().enumerate() {
-            match v {
-                Some(v) if v.is_finite() => out[(index / cols, index % cols)] = *v,
-                _ => {
-                    return Err(ModelFileError::NonFinite {
-                        path: path.to_string(),
-                        matrix: name,
-                        index,
-                    })
-                }
-            }
-        }
-        Ok(out)
-    };
-    let load_all = |name: &str, ms: Vec<StoredMatrix>, rows: usize| {
-        if ms.len() != nz {
-            return Err(dims(format!(
-                "{name} has {} entries; expected {nz}",
-                ms.len()
-            )));
-        }
-        ms.into_iter()
-            .enumerate()
-            .map(|(j, m)| load(format!("{name}[{j}]"), m, rows, NU))
-            .collect::<Result<Vec<_>, _>>()
-    };
-    let a = load("A".into(), s.a, nz, nz)?;
-    let b = load("B".into(), s.b, nz, NU)?;
-    let n = load_all("N", s.n, nz)?;
+    let a = load_matrix(path, "A", s.a, nz, nz)?;
+    let b = load_matrix(path, "B", s.b, nz, NU)?;
+    let n = load_per_entry(path, "N", s.n, nz, nz)?;
     let ltr = match s.ltr {
         Some(l) => Some(LtrReadout {
-            c: load("C_L".into(), l.c, 2, nz)?,
-            d: load("D_L".into(), l.d, 2, NU)?,
-            e: load_all("E", l.e, 2)?,
+            c: load_matrix(path, "C_L", l.c, 2, nz)?,
+            d: load_matrix(path, "D_L", l.d, 2, NU)?,
+            e: load_per_entry(path, "E", l.e, nz, 2)?,
         }),
         None => None,
     };
-    if ltr.is_some() != s.meta.roll_plant.is_some() {
-        return Err(ModelFileError::Invalid {
-            path: path.to_string(),
-            reason: "an LTR read-out needs the roll plant in the metadata, and the roll plant's model needs its read-out".into(),
-        });
-    }
+    check_roll_plant(&s.meta, &basis, ltr.is_some()).map_err(invalid)?;
     Ok(KoopmanModel {
         basis,
         a,
@@ -376,6 +333,90 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
         ltr,
         meta: s.meta,
     })
+}
+
+/// `Err(reason)` unless the metadata's roll plant fits the model: an LTR read-out exactly with a
+/// roll plant, `dynamic` exactly with roll coordinates in the basis, and no other name.
+fn check_roll_plant(meta: &TrainingMeta, basis: &MonomialBasis, ltr: bool) -> Result<(), String> {
+    if ltr != meta.roll_plant.is_some() {
+        return Err(
+            "an LTR read-out needs the roll plant in the metadata, and the roll plant's \
+                    model needs its read-out"
+                .into(),
+        );
+    }
+    match meta.roll_plant.as_deref() {
+        None => Ok(()),
+        Some("dynamic") if basis.has_roll() => Ok(()),
+        Some("quasi-static") if !basis.has_roll() => Ok(()),
+        Some(plant @ ("dynamic" | "quasi-static")) => Err(format!(
+            "a model of the {plant} roll plant {} roll coordinates in its basis",
+            if basis.has_roll() {
+                "must have no"
+            } else {
+                "needs"
+            }
+        )),
+        Some(other) => Err(format!(
+            "unknown roll plant `{other}` (expected `dynamic` or `quasi-static`)"
+        )),
+    }
+}
+
+/// Matrix `name` of the file at `path`, which must be `rows x cols` and finite.
+fn load_matrix(
+    path: &str,
+    name: &str,
+    m: StoredMatrix,
+    rows: usize,
+    cols: usize,
+) -> Result<DMatrix<f64>, ModelFileError> {
+    if m.rows != rows || m.cols != cols || m.row_major.len() != rows * cols {
+        return Err(ModelFileError::Dimensions {
+            path: path.to_string(),
+            reason: format!(
+                "{name} is {}x{} with {} entries; expected {rows}x{cols}",
+                m.rows,
+                m.cols,
+                m.row_major.len()
+            ),
+        });
+    }
+    let mut out = DMatrix::zeros(rows, cols);
+    for (index, v) in m.row_major.iter().enumerate() {
+        match v {
+            Some(v) if v.is_finite() => out[(index / cols, index % cols)] = *v,
+            _ => {
+                return Err(ModelFileError::NonFinite {
+                    path: path.to_string(),
+                    matrix: name.to_string(),
+                    index,
+                })
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The `nz` matrices `name[j]` (one per lifted coordinate, each `rows x 2`) of the file at
+/// `path`: N_j, or the read-out's E_j.
+fn load_per_entry(
+    path: &str,
+    name: &str,
+    ms: Vec<StoredMatrix>,
+    nz: usize,
+    rows: usize,
+) -> Result<Vec<DMatrix<f64>>, ModelFileError> {
+    if ms.len() != nz {
+        return Err(ModelFileError::Dimensions {
+            path: path.to_string(),
+            reason: format!("{name} has {} entries; expected {nz}", ms.len()),
+        });
+    }
+    ms.into_iter()
+        .enumerate()
+        .map(|(j, m)| load_matrix(path, &format!("{name}[{j}]"), m, rows, NU))
+        .collect()
 }
 
 /// Loads a model file.

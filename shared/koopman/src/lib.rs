@@ -71,10 +71,7 @@ impl TrainSpec {
     /// The spec of standard model `name` (see [`STANDARD_NAMES`] and [`ROLL_MODELS`]).
     pub fn standard(name: &str) -> Option<Self> {
         if let Some(m) = ROLL_MODELS.iter().find(|m| m.name == name) {
-            let roll = (m.params)()
-                .roll
-                .expect("the roll sets have a [roll] section");
-            return Some(Self::standard(m.base)?.on_roll_plant(roll));
+            return Some(Self::standard(m.base)?.on_roll_plant(m.roll()));
         }
         let (method, cr, tire) = match name {
             "ltf" => (Method::Lhs, 100.0, TireKind::Ltf),
@@ -180,15 +177,26 @@ impl TrainSpec {
 
     /// The `kmpc train` command that trains this spec (stored as the model's note).
     pub fn command(&self) -> String {
-        let plant = match &self.roll {
-            Some(RollParams::Dynamic(_)) => " --plant roll",
-            Some(RollParams::QuasiStatic(_)) => {
-                " --plant roll --params shared/vehicle/params/hmmwv-roll-worst.toml"
-            }
-            None => "",
+        let shipped = |set: Params| set.roll == self.roll;
+        let params = match self.roll {
+            None => None,
+            Some(_) if shipped(Params::hmmwv()) => None,
+            Some(_) if shipped(Params::hmmwv_roll_worst()) => Some(ROLL_WORST_FILE),
+            Some(_) => Some("<a parameter file with this [roll] section>"),
         };
+        self.command_with(params)
+    }
+
+    /// [`Self::command`] with the parameter file `params` (`None`: the built-in set).
+    pub fn command_with(&self, params: Option<&str>) -> String {
+        let plant = if self.roll.is_some() {
+            " --plant roll"
+        } else {
+            ""
+        };
+        let params = params.map_or(String::new(), |p| format!(" --params {p}"));
         format!(
-            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}{plant}",
+            "kmpc train --method {} --cr {} --samples {} --seed {} --tire {} --ridge {:e}{plant}{params}",
             self.method, self.cr, self.samples, self.seed, self.tire, self.ridge
         )
     }
@@ -314,6 +322,9 @@ const EMBEDDED_MODELS: [(&str, &str); 20] = [
     ),
 ];
 
+/// The worst-case roll set's parameter file, from the repository root.
+pub const ROLL_WORST_FILE: &str = "shared/vehicle/params/hmmwv-roll-worst.toml";
+
 /// A shipped model of the roll plant (issue #21): an LHS-MPC model retrained with the same spec on
 /// the rollover-aware plant of one parameter set, which that LHS-MPC (e.g. `lhs-cr70`) predicts
 /// with on `--plant roll`.
@@ -325,6 +336,15 @@ pub struct RollModel {
     pub base: &'static str,
     /// The parameter set its data come from.
     pub params: fn() -> Params,
+}
+
+impl RollModel {
+    /// The transfer model of its parameter set.
+    pub fn roll(&self) -> RollParams {
+        (self.params)()
+            .roll
+            .expect("the shipped roll sets have a [roll] section")
+    }
 }
 
 /// The shipped roll models of LHS-MPC at CR 40, 70 and 100 %: each on the nominal
@@ -368,12 +388,7 @@ pub const ROLL_MODELS: [RollModel; 6] = [
 pub fn roll_model_name(base: &str, roll: &RollParams) -> Option<&'static str> {
     ROLL_MODELS
         .iter()
-        .find(|m| {
-            let set = (m.params)()
-                .roll
-                .expect("the roll sets have a [roll] section");
-            m.base == base && set.transfer_name() == roll.transfer_name()
-        })
+        .find(|m| m.base == base && m.roll().transfer_name() == roll.transfer_name())
         .map(|m| m.name)
 }
 

@@ -109,14 +109,7 @@ pub struct LtrReadout {
 impl LtrReadout {
     /// The feedthrough at `z0`, `D_L + sum_j z0_j E_j`, into `out` (2 x 2); no allocation.
     pub fn d_lin_into(&self, z0: &[f64], out: &mut DMatrix<f64>) {
-        out.copy_from(&self.d);
-        for (zj, ej) in z0.iter().zip(&self.e) {
-            if *zj != 0.0 {
-                for (o, v) in out.iter_mut().zip(ej.iter()) {
-                    *o += zj * v;
-                }
-            }
-        }
+        linearise_into(&self.d, &self.e, z0, out);
     }
 
     /// The LTRs `[front, rear]` at lifted state `z` under `u` (validation; no allocation).
@@ -131,18 +124,35 @@ impl LtrReadout {
     }
 
     fn blend(&self, upper: &LtrReadout, w: f64) -> LtrReadout {
-        let mix = |l: &DMatrix<f64>, u: &DMatrix<f64>| l + (u - l) * w;
         LtrReadout {
-            c: mix(&self.c, &upper.c),
-            d: mix(&self.d, &upper.d),
-            e: self
-                .e
-                .iter()
-                .zip(&upper.e)
-                .map(|(l, u)| mix(l, u))
-                .collect(),
+            c: mix(&self.c, &upper.c, w),
+            d: mix(&self.d, &upper.d, w),
+            e: mix_all(&self.e, &upper.e, w),
         }
     }
+}
+
+/// `base + sum_j z0_j terms_j` into `out`: the bilinear terms frozen at `z0` (eq. (17)'s
+/// `B_lin`, the read-out's `D_lin`); no allocation.
+fn linearise_into(base: &DMatrix<f64>, terms: &[DMatrix<f64>], z0: &[f64], out: &mut DMatrix<f64>) {
+    out.copy_from(base);
+    for (zj, tj) in z0.iter().zip(terms) {
+        if *zj != 0.0 {
+            for (o, v) in out.iter_mut().zip(tj.iter()) {
+                *o += zj * v;
+            }
+        }
+    }
+}
+
+/// `l + w (u - l)`, eq. (29)'s blend of one matrix.
+fn mix(l: &DMatrix<f64>, u: &DMatrix<f64>, w: f64) -> DMatrix<f64> {
+    l + (u - l) * w
+}
+
+/// [`mix`] of each pair.
+fn mix_all(l: &[DMatrix<f64>], u: &[DMatrix<f64>], w: f64) -> Vec<DMatrix<f64>> {
+    l.iter().zip(u).map(|(l, u)| mix(l, u, w)).collect()
 }
 
 /// A bilinear Koopman model, eq. (15).
@@ -171,14 +181,7 @@ impl KoopmanModel {
     /// Linearised control matrix of eq. (17), B + sum_j z0_j N_j, written into `out` (NZ x 2);
     /// no allocation.
     pub fn b_lin_into(&self, z0: &[f64], out: &mut DMatrix<f64>) {
-        out.copy_from(&self.b);
-        for (zj, nj) in z0.iter().zip(&self.n) {
-            if *zj != 0.0 {
-                for (o, v) in out.iter_mut().zip(nj.iter()) {
-                    *o += zj * v;
-                }
-            }
-        }
+        linearise_into(&self.b, &self.n, z0, out);
     }
 
     /// Right-hand side of eq. (15), A z + B u + sum_j z_j N_j u, written into `out`; no
@@ -229,7 +232,6 @@ impl KoopmanModel {
             (Some(l), Some(u)) => Some(l.blend(u, w)),
             _ => None,
         };
-        let mix = |l: &DMatrix<f64>, u: &DMatrix<f64>| l + (u - l) * w;
         let mut meta = self.meta.clone();
         meta.method = Method::Interpolated;
         meta.note = format!(
@@ -238,14 +240,9 @@ impl KoopmanModel {
         );
         Some(KoopmanModel {
             basis: self.basis.clone(),
-            a: mix(&self.a, &upper.a),
-            b: mix(&self.b, &upper.b),
-            n: self
-                .n
-                .iter()
-                .zip(&upper.n)
-                .map(|(l, u)| mix(l, u))
-                .collect(),
+            a: mix(&self.a, &upper.a, w),
+            b: mix(&self.b, &upper.b, w),
+            n: mix_all(&self.n, &upper.n, w),
             ltr,
             meta,
         })

@@ -4,6 +4,7 @@
 //! a multi-step validation of the linearised bilinear model (17), discretised exactly, against
 //! the RK4 plant; for the roll plant's models the multi-step roll and LTR error ([`roll`]).
 
+mod multistep;
 mod roll;
 mod sched;
 
@@ -11,16 +12,13 @@ use crate::output::write_atomically;
 use crate::plot::{line_plot, Axes, Series};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use kmpc_koopman::validate::{alpha_of_minimum, binned_nrmse, predict_lbk, rate_ranges, Binned};
+use kmpc_koopman::validate::{alpha_of_minimum, binned_nrmse, rate_ranges, Binned};
 use kmpc_koopman::{
-    data, file, standard_model, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES,
+    file, standard_model, KoopmanModel, Method, Snapshot, TrainSpec, STANDARD_NAMES,
 };
-use kmpc_vehicle::integrate::rk4_span;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::tire::TireKind;
-use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use kmpc_vehicle::vehicle::Vehicle;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -163,25 +161,9 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     }
     let params = Params::load_or_builtin(args.params.as_deref())?;
     if args.roll_only {
-        let roll_models = roll::load(args.models_dir.as_deref())?;
-        std::fs::create_dir_all(&args.out_dir)
-            .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
-        let path = args.out_dir.join("roll_multistep.csv");
-        roll::multistep(&roll_models, args.starts, args.seed, &path)?;
-        println!("wrote {}", args.out_dir.display());
-        return Ok(());
+        return run_roll_only(args);
     }
-    let models: Vec<(String, KoopmanModel)> = STANDARD_NAMES
-        .iter()
-        .map(|n| {
-            let model = match &args.models_dir {
-                Some(dir) => file::load(&dir.join(format!("{n}.kmodel")))?,
-                None => standard_model(n)?,
-            };
-            Ok((n.to_string(), model))
-        })
-        .collect::<Result<_>>()
-        .context("kmpc analyze needs the standard models (ship them or run `kmpc train --all`)")?;
+    let models = load_models(args.models_dir.as_deref())?;
     let roll_models = roll::load(args.models_dir.as_deref())?;
     if models.iter().any(|(_, m)| m.meta.seed == args.seed) {
         bail!(
@@ -270,7 +252,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     print!("{report}");
     plot_nrmse(&curves, min_count, &args.out_dir)?;
     cr_sweep(args, &params, &test, &abs_alpha, &ranges, bins)?;
-    multistep(
+    multistep::multistep(
         &models,
         &params,
         args.starts,
@@ -285,6 +267,32 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     )?;
     println!("wrote {}", args.out_dir.display());
     Ok(())
+}
+
+/// `kmpc analyze --roll-only`: the roll models' multi-step roll and LTR error alone.
+fn run_roll_only(args: &AnalyzeArgs) -> Result<()> {
+    let roll_models = roll::load(args.models_dir.as_deref())?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
+    let path = args.out_dir.join("roll_multistep.csv");
+    roll::multistep(&roll_models, args.starts, args.seed, &path)?;
+    println!("wrote {}", args.out_dir.display());
+    Ok(())
+}
+
+/// The standard planar models, from `dir` when given (as `<name>.kmodel`), else the shipped ones.
+fn load_models(dir: Option<&Path>) -> Result<Vec<(String, KoopmanModel)>> {
+    STANDARD_NAMES
+        .iter()
+        .map(|n| {
+            let model = match dir {
+                Some(dir) => file::load(&dir.join(format!("{n}.kmodel")))?,
+                None => standard_model(n)?,
+            };
+            Ok((n.to_string(), model))
+        })
+        .collect::<Result<_>>()
+        .context("kmpc analyze needs the standard models (ship them or run `kmpc train --all`)")
 }
 
 /// The common held-out test set: one third each LHS, OL1 and OL2 at CR 100 % on the ntf vehicle.
@@ -534,87 +542,4 @@ fn plot_nrmse(curves: &[(String, Binned)], min_count: usize, dir: &Path) -> Resu
         &series(&|n| n.starts_with("lhs-cr") || n == sched::CURVE),
     )?;
     Ok(())
-}
-
-/// Multi-step validation: from `starts` held-out starting states, 3 s of smooth random controls
-/// (OL1-type knots, held 0.1 s) at CR 5 % (|delta_f| <= 0.026 rad, the steering of the
-/// scenario's lane changes) and CR 20 % (|delta_f| <= 0.1 rad, near saturation); the LBK model (17) linearised once at the
-/// start and discretised exactly (dt = 0.1 s) against the RK4 plant (1 ms). Writes per model and
-/// CR the median and 95th percentile of the position, heading and speed errors at 3 s and the
-/// RMS position error over the horizon.
-fn multistep(
-    models: &[(String, KoopmanModel)],
-    params: &Params,
-    starts: usize,
-    seed: u64,
-    path: &Path,
-) -> Result<()> {
-    const DT: f64 = 0.1;
-    const STEPS: usize = 30;
-    let mut csv = String::from("model,cr,starts,pos_err_3s_median,pos_err_3s_p95,pos_rms_median,psi_err_3s_median,psi_err_3s_p95,V_err_3s_median,r_err_3s_median,U_err_3s_median\n");
-    let discrete: Vec<_> = models.iter().map(|(_, m)| m.discretize(DT)).collect();
-    for cr in [0.05, 0.2] {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-        let cases: Vec<(State, Vec<Control>)> = (0..starts)
-            .map(|_| {
-                let mut xi = State::zeros();
-                xi[U] = rng.random_range(15.0..30.0);
-                xi[V] = rng.random_range(-0.5..0.5);
-                xi[R] = rng.random_range(-0.1..0.1);
-                xi[PSI] = rng.random_range(-0.1..0.1);
-                let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
-                (
-                    xi,
-                    w.iter()
-                        .map(|w| {
-                            data::control_from_unit(
-                                &Vehicle::new(*params, TireKind::Ntf),
-                                cr,
-                                xi[U],
-                                w[0],
-                                w[1],
-                            )
-                        })
-                        .collect(),
-                )
-            })
-            .collect();
-        for ((name, model), (ad, gamma)) in models.iter().zip(&discrete) {
-            let plant = Vehicle::new(*params, TireKind::Ntf);
-            let mut e: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(starts)).collect();
-            for (xi0, controls) in &cases {
-                let pred = predict_lbk(model, ad, gamma, xi0, controls);
-                let mut xi = *xi0;
-                let mut sq = 0.0;
-                for (u, p) in controls.iter().zip(&pred) {
-                    xi = rk4_span(&plant, &xi, u, DT, 1e-3);
-                    sq += (xi[X] - p[X]).powi(2) + (xi[Y] - p[Y]).powi(2);
-                }
-                let p = pred.last().expect("30 steps");
-                e[0].push(((xi[X] - p[X]).powi(2) + (xi[Y] - p[Y]).powi(2)).sqrt());
-                e[1].push((sq / STEPS as f64).sqrt());
-                e[2].push((xi[PSI] - p[PSI]).abs());
-                e[3].push((xi[V] - p[V]).abs());
-                e[4].push((xi[R] - p[R]).abs());
-                e[5].push((xi[U] - p[U]).abs());
-            }
-            let q = |v: &mut Vec<f64>, f: f64| {
-                v.sort_by(f64::total_cmp);
-                v[((v.len() - 1) as f64 * f).round() as usize]
-            };
-            let (p0m, p0p) = (q(&mut e[0], 0.5), q(&mut e[0], 0.95));
-            let (psim, psip) = (q(&mut e[2], 0.5), q(&mut e[2], 0.95));
-            writeln!(
-                csv,
-                "{name},{},{starts},{p0m},{p0p},{},{psim},{psip},{},{},{}",
-                cr * 100.0,
-                q(&mut e[1], 0.5),
-                q(&mut e[3], 0.5),
-                q(&mut e[4], 0.5),
-                q(&mut e[5], 0.5)
-            )?;
-            println!("multistep {name:<10} CR {:>3}%: position error at 3 s median {p0m:.3} m, p95 {p0p:.3} m; heading median {psim:.4} rad", cr * 100.0);
-        }
-    }
-    write_atomically(path, |w| Ok(w.write_all(csv.as_bytes())?))
 }

@@ -234,6 +234,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         scenario: plant::scenario_config(args.plant, args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
+    sweep.check_builds()?;
     let jobs = job_list(&sweep, &layout.budgets, &layout.points);
     settings.runs = jobs.len();
     let mine: Vec<Job> = jobs
@@ -477,6 +478,27 @@ impl Sweep<'_> {
         let mut rows = rows.into_inner().expect("no worker panicked");
         rows.sort_by_key(|(i, _)| *i);
         Ok(rows.into_iter().map(|(_, r)| r).collect())
+    }
+
+    /// Builds every formulation once for every configuration on the plant, before anything is
+    /// written: a formulation that cannot be built there (a roll model that does not load)
+    /// fails the sweep here, naming the method, instead of in a worker.
+    fn check_builds(&self) -> Result<()> {
+        let scenario = DoubleLaneChange::with_config(30.0, 20.0, self.scenario);
+        let params = &self.plant.vehicle().params;
+        for (prepared, method) in self.prepared.iter().zip(&self.args.controller.methods) {
+            for config in &self.configs {
+                prepared
+                    .build_on(self.plant.kind(), config, &scenario, params)
+                    .map_err(|e| {
+                        anyhow!(
+                            "method `{method}` on the {} plant: {e}",
+                            self.plant.kind().name()
+                        )
+                    })?;
+            }
+        }
+        Ok(())
     }
 
     /// One closed-loop run (with its budget, when finite) on the job's plant draw; the

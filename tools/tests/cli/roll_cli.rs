@@ -167,3 +167,52 @@ fn ll_mpc_has_the_ltr_bound_by_default_and_ltr_max_0_switches_it_off() {
         assert_eq!(f["failure"], "wheel-lift", "unbounded: {f:?}");
     }
 }
+
+/// A `KMPC_MODELS` directory with only the 14 planar models serves a planar KMPC sweep (the roll
+/// models are loaded only for the roll plant); on `--plant roll` the missing roll model is named
+/// and nothing is written.
+#[test]
+fn a_kmpc_loads_its_roll_model_only_on_the_roll_plant() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().join("models");
+    std::fs::create_dir(&models).unwrap();
+    for name in kmpc_koopman::STANDARD_NAMES {
+        let text = kmpc_koopman::embedded_model_text(name).unwrap();
+        std::fs::write(models.join(format!("{name}.kmodel")), text).unwrap();
+    }
+    let sweep = |plant: &str, out: &Path| {
+        crate::common::kmpc_command()
+            .env("KMPC_MODELS", &models)
+            .args([
+                "sweep",
+                "--plant",
+                plant,
+                "--methods",
+                "lhs-cr70",
+                "--grid",
+                "paper",
+            ])
+            .args([
+                "--resolution",
+                "2x2",
+                "--jobs",
+                "2",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap()
+    };
+    let planar = dir.path().join("planar");
+    expect_success(&sweep("planar", &planar));
+    assert_eq!(csv_rows(&planar.join("runs.csv")).len(), 4);
+    let roll = dir.path().join("roll");
+    let o = sweep("roll", &roll);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("lhs-cr70-roll.kmodel"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!roll.join("runs.csv").exists());
+}

@@ -101,12 +101,16 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
         basis.lift_with_roll_into(&xi, roll, &mut z);
         let out = sys.eval(&z[PHI0..nz], &u);
         let rate = [out[0] * half(0), out[1] * half(1)];
-        let ltr = [out[2], out[3]];
+        // Small enough that nearly every wheel stays on the ground (|LTR| < 1).
+        let ltr = [0.02 * out[2], 0.02 * out[3]];
         (xi, roll, u, rate, ltr, z)
     };
-    let snapshots: Vec<Snapshot> = (0..1500)
-        .map(|_| {
+    // Every fourth snapshot has a lifted wheel: its LTRs are capped at +-1, as the plant's are,
+    // and must not enter the read-out (its rates still fit the dynamics).
+    let snapshots: Vec<Snapshot> = (0..2000)
+        .map(|i| {
             let (xi, state, u, rate, ltr, _) = sample(&mut rng);
+            let ltr = if i % 4 == 3 { [1.0, -1.0] } else { ltr };
             let roll = Some(RollSnapshot { state, rate, ltr });
             Snapshot {
                 xi,
@@ -119,6 +123,7 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
     let mut spec = TrainSpec::standard("lhs-cr100").unwrap();
     spec.method = Method::External;
     let model = edmd::fit(&basis, &snapshots, 0.0, spec.meta(), &mut |_| {}).unwrap();
+    assert_eq!(model.meta.samples, 2000);
     let readout = model.ltr.as_ref().expect("roll data give a read-out");
     let r = model.meta.roll_fit_residual.unwrap();
     // The residual is computed from the normal equations (q.q - 2 k.c + k'Gk), whose
@@ -201,6 +206,26 @@ fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
         assert!(matches!(err, FitError::RollMismatch { .. }), "{err:?}");
         assert!(err.to_string().starts_with(expected), "{err}");
     }
+    // Every wheel lifted: no data for the read-out.
+    let lifted = Snapshot {
+        roll: Some(RollSnapshot {
+            state,
+            rate: [0.1, 0.2],
+            ltr: [1.0, 0.3],
+        }),
+        ..planar
+    };
+    let err = fit(&roll_basis, &[lifted; 3]);
+    assert!(
+        err.to_string()
+            .contains("no snapshot keeps every wheel on the ground"),
+        "{err}"
+    );
+    // A non-finite roll field.
+    let mut bad = rolling;
+    bad.roll.as_mut().unwrap().rate[1] = f64::NAN;
+    let err = fit(&roll_basis, &[rolling, rolling, bad]);
+    assert!(matches!(err, FitError::NonFinite { index: 2 }), "{err:?}");
 }
 
 #[test]
@@ -234,7 +259,10 @@ fn a_roll_spec_is_checked_and_names_its_command() {
     );
     let mut bad = TrainingBox::standard_roll();
     bad.roll.as_mut().unwrap().hi[1] = bad.roll.unwrap().lo[1];
-    assert!(bad.validate().unwrap_err().contains("coordinate 5"));
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .contains("coordinate p (roll range)"));
 }
 
 #[test]
@@ -267,6 +295,24 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
             .starts_with("edited.kmodel: invalid model: an LTR read-out needs"),
         "{err}"
     );
+    // An unknown roll plant, and a quasi-static one with roll coordinates.
+    for (from, to, expected) in [
+        (
+            "\"roll_plant\":\"dynamic\"",
+            "\"roll_plant\":\"sideways\"",
+            "unknown roll plant `sideways`",
+        ),
+        (
+            "\"roll_plant\":\"dynamic\"",
+            "\"roll_plant\":\"quasi-static\"",
+            "must have no roll coordinates",
+        ),
+    ] {
+        let edited = payload.replacen(from, to, 1);
+        assert_ne!(edited, payload);
+        let err = file::from_text(&file::seal(&edited), "edited.kmodel").unwrap_err();
+        assert!(err.to_string().contains(expected), "{err}");
+    }
     // A roll basis whose lifted states do not list phi and p.
     let renamed = payload.replacen("\"psi\",\"U\",\"phi\",\"p\"", "\"psi\",\"U\"", 1);
     assert_ne!(renamed, payload);
