@@ -1,7 +1,7 @@
 //! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`,
 //! `lhs-sched`, `ll`, `ll-u`, `nl`), and their construction on the shared OCP.
 
-use crate::config::{MpcConfig, ScheduleVariable};
+use crate::config::{MpcConfig, QpBackend, ScheduleVariable};
 use crate::mpc::{Controller, LinearMpc};
 use crate::nlmpc::NonlinearMpc;
 use crate::predict::koopman::KoopmanPredictor;
@@ -262,6 +262,18 @@ impl Prepared {
             }
             _ => false,
         }
+    }
+
+    /// True when a controller built with `config` on `plant` has the load-transfer bound: a
+    /// roll-aware formulation ([`Self::is_roll_aware`]) with `ocp.ltr_max` > 0, except NL-MPC
+    /// on active-set subproblems (`sqp.qp_solver = "active-set"`), whose condensed subproblem
+    /// has no LTR rows yet: it predicts with the roll model, unbounded.
+    pub fn bounds_ltr(&self, plant: &PlantModel, config: &MpcConfig) -> bool {
+        let subproblem_has_rows = match self {
+            Prepared::Nonlinear => config.sqp.qp_solver == QpBackend::Clarabel,
+            _ => true,
+        };
+        self.is_roll_aware(plant) && config.ocp.ltr_bound().is_some() && subproblem_has_rows
     }
 }
 

@@ -273,7 +273,8 @@ fn time_all(
     let mut rows = Vec::new();
     for (method, prepared) in args.controller.methods.iter().zip(prepared) {
         for &backend in &args.backends {
-            for config in bound_variants(config, plant_model, prepared) {
+            let on_backend = with_backend(config, backend, true);
+            for config in bound_variants(&on_backend, plant_model, prepared) {
                 bar.set_message(format!("{} on {backend}", method.label()));
                 let warm = with_backend(&config, backend, true);
                 let timed = time_method(prepared, plant, &warm, params, states, reps, bar);
@@ -297,7 +298,7 @@ fn time_all(
 /// (which such a formulation's QP does not have).
 fn bound_variants(config: &MpcConfig, plant: &PlantModel, prepared: &Prepared) -> Vec<MpcConfig> {
     let without = config.without_ltr();
-    if prepared.is_roll_aware(plant) && config.ocp.ltr_bound().is_some() {
+    if prepared.bounds_ltr(plant, config) {
         vec![*config, without]
     } else {
         vec![without]
