@@ -1,7 +1,7 @@
 //! The MPC formulations by name, as users select them (`lhs-cr100`, `ol1-cr70`, `ltf`,
 //! `lhs-sched`, `ll`, `ll-u`, `nl`), and their construction on the shared OCP.
 
-use crate::config::{MpcConfig, QpBackend, ScheduleVariable};
+use crate::config::{MpcConfig, ScheduleVariable};
 use crate::mpc::{Controller, LinearMpc};
 use crate::nlmpc::NonlinearMpc;
 use crate::predict::koopman::KoopmanPredictor;
@@ -265,15 +265,9 @@ impl Prepared {
     }
 
     /// True when a controller built with `config` on `plant` has the load-transfer bound: a
-    /// roll-aware formulation ([`Self::is_roll_aware`]) with `ocp.ltr_max` > 0, except NL-MPC
-    /// on active-set subproblems (`sqp.qp_solver = "active-set"`), whose condensed subproblem
-    /// has no LTR rows yet: it predicts with the roll model, unbounded.
+    /// roll-aware formulation ([`Self::is_roll_aware`]) with `ocp.ltr_max` > 0.
     pub fn bounds_ltr(&self, plant: &PlantModel, config: &MpcConfig) -> bool {
-        let subproblem_has_rows = match self {
-            Prepared::Nonlinear => config.sqp.qp_solver == QpBackend::Clarabel,
-            _ => true,
-        };
-        self.is_roll_aware(plant) && config.ocp.ltr_bound().is_some() && subproblem_has_rows
+        self.is_roll_aware(plant) && config.ocp.ltr_bound().is_some()
     }
 }
 

@@ -38,7 +38,7 @@ $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.tx
 echo "analyze done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 $K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100 --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
 $K bench --plant roll --methods ll,lhs-cr40,lhs-cr100 --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal
-# NL-MPC's LTR rows exist with Clarabel subproblems only (sqp.qp_solver = "clarabel").
-$K bench --plant roll --params $W --methods nl --reference ll --backends clarabel --repeats 3 --core 1 --out $OUT/bench-worst-nl
+# NL-MPC on both subproblem solvers (Clarabel on the shooting QP, the condensed active-set QP).
+$K bench --plant roll --params $W --methods nl --reference ll --repeats 3 --core 1 --out $OUT/bench-worst-nl
 echo "end $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 python3 $OUT/tabulate.py $OUT > $OUT/verdicts.md

@@ -20,13 +20,21 @@
 //! bounds and the slack signs stay simple bounds. Variables are scaled, `x = D x~` with
 //! `D_i = 1/sqrt(H_ii)`, so the scaled Hessian has a unit diagonal.
 //!
+//! With the load-transfer bound (NL-MPC on the quasi-static roll model, issue #21) the LTR
+//! variables are eliminated too: from their linearised definitions, `l_k,c = d_k,c + C z_j +
+//! D u_{k-1}` (`z_j` the step's start or end state, `d` the definition row's right-hand side;
+//! no `C` term at `z_0`), so each bound row `+-l - s_L <= ltr_max` becomes a dense row in the
+//! controls and the third slack `s_L`.
+//!
 //! Recovery ([`super::condensed_recover`]): states by forward simulation of the linearised
 //! dynamics, the inequality multipliers 1:1 from the condensed rows and bounds, and the
 //! shooting multipliers by the backward recursion from stationarity in `z_k`. Everything is
 //! sized in [`CondensedQp::new`]; a solve allocates nothing.
 
-use super::shooting::{ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ};
-use super::subproblem::{Layout, ShootingQp};
+use super::shooting::{
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ,
+};
+use super::subproblem::{ltr_state, Layout, ShootingQp};
 use crate::config::MpcConfig;
 use crate::qp::active_set::outcome_status;
 use crate::qp::rows::{Block, Form, OcpRows, Var};
@@ -99,6 +107,24 @@ fn blocks(
     )
 }
 
+/// The linearised LTR definition of output `c` of step `k` (1..N): the state sample `j` it reads
+/// (`None` at `z_0`), `C` (the LTR's gradient in that state), `D` (in `u_{k-1}`) and the row's
+/// right-hand side `d`, so that `l_k,c = d + C z_j + D u_{k-1}`.
+pub(super) fn ltr_definition(
+    full: &ShootingQp,
+    ltr: &[[LtrLinearisation; 2]],
+    k: usize,
+    c: usize,
+) -> (Option<usize>, [f64; NZ], [f64; NU], f64) {
+    let (_, jz, ju) = &ltr[k - 1][c / 2];
+    let axle = c % 2;
+    let first = full.rows().rows(Block::LtrDefinition).start;
+    let d = full.rhs()[first + crate::qp::LTR_OUTPUTS * (k - 1) + c];
+    let cz = std::array::from_fn(|i| jz[(axle, i)]);
+    let du = std::array::from_fn(|i| ju[(axle, i)]);
+    (ltr_state(k, c), cz, du, d)
+}
+
 /// The shooting state `(k, i)` a state row's first term bounds.
 pub(super) fn state_of(var: Var) -> (usize, usize) {
     use super::shooting::{Z_PSI, Z_U, Z_Y};
@@ -111,15 +137,20 @@ pub(super) fn state_of(var: Var) -> (usize, usize) {
 }
 
 impl CondensedQp {
-    /// Sizes everything for the OCP of `config` (N steps: `2N + 2` variables, `5N` rows). The
-    /// active-set solver has its default settings (`max_iter` 1000, primal tolerance 1e-9 in the
-    /// scaled variables).
-    pub fn new(config: &MpcConfig) -> Self {
+    /// Sizes everything for the OCP of `config` (N steps: `2N + 2` variables, `5N` rows; with
+    /// the load-transfer bound, `ltr`, `2N + 3` and `13N`). The active-set solver has its
+    /// default settings (`max_iter` 1000, primal tolerance 1e-9 in the scaled variables).
+    pub fn new(config: &MpcConfig, ltr: bool) -> Self {
         let n = config.steps();
-        let layout = Layout { n, ltr: false };
-        let full_rows = OcpRows::new(Form::Shooting, n, n, &config.ocp.without_ltr());
-        let rows = OcpRows::new(Form::Condensed, n, n, &config.ocp.without_ltr());
-        let (nx, m) = (NU * n + 2, rows.len());
+        let layout = Layout { n, ltr };
+        let ocp = if ltr {
+            config.ocp
+        } else {
+            config.ocp.without_ltr()
+        };
+        let full_rows = OcpRows::new(Form::Shooting, n, n, &ocp);
+        let rows = OcpRows::new(Form::Condensed, n, n, &ocp);
+        let (nx, m) = (NU * n + layout.slacks().len(), rows.len());
         let settings = Settings {
             max_iter: 1000,
             ..Settings::default()
@@ -148,7 +179,7 @@ impl CondensedQp {
         }
     }
 
-    /// Number of condensed variables `2N + 2` (controls, then `s`, `s_psi`).
+    /// Number of condensed variables `2N + 2` (controls, then `s`, `s_psi`; and `s_L`).
     pub fn variables(&self) -> usize {
         self.f.len()
     }
@@ -166,18 +197,22 @@ impl CondensedQp {
     /// Condenses the subproblem last written into `full` (its b and linear term) with the
     /// Jacobians `a_k`, `b_k` and stage Hessians `h_k` it was built from, solves it from the
     /// planned working set and recovers the full-space step and multipliers ([`Self::primal`],
-    /// [`Self::dual`]). No allocation.
+    /// [`Self::dual`]); `ltr` holds the LTR linearisations the subproblem's definitions were
+    /// written from (read with the load-transfer bound only). No allocation.
     pub fn solve(
         &mut self,
         full: &ShootingQp,
-        a: &[ShootStateJacobian],
-        b: &[ShootControlJacobian],
+        (a, b): (&[ShootStateJacobian], &[ShootControlJacobian]),
         h: &[StageHessian],
+        ltr: &[[LtrLinearisation; 2]],
     ) -> QpOutcome {
         self.sensitivities(full.rhs(), a, b);
         self.hessian(full.cost_diagonal(), a, b, h);
         self.linear_term(full, a, b, h);
-        self.constraints(full.rhs());
+        self.constraints(full);
+        if self.layout.ltr {
+            self.ltr_constraints(full, ltr);
+        }
         self.scale();
         let status = self.run();
         let outcome = QpOutcome {
@@ -191,7 +226,7 @@ impl CondensedQp {
             return outcome;
         }
         self.next = NextStart::Previous;
-        self.recover(full, a, b, h);
+        self.recover(full, (a, b), h, ltr);
         QpOutcome {
             objective: self.objective(full, h),
             ..outcome
@@ -277,7 +312,7 @@ impl CondensedQp {
                 }
             }
         }
-        for (i, v) in [l.s(), l.s_psi()].into_iter().enumerate() {
+        for (i, v) in l.slacks().enumerate() {
             self.h[(NU * n + i) * nx + NU * n + i] = p_diag[v];
         }
     }
@@ -307,17 +342,23 @@ impl CondensedQp {
                 v = q * self.free[i] + zq(i) + a[i].transpose() * v;
             }
         }
-        self.f[NU * n] = q_qp[l.s()];
-        self.f[NU * n + 1] = q_qp[l.s_psi()];
+        for (i, v) in l.slacks().enumerate() {
+            self.f[NU * n + i] = q_qp[v];
+        }
     }
 
     /// Rows `coef G_{k,.}[i] u - s <= b - coef g_k[i]` and the simple bounds (controls from the
-    /// control rows' b, slacks `>= 0`), unscaled.
-    fn constraints(&mut self, rhs: &[f64]) {
+    /// control rows' b, slacks `>= 0`), unscaled; the LTR rows come from
+    /// [`Self::ltr_constraints`].
+    fn constraints(&mut self, full: &ShootingQp) {
         let (n, l) = (self.layout.n, self.layout);
+        let rhs = full.rhs();
         let nx = self.f.len();
         self.a.fill(0.0);
         for (block, range) in self.rows.blocks() {
+            if matches!(block, Block::LtrUpper | Block::LtrLower) {
+                continue;
+            }
             let first = self.full_rows.rows(block).start;
             for (i, r) in range.enumerate() {
                 let row = self.full_rows.row(block, i);
@@ -347,9 +388,45 @@ impl CondensedQp {
             self.lb[i] = -rhs[lower + i];
         }
         let signs = self.full_rows.rows(Block::SlackSigns).start;
-        for i in 0..2 {
+        for i in 0..l.slacks().len() {
             self.lb[NU * n + i] = -rhs[signs + i];
             self.ub[NU * n + i] = f64::INFINITY;
+        }
+    }
+
+    /// The LTR bound rows `coef (d + C z_j + D u_{k-1}) - s_L <= ltr_max` with `z_j` condensed,
+    /// `z_j = sum_i G_{j,i} u_i + g_j` (module doc), unscaled.
+    fn ltr_constraints(&mut self, full: &ShootingQp, ltr: &[[LtrLinearisation; 2]]) {
+        let (n, nx) = (self.layout.n, self.f.len());
+        let rhs = full.rhs();
+        let slack = NU * n + 2;
+        for block in [Block::LtrUpper, Block::LtrLower] {
+            let (first, range) = (self.full_rows.rows(block).start, self.rows.rows(block));
+            for (i, r) in range.enumerate() {
+                let row = self.full_rows.row(block, i);
+                let Var::Ltr(k, c) = row.first.var else {
+                    unreachable!("the LTR rows bound LTR outputs")
+                };
+                let coef = row.first.coef;
+                let (j, cz, du, d) = ltr_definition(full, ltr, k, c);
+                let mut constant = d;
+                if let Some(j) = j {
+                    for i in 0..j {
+                        let g = self.sens[self.at(j, i)];
+                        for col in 0..NU {
+                            let cg: f64 = (0..NZ).map(|z| cz[z] * g[(z, col)]).sum();
+                            self.a[r * nx + NU * i + col] = coef * cg;
+                        }
+                    }
+                    constant += (0..NZ).map(|z| cz[z] * self.free[j][z]).sum::<f64>();
+                }
+                for (col, d) in du.iter().enumerate() {
+                    self.a[r * nx + NU * (k - 1) + col] += coef * d;
+                }
+                let second = row.second.expect("an LTR row has its slack");
+                self.a[r * nx + slack] = second.coef;
+                self.bu[r] = rhs[first + i] - coef * constant;
+            }
         }
     }
 

@@ -2,12 +2,13 @@
 //! multipliers of every row of the multiple-shooting QP in Clarabel's convention, the QP's
 //! objective; and the warm start of the next solve's working set.
 
-use super::condensed::{state_of, CondensedQp, NextStart};
+use super::condensed::{ltr_definition, state_of, CondensedQp, NextStart};
 use super::shooting::{
-    ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU,
 };
 use super::subproblem::ShootingQp;
-use crate::qp::rows::Block;
+use crate::qp::rows::{Block, Var};
+use crate::qp::LTR_OUTPUTS;
 use kmpc_active_set::{Active, ConstraintId};
 use kmpc_vehicle::vehicle::NU;
 use nalgebra::SVector;
@@ -22,22 +23,27 @@ impl CondensedQp {
     /// - shooting multipliers from stationarity in `z_k` of `Pw + q + A'y = 0` (column `z_k` of
     ///   A is `+I` in row block `k - 1`, `-A_k` in block `k`):
     ///   `y_{k-1} = A_k' y_k - grad_k`, `y_N := 0`, with `grad_k` the gradient in `z_k` of the
-    ///   cost model and the inequality rows, `(Pw + q)_{z_k} + sum coef y_row`.
+    ///   cost model and the inequality rows, `(Pw + q)_{z_k} + sum coef y_row`;
+    /// - with the load-transfer bound, the LTRs from their definitions, and the definitions'
+    ///   multipliers from stationarity in `l` (no cost on `l`; coefficient 1 in its definition,
+    ///   `+-1` in its bounds): `y_def = y_lower - y_upper`; a definition's column in its state
+    ///   sample `z_j` is `-C`, so `grad_j` gains `-C' y_def`.
     #[allow(clippy::needless_range_loop)] // x_i = D_i x~_i, index by index
     pub(super) fn recover(
         &mut self,
         full: &ShootingQp,
-        a: &[ShootStateJacobian],
-        b: &[ShootControlJacobian],
+        (a, b): (&[ShootStateJacobian], &[ShootControlJacobian]),
         h: &[StageHessian],
+        ltr: &[[LtrLinearisation; 2]],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let x = self.solver.x();
         for i in 0..NU * n {
             self.w[i] = self.scale[i] * x[i];
         }
-        self.w[l.s()] = self.scale[NU * n] * x[NU * n];
-        self.w[l.s_psi()] = self.scale[NU * n + 1] * x[NU * n + 1];
+        for (i, v) in l.slacks().enumerate() {
+            self.w[v] = self.scale[NU * n + i] * x[NU * n + i];
+        }
         let rhs = full.rhs();
         let mut z = ShootState::zeros();
         for k in 0..n {
@@ -47,7 +53,31 @@ impl CondensedQp {
             self.w[l.z(k + 1, 0)..l.z(k + 1, 0) + NZ].copy_from_slice(z.as_slice());
         }
         self.inequality_multipliers();
-        self.shooting_multipliers(full, a, h);
+        if l.ltr {
+            self.ltr_values_and_multipliers(full, ltr);
+        }
+        self.shooting_multipliers(full, a, h, ltr);
+    }
+
+    /// The LTR outputs `l = d + C z_j + D u_{k-1}` of the recovered step and their
+    /// definitions' multipliers `y_def = y_lower - y_upper` (see [`Self::recover`]).
+    fn ltr_values_and_multipliers(&mut self, full: &ShootingQp, ltr: &[[LtrLinearisation; 2]]) {
+        let l = self.layout;
+        let definitions = self.full_rows.rows(Block::LtrDefinition).start;
+        let upper = self.full_rows.rows(Block::LtrUpper).start;
+        let lower = self.full_rows.rows(Block::LtrLower).start;
+        for k in 1..=l.n {
+            for c in 0..LTR_OUTPUTS {
+                let (j, cz, du, d) = ltr_definition(full, ltr, k, c);
+                let mut value = d + du[0] * self.w[l.u(k - 1, 0)] + du[1] * self.w[l.u(k - 1, 1)];
+                if let Some(j) = j {
+                    value += (0..NZ).map(|i| cz[i] * self.w[l.z(j, i)]).sum::<f64>();
+                }
+                self.w[l.l(k, c)] = value;
+                let row = LTR_OUTPUTS * (k - 1) + c;
+                self.y[definitions + row] = self.y[lower + row] - self.y[upper + row];
+            }
+        }
     }
 
     /// The inequality rows' multipliers from the condensed bounds and rows (see [`Self::recover`]).
@@ -64,7 +94,7 @@ impl CondensedQp {
             self.y[lower + i] = (-y).max(0.0);
         }
         let signs = self.full_rows.rows(Block::SlackSigns).start;
-        for i in 0..2 {
+        for i in 0..self.layout.slacks().len() {
             self.y[signs + i] = -yb[NU * n + i] / self.scale[NU * n + i];
         }
         for (block, range) in self.rows.blocks() {
@@ -81,6 +111,7 @@ impl CondensedQp {
         full: &ShootingQp,
         a: &[ShootStateJacobian],
         h: &[StageHessian],
+        ltr: &[[LtrLinearisation; 2]],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let (p_diag, q_qp) = (full.cost_diagonal(), full.linear());
@@ -99,8 +130,25 @@ impl CondensedQp {
             let first = self.full_rows.rows(block).start;
             for i in 0..range.len() {
                 let row = self.full_rows.row(block, i);
+                if let Var::Ltr(..) = row.first.var {
+                    continue;
+                }
                 let (k, zi) = state_of(row.first.var);
                 self.grad[k][zi] += row.first.coef * self.y[first + i];
+            }
+        }
+        if l.ltr {
+            let definitions = self.full_rows.rows(Block::LtrDefinition).start;
+            for k in 1..=n {
+                for c in 0..LTR_OUTPUTS {
+                    let (j, cz, _, _) = ltr_definition(full, ltr, k, c);
+                    let y_def = self.y[definitions + LTR_OUTPUTS * (k - 1) + c];
+                    if let Some(j) = j {
+                        for (g, c) in self.grad[j].iter_mut().zip(cz) {
+                            *g -= c * y_def;
+                        }
+                    }
+                }
             }
         }
         // y_{k-1} = A_k' y_k - grad_k, from y_{N-1} = -grad_N.
@@ -132,7 +180,7 @@ impl CondensedQp {
                 }
             }
         }
-        for v in (0..NZ).map(|i| l.z(n, i)).chain([l.s(), l.s_psi()]) {
+        for v in (0..NZ).map(|i| l.z(n, i)).chain(l.slacks()) {
             value += 0.5 * p_diag[v] * self.w[v] * self.w[v];
         }
         value
@@ -158,8 +206,9 @@ impl CondensedQp {
                     .rows
                     .blocks()
                     .find(|(_, range)| range.contains(&r))
-                    .and_then(|(_, range)| {
-                        (r - range.start >= s).then(|| ConstraintId::Row(r - s))
+                    .and_then(|(block, range)| {
+                        let by = block.rows_per_step() * s;
+                        (r - range.start >= by).then(|| ConstraintId::Row(r - by))
                     }),
             };
             if let Some(id) = id {

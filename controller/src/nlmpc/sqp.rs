@@ -149,12 +149,8 @@ impl Sqp {
     /// equilibration is computed from and the first iterate.
     pub fn new(config: &MpcConfig, map: ShootingMap, z_ref: &ShootState) -> Self {
         let n = config.steps();
-        // The LTR rows need a map that predicts them and Clarabel's subproblem (the condensed
-        // active-set one has none yet).
-        let ltr_max = config
-            .ocp
-            .ltr_bound()
-            .filter(|_| map.predicts_ltr() && config.sqp.qp_solver == QpBackend::Clarabel);
+        // The LTR rows need a map that predicts them.
+        let ltr_max = config.ocp.ltr_bound().filter(|_| map.predicts_ltr());
         let layout = Layout {
             n,
             ltr: ltr_max.is_some(),
@@ -174,7 +170,9 @@ impl Sqp {
         let qp = ShootingQp::new(config, &jac_z, &jac_u, layout.ltr);
         let solver = match config.sqp.qp_solver {
             QpBackend::Clarabel => SubproblemSolver::Clarabel,
-            QpBackend::ActiveSet => SubproblemSolver::ActiveSet(Box::new(CondensedQp::new(config))),
+            QpBackend::ActiveSet => {
+                SubproblemSolver::ActiveSet(Box::new(CondensedQp::new(config, layout.ltr)))
+            }
         };
         Self {
             map,
@@ -563,7 +561,7 @@ impl Sqp {
         match &mut self.solver {
             SubproblemSolver::Clarabel => self.qp.solve(),
             SubproblemSolver::ActiveSet(c) => {
-                c.solve(&self.qp, &self.jac_z, &self.jac_u, &self.hess)
+                c.solve(&self.qp, (&self.jac_z, &self.jac_u), &self.hess, &self.ltr)
             }
         }
     }

@@ -241,7 +241,7 @@ fn ltr_key(n: usize, k: usize, c: usize, a: usize) -> usize {
 
 /// The stage an LTR output reads: the step's start (`c < 2`, `z_{k-1}`) or end (`z_k`), both
 /// under `u_{k-1}`; `None` for `z_0`, the fixed current state.
-fn ltr_state(k: usize, c: usize) -> Option<usize> {
+pub(super) fn ltr_state(k: usize, c: usize) -> Option<usize> {
     let j = if c < 2 { k - 1 } else { k };
     (j > 0).then_some(j)
 }

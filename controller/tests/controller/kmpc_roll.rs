@@ -119,8 +119,9 @@ fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
             !p.is_roll_aware(&nominal) && !p.is_roll_aware(&worst),
             "{name}"
         );
-    } // Which controllers have the bound: the roll-aware ones with ltr_max > 0, and NL-MPC only
-      // on Clarabel subproblems.
+    }
+    // Which controllers have the bound: the roll-aware ones with ltr_max > 0, NL-MPC on either
+    // subproblem solver.
     let clarabel = MpcConfig::default();
     let mut active_set = clarabel;
     active_set.sqp.qp_solver = QpBackend::ActiveSet;
@@ -136,7 +137,7 @@ fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
     let nl = Formulation::Nonlinear.prepare().unwrap();
     assert!(kmpc.bounds_ltr(&worst, &clarabel) && kmpc.bounds_ltr(&nominal, &active_set));
     assert!(!kmpc.bounds_ltr(&worst, &off) && !kmpc.bounds_ltr(&planar, &clarabel));
-    assert!(nl.bounds_ltr(&worst, &clarabel) && !nl.bounds_ltr(&worst, &active_set));
+    assert!(nl.bounds_ltr(&worst, &clarabel) && nl.bounds_ltr(&worst, &active_set));
     assert!(!nl.bounds_ltr(&nominal, &clarabel));
 }
 

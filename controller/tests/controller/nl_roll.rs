@@ -158,3 +158,121 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
     }
     assert!(allocations <= qps, "{allocations} allocations in {qps} QPs");
 }
+
+/// NL-MPC's condensed active-set subproblem with the LTR rows (issue #21): on the states of a
+/// bounded worst-case run, each subproblem solved by the active-set solver and by Clarabel on
+/// the multiple-shooting QP has the same objective, and the active-set step with its recovered
+/// multipliers is a KKT point of the full sparse QP (checked by code that does not condense);
+/// the bound is active in some of them. Then whole closed loops: with active-set subproblems
+/// NL-MPC lifts a wheel without the bound and keeps every wheel down with it, and it allocates
+/// nothing in a solve.
+#[test]
+fn the_active_set_subproblem_has_the_ltr_rows() {
+    use kmpc_alloc_count::count_allocations;
+    use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+    use kmpc_controller::config::{MpcConfig, QpBackend};
+    use kmpc_controller::mpc::Controller;
+    use kmpc_controller::nlmpc::sqp::Sqp;
+    use kmpc_controller::nlmpc::NonlinearMpc;
+    use kmpc_vehicle::plan::Plan;
+    use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+
+    let inf = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(25.0, 24.0);
+    let mut tight = MpcConfig::default();
+    tight.sqp.qp_tol = 1e-11;
+    let mut active = MpcConfig::default();
+    active.sqp.qp_solver = QpBackend::ActiveSet;
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: tight.ocp.t_update,
+        record_every: 100,
+    };
+    let fly = |config: &MpcConfig| {
+        let mut nl = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        run_closed_loop(plant, &mut nl, &scenario, opts)
+    };
+    let run = fly(&tight);
+    let z_ref = reduce(&scenario.initial_state());
+    let map = || ShootingMap::on_plant(plant, tight.ocp.dt, tight.sqp.rk4_substeps).unwrap();
+    let mut pair = [
+        Sqp::new(&tight, map(), &z_ref),
+        Sqp::new(&active, map(), &z_ref),
+    ];
+    assert!(pair.iter().all(|s| s.layout().ltr));
+    let mut mpc = NonlinearMpc::on_plant(&tight, &scenario, plant).unwrap();
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+    let (mut checked, mut at_bound) = (0, 0);
+    for p in run.trajectory.iter().step_by(3) {
+        let m = p.measurement();
+        mpc.solve(p.t, &m, &p.control, &mut plan);
+        let (w, y) = (
+            mpc.sqp().iterate().to_vec(),
+            mpc.sqp().multipliers().to_vec(),
+        );
+        let mut objectives = [0.0; 2];
+        for (sqp, objective) in pair.iter_mut().zip(&mut objectives) {
+            sqp.iterate_mut().copy_from_slice(&w);
+            sqp.multipliers_mut().copy_from_slice(&y);
+            let o = sqp.solve_subproblem(&reduce(&m.state), mpc.data());
+            assert!(o.usable(), "t {}: {o:?}", p.t);
+            *objective = o.objective;
+        }
+        let [oc, oa] = objectives;
+        assert!(
+            (oc - oa).abs() <= 1e-6 * (1.0 + oc.abs()),
+            "t {}: objective {oc} vs {oa}",
+            p.t
+        );
+        let act = &pair[1];
+        let kkt = act
+            .subproblem()
+            .qp_kkt(act.subproblem_primal(), act.subproblem_dual());
+        let scale = 1.0 + inf(act.subproblem_dual());
+        for (what, r) in [
+            ("stationarity", kkt.stationarity),
+            ("equality", kkt.equality),
+            ("inequality", kkt.inequality),
+            ("dual", kkt.dual),
+            ("complementarity", kkt.complementarity),
+        ] {
+            assert!(r <= 1e-7 * scale, "t {}: {what} residual {r}: {kkt:?}", p.t);
+        }
+        let l = act.layout();
+        let step = act.subproblem_primal();
+        let largest = (1..=l.n)
+            .flat_map(|k| (0..4).map(move |c| (k, c)))
+            .fold(0.0f64, |m, (k, c)| m.max(step[l.l(k, c)].abs()));
+        at_bound += usize::from(largest > tight.ocp.ltr_max - 1e-6);
+        checked += 1;
+    }
+    assert!(
+        checked >= 10 && at_bound >= 2,
+        "{checked} subproblems, {at_bound} at the bound"
+    );
+
+    let unbounded = MpcConfig {
+        ocp: active.ocp.without_ltr(),
+        ..active
+    };
+    let free = fly(&unbounded);
+    assert!(
+        matches!(&free.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
+        "unbounded: {:?}",
+        free.verdict
+    );
+    let kept = fly(&active);
+    assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
+    let mut nl = NonlinearMpc::on_plant(&active, &scenario, plant).unwrap();
+    let first = &kept.trajectory[0];
+    nl.solve(first.t, &first.measurement(), &first.control, &mut plan);
+    nl.start_maneuver(&scenario);
+    let mut allocations = 0;
+    for p in &kept.trajectory {
+        let m = p.measurement();
+        allocations += count_allocations(|| nl.solve(p.t, &m, &p.control, &mut plan)).1;
+    }
+    assert_eq!(allocations, 0, "allocations in the active-set solves");
+}
