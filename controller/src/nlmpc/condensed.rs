@@ -63,7 +63,7 @@ pub(super) enum NextStart {
 pub struct CondensedQp {
     pub(super) layout: Layout,
     /// Rows of the full QP (form [`Form::Shooting`]) and of the condensed one
-    /// ([`Form::Condensed`]: heading, tube, speed).
+    /// ([`Form::Condensed`]: heading, LTR with the bound, tube, speed).
     pub(super) full_rows: OcpRows,
     pub(super) rows: OcpRows,
     /// `G_{k,j}` at `N (k - 1) + j`, `k = 1..N`, `j < k`.
@@ -179,7 +179,8 @@ impl CondensedQp {
         }
     }
 
-    /// Number of condensed variables `2N + 2` (controls, then `s`, `s_psi`; and `s_L`).
+    /// Number of condensed variables: `2N + 2` (controls, then `s`, `s_psi`), `2N + 3` with the
+    /// load-transfer bound (and `s_L`).
     pub fn variables(&self) -> usize {
         self.f.len()
     }

@@ -4,7 +4,8 @@
 //!
 //! Variables (absolute, not steps) `w = [u_0, .., u_{N-1}, z_1, .., z_N, s, s_psi]` with controls
 //! `u_k = [a_x, delta_f]`, shooting states `z_k = [y, r, V, psi, U]` and the tube and heading
-//! slacks. The cost (23) and every inequality are the same as in the linear MPCs' QP
+//! slacks; with the load-transfer bound (issue #21, [`Layout`]) also the LTR outputs `l_k`
+//! after the states and the LTR slack `s_L` after `s_psi`. The cost (23) and every inequality are the same as in the linear MPCs' QP
 //! ([`crate::qp`]): `1/2 w'Dw + q'w` with `D` diagonal (`2 dt w` on a_x, delta_f, y, psi;
 //! `2 T_p w_sy` and `2 T_p w_spsi` on the slacks; zero on r, V, U) and `q` the linear
 //! exact-penalty weights of the slacks. The QP's `P` is the Hessian model of the SQP
@@ -17,10 +18,12 @@
 //! - `5N` equalities (zero cone), the linearised shooting constraints
 //!   `z_{k+1} - A_k z_k - B_k u_k = F(zb_k, ub_k) - A_k zb_k - B_k ub_k` (with `z_0` the current
 //!   state, fixed), `(zb, ub)` the current iterate and `A_k, B_k` the exact Jacobians there;
+//! - with the bound, `4N` linearised LTR definitions `l - C z - D u = L - C zb - D ub`;
 //! - `2N` upper and `2N` lower control bounds (24)-(25);
 //! - `2N` heading bounds (26): `+-psi_k - s_psi <= psi_max`;
+//! - with the bound, `8N` rows `+-l_k,c - s_L <= ltr_max`;
 //! - `2N` tube rows (27): `y_k - s <= y_hi,k` and `-y_k - s <= -y_lo,k`;
-//! - `2` rows `s >= 0`, `s_psi >= 0`;
+//! - `2` rows `s >= 0`, `s_psi >= 0` (and `s_L >= 0`);
 //! - `N` speed bounds `U_k >= u_min`.
 //!
 //! These rows are also the Jacobian of the NLP's constraints at the iterate, so the same matrix

@@ -137,7 +137,8 @@ pub enum Form {
     /// Variables `[u, o, (l,) s, s_psi, (s_L,) U]`; equalities: prediction (and LTR prediction),
     /// speed chain ([`super::semi`]).
     SemiCondensed,
-    /// Variables `[u, z, s, s_psi]`; equalities: the shooting dynamics (NL-MPC).
+    /// Variables `[u, z, (l,) s, s_psi (, s_L)]`; equalities: the shooting dynamics (and the
+    /// LTR definitions) (NL-MPC).
     Shooting,
     /// Variables `[u, s, s_psi (, s_L)]`: outputs, LTRs and speeds eliminated; only the general
     /// rows (heading, LTR, tube, speed) are rows, the simple bounds are variable bounds

@@ -174,6 +174,7 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
     use kmpc_controller::mpc::Controller;
     use kmpc_controller::nlmpc::sqp::Sqp;
     use kmpc_controller::nlmpc::NonlinearMpc;
+    use kmpc_controller::qp::rows::Block;
     use kmpc_vehicle::plan::Plan;
     use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
 
@@ -204,7 +205,7 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
     assert!(pair.iter().all(|s| s.layout().ltr));
     let mut mpc = NonlinearMpc::on_plant(&tight, &scenario, plant).unwrap();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
-    let (mut checked, mut at_bound) = (0, 0);
+    let (mut checked, mut at_bound, mut priced) = (0, 0, 0);
     for p in run.trajectory.iter().step_by(3) {
         let m = p.measurement();
         mpc.solve(p.t, &m, &p.control, &mut plan);
@@ -246,11 +247,16 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
             .flat_map(|k| (0..4).map(move |c| (k, c)))
             .fold(0.0f64, |m, (k, c)| m.max(step[l.l(k, c)].abs()));
         at_bound += usize::from(largest > tight.ocp.ltr_max - 1e-6);
+        // The definitions' multipliers (recovered from stationarity in l) are not all zero:
+        // the KKT check above then covers their -C' y_def in the shooting multipliers.
+        let definitions = act.subproblem().rows().rows(Block::LtrDefinition);
+        let y_def = inf(&act.subproblem_dual()[definitions]);
+        priced += usize::from(y_def > 1e-6);
         checked += 1;
     }
     assert!(
-        checked >= 10 && at_bound >= 2,
-        "{checked} subproblems, {at_bound} at the bound"
+        checked >= 10 && at_bound >= 2 && priced >= 2,
+        "{checked} subproblems, {at_bound} at the bound, {priced} with LTR multipliers"
     );
 
     let unbounded = MpcConfig {
