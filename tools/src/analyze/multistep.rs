@@ -14,6 +14,32 @@ use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Prediction step [s] of the multi-step studies.
+pub const DT: f64 = 0.1;
+/// Steps of the multi-step studies (3 s).
+pub const STEPS: usize = 30;
+
+/// `starts` starting states (U 15-30 m/s, |V| <= 0.5 m/s, |r| <= 0.1 rad/s, |psi| <= 0.1 rad,
+/// upright) with 3 s of OL1-type controls at `cr` (a fraction) on `vehicle`, drawn from `seed`.
+pub fn cases(vehicle: &Vehicle, cr: f64, starts: usize, seed: u64) -> Vec<(State, Vec<Control>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..starts)
+        .map(|_| {
+            let mut xi = State::zeros();
+            xi[U] = rng.random_range(15.0..30.0);
+            xi[V] = rng.random_range(-0.5..0.5);
+            xi[R] = rng.random_range(-0.1..0.1);
+            xi[PSI] = rng.random_range(-0.1..0.1);
+            let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
+            let controls = w
+                .iter()
+                .map(|w| data::control_from_unit(vehicle, cr, xi[U], w[0], w[1]))
+                .collect();
+            (xi, controls)
+        })
+        .collect()
+}
+
 /// Multi-step validation: from `starts` held-out starting states, 3 s of smooth random controls
 /// (OL1-type knots, held 0.1 s) at CR 5 % (|delta_f| <= 0.026 rad, the steering of the
 /// scenario's lane changes) and CR 20 % (|delta_f| <= 0.1 rad, near saturation); the LBK model (17) linearised once at the
@@ -27,36 +53,15 @@ pub fn multistep(
     seed: u64,
     path: &Path,
 ) -> Result<()> {
-    const DT: f64 = 0.1;
-    const STEPS: usize = 30;
     let mut csv = String::from("model,cr,starts,pos_err_3s_median,pos_err_3s_p95,pos_rms_median,psi_err_3s_median,psi_err_3s_p95,V_err_3s_median,r_err_3s_median,U_err_3s_median\n");
     let discrete: Vec<_> = models.iter().map(|(_, m)| m.discretize(DT)).collect();
     for cr in [0.05, 0.2] {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-        let cases: Vec<(State, Vec<Control>)> = (0..starts)
-            .map(|_| {
-                let mut xi = State::zeros();
-                xi[U] = rng.random_range(15.0..30.0);
-                xi[V] = rng.random_range(-0.5..0.5);
-                xi[R] = rng.random_range(-0.1..0.1);
-                xi[PSI] = rng.random_range(-0.1..0.1);
-                let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
-                (
-                    xi,
-                    w.iter()
-                        .map(|w| {
-                            data::control_from_unit(
-                                &Vehicle::new(*params, TireKind::Ntf),
-                                cr,
-                                xi[U],
-                                w[0],
-                                w[1],
-                            )
-                        })
-                        .collect(),
-                )
-            })
-            .collect();
+        let cases = cases(
+            &Vehicle::new(*params, TireKind::Ntf),
+            cr,
+            starts,
+            seed ^ 0x5eed,
+        );
         for ((name, model), (ad, gamma)) in models.iter().zip(&discrete) {
             let plant = Vehicle::new(*params, TireKind::Ntf);
             let mut e: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(starts)).collect();

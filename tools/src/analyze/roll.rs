@@ -3,20 +3,16 @@
 //! the start and discretised exactly as the KMPC does (eq. (17) and the LTR read-out), against
 //! the roll plant of its own parameter set (RK4, 1 ms).
 
+use super::multistep::{cases, DT, STEPS};
 use crate::output::write_atomically;
 use anyhow::{Context, Result};
 use kmpc_koopman::validate::predict_lbk_roll;
-use kmpc_koopman::{data, file, standard_model, KoopmanModel, ROLL_MODELS};
+use kmpc_koopman::{file, standard_model, KoopmanModel, ROLL_MODELS};
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
-use kmpc_vehicle::vehicle::{Control, State, PSI, R, U, V};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use kmpc_vehicle::vehicle::{Control, State};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Prediction step [s] and steps (3 s), as the planar multi-step study.
-const DT: f64 = 0.1;
-const STEPS: usize = 30;
 /// Plant substeps per prediction step.
 const SUBSTEPS: usize = 100;
 
@@ -56,7 +52,8 @@ pub fn multistep(
     let mut csv = format!("{HEADER}\n");
     for cr in [0.05, 0.2] {
         for (name, model, plant) in models {
-            let row = errors(model, plant, &cases(plant, cr, starts, seed));
+            let cases = cases(plant.vehicle(), cr, starts, seed ^ 0x7011);
+            let row = errors(model, plant, &cases);
             let kind = match plant {
                 PlantModel::Roll(r) => r.roll.transfer_name(),
                 PlantModel::Planar(_) => "planar",
@@ -74,26 +71,6 @@ pub fn multistep(
         }
     }
     write_atomically(path, |w| Ok(w.write_all(csv.as_bytes())?))
-}
-
-/// Upright starts (the planar multi-step study's ranges) with OL1 control profiles at `cr`.
-fn cases(plant: &PlantModel, cr: f64, starts: usize, seed: u64) -> Vec<(State, Vec<Control>)> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7011);
-    (0..starts)
-        .map(|_| {
-            let mut xi = State::zeros();
-            xi[U] = rng.random_range(15.0..30.0);
-            xi[V] = rng.random_range(-0.5..0.5);
-            xi[R] = rng.random_range(-0.1..0.1);
-            xi[PSI] = rng.random_range(-0.1..0.1);
-            let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
-            let controls = w
-                .iter()
-                .map(|w| data::control_from_unit(plant.vehicle(), cr, xi[U], w[0], w[1]))
-                .collect();
-            (xi, controls)
-        })
-        .collect()
 }
 
 /// The CSV fields of one model on `cases` (see [`multistep`]), formatted.
