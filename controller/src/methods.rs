@@ -295,32 +295,41 @@ impl KoopmanVersion {
 pub struct RollVersions {
     /// The standard model they are the roll versions of.
     base: String,
-    loaded: OnceLock<Result<Vec<KoopmanVersion>, String>>,
+    /// The roll models by name, checked against their plant.
+    loaded: OnceLock<Result<Vec<(&'static str, KoopmanVersion)>, String>>,
 }
 
 impl RollVersions {
-    /// The version for `plant`: trained on a roll plant of its transfer kind; `None` on the
-    /// planar plant or when none is shipped; `Err` when the model does not load.
+    /// The version for `plant`: the shipped roll model of its transfer kind
+    /// ([`roll_model_name`]); `None` on the planar plant or when none is shipped; `Err` when a
+    /// model does not load or its file was trained on another roll plant than its name says.
     fn for_plant(&self, plant: &PlantModel) -> Result<Option<&KoopmanVersion>, String> {
         let PlantModel::Roll(r) = plant else {
             return Ok(None);
         };
-        if roll_model_name(&self.base, &r.roll).is_none() {
+        let Some(name) = roll_model_name(&self.base, &r.roll) else {
             return Ok(None);
-        }
+        };
         let loaded = self.loaded.get_or_init(|| {
             ROLL_MODELS
                 .iter()
                 .filter(|m| m.base == self.base)
-                .map(|m| KoopmanVersion::load(m.name).map_err(|e| e.to_string()))
+                .map(|m| {
+                    let version = KoopmanVersion::load(m.name).map_err(|e| e.to_string())?;
+                    match version.model.meta.roll_plant.as_deref() {
+                        Some(plant) if plant == m.transfer => Ok((m.name, version)),
+                        plant => Err(format!(
+                            "model {} was trained on the {} plant, not the {} roll plant",
+                            m.name,
+                            plant.map_or("planar".to_string(), |p| format!("{p} roll")),
+                            m.transfer
+                        )),
+                    }
+                })
                 .collect()
         });
-        let kind = r.roll.transfer_name();
-        Ok(loaded
-            .as_ref()
-            .map_err(Clone::clone)?
-            .iter()
-            .find(|v| v.model.meta.roll_plant.as_deref() == Some(kind)))
+        let loaded = loaded.as_ref().map_err(Clone::clone)?;
+        Ok(loaded.iter().find(|(n, _)| *n == name).map(|(_, v)| v))
     }
 }
 

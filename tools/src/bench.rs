@@ -2,7 +2,7 @@
 //! real closed-loop runs, on one pinned core. Every formulation solves the same states, so the
 //! ratios between them are measured in one run on the same machine.
 
-use crate::formulation_args::FormulationArgs;
+use crate::formulation_args::{check_builds, FormulationArgs};
 use crate::machine::{MachineState, MachineWatch};
 use crate::output::write_atomically;
 use crate::stats::{mean, quantile};
@@ -346,14 +346,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .map(|m| m.prepare().with_context(|| format!("method `{m}`")))
         .collect::<Result<_>>()?;
     // Every formulation must build on the plant (a KMPC's roll model must load) before the
-    // reference runs and the timing start.
-    let probe = DoubleLaneChange::new(30.0, 20.0);
-    for (method, p) in args.controller.methods.iter().zip(&prepared) {
-        p.build_on(args.plant, &config, &probe, &params)
-            .map_err(|e| {
-                anyhow::anyhow!("method `{method}` on the {} plant: {e}", args.plant.name())
-            })?;
-    }
+    // timing starts.
+    check_builds(
+        (&args.controller.methods, &prepared),
+        args.plant,
+        std::slice::from_ref(&config),
+        &DoubleLaneChange::new(30.0, 20.0),
+        &params,
+    )?;
     let variants: usize = prepared
         .iter()
         .map(|p| bound_variants(&config, &plant_model, p).len())

@@ -1,11 +1,13 @@
 //! Command-line options shared by the subcommands that run in-process controllers (`sweep`,
 //! `bench`): which formulations, with which configuration and parameters.
 
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use kmpc_controller::config::MpcConfig;
-use kmpc_controller::methods::Formulation;
+use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::scenario::DoubleLaneChange;
 use std::path::PathBuf;
 
 /// The formulations to run, the controller configuration and the vehicle parameters.
@@ -51,4 +53,23 @@ impl FormulationArgs {
         let params = Params::load_or_builtin(self.params.as_deref())?;
         Ok((config, params))
     }
+}
+
+/// Builds every prepared formulation once on `plant` for every configuration, at `scenario`,
+/// before a command writes or times anything: a formulation that cannot be built there (a
+/// KMPC's roll model that does not load) fails here, naming the method.
+pub fn check_builds(
+    (methods, prepared): (&[Formulation], &[Prepared]),
+    plant: PlantKind,
+    configs: &[MpcConfig],
+    scenario: &DoubleLaneChange,
+    params: &Params,
+) -> Result<()> {
+    for (method, p) in methods.iter().zip(prepared) {
+        for config in configs {
+            p.build_on(plant, config, scenario, params)
+                .map_err(|e| anyhow!("method `{method}` on the {} plant: {e}", plant.name()))?;
+        }
+    }
+    Ok(())
 }

@@ -10,7 +10,7 @@
 //! snapshot's speed: a_x = CR (a_x,min(U) + w (a_x,max(U) - a_x,min(U))), delta_f = CR delta_max
 //! (2 w - 1). The a_x limits are U-dependent (eq. (25)), so the map uses the sampled U.
 
-use super::basis::TrainingBox;
+use super::basis::{RollRange, TrainingBox};
 use super::edmd::{RollSnapshot, Snapshot};
 use kmpc_vehicle::integrate::rk4_step;
 use kmpc_vehicle::roll::{planar_part, with_roll, RollVehicle, P, PHI};
@@ -73,10 +73,7 @@ pub fn lhs(vehicle: &Vehicle, cr: f64, bx: &TrainingBox, n: usize, seed: u64) ->
     latin_hypercube::<6>(n, &mut rng)
         .iter()
         .map(|w| {
-            let mut xi = State::zeros();
-            for (k, &i) in [R, V, PSI, U].iter().enumerate() {
-                xi[i] = bx.lo[k] + w[k] * (bx.hi[k] - bx.lo[k]);
-            }
+            let xi = state_from_unit(bx, w);
             let u = control_from_unit(vehicle, cr, xi[U], w[4], w[5]);
             Snapshot {
                 xi,
@@ -86,6 +83,31 @@ pub fn lhs(vehicle: &Vehicle, cr: f64, bx: &TrainingBox, n: usize, seed: u64) ->
             }
         })
         .collect()
+}
+
+/// The state of an LHS point: (r, V, psi, U) from its first four unit coordinates over `bx`,
+/// x = y = 0.
+fn state_from_unit(bx: &TrainingBox, w: &[f64]) -> State {
+    let mut xi = State::zeros();
+    for (k, &i) in [R, V, PSI, U].iter().enumerate() {
+        xi[i] = bx.lo[k] + w[k] * (bx.hi[k] - bx.lo[k]);
+    }
+    xi
+}
+
+/// The roll range a roll plant's LHS draws from: `bx.roll` for a plant with roll states
+/// (`has_roll_states`, the dynamic model), none for the quasi-static one; `Err(reason)` when
+/// the box does not fit the plant.
+pub fn roll_range(has_roll_states: bool, bx: &TrainingBox) -> Result<Option<RollRange>, String> {
+    match (has_roll_states, bx.roll) {
+        (true, Some(range)) => Ok(Some(range)),
+        (false, None) => Ok(None),
+        (true, None) => Err("the dynamic roll plant needs a training box with a roll range".into()),
+        (false, Some(_)) => Err(
+            "the quasi-static roll plant has no roll states: the training box must have no roll range"
+                .into(),
+        ),
+    }
 }
 
 /// LHS snapshots of the roll plant (issue #21): as [`lhs`], with the roll angle and rate drawn
@@ -98,24 +120,14 @@ pub fn lhs_roll(
     n: usize,
     seed: u64,
 ) -> Result<Vec<Snapshot>, String> {
-    let range = match (plant.has_roll_states(), bx.roll) {
-        (true, Some(range)) => Some(range),
-        (false, None) => None,
-        (true, None) => return Err("the dynamic roll plant needs a training box with a roll range".into()),
-        (false, Some(_)) => {
-            return Err("the quasi-static roll plant has no roll states: the training box must have no roll range".into())
-        }
-    };
+    let range = roll_range(plant.has_roll_states(), bx)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dims = 6 + if range.is_some() { 2 } else { 0 };
     let points = latin_hypercube_rows(n, dims, &mut rng);
     Ok(points
         .iter()
         .map(|w| {
-            let mut xi = State::zeros();
-            for (k, &i) in [R, V, PSI, U].iter().enumerate() {
-                xi[i] = bx.lo[k] + w[k] * (bx.hi[k] - bx.lo[k]);
-            }
+            let xi = state_from_unit(bx, w);
             let roll: [f64; 2] = match range {
                 Some(r) => std::array::from_fn(|c| r.lo[c] + w[6 + c] * (r.hi[c] - r.lo[c])),
                 None => [0.0; 2],

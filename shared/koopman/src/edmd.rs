@@ -210,12 +210,6 @@ pub fn fit(
         return Err(FitError::NoSamples);
     }
     let ltr = snapshots[0].roll.is_some();
-    if basis.has_roll() && !ltr {
-        return Err(FitError::RollMismatch {
-            index: 0,
-            reason: "the basis has roll coordinates but the snapshot has no roll data",
-        });
-    }
     let (nz, np) = (basis.nz(), regressor_count(basis.observables()));
     let mut dynamics = Accumulator::new(np, nz);
     let mut readout = Accumulator::new(np, if ltr { 2 } else { 0 });
@@ -227,8 +221,10 @@ pub fn fit(
         let mut z = [0.0; NZ_ROLL];
         let roll = s.roll.map_or([0.0; NROLL], |r| r.state);
         basis.lift_with_roll_into(&s.xi, roll, &mut z[..nz]);
+        let mut regressors = [0.0; regressor_count(NZ_ROLL - PHI0)];
+        regressors_into(&z[PHI0..nz], &s.u, &mut regressors[..np]);
         dynamics.push(|p, q| {
-            regressors_into(&z[PHI0..nz], &s.u, p);
+            p.copy_from_slice(&regressors[..np]);
             basis.lift_derivative_into(&s.xi, &s.xi_dot, q);
             if let Some(r) = s.roll {
                 basis.roll_derivative_into(r.rate, q);
@@ -236,7 +232,7 @@ pub fn fit(
         });
         if let Some(r) = s.roll.filter(on_the_ground) {
             readout.push(|p, q| {
-                regressors_into(&z[PHI0..nz], &s.u, p);
+                p.copy_from_slice(&regressors[..np]);
                 q.copy_from_slice(&r.ltr);
             });
         }
@@ -272,8 +268,8 @@ pub fn fit(
     Ok(assemble(basis, &k, k_ltr.as_ref(), meta))
 }
 
-/// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`), and
-/// rolls only when the basis has roll coordinates.
+/// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`) and
+/// whenever the basis has roll coordinates, and rolls only when the basis has them.
 fn check_roll(
     basis: &MonomialBasis,
     ltr: bool,
@@ -283,6 +279,9 @@ fn check_roll(
     let reason = match s.roll {
         Some(_) if !ltr => "roll data in a library whose first snapshot has none",
         None if ltr => "no roll data in a library whose first snapshot has it",
+        None if basis.has_roll() => {
+            "the basis has roll coordinates but the snapshot has no roll data"
+        }
         Some(r) if !basis.has_roll() && r.state.iter().chain(&r.rate).any(|v| *v != 0.0) => {
             "the body rolls but the basis has no roll coordinates"
         }

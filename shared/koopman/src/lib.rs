@@ -147,13 +147,7 @@ impl TrainSpec {
                 ));
             }
             let dynamic = matches!(roll, RollParams::Dynamic(_));
-            if dynamic != self.training_box.roll.is_some() {
-                return Err(format!(
-                    "the {} roll plant needs a training box {} a roll range",
-                    roll.transfer_name(),
-                    if dynamic { "with" } else { "without" }
-                ));
-            }
+            data::roll_range(dynamic, &self.training_box)?;
         }
         self.training_box.validate()
     }
@@ -336,6 +330,9 @@ pub struct RollModel {
     pub base: &'static str,
     /// The parameter set its data come from.
     pub params: fn() -> Params,
+    /// That set's transfer kind ([`RollParams::transfer_name`]), which a plant's roll model is
+    /// matched by without parsing the set.
+    pub transfer: &'static str,
 }
 
 impl RollModel {
@@ -355,31 +352,37 @@ pub const ROLL_MODELS: [RollModel; 6] = [
         name: "lhs-cr40-roll",
         base: "lhs-cr40",
         params: Params::hmmwv,
+        transfer: "dynamic",
     },
     RollModel {
         name: "lhs-cr40-roll-worst",
         base: "lhs-cr40",
         params: Params::hmmwv_roll_worst,
+        transfer: "quasi-static",
     },
     RollModel {
         name: "lhs-cr70-roll",
         base: "lhs-cr70",
         params: Params::hmmwv,
+        transfer: "dynamic",
     },
     RollModel {
         name: "lhs-cr70-roll-worst",
         base: "lhs-cr70",
         params: Params::hmmwv_roll_worst,
+        transfer: "quasi-static",
     },
     RollModel {
         name: "lhs-cr100-roll",
         base: "lhs-cr100",
         params: Params::hmmwv,
+        transfer: "dynamic",
     },
     RollModel {
         name: "lhs-cr100-roll-worst",
         base: "lhs-cr100",
         params: Params::hmmwv_roll_worst,
+        transfer: "quasi-static",
     },
 ];
 
@@ -388,7 +391,7 @@ pub const ROLL_MODELS: [RollModel; 6] = [
 pub fn roll_model_name(base: &str, roll: &RollParams) -> Option<&'static str> {
     ROLL_MODELS
         .iter()
-        .find(|m| m.base == base && m.roll().transfer_name() == roll.transfer_name())
+        .find(|m| m.base == base && m.transfer == roll.transfer_name())
         .map(|m| m.name)
 }
 

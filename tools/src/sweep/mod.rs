@@ -27,7 +27,7 @@ use self::perturb::{Design, PerturbSpec};
 use self::progress::SweepProgress;
 use self::runs::{round_to, Outcome, RunLog};
 use self::shard::{fnv1a, Manifest, MergeArgs, Shard, SweepSettings};
-use crate::formulation_args::FormulationArgs;
+use crate::formulation_args::{check_builds, FormulationArgs};
 use crate::output::write_atomically;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand};
@@ -481,24 +481,15 @@ impl Sweep<'_> {
     }
 
     /// Builds every formulation once for every configuration on the plant, before anything is
-    /// written: a formulation that cannot be built there (a roll model that does not load)
-    /// fails the sweep here, naming the method, instead of in a worker.
+    /// written ([`check_builds`]).
     fn check_builds(&self) -> Result<()> {
-        let scenario = DoubleLaneChange::with_config(30.0, 20.0, self.scenario);
-        let params = &self.plant.vehicle().params;
-        for (prepared, method) in self.prepared.iter().zip(&self.args.controller.methods) {
-            for config in &self.configs {
-                prepared
-                    .build_on(self.plant.kind(), config, &scenario, params)
-                    .map_err(|e| {
-                        anyhow!(
-                            "method `{method}` on the {} plant: {e}",
-                            self.plant.kind().name()
-                        )
-                    })?;
-            }
-        }
-        Ok(())
+        check_builds(
+            (&self.args.controller.methods, &self.prepared),
+            self.plant.kind(),
+            &self.configs,
+            &DoubleLaneChange::with_config(30.0, 20.0, self.scenario),
+            &self.plant.vehicle().params,
+        )
     }
 
     /// One closed-loop run (with its budget, when finite) on the job's plant draw; the

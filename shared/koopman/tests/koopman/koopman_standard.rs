@@ -41,6 +41,7 @@ fn the_roll_models_carry_their_plant_their_roll_coordinates_and_the_ltr_read_out
         let roll = (m.params)().roll.unwrap();
         let dynamic = model.meta.roll_plant.as_deref() == Some("dynamic");
         assert_eq!(model.meta.roll_plant.as_deref(), Some(roll.transfer_name()));
+        assert_eq!(m.transfer, roll.transfer_name(), "{}", m.name);
         assert_eq!(model.basis.has_roll(), dynamic, "{}", m.name);
         assert_eq!(model.nz(), if dynamic { 74 } else { 72 });
         assert!(model.ltr.is_some(), "{}", m.name);
