@@ -112,7 +112,7 @@ fn main() {
 fn timing() {
     use kmpc_controller::nlmpc::shooting::{ShootState, ShootingMap};
     let map = ShootingMap::new(Vehicle::new(Params::hmmwv(), TireKind::Ntf), 0.1, 2);
-    let z = ShootState::new(0.5, 0.2, -1.0, 0.1, 22.0);
+    let z = ShootState::<5>::new(0.5, 0.2, -1.0, 0.1, 22.0);
     let u = Control::new(0.3, 0.05);
     let t = std::time::Instant::now();
     let mut acc = 0.0;

@@ -3,7 +3,7 @@
 
 use crate::config::{MpcConfig, ScheduleVariable};
 use crate::mpc::{Controller, LinearMpc};
-use crate::nlmpc::NonlinearMpc;
+use crate::nlmpc;
 use crate::predict::koopman::KoopmanPredictor;
 use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use crate::predict::scheduled::ScheduledPredictor;
@@ -187,8 +187,8 @@ impl Prepared {
 
     /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
     /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
-    /// bound `ocp.ltr_max` (issue #21): LL-MPC, the KMPCs with roll models, and NL-MPC on the
-    /// quasi-static roll model ([`Prepared::is_roll_aware`]); the others plan with their planar
+    /// bound `ocp.ltr_max` (issue #21): LL-MPC, the KMPCs with roll models, and NL-MPC on both
+    /// roll models ([`Prepared::is_roll_aware`]); the others plan with their planar
     /// models, unbounded. Fails when `plant` needs a `[roll]` section that `params` lacks, or
     /// when a KMPC's roll model does not load.
     pub fn build_on(
@@ -236,27 +236,18 @@ impl Prepared {
                 let model = LocalLinearModel::with_point(predicted, config.ocp.dt, point);
                 Ok(Box::new(LinearMpc::new(model, config, scenario, actuator)))
             }
-            // On the dynamic roll model NL-MPC keeps the planar one (its shooting state has no
-            // roll states yet).
-            Prepared::Nonlinear => {
-                let plant = if self.is_roll_aware(&predicted) {
-                    predicted
-                } else {
-                    PlantModel::Planar(*predicted.vehicle())
-                };
-                Ok(Box::new(NonlinearMpc::on_plant(config, scenario, plant)?))
-            }
+            Prepared::Nonlinear => nlmpc::for_plant(config, scenario, predicted),
         }
     }
 
     /// True when the formulation predicts with the rollover-aware model (and has the
-    /// load-transfer bound) on `plant`: LL-MPC on either roll model, NL-MPC on the quasi-static
-    /// one (no roll states), a KMPC with a shipped roll model of the plant's transfer kind
+    /// load-transfer bound) on `plant`: LL-MPC and NL-MPC on either roll model (NL-MPC shoots
+    /// with the roll states on the dynamic one), a KMPC with a shipped roll model of the plant's transfer kind
     /// (`lhs-cr40`, `lhs-cr70`, `lhs-cr100`).
     pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
         match (self, plant) {
             (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,
-            (Prepared::Nonlinear, PlantModel::Roll(r)) => !r.has_roll_states(),
+            (Prepared::Nonlinear, PlantModel::Roll(_)) => true,
             (Prepared::Koopman { roll, .. }, PlantModel::Roll(r)) => {
                 roll_model_name(&roll.base, &r.roll).is_some()
             }

@@ -32,7 +32,8 @@
 //! sized in [`CondensedQp::new`]; a solve allocates nothing.
 
 use super::shooting::{
-    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian,
+    NZU_PLANAR, NZ_PLANAR,
 };
 use super::subproblem::{ltr_state, Layout, ShootingQp};
 use crate::config::MpcConfig;
@@ -45,8 +46,8 @@ use kmpc_vehicle::vehicle::NU;
 use nalgebra::SMatrix;
 use std::time::Instant;
 
-/// Sensitivity block `G_{k,j} = dz_k / du_j` (5 x 2).
-pub(super) type Sensitivity = SMatrix<f64, NZ, NU>;
+/// Sensitivity block `G_{k,j} = dz_k / du_j` (NZ x 2).
+pub(super) type Sensitivity<const NZ: usize> = SMatrix<f64, NZ, NU>;
 
 /// Which working set the next active-set solve starts from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,16 +61,16 @@ pub(super) enum NextStart {
 }
 
 /// The condensed subproblem and its active-set solver; every buffer sized in [`Self::new`].
-pub struct CondensedQp {
-    pub(super) layout: Layout,
+pub struct CondensedQp<const NZ: usize = NZ_PLANAR, const NZU: usize = NZU_PLANAR> {
+    pub(super) layout: Layout<NZ>,
     /// Rows of the full QP (form [`Form::Shooting`]) and of the condensed one
     /// ([`Form::Condensed`]: heading, LTR with the bound, tube, speed).
     pub(super) full_rows: OcpRows,
     pub(super) rows: OcpRows,
     /// `G_{k,j}` at `N (k - 1) + j`, `k = 1..N`, `j < k`.
-    pub(super) sens: Vec<Sensitivity>,
+    pub(super) sens: Vec<Sensitivity<NZ>>,
     /// `g_k` (states at zero controls), `k = 0..N` (`g_0 = 0`).
-    pub(super) free: Vec<ShootState>,
+    pub(super) free: Vec<ShootState<NZ>>,
     /// Dense Hessian (row-major, `nx * nx`), linear term, rows (`m * nx`) and sides, bounds:
     /// first unscaled, then scaled in place.
     pub(super) h: Vec<f64>,
@@ -86,15 +87,15 @@ pub struct CondensedQp {
     pub(super) w: Vec<f64>,
     pub(super) y: Vec<f64>,
     /// Gradient of the QP Lagrangian's terms other than the shooting rows in each `z_k`.
-    pub(super) grad: Vec<ShootState>,
+    pub(super) grad: Vec<ShootState<NZ>>,
     pub(super) next: NextStart,
     pub(super) shifted: Vec<Active>,
     pub(super) deadline: Option<Instant>,
 }
 
 /// The stage Hessian's blocks: `Q` (z z), `S` (u z), `R` (u u).
-fn blocks(
-    h: &StageHessian,
+fn blocks<const NZ: usize, const NZU: usize>(
+    h: &StageHessian<NZU>,
 ) -> (
     SMatrix<f64, NZ, NZ>,
     SMatrix<f64, NU, NZ>,
@@ -110,9 +111,9 @@ fn blocks(
 /// The linearised LTR definition of output `c` of step `k` (1..N): the state sample `j` it reads
 /// (`None` at `z_0`), `C` (the LTR's gradient in that state), `D` (in `u_{k-1}`) and the row's
 /// right-hand side `d`, so that `l_k,c = d + C z_j + D u_{k-1}`.
-pub(super) fn ltr_definition(
-    full: &ShootingQp,
-    ltr: &[[LtrLinearisation; 2]],
+pub(super) fn ltr_definition<const NZ: usize, const NZU: usize>(
+    full: &ShootingQp<NZ, NZU>,
+    ltr: &[[LtrLinearisation<NZ>; 2]],
     k: usize,
     c: usize,
 ) -> (Option<usize>, [f64; NZ], [f64; NU], f64) {
@@ -136,19 +137,19 @@ pub(super) fn state_of(var: Var) -> (usize, usize) {
     }
 }
 
-impl CondensedQp {
+impl<const NZ: usize, const NZU: usize> CondensedQp<NZ, NZU> {
     /// Sizes everything for the OCP of `config` (N steps: `2N + 2` variables, `5N` rows; with
     /// the load-transfer bound, `ltr`, `2N + 3` and `13N`). The active-set solver has its
     /// default settings (`max_iter` 1000, primal tolerance 1e-9 in the scaled variables).
     pub fn new(config: &MpcConfig, ltr: bool) -> Self {
         let n = config.steps();
-        let layout = Layout { n, ltr };
+        let layout = Layout::<NZ> { n, ltr };
         let ocp = if ltr {
             config.ocp
         } else {
             config.ocp.without_ltr()
         };
-        let full_rows = OcpRows::new(Form::Shooting, n, n, &ocp);
+        let full_rows = OcpRows::new(Layout::<NZ>::FORM, n, n, &ocp);
         let rows = OcpRows::new(Form::Condensed, n, n, &ocp);
         let (nx, m) = (NU * n + layout.slacks().len(), rows.len());
         let settings = Settings {
@@ -157,8 +158,8 @@ impl CondensedQp {
         };
         Self {
             layout,
-            sens: vec![Sensitivity::zeros(); n * n],
-            free: vec![ShootState::zeros(); n + 1],
+            sens: vec![Sensitivity::<NZ>::zeros(); n * n],
+            free: vec![ShootState::<NZ>::zeros(); n + 1],
             h: vec![0.0; nx * nx],
             f: vec![0.0; nx],
             a: vec![0.0; m * nx],
@@ -170,7 +171,7 @@ impl CondensedQp {
             solver: Solver::new(nx, m, settings).expect("the default settings are valid"),
             w: vec![0.0; layout.vars()],
             y: vec![0.0; full_rows.len()],
-            grad: vec![ShootState::zeros(); n + 1],
+            grad: vec![ShootState::<NZ>::zeros(); n + 1],
             next: NextStart::Cold,
             shifted: Vec::with_capacity(nx),
             deadline: None,
@@ -202,10 +203,10 @@ impl CondensedQp {
     /// written from (read with the load-transfer bound only). No allocation.
     pub fn solve(
         &mut self,
-        full: &ShootingQp,
-        (a, b): (&[ShootStateJacobian], &[ShootControlJacobian]),
-        h: &[StageHessian],
-        ltr: &[[LtrLinearisation; 2]],
+        full: &ShootingQp<NZ, NZU>,
+        (a, b): (&[ShootStateJacobian<NZ>], &[ShootControlJacobian<NZ>]),
+        h: &[StageHessian<NZU>],
+        ltr: &[[LtrLinearisation<NZ>; 2]],
     ) -> QpOutcome {
         self.sensitivities(full.rhs(), a, b);
         self.hessian(full.cost_diagonal(), a, b, h);
@@ -259,10 +260,15 @@ impl CondensedQp {
 
     /// `G_{k,j}` forward: `G_{j+1,j} = B_j`, `G_{k+1,j} = A_k G_{k,j}`; `g_{k+1} = A_k g_k + c_k`
     /// (`g_0 = 0`, `c_k` the shooting rows' right-hand side).
-    fn sensitivities(&mut self, rhs: &[f64], a: &[ShootStateJacobian], b: &[ShootControlJacobian]) {
+    fn sensitivities(
+        &mut self,
+        rhs: &[f64],
+        a: &[ShootStateJacobian<NZ>],
+        b: &[ShootControlJacobian<NZ>],
+    ) {
         let n = self.layout.n;
         for k in 0..n {
-            let c = ShootState::from_fn(|i, _| rhs[NZ * k + i]);
+            let c = ShootState::<NZ>::from_fn(|i, _| rhs[NZ * k + i]);
             self.free[k + 1] = if k == 0 { c } else { a[k] * self.free[k] + c };
             let next = self.at(k + 1, k);
             self.sens[next] = b[k];
@@ -278,9 +284,9 @@ impl CondensedQp {
     fn hessian(
         &mut self,
         p_diag: &[f64],
-        a: &[ShootStateJacobian],
-        b: &[ShootControlJacobian],
-        h: &[StageHessian],
+        a: &[ShootStateJacobian<NZ>],
+        b: &[ShootControlJacobian<NZ>],
+        h: &[StageHessian<NZU>],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let nx = self.f.len();
@@ -291,7 +297,7 @@ impl CondensedQp {
             // W_{N,j} = Q_N G_{N,j}
             let mut w = q_n * self.sens[self.at(n, j)];
             for k in (j + 1..n).rev() {
-                let (q, s, _) = blocks(&h[k]);
+                let (q, s, _) = blocks::<NZ, NZU>(&h[k]);
                 let g = self.sens[self.at(k, j)];
                 // H_{k,j} = S_k G_{k,j} + B_k' W_{k+1,j}
                 let hkj = s * g + b[k].transpose() * w;
@@ -305,7 +311,7 @@ impl CondensedQp {
                 w = q * g + a[k].transpose() * w;
             }
             // H_{j,j} = R_j + B_j' W_{j+1,j}
-            let (_, _, r_j) = blocks(&h[j]);
+            let (_, _, r_j) = blocks::<NZ, NZU>(&h[j]);
             let hjj = r_j + b[j].transpose() * w;
             for r in 0..NU {
                 for c in 0..NU {
@@ -321,18 +327,18 @@ impl CondensedQp {
     /// The condensed linear term (module doc): `f_i = r_i + S_i g_i + B_i' v_{i+1}`.
     fn linear_term(
         &mut self,
-        full: &ShootingQp,
-        a: &[ShootStateJacobian],
-        b: &[ShootControlJacobian],
-        h: &[StageHessian],
+        full: &ShootingQp<NZ, NZU>,
+        a: &[ShootStateJacobian<NZ>],
+        b: &[ShootControlJacobian<NZ>],
+        h: &[StageHessian<NZU>],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let (p_diag, q_qp) = (full.cost_diagonal(), full.linear());
-        let zq = |k: usize| ShootState::from_fn(|i, _| q_qp[l.z(k, i)]);
+        let zq = |k: usize| ShootState::<NZ>::from_fn(|i, _| q_qp[l.z(k, i)]);
         // v_N = Q_N g_N + q_N
-        let mut v = ShootState::from_fn(|i, _| p_diag[l.z(n, i)] * self.free[n][i]) + zq(n);
+        let mut v = ShootState::<NZ>::from_fn(|i, _| p_diag[l.z(n, i)] * self.free[n][i]) + zq(n);
         for i in (0..n).rev() {
-            let (q, s, _) = blocks(&h[i]);
+            let (q, s, _) = blocks::<NZ, NZU>(&h[i]);
             // (g_0 = 0: stage 0's S_0 does not enter.)
             let fi = s * self.free[i] + b[i].transpose() * v;
             for c in 0..NU {
@@ -351,7 +357,7 @@ impl CondensedQp {
     /// Rows `coef G_{k,.}[i] u - s <= b - coef g_k[i]` and the simple bounds (controls from the
     /// control rows' b, slacks `>= 0`), unscaled; the LTR rows come from
     /// [`Self::ltr_constraints`].
-    fn constraints(&mut self, full: &ShootingQp) {
+    fn constraints(&mut self, full: &ShootingQp<NZ, NZU>) {
         let (n, l) = (self.layout.n, self.layout);
         let rhs = full.rhs();
         let nx = self.f.len();
@@ -397,7 +403,7 @@ impl CondensedQp {
 
     /// The LTR bound rows `coef (d + C z_j + D u_{k-1}) - s_L <= ltr_max` with `z_j` condensed,
     /// `z_j = sum_i G_{j,i} u_i + g_j` (module doc), unscaled.
-    fn ltr_constraints(&mut self, full: &ShootingQp, ltr: &[[LtrLinearisation; 2]]) {
+    fn ltr_constraints(&mut self, full: &ShootingQp<NZ, NZU>, ltr: &[[LtrLinearisation<NZ>; 2]]) {
         let (n, nx) = (self.layout.n, self.f.len());
         let rhs = full.rhs();
         let slack = NU * n + 2;

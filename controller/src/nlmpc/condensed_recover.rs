@@ -4,7 +4,7 @@
 
 use super::condensed::{ltr_definition, state_of, CondensedQp, NextStart};
 use super::shooting::{
-    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian,
 };
 use super::subproblem::ShootingQp;
 use crate::qp::rows::{Block, Var};
@@ -13,7 +13,7 @@ use kmpc_active_set::{Active, ConstraintId};
 use kmpc_vehicle::vehicle::NU;
 use nalgebra::SVector;
 
-impl CondensedQp {
+impl<const NZ: usize, const NZU: usize> CondensedQp<NZ, NZU> {
     /// Recovers `w` and `y` from the scaled solution `x~`, `y~`:
     /// - `x = D x~`, bound multipliers `y_b = y~_b / D` (stationarity `Hx + f + A'y_r + y_b = 0`
     ///   in the unscaled variables), row multipliers unchanged;
@@ -31,10 +31,10 @@ impl CondensedQp {
     #[allow(clippy::needless_range_loop)] // x_i = D_i x~_i, index by index
     pub(super) fn recover(
         &mut self,
-        full: &ShootingQp,
-        (a, b): (&[ShootStateJacobian], &[ShootControlJacobian]),
-        h: &[StageHessian],
-        ltr: &[[LtrLinearisation; 2]],
+        full: &ShootingQp<NZ, NZU>,
+        (a, b): (&[ShootStateJacobian<NZ>], &[ShootControlJacobian<NZ>]),
+        h: &[StageHessian<NZU>],
+        ltr: &[[LtrLinearisation<NZ>; 2]],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let x = self.solver.x();
@@ -45,10 +45,10 @@ impl CondensedQp {
             self.w[v] = self.scale[NU * n + i] * x[NU * n + i];
         }
         let rhs = full.rhs();
-        let mut z = ShootState::zeros();
+        let mut z = ShootState::<NZ>::zeros();
         for k in 0..n {
             let u = nalgebra::Vector2::new(self.w[l.u(k, 0)], self.w[l.u(k, 1)]);
-            let c = ShootState::from_fn(|i, _| rhs[NZ * k + i]);
+            let c = ShootState::<NZ>::from_fn(|i, _| rhs[NZ * k + i]);
             z = if k == 0 { c } else { a[k] * z + c } + b[k] * u;
             self.w[l.z(k + 1, 0)..l.z(k + 1, 0) + NZ].copy_from_slice(z.as_slice());
         }
@@ -61,7 +61,11 @@ impl CondensedQp {
 
     /// The LTR outputs `l = d + C z_j + D u_{k-1}` of the recovered step and their
     /// definitions' multipliers `y_def = y_lower - y_upper` (see [`Self::recover`]).
-    fn ltr_values_and_multipliers(&mut self, full: &ShootingQp, ltr: &[[LtrLinearisation; 2]]) {
+    fn ltr_values_and_multipliers(
+        &mut self,
+        full: &ShootingQp<NZ, NZU>,
+        ltr: &[[LtrLinearisation<NZ>; 2]],
+    ) {
         let l = self.layout;
         let definitions = self.full_rows.rows(Block::LtrDefinition).start;
         let upper = self.full_rows.rows(Block::LtrUpper).start;
@@ -108,23 +112,23 @@ impl CondensedQp {
     /// The shooting multipliers by the backward recursion (see [`Self::recover`]).
     fn shooting_multipliers(
         &mut self,
-        full: &ShootingQp,
-        a: &[ShootStateJacobian],
-        h: &[StageHessian],
-        ltr: &[[LtrLinearisation; 2]],
+        full: &ShootingQp<NZ, NZU>,
+        a: &[ShootStateJacobian<NZ>],
+        h: &[StageHessian<NZU>],
+        ltr: &[[LtrLinearisation<NZ>; 2]],
     ) {
         let (n, l) = (self.layout.n, self.layout);
         let (p_diag, q_qp) = (full.cost_diagonal(), full.linear());
         for k in 1..=n {
-            let z = ShootState::from_fn(|i, _| self.w[l.z(k, i)]);
+            let z = ShootState::<NZ>::from_fn(|i, _| self.w[l.z(k, i)]);
             self.grad[k] = if k < n {
                 // (P w)_{z_k} = Q_k z_k + S_k' u_k
                 let zu = h[k].fixed_view::<NZ, NZU>(0, 0);
                 let input = SVector::<f64, NZU>::from_fn(|i, _| self.w[l.stage_var(k, i)]);
                 zu * input
             } else {
-                ShootState::from_fn(|i, _| p_diag[l.z(n, i)] * z[i])
-            } + ShootState::from_fn(|i, _| q_qp[l.z(k, i)]);
+                ShootState::<NZ>::from_fn(|i, _| p_diag[l.z(n, i)] * z[i])
+            } + ShootState::<NZ>::from_fn(|i, _| q_qp[l.z(k, i)]);
         }
         for (block, range) in self.rows.blocks() {
             let first = self.full_rows.rows(block).start;
@@ -152,12 +156,12 @@ impl CondensedQp {
             }
         }
         // y_{k-1} = A_k' y_k - grad_k, from y_{N-1} = -grad_N.
-        let mut next = ShootState::zeros();
+        let mut next = ShootState::<NZ>::zeros();
         for k in (1..=n).rev() {
             let y = if k < n {
                 a[k].transpose() * next
             } else {
-                ShootState::zeros()
+                ShootState::<NZ>::zeros()
             } - self.grad[k];
             self.y[NZ * (k - 1)..NZ * k].copy_from_slice(y.as_slice());
             next = y;
@@ -167,7 +171,7 @@ impl CondensedQp {
     /// The full QP's objective `1/2 w'Pw + q'w` at the recovered `w` (what Clarabel reports):
     /// the stage blocks over `(z_k, u_k)` (`u_0` alone for stage 0), the cost diagonal on `z_N`
     /// and the slacks.
-    pub(super) fn objective(&self, full: &ShootingQp, h: &[StageHessian]) -> f64 {
+    pub(super) fn objective(&self, full: &ShootingQp<NZ, NZU>, h: &[StageHessian<NZU>]) -> f64 {
         let (n, l) = (self.layout.n, self.layout);
         let (p_diag, q_qp) = (full.cost_diagonal(), full.linear());
         let mut value: f64 = self.w.iter().zip(q_qp).map(|(w, q)| w * q).sum();

@@ -34,13 +34,17 @@ use kmpc_vehicle::plant::{Measurement, PlantModel};
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, Vehicle};
-use shooting::{reduce, ShootState, ShootingMap, NZ, Z_PSI, Z_U, Z_Y};
+use shooting::{
+    shoot_state, shooting_states, ShootState, ShootingMap, NZU_PLANAR, NZU_ROLL, NZ_PLANAR,
+    NZ_ROLL, Z_PSI, Z_U, Z_Y,
+};
 use sqp::{Sqp, SqpExit, SqpSummary};
 use std::time::{Duration, Instant};
 
-/// NL-MPC on the nonlinear single-track vehicle; everything is preallocated in [`Self::new`].
-pub struct NonlinearMpc {
-    sqp: Sqp,
+/// NL-MPC on the nonlinear single-track vehicle (or a roll model) with `NZ` shooting states
+/// (`NZU = NZ + NU`); everything is preallocated in [`Self::new`].
+pub struct NonlinearMpc<const NZ: usize = NZ_PLANAR, const NZU: usize = NZU_PLANAR> {
+    sqp: Sqp<NZ, NZU>,
     bounds: OcpBounds,
     data: QpData,
     dt: f64,
@@ -54,6 +58,26 @@ pub struct NonlinearMpc {
     last: Option<SqpSummary>,
 }
 
+/// NL-MPC on the dynamic roll model: the shooting state with the roll angle and rate.
+pub type RollNonlinearMpc = NonlinearMpc<NZ_ROLL, NZU_ROLL>;
+
+/// NL-MPC predicting with `plant`, boxed: the planar shooting state on the planar vehicle and the
+/// quasi-static roll model, the roll states too on the dynamic one ([`RollNonlinearMpc`]). With a
+/// roll model the load-transfer bound `ocp.ltr_max` keeps its LTRs (issue #21).
+pub fn for_plant(
+    config: &MpcConfig,
+    scenario: &DoubleLaneChange,
+    plant: PlantModel,
+) -> Result<Box<dyn Controller>, String> {
+    Ok(if shooting_states(&plant) == NZ_ROLL {
+        Box::new(RollNonlinearMpc::on_plant(config, scenario, plant)?)
+    } else {
+        Box::new(NonlinearMpc::<NZ_PLANAR, NZU_PLANAR>::on_plant(
+            config, scenario, plant,
+        )?)
+    })
+}
+
 impl NonlinearMpc {
     /// NL-MPC for `scenario` on the vehicle with `params` and the Pacejka tires.
     pub fn new(config: &MpcConfig, scenario: &DoubleLaneChange, params: &Params) -> Self {
@@ -65,22 +89,30 @@ impl NonlinearMpc {
         let map = ShootingMap::new(vehicle, config.ocp.dt, config.sqp.rk4_substeps);
         Self::with_map(config, scenario, map)
     }
+}
 
-    /// NL-MPC predicting with `plant`: the planar vehicle, or the quasi-static roll model, whose
-    /// LTRs the load-transfer bound `ocp.ltr_max` then keeps (issue #21). `Err` for the dynamic
-    /// roll model (its roll states are not in the shooting state).
+impl<const NZ: usize, const NZU: usize> NonlinearMpc<NZ, NZU> {
+    /// NL-MPC predicting with `plant`: the planar vehicle or a roll model, whose LTRs the
+    /// load-transfer bound `ocp.ltr_max` then keeps (issue #21). `Err` when `plant` needs
+    /// another shooting-state size than `NZ` ([`shooting::shooting_states`]; [`for_plant`]
+    /// picks it).
     pub fn on_plant(
         config: &MpcConfig,
         scenario: &DoubleLaneChange,
         plant: PlantModel,
     ) -> Result<Self, String> {
-        let map = ShootingMap::on_plant(plant, config.ocp.dt, config.sqp.rk4_substeps)?;
+        let map = ShootingMap::<NZ, NZU>::on_plant(plant, config.ocp.dt, config.sqp.rk4_substeps)?;
         Ok(Self::with_map(config, scenario, map))
     }
 
-    fn with_map(config: &MpcConfig, scenario: &DoubleLaneChange, map: ShootingMap) -> Self {
+    fn with_map(
+        config: &MpcConfig,
+        scenario: &DoubleLaneChange,
+        map: ShootingMap<NZ, NZU>,
+    ) -> Self {
         let vehicle = *map.vehicle();
-        let sqp = Sqp::new(config, map, &reduce(&scenario.initial_state()));
+        let start = shoot_state(&scenario.initial_state(), [0.0; 2]);
+        let sqp = Sqp::<NZ, NZU>::new(config, map, &start);
         Self {
             sqp,
             bounds: OcpBounds::new(config.ocp, scenario, vehicle.params.actuator),
@@ -96,7 +128,7 @@ impl NonlinearMpc {
     }
 
     /// The SQP solver (iterate, history).
-    pub fn sqp(&self) -> &Sqp {
+    pub fn sqp(&self) -> &Sqp<NZ, NZU> {
         &self.sqp
     }
 
@@ -117,7 +149,7 @@ impl NonlinearMpc {
 
     /// Sets the starting iterate for a solve from `z0`: the shifted previous solution when warm,
     /// the zero-control rollout otherwise; then makes it keep the linear bounds of `self.data`.
-    fn start_from(&mut self, z0: &ShootState) {
+    fn start_from(&mut self, z0: &ShootState<NZ>) {
         let l = self.sqp.layout();
         let n = l.n;
         let map = *self.sqp.map();
@@ -131,7 +163,7 @@ impl NonlinearMpc {
             }
             w.copy_within(l.z(s + 1, 0)..l.z(n, 0) + NZ, l.z(1, 0));
             for k in n - s..n {
-                let z = ShootState::from_fn(|i, _| w[l.z(k, i)]);
+                let z = ShootState::<NZ>::from_fn(|i, _| w[l.z(k, i)]);
                 let next = map.step(&z, &Control::new(w[l.u(k, 0)], w[l.u(k, 1)]));
                 w[l.z(k + 1, 0)..l.z(k + 1, 0) + NZ].copy_from_slice(next.as_slice());
             }
@@ -162,7 +194,7 @@ impl NonlinearMpc {
     }
 }
 
-impl Controller for NonlinearMpc {
+impl<const NZ: usize, const NZU: usize> Controller for NonlinearMpc<NZ, NZU> {
     fn name(&self) -> &str {
         "NL-MPC"
     }
@@ -188,7 +220,7 @@ impl Controller for NonlinearMpc {
         let xi = &measured.state;
         let start = Instant::now();
         let deadline = self.budget.map(|b| start + b);
-        let z0 = reduce(xi);
+        let z0 = shooting::measured::<NZ>(measured);
         self.bounds.fill(xi, &mut self.data);
         self.start_from(&z0);
         self.sqp.start_multipliers(self.warm.then_some(self.shift));

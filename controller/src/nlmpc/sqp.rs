@@ -35,14 +35,15 @@ use super::condensed::CondensedQp;
 use super::globalisation::{Filter, LineSearchPoint, Merit};
 use super::shooting::{
     LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap,
-    StageHessian, NZ, NZU,
+    StageHessian, NZU_PLANAR, NZU_ROLL, NZ_PLANAR,
 };
 use super::subproblem::{Layout, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, QpBackend, SqpConfig};
 use crate::qp::{QpData, QpOutcome, LTR_OUTPUTS};
 use clarabel::solver::SolverStatus;
 use kmpc_vehicle::vehicle::Control;
-use nalgebra::SymmetricEigen;
+use nalgebra::allocator::Allocator;
+use nalgebra::{Const, DefaultAllocator, DimDiff, DimSub, SMatrix, SymmetricEigen, U1};
 use std::time::Instant;
 
 /// Smallest step length tried before the line search gives up.
@@ -109,18 +110,18 @@ pub struct IterationRecord {
 
 /// The solver of the QP subproblems (`sqp.qp_solver`): Clarabel inside [`ShootingQp`], or the
 /// condensed subproblem on the active-set solver (which reads the [`ShootingQp`]'s data).
-enum SubproblemSolver {
+enum SubproblemSolver<const NZ: usize, const NZU: usize> {
     /// Clarabel on the multiple-shooting QP.
     Clarabel,
     /// The dense dual active-set solver on the condensed QP.
-    ActiveSet(Box<CondensedQp>),
+    ActiveSet(Box<CondensedQp<NZ, NZU>>),
 }
 
 /// The SQP solver with its iterate and every buffer, sized at construction.
-pub struct Sqp {
-    map: ShootingMap,
-    qp: ShootingQp,
-    solver: SubproblemSolver,
+pub struct Sqp<const NZ: usize = NZ_PLANAR, const NZU: usize = NZU_PLANAR> {
+    map: ShootingMap<NZ, NZU>,
+    qp: ShootingQp<NZ, NZU>,
+    solver: SubproblemSolver<NZ, NZU>,
     settings: SqpConfig,
     /// The iterate `w` (layout of [`Layout`]).
     w: Vec<f64>,
@@ -128,14 +129,14 @@ pub struct Sqp {
     y: Vec<f64>,
     trial: Vec<f64>,
     direction: Vec<f64>,
-    f: Vec<ShootState>,
+    f: Vec<ShootState<NZ>>,
     /// Per step, the LTRs linearised at its start and end (with the bound only).
-    ltr: Vec<[LtrLinearisation; 2]>,
+    ltr: Vec<[LtrLinearisation<NZ>; 2]>,
     /// The load-transfer bound, when the subproblem has it.
     ltr_max: Option<f64>,
-    jac_z: Vec<ShootStateJacobian>,
-    jac_u: Vec<ShootControlJacobian>,
-    hess: Vec<StageHessian>,
+    jac_z: Vec<ShootStateJacobian<NZ>>,
+    jac_u: Vec<ShootControlJacobian<NZ>>,
+    hess: Vec<StageHessian<NZU>>,
     history: Vec<IterationRecord>,
     filter: Filter,
     merit: Merit,
@@ -143,22 +144,22 @@ pub struct Sqp {
     usable: Vec<f64>,
 }
 
-impl Sqp {
+impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
     /// Builds the solver for `config` on `map`; `z_ref` is a representative state (the
     /// scenario's start), whose zero-control rollout provides the Jacobians Clarabel's
     /// equilibration is computed from and the first iterate.
-    pub fn new(config: &MpcConfig, map: ShootingMap, z_ref: &ShootState) -> Self {
+    pub fn new(config: &MpcConfig, map: ShootingMap<NZ, NZU>, z_ref: &ShootState<NZ>) -> Self {
         let n = config.steps();
         // The LTR rows need a map that predicts them.
         let ltr_max = config.ocp.ltr_bound().filter(|_| map.predicts_ltr());
-        let layout = Layout {
+        let layout = Layout::<NZ> {
             n,
             ltr: ltr_max.is_some(),
         };
         let mut w = vec![0.0; layout.vars()];
-        let mut f = vec![ShootState::zeros(); n];
-        let mut jac_z = vec![ShootStateJacobian::zeros(); n];
-        let mut jac_u = vec![ShootControlJacobian::zeros(); n];
+        let mut f = vec![ShootState::<NZ>::zeros(); n];
+        let mut jac_z = vec![ShootStateJacobian::<NZ>::zeros(); n];
+        let mut jac_u = vec![ShootControlJacobian::<NZ>::zeros(); n];
         let mut z = *z_ref;
         for k in 0..n {
             (f[k], jac_z[k], jac_u[k]) = map.step_with_jacobians(&z, &Control::zeros());
@@ -167,12 +168,12 @@ impl Sqp {
                 w[layout.z(k + 1, i)] = z[i];
             }
         }
-        let qp = ShootingQp::new(config, &jac_z, &jac_u, layout.ltr);
+        let qp = ShootingQp::<NZ, NZU>::new(config, &jac_z, &jac_u, layout.ltr);
         let solver = match config.sqp.qp_solver {
             QpBackend::Clarabel => SubproblemSolver::Clarabel,
-            QpBackend::ActiveSet => {
-                SubproblemSolver::ActiveSet(Box::new(CondensedQp::new(config, layout.ltr)))
-            }
+            QpBackend::ActiveSet => SubproblemSolver::ActiveSet(Box::new(
+                CondensedQp::<NZ, NZU>::new(config, layout.ltr),
+            )),
         };
         Self {
             map,
@@ -184,11 +185,11 @@ impl Sqp {
             w,
             y: vec![0.0; layout.rows()],
             f,
-            ltr: vec![[(Default::default(), Default::default(), Default::default()); 2]; n],
+            ltr: vec![[(Default::default(), SMatrix::zeros(), SMatrix::zeros()); 2]; n],
             ltr_max,
             jac_z,
             jac_u,
-            hess: vec![StageHessian::zeros(); n],
+            hess: vec![StageHessian::<NZU>::zeros(); n],
             history: Vec::with_capacity(config.sqp.max_iterations as usize + 1),
             filter: Filter::with_capacity(config.sqp.max_iterations as usize + 1),
             merit: Merit::new(),
@@ -197,12 +198,12 @@ impl Sqp {
     }
 
     /// The variable layout.
-    pub fn layout(&self) -> Layout {
+    pub fn layout(&self) -> Layout<NZ> {
         self.qp.layout()
     }
 
     /// The shooting map.
-    pub fn map(&self) -> &ShootingMap {
+    pub fn map(&self) -> &ShootingMap<NZ, NZU> {
         &self.map
     }
 
@@ -261,7 +262,7 @@ impl Sqp {
 
     /// Shooting defects `z_{k+1} - F(z_k, u_k)` of `w` from state `z0`: returns the largest
     /// absolute value and the l1 norm.
-    pub fn defects(&self, z0: &ShootState, w: &[f64]) -> (f64, f64) {
+    pub fn defects(&self, z0: &ShootState<NZ>, w: &[f64]) -> (f64, f64) {
         let l = self.layout();
         let (mut worst, mut sum): (f64, f64) = (0.0, 0.0);
         let mut z = *z0;
@@ -276,7 +277,7 @@ impl Sqp {
                 sum += c;
             }
             if l.ltr {
-                let ltr = |z: &ShootState| {
+                let ltr = |z: &ShootState<NZ>| {
                     let (v, _, _) = self.map.ltr_with_jacobians(z, &u).expect("a roll map");
                     [v[0], v[1]]
                 };
@@ -289,7 +290,7 @@ impl Sqp {
     /// Sets the iterate's LTR outputs to the LTRs of its states and controls, and the LTR slack
     /// to their largest excess over the bound, so that the iterate keeps the (linear) LTR rows.
     /// No effect without the bound.
-    pub fn fill_ltr(&mut self, z0: &ShootState) {
+    pub fn fill_ltr(&mut self, z0: &ShootState<NZ>) {
         let (l, Some(ltr_max)) = (self.layout(), self.ltr_max) else {
             return;
         };
@@ -310,7 +311,7 @@ impl Sqp {
 
     /// Linearises at the iterate and pushes the QP data; returns the largest defect and the l1
     /// norm of the defects.
-    fn linearise(&mut self, z0: &ShootState) -> (f64, f64) {
+    fn linearise(&mut self, z0: &ShootState<NZ>) -> (f64, f64) {
         let l = self.layout();
         let (mut worst, mut sum): (f64, f64) = (0.0, 0.0);
         for k in 0..l.n {
@@ -341,16 +342,16 @@ impl Sqp {
     /// the Hessian of `y_k' F(z_k, u_k)` (the Lagrangian's, with Clarabel's sign convention),
     /// projected onto the positive semidefinite matrices by clipping negative eigenvalues to zero
     /// (exact when the block is already semidefinite); the cost Hessian alone for Gauss-Newton.
-    fn update_hessian(&mut self, z0: &ShootState) {
+    fn update_hessian(&mut self, z0: &ShootState<NZ>) {
         let l = self.layout();
         let exact = self.settings.hessian == HessianKind::Exact;
         for k in 0..l.n {
-            let mut h = StageHessian::from_fn(|a, c| self.qp.cost_hessian(k, a, c));
+            let mut h = StageHessian::<NZU>::from_fn(|a, c| self.qp.cost_hessian(k, a, c));
             if exact {
                 let z = l.state(&self.w, z0, k);
                 let u = l.control(&self.w, k);
-                let lambda = ShootState::from_fn(|i, _| self.y[NZ * k + i]);
-                if lambda != ShootState::zeros() {
+                let lambda = ShootState::<NZ>::from_fn(|i, _| self.y[NZ * k + i]);
+                if lambda != ShootState::<NZ>::zeros() {
                     h -= self.map.weighted_hessian(&z, &u, &lambda);
                 }
                 if k == 0 {
@@ -362,9 +363,7 @@ impl Sqp {
                         }
                     }
                 }
-                let mut eig = SymmetricEigen::new(h);
-                eig.eigenvalues.apply(|v| *v = v.max(0.0));
-                h = eig.recompose();
+                h = psd_projection(&h);
             }
             self.hess[k] = h;
         }
@@ -377,7 +376,7 @@ impl Sqp {
     /// not usable but an earlier one was, with the last usable one. No allocation.
     pub fn solve(
         &mut self,
-        z0: &ShootState,
+        z0: &ShootState<NZ>,
         data: &QpData,
         deadline: Option<Instant>,
     ) -> SqpSummary {
@@ -464,7 +463,7 @@ impl Sqp {
 
     /// Builds the Hessian, solves the QP subproblem and sets the direction `x_qp - w` and the
     /// merit penalty from the QP's equality multipliers; the exit when the QP is not usable.
-    fn qp_direction(&mut self, z0: &ShootState, run: &mut Run) -> Result<(), SqpExit> {
+    fn qp_direction(&mut self, z0: &ShootState<NZ>, run: &mut Run) -> Result<(), SqpExit> {
         self.update_hessian(z0);
         let outcome = self.solve_qp();
         run.qp_iterations += outcome.iterations;
@@ -494,7 +493,11 @@ impl Sqp {
     /// Backtracking from the full step, halving down to [`MIN_STEP`], with the filter or the
     /// merit function; the accepted trial is left in `trial`. Returns the step length, whether
     /// the filter is to be augmented with the current point, and the current point.
-    fn line_search(&mut self, z0: &ShootState, theta: f64) -> Option<(f64, bool, LineSearchPoint)> {
+    fn line_search(
+        &mut self,
+        z0: &ShootState<NZ>,
+        theta: f64,
+    ) -> Option<(f64, bool, LineSearchPoint)> {
         let use_filter = self.settings.globalisation == Globalisation::Filter;
         let current = LineSearchPoint {
             theta,
@@ -555,7 +558,7 @@ impl Sqp {
     }
 }
 
-impl Sqp {
+impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
     /// Solves the QP subproblem last written with the configured solver.
     fn solve_qp(&mut self) -> QpOutcome {
         match &mut self.solver {
@@ -570,7 +573,7 @@ impl Sqp {
     /// bounds from `data`, the linearisation from `z0`, the Hessian, one solve with the
     /// configured solver (its solution in [`Self::subproblem_primal`] and
     /// [`Self::subproblem_dual`], the data in [`Self::subproblem`]); the iterate is unchanged.
-    pub fn solve_subproblem(&mut self, z0: &ShootState, data: &QpData) -> QpOutcome {
+    pub fn solve_subproblem(&mut self, z0: &ShootState<NZ>, data: &QpData) -> QpOutcome {
         self.qp.set_bounds(data);
         self.linearise(z0);
         self.update_hessian(z0);
@@ -578,7 +581,7 @@ impl Sqp {
     }
 
     /// The QP subproblem's data as last written.
-    pub fn subproblem(&self) -> &ShootingQp {
+    pub fn subproblem(&self) -> &ShootingQp<NZ, NZU> {
         &self.qp
     }
 
@@ -604,7 +607,10 @@ impl Sqp {
 }
 
 /// Primal solution of the last QP subproblem, from whichever solver solved it.
-fn qp_primal<'a>(qp: &'a ShootingQp, solver: &'a SubproblemSolver) -> &'a [f64] {
+fn qp_primal<'a, const NZ: usize, const NZU: usize>(
+    qp: &'a ShootingQp<NZ, NZU>,
+    solver: &'a SubproblemSolver<NZ, NZU>,
+) -> &'a [f64] {
     match solver {
         SubproblemSolver::Clarabel => qp.primal(),
         SubproblemSolver::ActiveSet(c) => c.primal(),
@@ -612,7 +618,10 @@ fn qp_primal<'a>(qp: &'a ShootingQp, solver: &'a SubproblemSolver) -> &'a [f64] 
 }
 
 /// Multipliers of the last QP subproblem (Clarabel's convention), from whichever solver.
-fn qp_dual<'a>(qp: &'a ShootingQp, solver: &'a SubproblemSolver) -> &'a [f64] {
+fn qp_dual<'a, const NZ: usize, const NZU: usize>(
+    qp: &'a ShootingQp<NZ, NZU>,
+    solver: &'a SubproblemSolver<NZ, NZU>,
+) -> &'a [f64] {
     match solver {
         SubproblemSolver::Clarabel => qp.dual(),
         SubproblemSolver::ActiveSet(c) => c.dual(),
@@ -629,4 +638,32 @@ struct Run {
     last_qp_status: SolverStatus,
     /// KKT residual, defect and bound violation of the last usable iterate (kept in `usable`).
     saved: Option<(f64, f64, f64)>,
+}
+
+/// A stage block projected onto the positive semidefinite matrices: its eigen-decomposition
+/// with negative eigenvalues clipped to zero (exact when the block is already semidefinite).
+fn psd_projection<const NZU: usize>(h: &StageHessian<NZU>) -> StageHessian<NZU> {
+    match NZU {
+        NZU_PLANAR => resized(&clip_negative(resized::<NZU, NZU_PLANAR>(h))),
+        NZU_ROLL => resized(&clip_negative(resized::<NZU, NZU_ROLL>(h))),
+        _ => unreachable!("a shooting stage has {NZU_PLANAR} or {NZU_ROLL} inputs"),
+    }
+}
+
+/// The same square matrix as another const size (`N == M` where it is called).
+fn resized<const N: usize, const M: usize>(h: &SMatrix<f64, N, N>) -> SMatrix<f64, M, M> {
+    debug_assert_eq!(N, M);
+    SMatrix::<f64, M, M>::from_fn(|a, c| h[(a, c)])
+}
+
+/// `h` with its negative eigenvalues clipped to zero, at a concrete size (nalgebra's symmetric
+/// eigen-decomposition needs one).
+fn clip_negative<const M: usize>(h: SMatrix<f64, M, M>) -> SMatrix<f64, M, M>
+where
+    Const<M>: DimSub<U1>,
+    DefaultAllocator: Allocator<DimDiff<Const<M>, U1>>,
+{
+    let mut eig = SymmetricEigen::<f64, Const<M>>::new(h);
+    eig.eigenvalues.apply(|v| *v = v.max(0.0));
+    eig.recompose()
 }

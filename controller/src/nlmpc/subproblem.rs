@@ -30,8 +30,8 @@
 //! gives the NLP's KKT residual ([`ShootingQp::stationarity`], [`ShootingQp::inequality_residual`]).
 
 use super::shooting::{
-    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian, NZ, NZU,
-    Z_PSI, Z_U, Z_Y,
+    LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, StageHessian,
+    NZU_PLANAR, NZ_PLANAR, Z_PSI, Z_U, Z_Y,
 };
 use crate::config::{MpcConfig, QpBackend};
 use crate::qp::cost::CostDiagonal;
@@ -46,16 +46,17 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Positions of the variables in `w` for `n` prediction steps: `[u, z, (l,) s, s_psi, (s_L)]`,
-/// the LTR outputs `l_k` and their slack with the load-transfer bound only (`ltr`).
+/// the LTR outputs `l_k` and their slack with the load-transfer bound only (`ltr`); `z_k` has
+/// `NZ` entries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Layout {
+pub struct Layout<const NZ: usize = NZ_PLANAR> {
     /// Number of prediction steps N.
     pub n: usize,
     /// True with the load-transfer bound (NL-MPC on the quasi-static roll model).
     pub ltr: bool,
 }
 
-impl Layout {
+impl<const NZ: usize> Layout<NZ> {
     /// Control component `c` of `u_k`, `k = 0..N-1`.
     pub fn u(&self, k: usize, c: usize) -> usize {
         NU * k + c
@@ -78,11 +79,11 @@ impl Layout {
 
     /// The shooting state `z_k` of the iterate `w` (`k = 0..N`): `z0`, the fixed current state,
     /// for `k = 0`.
-    pub fn state(&self, w: &[f64], z0: &ShootState, k: usize) -> ShootState {
+    pub fn state(&self, w: &[f64], z0: &ShootState<NZ>, k: usize) -> ShootState<NZ> {
         if k == 0 {
             *z0
         } else {
-            ShootState::from_fn(|i, _| w[self.z(k, i)])
+            ShootState::<NZ>::from_fn(|i, _| w[self.z(k, i)])
         }
     }
 
@@ -144,21 +145,24 @@ impl Layout {
     pub fn equalities(&self) -> usize {
         [Block::Dynamics, Block::LtrDefinition]
             .iter()
-            .map(|b| b.count(self.n, self.n, self.ltr))
+            .map(|b| b.count(Self::FORM, self.n, self.n, self.ltr))
             .sum()
     }
 
     /// Number of rows.
     pub fn rows(&self) -> usize {
-        Form::Shooting
+        Self::FORM
             .blocks()
             .iter()
-            .map(|b| b.count(self.n, self.n, self.ltr))
+            .map(|b| b.count(Self::FORM, self.n, self.n, self.ltr))
             .sum()
     }
+
+    /// The row form of the subproblem: [`Form::Shooting`] on `NZ` states.
+    pub const FORM: Form = Form::Shooting { states: NZ };
 }
 
-impl VarIndex for Layout {
+impl<const NZ: usize> VarIndex for Layout<NZ> {
     fn index(&self, var: Var) -> usize {
         match var {
             Var::Control(k, c) => self.u(k, c),
@@ -189,8 +193,8 @@ pub struct QpKkt {
 }
 
 /// The multiple-shooting QP and its solver; all buffers are sized in [`ShootingQp::new`].
-pub struct ShootingQp {
-    layout: Layout,
+pub struct ShootingQp<const NZ: usize = NZ_PLANAR, const NZU: usize = NZU_PLANAR> {
+    layout: Layout<NZ>,
     rows: OcpRows,
     /// Diagonal of the cost Hessian, dense over the variables (the cost is `1/2 w' diag w + q'w`).
     p_diag: Vec<f64>,
@@ -227,18 +231,18 @@ pub struct ShootingQp {
 const CLARABEL: &str = "the subproblem was built with Clarabel (sqp.qp_solver = \"clarabel\")";
 
 /// Slot key of `A_k[i, j]` in A.
-fn a_key(k: usize, i: usize, j: usize) -> usize {
+fn a_key<const NZ: usize>(k: usize, i: usize, j: usize) -> usize {
     NZ * NZ * k + NZ * i + j
 }
 
 /// Slot key of `B_k[i, c]` in A (after the `NZ * NZ * n` keys of the `A_k`).
-fn b_key(n: usize, k: usize, i: usize, c: usize) -> usize {
+fn b_key<const NZ: usize>(n: usize, k: usize, i: usize, c: usize) -> usize {
     NZ * NZ * n + NZ * NU * k + NU * i + c
 }
 
 /// Slot key of the LTR definition row of step `k` (1..N), output `c`: its coefficient on input
 /// `a` of the stage it reads (`a < NZ`: `z[a]`, else `u[a - NZ]`), after the dynamics' keys.
-fn ltr_key(n: usize, k: usize, c: usize, a: usize) -> usize {
+fn ltr_key<const NZ: usize, const NZU: usize>(n: usize, k: usize, c: usize, a: usize) -> usize {
     (NZ * NZ + NZ * NU) * n + NZU * (LTR_OUTPUTS * (k - 1) + c) + a
 }
 
@@ -250,12 +254,12 @@ pub(super) fn ltr_state(k: usize, c: usize) -> Option<usize> {
 }
 
 /// Slot key of stage `k`'s Hessian entry `(a, c)` in P.
-fn p_key(k: usize, a: usize, c: usize) -> usize {
+fn p_key<const NZU: usize>(k: usize, a: usize, c: usize) -> usize {
     NZU * NZU * k + NZU * a + c
 }
 
 /// The cost diagonal (23) over `w` and the linear term.
-fn cost_terms(layout: &Layout, cost: &CostDiagonal) -> (Vec<f64>, Vec<f64>) {
+fn cost_terms<const NZ: usize>(layout: &Layout<NZ>, cost: &CostDiagonal) -> (Vec<f64>, Vec<f64>) {
     let mut p_diag = vec![0.0; layout.vars()];
     for k in 0..layout.n {
         for c in 0..NU {
@@ -275,7 +279,10 @@ fn cost_terms(layout: &Layout, cost: &CostDiagonal) -> (Vec<f64>, Vec<f64>) {
 /// P: the Lagrangian Hessian, block diagonal over the stages' inputs (z_k, u_k) (7 x 7 for
 /// k >= 1, the 2 x 2 u_0 block for k = 0), the diagonal of z_N and of the slacks. Upper
 /// triangle, as Clarabel takes it; values start at the cost Hessian.
-fn hessian_matrix(layout: &Layout, p_diag: &[f64]) -> (CscMatrix<f64>, Slots) {
+fn hessian_matrix<const NZ: usize, const NZU: usize>(
+    layout: &Layout<NZ>,
+    p_diag: &[f64],
+) -> (CscMatrix<f64>, Slots) {
     let (n, nvar) = (layout.n, layout.vars());
     let mut p = CscBuilder::new(nvar, nvar, NZU * NZU * n);
     let value = |r: usize, c: usize| if r == c { p_diag[r] } else { 0.0 };
@@ -285,7 +292,7 @@ fn hessian_matrix(layout: &Layout, p_diag: &[f64]) -> (CscMatrix<f64>, Slots) {
             for c in a..NZU {
                 let (va, vc) = (layout.stage_var(k, a), layout.stage_var(k, c));
                 let (r, col) = (va.min(vc), va.max(vc));
-                p.push_slot(r, col, value(r, col), p_key(k, a, c));
+                p.push_slot(r, col, value(r, col), p_key::<NZU>(k, a, c));
             }
         }
     }
@@ -297,11 +304,11 @@ fn hessian_matrix(layout: &Layout, p_diag: &[f64]) -> (CscMatrix<f64>, Slots) {
 
 /// A: the shooting rows `z_{k+1} - A_k z_k - B_k u_k` at the Jacobians `a0`, `b0` (slotted),
 /// then the shared inequality rows.
-fn constraint_matrix(
+fn constraint_matrix<const NZ: usize, const NZU: usize>(
     rows: &OcpRows,
-    layout: &Layout,
-    a0: &[ShootStateJacobian],
-    b0: &[ShootControlJacobian],
+    layout: &Layout<NZ>,
+    a0: &[ShootStateJacobian<NZ>],
+    b0: &[ShootControlJacobian<NZ>],
 ) -> (CscMatrix<f64>, Slots) {
     let n = layout.n;
     let keys = NZ * NZ * n + NZ * NU * n + NZU * LTR_OUTPUTS * n;
@@ -313,11 +320,11 @@ fn constraint_matrix(
             a.push(row, layout.z(k + 1, i), 1.0);
             if k > 0 {
                 for j in 0..NZ {
-                    a.push_slot(row, layout.z(k, j), -a0[k][(i, j)], a_key(k, i, j));
+                    a.push_slot(row, layout.z(k, j), -a0[k][(i, j)], a_key::<NZ>(k, i, j));
                 }
             }
             for c in 0..NU {
-                a.push_slot(row, layout.u(k, c), -b0[k][(i, c)], b_key(n, k, i, c));
+                a.push_slot(row, layout.u(k, c), -b0[k][(i, c)], b_key::<NZ>(n, k, i, c));
             }
         }
     }
@@ -329,11 +336,16 @@ fn constraint_matrix(
                 a.push(row, layout.l(k, c), 1.0);
                 if let Some(j) = ltr_state(k, c) {
                     for i in 0..NZ {
-                        a.push_slot(row, layout.z(j, i), 0.0, ltr_key(n, k, c, i));
+                        a.push_slot(row, layout.z(j, i), 0.0, ltr_key::<NZ, NZU>(n, k, c, i));
                     }
                 }
                 for i in 0..NU {
-                    a.push_slot(row, layout.u(k - 1, i), 0.0, ltr_key(n, k, c, NZ + i));
+                    a.push_slot(
+                        row,
+                        layout.u(k - 1, i),
+                        0.0,
+                        ltr_key::<NZ, NZU>(n, k, c, NZ + i),
+                    );
                 }
             }
         }
@@ -342,28 +354,28 @@ fn constraint_matrix(
     a.build()
 }
 
-impl ShootingQp {
+impl<const NZ: usize, const NZU: usize> ShootingQp<NZ, NZU> {
     /// Builds P, q, A, b and the cones and, with `sqp.qp_solver = "clarabel"`, creates the solver
     /// (presolve off, so that data updates are accepted). `a0`, `b0` are stage Jacobians the solver's equilibration is computed from
     /// (a representative linearisation, e.g. of a rollout from the scenario's initial state).
     pub fn new(
         config: &MpcConfig,
-        a0: &[ShootStateJacobian],
-        b0: &[ShootControlJacobian],
+        a0: &[ShootStateJacobian<NZ>],
+        b0: &[ShootControlJacobian<NZ>],
         ltr: bool,
     ) -> Self {
         let n = config.steps();
-        let layout = Layout { n, ltr };
+        let layout = Layout::<NZ> { n, ltr };
         let ocp = if ltr {
             config.ocp
         } else {
             config.ocp.without_ltr()
         };
-        let rows = OcpRows::new(Form::Shooting, n, n, &ocp);
+        let rows = OcpRows::new(Layout::<NZ>::FORM, n, n, &ocp);
         debug_assert_eq!(rows.len(), layout.rows());
         let (p_diag, q) = cost_terms(&layout, &CostDiagonal::new(&config.ocp));
-        let (p, p_slots) = hessian_matrix(&layout, &p_diag);
-        let (a, a_slots) = constraint_matrix(&rows, &layout, a0, b0);
+        let (p, p_slots) = hessian_matrix::<NZ, NZU>(&layout, &p_diag);
+        let (a, a_slots) = constraint_matrix::<NZ, NZU>(&rows, &layout, a0, b0);
         let b = vec![0.0; rows.len()];
         let solver = (config.sqp.qp_solver == QpBackend::Clarabel)
             .then(|| Self::solver(config, &rows, (&p, &q), (&a, &b)));
@@ -425,7 +437,7 @@ impl ShootingQp {
     }
 
     /// The variable layout.
-    pub fn layout(&self) -> Layout {
+    pub fn layout(&self) -> Layout<NZ> {
         self.layout
     }
 
@@ -466,9 +478,9 @@ impl ShootingQp {
     pub fn update_dynamics(
         &mut self,
         w: &[f64],
-        f: &[ShootState],
-        a: &[ShootStateJacobian],
-        b: &[ShootControlJacobian],
+        f: &[ShootState<NZ>],
+        a: &[ShootStateJacobian<NZ>],
+        b: &[ShootControlJacobian<NZ>],
     ) {
         let l = self.layout;
         for k in 0..l.n {
@@ -477,13 +489,13 @@ impl ShootingQp {
                 let mut rhs = f[k][i];
                 for (c, &uc) in u.iter().enumerate() {
                     self.a_slots
-                        .set(&mut self.a_values, b_key(l.n, k, i, c), -b[k][(i, c)]);
+                        .set(&mut self.a_values, b_key::<NZ>(l.n, k, i, c), -b[k][(i, c)]);
                     rhs -= b[k][(i, c)] * uc;
                 }
                 if k > 0 {
                     for j in 0..NZ {
                         self.a_slots
-                            .set(&mut self.a_values, a_key(k, i, j), -a[k][(i, j)]);
+                            .set(&mut self.a_values, a_key::<NZ>(k, i, j), -a[k][(i, j)]);
                         rhs -= a[k][(i, j)] * w[l.z(k, j)];
                     }
                 }
@@ -501,7 +513,7 @@ impl ShootingQp {
     /// Writes the LTR definitions linearised at the iterate `w` into A's slots and b, before
     /// [`Self::update_dynamics`] pushes them: `ltr[k - 1]` holds step `k`'s `[start, end]`
     /// linearisations. No effect without the bound.
-    pub fn update_ltr(&mut self, w: &[f64], ltr: &[[LtrLinearisation; 2]]) {
+    pub fn update_ltr(&mut self, w: &[f64], ltr: &[[LtrLinearisation<NZ>; 2]]) {
         let l = self.layout;
         if !l.ltr {
             return;
@@ -514,13 +526,13 @@ impl ShootingQp {
                 let mut rhs = value[axle];
                 if let Some(j) = ltr_state(k, c) {
                     for i in 0..NZ {
-                        let key = ltr_key(l.n, k, c, i);
+                        let key = ltr_key::<NZ, NZU>(l.n, k, c, i);
                         self.a_slots.set(&mut self.a_values, key, -jz[(axle, i)]);
                         rhs -= jz[(axle, i)] * w[l.z(j, i)];
                     }
                 }
                 for i in 0..NU {
-                    let key = ltr_key(l.n, k, c, NZ + i);
+                    let key = ltr_key::<NZ, NZU>(l.n, k, c, NZ + i);
                     self.a_slots.set(&mut self.a_values, key, -ju[(axle, i)]);
                     rhs -= ju[(axle, i)] * w[l.u(k - 1, i)];
                 }
@@ -533,7 +545,7 @@ impl ShootingQp {
     /// Hessian; only the `u` block is read for `k = 0`) into P, and the linear term that centres
     /// the model at the iterate `w`: `q + (diag - H) w`, so that the QP's objective is the cost's
     /// value and gradient at `w` plus the curvature `H`. Pushes P and q to Clarabel.
-    pub fn update_hessian(&mut self, w: &[f64], h: &[StageHessian]) {
+    pub fn update_hessian(&mut self, w: &[f64], h: &[StageHessian<NZU>]) {
         let l = self.layout;
         for (i, (qq, &q)) in self.q_qp.iter_mut().zip(&self.q).enumerate() {
             *qq = q + self.p_diag[i] * w[i];
@@ -546,7 +558,7 @@ impl ShootingQp {
                     hw += block[(a, c)] * w[l.stage_var(k, c)];
                     if c >= a {
                         self.p_slots
-                            .set(&mut self.p_values, p_key(k, a, c), block[(a, c)]);
+                            .set(&mut self.p_values, p_key::<NZU>(k, a, c), block[(a, c)]);
                     }
                 }
                 self.q_qp[l.stage_var(k, a)] -= hw;

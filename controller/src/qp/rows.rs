@@ -12,7 +12,6 @@
 //! [`Var`]s; a QP maps each [`Var`] to its own variable (or, condensed, eliminates it).
 
 use super::{QpData, LTR_OUTPUTS, OUT_PSI, OUT_Y, TUBE_OFF};
-use crate::nlmpc::shooting::NZ;
 use std::ops::Range;
 
 /// A block of rows of the OCP.
@@ -77,9 +76,9 @@ const INEQUALITIES: [Block; 10] = [
 ];
 
 impl Block {
-    /// Number of rows for `n` steps and `moves` control moves, `ltr` when the OCP has the
-    /// load-transfer bound.
-    pub fn count(self, n: usize, moves: usize, ltr: bool) -> usize {
+    /// Number of rows in `form` for `n` steps and `moves` control moves, `ltr` when the OCP has
+    /// the load-transfer bound.
+    pub fn count(self, form: Form, n: usize, moves: usize, ltr: bool) -> usize {
         let with_ltr = |rows| if ltr { rows } else { 0 };
         match self {
             Block::Prediction => 2 * n,
@@ -87,7 +86,7 @@ impl Block {
                 with_ltr(LTR_OUTPUTS * n)
             }
             Block::SpeedChain => n,
-            Block::Dynamics => NZ * n,
+            Block::Dynamics => form.shooting_states() * n,
             Block::ControlUpper | Block::ControlLower => 2 * moves,
             Block::HeadingUpper | Block::HeadingLower => n,
             Block::TubeUpper | Block::TubeLower | Block::SpeedBounds => n,
@@ -138,8 +137,11 @@ pub enum Form {
     /// speed chain ([`super::semi`]).
     SemiCondensed,
     /// Variables `[u, z, (l,) s, s_psi (, s_L)]`; equalities: the shooting dynamics (and the
-    /// LTR definitions) (NL-MPC).
-    Shooting,
+    /// LTR definitions) (NL-MPC), `states` rows per step (the shooting state's size).
+    Shooting {
+        /// Size of the shooting state `z_k`.
+        states: usize,
+    },
     /// Variables `[u, s, s_psi (, s_L)]`: outputs, LTRs and speeds eliminated; only the general
     /// rows (heading, LTR, tube, speed) are rows, the simple bounds are variable bounds
     /// ([`super::condensed`]).
@@ -147,6 +149,15 @@ pub enum Form {
 }
 
 impl Form {
+    /// Size of the shooting state: the dynamics rows per step ([`Form::Shooting`]; 0 in the
+    /// forms without them).
+    pub fn shooting_states(self) -> usize {
+        match self {
+            Form::Shooting { states } => states,
+            Form::SemiCondensed | Form::Condensed => 0,
+        }
+    }
+
     /// The form's row blocks, in row order (equalities first).
     pub fn blocks(self) -> &'static [Block] {
         const SEMI: [Block; 13] = [
@@ -189,7 +200,7 @@ impl Form {
         ];
         match self {
             Form::SemiCondensed => &SEMI,
-            Form::Shooting => &SHOOTING,
+            Form::Shooting { .. } => &SHOOTING,
             Form::Condensed => &CONDENSED,
         }
     }
@@ -295,7 +306,7 @@ impl OcpRows {
         let ltr_max = ocp.ltr_bound();
         let mut starts = vec![0];
         for b in form.blocks() {
-            starts.push(starts[starts.len() - 1] + b.count(n, moves, ltr_max.is_some()));
+            starts.push(starts[starts.len() - 1] + b.count(form, n, moves, ltr_max.is_some()));
         }
         debug_assert!(form
             .blocks()
@@ -325,7 +336,7 @@ impl OcpRows {
 
     /// Rows of `block` in this form's shape (also for a block the form keeps as simple bounds).
     pub fn count(&self, block: Block) -> usize {
-        block.count(self.n, self.moves, self.has_ltr())
+        block.count(self.form, self.n, self.moves, self.has_ltr())
     }
 
     /// The form.

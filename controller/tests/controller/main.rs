@@ -21,6 +21,7 @@ mod koopman_prediction;
 mod ltr_bound;
 mod mismatch;
 mod nl_roll;
+mod nl_roll_dynamic;
 mod nlmpc;
 mod nlmpc_active_set;
 mod no_alloc;

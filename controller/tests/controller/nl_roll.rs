@@ -2,7 +2,7 @@
 //! the roll plant's own RK4, and the LTRs' Jacobians match central differences; the dynamic roll
 //! model (roll states) is refused.
 
-use kmpc_controller::nlmpc::shooting::{expand, reduce, ShootState, ShootingMap, NZ};
+use kmpc_controller::nlmpc::shooting::{expand, reduce, ShootState, ShootingMap, NZ_PLANAR};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::vehicle::{Control, NU};
@@ -14,7 +14,7 @@ fn the_quasi_static_shooting_map_is_the_roll_plants_rk4_with_exact_ltr_jacobians
     let params = Params::hmmwv_roll_worst();
     let plant = PlantKind::Roll.model(&params).unwrap();
     let (dt, substeps) = (0.1, 4);
-    let map = ShootingMap::on_plant(plant, dt, substeps).unwrap();
+    let map: ShootingMap = ShootingMap::on_plant(plant, dt, substeps).unwrap();
     assert!(map.predicts_ltr());
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for _ in 0..50 {
@@ -47,7 +47,7 @@ fn the_quasi_static_shooting_map_is_the_roll_plants_rk4_with_exact_ltr_jacobians
         assert!((l[0] - reading.ltr[0]).abs() < 1e-12 && (l[1] - reading.ltr[1]).abs() < 1e-12);
         let ltr = |z: &ShootState, u: &Control| map.ltr_with_jacobians(z, u).unwrap().0;
         let h = 1e-6;
-        for i in 0..NZ {
+        for i in 0..NZ_PLANAR {
             let mut e = ShootState::zeros();
             e[i] = h;
             let fd = (ltr(&(z + e), &u) - ltr(&(z - e), &u)) / (2.0 * h);
@@ -71,8 +71,8 @@ fn the_quasi_static_shooting_map_is_the_roll_plants_rk4_with_exact_ltr_jacobians
         }
     }
     let nominal = PlantKind::Roll.model(&Params::hmmwv()).unwrap();
-    let err = ShootingMap::on_plant(nominal, dt, substeps).unwrap_err();
-    assert!(err.contains("roll states"), "{err}");
+    let err = ShootingMap::<NZ_PLANAR, 7>::on_plant(nominal, dt, substeps).unwrap_err();
+    assert!(err.contains("shoots on 7 states, not 5"), "{err}");
 }
 
 /// NL-MPC on the worst case's quasi-static roll model: at (25 m, 24 m/s) it lifts a wheel
@@ -103,7 +103,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
         record_every: 100,
     };
     let fly = |config: &MpcConfig| {
-        let mut nl = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
         run_closed_loop(plant, &mut nl, &scenario, opts)
     };
     let free = fly(&unbounded);
@@ -116,7 +116,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
 
     // The iterate of every solve along the bounded run.
-    let mut nl = NonlinearMpc::on_plant(&bounded, &scenario, plant).unwrap();
+    let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&bounded, &scenario, plant).unwrap();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
     let ltr_max = bounded.ocp.ltr_max;
     let map = *nl.sqp().map();
@@ -192,18 +192,20 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
         record_every: 100,
     };
     let fly = |config: &MpcConfig| {
-        let mut nl = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
         run_closed_loop(plant, &mut nl, &scenario, opts)
     };
     let run = fly(&tight);
     let z_ref = reduce(&scenario.initial_state());
-    let map = || ShootingMap::on_plant(plant, tight.ocp.dt, tight.sqp.rk4_substeps).unwrap();
+    let map = || -> ShootingMap {
+        ShootingMap::on_plant(plant, tight.ocp.dt, tight.sqp.rk4_substeps).unwrap()
+    };
     let mut pair = [
         Sqp::new(&tight, map(), &z_ref),
         Sqp::new(&active, map(), &z_ref),
     ];
     assert!(pair.iter().all(|s| s.layout().ltr));
-    let mut mpc = NonlinearMpc::on_plant(&tight, &scenario, plant).unwrap();
+    let mut mpc: NonlinearMpc = NonlinearMpc::on_plant(&tight, &scenario, plant).unwrap();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
     let (mut checked, mut at_bound, mut priced) = (0, 0, 0);
     for p in run.trajectory.iter().step_by(3) {
@@ -271,7 +273,7 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
     );
     let kept = fly(&active);
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
-    let mut nl = NonlinearMpc::on_plant(&active, &scenario, plant).unwrap();
+    let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&active, &scenario, plant).unwrap();
     let first = &kept.trajectory[0];
     nl.solve(first.t, &first.measurement(), &first.control, &mut plan);
     nl.start_maneuver(&scenario);

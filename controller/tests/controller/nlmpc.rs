@@ -6,7 +6,9 @@ use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions, ClosedLoo
 use kmpc_controller::config::{Globalisation, HessianKind, MpcConfig};
 use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_controller::mpc::{Controller, SolveStatus};
-use kmpc_controller::nlmpc::shooting::{expand, reduce, ShootState, ShootingMap, NZ, NZU};
+use kmpc_controller::nlmpc::shooting::{
+    expand, reduce, ShootState, ShootingMap, NZU_PLANAR as NZU, NZ_PLANAR as NZ,
+};
 use kmpc_controller::nlmpc::sqp::{Sqp, SqpExit};
 use kmpc_controller::nlmpc::NonlinearMpc;
 use kmpc_controller::ocp::OcpBounds;
@@ -43,7 +45,7 @@ proptest! {
         l0 in -1.0..1.0f64, l1 in -1.0..1.0f64, l2 in -1.0..1.0f64,
     ) {
         let map = ShootingMap::new(vehicle(), 0.1, 2);
-        let z = ShootState::new(y, r, v, psi, u);
+        let z = ShootState::<NZ>::new(y, r, v, psi, u);
         let c = Control::new(ax, delta);
         let (f, a, b) = map.step_with_jacobians(&z, &c);
         prop_assert!((f - map.step(&z, &c)).norm() < 1e-12);
@@ -64,7 +66,7 @@ proptest! {
             }
         }
         // Hessian of lambda' F: central differences of the exact gradient J' lambda.
-        let lambda = ShootState::new(l0, l1, l2, 0.5 * l0, 0.3);
+        let lambda = ShootState::<NZ>::new(l0, l1, l2, 0.5 * l0, 0.3);
         let hess = map.weighted_hessian(&z, &c, &lambda);
         let grad = |z: ShootState, c: Control| {
             let (_, a, b) = map.step_with_jacobians(&z, &c);
@@ -348,8 +350,8 @@ fn optimum_matches_an_independent_solve() {
         let l = main.sqp().layout();
         let (wa, wb) = (main.sqp().iterate(), reference.sqp().iterate());
         for k in 1..=l.n {
-            let za = expand(&ShootState::from_fn(|i, _| wa[l.z(k, i)]), 0.0);
-            let zb = expand(&ShootState::from_fn(|i, _| wb[l.z(k, i)]), 0.0);
+            let za = expand(&ShootState::<NZ>::from_fn(|i, _| wa[l.z(k, i)]), 0.0);
+            let zb = expand(&ShootState::<NZ>::from_fn(|i, _| wb[l.z(k, i)]), 0.0);
             // Tolerances per state (U integrates the least determined a_x).
             for (i, tol) in [(Y, 1e-4), (R, 1e-3), (V, 1e-3), (PSI, 1e-4), (U, 2e-2)] {
                 assert!(
