@@ -20,6 +20,7 @@ use kmpc_controller::qp::QpData;
 use kmpc_koopman::{lhs_name, standard_model};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle};
@@ -147,7 +148,7 @@ fn main() {
                 let mut exact = KoopmanPredictor::new("e", sched.model_at(c), dt, steps);
                 let (y, p) = worst(
                     &mut |x, d| {
-                        sched.predict_at(c, x, d);
+                        sched.predict_at(c, &Measurement::planar(*x), d);
                     },
                     &mut |x, d| exact.predict(&(*x).into(), &Control::zeros(), d),
                     &cases,

@@ -11,8 +11,12 @@
 //! With [`ScheduleVariable::HorizonMax`] the maps also carry the output `q = V + la r` (the
 //! numerator of alpha_f, eq. (6)), so that after each solve the front slip along the plan's
 //! predicted trajectory costs one short convolution.
+//!
+//! On the roll plant (issue #21) the family is the LHS models' roll versions: eq. (29)
+//! interpolates their LTR read-outs with the dynamics, and the maps end with the LTR rows of
+//! [`ltr_map`], blended like the others, for the load-transfer bound.
 
-use super::koopman::{fill_outputs, output_map, y_psi_rows};
+use super::koopman::{fill_ltr, fill_outputs, ltr_map, output_map, y_psi_rows};
 use super::schedule::{bracket, model_at, SchedulePoint};
 use super::PredictionModel;
 use crate::config::{ScheduleConfig, ScheduleVariable};
@@ -20,7 +24,7 @@ use crate::qp::QpData;
 use kmpc_koopman::{KoopmanModel, MonomialBasis, PHI0};
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::plant::Measurement;
-use kmpc_vehicle::vehicle::{Control, State, AX, DELTA, NU, R, U, V};
+use kmpc_vehicle::vehicle::{Control, AX, DELTA, NU, R, U, V};
 use nalgebra::{DMatrix, DVector};
 
 /// Lifted coordinates (r, V, psi, U) of the basis: r and V.
@@ -45,8 +49,11 @@ pub struct ScheduledPredictor {
     /// CR [%] of each exact map.
     grid: Vec<f64>,
     /// The exact maps, laid out as [`output_map`] for `[y, psi]` (6N rows), followed with
-    /// `HorizonMax` by the map of `q = V + la r` (3N rows).
+    /// `HorizonMax` by the map of `q = V + la r` (3N rows) and, for a roll family, by the
+    /// [`ltr_map`] rows.
     maps: Vec<DMatrix<f64>>,
+    /// First row of the LTR rows (a roll family only).
+    ltr_rows: Option<usize>,
     /// Constant parts of `y`, `psi` and `q`.
     offset: [f64; 3],
     one_z0: DVector<f64>,
@@ -97,6 +104,8 @@ impl ScheduledPredictor {
             maps.push(map);
         }
         let rows = maps[0].nrows();
+        let outputs = 6 * steps + if slip { 3 * steps } else { 0 };
+        let ltr_rows = family[0].1.ltr.is_some().then_some(outputs);
         let mut one_z0 = DVector::zeros(1 + family[0].1.nz());
         one_z0[0] = 1.0;
         Ok(Self {
@@ -110,6 +119,7 @@ impl ScheduledPredictor {
             basis,
             grid,
             maps,
+            ltr_rows,
             offset,
             one_z0,
             stacked: DVector::zeros(rows),
@@ -138,6 +148,12 @@ impl ScheduledPredictor {
             && self.u_floor == u_floor
     }
 
+    /// The roll plant the family was trained on (`dynamic`, `quasi-static`); `None` for the
+    /// planar family.
+    pub fn trained_on(&self) -> Option<&str> {
+        self.family[0].1.meta.roll_plant.as_deref()
+    }
+
     /// The CRs [%] of the exact maps.
     pub fn grid(&self) -> &[f64] {
         &self.grid
@@ -156,7 +172,7 @@ impl ScheduledPredictor {
     /// The prediction at CR `c` [%] from the blended (or nearest) grid maps, bypassing the
     /// scheduling variable: what [`PredictionModel::predict`] does once it has chosen `c`.
     /// Returns the CR actually used. Allocation-free.
-    pub fn predict_at(&mut self, c: f64, xi: &State, data: &mut QpData) -> f64 {
+    pub fn predict_at(&mut self, c: f64, measured: &Measurement, data: &mut QpData) -> f64 {
         let (mut i, mut w) = bracket(&self.grid, c);
         if !self.schedule.blend {
             if w >= 0.5 {
@@ -164,8 +180,11 @@ impl ScheduledPredictor {
             }
             w = 0.0;
         }
-        self.basis
-            .lift_into(xi, &mut self.one_z0.as_mut_slice()[1..]);
+        self.basis.lift_with_roll_into(
+            &measured.state,
+            measured.roll_or_upright(),
+            &mut self.one_z0.as_mut_slice()[1..],
+        );
         self.maps[i].mul_to(&self.one_z0, &mut self.stacked);
         let used = if w > 0.0 {
             self.maps[i + 1].mul_to(&self.one_z0, &mut self.other);
@@ -180,6 +199,9 @@ impl ScheduledPredictor {
             &[self.offset[0], self.offset[1]],
             data,
         );
+        if let Some(first) = self.ltr_rows {
+            fill_ltr(&self.stacked.as_slice()[first..], data);
+        }
         used
     }
 
@@ -190,7 +212,8 @@ impl ScheduledPredictor {
 }
 
 /// The exact prediction map of `model` (as [`output_map`]: `[y, psi]`, then with `slip` the
-/// output `q = V + la r`) and the outputs' constant parts `[y, psi, q]`.
+/// output `q = V + la r`, then with an LTR read-out the [`ltr_map`] rows) and the outputs'
+/// constant parts `[y, psi, q]`.
 pub fn exact_map(
     model: &KoopmanModel,
     la: f64,
@@ -203,17 +226,23 @@ pub fn exact_map(
     let outputs = output_map(model, &a_d, &gamma, c, steps);
     let sc = &model.basis.scaling;
     let oq = sc.center(LIFTED_V) + la * sc.center(LIFTED_R);
-    if !slip {
-        return (outputs, [oy, opsi, oq]);
+    let mut blocks = vec![outputs];
+    if slip {
+        let mut cq = DMatrix::zeros(1, model.nz());
+        cq[(0, PHI0 + model.basis.linear_term(LIFTED_V))] = sc.half_width(LIFTED_V);
+        cq[(0, PHI0 + model.basis.linear_term(LIFTED_R))] = la * sc.half_width(LIFTED_R);
+        blocks.push(output_map(model, &a_d, &gamma, cq, steps));
     }
-    let mut cq = DMatrix::zeros(1, model.nz());
-    cq[(0, PHI0 + model.basis.linear_term(LIFTED_V))] = sc.half_width(LIFTED_V);
-    cq[(0, PHI0 + model.basis.linear_term(LIFTED_R))] = la * sc.half_width(LIFTED_R);
-    let q_map = output_map(model, &a_d, &gamma, cq, steps);
-    let mut map = DMatrix::zeros(outputs.nrows() + q_map.nrows(), outputs.ncols());
-    map.rows_mut(0, outputs.nrows()).copy_from(&outputs);
-    map.rows_mut(outputs.nrows(), q_map.nrows())
-        .copy_from(&q_map);
+    if let Some(readout) = &model.ltr {
+        blocks.push(ltr_map(model, readout, &a_d, &gamma, steps));
+    }
+    let rows = blocks.iter().map(DMatrix::nrows).sum();
+    let mut map = DMatrix::zeros(rows, 1 + model.nz());
+    let mut first = 0;
+    for b in &blocks {
+        map.rows_mut(first, b.nrows()).copy_from(b);
+        first += b.nrows();
+    }
     (map, [oy, opsi, oq])
 }
 
@@ -233,7 +262,7 @@ impl PredictionModel for ScheduledPredictor {
             (ScheduleVariable::HorizonMax, Some(a)) => a,
             _ => current,
         };
-        let cr = self.predict_at(self.schedule.cr_of(alpha), xi, data);
+        let cr = self.predict_at(self.schedule.cr_of(alpha), measured, data);
         self.last = SchedulePoint { alpha_f: alpha, cr };
     }
 
@@ -267,5 +296,9 @@ impl PredictionModel for ScheduledPredictor {
 
     fn schedule_point(&self) -> Option<SchedulePoint> {
         Some(self.last)
+    }
+
+    fn predicts_ltr(&self) -> bool {
+        self.ltr_rows.is_some()
     }
 }

@@ -97,15 +97,24 @@ fn the_kmpc_ltr_prediction_equals_the_model_stepped_on_its_own() {
     }
 }
 
-/// `lhs-cr40`, `lhs-cr70` and `lhs-cr100` are roll-aware on either roll set (their roll models
-/// match the set's transfer kind); on the planar plant they are not, nor are `ltf`, OL2 or the
-/// scheduled KMPC anywhere.
+/// Every LHS-MPC (`lhs-cr40` to `lhs-cr100`) and the scheduled KMPC are roll-aware on either
+/// roll set (their roll models match the set's transfer kind); on the planar plant they are
+/// not, nor are `ltf` and OL2 anywhere.
 #[test]
 fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
     let nominal = PlantKind::Roll.model(&Params::hmmwv()).unwrap();
     let worst = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
     let planar = PlantKind::Planar.model(&Params::hmmwv()).unwrap();
-    for name in ["lhs-cr40", "lhs-cr70", "lhs-cr100"] {
+    for name in [
+        "lhs-cr40",
+        "lhs-cr50",
+        "lhs-cr60",
+        "lhs-cr70",
+        "lhs-cr80",
+        "lhs-cr90",
+        "lhs-cr100",
+        "lhs-sched",
+    ] {
         let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
         assert!(
             p.is_roll_aware(&nominal) && p.is_roll_aware(&worst),
@@ -113,7 +122,7 @@ fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
         );
         assert!(!p.is_roll_aware(&planar), "{name}");
     }
-    for name in ["ltf", "ol2-cr100", "lhs-cr50", "lhs-sched"] {
+    for name in ["ltf", "ol2-cr100", "ol1-cr40"] {
         let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
         assert!(
             !p.is_roll_aware(&nominal) && !p.is_roll_aware(&worst),
@@ -138,7 +147,7 @@ fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
     assert!(kmpc.bounds_ltr(&worst, &clarabel) && kmpc.bounds_ltr(&nominal, &active_set));
     assert!(!kmpc.bounds_ltr(&worst, &off) && !kmpc.bounds_ltr(&planar, &clarabel));
     assert!(nl.bounds_ltr(&worst, &clarabel) && nl.bounds_ltr(&worst, &active_set));
-    assert!(!nl.bounds_ltr(&nominal, &clarabel));
+    assert!(nl.bounds_ltr(&nominal, &clarabel) && !nl.bounds_ltr(&planar, &clarabel));
 }
 
 fn fly(
@@ -227,5 +236,88 @@ fn roll_aware_kmpc_solves_allocate_nothing_of_ours() {
             "{backend:?}: {allocs} allocations in {} solves",
             states.len()
         );
+    }
+}
+
+/// The scheduled KMPC on the roll plant interpolates the LHS family's roll models, eq. (29) on
+/// the LTR read-out too: at a member's CR its LTR prediction is that member's KMPC's, and at the
+/// midpoints of the grid intervals the blended maps stay within 0.02 of the exact map of the
+/// interpolated model `K(c)`; on both sets, at random roll-plant measurements and controls.
+#[test]
+fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
+    use kmpc_controller::config::ScheduleConfig;
+    use kmpc_controller::predict::scheduled::ScheduledPredictor;
+    use kmpc_koopman::{lhs_name, roll_model_name, KoopmanModel, LHS_CRS};
+
+    let config = MpcConfig::default();
+    let (dt, n) = (config.ocp.dt, config.steps());
+    let schedule = ScheduleConfig {
+        cr_lo: 40.0,
+        cr_hi: 100.0,
+        blend: true,
+        subdivisions: 2,
+        ..ScheduleConfig::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let worst_at = |a: &QpData, b: &QpData, controls: &[Control]| {
+        (0..n).fold(0.0f64, |m, k| {
+            let (x, y) = (from_qp_data(a, controls, k), from_qp_data(b, controls, k));
+            (0..LTR_OUTPUTS).fold(m, |m, c| m.max((x[c] - y[c]).abs()))
+        })
+    };
+    for params in [Params::hmmwv(), Params::hmmwv_roll_worst()] {
+        let roll = params.roll.unwrap();
+        let family: Vec<(f64, KoopmanModel)> = LHS_CRS
+            .iter()
+            .map(|&cr| {
+                let name = roll_model_name(lhs_name(cr).unwrap(), &roll).unwrap();
+                (cr, standard_model(name).unwrap())
+            })
+            .collect();
+        let la = params.vehicle.la;
+        let mut sched = ScheduledPredictor::new("s", family.clone(), schedule, la, 1.0, dt, n)
+            .expect("the roll family shares one basis");
+        assert!(sched.predicts_ltr());
+        assert_eq!(sched.trained_on(), Some(roll.transfer_name()));
+        let (mut member_error, mut blend_error) = (0.0f64, 0.0f64);
+        for _ in 0..4 {
+            let state = State::from([
+                0.0,
+                rng.random_range(-1.0..4.0),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(15.0..30.0),
+            ]);
+            let roll_states = [rng.random_range(-0.1..0.1), rng.random_range(-0.5..0.5)];
+            let measured = Measurement {
+                state,
+                roll: Some(roll_states),
+            };
+            let controls: Vec<Control> = (0..n)
+                .map(|_| Control::new(rng.random_range(-3.0..1.0), rng.random_range(-0.2..0.2)))
+                .collect();
+            let (mut a, mut b) = (QpData::new(n), QpData::new(n));
+            for (cr, model) in &family {
+                let mut member = KoopmanPredictor::new("m", model.clone(), dt, n);
+                assert_eq!(sched.predict_at(*cr, &measured, &mut a), *cr);
+                member.predict(&measured, &Control::zeros(), &mut b);
+                member_error = member_error.max(worst_at(&a, &b, &controls));
+            }
+            for pair in sched.grid().to_vec().windows(2) {
+                let c = 0.5 * (pair[0] + pair[1]);
+                let mut exact = KoopmanPredictor::new("k", sched.model_at(c), dt, n);
+                sched.predict_at(c, &measured, &mut a);
+                exact.predict(&measured, &Control::zeros(), &mut b);
+                blend_error = blend_error.max(worst_at(&a, &b, &controls));
+            }
+        }
+        println!(
+            "{}: member LTR error {member_error:.1e}, blend LTR error {blend_error:.2e}",
+            roll.transfer_name()
+        );
+        assert!(member_error < 1e-12, "member LTR error {member_error}");
+        assert!(blend_error < 0.02, "blend LTR error {blend_error}");
+        assert!(blend_error > 0.0, "the blend is not the exact map");
     }
 }

@@ -1,10 +1,16 @@
-//! NL-MPC's shooting map on the quasi-static rollover-aware model (issue #21): the step equals
-//! the roll plant's own RK4, and the LTRs' Jacobians match central differences; the dynamic roll
-//! model (roll states) is refused.
+//! NL-MPC on the roll plant (issue #21): the quasi-static model's shooting map equals the roll
+//! plant's own RK4 and its LTRs' Jacobians match central differences (the dynamic model's map:
+//! `nl_roll_dynamic`); on both roll models, in closed loop, the bound keeps the wheels down
+//! where the unbounded NL-MPC lifts one, on both subproblem solvers.
 
-use kmpc_controller::nlmpc::shooting::{expand, reduce, ShootState, ShootingMap, NZ_PLANAR};
+use kmpc_controller::config::MpcConfig;
+use kmpc_controller::nlmpc::shooting::{
+    expand, measured, reduce, shoot_state, ShootState, ShootingMap, NZU_PLANAR, NZU_ROLL,
+    NZ_PLANAR, NZ_ROLL,
+};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::PlantKind;
+use kmpc_vehicle::scenario::{DoubleLaneChange, ScenarioConfig};
 use kmpc_vehicle::vehicle::{Control, NU};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -75,24 +81,74 @@ fn the_quasi_static_shooting_map_is_the_roll_plants_rk4_with_exact_ltr_jacobians
     assert!(err.contains("shoots on 7 states, not 5"), "{err}");
 }
 
-/// NL-MPC on the worst case's quasi-static roll model: at (25 m, 24 m/s) it lifts a wheel
-/// without the bound and passes with it; every solve's iterate keeps its LTR outputs equal to
-/// the model's (to the usable defect) and within the bound plus the slack; its solves allocate
-/// only inside Clarabel (at most one per QP).
+/// NL-MPC on the worst case's quasi-static roll model (5 shooting states): at (25 m, 24 m/s) it
+/// lifts a wheel without the bound and passes with it; every solve's iterate keeps its LTR
+/// outputs equal to the model's (to the usable defect) and within the bound plus the slack; its
+/// solves allocate only inside Clarabel (at most one per QP).
 #[test]
 fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
+    keeps_the_wheels_down::<NZ_PLANAR, NZU_PLANAR>(Params::hmmwv_roll_worst(), &WORST_LIFT);
+}
+
+/// The same on the nominal set's dynamic roll model (7 shooting states, the roll angle and rate
+/// among them). Its wheels lift rarely, so the test tightens both thresholds: at (25 m, 27 m/s)
+/// the unbounded NL-MPC reaches |LTR| = 0.7 (counted as a lift here) and the bound 0.6 keeps it
+/// below (recorded on the paper grid: 30/36 passes and 6 such lifts unbounded, 36/36 and none
+/// with the bound, largest |LTR| 0.61).
+#[test]
+fn nl_mpc_on_the_dynamic_roll_model_keeps_the_wheels_down() {
+    keeps_the_wheels_down::<NZ_ROLL, NZU_ROLL>(Params::hmmwv(), &NOMINAL_LIFT);
+}
+
+/// A point where NL-MPC without the bound lifts a wheel and with it does not.
+struct LiftCase {
+    /// `(L_obs1, U0)`.
+    point: (f64, f64),
+    /// The bound `ocp.ltr_max`.
+    ltr_max: f64,
+    /// The lift threshold of the success rule.
+    wheel_lift_ltr: f64,
+}
+
+/// The worst case at (25 m, 24 m/s) with the default bound and rule.
+const WORST_LIFT: LiftCase = LiftCase {
+    point: (25.0, 24.0),
+    ltr_max: 0.8,
+    wheel_lift_ltr: 1.0,
+};
+
+/// The nominal set at (25 m, 27 m/s), bound 0.6, lift at 0.7.
+const NOMINAL_LIFT: LiftCase = LiftCase {
+    point: (25.0, 27.0),
+    ltr_max: 0.6,
+    wheel_lift_ltr: 0.7,
+};
+
+/// The scenario of `case` and the configuration with its bound.
+fn lift_case(case: &LiftCase) -> (DoubleLaneChange, MpcConfig) {
+    let rule = ScenarioConfig {
+        wheel_lift_ltr: case.wheel_lift_ltr,
+        ..ScenarioConfig::default()
+    };
+    let (l, u0) = case.point;
+    let mut config = MpcConfig::default();
+    config.ocp.ltr_max = case.ltr_max;
+    (DoubleLaneChange::with_config(l, u0, rule), config)
+}
+
+/// NL-MPC with `NZ` shooting states on the roll plant of `params` in `case`: a wheel lift
+/// without the bound, a pass with it, the bounded iterates' LTR outputs equal to the model's
+/// and within the bound plus slack, at most one allocation per QP (inside Clarabel).
+fn keeps_the_wheels_down<const NZ: usize, const NZU: usize>(params: Params, case: &LiftCase) {
     use kmpc_alloc_count::count_allocations;
     use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-    use kmpc_controller::config::MpcConfig;
     use kmpc_controller::mpc::Controller;
     use kmpc_controller::nlmpc::NonlinearMpc;
     use kmpc_vehicle::plan::Plan;
-    use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+    use kmpc_vehicle::scenario::{FailureKind, Verdict};
 
-    let params = Params::hmmwv_roll_worst();
     let plant = PlantKind::Roll.model(&params).unwrap();
-    let scenario = DoubleLaneChange::new(25.0, 24.0);
-    let bounded = MpcConfig::default();
+    let (scenario, bounded) = lift_case(case);
     let unbounded = MpcConfig {
         ocp: bounded.ocp.without_ltr(),
         ..bounded
@@ -103,7 +159,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
         record_every: 100,
     };
     let fly = |config: &MpcConfig| {
-        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(config, &scenario, plant).unwrap();
         run_closed_loop(plant, &mut nl, &scenario, opts)
     };
     let free = fly(&unbounded);
@@ -116,7 +172,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
 
     // The iterate of every solve along the bounded run.
-    let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&bounded, &scenario, plant).unwrap();
+    let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(&bounded, &scenario, plant).unwrap();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
     let ltr_max = bounded.ocp.ltr_max;
     let map = *nl.sqp().map();
@@ -138,7 +194,7 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
         for k in 1..=l.n {
             let u = Control::new(w[l.u(k - 1, 0)], w[l.u(k - 1, 1)]);
             for (sample, j) in [k - 1, k].into_iter().enumerate() {
-                let z = l.state(w, &reduce(&m.state), j);
+                let z = l.state(w, &measured::<NZ>(&m), j);
                 let model = map.ltr_with_jacobians(&z, &u).unwrap().0;
                 for axle in 0..2 {
                     let v = w[l.l(k, 2 * sample + axle)];
@@ -168,23 +224,40 @@ fn nl_mpc_on_the_quasi_static_roll_model_keeps_the_wheels_down() {
 /// nothing in a solve.
 #[test]
 fn the_active_set_subproblem_has_the_ltr_rows() {
+    active_set_subproblem_with_ltr_rows::<NZ_PLANAR, NZU_PLANAR>(
+        Params::hmmwv_roll_worst(),
+        &WORST_LIFT,
+    );
+}
+
+/// The same on the nominal set's dynamic roll model (7 shooting states) in [`NOMINAL_LIFT`].
+#[test]
+fn the_active_set_subproblem_has_the_ltr_rows_on_the_dynamic_model() {
+    active_set_subproblem_with_ltr_rows::<NZ_ROLL, NZU_ROLL>(Params::hmmwv(), &NOMINAL_LIFT);
+}
+
+/// [`the_active_set_subproblem_has_the_ltr_rows`] with `NZ` shooting states on the roll plant
+/// of `params` in `case`.
+fn active_set_subproblem_with_ltr_rows<const NZ: usize, const NZU: usize>(
+    params: Params,
+    case: &LiftCase,
+) {
     use kmpc_alloc_count::count_allocations;
     use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
-    use kmpc_controller::config::{MpcConfig, QpBackend};
+    use kmpc_controller::config::QpBackend;
     use kmpc_controller::mpc::Controller;
     use kmpc_controller::nlmpc::sqp::Sqp;
     use kmpc_controller::nlmpc::NonlinearMpc;
     use kmpc_controller::qp::rows::Block;
     use kmpc_vehicle::plan::Plan;
-    use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+    use kmpc_vehicle::scenario::{FailureKind, Verdict};
 
     let inf = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let params = Params::hmmwv_roll_worst();
     let plant = PlantKind::Roll.model(&params).unwrap();
-    let scenario = DoubleLaneChange::new(25.0, 24.0);
-    let mut tight = MpcConfig::default();
+    let (scenario, mut tight) = lift_case(case);
+    let mut active = tight;
+    tight.sqp.qp_solver = QpBackend::Clarabel;
     tight.sqp.qp_tol = 1e-11;
-    let mut active = MpcConfig::default();
     active.sqp.qp_solver = QpBackend::ActiveSet;
     let opts = ClosedLoopOptions {
         plant_dt: 1e-3,
@@ -192,20 +265,20 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
         record_every: 100,
     };
     let fly = |config: &MpcConfig| {
-        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(config, &scenario, plant).unwrap();
+        let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(config, &scenario, plant).unwrap();
         run_closed_loop(plant, &mut nl, &scenario, opts)
     };
     let run = fly(&tight);
-    let z_ref = reduce(&scenario.initial_state());
-    let map = || -> ShootingMap {
+    let z_ref = shoot_state::<NZ>(&scenario.initial_state(), [0.0; 2]);
+    let map = || -> ShootingMap<NZ, NZU> {
         ShootingMap::on_plant(plant, tight.ocp.dt, tight.sqp.rk4_substeps).unwrap()
     };
     let mut pair = [
-        Sqp::new(&tight, map(), &z_ref),
-        Sqp::new(&active, map(), &z_ref),
+        Sqp::<NZ, NZU>::new(&tight, map(), &z_ref),
+        Sqp::<NZ, NZU>::new(&active, map(), &z_ref),
     ];
     assert!(pair.iter().all(|s| s.layout().ltr));
-    let mut mpc: NonlinearMpc = NonlinearMpc::on_plant(&tight, &scenario, plant).unwrap();
+    let mut mpc = NonlinearMpc::<NZ, NZU>::on_plant(&tight, &scenario, plant).unwrap();
     let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
     let (mut checked, mut at_bound, mut priced) = (0, 0, 0);
     for p in run.trajectory.iter().step_by(3) {
@@ -219,7 +292,7 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
         for (sqp, objective) in pair.iter_mut().zip(&mut objectives) {
             sqp.iterate_mut().copy_from_slice(&w);
             sqp.multipliers_mut().copy_from_slice(&y);
-            let o = sqp.solve_subproblem(&reduce(&m.state), mpc.data());
+            let o = sqp.solve_subproblem(&measured::<NZ>(&m), mpc.data());
             assert!(o.usable(), "t {}: {o:?}", p.t);
             *objective = o.objective;
         }
@@ -273,7 +346,7 @@ fn the_active_set_subproblem_has_the_ltr_rows() {
     );
     let kept = fly(&active);
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
-    let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&active, &scenario, plant).unwrap();
+    let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(&active, &scenario, plant).unwrap();
     let first = &kept.trajectory[0];
     nl.solve(first.t, &first.measurement(), &first.control, &mut plan);
     nl.start_maneuver(&scenario);

@@ -13,6 +13,7 @@ use kmpc_controller::qp::QpData;
 use kmpc_koopman::{lhs_name, standard_model, KoopmanModel, PHI0};
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
+use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, NU, PSI, R, U, V, Y};
@@ -106,7 +107,7 @@ fn worst_blend_error(sched: &mut ScheduledPredictor) -> (f64, f64) {
         let c = 0.5 * (pair[0] + pair[1]);
         let mut reference = KoopmanPredictor::new("exact", sched.model_at(c), DT, STEPS);
         for xi in &states {
-            let used = sched.predict_at(c, xi, &mut blended);
+            let used = sched.predict_at(c, &Measurement::planar(*xi), &mut blended);
             assert!((used - c).abs() < 1e-9);
             reference.predict(&(*xi).into(), &Control::zeros(), &mut exact);
             for (b, e) in outputs(&blended, &u).iter().zip(outputs(&exact, &u)) {
@@ -157,10 +158,10 @@ fn without_blending_it_takes_the_nearest_map() {
         ..ScheduleConfig::default()
     });
     let mut data = QpData::new(STEPS);
-    let xi = state(0.0, 0.0, 0.0, 20.0);
-    assert_eq!(sched.predict_at(46.0, &xi, &mut data), 45.0);
-    assert_eq!(sched.predict_at(48.0, &xi, &mut data), 50.0);
-    assert_eq!(sched.predict_at(100.0, &xi, &mut data), 100.0);
+    let m = Measurement::planar(state(0.0, 0.0, 0.0, 20.0));
+    assert_eq!(sched.predict_at(46.0, &m, &mut data), 45.0);
+    assert_eq!(sched.predict_at(48.0, &m, &mut data), 50.0);
+    assert_eq!(sched.predict_at(100.0, &m, &mut data), 100.0);
 }
 
 /// The horizon maximum equals the slip along a direct simulation of the model's LBK (17) for the

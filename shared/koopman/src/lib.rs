@@ -275,7 +275,7 @@ pub const STANDARD_NAMES: [&str; 14] = [
 
 /// The shipped model files, compiled in (`models/<name>.kmodel` of this crate), so that an
 /// installed binary finds them from any directory.
-const EMBEDDED_MODELS: [(&str, &str); 20] = [
+const EMBEDDED_MODELS: [(&str, &str); 28] = [
     ("ol1-cr40", include_str!("../models/ol1-cr40.kmodel")),
     ("ol1-cr70", include_str!("../models/ol1-cr70.kmodel")),
     ("ol1-cr100", include_str!("../models/ol1-cr100.kmodel")),
@@ -299,12 +299,44 @@ const EMBEDDED_MODELS: [(&str, &str); 20] = [
         include_str!("../models/lhs-cr40-roll-worst.kmodel"),
     ),
     (
+        "lhs-cr50-roll",
+        include_str!("../models/lhs-cr50-roll.kmodel"),
+    ),
+    (
+        "lhs-cr50-roll-worst",
+        include_str!("../models/lhs-cr50-roll-worst.kmodel"),
+    ),
+    (
+        "lhs-cr60-roll",
+        include_str!("../models/lhs-cr60-roll.kmodel"),
+    ),
+    (
+        "lhs-cr60-roll-worst",
+        include_str!("../models/lhs-cr60-roll-worst.kmodel"),
+    ),
+    (
         "lhs-cr70-roll",
         include_str!("../models/lhs-cr70-roll.kmodel"),
     ),
     (
         "lhs-cr70-roll-worst",
         include_str!("../models/lhs-cr70-roll-worst.kmodel"),
+    ),
+    (
+        "lhs-cr80-roll",
+        include_str!("../models/lhs-cr80-roll.kmodel"),
+    ),
+    (
+        "lhs-cr80-roll-worst",
+        include_str!("../models/lhs-cr80-roll-worst.kmodel"),
+    ),
+    (
+        "lhs-cr90-roll",
+        include_str!("../models/lhs-cr90-roll.kmodel"),
+    ),
+    (
+        "lhs-cr90-roll-worst",
+        include_str!("../models/lhs-cr90-roll-worst.kmodel"),
     ),
     (
         "lhs-cr100-roll",
@@ -336,6 +368,26 @@ pub struct RollModel {
 }
 
 impl RollModel {
+    /// `name`, the roll version of `base` on the nominal set (built-in `hmmwv.toml`, dynamic).
+    const fn nominal(name: &'static str, base: &'static str) -> Self {
+        Self {
+            name,
+            base,
+            params: Params::hmmwv,
+            transfer: "dynamic",
+        }
+    }
+
+    /// `name`, the roll version of `base` on the worst case ([`ROLL_WORST_FILE`], quasi-static).
+    const fn worst(name: &'static str, base: &'static str) -> Self {
+        Self {
+            name,
+            base,
+            params: Params::hmmwv_roll_worst,
+            transfer: "quasi-static",
+        }
+    }
+
     /// The transfer model of its parameter set.
     pub fn roll(&self) -> RollParams {
         (self.params)()
@@ -344,46 +396,24 @@ impl RollModel {
     }
 }
 
-/// The shipped roll models of LHS-MPC at CR 40, 70 and 100 %: each on the nominal
+/// The shipped roll models of LHS-MPC at every shipped CR ([`LHS_CRS`]): each on the nominal
 /// (Chrono-calibrated, dynamic) set and on the worst case (VehicleModels.jl's quasi-static
-/// transfer).
-pub const ROLL_MODELS: [RollModel; 6] = [
-    RollModel {
-        name: "lhs-cr40-roll",
-        base: "lhs-cr40",
-        params: Params::hmmwv,
-        transfer: "dynamic",
-    },
-    RollModel {
-        name: "lhs-cr40-roll-worst",
-        base: "lhs-cr40",
-        params: Params::hmmwv_roll_worst,
-        transfer: "quasi-static",
-    },
-    RollModel {
-        name: "lhs-cr70-roll",
-        base: "lhs-cr70",
-        params: Params::hmmwv,
-        transfer: "dynamic",
-    },
-    RollModel {
-        name: "lhs-cr70-roll-worst",
-        base: "lhs-cr70",
-        params: Params::hmmwv_roll_worst,
-        transfer: "quasi-static",
-    },
-    RollModel {
-        name: "lhs-cr100-roll",
-        base: "lhs-cr100",
-        params: Params::hmmwv,
-        transfer: "dynamic",
-    },
-    RollModel {
-        name: "lhs-cr100-roll-worst",
-        base: "lhs-cr100",
-        params: Params::hmmwv_roll_worst,
-        transfer: "quasi-static",
-    },
+/// transfer). The scheduled KMPC (`lhs-sched`) interpolates the family of one set.
+pub const ROLL_MODELS: [RollModel; 14] = [
+    RollModel::nominal("lhs-cr40-roll", "lhs-cr40"),
+    RollModel::worst("lhs-cr40-roll-worst", "lhs-cr40"),
+    RollModel::nominal("lhs-cr50-roll", "lhs-cr50"),
+    RollModel::worst("lhs-cr50-roll-worst", "lhs-cr50"),
+    RollModel::nominal("lhs-cr60-roll", "lhs-cr60"),
+    RollModel::worst("lhs-cr60-roll-worst", "lhs-cr60"),
+    RollModel::nominal("lhs-cr70-roll", "lhs-cr70"),
+    RollModel::worst("lhs-cr70-roll-worst", "lhs-cr70"),
+    RollModel::nominal("lhs-cr80-roll", "lhs-cr80"),
+    RollModel::worst("lhs-cr80-roll-worst", "lhs-cr80"),
+    RollModel::nominal("lhs-cr90-roll", "lhs-cr90"),
+    RollModel::worst("lhs-cr90-roll-worst", "lhs-cr90"),
+    RollModel::nominal("lhs-cr100-roll", "lhs-cr100"),
+    RollModel::worst("lhs-cr100-roll-worst", "lhs-cr100"),
 ];
 
 /// The name of the shipped roll model of standard model `base` for a roll plant of transfer

@@ -9,7 +9,7 @@ use crate::predict::local::{LinearisationPoint, LocalLinearModel};
 use crate::predict::scheduled::ScheduledPredictor;
 use kmpc_koopman::{
     lhs_name, roll_model_name, standard_model, KoopmanModel, ModelFileError, TrainSpec, LHS_CRS,
-    ROLL_MODELS, STANDARD_NAMES,
+    STANDARD_NAMES,
 };
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
@@ -17,7 +17,10 @@ use kmpc_vehicle::scenario::DoubleLaneChange;
 use kmpc_vehicle::tire::TireKind;
 use std::fmt;
 use std::str::FromStr;
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
+
+mod roll;
+pub use roll::{RollFamilies, RollVersions};
 
 /// One MPC formulation of Sec. IV / V-B.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -95,15 +98,13 @@ impl Formulation {
             Formulation::Koopman(name) => Prepared::Koopman {
                 label: self.label(),
                 planar: KoopmanVersion::load(name)?,
-                roll: RollVersions {
-                    base: name.clone(),
-                    loaded: OnceLock::new(),
-                },
+                roll: RollVersions::new(name),
             },
             Formulation::Scheduled(variable) => Prepared::Scheduled {
                 label: self.label(),
                 variable: *variable,
                 family: lhs_family()?,
+                roll: RollFamilies::default(),
                 offline: Box::default(),
             },
             Formulation::LocalLinear => Prepared::LocalLinear,
@@ -160,6 +161,9 @@ pub enum Prepared {
         /// Every shipped LHS model (CR [%], model), ascending in CR; the configuration's
         /// `[schedule]` picks the family from them.
         family: Vec<(f64, KoopmanModel)>,
+        /// The same models trained on each roll plant, which it interpolates on `--plant roll`
+        /// (issue #21).
+        roll: RollFamilies,
         /// The predictor with its exact maps per step, horizon and schedule law (one per
         /// T_update with a law of its own).
         offline: Box<OfflineCache<ScheduledPredictor>>,
@@ -220,8 +224,10 @@ impl Prepared {
                 label,
                 variable,
                 family,
+                roll,
                 offline,
             } => {
+                let family = roll.for_plant(&predicted)?.unwrap_or(family);
                 let predictor =
                     scheduled_predictor(label, *variable, family, offline, config, params);
                 Ok(Box::new(LinearMpc::new(
@@ -242,12 +248,14 @@ impl Prepared {
 
     /// True when the formulation predicts with the rollover-aware model (and has the
     /// load-transfer bound) on `plant`: LL-MPC and NL-MPC on either roll model (NL-MPC shoots
-    /// with the roll states on the dynamic one), a KMPC with a shipped roll model of the plant's transfer kind
-    /// (`lhs-cr40`, `lhs-cr70`, `lhs-cr100`).
+    /// with the roll states on the dynamic one), a KMPC with a shipped roll model of the plant's
+    /// transfer kind (every LHS-MPC, `lhs-cr40` to `lhs-cr100`) and the scheduled KMPC, which
+    /// then interpolates those roll models.
     pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
         match (self, plant) {
             (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,
             (Prepared::Nonlinear, PlantModel::Roll(_)) => true,
+            (Prepared::Scheduled { .. }, PlantModel::Roll(r)) => RollFamilies::covers(&r.roll),
             (Prepared::Koopman { roll, .. }, PlantModel::Roll(r)) => {
                 roll_model_name(&roll.base, &r.roll).is_some()
             }
@@ -274,53 +282,15 @@ pub struct KoopmanVersion {
 impl KoopmanVersion {
     /// Standard model `name`, with an empty cache.
     fn load(name: &str) -> Result<Self, ModelFileError> {
-        Ok(Self {
-            model: Box::new(standard_model(name)?),
-            offline: Box::default(),
-        })
+        Ok(Self::of(standard_model(name)?))
     }
-}
 
-/// A KMPC's roll models, loaded when a controller for the roll plant is first built (a planar
-/// study needs none of them, nor a `KMPC_MODELS` directory that holds them).
-pub struct RollVersions {
-    /// The standard model they are the roll versions of.
-    base: String,
-    /// The roll models by name, checked against their plant.
-    loaded: OnceLock<Result<Vec<(&'static str, KoopmanVersion)>, String>>,
-}
-
-impl RollVersions {
-    /// The version for `plant`: the shipped roll model of its transfer kind
-    /// ([`roll_model_name`]); `None` on the planar plant or when none is shipped; `Err` when a
-    /// model does not load or its file was trained on another roll plant than its name says.
-    fn for_plant(&self, plant: &PlantModel) -> Result<Option<&KoopmanVersion>, String> {
-        let PlantModel::Roll(r) = plant else {
-            return Ok(None);
-        };
-        let Some(name) = roll_model_name(&self.base, &r.roll) else {
-            return Ok(None);
-        };
-        let loaded = self.loaded.get_or_init(|| {
-            ROLL_MODELS
-                .iter()
-                .filter(|m| m.base == self.base)
-                .map(|m| {
-                    let version = KoopmanVersion::load(m.name).map_err(|e| e.to_string())?;
-                    match version.model.meta.roll_plant.as_deref() {
-                        Some(plant) if plant == m.transfer => Ok((m.name, version)),
-                        plant => Err(format!(
-                            "model {} was trained on the {} plant, not the {} roll plant",
-                            m.name,
-                            plant.map_or("planar".to_string(), |p| format!("{p} roll")),
-                            m.transfer
-                        )),
-                    }
-                })
-                .collect()
-        });
-        let loaded = loaded.as_ref().map_err(Clone::clone)?;
-        Ok(loaded.iter().find(|(n, _)| *n == name).map(|(_, v)| v))
+    /// `model`, with an empty cache.
+    fn of(model: KoopmanModel) -> Self {
+        Self {
+            model: Box::new(model),
+            offline: Box::default(),
+        }
     }
 }
 
@@ -332,14 +302,26 @@ fn lhs_family() -> Result<Vec<(f64, KoopmanModel)>, ModelFileError> {
         let name = lhs_name(cr).expect("a shipped CR");
         family.push((cr, standard_model(name)?));
     }
-    if let Some((cr, _)) = family.iter().find(|(_, m)| m.basis != family[0].1.basis) {
-        return Err(ModelFileError::Invalid {
-            path: format!("<LHS family, CR {cr} %>"),
-            reason: "its lifting differs from lhs-cr40's: the scheduled KMPC needs one basis"
-                .to_string(),
-        });
-    }
+    check_one_basis(&family).map_err(|(cr, reason)| ModelFileError::Invalid {
+        path: format!("<LHS family, CR {cr} %>"),
+        reason,
+    })?;
     Ok(family)
+}
+
+/// `Err((cr, reason))` when a member's lifting differs from the first one's (the scheduled
+/// KMPC interpolates the matrices of one basis).
+fn check_one_basis(family: &[(f64, KoopmanModel)]) -> Result<(), (f64, String)> {
+    match family.iter().find(|(_, m)| m.basis != family[0].1.basis) {
+        Some((cr, _)) => Err((
+            *cr,
+            format!(
+                "its lifting differs from the CR {} % model's: the scheduled KMPC needs one basis",
+                family[0].0
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The scheduled predictor for `config` (its `[schedule]` law at its T_update, with `variable`
@@ -366,8 +348,11 @@ fn scheduled_predictor(
         ScheduledPredictor::new(label, members, schedule, la, config.ocp.u_min, dt, steps)
             .expect("the family is checked when prepared and the schedule when validated")
     };
+    // The family's plant is part of the setting: the planar and each roll family have their own
+    // maps.
+    let plant = family[0].1.meta.roll_plant.as_deref();
     offline.get(
-        |p| p.fits(dt, steps, &schedule, (la, config.ocp.u_min)),
+        |p| p.fits(dt, steps, &schedule, (la, config.ocp.u_min)) && p.trained_on() == plant,
         fresh,
     )
 }

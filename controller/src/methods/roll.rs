@@ -1,0 +1,125 @@
+//! The KMPCs' models of the roll plant (issue #21, docs/rollover.md): each LHS model's shipped
+//! roll versions ([`ROLL_MODELS`]), loaded when a controller for the roll plant is first built,
+//! so that a planar study needs none of them (nor a `KMPC_MODELS` directory that holds them).
+//! A file is refused when it was trained on another plant than its name says.
+
+use super::{check_one_basis, KoopmanVersion};
+use kmpc_koopman::{
+    lhs_name, roll_model_name, standard_model, KoopmanModel, RollModel, LHS_CRS, ROLL_MODELS,
+};
+use kmpc_vehicle::plant::PlantModel;
+use kmpc_vehicle::roll::params::RollParams;
+use std::sync::OnceLock;
+
+/// Shipped roll model `m`, checked to be trained on the roll plant of its transfer kind.
+fn load_roll_model(m: &RollModel) -> Result<KoopmanModel, String> {
+    let model = standard_model(m.name).map_err(|e| e.to_string())?;
+    match model.meta.roll_plant.as_deref() {
+        Some(plant) if plant == m.transfer => Ok(model),
+        plant => Err(format!(
+            "model {} was trained on the {} plant, not the {} roll plant",
+            m.name,
+            plant.map_or("planar".to_string(), |p| format!("{p} roll")),
+            m.transfer
+        )),
+    }
+}
+
+/// A KMPC's roll models (one per roll set, by name).
+pub struct RollVersions {
+    /// The standard model they are the roll versions of.
+    pub(super) base: String,
+    /// The roll models by name, checked against their plant.
+    loaded: OnceLock<Result<Vec<(&'static str, KoopmanVersion)>, String>>,
+}
+
+impl RollVersions {
+    /// The roll versions of standard model `base`, not loaded yet.
+    pub(super) fn new(base: &str) -> Self {
+        Self {
+            base: base.to_string(),
+            loaded: OnceLock::new(),
+        }
+    }
+
+    /// The version for `plant`: the shipped roll model of its transfer kind
+    /// ([`roll_model_name`]); `None` on the planar plant or when none is shipped; `Err` when a
+    /// model does not load or its file was trained on another roll plant than its name says.
+    pub(super) fn for_plant(&self, plant: &PlantModel) -> Result<Option<&KoopmanVersion>, String> {
+        let PlantModel::Roll(r) = plant else {
+            return Ok(None);
+        };
+        let Some(name) = roll_model_name(&self.base, &r.roll) else {
+            return Ok(None);
+        };
+        let loaded = self.loaded.get_or_init(|| {
+            ROLL_MODELS
+                .iter()
+                .filter(|m| m.base == self.base)
+                .map(|m| Ok((m.name, KoopmanVersion::of(load_roll_model(m)?))))
+                .collect()
+        });
+        let loaded = loaded.as_ref().map_err(Clone::clone)?;
+        Ok(loaded.iter().find(|(n, _)| *n == name).map(|(_, v)| v))
+    }
+}
+
+/// An LHS family: (CR [%], model), ascending in CR.
+type Family = Vec<(f64, KoopmanModel)>;
+
+/// The scheduled KMPC's LHS family trained on each roll plant, per transfer kind.
+#[derive(Default)]
+pub struct RollFamilies {
+    loaded: OnceLock<Result<Vec<(&'static str, Family)>, String>>,
+}
+
+/// The transfer kinds of the shipped roll sets.
+const TRANSFERS: [&str; 2] = ["dynamic", "quasi-static"];
+
+impl RollFamilies {
+    /// True when every LHS model has a shipped roll version for `roll`'s transfer kind.
+    pub fn covers(roll: &RollParams) -> bool {
+        LHS_CRS
+            .iter()
+            .all(|&cr| lhs_name(cr).is_some_and(|base| roll_model_name(base, roll).is_some()))
+    }
+
+    /// The family for `plant`: `None` on the planar plant or when a member has no roll version;
+    /// `Err` when a model does not load, was trained on another plant, or the bases differ.
+    pub(super) fn for_plant(
+        &self,
+        plant: &PlantModel,
+    ) -> Result<Option<&[(f64, KoopmanModel)]>, String> {
+        let PlantModel::Roll(r) = plant else {
+            return Ok(None);
+        };
+        if !Self::covers(&r.roll) {
+            return Ok(None);
+        }
+        let loaded = self
+            .loaded
+            .get_or_init(|| TRANSFERS.iter().map(|&t| Ok((t, family_of(t)?))).collect());
+        let loaded = loaded.as_ref().map_err(Clone::clone)?;
+        let transfer = r.roll.transfer_name();
+        Ok(loaded
+            .iter()
+            .find(|(t, _)| *t == transfer)
+            .map(|(_, family)| family.as_slice()))
+    }
+}
+
+/// The LHS family's roll models of transfer kind `transfer`, checked to share one basis.
+fn family_of(transfer: &str) -> Result<Family, String> {
+    let mut family = Vec::with_capacity(LHS_CRS.len());
+    for cr in LHS_CRS {
+        let base = lhs_name(cr).expect("a shipped CR");
+        let m = ROLL_MODELS
+            .iter()
+            .find(|m| m.base == base && m.transfer == transfer)
+            .ok_or_else(|| format!("{base} has no {transfer} roll model"))?;
+        family.push((cr, load_roll_model(m)?));
+    }
+    check_one_basis(&family)
+        .map_err(|(cr, reason)| format!("<{transfer} roll family, CR {cr} %>: {reason}"))?;
+    Ok(family)
+}
