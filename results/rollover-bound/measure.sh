@@ -1,18 +1,23 @@
 #!/bin/bash
-# The rollover study with the load-transfer bound (issue #21): the roll-aware LL-MPC (`ll`,
-# `ll-u`: the 8-state roll model linearised at every solve, its LTRs bounded by ocp.ltr_max)
-# and the roll-aware KMPC (`lhs-cr40`, `lhs-cr70`, `lhs-cr100`: their models retrained on the
-# roll plant, with the LTR read-out) on the paper 6x6 and frontier 8x6 grids, both roll sets,
-# with the default bound (0.8) and without it (--ltr-max 0); NL-MPC on the worst case; then the
-# roll models' multi-step LTR error (kmpc analyze --roll-only) and one `kmpc bench` run per set
-# for the solve-time cost of the LTR rows.
+# The rollover study with the load-transfer bound (issue #21): every formulation on the roll
+# plant, each with its roll-aware model and the bound (ocp.ltr_max 0.8) and without the bound
+# (--ltr-max 0), on the paper 6x6 and frontier 8x6 grids, both roll sets:
+# - LL-MPC (`ll`, `ll-u`: the 8-state roll model linearised at every solve);
+# - every KMPC (`ol1-*`, `ol2-*`, `lhs-cr40..100`, `ltf`: their models retrained on the roll
+#   plant with the LTR read-out) and the scheduled KMPC (`lhs-sched`, the LHS family's roll
+#   models interpolated);
+# - NL-MPC (the quasi-static model on the worst case, the dynamic one with the roll states on
+#   the nominal set);
+# then a margin study (smaller bounds on the worst-case paper grid), the roll models' multi-step
+# LTR error (kmpc analyze --roll-only) and `kmpc bench` runs per set for the solve-time cost of
+# the LTR rows.
 # The sweeps are unbounded in time (plans take effect at once), so their verdicts do not depend
 # on the machine; the bench is timed on core 1 with the machine's load and steal recorded.
 # Usage: results/rollover-bound/measure.sh [KMPC_BINARY] (from the repository root).
 set -euo pipefail
 K=${1:-target/release/kmpc}
 OUT=results/rollover-bound
-M=ll,ll-u,lhs-cr40,lhs-cr70,lhs-cr100
+M=ll,ll-u,ol1-cr40,ol1-cr70,ol1-cr100,ol2-cr40,ol2-cr70,ol2-cr100,lhs-cr40,lhs-cr50,lhs-cr60,lhs-cr70,lhs-cr80,lhs-cr90,lhs-cr100,ltf,lhs-sched
 W=shared/vehicle/params/hmmwv-roll-worst.toml
 steal() { awk '/^cpu /{print $9}' /proc/stat; }
 echo "start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" > $OUT/machine.log
@@ -24,21 +29,29 @@ for grid in paper:6x6 frontier:8x6; do
     $K sweep --methods $M --grid $g --resolution $r --plant roll "${P[@]}" --ltr-max 0 --restart --out $OUT/$g-$set-free
   done
 done
-# NL-MPC is roll-aware on the quasi-static (worst-case) model only: both grids, both ways.
+# NL-MPC (slow on the dynamic model: its own sweeps), both sets, both grids, both ways.
 for grid in paper:6x6 frontier:8x6; do
   g=${grid%%:*}; r=${grid##*:}
-  for b in bound free; do
-    X=(); [ $b = free ] && X=(--ltr-max 0)
-    $K sweep --methods nl --grid $g --resolution $r --plant roll --params $W "${X[@]}" --restart --out $OUT/$g-worst-nl-$b
+  for set in nominal worst; do
+    P=(); [ $set = worst ] && P=(--params $W)
+    for b in bound free; do
+      X=(); [ $b = free ] && X=(--ltr-max 0)
+      $K sweep --methods nl --grid $g --resolution $r --plant roll "${P[@]}" "${X[@]}" --restart --out $OUT/$g-$set-nl-$b
+    done
   done
+done
+# The margin: smaller bounds on the worst-case paper grid (NL-MPC and two KMPCs).
+for m in 0.6 0.5; do
+  $K sweep --methods nl,lhs-cr40,lhs-cr70 --grid paper --resolution 6x6 --plant roll --params $W --ltr-max $m --restart --out $OUT/margin-worst-$m
 done
 echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 mkdir -p $OUT/analyze-roll
 $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
 echo "analyze done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
-$K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100 --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
-$K bench --plant roll --methods ll,lhs-cr40,lhs-cr100 --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal
+$K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
+$K bench --plant roll --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal
 # NL-MPC on both subproblem solvers (Clarabel on the shooting QP, the condensed active-set QP).
 $K bench --plant roll --params $W --methods nl --reference ll --repeats 3 --core 1 --out $OUT/bench-worst-nl
+$K bench --plant roll --methods nl --reference ll --repeats 3 --core 1 --out $OUT/bench-nominal-nl
 echo "end $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 python3 $OUT/tabulate.py $OUT > $OUT/verdicts.md

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The bound study's table (results/rollover-bound/verdicts.md): per grid, roll set and method
-(LL-MPC, the roll-aware KMPCs, NL-MPC on the worst case),
+(LL-MPC, every KMPC, the scheduled KMPC, NL-MPC),
 passes, wheel lifts and the largest |LTR| of any run with the bound (ocp.ltr_max 0.8) and
 without it (--ltr-max 0), and the same method with its planar model (results/rollover, recorded
 before the roll-aware model existed); then the bench rows (the cost of the LTR rows)."""
@@ -50,10 +50,23 @@ for grid, size in [("paper", "6x6"), ("frontier", "8x6")]:
             print("| " + " | ".join(row) + " |")
     print()
 
+print("### The margin: smaller bounds (worst case, paper grid)\n")
+print("| method | bound | passes | wheel lifts | largest \\|LTR\\| |")
+print("| --- | --- | --- | --- | --- |")
+base = rows(f"{out}/paper-worst-bound/runs.csv")
+base.update(rows(f"{out}/paper-worst-nl-bound/runs.csv"))
+margins = [(m, rows(f"{out}/margin-worst-{m}/runs.csv")) for m in ["0.6", "0.5"]
+           if os.path.exists(f"{out}/margin-worst-{m}/runs.csv")]
+for method in dict.fromkeys(k[0] for _, d in margins for k in d):
+    for m, d in [("0.8", base)] + margins:
+        keys = [k for k in d if k[0] == method]
+        print("| " + " | ".join([method, m] + cells(d, keys)) + " |")
+print()
+
 print("### Solve time of the LTR rows (kmpc bench on the roll plant)\n")
 print("| set | row | backend | p50 [ms] | p99 [ms] | max [ms] | iterations mean | failed |")
 print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-for s in ["nominal", "worst", "worst-nl"]:
+for s in ["nominal", "worst", "nominal-nl", "worst-nl"]:
     path = f"{out}/bench-{s}/bench.json"
     if not os.path.exists(path):
         continue

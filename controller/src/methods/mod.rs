@@ -191,10 +191,10 @@ impl Prepared {
 
     /// Builds a controller for `scenario` flown on `plant`. On the roll plant a roll-aware
     /// formulation predicts with the rollover-aware model and its OCP has the load-transfer
-    /// bound `ocp.ltr_max` (issue #21): LL-MPC, the KMPCs with roll models, and NL-MPC on both
-    /// roll models ([`Prepared::is_roll_aware`]); the others plan with their planar
-    /// models, unbounded. Fails when `plant` needs a `[roll]` section that `params` lacks, or
-    /// when a KMPC's roll model does not load.
+    /// bound `ocp.ltr_max` (issue #21): LL-MPC, the KMPCs with roll models (all shipped ones),
+    /// the scheduled KMPC and NL-MPC on both roll models ([`Prepared::is_roll_aware`]); a
+    /// formulation without one would plan with its planar model, unbounded. Fails when `plant`
+    /// needs a `[roll]` section that `params` lacks, or when a KMPC's roll model does not load.
     pub fn build_on(
         &self,
         plant: PlantKind,
@@ -249,8 +249,8 @@ impl Prepared {
     /// True when the formulation predicts with the rollover-aware model (and has the
     /// load-transfer bound) on `plant`: LL-MPC and NL-MPC on either roll model (NL-MPC shoots
     /// with the roll states on the dynamic one), a KMPC with a shipped roll model of the plant's
-    /// transfer kind (every LHS-MPC, `lhs-cr40` to `lhs-cr100`) and the scheduled KMPC, which
-    /// then interpolates those roll models.
+    /// transfer kind (today every standard model has one per roll set) and the scheduled KMPC,
+    /// which then interpolates the LHS family's roll models.
     pub fn is_roll_aware(&self, plant: &PlantModel) -> bool {
         match (self, plant) {
             (Prepared::LocalLinear | Prepared::LocalLinearApplied, PlantModel::Roll(_)) => true,

@@ -97,37 +97,27 @@ fn the_kmpc_ltr_prediction_equals_the_model_stepped_on_its_own() {
     }
 }
 
-/// Every LHS-MPC (`lhs-cr40` to `lhs-cr100`) and the scheduled KMPC are roll-aware on either
-/// roll set (their roll models match the set's transfer kind); on the planar plant they are
-/// not, nor are `ltf` and OL2 anywhere.
+/// Every formulation is roll-aware on either roll set (each KMPC's roll model matches the set's
+/// transfer kind, the scheduled KMPC has the LHS family's) and none is on the planar plant.
 #[test]
 fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
     let nominal = PlantKind::Roll.model(&Params::hmmwv()).unwrap();
     let worst = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
     let planar = PlantKind::Planar.model(&Params::hmmwv()).unwrap();
-    for name in [
-        "lhs-cr40",
-        "lhs-cr50",
-        "lhs-cr60",
-        "lhs-cr70",
-        "lhs-cr80",
-        "lhs-cr90",
-        "lhs-cr100",
+    let names = kmpc_koopman::STANDARD_NAMES.iter().copied().chain([
         "lhs-sched",
-    ] {
+        "lhs-sched-max",
+        "ll",
+        "ll-u",
+        "nl",
+    ]);
+    for name in names {
         let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
         assert!(
             p.is_roll_aware(&nominal) && p.is_roll_aware(&worst),
             "{name}"
         );
         assert!(!p.is_roll_aware(&planar), "{name}");
-    }
-    for name in ["ltf", "ol2-cr100", "ol1-cr40"] {
-        let p = name.parse::<Formulation>().unwrap().prepare().unwrap();
-        assert!(
-            !p.is_roll_aware(&nominal) && !p.is_roll_aware(&worst),
-            "{name}"
-        );
     }
     // Which controllers have the bound: the roll-aware ones with ltr_max > 0, NL-MPC on either
     // subproblem solver.

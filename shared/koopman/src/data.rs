@@ -12,7 +12,7 @@
 
 use super::basis::{RollRange, TrainingBox};
 use super::edmd::{RollSnapshot, Snapshot};
-use kmpc_vehicle::integrate::rk4_step;
+use kmpc_vehicle::plant::PlantModel;
 use kmpc_vehicle::roll::{planar_part, with_roll, RollVehicle, P, PHI};
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V};
 use rand::seq::SliceRandom;
@@ -133,21 +133,27 @@ pub fn lhs_roll(
                 None => [0.0; 2],
             };
             let u = control_from_unit(&plant.planar, cr, xi[U], w[4], w[5]);
-            let x = with_roll(&xi, roll);
-            let f = plant.derivative(&x, &u.data.0[0]);
-            let loads = plant.wheel_loads(&x.data.0[0], &u.data.0[0]);
-            Snapshot {
-                xi,
-                u,
-                xi_dot: planar_part(&f),
-                roll: Some(RollSnapshot {
-                    state: roll,
-                    rate: [f[PHI], f[P]],
-                    ltr: loads.ltr(),
-                }),
-            }
+            roll_snapshot(plant, xi, roll, u)
         })
         .collect())
+}
+
+/// The roll plant's snapshot at `(xi, roll)` under `u`: the planar derivative, the roll rates
+/// and the LTRs.
+fn roll_snapshot(plant: &RollVehicle, xi: State, roll: [f64; 2], u: Control) -> Snapshot {
+    let x = with_roll(&xi, roll);
+    let f = plant.derivative(&x, &u.data.0[0]);
+    let loads = plant.wheel_loads(&x.data.0[0], &u.data.0[0]);
+    Snapshot {
+        xi,
+        u,
+        xi_dot: planar_part(&f),
+        roll: Some(RollSnapshot {
+            state: roll,
+            rate: [f[PHI], f[P]],
+            ltr: loads.ltr(),
+        }),
+    }
 }
 
 /// How an open-loop generator chooses the control in unit coordinates over a trajectory.
@@ -207,30 +213,71 @@ pub fn open_loop(
     n: usize,
     seed: u64,
 ) -> Vec<Snapshot> {
+    open_loop_on(&PlantModel::Planar(*vehicle), kind, cr, bx, n, seed)
+        .expect("the planar plant fits any box without a roll range")
+}
+
+/// [`open_loop`] on the roll plant (issue #21): the trajectories start upright, each snapshot
+/// carries the roll states, rates and LTRs, and a trajectory also ends when its roll states
+/// leave `bx.roll` (the dynamic set; the quasi-static plant stays upright). `Err` when the box
+/// does not fit the plant ([`roll_range`]).
+pub fn open_loop_roll(
+    plant: &RollVehicle,
+    kind: OpenLoop,
+    cr: f64,
+    bx: &TrainingBox,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Snapshot>, String> {
+    open_loop_on(&PlantModel::Roll(*plant), kind, cr, bx, n, seed)
+}
+
+/// The open-loop generator on `plant` (see [`open_loop`] and [`open_loop_roll`]).
+fn open_loop_on(
+    plant: &PlantModel,
+    kind: OpenLoop,
+    cr: f64,
+    bx: &TrainingBox,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Snapshot>, String> {
+    let range = match plant {
+        PlantModel::Roll(r) => roll_range(r.has_roll_states(), bx)?,
+        PlantModel::Planar(_) => None,
+    };
+    let inside = |xi: &State, roll: [f64; 2]| {
+        bx.contains(xi)
+            && range.is_none_or(|r| (0..2).all(|c| roll[c] >= r.lo[c] && roll[c] <= r.hi[c]))
+    };
+    let vehicle = plant.vehicle();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let steps = (OL_DURATION / OL_SAMPLE_DT).round() as usize;
     let h = OL_SAMPLE_DT / OL_SUBSTEPS as f64;
     let mut out = Vec::with_capacity(n);
     while out.len() < n {
         let mut xi = State::zeros();
+        let mut roll = [0.0; 2];
         xi[U] = rng.random_range(OL_U0[0]..OL_U0[1]);
         for w in profile(kind, steps, OL_SAMPLE_DT, &mut rng) {
-            if out.len() == n || !bx.contains(&xi) {
+            if out.len() == n || !inside(&xi, roll) {
                 break;
             }
             let u = control_from_unit(vehicle, cr, xi[U], w[0], w[1]);
-            out.push(Snapshot {
-                xi,
-                u,
-                xi_dot: vehicle.derivative(&xi, &u),
-                roll: None,
+            out.push(match plant {
+                PlantModel::Planar(v) => Snapshot {
+                    xi,
+                    u,
+                    xi_dot: v.derivative(&xi, &u),
+                    roll: None,
+                },
+                PlantModel::Roll(r) => roll_snapshot(r, xi, roll, u),
             });
             for _ in 0..OL_SUBSTEPS {
-                xi = rk4_step(vehicle, &xi, &u, h);
+                (xi, roll) = plant.rk4_step(&xi, roll, &u, h);
             }
         }
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]

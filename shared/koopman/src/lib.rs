@@ -140,12 +140,6 @@ impl TrainSpec {
             return Err(format!("ridge = {}: must be finite and >= 0", self.ridge));
         }
         if let Some(roll) = &self.roll {
-            if self.method != Method::Lhs {
-                return Err(format!(
-                    "method {}: the roll plant's models are trained on LHS data only",
-                    self.method
-                ));
-            }
             let dynamic = matches!(roll, RollParams::Dynamic(_));
             data::roll_range(dynamic, &self.training_box)?;
         }
@@ -159,7 +153,17 @@ impl TrainSpec {
         let vehicle = Vehicle::new(*params, self.tire);
         let (cr, bx, n, seed) = (self.cr / 100.0, &self.training_box, self.samples, self.seed);
         if let Some(roll) = self.roll {
-            return data::lhs_roll(&RollVehicle::new(vehicle, roll), cr, bx, n, seed)
+            let plant = RollVehicle::new(vehicle, roll);
+            let kind = match self.method {
+                Method::Lhs => None,
+                Method::Ol1 => Some(data::OpenLoop::Knots),
+                _ => Some(data::OpenLoop::EveryStep),
+            };
+            let snapshots = match kind {
+                None => data::lhs_roll(&plant, cr, bx, n, seed),
+                Some(kind) => data::open_loop_roll(&plant, kind, cr, bx, n, seed),
+            };
+            return snapshots
                 .unwrap_or_else(|e| panic!("TrainSpec::validate checks the roll range: {e}"));
         }
         match self.method {
@@ -273,79 +277,59 @@ pub const STANDARD_NAMES: [&str; 14] = [
     "ltf",
 ];
 
+/// `[(name, text of models/<name>.kmodel)]`, compiled in.
+macro_rules! embedded {
+    ($($name:literal),* $(,)?) => {
+        [$(($name, include_str!(concat!("../models/", $name, ".kmodel")))),*]
+    };
+}
+
 /// The shipped model files, compiled in (`models/<name>.kmodel` of this crate), so that an
-/// installed binary finds them from any directory.
-const EMBEDDED_MODELS: [(&str, &str); 28] = [
-    ("ol1-cr40", include_str!("../models/ol1-cr40.kmodel")),
-    ("ol1-cr70", include_str!("../models/ol1-cr70.kmodel")),
-    ("ol1-cr100", include_str!("../models/ol1-cr100.kmodel")),
-    ("ol2-cr40", include_str!("../models/ol2-cr40.kmodel")),
-    ("ol2-cr70", include_str!("../models/ol2-cr70.kmodel")),
-    ("ol2-cr100", include_str!("../models/ol2-cr100.kmodel")),
-    ("lhs-cr40", include_str!("../models/lhs-cr40.kmodel")),
-    ("lhs-cr50", include_str!("../models/lhs-cr50.kmodel")),
-    ("lhs-cr60", include_str!("../models/lhs-cr60.kmodel")),
-    ("lhs-cr70", include_str!("../models/lhs-cr70.kmodel")),
-    ("lhs-cr80", include_str!("../models/lhs-cr80.kmodel")),
-    ("lhs-cr90", include_str!("../models/lhs-cr90.kmodel")),
-    ("lhs-cr100", include_str!("../models/lhs-cr100.kmodel")),
-    ("ltf", include_str!("../models/ltf.kmodel")),
-    (
-        "lhs-cr40-roll",
-        include_str!("../models/lhs-cr40-roll.kmodel"),
-    ),
-    (
-        "lhs-cr40-roll-worst",
-        include_str!("../models/lhs-cr40-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr50-roll",
-        include_str!("../models/lhs-cr50-roll.kmodel"),
-    ),
-    (
-        "lhs-cr50-roll-worst",
-        include_str!("../models/lhs-cr50-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr60-roll",
-        include_str!("../models/lhs-cr60-roll.kmodel"),
-    ),
-    (
-        "lhs-cr60-roll-worst",
-        include_str!("../models/lhs-cr60-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr70-roll",
-        include_str!("../models/lhs-cr70-roll.kmodel"),
-    ),
-    (
-        "lhs-cr70-roll-worst",
-        include_str!("../models/lhs-cr70-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr80-roll",
-        include_str!("../models/lhs-cr80-roll.kmodel"),
-    ),
-    (
-        "lhs-cr80-roll-worst",
-        include_str!("../models/lhs-cr80-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr90-roll",
-        include_str!("../models/lhs-cr90-roll.kmodel"),
-    ),
-    (
-        "lhs-cr90-roll-worst",
-        include_str!("../models/lhs-cr90-roll-worst.kmodel"),
-    ),
-    (
-        "lhs-cr100-roll",
-        include_str!("../models/lhs-cr100-roll.kmodel"),
-    ),
-    (
-        "lhs-cr100-roll-worst",
-        include_str!("../models/lhs-cr100-roll-worst.kmodel"),
-    ),
+/// installed binary finds them from any directory: the standard models, then their roll
+/// versions.
+const EMBEDDED_MODELS: [(&str, &str); 42] = embedded![
+    "ol1-cr40",
+    "ol1-cr70",
+    "ol1-cr100",
+    "ol2-cr40",
+    "ol2-cr70",
+    "ol2-cr100",
+    "lhs-cr40",
+    "lhs-cr50",
+    "lhs-cr60",
+    "lhs-cr70",
+    "lhs-cr80",
+    "lhs-cr90",
+    "lhs-cr100",
+    "ltf",
+    "ol1-cr40-roll",
+    "ol1-cr40-roll-worst",
+    "ol1-cr70-roll",
+    "ol1-cr70-roll-worst",
+    "ol1-cr100-roll",
+    "ol1-cr100-roll-worst",
+    "ol2-cr40-roll",
+    "ol2-cr40-roll-worst",
+    "ol2-cr70-roll",
+    "ol2-cr70-roll-worst",
+    "ol2-cr100-roll",
+    "ol2-cr100-roll-worst",
+    "lhs-cr40-roll",
+    "lhs-cr40-roll-worst",
+    "lhs-cr50-roll",
+    "lhs-cr50-roll-worst",
+    "lhs-cr60-roll",
+    "lhs-cr60-roll-worst",
+    "lhs-cr70-roll",
+    "lhs-cr70-roll-worst",
+    "lhs-cr80-roll",
+    "lhs-cr80-roll-worst",
+    "lhs-cr90-roll",
+    "lhs-cr90-roll-worst",
+    "lhs-cr100-roll",
+    "lhs-cr100-roll-worst",
+    "ltf-roll",
+    "ltf-roll-worst",
 ];
 
 /// The worst-case roll set's parameter file, from the repository root.
@@ -396,10 +380,23 @@ impl RollModel {
     }
 }
 
-/// The shipped roll models of LHS-MPC at every shipped CR ([`LHS_CRS`]): each on the nominal
-/// (Chrono-calibrated, dynamic) set and on the worst case (VehicleModels.jl's quasi-static
-/// transfer). The scheduled KMPC (`lhs-sched`) interpolates the family of one set.
-pub const ROLL_MODELS: [RollModel; 14] = [
+/// The shipped roll models: every standard model ([`STANDARD_NAMES`]) retrained with its own
+/// spec on the roll plant, on the nominal (Chrono-calibrated, dynamic) set and on the worst case
+/// (VehicleModels.jl's quasi-static transfer). The scheduled KMPC (`lhs-sched`) interpolates the
+/// LHS family's of one set.
+pub const ROLL_MODELS: [RollModel; 28] = [
+    RollModel::nominal("ol1-cr40-roll", "ol1-cr40"),
+    RollModel::worst("ol1-cr40-roll-worst", "ol1-cr40"),
+    RollModel::nominal("ol1-cr70-roll", "ol1-cr70"),
+    RollModel::worst("ol1-cr70-roll-worst", "ol1-cr70"),
+    RollModel::nominal("ol1-cr100-roll", "ol1-cr100"),
+    RollModel::worst("ol1-cr100-roll-worst", "ol1-cr100"),
+    RollModel::nominal("ol2-cr40-roll", "ol2-cr40"),
+    RollModel::worst("ol2-cr40-roll-worst", "ol2-cr40"),
+    RollModel::nominal("ol2-cr70-roll", "ol2-cr70"),
+    RollModel::worst("ol2-cr70-roll-worst", "ol2-cr70"),
+    RollModel::nominal("ol2-cr100-roll", "ol2-cr100"),
+    RollModel::worst("ol2-cr100-roll-worst", "ol2-cr100"),
     RollModel::nominal("lhs-cr40-roll", "lhs-cr40"),
     RollModel::worst("lhs-cr40-roll-worst", "lhs-cr40"),
     RollModel::nominal("lhs-cr50-roll", "lhs-cr50"),
@@ -414,6 +411,8 @@ pub const ROLL_MODELS: [RollModel; 14] = [
     RollModel::worst("lhs-cr90-roll-worst", "lhs-cr90"),
     RollModel::nominal("lhs-cr100-roll", "lhs-cr100"),
     RollModel::worst("lhs-cr100-roll-worst", "lhs-cr100"),
+    RollModel::nominal("ltf-roll", "ltf"),
+    RollModel::worst("ltf-roll-worst", "ltf"),
 ];
 
 /// The name of the shipped roll model of standard model `base` for a roll plant of transfer

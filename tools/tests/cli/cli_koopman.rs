@@ -160,8 +160,8 @@ fn train_on_the_roll_plant_writes_a_roll_model_and_refuses_open_loop_data() {
     assert!(o.status.success(), "{}", stderr(&o));
     let model = kmpc_koopman::file::load(&worst).unwrap();
     assert!(!model.basis.has_roll() && model.ltr.is_some());
-    // Open-loop data are not generated on the roll plant.
-    let bad = dir.path().join("bad.kmodel");
+    // Open-loop data of the roll plant: an OL2 model with the roll coordinates and read-out.
+    let ol2 = dir.path().join("ol2.kmodel");
     let o = kmpc(&[
         "train",
         "--method",
@@ -171,14 +171,12 @@ fn train_on_the_roll_plant_writes_a_roll_model_and_refuses_open_loop_data() {
         "--samples",
         "600",
         "--out",
-        bad.to_str().unwrap(),
+        ol2.to_str().unwrap(),
     ]);
-    assert!(
-        !o.status.success() && stderr(&o).contains("trained on LHS data only"),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!bad.exists());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let model = kmpc_koopman::file::load(&ol2).unwrap();
+    assert!(model.basis.has_roll() && model.ltr.is_some());
+    assert_eq!(model.meta.roll_plant.as_deref(), Some("dynamic"));
 }
 
 #[test]

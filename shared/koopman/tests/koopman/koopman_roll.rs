@@ -243,11 +243,15 @@ fn a_roll_spec_is_checked_and_names_its_command() {
     assert!(worst
         .command()
         .contains("--params shared/vehicle/params/hmmwv-roll-worst.toml"));
-    let ol2 = TrainSpec {
-        method: Method::Ol2,
-        ..nominal
-    };
-    assert!(ol2.validate().unwrap_err().contains("LHS data only"));
+    let ol2 = TrainSpec::standard("ol2-cr70-roll").unwrap();
+    assert!(ol2.validate().is_ok() && ol2.method == Method::Ol2);
+    assert!(
+        ol2.command().contains("--method ol2") && ol2.command().ends_with("--plant roll"),
+        "{}",
+        ol2.command()
+    );
+    let ltf = TrainSpec::standard("ltf-roll-worst").unwrap();
+    assert!(ltf.validate().is_ok() && ltf.tire == kmpc_vehicle::tire::TireKind::Ltf);
     let no_range = TrainSpec {
         training_box: TrainingBox::standard(),
         ..nominal
@@ -318,4 +322,74 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
     assert_ne!(renamed, payload);
     let err = file::from_text(&file::seal(&renamed), "edited.kmodel").unwrap_err();
     assert!(err.to_string().contains("lifted states"), "{err}");
+}
+
+/// Open-loop data of the roll plant (OL1, OL2): every trajectory starts upright and straight,
+/// each snapshot is the plant's own reading (derivative, roll rates, LTRs) at its state, and the
+/// next snapshot of the same trajectory is the plant's RK4 over one sampling period from it; the
+/// roll states stay in the box's roll range, and the quasi-static plant stays upright.
+#[test]
+fn open_loop_roll_data_are_the_roll_plants_trajectories() {
+    use kmpc_koopman::data::{open_loop_roll, OpenLoop, OL_SAMPLE_DT, OL_SUBSTEPS};
+    use kmpc_vehicle::plant::PlantModel;
+    use kmpc_vehicle::roll::{planar_part, with_roll, RollVehicle, P, PHI as PHI_STATE};
+    use kmpc_vehicle::tire::TireKind;
+    use kmpc_vehicle::vehicle::{Vehicle, U, V};
+
+    let h = OL_SAMPLE_DT / OL_SUBSTEPS as f64;
+    for (params, bx) in [
+        (Params::hmmwv(), TrainingBox::standard_roll()),
+        (Params::hmmwv_roll_worst(), TrainingBox::standard()),
+    ] {
+        let roll = params.roll.unwrap();
+        let plant = RollVehicle::new(Vehicle::new(params, TireKind::Ntf), roll);
+        let model = PlantModel::Roll(plant);
+        for kind in [OpenLoop::Knots, OpenLoop::EveryStep] {
+            let snaps = open_loop_roll(&plant, kind, 0.7, &bx, 3000, 4).unwrap();
+            assert_eq!(snaps.len(), 3000);
+            let (mut starts, mut continued, mut rolled) = (0, 0, 0.0f64);
+            for (i, s) in snaps.iter().enumerate() {
+                let r = s.roll.expect("a roll snapshot");
+                let x = with_roll(&s.xi, r.state);
+                let f = plant.derivative(&x, &s.u.data.0[0]);
+                assert_eq!(s.xi_dot, planar_part(&f), "snapshot {i}");
+                assert_eq!(r.rate, [f[PHI_STATE], f[P]], "snapshot {i}");
+                let ltr = plant.wheel_loads(&x.data.0[0], &s.u.data.0[0]).ltr();
+                assert_eq!(r.ltr, ltr, "snapshot {i}");
+                if let Some(range) = bx.roll {
+                    for c in 0..2 {
+                        assert!(r.state[c] >= range.lo[c] && r.state[c] <= range.hi[c]);
+                    }
+                } else {
+                    assert_eq!(r.state, [0.0; 2], "the quasi-static plant stays upright");
+                }
+                rolled = rolled.max(r.state[0].abs());
+                let upright = s.xi[V] == 0.0
+                    && r.state == [0.0; 2]
+                    && s.xi.iter().enumerate().all(|(k, v)| k == U || *v == 0.0);
+                if upright {
+                    starts += 1;
+                    continue;
+                }
+                // Not a start: the previous snapshot stepped by the plant.
+                let prev = &snaps[i - 1];
+                let (mut xi, mut roll_states) = (prev.xi, prev.roll.unwrap().state);
+                for _ in 0..OL_SUBSTEPS {
+                    (xi, roll_states) = model.rk4_step(&xi, roll_states, &prev.u, h);
+                }
+                assert_eq!((xi, roll_states), (s.xi, r.state), "snapshot {i}");
+                continued += 1;
+            }
+            assert!(
+                starts >= 2 && continued > 2000,
+                "{starts} starts, {continued} steps"
+            );
+            if bx.roll.is_some() {
+                assert!(
+                    rolled > 0.01,
+                    "the dynamic body rolls: largest |phi| {rolled}"
+                );
+            }
+        }
+    }
 }

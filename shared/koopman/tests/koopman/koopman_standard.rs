@@ -58,7 +58,21 @@ fn the_roll_models_carry_their_plant_their_roll_coordinates_and_the_ltr_read_out
         }
         assert!(r.iter().all(|v| *v < 0.5), "{}: {r:?}", m.name);
     }
-    assert_eq!(roll_model_name("ltf", &Params::hmmwv().roll.unwrap()), None);
+    // Every standard model has its roll version on both sets.
+    for set in [Params::hmmwv(), Params::hmmwv_roll_worst()] {
+        let roll = set.roll.unwrap();
+        for name in STANDARD_NAMES {
+            assert!(roll_model_name(name, &roll).is_some(), "{name}");
+        }
+    }
+    assert_eq!(
+        roll_model_name("ltf", &Params::hmmwv_roll_worst().roll.unwrap()),
+        Some("ltf-roll-worst")
+    );
+    assert_eq!(
+        roll_model_name("lhs-cr55", &Params::hmmwv().roll.unwrap()),
+        None
+    );
 }
 
 #[test]
