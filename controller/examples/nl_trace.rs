@@ -110,9 +110,9 @@ fn main() {
 /// Times the shooting map's derivatives (printed when `NL_TIMING` is set).
 #[allow(dead_code)]
 fn timing() {
-    use kmpc_controller::nlmpc::shooting::{ShootState, ShootingMap};
+    use kmpc_controller::nlmpc::shooting::{ShootState, ShootingMap, NZ_PLANAR};
     let map = ShootingMap::new(Vehicle::new(Params::hmmwv(), TireKind::Ntf), 0.1, 2);
-    let z = ShootState::<5>::new(0.5, 0.2, -1.0, 0.1, 22.0);
+    let z = ShootState::<NZ_PLANAR>::new(0.5, 0.2, -1.0, 0.1, 22.0);
     let u = Control::new(0.3, 0.05);
     let t = std::time::Instant::now();
     let mut acc = 0.0;

@@ -43,8 +43,8 @@ pub struct BenchArgs {
     pub repeats: usize,
     /// The plant the reference runs fly and the controllers are built for: `planar` or `roll`
     /// (the rollover-aware plant, which needs a `[roll]` section in the parameters). On `roll`
-    /// each roll-aware formulation (LL-MPC; `lhs-cr40`, `lhs-cr70`, `lhs-cr100` with their roll
-    /// models; NL-MPC on the quasi-static set) is timed twice:
+    /// each formulation, roll-aware there (LL-MPC, NL-MPC, every KMPC with its roll model), is
+    /// timed twice:
     /// with the configuration's load-transfer bound `ocp.ltr_max` and without it, for the cost
     /// of its rows.
     #[arg(long, default_value = "planar")]

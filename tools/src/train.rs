@@ -20,10 +20,10 @@ use std::time::Instant;
 /// Options of `kmpc train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Train the standard set (OL1/OL2/LHS x CR 40/70/100 % on the ntf vehicle, plus `ltf`:
-    /// LHS CR 100 % on the linear-tire vehicle, and the roll plant's `lhs-cr40|70|100-roll` and
-    /// `lhs-cr40|70|100-roll-worst` on their own parameter sets) into --out-dir as
-    /// <name>.kmodel.
+    /// Train the standard set (OL1/OL2 x CR 40/70/100 % and LHS x CR 40..100 % on the ntf
+    /// vehicle, plus `ltf`: LHS CR 100 % on the linear-tire vehicle) and each one's roll
+    /// versions (`<name>-roll` on the nominal set, `<name>-roll-worst` on the worst case) into
+    /// --out-dir as <name>.kmodel.
     #[arg(long, conflicts_with_all = ["method", "cr", "tire", "out", "export_data", "params", "plant"])]
     pub all: bool,
     /// Data generation method: ol1 (random knots, cubic interpolation), ol2 (new random control
@@ -58,7 +58,7 @@ pub struct TrainArgs {
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
     /// The plant that generates the data: `planar` (the 3-DOF vehicle) or `roll` (the
-    /// rollover-aware plant of the parameters' `[roll]` section, LHS only: the model also gets
+    /// rollover-aware plant of the parameters' `[roll]` section, any method: the model also gets
     /// the roll coordinates on the dynamic set and the LTR read-out; docs/rollover.md).
     #[arg(long, default_value = "planar")]
     pub plant: PlantKind,

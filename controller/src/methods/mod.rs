@@ -148,8 +148,8 @@ pub enum Prepared {
         label: String,
         /// The model of the 3-DOF plant's data.
         planar: KoopmanVersion,
-        /// Its versions trained on the roll plant (`lhs-cr40`, `-70`, `-100` have one per roll
-        /// set), which it predicts with on a roll plant of the same transfer kind (issue #21).
+        /// Its versions trained on the roll plant (one per roll set), which it predicts with on a
+        /// roll plant of the same transfer kind (issue #21).
         roll: RollVersions,
     },
     /// The scheduled KMPC.

@@ -1,5 +1,5 @@
-//! The KMPCs' models of the roll plant (issue #21, docs/rollover.md): each LHS model's shipped
-//! roll versions ([`ROLL_MODELS`]), loaded when a controller for the roll plant is first built,
+//! The KMPCs' models of the roll plant (issue #21, docs/rollover.md): each standard model's
+//! shipped roll versions ([`ROLL_MODELS`]) and the LHS family's for the scheduled KMPC, loaded when a controller for the roll plant is first built,
 //! so that a planar study needs none of them (nor a `KMPC_MODELS` directory that holds them).
 //! A file is refused when it was trained on another plant than its name says.
 

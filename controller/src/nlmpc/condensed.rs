@@ -20,7 +20,7 @@
 //! bounds and the slack signs stay simple bounds. Variables are scaled, `x = D x~` with
 //! `D_i = 1/sqrt(H_ii)`, so the scaled Hessian has a unit diagonal.
 //!
-//! With the load-transfer bound (NL-MPC on the quasi-static roll model, issue #21) the LTR
+//! With the load-transfer bound (NL-MPC on a roll model, issue #21) the LTR
 //! variables are eliminated too: from their linearised definitions, `l_k,c = d_k,c + C z_j +
 //! D u_{k-1}` (`z_j` the step's start or end state, `d` the definition row's right-hand side;
 //! no `C` term at `z_0`), so each bound row `+-l - s_L <= ltr_max` becomes a dense row in the
@@ -142,6 +142,7 @@ impl<const NZ: usize, const NZU: usize> CondensedQp<NZ, NZU> {
     /// the load-transfer bound, `ltr`, `2N + 3` and `13N`). The active-set solver has its
     /// default settings (`max_iter` 1000, primal tolerance 1e-9 in the scaled variables).
     pub fn new(config: &MpcConfig, ltr: bool) -> Self {
+        const { assert!(NZU == NZ + NU, "NZU is the stage's inputs, NZ + NU") };
         let n = config.steps();
         let layout = Layout::<NZ> { n, ltr };
         let ocp = if ltr {

@@ -20,9 +20,11 @@
 pub mod condensed;
 mod condensed_recover;
 pub mod globalisation;
+mod hessian;
 pub mod shooting;
 pub mod sqp;
 pub mod subproblem;
+mod subproblem_matrices;
 
 use crate::config::MpcConfig;
 use crate::mpc::{Controller, SolveReport, SolveStatus};

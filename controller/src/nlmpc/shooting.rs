@@ -1,6 +1,7 @@
 //! The shooting map of NL-MPC: the full nonlinear model (3) integrated over one prediction step by
-//! RK4 with a fixed number of substeps, on the reduced state `z = [y, r, V, psi, U]`, with its
-//! exact Jacobian by forward-mode automatic differentiation through the whole step.
+//! RK4 with a fixed number of substeps, on the reduced state `z = [y, r, V, psi, U]` (with the
+//! roll angle and rate appended on the dynamic roll model, below), with its exact Jacobian by
+//! forward-mode automatic differentiation through the whole step.
 //!
 //! The global x position is dropped from the shooting state: no right-hand side of (3) depends
 //! on it and the OCP does not use it (the tube windows are timed from the current x and U), so

@@ -6,7 +6,7 @@
 //! Hessian (`sqp.hessian`): by default the exact Hessian of the Lagrangian, i.e. the cost
 //! Hessian minus, per stage, the Hessian of `y_k' F(z_k, u_k)` over `(z_k, u_k)` (second-order
 //! dual numbers through the RK4 step, with the multiplier estimates `y_k` of the shooting
-//! constraints). It is block diagonal over the stages; each 7 x 7 block is projected onto the
+//! constraints). It is block diagonal over the stages; each NZU x NZU block is projected onto the
 //! positive semidefinite matrices (negative eigenvalues clipped to zero) so that the QP stays
 //! convex for Clarabel. Why not Gauss-Newton (the cost Hessian alone, constant, since the cost
 //! is quadratic): measured on this OCP, its full steps diverge near the solution (the neglected
@@ -33,17 +33,17 @@
 
 use super::condensed::CondensedQp;
 use super::globalisation::{Filter, LineSearchPoint, Merit};
+use super::hessian::psd_projection;
 use super::shooting::{
     LtrLinearisation, ShootControlJacobian, ShootState, ShootStateJacobian, ShootingMap,
-    StageHessian, NZU_PLANAR, NZU_ROLL, NZ_PLANAR,
+    StageHessian, NZU_PLANAR, NZ_PLANAR,
 };
 use super::subproblem::{Layout, ShootingQp};
 use crate::config::{Globalisation, HessianKind, MpcConfig, QpBackend, SqpConfig};
 use crate::qp::{QpData, QpOutcome, LTR_OUTPUTS};
 use clarabel::solver::SolverStatus;
 use kmpc_vehicle::vehicle::Control;
-use nalgebra::allocator::Allocator;
-use nalgebra::{Const, DefaultAllocator, DimDiff, DimSub, SMatrix, SymmetricEigen, U1};
+use nalgebra::SMatrix;
 use std::time::Instant;
 
 /// Smallest step length tried before the line search gives up.
@@ -638,32 +638,4 @@ struct Run {
     last_qp_status: SolverStatus,
     /// KKT residual, defect and bound violation of the last usable iterate (kept in `usable`).
     saved: Option<(f64, f64, f64)>,
-}
-
-/// A stage block projected onto the positive semidefinite matrices: its eigen-decomposition
-/// with negative eigenvalues clipped to zero (exact when the block is already semidefinite).
-fn psd_projection<const NZU: usize>(h: &StageHessian<NZU>) -> StageHessian<NZU> {
-    match NZU {
-        NZU_PLANAR => resized(&clip_negative(resized::<NZU, NZU_PLANAR>(h))),
-        NZU_ROLL => resized(&clip_negative(resized::<NZU, NZU_ROLL>(h))),
-        _ => unreachable!("a shooting stage has {NZU_PLANAR} or {NZU_ROLL} inputs"),
-    }
-}
-
-/// The same square matrix as another const size (`N == M` where it is called).
-fn resized<const N: usize, const M: usize>(h: &SMatrix<f64, N, N>) -> SMatrix<f64, M, M> {
-    debug_assert_eq!(N, M);
-    SMatrix::<f64, M, M>::from_fn(|a, c| h[(a, c)])
-}
-
-/// `h` with its negative eigenvalues clipped to zero, at a concrete size (nalgebra's symmetric
-/// eigen-decomposition needs one).
-fn clip_negative<const M: usize>(h: SMatrix<f64, M, M>) -> SMatrix<f64, M, M>
-where
-    Const<M>: DimSub<U1>,
-    DefaultAllocator: Allocator<DimDiff<Const<M>, U1>>,
-{
-    let mut eig = SymmetricEigen::<f64, Const<M>>::new(h);
-    eig.eigenvalues.apply(|v| *v = v.max(0.0));
-    eig.recompose()
 }

@@ -93,6 +93,18 @@ impl ScheduledPredictor {
                 "the CR {cr} % model's basis differs from the family's"
             ));
         }
+        let plant = &family[0].1.meta.roll_plant;
+        if let Some((cr, m)) = family
+            .iter()
+            .find(|(_, m)| m.meta.roll_plant != *plant || m.ltr.is_some() != plant.is_some())
+        {
+            return Err(format!(
+                "the CR {cr} % model was trained on the {} plant, the CR {} % one on the {}",
+                m.meta.roll_plant.as_deref().unwrap_or("planar"),
+                family[0].0,
+                plant.as_deref().unwrap_or("planar")
+            ));
+        }
         let grid = schedule.grid();
         let slip = schedule.variable == ScheduleVariable::HorizonMax;
         let mut offset = [0.0; 3];
@@ -274,7 +286,7 @@ impl PredictionModel for ScheduledPredictor {
             return;
         }
         let n = self.steps.min(plan.len);
-        let q_block = &self.stacked.as_slice()[6 * self.steps..];
+        let q_block = &self.stacked.as_slice()[6 * self.steps..9 * self.steps];
         let (markov, free) = q_block.split_at(NU * self.steps);
         let (q0, mut speed) = self.now;
         let mut worst = self.slip(q0, speed, plan.controls[0][DELTA]);

@@ -24,10 +24,11 @@ pub enum Block {
     LtrPrediction,
     /// `N` speed-chain equalities `U_k - U_{k-1} - dt a_x,k-1 = 0`, `U_0 = U_c`.
     SpeedChain,
-    /// `5N` linearised shooting equalities `z_{k+1} - A_k z_k - B_k u_k = c_k` (NL-MPC).
+    /// `NZ N` linearised shooting equalities `z_{k+1} - A_k z_k - B_k u_k = c_k` (NL-MPC, `NZ`
+    /// the shooting state's size, [`Form::Shooting`]).
     Dynamics,
-    /// `4N` linearised LTR definitions `l_k,c - C z - D u = L - C zb - D ub` (NL-MPC on the
-    /// quasi-static roll model, with the LTR bound only; `c` as in [`Var::Ltr`]).
+    /// `4N` linearised LTR definitions `l_k,c - C z - D u = L - C zb - D ub` (NL-MPC on a roll
+    /// model, with the LTR bound only; `c` as in [`Var::Ltr`]).
     LtrDefinition,
     /// `2M` upper control bounds (24)-(25): `u_m,c <= u_hi,c`, row `2m + c`.
     ControlUpper,

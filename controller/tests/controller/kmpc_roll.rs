@@ -7,7 +7,7 @@ use kmpc_alloc_count::count_allocations;
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::Formulation;
-use kmpc_controller::mpc::{Controller, LinearMpc};
+use kmpc_controller::mpc::Controller;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::{QpData, LTR_OUTPUTS};
@@ -100,7 +100,7 @@ fn the_kmpc_ltr_prediction_equals_the_model_stepped_on_its_own() {
 /// Every formulation is roll-aware on either roll set (each KMPC's roll model matches the set's
 /// transfer kind, the scheduled KMPC has the LHS family's) and none is on the planar plant.
 #[test]
-fn the_lhs_kmpcs_predict_with_their_roll_models_on_the_roll_plant() {
+fn every_formulation_is_roll_aware_on_both_roll_sets() {
     let nominal = PlantKind::Roll.model(&Params::hmmwv()).unwrap();
     let worst = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
     let planar = PlantKind::Planar.model(&Params::hmmwv()).unwrap();
@@ -189,24 +189,33 @@ fn the_bound_keeps_the_wheels_down_where_the_unbounded_kmpc_lifts_one() {
     assert!(ltr.iter().all(|&l| l < 0.9), "{ltr:?}");
 }
 
-/// The roll-aware KMPC's solves allocate nothing on the active-set backend and only Clarabel's
-/// own (at most two per solve) on Clarabel, on the dynamic set (roll coordinates in the lift).
+/// The roll-aware KMPC's solves (a fixed model, `lhs-cr70`, and the scheduled one) allocate
+/// nothing on the active-set backend and only Clarabel's own (at most two per solve) on
+/// Clarabel, on the dynamic set (roll coordinates in the lift).
 #[test]
 fn roll_aware_kmpc_solves_allocate_nothing_of_ours() {
     let params = Params::hmmwv();
     let plant = PlantKind::Roll.model(&params).unwrap();
     let scenario = DoubleLaneChange::new(25.0, 20.0);
-    for backend in [QpBackend::ActiveSet, QpBackend::Clarabel] {
+    for (name, backend) in [
+        ("lhs-cr70", QpBackend::ActiveSet),
+        ("lhs-cr70", QpBackend::Clarabel),
+        ("lhs-sched", QpBackend::ActiveSet),
+        ("lhs-sched-max", QpBackend::ActiveSet),
+    ] {
         let mut config = MpcConfig::default();
         config.solver.backend = backend;
-        let model = standard_model("lhs-cr70-roll").unwrap();
-        let predictor = KoopmanPredictor::new("roll", model, config.ocp.dt, config.steps());
-        let mut mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
-        let states: Vec<(f64, Measurement, Control)> = fly(&plant, &mut mpc, &scenario, &config)
-            .trajectory
-            .iter()
-            .map(|p| (p.t, p.measurement(), p.control))
-            .collect();
+        let prepared = name.parse::<Formulation>().unwrap().prepare().unwrap();
+        assert!(prepared.bounds_ltr(&plant, &config), "{name}");
+        let mut mpc = prepared
+            .build_on(PlantKind::Roll, &config, &scenario, &params)
+            .unwrap();
+        let states: Vec<(f64, Measurement, Control)> =
+            fly(&plant, mpc.as_mut(), &scenario, &config)
+                .trajectory
+                .iter()
+                .map(|p| (p.t, p.measurement(), p.control))
+                .collect();
         assert!(states
             .iter()
             .any(|(_, m, _)| m.roll.unwrap()[0].abs() > 0.01));
@@ -223,10 +232,46 @@ fn roll_aware_kmpc_solves_allocate_nothing_of_ours() {
         };
         assert!(
             allocs <= limit,
-            "{backend:?}: {allocs} allocations in {} solves",
+            "{name} {backend:?}: {allocs} allocations in {} solves",
             states.len()
         );
     }
+}
+
+/// The scheduled KMPC built from one prepared formulation first for the planar plant, then for
+/// the worst-case roll plant: the roll build predicts with the roll family (not the planar
+/// predictor cached first), so at (30 m, 24 m/s) it lifts a wheel without the bound and passes
+/// with it (recorded in results/rollover-bound: the rear |LTR| peaks at 0.87).
+#[test]
+fn the_scheduled_kmpc_keeps_the_wheels_down_where_the_unbounded_one_lifts() {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(30.0, 24.0);
+    let prepared = "lhs-sched"
+        .parse::<Formulation>()
+        .unwrap()
+        .prepare()
+        .unwrap();
+    let bounded = MpcConfig::default();
+    let unbounded = MpcConfig {
+        ocp: bounded.ocp.without_ltr(),
+        ..bounded
+    };
+    let _planar = prepared.build(&bounded, &scenario, &params);
+    let run = |config: &MpcConfig| {
+        let mut c = prepared
+            .build_on(PlantKind::Roll, config, &scenario, &params)
+            .unwrap();
+        fly(&plant, c.as_mut(), &scenario, config)
+    };
+    let free = run(&unbounded);
+    assert!(
+        matches!(&free.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
+        "unbounded: {:?}",
+        free.verdict
+    );
+    let kept = run(&bounded);
+    assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
 }
 
 /// The scheduled KMPC on the roll plant interpolates the LHS family's roll models, eq. (29) on

@@ -242,7 +242,6 @@ fn active_set_subproblem_with_ltr_rows<const NZ: usize, const NZU: usize>(
     params: Params,
     case: &LiftCase,
 ) {
-    use kmpc_alloc_count::count_allocations;
     use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
     use kmpc_controller::config::QpBackend;
     use kmpc_controller::mpc::Controller;
@@ -250,7 +249,6 @@ fn active_set_subproblem_with_ltr_rows<const NZ: usize, const NZU: usize>(
     use kmpc_controller::nlmpc::NonlinearMpc;
     use kmpc_controller::qp::rows::Block;
     use kmpc_vehicle::plan::Plan;
-    use kmpc_vehicle::scenario::{FailureKind, Verdict};
 
     let inf = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     let plant = PlantKind::Roll.model(&params).unwrap();
@@ -334,9 +332,36 @@ fn active_set_subproblem_with_ltr_rows<const NZ: usize, const NZU: usize>(
         "{checked} subproblems, {at_bound} at the bound, {priced} with LTR multipliers"
     );
 
+    flies_on_active_set_subproblems::<NZ, NZU>(plant, &scenario, &active);
+}
+
+/// With active-set subproblems and `active`'s bound, NL-MPC lifts a wheel in `scenario` without
+/// the bound and passes with it, and its solves allocate nothing.
+fn flies_on_active_set_subproblems<const NZ: usize, const NZU: usize>(
+    plant: kmpc_vehicle::plant::PlantModel,
+    scenario: &DoubleLaneChange,
+    active: &MpcConfig,
+) {
+    use kmpc_alloc_count::count_allocations;
+    use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+    use kmpc_controller::mpc::Controller;
+    use kmpc_controller::nlmpc::NonlinearMpc;
+    use kmpc_vehicle::plan::Plan;
+    use kmpc_vehicle::scenario::{FailureKind, Verdict};
+
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: active.ocp.t_update,
+        record_every: 100,
+    };
+    let fly = |config: &MpcConfig| {
+        let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(config, scenario, plant).unwrap();
+        run_closed_loop(plant, &mut nl, scenario, opts)
+    };
+    let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
     let unbounded = MpcConfig {
         ocp: active.ocp.without_ltr(),
-        ..active
+        ..*active
     };
     let free = fly(&unbounded);
     assert!(
@@ -344,12 +369,12 @@ fn active_set_subproblem_with_ltr_rows<const NZ: usize, const NZU: usize>(
         "unbounded: {:?}",
         free.verdict
     );
-    let kept = fly(&active);
+    let kept = fly(active);
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
-    let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(&active, &scenario, plant).unwrap();
+    let mut nl = NonlinearMpc::<NZ, NZU>::on_plant(active, scenario, plant).unwrap();
     let first = &kept.trajectory[0];
     nl.solve(first.t, &first.measurement(), &first.control, &mut plan);
-    nl.start_maneuver(&scenario);
+    nl.start_maneuver(scenario);
     let mut allocations = 0;
     for p in &kept.trajectory {
         let m = p.measurement();

@@ -95,7 +95,8 @@ fn state_from_unit(bx: &TrainingBox, w: &[f64]) -> State {
     xi
 }
 
-/// The roll range a roll plant's LHS draws from: `bx.roll` for a plant with roll states
+/// The roll range of a roll plant's data (LHS draws from it, open-loop trajectories stay in
+/// it): `bx.roll` for a plant with roll states
 /// (`has_roll_states`, the dynamic model), none for the quasi-static one; `Err(reason)` when
 /// the box does not fit the plant.
 pub fn roll_range(has_roll_states: bool, bx: &TrainingBox) -> Result<Option<RollRange>, String> {

@@ -63,7 +63,7 @@ pub struct TrainSpec {
     /// range for the dynamic roll plant).
     pub training_box: TrainingBox,
     /// The roll plant's transfer model when the data come from the rollover-aware plant (issue
-    /// #21; LHS only); `None` for the 3-DOF plant.
+    /// #21); `None` for the 3-DOF plant.
     pub roll: Option<RollParams>,
 }
 

@@ -127,7 +127,7 @@ fn analyze_refuses_a_damaged_model_naming_it() {
 }
 
 #[test]
-fn train_on_the_roll_plant_writes_a_roll_model_and_refuses_open_loop_data() {
+fn train_on_the_roll_plant_writes_roll_models_from_lhs_and_open_loop_data() {
     let dir = tempfile::tempdir().unwrap();
     let (out, csv) = (dir.path().join("roll.kmodel"), dir.path().join("roll.csv"));
     let o = train_small(

@@ -327,7 +327,9 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
 /// Open-loop data of the roll plant (OL1, OL2): every trajectory starts upright and straight,
 /// each snapshot is the plant's own reading (derivative, roll rates, LTRs) at its state, and the
 /// next snapshot of the same trajectory is the plant's RK4 over one sampling period from it; the
-/// roll states stay in the box's roll range, and the quasi-static plant stays upright.
+/// roll states stay in the box's roll range, and the quasi-static plant stays upright. (This
+/// checks the generator's wiring to the plant; the plant's physics are the roll plant's own
+/// tests.)
 #[test]
 fn open_loop_roll_data_are_the_roll_plants_trajectories() {
     use kmpc_koopman::data::{open_loop_roll, OpenLoop, OL_SAMPLE_DT, OL_SUBSTEPS};

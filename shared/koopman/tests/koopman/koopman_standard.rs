@@ -122,7 +122,7 @@ fn lbk_prediction_follows_the_plant_in_a_gentle_maneuver() {
     ignore = "trains on 100 000 snapshots; run with --release"
 )]
 fn retraining_reproduces_the_shipped_files() {
-    for name in ["lhs-cr40", "lhs-cr60", "ol2-cr100"] {
+    for name in ["lhs-cr40", "lhs-cr60", "ol1-cr40", "ol2-cr100"] {
         let spec = TrainSpec::standard(name).unwrap();
         let model = train(&spec, &Params::hmmwv()).unwrap();
         let fresh = file::to_text(&model).unwrap();
