@@ -65,6 +65,11 @@ pub struct SweepArgs {
     /// On `--plant roll`: a run fails on wheel lift when an axle's |LTR| reaches this, in (0, 1].
     #[arg(long, default_value_t = 1.0, value_name = "LTR")]
     pub wheel_lift_ltr: f64,
+    /// On `--plant roll`: every formulation predicts with its planar model and has no
+    /// load-transfer bound, as before the roll-aware models existed (the study of today's
+    /// controllers on the roll plant, docs/rollover.md).
+    #[arg(long)]
+    pub planar_models: bool,
     /// Scenario grid: `paper` (Table III) or `frontier`.
     #[arg(long, value_enum, default_value = "paper")]
     pub grid: GridArg,
@@ -191,6 +196,9 @@ struct Sweep<'a> {
     prepared: Vec<Prepared>,
     configs: Vec<MpcConfig>,
     plant: PlantModel,
+    /// The plant the controllers are built for: the flown one, or the planar one with
+    /// `--planar-models`.
+    models: PlantKind,
     /// The scenario geometry and criteria (the wheel-lift threshold).
     scenario: ScenarioConfig,
     /// The plant draws of every scenario point.
@@ -231,6 +239,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
             .collect::<Result<_>>()?,
         configs: configs_per_t_update(config, &args.t_update)?,
         plant: plant_model,
+        models: plant::model_plant(args.plant, args.planar_models)?,
         scenario: plant::scenario_config(args.plant, args.wheel_lift_ltr)?,
         draws: plant_draws,
     };
@@ -331,7 +340,15 @@ fn settings_of(
         draws,
         seed: args.seed,
         plant: match (args.plant, &params.roll) {
-            (PlantKind::Roll, Some(roll)) => format!("roll ({})", roll.transfer_name()),
+            (PlantKind::Roll, Some(roll)) => format!(
+                "roll ({}){}",
+                roll.transfer_name(),
+                if args.planar_models {
+                    ", planar models"
+                } else {
+                    ""
+                }
+            ),
             (plant, _) => plant.name().to_string(),
         },
         wheel_lift_ltr: args.wheel_lift_ltr,
@@ -485,7 +502,7 @@ impl Sweep<'_> {
     fn check_builds(&self) -> Result<()> {
         check_builds(
             (&self.args.controller.methods, &self.prepared),
-            self.plant.kind(),
+            self.models,
             &self.configs,
             &DoubleLaneChange::with_config(30.0, 20.0, self.scenario),
             &self.plant.vehicle().params,
@@ -500,7 +517,7 @@ impl Sweep<'_> {
         let scenario = DoubleLaneChange::with_config(job.l_obs1, job.u0, self.scenario);
         let params = &self.plant.vehicle().params;
         let mut controller = self.prepared[job.method]
-            .build_on(self.plant.kind(), config, &scenario, params)
+            .build_on(self.models, config, &scenario, params)
             .expect("the plant was built on these parameters");
         let opts = ClosedLoopOptions {
             plant_dt: DEFAULT_PLANT_DT,

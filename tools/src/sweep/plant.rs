@@ -22,6 +22,19 @@ pub fn scenario_config(plant: PlantKind, wheel_lift_ltr: f64) -> Result<Scenario
     })
 }
 
+/// The plant the controllers are built for: `plant`, or with `planar_models` the planar one
+/// (on the roll plant: every formulation with its planar model, unbounded); `Err` for
+/// `--planar-models` on the planar plant, where it means nothing.
+pub fn model_plant(plant: PlantKind, planar_models: bool) -> Result<PlantKind> {
+    match (plant, planar_models) {
+        (PlantKind::Planar, true) => {
+            bail!("--planar-models: needs --plant roll (on the planar plant every model is planar)")
+        }
+        (_, true) => Ok(PlantKind::Planar),
+        (plant, false) => Ok(plant),
+    }
+}
+
 /// Refuses a plant draw the plant cannot take (a CG shift off the wheelbase, a delay longer
 /// than the actuator holds, a roll section the perturbed vehicle cannot carry), naming the draw:
 /// the same checks as the run's own ([`PlantModel::perturbed`], [`Actuators::new`]).

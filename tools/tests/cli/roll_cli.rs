@@ -142,7 +142,9 @@ fn a_roll_sweep_refuses_parameters_without_a_roll_section_and_a_bad_threshold() 
 }
 
 /// On the worst case the roll-aware LL-MPC keeps the wheels down at both 45 m corners with its
-/// default bound, and lifts one at both without it (`--ltr-max 0`, the "without the bound" study).
+/// default bound, and lifts one at both without it (`--ltr-max 0`, the "without the bound" study)
+/// and with its planar model (`--planar-models`, which the sweep's settings record); that flag
+/// is refused on the planar plant.
 #[test]
 fn ll_mpc_has_the_ltr_bound_by_default_and_ltr_max_0_switches_it_off() {
     let dir = tempfile::tempdir().unwrap();
@@ -160,12 +162,41 @@ fn ll_mpc_has_the_ltr_bound_by_default_and_ltr_max_0_switches_it_off() {
             .unwrap()
             .clone()
     };
+    let planar_args = [&params[..], &["--planar-models"]].concat();
+    let (planar, _) = corners(dir.path(), "roll", &planar_args);
     for u0 in ["15", "40"] {
-        let (b, f) = (at(&bounded, u0), at(&free, u0));
+        let (b, f, p) = (at(&bounded, u0), at(&free, u0), at(&planar, u0));
         assert_eq!(b["pass"], "true", "bounded: {b:?}");
         assert!(b["ltr_rear_max"].parse::<f64>().unwrap() < 1.0, "{b:?}");
         assert_eq!(f["failure"], "wheel-lift", "unbounded: {f:?}");
+        assert_eq!(p["failure"], "wheel-lift", "planar model: {p:?}");
     }
+    let manifest = dir
+        .path()
+        .join(format!(
+            "roll{}",
+            planar_args.join("").replace(['/', '.', '-'], "")
+        ))
+        .join("sweep.json");
+    let text = std::fs::read_to_string(&manifest).unwrap_or_else(|e| panic!("{manifest:?}: {e}"));
+    assert!(text.contains("quasi-static), planar models"), "{text}");
+    let refused = dir.path().join("refused");
+    let o = kmpc(&[
+        "sweep",
+        "--planar-models",
+        "--methods",
+        "ll",
+        "--resolution",
+        "2x2",
+        "--out",
+        refused.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--planar-models: needs --plant roll"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!refused.exists());
 }
 
 /// A `KMPC_MODELS` directory with only the 14 planar models serves a planar KMPC sweep (the roll
@@ -215,4 +246,22 @@ fn a_kmpc_loads_its_roll_model_only_on_the_roll_plant() {
         stderr(&o)
     );
     assert!(!roll.join("runs.csv").exists());
+    // With its planar model it needs no roll model.
+    let planar_models = dir.path().join("planar-models");
+    let o = crate::common::kmpc_command()
+        .env("KMPC_MODELS", &models)
+        .args([
+            "sweep",
+            "--plant",
+            "roll",
+            "--planar-models",
+            "--methods",
+            "lhs-cr70",
+        ])
+        .args(["--resolution", "2x2", "--jobs", "2", "--out"])
+        .arg(&planar_models)
+        .output()
+        .unwrap();
+    expect_success(&o);
+    assert_eq!(csv_rows(&planar_models.join("runs.csv")).len(), 4);
 }
