@@ -44,6 +44,15 @@ done
 for m in 0.6 0.5; do
   $K sweep --methods nl,lhs-cr40,lhs-cr70 --grid paper --resolution 6x6 --plant roll --params $W --ltr-max $m --restart --out $OUT/margin-worst-$m
 done
+# The bound at 0.6 for NL-MPC and LTF-MPC on both grids and both sets (the setting that keeps
+# their wheels down).
+for grid in paper:6x6 frontier:8x6; do
+  g=${grid%%:*}; r=${grid##*:}
+  for set in nominal worst; do
+    P=(); [ $set = worst ] && P=(--params $W)
+    $K sweep --methods nl,ltf --grid $g --resolution $r --plant roll "${P[@]}" --ltr-max 0.6 --restart --out $OUT/margin06-$g-$set
+  done
+done
 echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 mkdir -p $OUT/analyze-roll
 $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt

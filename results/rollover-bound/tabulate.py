@@ -63,6 +63,23 @@ for method in dict.fromkeys(k[0] for _, d in margins for k in d):
         print("| " + " | ".join([method, m] + cells(d, keys)) + " |")
 print()
 
+print("### The bound at 0.6 for NL-MPC and LTF-MPC (both grids and sets)\n")
+print("| grid | set | method | bound 0.8: passes | wheel lifts | bound 0.6: passes | wheel lifts | largest \\|LTR\\| |")
+print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+for grid in ["paper", "frontier"]:
+    for s in ["nominal", "worst"]:
+        path = f"{out}/margin06-{grid}-{s}/runs.csv"
+        if not os.path.exists(path):
+            continue
+        at06 = rows(path)
+        at08 = rows(f"{out}/{grid}-{s}-bound/runs.csv")
+        at08.update(rows(f"{out}/{grid}-{s}-nl-bound/runs.csv"))
+        for method in dict.fromkeys(k[0] for k in at06):
+            k08 = [k for k in at08 if k[0] == method]
+            k06 = [k for k in at06 if k[0] == method]
+            print("| " + " | ".join([grid, s, method] + cells(at08, k08)[:2] + cells(at06, k06)) + " |")
+print()
+
 print("### Solve time of the LTR rows (kmpc bench on the roll plant)\n")
 print("| set | row | backend | p50 [ms] | p99 [ms] | max [ms] | iterations mean | failed |")
 print("| --- | --- | --- | --- | --- | --- | --- | --- |")

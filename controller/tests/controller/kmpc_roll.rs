@@ -6,7 +6,7 @@
 use kmpc_alloc_count::count_allocations;
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
-use kmpc_controller::methods::Formulation;
+use kmpc_controller::methods::{Formulation, Prepared};
 use kmpc_controller::mpc::Controller;
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
@@ -158,14 +158,25 @@ fn fly(
 /// every wheel down with it, its largest |LTR| below 0.9.
 #[test]
 fn the_bound_keeps_the_wheels_down_where_the_unbounded_kmpc_lifts_one() {
-    let params = Params::hmmwv_roll_worst();
-    let plant = PlantKind::Roll.model(&params).unwrap();
-    let scenario = DoubleLaneChange::new(30.0, 21.0);
     let prepared = "lhs-cr40"
         .parse::<Formulation>()
         .unwrap()
         .prepare()
         .unwrap();
+    let kept = lifts_without_the_bound_and_passes_with_it(&prepared, (30.0, 21.0));
+    let ltr = kept.roll_peaks.expect("roll plant").ltr;
+    assert!(ltr.iter().all(|&l| l < 0.9), "{ltr:?}");
+}
+
+/// `prepared`, built for the worst-case roll plant at `(L, U0)`, lifts a wheel without the bound
+/// and passes with it; returns the bounded run.
+fn lifts_without_the_bound_and_passes_with_it(
+    prepared: &Prepared,
+    (l, u0): (f64, f64),
+) -> kmpc_controller::closed_loop::ClosedLoopResult {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let scenario = DoubleLaneChange::new(l, u0);
     let bounded = MpcConfig::default();
     let unbounded = MpcConfig {
         ocp: bounded.ocp.without_ltr(),
@@ -185,8 +196,7 @@ fn the_bound_keeps_the_wheels_down_where_the_unbounded_kmpc_lifts_one() {
     );
     let kept = run(&bounded);
     assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
-    let ltr = kept.roll_peaks.expect("roll plant").ltr;
-    assert!(ltr.iter().all(|&l| l < 0.9), "{ltr:?}");
+    kept
 }
 
 /// The roll-aware KMPC's solves (a fixed model, `lhs-cr70`, and the scheduled one) allocate
@@ -244,34 +254,14 @@ fn roll_aware_kmpc_solves_allocate_nothing_of_ours() {
 /// with it (recorded in results/rollover-bound: the rear |LTR| peaks at 0.87).
 #[test]
 fn the_scheduled_kmpc_keeps_the_wheels_down_where_the_unbounded_one_lifts() {
-    let params = Params::hmmwv_roll_worst();
-    let plant = PlantKind::Roll.model(&params).unwrap();
-    let scenario = DoubleLaneChange::new(30.0, 24.0);
     let prepared = "lhs-sched"
         .parse::<Formulation>()
         .unwrap()
         .prepare()
         .unwrap();
-    let bounded = MpcConfig::default();
-    let unbounded = MpcConfig {
-        ocp: bounded.ocp.without_ltr(),
-        ..bounded
-    };
-    let _planar = prepared.build(&bounded, &scenario, &params);
-    let run = |config: &MpcConfig| {
-        let mut c = prepared
-            .build_on(PlantKind::Roll, config, &scenario, &params)
-            .unwrap();
-        fly(&plant, c.as_mut(), &scenario, config)
-    };
-    let free = run(&unbounded);
-    assert!(
-        matches!(&free.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
-        "unbounded: {:?}",
-        free.verdict
-    );
-    let kept = run(&bounded);
-    assert!(kept.verdict.passed(), "bounded: {:?}", kept.verdict);
+    let (params, scenario) = (Params::hmmwv_roll_worst(), DoubleLaneChange::new(30.0, 24.0));
+    let _planar = prepared.build(&MpcConfig::default(), &scenario, &params);
+    lifts_without_the_bound_and_passes_with_it(&prepared, (30.0, 24.0));
 }
 
 /// The scheduled KMPC on the roll plant interpolates the LHS family's roll models, eq. (29) on
