@@ -259,7 +259,10 @@ fn the_scheduled_kmpc_keeps_the_wheels_down_where_the_unbounded_one_lifts() {
         .unwrap()
         .prepare()
         .unwrap();
-    let (params, scenario) = (Params::hmmwv_roll_worst(), DoubleLaneChange::new(30.0, 24.0));
+    let (params, scenario) = (
+        Params::hmmwv_roll_worst(),
+        DoubleLaneChange::new(30.0, 24.0),
+    );
     let _planar = prepared.build(&MpcConfig::default(), &scenario, &params);
     lifts_without_the_bound_and_passes_with_it(&prepared, (30.0, 24.0));
 }
