@@ -198,9 +198,20 @@ fn analyze_roll_only_writes_the_roll_models_ltr_and_roll_errors() {
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 2 * kmpc_koopman::ROLL_MODELS.len());
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    // OL1 at CR 70 and 100 % diverge over the horizon, as their planar models do (their LTR
+    // errors grow to 5-3000; docs/rollover.md): finite rows only.
+    let diverging = ["ol1-cr70", "ol1-cr100"];
     for row in &rows {
         assert_eq!(row.len(), header.len());
         let v = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        let model = row[col("model")];
+        if diverging
+            .iter()
+            .any(|d| model.starts_with(&format!("{d}-roll")))
+        {
+            assert!(v("ltr_rms_rear_median").is_finite() && v("ltr_gain_rear").is_finite());
+            continue;
+        }
         assert!(
             v("ltr_rms_rear_median") > 0.0 && v("ltr_rms_rear_median") < 1.0,
             "{row:?}"
@@ -226,7 +237,8 @@ fn analyze_roll_only_writes_the_roll_models_ltr_and_roll_errors() {
         out2.to_str().unwrap(),
     ]);
     assert!(
-        !o.status.success() && stderr(&o).contains("lhs-cr40-roll.kmodel"),
+        !o.status.success()
+            && stderr(&o).contains(&format!("{}.kmodel", kmpc_koopman::ROLL_MODELS[0].name)),
         "{}",
         stderr(&o)
     );
