@@ -1,6 +1,7 @@
 //! The KMPCs' models of the roll plant (issue #21, docs/rollover.md): each standard model's
-//! shipped roll versions ([`ROLL_MODELS`]) and the LHS family's for the scheduled KMPC, loaded when a controller for the roll plant is first built,
-//! so that a planar study needs none of them (nor a `KMPC_MODELS` directory that holds them).
+//! shipped roll versions ([`ROLL_MODELS`]) and the LHS family's for the scheduled KMPC, loaded
+//! per roll set when a controller for that set's plant is first built, so that a planar study
+//! needs none of them (nor a `KMPC_MODELS` directory that holds them).
 //! A file is refused when it was trained on another plant than its name says.
 
 use super::{check_one_basis, KoopmanVersion};
@@ -25,12 +26,36 @@ fn load_roll_model(m: &RollModel) -> Result<KoopmanModel, String> {
     }
 }
 
-/// A KMPC's roll models (one per roll set, by name).
+/// The transfer kinds of the shipped roll sets ([`RollParams::transfer_name`]).
+const TRANSFERS: [&str; 2] = ["dynamic", "quasi-static"];
+
+/// One value per roll set, each loaded when a controller for that set's plant is first built
+/// (a sweep on one set loads nothing of the other's).
+struct PerTransfer<T>([OnceLock<Result<T, String>>; 2]);
+
+impl<T> Default for PerTransfer<T> {
+    fn default() -> Self {
+        Self([OnceLock::new(), OnceLock::new()])
+    }
+}
+
+impl<T> PerTransfer<T> {
+    /// The value of transfer kind `transfer`, loaded by `load` the first time.
+    fn get(&self, transfer: &str, load: impl FnOnce() -> Result<T, String>) -> Result<&T, String> {
+        let i = TRANSFERS
+            .iter()
+            .position(|t| *t == transfer)
+            .expect("a shipped roll set's transfer kind");
+        self.0[i].get_or_init(load).as_ref().map_err(Clone::clone)
+    }
+}
+
+/// A KMPC's roll models (one per roll set).
 pub struct RollVersions {
     /// The standard model they are the roll versions of.
     pub(super) base: String,
-    /// The roll models by name, checked against their plant.
-    loaded: OnceLock<Result<Vec<(&'static str, KoopmanVersion)>, String>>,
+    /// Its roll model per set, checked against its plant.
+    loaded: PerTransfer<KoopmanVersion>,
 }
 
 impl RollVersions {
@@ -38,12 +63,12 @@ impl RollVersions {
     pub(super) fn new(base: &str) -> Self {
         Self {
             base: base.to_string(),
-            loaded: OnceLock::new(),
+            loaded: PerTransfer::default(),
         }
     }
 
     /// The version for `plant`: the shipped roll model of its transfer kind
-    /// ([`roll_model_name`]); `None` on the planar plant or when none is shipped; `Err` when a
+    /// ([`roll_model_name`]); `None` on the planar plant or when none is shipped; `Err` when the
     /// model does not load or its file was trained on another roll plant than its name says.
     pub(super) fn for_plant(&self, plant: &PlantModel) -> Result<Option<&KoopmanVersion>, String> {
         let PlantModel::Roll(r) = plant else {
@@ -52,15 +77,13 @@ impl RollVersions {
         let Some(name) = roll_model_name(&self.base, &r.roll) else {
             return Ok(None);
         };
-        let loaded = self.loaded.get_or_init(|| {
-            ROLL_MODELS
-                .iter()
-                .filter(|m| m.base == self.base)
-                .map(|m| Ok((m.name, KoopmanVersion::of(load_roll_model(m)?))))
-                .collect()
-        });
-        let loaded = loaded.as_ref().map_err(Clone::clone)?;
-        Ok(loaded.iter().find(|(n, _)| *n == name).map(|(_, v)| v))
+        let m = ROLL_MODELS
+            .iter()
+            .find(|m| m.name == name)
+            .expect("roll_model_name names a shipped roll model");
+        self.loaded
+            .get(m.transfer, || Ok(KoopmanVersion::of(load_roll_model(m)?)))
+            .map(Some)
     }
 }
 
@@ -70,11 +93,8 @@ type Family = Vec<(f64, KoopmanModel)>;
 /// The scheduled KMPC's LHS family trained on each roll plant, per transfer kind.
 #[derive(Default)]
 pub struct RollFamilies {
-    loaded: OnceLock<Result<Vec<(&'static str, Family)>, String>>,
+    loaded: PerTransfer<Family>,
 }
-
-/// The transfer kinds of the shipped roll sets.
-const TRANSFERS: [&str; 2] = ["dynamic", "quasi-static"];
 
 impl RollFamilies {
     /// True when every LHS model has a shipped roll version for `roll`'s transfer kind.
@@ -96,15 +116,10 @@ impl RollFamilies {
         if !Self::covers(&r.roll) {
             return Ok(None);
         }
-        let loaded = self
-            .loaded
-            .get_or_init(|| TRANSFERS.iter().map(|&t| Ok((t, family_of(t)?))).collect());
-        let loaded = loaded.as_ref().map_err(Clone::clone)?;
         let transfer = r.roll.transfer_name();
-        Ok(loaded
-            .iter()
-            .find(|(t, _)| *t == transfer)
-            .map(|(_, family)| family.as_slice()))
+        self.loaded
+            .get(transfer, || family_of(transfer))
+            .map(|family| Some(family.as_slice()))
     }
 }
 

@@ -18,7 +18,7 @@
 use kmpc_vehicle::integrate::rk4_step_generic;
 use kmpc_vehicle::plant::Measurement;
 use kmpc_vehicle::plant::PlantModel;
-use kmpc_vehicle::roll::{RollState, NXR, P, PHI};
+use kmpc_vehicle::roll::{planar_part, RollState, NXR, P, PHI};
 use kmpc_vehicle::vehicle::{
     seed_duals, split_jacobian, Control, State, Vehicle, NU, NX, PSI, R, U, V, X, Y,
 };
@@ -78,12 +78,7 @@ pub fn measured<const NZ: usize>(m: &Measurement) -> ShootState<NZ> {
 
 /// The planar vehicle state of a shooting state, with global position `x`.
 pub fn expand<const NZ: usize>(z: &ShootState<NZ>, x: f64) -> State {
-    let mut xi = State::zeros();
-    xi[X] = x;
-    for (i, &s) in Z_OF_STATE[..NZ.min(NZ_PLANAR)].iter().enumerate() {
-        xi[s] = z[i];
-    }
-    xi
+    planar_part(&expand_roll(z, x))
 }
 
 /// The roll-model state of a shooting state, with global position `x` (roll angle and rate

@@ -49,17 +49,11 @@ impl KoopmanPredictor {
     pub fn new(name: &str, model: KoopmanModel, dt: f64, steps: usize) -> Self {
         let (a_d, gamma) = model.discretize(dt);
         let (c, offset) = y_psi_rows(&model);
-        let outputs = output_map(&model, &a_d, &gamma, c, steps);
-        let map = match &model.ltr {
-            Some(readout) => {
-                let ltr = ltr_map(&model, readout, &a_d, &gamma, steps);
-                let mut both = DMatrix::zeros(outputs.nrows() + ltr.nrows(), outputs.ncols());
-                both.rows_mut(0, outputs.nrows()).copy_from(&outputs);
-                both.rows_mut(outputs.nrows(), ltr.nrows()).copy_from(&ltr);
-                both
-            }
-            None => outputs,
-        };
+        let mut blocks = vec![output_map(&model, &a_d, &gamma, c, steps)];
+        if let Some(readout) = &model.ltr {
+            blocks.push(ltr_map(&model, readout, &a_d, &gamma, steps));
+        }
+        let map = stack_rows(&blocks);
         let mut one_z0 = DVector::zeros(1 + model.nz());
         one_z0[0] = 1.0;
         Self {
@@ -130,6 +124,19 @@ pub fn output_map(
                 map[(free0 + n_out * m + c, 1 + j)] = c_pow[(c, j)];
             }
         }
+    }
+    map
+}
+
+/// The maps `blocks` (same columns) stacked row-wise, in order: one map applied to `[1, z0]`
+/// gives every block's prediction at once.
+pub fn stack_rows(blocks: &[DMatrix<f64>]) -> DMatrix<f64> {
+    let rows = blocks.iter().map(DMatrix::nrows).sum();
+    let mut map = DMatrix::zeros(rows, blocks[0].ncols());
+    let mut first = 0;
+    for b in blocks {
+        map.rows_mut(first, b.nrows()).copy_from(b);
+        first += b.nrows();
     }
     map
 }

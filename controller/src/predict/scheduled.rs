@@ -16,7 +16,7 @@
 //! interpolates their LTR read-outs with the dynamics, and the maps end with the LTR rows of
 //! [`ltr_map`], blended like the others, for the load-transfer bound.
 
-use super::koopman::{fill_ltr, fill_outputs, ltr_map, output_map, y_psi_rows};
+use super::koopman::{fill_ltr, fill_outputs, ltr_map, output_map, stack_rows, y_psi_rows};
 use super::schedule::{bracket, model_at, SchedulePoint};
 use super::PredictionModel;
 use crate::config::{ScheduleConfig, ScheduleVariable};
@@ -248,14 +248,7 @@ pub fn exact_map(
     if let Some(readout) = &model.ltr {
         blocks.push(ltr_map(model, readout, &a_d, &gamma, steps));
     }
-    let rows = blocks.iter().map(DMatrix::nrows).sum();
-    let mut map = DMatrix::zeros(rows, 1 + model.nz());
-    let mut first = 0;
-    for b in &blocks {
-        map.rows_mut(first, b.nrows()).copy_from(b);
-        first += b.nrows();
-    }
-    (map, [oy, opsi, oq])
+    (stack_rows(&blocks), [oy, opsi, oq])
 }
 
 impl PredictionModel for ScheduledPredictor {

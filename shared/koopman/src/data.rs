@@ -202,39 +202,14 @@ fn catmull_rom(p0: f64, p1: f64, p2: f64, p3: f64, t: f64) -> f64 {
         + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t3)
 }
 
-/// Open-loop snapshots (OL1 or OL2): trajectories from straight driving at a random speed in
-/// [`OL_U0`], controls held for [`OL_SAMPLE_DT`], integrated by RK4, one snapshot per sampling
-/// period, until `n` snapshots are collected. A trajectory ends early when it leaves `bx`
-/// (spin-outs are outside every model's domain).
+/// Open-loop snapshots (OL1 or OL2) of `plant`: trajectories from straight driving at a random
+/// speed in [`OL_U0`], controls held for [`OL_SAMPLE_DT`], integrated by RK4, one snapshot per
+/// sampling period, until `n` snapshots are collected. A trajectory ends early when it leaves
+/// `bx` (spin-outs are outside every model's domain). On the roll plant (issue #21) the
+/// trajectories start upright, each snapshot carries the roll states, rates and LTRs, and a
+/// trajectory also ends when its roll states leave `bx.roll` (the dynamic set; the quasi-static
+/// plant stays upright). `Err` when the box does not fit the plant ([`roll_range`]).
 pub fn open_loop(
-    vehicle: &Vehicle,
-    kind: OpenLoop,
-    cr: f64,
-    bx: &TrainingBox,
-    n: usize,
-    seed: u64,
-) -> Vec<Snapshot> {
-    open_loop_on(&PlantModel::Planar(*vehicle), kind, cr, bx, n, seed)
-        .expect("the planar plant fits any box without a roll range")
-}
-
-/// [`open_loop`] on the roll plant (issue #21): the trajectories start upright, each snapshot
-/// carries the roll states, rates and LTRs, and a trajectory also ends when its roll states
-/// leave `bx.roll` (the dynamic set; the quasi-static plant stays upright). `Err` when the box
-/// does not fit the plant ([`roll_range`]).
-pub fn open_loop_roll(
-    plant: &RollVehicle,
-    kind: OpenLoop,
-    cr: f64,
-    bx: &TrainingBox,
-    n: usize,
-    seed: u64,
-) -> Result<Vec<Snapshot>, String> {
-    open_loop_on(&PlantModel::Roll(*plant), kind, cr, bx, n, seed)
-}
-
-/// The open-loop generator on `plant` (see [`open_loop`] and [`open_loop_roll`]).
-fn open_loop_on(
     plant: &PlantModel,
     kind: OpenLoop,
     cr: f64,

@@ -25,6 +25,8 @@ pub use file::ModelFileError;
 pub use model::{KoopmanModel, LtrReadout, Method, TrainingMeta};
 
 use kmpc_vehicle::params::Params;
+#[cfg(feature = "training")]
+use kmpc_vehicle::plant::PlantModel;
 use kmpc_vehicle::roll::params::RollParams;
 #[cfg(feature = "training")]
 use kmpc_vehicle::roll::RollVehicle;
@@ -152,25 +154,17 @@ impl TrainSpec {
     pub fn snapshots(&self, params: &Params) -> Vec<Snapshot> {
         let vehicle = Vehicle::new(*params, self.tire);
         let (cr, bx, n, seed) = (self.cr / 100.0, &self.training_box, self.samples, self.seed);
-        if let Some(roll) = self.roll {
-            let plant = RollVehicle::new(vehicle, roll);
-            let kind = match self.method {
-                Method::Lhs => None,
-                Method::Ol1 => Some(data::OpenLoop::Knots),
-                _ => Some(data::OpenLoop::EveryStep),
-            };
-            let snapshots = match kind {
-                None => data::lhs_roll(&plant, cr, bx, n, seed),
-                Some(kind) => data::open_loop_roll(&plant, kind, cr, bx, n, seed),
-            };
-            return snapshots
-                .unwrap_or_else(|e| panic!("TrainSpec::validate checks the roll range: {e}"));
-        }
-        match self.method {
-            Method::Lhs => data::lhs(&vehicle, cr, bx, n, seed),
-            Method::Ol1 => data::open_loop(&vehicle, data::OpenLoop::Knots, cr, bx, n, seed),
-            _ => data::open_loop(&vehicle, data::OpenLoop::EveryStep, cr, bx, n, seed),
-        }
+        let plant = match self.roll {
+            Some(roll) => PlantModel::Roll(RollVehicle::new(vehicle, roll)),
+            None => PlantModel::Planar(vehicle),
+        };
+        let snapshots = match (self.method, &plant) {
+            (Method::Lhs, PlantModel::Planar(v)) => Ok(data::lhs(v, cr, bx, n, seed)),
+            (Method::Lhs, PlantModel::Roll(r)) => data::lhs_roll(r, cr, bx, n, seed),
+            (Method::Ol1, _) => data::open_loop(&plant, data::OpenLoop::Knots, cr, bx, n, seed),
+            _ => data::open_loop(&plant, data::OpenLoop::EveryStep, cr, bx, n, seed),
+        };
+        snapshots.unwrap_or_else(|e| panic!("TrainSpec::validate checks the roll range: {e}"))
     }
 
     /// The `kmpc train` command that trains this spec (stored as the model's note).

@@ -332,7 +332,7 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
 /// tests.)
 #[test]
 fn open_loop_roll_data_are_the_roll_plants_trajectories() {
-    use kmpc_koopman::data::{open_loop_roll, OpenLoop, OL_SAMPLE_DT, OL_SUBSTEPS};
+    use kmpc_koopman::data::{open_loop, OpenLoop, OL_SAMPLE_DT, OL_SUBSTEPS};
     use kmpc_vehicle::plant::PlantModel;
     use kmpc_vehicle::roll::{planar_part, with_roll, RollVehicle, P, PHI as PHI_STATE};
     use kmpc_vehicle::tire::TireKind;
@@ -347,7 +347,7 @@ fn open_loop_roll_data_are_the_roll_plants_trajectories() {
         let plant = RollVehicle::new(Vehicle::new(params, TireKind::Ntf), roll);
         let model = PlantModel::Roll(plant);
         for kind in [OpenLoop::Knots, OpenLoop::EveryStep] {
-            let snaps = open_loop_roll(&plant, kind, 0.7, &bx, 3000, 4).unwrap();
+            let snaps = open_loop(&model, kind, 0.7, &bx, 3000, 4).unwrap();
             assert_eq!(snaps.len(), 3000);
             let (mut starts, mut continued, mut rolled) = (0, 0, 0.0f64);
             for (i, s) in snaps.iter().enumerate() {
