@@ -104,7 +104,7 @@ impl<M: PredictionModel> LinearMpc<M> {
         actuator: ActuatorParams,
     ) -> Self {
         // The load-transfer bound needs a model that predicts the LTRs.
-        let ltr = LtrRows::for_model(model.predicts_ltr());
+        let ltr = LtrRows::for_model(model.predicts_ltr(), model.ltr_load_sensitivity());
         Self {
             bounds: OcpBounds::new(config.ocp, scenario, actuator),
             qp: LinearQp::new(config, ltr),

@@ -243,4 +243,8 @@ impl PredictionModel for KoopmanPredictor {
     fn predicts_ltr(&self) -> bool {
         self.model.ltr.is_some()
     }
+
+    fn ltr_load_sensitivity(&self) -> [f64; 2] {
+        self.model.ltr.as_ref().map_or([0.0; 2], |l| l.load_sensitivity)
+    }
 }

@@ -30,6 +30,14 @@ pub trait PredictionModel {
         false
     }
 
+    /// `[kappa_f, kappa_r]` when the LTR outputs are transfers relative to the axle loads
+    /// `1 + kappa_i a_x` (a Koopman roll model's read-out, [`kmpc_koopman::LtrReadout`]): the
+    /// bound then reads `|l| <= ltr_max (1 + kappa_i a_x)`. The default, zero, is for a model
+    /// that predicts the LTRs themselves.
+    fn ltr_load_sensitivity(&self) -> [f64; 2] {
+        [0.0; 2]
+    }
+
     /// Sees the plan a solve made from the last prediction (a scheduled model reads the slip it
     /// predicts from it). Must not allocate. The default does nothing.
     fn observe_plan(&mut self, _plan: &Plan) {}

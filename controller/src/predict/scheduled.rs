@@ -105,6 +105,15 @@ impl ScheduledPredictor {
                 plant.as_deref().unwrap_or("planar")
             ));
         }
+        let kappa = |m: &KoopmanModel| m.ltr.as_ref().map(|l| l.load_sensitivity);
+        if let Some((cr, m)) = family.iter().find(|(_, m)| kappa(m) != kappa(&family[0].1)) {
+            return Err(format!(
+                "the CR {cr} % model's LTR read-out has the axle-load sensitivity {:?}, the CR {} % one {:?}",
+                kappa(m),
+                family[0].0,
+                kappa(&family[0].1)
+            ));
+        }
         let grid = schedule.grid();
         let slip = schedule.variable == ScheduleVariable::HorizonMax;
         let mut offset = [0.0; 3];
@@ -305,5 +314,9 @@ impl PredictionModel for ScheduledPredictor {
 
     fn predicts_ltr(&self) -> bool {
         self.ltr_rows.is_some()
+    }
+
+    fn ltr_load_sensitivity(&self) -> [f64; 2] {
+        self.family[0].1.ltr.as_ref().map_or([0.0; 2], |l| l.load_sensitivity)
     }
 }

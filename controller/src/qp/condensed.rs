@@ -122,7 +122,7 @@ impl CondensedQp {
         let n = config.steps();
         let blocking = MoveBlocking::new(&config.ocp, n);
         let moves = blocking.moves();
-        let rows = OcpRows::new(Form::Condensed, n, moves, &config.ocp);
+        let rows = OcpRows::new(Form::Condensed, n, moves, &config.ocp).with_ltr_load(ltr, &blocking);
         let nvar = 2 * moves + rows.slacks();
         let ltr_blocks = if rows.has_ltr() { n * moves } else { 0 };
         Self {
@@ -312,7 +312,7 @@ impl CondensedQp {
                     blocking: &self.blocking,
                     dt: self.dt,
                 };
-                for t in std::iter::once(row.first).chain(row.second) {
+                for t in row.terms() {
                     rhs -= g.term(t, a, data);
                 }
                 self.qp.bl[r] = f64::NEG_INFINITY;

@@ -41,29 +41,50 @@ pub type LtrMarkov = SMatrix<f64, LTR_OUTPUTS, 2>;
 /// model, and only one that predicts the LTRs gets them: the choice is explicit at every
 /// constructor, so a QP built from the default configuration (`ocp.ltr_max` 0.8) for a planar
 /// model stays the planar OCP.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LtrRows {
     /// The planar OCP: no LTR variables, rows or slack, whatever `ocp.ltr_max` says.
     Without,
-    /// The configuration's bound, when `ocp.ltr_max` > 0 (none at 0).
-    FromConfig,
+    /// The configuration's bound, when `ocp.ltr_max` > 0 (none at 0), on outputs relative to
+    /// axle loads `1 + kappa_i a_x` with `load_sensitivity` = `[kappa_f, kappa_r]`:
+    /// `|l_k,c| <= ltr_max (1 + kappa_axle a_x,k-1)` (a Koopman read-out's transfer,
+    /// [`kmpc_koopman::LtrReadout`]); zero for a model that predicts the LTRs themselves.
+    FromConfig {
+        /// `[kappa_f, kappa_r]` [s^2/m].
+        load_sensitivity: [f64; 2],
+    },
 }
 
 impl LtrRows {
-    /// [`LtrRows::FromConfig`] for a model that predicts the LTRs, else [`LtrRows::Without`].
-    pub fn for_model(predicts_ltr: bool) -> Self {
+    /// The bound for a model that predicts the LTRs (on outputs relative to the axle loads of
+    /// `load_sensitivity`), else [`LtrRows::Without`].
+    pub fn for_model(predicts_ltr: bool, load_sensitivity: [f64; 2]) -> Self {
         if predicts_ltr {
-            LtrRows::FromConfig
+            LtrRows::FromConfig { load_sensitivity }
         } else {
             LtrRows::Without
         }
     }
 
+    /// The bound on the LTRs themselves (no axle-load term): what the linearised roll models
+    /// predict.
+    pub const RATIO: Self = LtrRows::FromConfig {
+        load_sensitivity: [0.0; 2],
+    };
+
     /// `config` with the bound kept or removed accordingly.
     pub fn apply(self, config: &MpcConfig) -> MpcConfig {
         match self {
             LtrRows::Without => config.without_ltr(),
-            LtrRows::FromConfig => *config,
+            LtrRows::FromConfig { .. } => *config,
+        }
+    }
+
+    /// `[kappa_f, kappa_r]` of the bound's axle loads (zero without the bound).
+    pub fn load_sensitivity(self) -> [f64; 2] {
+        match self {
+            LtrRows::Without => [0.0; 2],
+            LtrRows::FromConfig { load_sensitivity } => load_sensitivity,
         }
     }
 }

@@ -11,7 +11,7 @@
 //! dense condensed QP ([`super::condensed`]). The inequality rows read `a'w <= b` in terms of
 //! [`Var`]s; a QP maps each [`Var`] to its own variable (or, condensed, eliminates it).
 
-use super::{QpData, LTR_OUTPUTS, OUT_PSI, OUT_Y, TUBE_OFF};
+use super::{QpData, LTR_AXLES, LTR_OUTPUTS, OUT_PSI, OUT_Y, TUBE_OFF};
 use std::ops::Range;
 
 /// A block of rows of the OCP.
@@ -245,30 +245,35 @@ impl Var {
 pub struct Term {
     /// The variable.
     pub var: Var,
-    /// Its coefficient (+-1).
+    /// Its coefficient (+-1, or `-ltr_max kappa` for the axle-load term of an LTR row).
     pub coef: f64,
     /// True when a QP may zero the coefficient to drop the row (tube, speed bounds), so a
     /// sparse QP gives it an updatable slot.
     pub droppable: bool,
 }
 
-/// An inequality row `terms' w <= bound`: one variable term and possibly a slack term.
+/// An inequality row `terms' w <= bound`: one variable term, possibly a slack term and, in an
+/// LTR row relative to the axle loads ([`super::LtrRows::FromConfig`]), the load's term in the
+/// step's acceleration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {
     /// The first term (the bounded variable).
     pub first: Term,
     /// The slack term, if any (coefficient -1).
     pub second: Option<Term>,
+    /// The axle-load term `-ltr_max kappa_axle a_x` of an LTR row, if any.
+    pub load: Option<Term>,
 }
 
 impl Row {
-    /// `a'w` with `value(var)` the variable's value: `coef_1 w_1 (+ coef_2 w_2)`.
+    /// The row's terms in order.
+    pub fn terms(&self) -> impl Iterator<Item = Term> {
+        std::iter::once(self.first).chain(self.second).chain(self.load)
+    }
+
+    /// `a'w` with `value(var)` the variable's value: the sum of `coef * w` over the terms.
     pub fn value(&self, value: impl Fn(Var) -> f64) -> f64 {
-        let v = self.first.coef * value(self.first.var);
-        match self.second {
-            Some(t) => v + t.coef * value(t.var),
-            None => v,
-        }
+        self.terms().map(|t| t.coef * value(t.var)).sum()
     }
 }
 
@@ -297,6 +302,18 @@ pub struct OcpRows {
     u_min: f64,
     /// The load-transfer bound, when the OCP has it.
     ltr_max: Option<f64>,
+    /// The axle-load terms of the LTR rows, when their outputs are relative to the axle loads.
+    ltr_load: Option<LtrLoad>,
+}
+
+/// The axle loads an LTR row's outputs are relative to: `1 + kappa_i a_x` with the acceleration
+/// of the move each step applies.
+#[derive(Debug, Clone)]
+struct LtrLoad {
+    /// `[kappa_f, kappa_r]` [s^2/m].
+    kappa: [f64; 2],
+    /// The move of each step `j = 0..N-1`.
+    move_of_step: Vec<usize>,
 }
 
 impl OcpRows {
@@ -322,7 +339,23 @@ impl OcpRows {
             psi_max: ocp.psi_max,
             u_min: ocp.u_min,
             ltr_max,
+            ltr_load: None,
         }
+    }
+
+    /// The rows with the LTR outputs relative to the axle loads of `ltr`
+    /// ([`super::LtrRows::FromConfig`]): `+-l_k,c - s_L - ltr_max kappa_axle a_x,k-1 <= ltr_max`,
+    /// the acceleration that of the move `blocking` gives step `k - 1`. Unchanged without the
+    /// bound or with a zero sensitivity.
+    pub fn with_ltr_load(mut self, ltr: super::LtrRows, blocking: &crate::moves::MoveBlocking) -> Self {
+        let kappa = ltr.load_sensitivity();
+        if self.has_ltr() && kappa != [0.0; 2] {
+            self.ltr_load = Some(LtrLoad {
+                kappa,
+                move_of_step: (0..self.n).map(|j| blocking.move_of(j)).collect(),
+            });
+        }
+        self
     }
 
     /// True when the OCP has the load-transfer bound (its LTR blocks, variables and slack).
@@ -417,8 +450,19 @@ impl OcpRows {
             ),
             Block::LtrUpper | Block::LtrLower => {
                 let sign = if block == Block::LtrUpper { 1.0 } else { -1.0 };
-                let var = Var::Ltr(i / LTR_OUTPUTS + 1, i % LTR_OUTPUTS);
-                (term(var, sign), slack(Var::LtrSlack))
+                let (k, c) = (i / LTR_OUTPUTS + 1, i % LTR_OUTPUTS);
+                let load = self.ltr_load.as_ref().map(|l| {
+                    let limit = self.ltr_max.expect("LTR rows exist with the bound only");
+                    term(
+                        Var::Control(l.move_of_step[k - 1], 0),
+                        -limit * l.kappa[c % LTR_AXLES],
+                    )
+                });
+                return Row {
+                    first: term(Var::Ltr(k, c), sign),
+                    second: slack(Var::LtrSlack),
+                    load,
+                };
             }
             Block::TubeUpper | Block::TubeLower => {
                 let sign = if block == Block::TubeUpper { 1.0 } else { -1.0 };
@@ -441,7 +485,11 @@ impl OcpRows {
             | Block::SpeedChain
             | Block::Dynamics => unreachable!("Row describes inequality rows only"),
         };
-        Row { first, second }
+        Row {
+            first,
+            second,
+            load: None,
+        }
     }
 
     /// The bound of row `i` of the inequality `block` for the data of one solve (control bounds
@@ -503,7 +551,7 @@ impl OcpRows {
         for (block, range) in self.inequality_blocks() {
             for (i, row) in range.enumerate() {
                 let r = self.row(block, i);
-                for t in std::iter::once(r.first).chain(r.second) {
+                for t in r.terms() {
                     let key = slot_base.filter(|_| t.droppable).map(|base| base + row);
                     a.push_opt(row, vars.index(t.var), t.coef, key);
                 }

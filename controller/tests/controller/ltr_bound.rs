@@ -216,7 +216,9 @@ fn fly(
 /// and the warm-started active-set solver (condensed) return the same controls, and those
 /// controls keep every predicted LTR (computed here from the QP data) within `ltr_max` plus the
 /// reported slack, which is zero where the bound can be met. The semi-condensed QP's LTR
-/// variables equal the prediction. With and without move blocking.
+/// variables equal the prediction. With and without move blocking, and with the bound on the
+/// ratio itself and on outputs relative to the axle loads (`|l| <= ltr_max (1 + kappa a_x)`,
+/// the Koopman read-out's form, with the HMMWV's sensitivity).
 #[test]
 fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
     let params = Params::hmmwv_roll_worst();
@@ -225,13 +227,18 @@ fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
     assert!(states.len() > 30);
     let mut blocked = MpcConfig::default();
     (blocked.ocp.move_block, blocked.ocp.free_moves) = (3, 4);
-    for config in [MpcConfig::default(), blocked] {
-        let at_bound = compare_forms(&config, &params, &scenario, &states);
-        assert!(
-            at_bound >= 4,
-            "move_block {}: the bound was active in {at_bound} states",
-            config.ocp.move_block
-        );
+    let relative = LtrRows::FromConfig {
+        load_sensitivity: params.vehicle.axle_load_sensitivity(),
+    };
+    for ltr in [LtrRows::RATIO, relative] {
+        for config in [MpcConfig::default(), blocked] {
+            let at_bound = compare_forms(&config, ltr, &params, &scenario, &states);
+            assert!(
+                at_bound >= 4,
+                "move_block {}, {ltr:?}: the bound was active in {at_bound} states",
+                config.ocp.move_block
+            );
+        }
     }
 }
 
@@ -239,6 +246,7 @@ fn both_qp_forms_keep_the_predicted_ltr_within_the_bound() {
 /// states where the bound is active in both with zero slack.
 fn compare_forms(
     config: &MpcConfig,
+    ltr: LtrRows,
     params: &Params,
     scenario: &DoubleLaneChange,
     states: &[(f64, Measurement, Control)],
@@ -253,7 +261,6 @@ fn compare_forms(
         settings.tol_gap_rel,
         settings.tol_feas,
     ) = (1e-11, 1e-11, 1e-11);
-    let ltr = LtrRows::FromConfig;
     let mut clarabel = SemiCondensedQp::with_settings(config, settings, ltr);
     let mut active_set = LinearQp::with_backend(config, QpBackend::ActiveSet, ltr);
     let mut at_bound = 0;
@@ -279,14 +286,20 @@ fn compare_forms(
         ];
         let mut active = true;
         for (name, c, slack) in &solutions {
+            let kappa = ltr.load_sensitivity();
+            // The largest excess of |l_k,c| over ltr_max (1 + kappa a_x,k-1).
             let worst = (1..=config.steps())
-                .flat_map(|k| predicted_ltr(&data, c, k))
-                .fold(0.0_f64, |m, l| m.max(l.abs()));
+                .flat_map(|k| {
+                    let l = predicted_ltr(&data, c, k);
+                    (0..LTR_OUTPUTS).map(move |o| (k, o, l[o]))
+                })
+                .map(|(k, o, l)| l.abs() - ltr_max * (1.0 + kappa[o % 2] * c[k - 1][0]))
+                .fold(f64::NEG_INFINITY, f64::max);
             assert!(
-                worst <= ltr_max + slack + 1e-5,
-                "{name}: predicted |LTR| {worst} over {ltr_max} + slack {slack}"
+                worst <= slack + 1e-5,
+                "{name}: predicted |LTR| over its bound by {worst}, slack {slack}"
             );
-            active &= *slack < 1e-6 && worst > ltr_max - 1e-4;
+            active &= *slack < 1e-6 && worst > -1e-4;
         }
         at_bound += usize::from(active);
         for k in 1..=config.steps() {

@@ -153,6 +153,7 @@ fn roll_snapshot(plant: &RollVehicle, xi: State, roll: [f64; 2], u: Control) -> 
             state: roll,
             rate: [f[PHI], f[P]],
             ltr: loads.ltr(),
+            load_sensitivity: plant.planar.params.vehicle.axle_load_sensitivity(),
         }),
     }
 }

@@ -55,6 +55,10 @@ pub struct RollSnapshot {
     pub rate: [f64; NROLL],
     /// The load transfer ratios `[front, rear]` at the snapshot's state and control.
     pub ltr: [f64; 2],
+    /// The plant's axle-load sensitivity to the commanded acceleration `[kappa_f, kappa_r]`
+    /// ([`kmpc_vehicle::params::VehicleParams::axle_load_sensitivity`]): the read-out fits
+    /// the transfer `LTR_i (1 + kappa_i a_x)` ([`crate::model::LtrReadout`]).
+    pub load_sensitivity: [f64; 2],
 }
 
 impl RollSnapshot {
@@ -210,6 +214,7 @@ pub fn fit(
         return Err(FitError::NoSamples);
     }
     let ltr = snapshots[0].roll.is_some();
+    let kappa = snapshots[0].roll.map_or([0.0; 2], |r| r.load_sensitivity);
     let (nz, np) = (basis.nz(), regressor_count(basis.observables()));
     let mut dynamics = Accumulator::new(np, nz);
     let mut readout = Accumulator::new(np, if ltr { 2 } else { 0 });
@@ -217,7 +222,7 @@ pub fn fit(
         if !s.values().all(|v| v.is_finite()) {
             return Err(FitError::NonFinite { index });
         }
-        check_roll(basis, ltr, index, s)?;
+        check_roll(basis, ltr, kappa, index, s)?;
         let mut z = [0.0; NZ_ROLL];
         let roll = s.roll.map_or([0.0; NROLL], |r| r.state);
         basis.lift_with_roll_into(&s.xi, roll, &mut z[..nz]);
@@ -233,7 +238,7 @@ pub fn fit(
         if let Some(r) = s.roll.filter(on_the_ground) {
             readout.push(|p, q| {
                 p.copy_from_slice(&regressors[..np]);
-                q.copy_from_slice(&r.ltr);
+                q.copy_from_slice(&transfer(&r.ltr, r.load_sensitivity, s.u[0]));
             });
         }
         if index % 4096 == 4095 {
@@ -265,19 +270,31 @@ pub fn fit(
     meta.samples = dynamics.count;
     meta.ridge = ridge;
     meta.condition = condition;
-    Ok(assemble(basis, &k, k_ltr.as_ref(), meta))
+    Ok(assemble(basis, &k, k_ltr.as_ref().map(|k| (k, kappa)), meta))
 }
 
-/// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`) and
-/// whenever the basis has roll coordinates, and rolls only when the basis has them.
+/// The read-out's target: the transfer `LTR_i (1 + kappa_i a_x)`, each axle's load difference
+/// relative to its static load scaled to the axle load at the commanded acceleration (see
+/// [`crate::model::LtrReadout`]).
+fn transfer(ltr: &[f64; 2], kappa: [f64; 2], a_x: f64) -> [f64; 2] {
+    std::array::from_fn(|i| ltr[i] * (1.0 + kappa[i] * a_x))
+}
+
+/// `Err` unless snapshot `index` has roll data exactly when the first one does (`ltr`), with
+/// the first one's axle-load sensitivity (`kappa`), and whenever the basis has roll
+/// coordinates, and rolls only when the basis has them.
 fn check_roll(
     basis: &MonomialBasis,
     ltr: bool,
+    kappa: [f64; 2],
     index: usize,
     s: &Snapshot,
 ) -> Result<(), FitError> {
     let reason = match s.roll {
         Some(_) if !ltr => "roll data in a library whose first snapshot has none",
+        Some(r) if r.load_sensitivity != kappa => {
+            "an axle-load sensitivity other than the first snapshot's"
+        }
         None if ltr => "no roll data in a library whose first snapshot has it",
         None if basis.has_roll() => {
             "the basis has roll coordinates but the snapshot has no roll data"
@@ -339,17 +356,22 @@ pub fn solve(acc: &mut Accumulator, ridge: f64) -> Result<(DMatrix<f64>, f64, Ve
 }
 
 /// Splits K (given as K^T, regressors x targets) into A, B and N of eq. (15), and the LTR
-/// read-out from `kt_ltr` (regressors x 2) when given.
+/// read-out from `kt_ltr` (regressors x 2, and the axle-load sensitivity) when given.
 fn assemble(
     basis: &MonomialBasis,
     kt: &DMatrix<f64>,
-    kt_ltr: Option<&DMatrix<f64>>,
+    kt_ltr: Option<(&DMatrix<f64>, [f64; 2])>,
     meta: TrainingMeta,
 ) -> KoopmanModel {
     let (a, b, n) = split(kt, basis.nz(), basis.observables());
-    let ltr = kt_ltr.map(|kt| {
+    let ltr = kt_ltr.map(|(kt, load_sensitivity)| {
         let (c, d, e) = split(kt, basis.nz(), basis.observables());
-        LtrReadout { c, d, e }
+        LtrReadout {
+            c,
+            d,
+            e,
+            load_sensitivity,
+        }
     });
     KoopmanModel {
         basis: basis.clone(),

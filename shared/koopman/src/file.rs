@@ -149,13 +149,21 @@ struct Payload {
     ltr: Option<StoredLtr>,
 }
 
-/// The LTR read-out as stored: `LTR = C_L z + (D_L + sum_j z_j E_j) u`.
+/// The LTR read-out as stored: the transfer `tau = C_L z + (D_L + sum_j z_j E_j) u` and the
+/// axle-load sensitivity `kappa` (`LTR = tau / (1 + kappa a_x)`; absent, as in files written
+/// before it existed, it is zero: the read-out is the LTR itself).
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct StoredLtr {
     c: StoredMatrix,
     d: StoredMatrix,
     e: Vec<StoredMatrix>,
+    #[serde(default, skip_serializing_if = "is_zero_pair")]
+    load_sensitivity: [f64; 2],
+}
+
+fn is_zero_pair(v: &[f64; 2]) -> bool {
+    *v == [0.0; 2]
 }
 
 fn store(m: &DMatrix<f64>) -> StoredMatrix {
@@ -213,6 +221,7 @@ pub fn to_text(model: &KoopmanModel) -> Result<String, ModelFileError> {
             c: store(&l.c),
             d: store(&l.d),
             e: l.e.iter().map(store).collect(),
+            load_sensitivity: l.load_sensitivity,
         }),
     };
     let json = serde_json::to_string(&payload).map_err(|e| ModelFileError::Invalid {
@@ -321,6 +330,7 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
             c: load_matrix(path, "C_L", l.c, 2, nz)?,
             d: load_matrix(path, "D_L", l.d, 2, NU)?,
             e: load_per_entry(path, "E", l.e, nz, 2)?,
+            load_sensitivity: l.load_sensitivity,
         }),
         None => None,
     };

@@ -94,8 +94,16 @@ pub struct TrainingMeta {
     pub roll_fit_residual: Option<[f64; 4]>,
 }
 
-/// The load transfer ratios `[front, rear]` read off a roll model's lifted state and control:
-/// `LTR = C_L z + (D_L + sum_j z_j E_j) u`, fitted on the regressors of eq. (16).
+/// The load transfer read off a roll model's lifted state and control, fitted on the
+/// regressors of eq. (16): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
+/// ratio scaled to the axle's load at the commanded acceleration,
+/// `tau_i = LTR_i (1 + kappa_i a_x)` (`kappa` the [`Self::load_sensitivity`]).
+///
+/// The ratio `LTR_i = (Fz_iR - Fz_iL) / Fz_i` divides by the axle load, which braking moves
+/// from the rear to the front in proportion to `a_x`: a product of the two controls (steering
+/// makes the transfer, braking shrinks the rear axle's load) that no read-out linear in `u`
+/// at a fixed `z` can represent. The transfer leaves that division out, so the bound
+/// `|LTR_i| <= L` becomes `|tau_i| <= L (1 + kappa_i a_x)`, linear in the control (issue #21).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LtrReadout {
     /// `C_L` (2 x nz).
@@ -104,6 +112,10 @@ pub struct LtrReadout {
     pub d: DMatrix<f64>,
     /// `E_j` (nz entries of 2 x 2; zero for x, y and the constant, as the N_j).
     pub e: Vec<DMatrix<f64>>,
+    /// `[kappa_f, kappa_r]` [s^2/m]: the axle loads relative to static are `1 + kappa_i a_x`
+    /// ([`kmpc_vehicle::params::VehicleParams::axle_load_sensitivity`]); zero in a model
+    /// whose read-out fits the LTRs themselves (files written before the transfer existed).
+    pub load_sensitivity: [f64; 2],
 }
 
 impl LtrReadout {
@@ -112,8 +124,15 @@ impl LtrReadout {
         linearise_into(&self.d, &self.e, z0, out);
     }
 
-    /// The LTRs `[front, rear]` at lifted state `z` under `u` (validation; no allocation).
+    /// The LTRs `[front, rear]` at lifted state `z` under `u`: the transfers over the axle
+    /// loads `1 + kappa_i a_x` (validation; no allocation).
     pub fn ltr(&self, z: &[f64], u: &[f64; NU]) -> [f64; 2] {
+        let tau = self.transfer(z, u);
+        std::array::from_fn(|i| tau[i] / (1.0 + self.load_sensitivity[i] * u[0]))
+    }
+
+    /// The transfers `[tau_f, tau_r]` at lifted state `z` under `u` (no allocation).
+    pub fn transfer(&self, z: &[f64], u: &[f64; NU]) -> [f64; 2] {
         std::array::from_fn(|i| {
             let mut acc = self.d[(i, 0)] * u[0] + self.d[(i, 1)] * u[1];
             for (j, zj) in z.iter().enumerate() {
@@ -128,6 +147,7 @@ impl LtrReadout {
             c: mix(&self.c, &upper.c, w),
             d: mix(&self.d, &upper.d, w),
             e: mix_all(&self.e, &upper.e, w),
+            load_sensitivity: self.load_sensitivity,
         }
     }
 }
@@ -223,9 +243,11 @@ impl KoopmanModel {
 
     /// The linear interpolation of eq. (29) between `self` (K_L) and `upper` (K_U) with weight
     /// `w` = (alpha_f - alpha_f,L,min) / (alpha_f,U,min - alpha_f,L,min): K_L + w (K_U - K_L).
-    /// `None` when the two models do not share the basis or only one has an LTR read-out.
+    /// `None` when the two models do not share the basis, only one has an LTR read-out or
+    /// their read-outs' axle-load sensitivities differ.
     pub fn blend(&self, upper: &KoopmanModel, w: f64) -> Option<KoopmanModel> {
-        if self.basis != upper.basis || self.ltr.is_some() != upper.ltr.is_some() {
+        let kappa = |m: &KoopmanModel| m.ltr.as_ref().map(|l| l.load_sensitivity);
+        if self.basis != upper.basis || kappa(self) != kappa(upper) {
             return None;
         }
         let ltr = match (&self.ltr, &upper.ltr) {
@@ -279,6 +301,12 @@ impl KoopmanModel {
             check(&format!("N[{j}]"), nj, nz, NU)?;
         }
         if let Some(l) = &self.ltr {
+            if !l.load_sensitivity.iter().all(|k| k.is_finite() && k.abs() < 1.0) {
+                return Err(format!(
+                    "the read-out's axle-load sensitivity {:?} is not finite and below 1 s^2/m",
+                    l.load_sensitivity
+                ));
+            }
             check("C_L", &l.c, 2, nz)?;
             check("D_L", &l.d, 2, NU)?;
             if l.e.len() != nz {

@@ -40,6 +40,17 @@ pub struct VehicleParams {
     pub kzx: f64,
 }
 
+impl VehicleParams {
+    /// Each axle's load sensitivity to the commanded acceleration, `[kappa_f, kappa_r]` [s^2/m]:
+    /// `Fz_i / Fz_i0 = 1 + kappa_i a_x` is the axle load relative to its static load at
+    /// acceleration `a_x` with the longitudinal transfer `Fz_f = fz0_f - kzx a_x`,
+    /// `Fz_r = fz0_r + kzx a_x` (the plant's transfer without its `- V r` part). Braking
+    /// (`a_x < 0`) unloads the rear axle: `kappa_r > 0 > kappa_f`.
+    pub fn axle_load_sensitivity(&self) -> [f64; 2] {
+        [-self.kzx / self.fzf0, self.kzx / self.fzr0]
+    }
+}
+
 /// PAC2002 lateral-force coefficients of eq. (8).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -86,6 +86,10 @@ impl LinearInRegressors {
     }
 }
 
+/// An axle-load sensitivity `[kappa_f, kappa_r]` of the synthetic data (the HMMWV's is about
+/// `[-0.059, 0.063]`).
+const KAPPA: [f64; 2] = [-0.05, 0.07];
+
 #[test]
 fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_system() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -101,8 +105,10 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
         basis.lift_with_roll_into(&xi, roll, &mut z);
         let out = sys.eval(&z[PHI0..nz], &u);
         let rate = [out[0] * half(0), out[1] * half(1)];
-        // Small enough that nearly every wheel stays on the ground (|LTR| < 1).
-        let ltr = [0.02 * out[2], 0.02 * out[3]];
+        // The transfers are linear in the regressors, the LTRs their ratio to the axle loads
+        // `1 + kappa a_x`; small enough that nearly every wheel stays on the ground.
+        let transfer = [0.02 * out[2], 0.02 * out[3]];
+        let ltr = std::array::from_fn(|i| transfer[i] / (1.0 + KAPPA[i] * u[0]));
         (xi, roll, u, rate, ltr, z)
     };
     // Every fourth snapshot has a lifted wheel: its LTRs are capped at +-1, as the plant's are,
@@ -111,7 +117,12 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
         .map(|i| {
             let (xi, state, u, rate, ltr, _) = sample(&mut rng);
             let ltr = if i % 4 == 3 { [1.0, -1.0] } else { ltr };
-            let roll = Some(RollSnapshot { state, rate, ltr });
+            let roll = Some(RollSnapshot {
+                state,
+                rate,
+                ltr,
+                load_sensitivity: KAPPA,
+            });
             Snapshot {
                 xi,
                 u,
@@ -125,6 +136,7 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
     let model = edmd::fit(&basis, &snapshots, 0.0, spec.meta(), &mut |_| {}).unwrap();
     assert_eq!(model.meta.samples, 2000);
     let readout = model.ltr.as_ref().expect("roll data give a read-out");
+    assert_eq!(readout.load_sensitivity, KAPPA);
     let r = model.meta.roll_fit_residual.unwrap();
     // The residual is computed from the normal equations (q.q - 2 k.c + k'Gk), whose
     // cancellation leaves about sqrt(eps); the pointwise checks below are the tight ones.
@@ -176,6 +188,7 @@ fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
             state,
             rate: [0.1, 0.2],
             ltr: [0.3, 0.4],
+            load_sensitivity: KAPPA,
         }),
         ..planar
     };
@@ -184,7 +197,13 @@ fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
     };
     let roll_basis = MonomialBasis::new(bx);
     let planar_basis = MonomialBasis::new(TrainingBox::standard());
+    let mut other_plant = rolling;
+    other_plant.roll.as_mut().unwrap().load_sensitivity[1] *= 2.0;
     let cases = [
+        (
+            fit(&roll_basis, &[rolling, rolling, other_plant]),
+            "snapshot 2: an axle-load sensitivity other than the first snapshot's",
+        ),
         (
             fit(&roll_basis, &[planar; 3]),
             "snapshot 0: the basis has roll coordinates",
@@ -212,6 +231,7 @@ fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
             state,
             rate: [0.1, 0.2],
             ltr: [1.0, 0.3],
+            load_sensitivity: KAPPA,
         }),
         ..planar
     };
