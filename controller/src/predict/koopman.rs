@@ -245,6 +245,9 @@ impl PredictionModel for KoopmanPredictor {
     }
 
     fn ltr_load_sensitivity(&self) -> [f64; 2] {
-        self.model.ltr.as_ref().map_or([0.0; 2], |l| l.load_sensitivity)
+        self.model
+            .ltr
+            .as_ref()
+            .map_or([0.0; 2], |l| l.load_sensitivity)
     }
 }

@@ -317,6 +317,10 @@ impl PredictionModel for ScheduledPredictor {
     }
 
     fn ltr_load_sensitivity(&self) -> [f64; 2] {
-        self.family[0].1.ltr.as_ref().map_or([0.0; 2], |l| l.load_sensitivity)
+        self.family[0]
+            .1
+            .ltr
+            .as_ref()
+            .map_or([0.0; 2], |l| l.load_sensitivity)
     }
 }

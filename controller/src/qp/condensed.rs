@@ -122,7 +122,8 @@ impl CondensedQp {
         let n = config.steps();
         let blocking = MoveBlocking::new(&config.ocp, n);
         let moves = blocking.moves();
-        let rows = OcpRows::new(Form::Condensed, n, moves, &config.ocp).with_ltr_load(ltr, &blocking);
+        let rows =
+            OcpRows::new(Form::Condensed, n, moves, &config.ocp).with_ltr_load(ltr, &blocking);
         let nvar = 2 * moves + rows.slacks();
         let ltr_blocks = if rows.has_ltr() { n * moves } else { 0 };
         Self {

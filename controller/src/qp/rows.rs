@@ -268,7 +268,9 @@ pub struct Row {
 impl Row {
     /// The row's terms in order.
     pub fn terms(&self) -> impl Iterator<Item = Term> {
-        std::iter::once(self.first).chain(self.second).chain(self.load)
+        std::iter::once(self.first)
+            .chain(self.second)
+            .chain(self.load)
     }
 
     /// `a'w` with `value(var)` the variable's value: the sum of `coef * w` over the terms.
@@ -347,7 +349,11 @@ impl OcpRows {
     /// ([`super::LtrRows::FromConfig`]): `+-l_k,c - s_L - ltr_max kappa_axle a_x,k-1 <= ltr_max`,
     /// the acceleration that of the move `blocking` gives step `k - 1`. Unchanged without the
     /// bound or with a zero sensitivity.
-    pub fn with_ltr_load(mut self, ltr: super::LtrRows, blocking: &crate::moves::MoveBlocking) -> Self {
+    pub fn with_ltr_load(
+        mut self,
+        ltr: super::LtrRows,
+        blocking: &crate::moves::MoveBlocking,
+    ) -> Self {
         let kappa = ltr.load_sensitivity();
         if self.has_ltr() && kappa != [0.0; 2] {
             self.ltr_load = Some(LtrLoad {

@@ -229,7 +229,8 @@ impl SemiCondensedQp {
             n,
             ltr: ocp.ltr_bound().is_some(),
         };
-        let rows = OcpRows::new(Form::SemiCondensed, n, vars.moves, ocp).with_ltr_load(ltr, &blocking);
+        let rows =
+            OcpRows::new(Form::SemiCondensed, n, vars.moves, ocp).with_ltr_load(ltr, &blocking);
         let (p, q) = cost_matrices(&vars, &blocking, &CostDiagonal::new(ocp));
         let g_row_start = g_row_starts(&blocking);
         let mut arrays = QpArrays {

@@ -7,7 +7,7 @@ use kmpc_alloc_count::count_allocations;
 use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
 use kmpc_controller::config::{MpcConfig, QpBackend};
 use kmpc_controller::methods::{Formulation, Prepared};
-use kmpc_controller::mpc::Controller;
+use kmpc_controller::mpc::{Controller, LinearMpc};
 use kmpc_controller::predict::koopman::KoopmanPredictor;
 use kmpc_controller::predict::PredictionModel;
 use kmpc_controller::qp::{QpData, LTR_OUTPUTS};
@@ -307,6 +307,21 @@ fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
             .expect("the roll family shares one basis");
         assert!(sched.predicts_ltr());
         assert_eq!(sched.trained_on(), Some(roll.transfer_name()));
+        let kappa = params.vehicle.axle_load_sensitivity();
+        assert_eq!(sched.ltr_load_sensitivity(), kappa);
+        // A member relative to other axle loads is refused, naming it.
+        let mut other = family.clone();
+        other[2].1.ltr.as_mut().unwrap().load_sensitivity = [0.0; 2];
+        let err = ScheduledPredictor::new("s", other, schedule, la, 1.0, dt, n)
+            .err()
+            .unwrap();
+        assert!(
+            err.starts_with(&format!(
+                "the CR {} % model's LTR read-out has the axle-load sensitivity",
+                family[2].0
+            )),
+            "{err}"
+        );
         let (mut member_error, mut blend_error) = (0.0f64, 0.0f64);
         for _ in 0..4 {
             let state = State::from([
@@ -347,5 +362,37 @@ fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
         assert!(member_error < 1e-12, "member LTR error {member_error}");
         assert!(blend_error < 0.02, "blend LTR error {blend_error}");
         assert!(blend_error > 0.0, "the blend is not the exact map");
+    }
+}
+
+/// The bound relative to the axle loads at the commanded acceleration keeps the wheels down
+/// where the same bound on the transfer alone lifts one: `lhs-cr40` on the worst-case set with
+/// its shipped read-out (`|tau| <= 0.8 (1 + kappa a_x)`) passes at (20 m, 24 m/s) and
+/// (25 m, 30 m/s) and misses the first gate at (20 m, 30 m/s) with every wheel down, while the
+/// same model with the sensitivity zeroed (`|tau| <= 0.8`: the braking that unloads the rear
+/// axle unseen) lifts a rear wheel at all three, with its first plan.
+#[test]
+fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alone_lifts() {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let config = MpcConfig::default();
+    let shipped = standard_model("lhs-cr40-roll-worst").unwrap();
+    let mut unseen = shipped.clone();
+    unseen.ltr.as_mut().unwrap().load_sensitivity = [0.0; 2];
+    for (l, u0, passes) in [(20.0, 24.0, true), (25.0, 30.0, true), (20.0, 30.0, false)] {
+        let scenario = DoubleLaneChange::new(l, u0);
+        let run = |model: &kmpc_koopman::KoopmanModel| {
+            let predictor =
+                KoopmanPredictor::new("lhs-cr40", model.clone(), config.ocp.dt, config.steps());
+            let mut mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
+            fly(&plant, &mut mpc, &scenario, &config).verdict
+        };
+        let lifts = |v: &Verdict| matches!(v, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
+        let (with, without) = (run(&shipped), run(&unseen));
+        assert!(
+            !lifts(&with) && with.passed() == passes,
+            "({l}, {u0}) with the load term: {with:?}"
+        );
+        assert!(lifts(&without), "({l}, {u0}) without: {without:?}");
     }
 }

@@ -270,7 +270,12 @@ pub fn fit(
     meta.samples = dynamics.count;
     meta.ridge = ridge;
     meta.condition = condition;
-    Ok(assemble(basis, &k, k_ltr.as_ref().map(|k| (k, kappa)), meta))
+    Ok(assemble(
+        basis,
+        &k,
+        k_ltr.as_ref().map(|k| (k, kappa)),
+        meta,
+    ))
 }
 
 /// The read-out's target: the transfer `LTR_i (1 + kappa_i a_x)`, each axle's load difference

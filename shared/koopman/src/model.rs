@@ -301,7 +301,11 @@ impl KoopmanModel {
             check(&format!("N[{j}]"), nj, nz, NU)?;
         }
         if let Some(l) = &self.ltr {
-            if !l.load_sensitivity.iter().all(|k| k.is_finite() && k.abs() < 1.0) {
+            if !l
+                .load_sensitivity
+                .iter()
+                .all(|k| k.is_finite() && k.abs() < 1.0)
+            {
                 return Err(format!(
                     "the read-out's axle-load sensitivity {:?} is not finite and below 1 s^2/m",
                     l.load_sensitivity

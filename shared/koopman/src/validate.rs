@@ -154,8 +154,8 @@ pub struct PredictedStep {
     /// `[phi, p]` after the step (upright for a basis without roll coordinates).
     pub roll: [f64; NROLL],
     /// The LTRs `[front, rear]` at the step's end under its control, from the read-out
-    /// linearised at z0 (`C_L z + D_lin u`, as the controller predicts them); `None` without a
-    /// read-out.
+    /// linearised at z0: the transfer `C_L z + D_lin u`, as the controller predicts it, over the
+    /// axle load `1 + kappa a_x` ([`crate::model::LtrReadout`]); `None` without a read-out.
     pub ltr: Option<[f64; 2]>,
 }
 
@@ -188,8 +188,8 @@ pub fn predict_lbk_roll(
             let u = nalgebra::DVector::from_column_slice(u.as_slice());
             z = ad * &z + &bd * &u;
             let ltr = model.ltr.as_ref().zip(d_lin.as_ref()).map(|(l, d)| {
-                let v = &l.c * &z + d * &u;
-                [v[0], v[1]]
+                let tau = &l.c * &z + d * &u;
+                std::array::from_fn(|i| tau[i] / (1.0 + l.load_sensitivity[i] * u[0]))
             });
             PredictedStep {
                 state: model.basis.state_from_lifted(z.as_slice()),

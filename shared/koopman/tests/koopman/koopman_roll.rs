@@ -5,8 +5,11 @@
 use kmpc_koopman::basis::{LIFTED_STATES, NROLL, PHI0};
 use kmpc_koopman::edmd::{self, FitError, RollSnapshot, Snapshot};
 use kmpc_koopman::file::{self, ModelFileError};
-use kmpc_koopman::{train, Method, MonomialBasis, TrainSpec, TrainingBox, NZ_ROLL};
+use kmpc_koopman::{
+    standard_model, train, Method, MonomialBasis, TrainSpec, TrainingBox, NZ_ROLL, ROLL_MODELS,
+};
 use kmpc_vehicle::params::Params;
+use kmpc_vehicle::plant::PlantKind;
 use kmpc_vehicle::vehicle::{Control, State};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -412,6 +415,57 @@ fn open_loop_roll_data_are_the_roll_plants_trajectories() {
                     "the dynamic body rolls: largest |phi| {rolled}"
                 );
             }
+        }
+    }
+}
+
+/// Every shipped roll model's read-out is relative to its plant's axle loads (the parameter
+/// set's `axle_load_sensitivity`), and so follows braking: steering at 20 m/s straight ahead,
+/// the plant's rear LTR grows by about 1.7 times under `a_x = -4` m/s^2 (the rear axle loses
+/// a quarter of its load); the read-outs of the worst-case LHS CR 40 %, OL1 CR 40 % and LTF
+/// models grow by at least 1.25 times (measured 1.33-1.39; a read-out fitted on the LTR
+/// itself, linear in the control at a fixed state, cannot: it grew by 1.0 times) and stay
+/// within 0.25 of the plant.
+#[test]
+fn the_roll_models_read_out_follows_the_axle_loads_under_braking() {
+    for m in ROLL_MODELS {
+        let model = standard_model(m.name).unwrap();
+        let params = (m.params)();
+        let readout = model.ltr.as_ref().unwrap();
+        assert_eq!(
+            readout.load_sensitivity,
+            params.vehicle.axle_load_sensitivity(),
+            "{}",
+            m.name
+        );
+    }
+    for name in [
+        "lhs-cr40-roll-worst",
+        "ol1-cr40-roll-worst",
+        "ltf-roll-worst",
+    ] {
+        let model = standard_model(name).unwrap();
+        let plant = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
+        let xi = State::from_column_slice(&[0.0, 0.0, 0.0, 0.0, 0.0, 20.0]);
+        let mut z = vec![0.0; model.nz()];
+        model.basis.lift_with_roll_into(&xi, [0.0; 2], &mut z);
+        let rear = |a_x: f64| {
+            let u = Control::new(a_x, 0.05);
+            let predicted = model.ltr.as_ref().unwrap().ltr(&z, &[a_x, 0.05])[1];
+            let actual = plant.roll_reading(&xi, [0.0; 2], &u).unwrap().0.ltr[1];
+            (predicted, actual)
+        };
+        let (coasting, braking) = (rear(0.0), rear(-4.0));
+        assert!(
+            braking.1 > 1.5 * coasting.1,
+            "plant: {coasting:?} {braking:?}"
+        );
+        assert!(
+            braking.0 > 1.25 * coasting.0,
+            "{name}: {coasting:?} -> {braking:?} (predicted, plant)"
+        );
+        for (p, a) in [coasting, braking] {
+            assert!((p - a).abs() < 0.25, "{name}: {p} vs the plant's {a}");
         }
     }
 }

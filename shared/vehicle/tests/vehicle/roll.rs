@@ -571,3 +571,40 @@ fn the_jacobians_through_the_load_iteration_match_central_differences() {
         }
     }
 }
+
+/// `axle_load_sensitivity` gives the plant's axle loads at the commanded acceleration: at
+/// random states with no lateral-yaw product (`V r = 0`, straight or with one of them zero)
+/// and random controls, `Fz_i = Fz_i0 (1 + kappa_i a_x)` on both sets; braking unloads the rear
+/// axle and loads the front one.
+#[test]
+fn the_axle_load_sensitivity_gives_the_plants_axle_loads_at_the_commanded_acceleration() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    for (v, params) in [
+        (nominal(), Params::hmmwv()),
+        (worst(), Params::hmmwv_roll_worst()),
+    ] {
+        let kappa = params.vehicle.axle_load_sensitivity();
+        assert!(kappa[1] > 0.0 && kappa[0] < 0.0, "{kappa:?}");
+        let static_load = [params.vehicle.fzf0, params.vehicle.fzr0];
+        for i in 0..200 {
+            let dynamic = matches!(v.roll, RollParams::Dynamic(_));
+            let (mut xi, u) = random_point(&mut rng, dynamic && i % 2 == 0);
+            // Zero the product V r, which the commanded-acceleration load leaves out.
+            if i % 3 == 0 {
+                xi[V] = 0.0
+            } else {
+                xi[R] = 0.0
+            }
+            let loads = v.wheel_loads(&xi, &u);
+            for a in 0..2 {
+                let want = static_load[a] * (1.0 + kappa[a] * u[0]);
+                assert!(
+                    (loads.axle[a] - want).abs() < 1e-9 * want,
+                    "axle {a} at a_x {}: {} vs {want}",
+                    u[0],
+                    loads.axle[a]
+                );
+            }
+        }
+    }
+}
