@@ -39,9 +39,10 @@ pub enum Block {
     /// `N` heading bounds (26): `-psi_k - s_psi <= psi_max`.
     HeadingLower,
     /// `4N` load-transfer bounds `l_k,c - s_L <= ltr_max`, row `4(k - 1) + c` (with the LTR
-    /// bound only; `c` as in [`Var::Ltr`]).
+    /// bound only; `c` as in [`Var::Ltr`]); relative to the axle loads
+    /// ([`OcpRows::with_ltr_load`]) `l_k,c - s_L - ltr_max kappa_axle a_x,k-1 <= ltr_max`.
     LtrUpper,
-    /// `4N` load-transfer bounds `-l_k,c - s_L <= ltr_max`.
+    /// `4N` load-transfer bounds `-l_k,c - s_L <= ltr_max` (with the same axle-load term).
     LtrLower,
     /// `N` tube rows (27): `y_k - s <= y_hi,k`.
     TubeUpper,

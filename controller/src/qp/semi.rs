@@ -35,7 +35,9 @@
 //! With the load-transfer bound (issue #21; [`OcpRows::has_ltr`]) the predicted load transfer
 //! ratios `l_k` ([`super::LTR_OUTPUTS`] per step) are variables too, after the outputs, with their
 //! own `4N` prediction equalities `G_L u - l = -h_L` (after `G u - o = -h`), `8N` bounds
-//! `+-l_k,a - s_L <= ltr_max` and an LTR slack `s_L` after `s_psi`.
+//! `+-l_k,a - s_L <= ltr_max` (relative to the axle loads with the term
+//! `-ltr_max kappa a_x` of the step's move, [`super::LtrRows::FromConfig`]) and an LTR slack
+//! `s_L` after `s_psi`.
 
 use super::cost::CostDiagonal;
 use super::csc::{CscBuilder, Slots};

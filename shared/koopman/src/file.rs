@@ -334,6 +334,9 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
         }),
         None => None,
     };
+    if let Some(l) = &ltr {
+        l.check_load_sensitivity().map_err(invalid)?;
+    }
     check_roll_plant(&s.meta, &basis, ltr.is_some()).map_err(invalid)?;
     Ok(KoopmanModel {
         basis,

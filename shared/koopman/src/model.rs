@@ -131,6 +131,23 @@ impl LtrReadout {
         std::array::from_fn(|i| tau[i] / (1.0 + self.load_sensitivity[i] * u[0]))
     }
 
+    /// `Err(reason)` unless both sensitivities are finite and below 1 s^2/m in magnitude (the
+    /// HMMWV's are about 0.06; at 1 an axle would lose its whole load at 1 m/s^2).
+    pub fn check_load_sensitivity(&self) -> Result<(), String> {
+        if self
+            .load_sensitivity
+            .iter()
+            .all(|k| k.is_finite() && k.abs() < 1.0)
+        {
+            Ok(())
+        } else {
+            Err(format!(
+                "the LTR read-out's axle-load sensitivity {:?} must be finite and below 1 s^2/m",
+                self.load_sensitivity
+            ))
+        }
+    }
+
     /// The transfers `[tau_f, tau_r]` at lifted state `z` under `u` (no allocation).
     pub fn transfer(&self, z: &[f64], u: &[f64; NU]) -> [f64; 2] {
         std::array::from_fn(|i| {
@@ -301,16 +318,7 @@ impl KoopmanModel {
             check(&format!("N[{j}]"), nj, nz, NU)?;
         }
         if let Some(l) = &self.ltr {
-            if !l
-                .load_sensitivity
-                .iter()
-                .all(|k| k.is_finite() && k.abs() < 1.0)
-            {
-                return Err(format!(
-                    "the read-out's axle-load sensitivity {:?} is not finite and below 1 s^2/m",
-                    l.load_sensitivity
-                ));
-            }
+            l.check_load_sensitivity()?;
             check("C_L", &l.c, 2, nz)?;
             check("D_L", &l.d, 2, NU)?;
             if l.e.len() != nz {

@@ -311,8 +311,26 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
     };
     assert_eq!(bits(&back), bits(&model));
     assert_eq!(file::to_text(&back).unwrap(), text);
-    // The same payload without the metadata's plant: refused, naming the file.
     let payload = text.split_once('\n').unwrap().1;
+    // Without the read-out's axle-load sensitivity (a file written before it existed) the
+    // read-out is of the LTR itself; an out-of-range one is refused.
+    let kappa = format!(
+        ",\"load_sensitivity\":{}",
+        serde_json::to_string(&model.ltr.as_ref().unwrap().load_sensitivity).unwrap()
+    );
+    let older = payload.replacen(&kappa, "", 1);
+    assert_ne!(older, payload);
+    let back = file::from_text(&file::seal(&older), "older.kmodel").unwrap();
+    assert_eq!(back.ltr.unwrap().load_sensitivity, [0.0; 2]);
+    let steep = payload.replacen(&kappa, ",\"load_sensitivity\":[-0.05,2.0]", 1);
+    let err = file::from_text(&file::seal(&steep), "steep.kmodel").unwrap_err();
+    assert!(
+        err.to_string().starts_with(
+            "steep.kmodel: invalid model: the LTR read-out's axle-load sensitivity [-0.05, 2.0]"
+        ),
+        "{err}"
+    );
+    // The same payload without the metadata's plant: refused, naming the file.
     let stripped = payload.replacen("\"roll_plant\":\"dynamic\",", "", 1);
     assert_ne!(stripped, payload);
     let err = file::from_text(&file::seal(&stripped), "edited.kmodel").unwrap_err();
