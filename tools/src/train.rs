@@ -169,7 +169,7 @@ fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
     let r = &m.meta.fit_residual;
     let roll = match (&m.meta.roll_plant, m.meta.roll_fit_residual) {
         (Some(plant), Some(q)) => format!(
-            ", {plant} roll plant: p' {:.2e} LTR front {:.2e} rear {:.2e}",
+            ", {plant} roll plant: p' {:.2e} transfer front {:.2e} rear {:.2e}",
             q[1], q[2], q[3]
         ),
         _ => String::new(),

@@ -415,6 +415,8 @@ impl<const NZ: usize, const NZU: usize> CondensedQp<NZ, NZU> {
                 let Var::Ltr(k, c) = row.first.var else {
                     unreachable!("the LTR rows bound LTR outputs")
                 };
+                // NL-MPC bounds the LTRs themselves: its rows have no axle-load term.
+                debug_assert!(row.load.is_none(), "NL-MPC's LTR rows have no load term");
                 let coef = row.first.coef;
                 let (j, cz, du, d) = ltr_definition(full, ltr, k, c);
                 let mut constant = d;

@@ -9,9 +9,12 @@
 //! `[1, z0]`: a single matrix-vector product into a preallocated buffer (`B_lin` and
 //! `B_d = Gamma B_lin` are never formed; this halves the prediction's arithmetic).
 //!
-//! A roll model (issue #21, docs/rollover.md) also predicts the load transfer ratios from its
-//! read-out `LTR = C_L z + D_lin u` with `D_lin = D_L + sum_j z0_j E_j`, linearised at `z0` as
-//! `B_lin` is: at step k's start `C_L z_k + D_lin u_k` and at its end `C_L z_{k+1} + D_lin u_k`.
+//! A roll model (issue #21, docs/rollover.md) also predicts the load transfer from its read-out
+//! `tau = C_L z + D_lin u` with `D_lin = D_L + sum_j z0_j E_j`, linearised at `z0` as `B_lin`
+//! is: at step k's start `C_L z_k + D_lin u_k` and at its end `C_L z_{k+1} + D_lin u_k`. These
+//! are the transfers `LTR (1 + kappa a_x)`, relative to the axle loads at the commanded
+//! acceleration ([`kmpc_koopman::LtrReadout`]), and the QP bounds them accordingly
+//! ([`PredictionModel::ltr_load_sensitivity`]).
 //! Their Markov parameters and free responses come from the same map applied to `[1, z0]`
 //! ([`ltr_map`]), so the prediction stays one matrix-vector product.
 

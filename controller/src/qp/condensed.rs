@@ -6,7 +6,8 @@
 //! [`super::toeplitz::move_column`]) and speeds `U_k = U_c + dt sum_{j<k} a_x,move(j)`.
 //! Variables `x = [u_0, .., u_{M-1}, s, s_psi]` (`n = 2M + 2`; with the load-transfer bound of
 //! issue #21 its slack `s_L` follows, `n = 2M + 3`, and the predicted LTRs
-//! `l = G_L u + h_L` are eliminated like the outputs). The cost (23) becomes
+//! `l = G_L u + h_L` are eliminated like the outputs; a row relative to the axle loads keeps
+//! its term in the step's acceleration, [`super::rows::Row::load`]). The cost (23) becomes
 //! `1/2 x'Hx + f'x + c` with
 //! - `H = diag(2 dt w_u held, 2 T_p w_s) + G'QG` (`Q = diag(2 dt w_y, 2 dt w_psi)` per step;
 //!   `G'QG` by prefix sums over the Markov parameters, [`super::toeplitz`]);

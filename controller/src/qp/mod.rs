@@ -100,7 +100,9 @@ pub struct QpData {
     /// `l_k = [LTR_f, LTR_r at (k - 1) dt; LTR_f, LTR_r at k dt]`, both under the step's control
     /// `u_{k-1}` ([`LTR_OUTPUTS`]), in the same Toeplitz form as the outputs:
     /// `l_k = h_L,k + sum_{j<k} L_{k-1-j} u_j`, so `L_0` holds the direct feedthrough of
-    /// `u_{k-1}`. Written by the roll-aware models; zero (and unused) for the others.
+    /// `u_{k-1}`. Written by the roll-aware models; zero (and unused) for the others. A Koopman
+    /// roll model writes its transfers `tau = LTR (1 + kappa a_x)` instead
+    /// ([`LtrRows::FromConfig`]'s `load_sensitivity`).
     pub ltr_markov: Vec<LtrMarkov>,
     /// Free LTR response `h_L,k`, `k = 1..N` stored at `k - 1`.
     pub ltr_free: Vec<[f64; LTR_OUTPUTS]>,

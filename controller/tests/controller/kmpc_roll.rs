@@ -16,6 +16,7 @@ use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plan::Plan;
 use kmpc_vehicle::plant::{Measurement, PlantKind, PlantModel};
 use kmpc_vehicle::scenario::{DoubleLaneChange, FailureKind, Verdict};
+use kmpc_vehicle::tire::Axle;
 use kmpc_vehicle::vehicle::{Control, State};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -388,11 +389,21 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
             fly(&plant, &mut mpc, &scenario, &config).verdict
         };
         let lifts = |v: &Verdict| matches!(v, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
+        // The rear axle, within the first plan's step.
+        let lifts_rear_at_once = |v: &Verdict| {
+            matches!(v, Verdict::Fail(f) if f.t < config.ocp.t_update
+                && matches!(f.kind, FailureKind::WheelLift { axle: Axle::Rear, .. }))
+        };
         let (with, without) = (run(&shipped), run(&unseen));
+        let misses_gate_1 = matches!(&with, Verdict::Fail(f)
+            if matches!(f.kind, FailureKind::Gate { gate: 1, .. }));
         assert!(
-            !lifts(&with) && with.passed() == passes,
+            !lifts(&with) && if passes { with.passed() } else { misses_gate_1 },
             "({l}, {u0}) with the load term: {with:?}"
         );
-        assert!(lifts(&without), "({l}, {u0}) without: {without:?}");
+        assert!(
+            lifts_rear_at_once(&without),
+            "({l}, {u0}) without: {without:?}"
+        );
     }
 }

@@ -287,19 +287,29 @@ fn compare_forms(
         let mut active = true;
         for (name, c, slack) in &solutions {
             let kappa = ltr.load_sensitivity();
-            // The largest excess of |l_k,c| over ltr_max (1 + kappa a_x,k-1).
-            let worst = (1..=config.steps())
+            // The largest excess of |l_k,c| over ltr_max (1 + kappa a_x,k-1), and its step's
+            // axle-load term.
+            let (worst, load) = (1..=config.steps())
                 .flat_map(|k| {
                     let l = predicted_ltr(&data, c, k);
                     (0..LTR_OUTPUTS).map(move |o| (k, o, l[o]))
                 })
-                .map(|(k, o, l)| l.abs() - ltr_max * (1.0 + kappa[o % 2] * c[k - 1][0]))
-                .fold(f64::NEG_INFINITY, f64::max);
+                .map(|(k, o, l)| {
+                    let load = kappa[o % 2] * c[k - 1][0];
+                    (l.abs() - ltr_max * (1.0 + load), load)
+                })
+                .fold(
+                    (f64::NEG_INFINITY, 0.0),
+                    |m, e| if e.0 > m.0 { e } else { m },
+                );
             assert!(
                 worst <= slack + 1e-5,
                 "{name}: predicted |LTR| over its bound by {worst}, slack {slack}"
             );
-            active &= *slack < 1e-6 && worst > -1e-4;
+            // Relative to the axle loads, the active row must have a load term that matters
+            // (a QP that ignored it would then break the bound checked above).
+            let load_matters = kappa == [0.0; 2] || load.abs() > 0.01;
+            active &= *slack < 1e-6 && worst > -1e-4 && load_matters;
         }
         at_bound += usize::from(active);
         for k in 1..=config.steps() {

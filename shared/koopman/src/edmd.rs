@@ -62,9 +62,13 @@ pub struct RollSnapshot {
 }
 
 impl RollSnapshot {
-    /// `[phi, p, phi', p', LTR_front, LTR_rear]`.
+    /// `[phi, p, phi', p', LTR_front, LTR_rear, kappa_f, kappa_r]`.
     pub fn values(&self) -> impl Iterator<Item = &f64> {
-        self.state.iter().chain(&self.rate).chain(&self.ltr)
+        self.state
+            .iter()
+            .chain(&self.rate)
+            .chain(&self.ltr)
+            .chain(&self.load_sensitivity)
     }
 }
 

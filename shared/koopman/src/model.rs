@@ -89,10 +89,15 @@ pub struct TrainingMeta {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub roll_plant: Option<String>,
     /// Relative RMS fit residual of the roll rates (phi', p'; 0 without roll coordinates) and of
-    /// the front and rear LTR read-outs, as `fit_residual`; `None` for the planar plant.
+    /// the front and rear LTR read-outs (their transfers, [`LtrReadout`]), as `fit_residual`;
+    /// `None` for the planar plant.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub roll_fit_residual: Option<[f64; 4]>,
 }
+
+/// The largest axle-load sensitivity a read-out may have [s^2/m]: an axle keeps a load up to
+/// 5 m/s^2 of acceleration either way ([`LtrReadout::check_load_sensitivity`]).
+pub const MAX_LOAD_SENSITIVITY: f64 = 0.2;
 
 /// The load transfer read off a roll model's lifted state and control, fitted on the
 /// regressors of eq. (16): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
@@ -131,18 +136,19 @@ impl LtrReadout {
         std::array::from_fn(|i| tau[i] / (1.0 + self.load_sensitivity[i] * u[0]))
     }
 
-    /// `Err(reason)` unless both sensitivities are finite and below 1 s^2/m in magnitude (the
-    /// HMMWV's are about 0.06; at 1 an axle would lose its whole load at 1 m/s^2).
+    /// `Err(reason)` unless both sensitivities are finite and below [`MAX_LOAD_SENSITIVITY`]
+    /// in magnitude, so that every axle keeps a load (`1 + kappa a_x > 0`) at any acceleration
+    /// within 5 m/s^2 (the HMMWV's are about 0.06 s^2/m).
     pub fn check_load_sensitivity(&self) -> Result<(), String> {
         if self
             .load_sensitivity
             .iter()
-            .all(|k| k.is_finite() && k.abs() < 1.0)
+            .all(|k| k.is_finite() && k.abs() < MAX_LOAD_SENSITIVITY)
         {
             Ok(())
         } else {
             Err(format!(
-                "the LTR read-out's axle-load sensitivity {:?} must be finite and below 1 s^2/m",
+                "the LTR read-out's axle-load sensitivity {:?} must be finite and below {MAX_LOAD_SENSITIVITY} s^2/m",
                 self.load_sensitivity
             ))
         }

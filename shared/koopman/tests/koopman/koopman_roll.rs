@@ -322,11 +322,11 @@ fn a_roll_model_file_round_trips_bit_exactly_and_a_read_out_without_its_plant_is
     assert_ne!(older, payload);
     let back = file::from_text(&file::seal(&older), "older.kmodel").unwrap();
     assert_eq!(back.ltr.unwrap().load_sensitivity, [0.0; 2]);
-    let steep = payload.replacen(&kappa, ",\"load_sensitivity\":[-0.05,2.0]", 1);
+    let steep = payload.replacen(&kappa, ",\"load_sensitivity\":[-0.05,0.5]", 1);
     let err = file::from_text(&file::seal(&steep), "steep.kmodel").unwrap_err();
     assert!(
         err.to_string().starts_with(
-            "steep.kmodel: invalid model: the LTR read-out's axle-load sensitivity [-0.05, 2.0]"
+            "steep.kmodel: invalid model: the LTR read-out's axle-load sensitivity [-0.05, 0.5]"
         ),
         "{err}"
     );
@@ -441,9 +441,11 @@ fn open_loop_roll_data_are_the_roll_plants_trajectories() {
 /// set's `axle_load_sensitivity`), and so follows braking: steering at 20 m/s straight ahead,
 /// the plant's rear LTR grows by about 1.7 times under `a_x = -4` m/s^2 (the rear axle loses
 /// a quarter of its load); the read-outs of the worst-case LHS CR 40 %, OL1 CR 40 % and LTF
-/// models grow by at least 1.25 times (measured 1.33-1.39; a read-out fitted on the LTR
-/// itself, linear in the control at a fixed state, cannot: it grew by 1.0 times) and stay
-/// within 0.25 of the plant.
+/// models grow by at least 1.25 times (measured 1.33-1.39, nearly all of it the division by
+/// the axle load: a read-out without it, linear in the control at a fixed state, grew by 1.0
+/// times) and stay within 0.25 of the plant. That the fit's target is the transfer is pinned
+/// by the exactly representable system above and by the byte-for-byte retraining of these
+/// files (`koopman_standard.rs`).
 #[test]
 fn the_roll_models_read_out_follows_the_axle_loads_under_braking() {
     for m in ROLL_MODELS {
