@@ -192,11 +192,13 @@ fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
 
 /// Header of the exported snapshot CSV.
 pub const EXPORT_HEADER: &str = "x,y,r,V,psi,U,a_x,delta_f,dx,dy,dr,dV,dpsi,dU,alpha_f";
-/// The columns a roll plant's snapshots add to [`EXPORT_HEADER`].
-pub const EXPORT_ROLL_HEADER: &str = ",phi,p,dphi,dp,ltr_front,ltr_rear";
+/// The columns a roll plant's snapshots add to [`EXPORT_HEADER`]: the roll states and rates,
+/// the LTRs and the axle-load sensitivities (the read-out fits `ltr_i (1 + kappa_i a_x)`).
+pub const EXPORT_ROLL_HEADER: &str = ",phi,p,dphi,dp,ltr_front,ltr_rear,kappa_front,kappa_rear";
 
 /// Writes the snapshot pairs (state, control, exact state derivative) and alpha_f as CSV, with
-/// shortest round-trip floats; a roll plant's snapshots add their roll states, rates and LTRs.
+/// shortest round-trip floats; a roll plant's snapshots add their roll states, rates, LTRs and
+/// axle-load sensitivities ([`EXPORT_ROLL_HEADER`]).
 fn export(path: &Path, vehicle: &Vehicle, snapshots: &[Snapshot]) -> Result<()> {
     let roll = snapshots.first().is_some_and(|s| s.roll.is_some());
     write_atomically(path, |w| {

@@ -144,12 +144,28 @@ fn train_on_the_roll_plant_writes_roll_models_from_lhs_and_open_loop_data() {
     assert!(model.basis.has_roll() && model.ltr.is_some());
     assert_eq!(model.meta.roll_plant.as_deref(), Some("dynamic"));
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text
+    let header = text.lines().next().unwrap();
+    assert!(
+        header.ends_with(",alpha_f,phi,p,dphi,dp,ltr_front,ltr_rear,kappa_front,kappa_rear"),
+        "{header}"
+    );
+    // Every row has the header's columns; the sensitivities are the nominal set's.
+    let columns = header.split(',').count();
+    assert_eq!(columns, 23);
+    for line in text.lines().skip(1) {
+        assert_eq!(line.split(',').count(), columns, "{line}");
+    }
+    let row: Vec<f64> = text
         .lines()
-        .next()
+        .nth(1)
         .unwrap()
-        .ends_with(",alpha_f,phi,p,dphi,dp,ltr_front,ltr_rear"));
-    assert_eq!(text.lines().nth(1).unwrap().split(',').count(), 21);
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let kappa = kmpc_vehicle::params::Params::hmmwv()
+        .vehicle
+        .axle_load_sensitivity();
+    assert_eq!([row[21], row[22]], kappa);
     // The worst case's quasi-static plant: no roll coordinates, but the read-out.
     let worst = dir.path().join("worst.kmodel");
     let params = concat!(
