@@ -14,19 +14,21 @@
 # The sweeps are unbounded in time (plans take effect at once), so their verdicts do not depend
 # on the machine; the bench is timed on core 1 with the machine's load and steal recorded.
 # Usage: results/rollover-bound/measure.sh [KMPC_BINARY] (from the repository root).
+# BOUND_ONLY=1 reruns only what the bound's settings can change (the bounded sweeps, the margin
+# and the benches), keeping the recorded sweeps without the bound and the models' analysis.
 set -euo pipefail
 K=${1:-target/release/kmpc}
 OUT=results/rollover-bound
 M=ll,ll-u,ol1-cr40,ol1-cr70,ol1-cr100,ol2-cr40,ol2-cr70,ol2-cr100,lhs-cr40,lhs-cr50,lhs-cr60,lhs-cr70,lhs-cr80,lhs-cr90,lhs-cr100,ltf,lhs-sched
 W=shared/vehicle/params/hmmwv-roll-worst.toml
 steal() { awk '/^cpu /{print $9}' /proc/stat; }
-echo "start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" > $OUT/machine.log
+echo "start $(date -u +%FT%TZ) BOUND_ONLY=${BOUND_ONLY:-0} commit $(git rev-parse --short HEAD) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" > $OUT/machine.log
 for grid in paper:6x6 frontier:8x6; do
   g=${grid%%:*}; r=${grid##*:}
   for set in nominal worst; do
     P=(); [ $set = worst ] && P=(--params $W)
     $K sweep --methods $M --grid $g --resolution $r --plant roll "${P[@]}" --restart --out $OUT/$g-$set-bound
-    $K sweep --methods $M --grid $g --resolution $r --plant roll "${P[@]}" --ltr-max 0 --restart --out $OUT/$g-$set-free
+    [ "${BOUND_ONLY:-0}" = 1 ] || $K sweep --methods $M --grid $g --resolution $r --plant roll "${P[@]}" --ltr-max 0 --restart --out $OUT/$g-$set-free
   done
 done
 # NL-MPC (slow on the dynamic model: its own sweeps), both sets, both grids, both ways.
@@ -36,6 +38,7 @@ for grid in paper:6x6 frontier:8x6; do
     P=(); [ $set = worst ] && P=(--params $W)
     for b in bound free; do
       X=(); [ $b = free ] && X=(--ltr-max 0)
+      [ $b = free ] && [ "${BOUND_ONLY:-0}" = 1 ] && continue
       $K sweep --methods nl --grid $g --resolution $r --plant roll "${P[@]}" "${X[@]}" --restart --out $OUT/$g-$set-nl-$b
     done
   done
@@ -54,8 +57,10 @@ for grid in paper:6x6 frontier:8x6; do
   done
 done
 echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
-mkdir -p $OUT/analyze-roll
-$K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
+if [ "${BOUND_ONLY:-0}" != 1 ]; then
+  mkdir -p $OUT/analyze-roll
+  $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
+fi
 echo "analyze done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 $K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
 $K bench --plant roll --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal

@@ -54,10 +54,12 @@ pub struct Weights {
 
 /// Default bound on each axle's |LTR| of the roll-aware formulations (issue #21).
 pub const DEFAULT_LTR_MAX: f64 = 0.8;
-/// Default quadratic LTR-slack weight.
-pub const DEFAULT_LTR_SLACK: f64 = 1.0e4;
-/// Default linear LTR-slack weight.
-pub const DEFAULT_LTR_SLACK_LINEAR: f64 = 1.0e3;
+/// Default quadratic LTR-slack weight: 100 times the tube's, so that where the manoeuvre cannot
+/// be flown with the wheels down the plan leaves the tube rather than lifting a wheel (1e4, the
+/// tube's own, before 2026-12-24: recorded settings from before omit it at that value).
+pub const DEFAULT_LTR_SLACK: f64 = 1.0e6;
+/// Default linear LTR-slack weight: 100 times the tube's exact penalty (1e3 before 2026-12-24).
+pub const DEFAULT_LTR_SLACK_LINEAR: f64 = 1.0e5;
 
 fn default_ltr_max() -> f64 {
     DEFAULT_LTR_MAX

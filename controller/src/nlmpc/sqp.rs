@@ -29,7 +29,11 @@
 //! `||Pw + q + J(w)'y||_inf`, the largest shooting defect, the largest bound violation and the
 //! largest complementarity product. The solve is converged when it is at most `sqp.kkt_tol`
 //! (after at least one QP, so that the multipliers are the QP's); it stops otherwise at the
-//! iteration cap, a deadline, a failed QP or a failed line search, and says which.
+//! iteration cap, a deadline, a failed QP or a failed line search, and says which. A solve
+//! that stops early plans its last usable iterate: one that keeps the linear bounds with small
+//! defects and, with the load-transfer bound, whose LTRs exceed the bound by no more than its
+//! start's did (issue #21: an unconverged iterate is not allowed to trade a wheel lift for the
+//! tube; the slack's exact penalty decides that only at a converged solution).
 
 use super::condensed::CondensedQp;
 use super::globalisation::{Filter, LineSearchPoint, Merit};
@@ -86,7 +90,8 @@ pub struct SqpSummary {
     /// Status of the last QP solved (`Unsolved` when none was).
     pub last_qp_status: SolverStatus,
     /// The final iterate can be used as a plan: converged, or keeps every bound with shooting
-    /// defects at most `sqp.usable_defect`.
+    /// defects at most `sqp.usable_defect` and, with the load-transfer bound, predicts no larger
+    /// LTR excess over it than the solve's start did (within `sqp.usable_defect`).
     pub usable: bool,
 }
 
@@ -386,13 +391,14 @@ impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
             c.set_deadline(deadline);
         }
         self.history.clear();
+        let (mut defect, mut theta) = self.linearise(z0);
         let mut run = Run {
             iterations: 0,
             qp_iterations: 0,
             last_qp_status: SolverStatus::Unsolved,
             saved: None,
+            ltr_allowance: self.ltr_excess(&self.w) + self.settings.usable_defect,
         };
-        let (mut defect, mut theta) = self.linearise(z0);
         self.filter.reset(theta);
         self.merit.reset();
         let mut step = 0.0;
@@ -421,7 +427,8 @@ impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
     }
 
     /// The KKT residual of the iterate (module doc): records it in the history and, when the
-    /// iterate keeps the bounds with small defects, saves it as the last usable one.
+    /// iterate keeps the bounds with small defects and its LTRs within the run's allowance,
+    /// saves it as the last usable one.
     fn record(&mut self, defect: f64, step: f64, run: &mut Run) -> f64 {
         let (violation, dual_violation, complementarity) =
             self.qp.inequality_residual(&self.w, &self.y);
@@ -439,11 +446,26 @@ impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
             complementarity,
             step,
         });
-        if violation <= self.settings.kkt_tol && defect <= self.settings.usable_defect {
+        if violation <= self.settings.kkt_tol
+            && defect <= self.settings.usable_defect
+            && self.ltr_excess(&self.w) <= run.ltr_allowance
+        {
             self.usable.copy_from_slice(&self.w);
             run.saved = Some((kkt, defect, violation));
         }
         kkt
+    }
+
+    /// The largest excess of the LTR outputs of `w` over the load-transfer bound, 0 when none
+    /// exceeds it or without the bound. With defects at most `sqp.usable_defect` the outputs are
+    /// the model's LTRs within that.
+    pub fn ltr_excess(&self, w: &[f64]) -> f64 {
+        let (l, Some(ltr_max)) = (self.layout(), self.ltr_max) else {
+            return 0.0;
+        };
+        (1..=l.n)
+            .flat_map(|k| (0..LTR_OUTPUTS).map(move |c| l.l(k, c)))
+            .fold(0.0f64, |m, i| m.max(w[i].abs() - ltr_max))
     }
 
     /// Why the solve stops before the next QP, if it does: converged (after at least one QP),
@@ -534,7 +556,7 @@ impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
             .last()
             .map_or(f64::INFINITY, |r| r.kkt_residual);
         let usable = match run.saved {
-            Some(_) if exit == SqpExit::Converged => true,
+            _ if exit == SqpExit::Converged => true,
             Some((kkt, saved_defect, violation)) => {
                 if self.usable != self.w {
                     self.w.copy_from_slice(&self.usable);
@@ -638,4 +660,9 @@ struct Run {
     last_qp_status: SolverStatus,
     /// KKT residual, defect and bound violation of the last usable iterate (kept in `usable`).
     saved: Option<(f64, f64, f64)>,
+    /// The largest LTR excess over the bound a usable iterate may have: the start's, plus
+    /// `sqp.usable_defect`. An early-stopped solve (iteration cap, deadline) thus never plans
+    /// a wheel-lifting manoeuvre its start did not already hold (issue #21); a converged one
+    /// plans whatever the exact penalty makes optimal.
+    ltr_allowance: f64,
 }

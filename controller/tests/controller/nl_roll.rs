@@ -382,3 +382,76 @@ fn flies_on_active_set_subproblems<const NZ: usize, const NZU: usize>(
     }
     assert_eq!(allocations, 0, "allocations in the active-set solves");
 }
+
+/// The worst case's hardest corner of the paper grid, L = 20 m at 24, 27 and 30 m/s (issue #21),
+/// where the manoeuvre cannot be flown with the wheels down and NL-MPC's SQP often stops at its
+/// iteration cap. With the default LTR-slack weights (100 times the tube's) NL-MPC keeps every
+/// wheel down at all three (it misses a gate instead), and every plan it sends, rolled out on the
+/// nonlinear model from the measured state, keeps each sampled |LTR| within the bound plus 0.01;
+/// some of those plans come from solves stopped at the cap, which plan only iterates whose LTRs
+/// keep the bound their start kept. With the tube's own weights on the LTR slack (the default
+/// before 2026-12-24) the converged plans at 24 m/s lift the rear wheel.
+#[test]
+fn nl_mpc_leaves_the_tube_rather_than_the_ground_in_the_hardest_corner() {
+    use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
+    use kmpc_controller::mpc::Controller;
+    use kmpc_controller::nlmpc::sqp::SqpExit;
+    use kmpc_controller::nlmpc::NonlinearMpc;
+    use kmpc_vehicle::plan::Plan;
+    use kmpc_vehicle::scenario::{FailureKind, Verdict};
+
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let config = MpcConfig::default();
+    let ltr_max = config.ocp.ltr_max;
+    let opts = ClosedLoopOptions {
+        plant_dt: 1e-3,
+        t_update: config.ocp.t_update,
+        record_every: 100,
+    };
+    let lifted = |verdict: &Verdict| matches!(verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
+    let mut early_plans = 0;
+    for u0 in [24.0, 27.0, 30.0] {
+        let scenario = DoubleLaneChange::new(20.0, u0);
+        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&config, &scenario, plant).unwrap();
+        let run = run_closed_loop(plant, &mut nl, &scenario, opts);
+        assert!(!lifted(&run.verdict), "{u0} m/s: {:?}", run.verdict);
+
+        // Every plan along the run, re-solved from its recorded states, on the model itself.
+        let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&config, &scenario, plant).unwrap();
+        let map = *nl.sqp().map();
+        let mut plan = Plan::constant(0.0, 0.1, Control::zeros());
+        for p in &run.trajectory {
+            let m = p.measurement();
+            if !nl.solve(p.t, &m, &p.control, &mut plan).status.has_plan() {
+                continue;
+            }
+            let exit = nl.last_summary().unwrap().exit;
+            early_plans += usize::from(exit != SqpExit::Converged);
+            let mut z = measured::<NZ_PLANAR>(&m);
+            for (k, c) in plan.controls[..plan.len].iter().enumerate() {
+                let u = Control::new(c[0], c[1]);
+                let next = map.step(&z, &u);
+                for at in [z, next] {
+                    let ltr = map.ltr_with_jacobians(&at, &u).unwrap().0;
+                    assert!(
+                        ltr.amax() <= ltr_max + 0.01,
+                        "{u0} m/s, t {}: step {k} |LTR| {} ({exit:?})",
+                        p.t,
+                        ltr.amax()
+                    );
+                }
+                z = next;
+            }
+        }
+    }
+    assert!(early_plans > 0, "no plan from a solve stopped early");
+
+    let mut tube_weights = config;
+    tube_weights.ocp.weights.ltr_slack = tube_weights.ocp.weights.slack;
+    tube_weights.ocp.weights.ltr_slack_linear = tube_weights.ocp.weights.slack_linear;
+    let scenario = DoubleLaneChange::new(20.0, 24.0);
+    let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&tube_weights, &scenario, plant).unwrap();
+    let run = run_closed_loop(plant, &mut nl, &scenario, opts);
+    assert!(lifted(&run.verdict), "tube weights: {:?}", run.verdict);
+}
