@@ -60,8 +60,9 @@ echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal
 if [ "${BOUND_ONLY:-0}" != 1 ]; then
   mkdir -p $OUT/analyze-roll
   $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
+  echo "analyze done $(date -u +%FT%TZ)" >> $OUT/machine.log
 fi
-echo "analyze done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
+echo "benches start $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 $K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
 $K bench --plant roll --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal
 # NL-MPC on both subproblem solvers (Clarabel on the shooting QP, the condensed active-set QP).

@@ -37,8 +37,9 @@ pub struct Weights {
     pub heading_slack: f64,
     /// Linear heading-slack weight.
     pub heading_slack_linear: f64,
-    /// Quadratic LTR-slack weight (the load-transfer bound softened with an exact penalty,
-    /// like the heading bound; issue #21). Optional, default [`DEFAULT_LTR_SLACK`].
+    /// Quadratic LTR-slack weight (the load-transfer bound softened with an exact penalty, as
+    /// the heading bound is, at 100 times the tube's price; issue #21). Optional, default
+    /// [`DEFAULT_LTR_SLACK`].
     #[serde(
         default = "default_ltr_slack",
         skip_serializing_if = "is_default_ltr_slack"
@@ -289,7 +290,8 @@ pub struct SqpConfig {
     /// fall below the QPs' accuracy, so this must be well below `kkt_tol`.
     pub qp_tol: f64,
     /// A solve stopped before convergence (budget, iteration cap) still returns its last iterate
-    /// as a plan when its largest shooting defect is at most this (and it keeps every bound).
+    /// as a plan when its largest shooting defect is at most this (and it keeps every bound);
+    /// with the load-transfer bound also the tolerance on its LTR excess over its start's.
     pub usable_defect: f64,
 }
 

@@ -30,9 +30,9 @@
 //! largest complementarity product. The solve is converged when it is at most `sqp.kkt_tol`
 //! (after at least one QP, so that the multipliers are the QP's); it stops otherwise at the
 //! iteration cap, a deadline, a failed QP or a failed line search, and says which. A solve
-//! that stops early plans its last usable iterate: one that keeps the linear bounds with small
-//! defects and, with the load-transfer bound, whose LTRs exceed the bound by no more than its
-//! start's did (issue #21: an unconverged iterate is not allowed to trade a wheel lift for the
+//! that stops unconverged plans its last usable iterate: one that keeps the linear bounds with
+//! small defects and, with the load-transfer bound, whose LTRs exceed the bound by no more than
+//! its start's did (none when no iterate does: the previous plan goes on) (issue #21: an unconverged iterate is not allowed to trade a wheel lift for the
 //! tube; the slack's exact penalty decides that only at a converged solution).
 
 use super::condensed::CondensedQp;
@@ -376,7 +376,9 @@ impl<const NZ: usize, const NZU: usize> Sqp<NZ, NZU> {
     }
 
     /// Solves the NLP from state `z0` with the bounds and tube of `data`, starting from the
-    /// current iterate (which should keep the linear bounds: see [`super::NonlinearMpc`]); stops
+    /// current iterate (which should keep the linear bounds, and with the load-transfer bound
+    /// hold the model's LTRs in its outputs, as [`Self::fill_ltr`] sets them: see
+    /// [`super::NonlinearMpc`]); stops
     /// at `deadline` if given. Ends with the final iterate in [`Self::iterate`], or, when that is
     /// not usable but an earlier one was, with the last usable one. No allocation.
     pub fn solve(
@@ -661,8 +663,10 @@ struct Run {
     /// KKT residual, defect and bound violation of the last usable iterate (kept in `usable`).
     saved: Option<(f64, f64, f64)>,
     /// The largest LTR excess over the bound a usable iterate may have: the start's, plus
-    /// `sqp.usable_defect`. An early-stopped solve (iteration cap, deadline) thus never plans
-    /// a wheel-lifting manoeuvre its start did not already hold (issue #21); a converged one
-    /// plans whatever the exact penalty makes optimal.
+    /// `sqp.usable_defect`. A solve that stops unconverged (cap, deadline, failed QP or line
+    /// search) thus never plans a larger predicted excess over `ocp.ltr_max` than its start
+    /// held (issue #21); a converged one plans whatever the exact penalty makes optimal. One
+    /// maximum over the horizon: an excess the start held late may move earlier, and warm
+    /// solves that all stop early may each add up to `sqp.usable_defect`.
     ltr_allowance: f64,
 }

@@ -384,13 +384,14 @@ fn flies_on_active_set_subproblems<const NZ: usize, const NZU: usize>(
 }
 
 /// The worst case's hardest corner of the paper grid, L = 20 m at 24, 27 and 30 m/s (issue #21),
-/// where the manoeuvre cannot be flown with the wheels down and NL-MPC's SQP often stops at its
-/// iteration cap. With the default LTR-slack weights (100 times the tube's) NL-MPC keeps every
-/// wheel down at all three (it misses a gate instead), and every plan it sends, rolled out on the
-/// nonlinear model from the measured state, keeps each sampled |LTR| within the bound plus 0.01;
-/// some of those plans come from solves stopped at the cap, which plan only iterates whose LTRs
-/// keep the bound their start kept. With the tube's own weights on the LTR slack (the default
-/// before 2026-12-24) the converged plans at 24 m/s lift the rear wheel.
+/// where NL-MPC's SQP often stops at its iteration cap. With the default LTR-slack weights (100
+/// times the tube's) NL-MPC keeps every wheel down at all three (at 27 and 30 m/s it misses a
+/// gate instead), and every plan it sends, rolled out on the nonlinear model from the measured
+/// state, keeps each sampled |LTR| within the bound plus 0.01. Some of those plans come from
+/// solves stopped at the cap that planned an earlier iterate than their last (their reported KKT
+/// residual is not the last iterate's): the last broke the bound the start kept. With the
+/// tube's own weights on the LTR slack (the default before 2026-12-24) the run at 24 m/s lifts
+/// a wheel.
 #[test]
 fn nl_mpc_leaves_the_tube_rather_than_the_ground_in_the_hardest_corner() {
     use kmpc_controller::closed_loop::{run_closed_loop, ClosedLoopOptions};
@@ -410,7 +411,7 @@ fn nl_mpc_leaves_the_tube_rather_than_the_ground_in_the_hardest_corner() {
         record_every: 100,
     };
     let lifted = |verdict: &Verdict| matches!(verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
-    let mut early_plans = 0;
+    let (mut capped_plans, mut restored) = (0, 0);
     for u0 in [24.0, 27.0, 30.0] {
         let scenario = DoubleLaneChange::new(20.0, u0);
         let mut nl: NonlinearMpc = NonlinearMpc::on_plant(&config, &scenario, plant).unwrap();
@@ -426,8 +427,13 @@ fn nl_mpc_leaves_the_tube_rather_than_the_ground_in_the_hardest_corner() {
             if !nl.solve(p.t, &m, &p.control, &mut plan).status.has_plan() {
                 continue;
             }
-            let exit = nl.last_summary().unwrap().exit;
-            early_plans += usize::from(exit != SqpExit::Converged);
+            let summary = nl.last_summary().unwrap();
+            let exit = summary.exit;
+            if exit == SqpExit::IterationCap {
+                capped_plans += 1;
+                let last = nl.sqp().history().last().unwrap().kkt_residual;
+                restored += usize::from(summary.kkt_residual != last);
+            }
             let mut z = measured::<NZ_PLANAR>(&m);
             for (k, c) in plan.controls[..plan.len].iter().enumerate() {
                 let u = Control::new(c[0], c[1]);
@@ -445,7 +451,10 @@ fn nl_mpc_leaves_the_tube_rather_than_the_ground_in_the_hardest_corner() {
             }
         }
     }
-    assert!(early_plans > 0, "no plan from a solve stopped early");
+    assert!(
+        capped_plans > 0 && restored > 0,
+        "{capped_plans} plans at the cap, {restored} of an earlier iterate"
+    );
 
     let mut tube_weights = config;
     tube_weights.ocp.weights.ltr_slack = tube_weights.ocp.weights.slack;
