@@ -14,8 +14,9 @@
 # The sweeps are unbounded in time (plans take effect at once), so their verdicts do not depend
 # on the machine; the bench is timed on core 1 with the machine's load and steal recorded.
 # Usage: results/rollover-bound/measure.sh [KMPC_BINARY] (from the repository root).
-# BOUND_ONLY=1 reruns only what the bound's settings can change (the bounded sweeps, the margin
-# and the benches), keeping the recorded sweeps without the bound and the models' analysis.
+# BOUND_ONLY=1 reruns only what the bound's settings and the LTR read-outs' calibration can
+# change (the bounded sweeps, the margin, the roll models' analysis and the benches), keeping
+# the recorded sweeps without the bound (no LTR rows, so the read-out does not enter them).
 set -euo pipefail
 K=${1:-target/release/kmpc}
 OUT=results/rollover-bound
@@ -57,11 +58,9 @@ for grid in paper:6x6 frontier:8x6; do
   done
 done
 echo "sweeps done $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
-if [ "${BOUND_ONLY:-0}" != 1 ]; then
-  mkdir -p $OUT/analyze-roll
-  $K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
-  echo "analyze done $(date -u +%FT%TZ)" >> $OUT/machine.log
-fi
+mkdir -p $OUT/analyze-roll
+$K analyze --roll-only --out-dir $OUT/analyze-roll > $OUT/analyze-roll/stdout.txt
+echo "analyze done $(date -u +%FT%TZ)" >> $OUT/machine.log
 echo "benches start $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg) steal_jiffies $(steal)" >> $OUT/machine.log
 $K bench --plant roll --params $W --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-worst
 $K bench --plant roll --methods ll,lhs-cr40,lhs-cr100,ol2-cr100,lhs-sched --reference ll --repeats 5 --core 1 --out $OUT/bench-nominal

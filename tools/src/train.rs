@@ -137,6 +137,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             export(csv, &Vehicle::new(*params, spec.tire), &snapshots)?;
         }
         let mut model = fit_with_progress(name, spec, &snapshots)?;
+        koopman::calibrate::calibrate(&mut model, &spec.plant(params));
         if let (false, Some(file)) = (args.all, &args.params) {
             model.meta.note = spec.command_with(Some(&file.display().to_string()));
         }
@@ -167,10 +168,10 @@ fn fit_with_progress(name: &str, spec: &TrainSpec, snapshots: &[Snapshot]) -> Re
 /// The one-line summary printed per model.
 fn summary(name: &str, m: &KoopmanModel, seconds: f64, path: &Path) -> String {
     let r = &m.meta.fit_residual;
-    let roll = match (&m.meta.roll_plant, m.meta.roll_fit_residual) {
-        (Some(plant), Some(q)) => format!(
-            ", {plant} roll plant: p' {:.2e} transfer front {:.2e} rear {:.2e}",
-            q[1], q[2], q[3]
+    let roll = match (&m.meta.roll_plant, m.meta.roll_fit_residual, &m.ltr) {
+        (Some(plant), Some(q), Some(l)) => format!(
+            ", {plant} roll plant: p' {:.2e} transfer front {:.2e} rear {:.2e}, calibration {:.3} / {:.3}",
+            q[1], q[2], q[3], l.calibration[0], l.calibration[1]
         ),
         _ => String::new(),
     };

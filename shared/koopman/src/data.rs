@@ -167,6 +167,36 @@ pub enum OpenLoop {
     EveryStep,
 }
 
+/// `starts` starting states (U 15-30 m/s, |V| <= 0.5 m/s, |r| <= 0.1 rad/s, |psi| <= 0.1 rad,
+/// upright), each with `steps` OL1-type controls (smooth knots, held `step_dt`) at `cr` (a
+/// fraction) on `vehicle`, drawn from `seed`: the multi-step studies' and the LTR
+/// calibration's open-loop cases.
+pub fn open_loop_cases(
+    vehicle: &Vehicle,
+    cr: f64,
+    starts: usize,
+    steps: usize,
+    step_dt: f64,
+    seed: u64,
+) -> Vec<(State, Vec<Control>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..starts)
+        .map(|_| {
+            let mut xi = State::zeros();
+            xi[U] = rng.random_range(15.0..30.0);
+            xi[V] = rng.random_range(-0.5..0.5);
+            xi[R] = rng.random_range(-0.1..0.1);
+            xi[PSI] = rng.random_range(-0.1..0.1);
+            let w = profile(OpenLoop::Knots, steps, step_dt, &mut rng);
+            let controls = w
+                .iter()
+                .map(|w| control_from_unit(vehicle, cr, xi[U], w[0], w[1]))
+                .collect();
+            (xi, controls)
+        })
+        .collect()
+}
+
 /// Unit-coordinate control profile of one trajectory, one entry per step of `step_dt` (knots
 /// of [`OpenLoop::Knots`] every [`OL1_KNOT_DT`]).
 pub fn profile(kind: OpenLoop, steps: usize, step_dt: f64, rng: &mut ChaCha8Rng) -> Vec<[f64; 2]> {

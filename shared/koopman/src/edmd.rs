@@ -380,6 +380,7 @@ fn assemble(
             d,
             e,
             load_sensitivity,
+            calibration: [1.0; 2],
         }
     });
     KoopmanModel {

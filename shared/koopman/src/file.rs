@@ -160,10 +160,21 @@ struct StoredLtr {
     e: Vec<StoredMatrix>,
     #[serde(default, skip_serializing_if = "is_zero_pair")]
     load_sensitivity: [f64; 2],
+    /// The multi-step calibration the rows were scaled by (absent: `[1, 1]`, uncalibrated).
+    #[serde(default = "uncalibrated", skip_serializing_if = "is_uncalibrated")]
+    calibration: [f64; 2],
 }
 
 fn is_zero_pair(v: &[f64; 2]) -> bool {
     *v == [0.0; 2]
+}
+
+fn uncalibrated() -> [f64; 2] {
+    [1.0; 2]
+}
+
+fn is_uncalibrated(v: &[f64; 2]) -> bool {
+    *v == [1.0; 2]
 }
 
 fn store(m: &DMatrix<f64>) -> StoredMatrix {
@@ -222,6 +233,7 @@ pub fn to_text(model: &KoopmanModel) -> Result<String, ModelFileError> {
             d: store(&l.d),
             e: l.e.iter().map(store).collect(),
             load_sensitivity: l.load_sensitivity,
+            calibration: l.calibration,
         }),
     };
     let json = serde_json::to_string(&payload).map_err(|e| ModelFileError::Invalid {
@@ -331,11 +343,13 @@ fn decode(s: Payload, path: &str) -> Result<KoopmanModel, ModelFileError> {
             d: load_matrix(path, "D_L", l.d, 2, NU)?,
             e: load_per_entry(path, "E", l.e, nz, 2)?,
             load_sensitivity: l.load_sensitivity,
+            calibration: l.calibration,
         }),
         None => None,
     };
     if let Some(l) = &ltr {
         l.check_load_sensitivity().map_err(invalid)?;
+        l.check_calibration().map_err(invalid)?;
     }
     check_roll_plant(&s.meta, &basis, ltr.is_some()).map_err(invalid)?;
     Ok(KoopmanModel {

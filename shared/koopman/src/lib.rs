@@ -10,6 +10,8 @@
 
 pub mod basis;
 #[cfg(feature = "training")]
+pub mod calibrate;
+#[cfg(feature = "training")]
 pub mod data;
 #[cfg(feature = "training")]
 pub mod edmd;
@@ -152,12 +154,8 @@ impl TrainSpec {
     /// Generates the snapshot library of this spec (which must pass [`Self::validate`]) with the
     /// HMMWV parameters `params` (on the roll plant with the spec's transfer model).
     pub fn snapshots(&self, params: &Params) -> Vec<Snapshot> {
-        let vehicle = Vehicle::new(*params, self.tire);
         let (cr, bx, n, seed) = (self.cr / 100.0, &self.training_box, self.samples, self.seed);
-        let plant = match self.roll {
-            Some(roll) => PlantModel::Roll(RollVehicle::new(vehicle, roll)),
-            None => PlantModel::Planar(vehicle),
-        };
+        let plant = self.plant(params);
         let snapshots = match (self.method, &plant) {
             (Method::Lhs, PlantModel::Planar(v)) => Ok(data::lhs(v, cr, bx, n, seed)),
             (Method::Lhs, PlantModel::Roll(r)) => data::lhs_roll(r, cr, bx, n, seed),
@@ -165,6 +163,17 @@ impl TrainSpec {
             _ => data::open_loop(&plant, data::OpenLoop::EveryStep, cr, bx, n, seed),
         };
         snapshots.unwrap_or_else(|e| panic!("TrainSpec::validate checks the roll range: {e}"))
+    }
+
+    #[cfg(feature = "training")]
+    /// The plant this spec's data come from: the vehicle of `params` with the spec's tire, on
+    /// the roll plant of the spec's transfer model when it has one.
+    pub fn plant(&self, params: &Params) -> PlantModel {
+        let vehicle = Vehicle::new(*params, self.tire);
+        match self.roll {
+            Some(roll) => PlantModel::Roll(RollVehicle::new(vehicle, roll)),
+            None => PlantModel::Planar(vehicle),
+        }
     }
 
     /// The `kmpc train` command that trains this spec (stored as the model's note).
@@ -224,9 +233,12 @@ pub fn fit_spec(
 }
 
 #[cfg(feature = "training")]
-/// Generates the data of `spec` and fits the model (eqs. (10)-(16)).
+/// Generates the data of `spec` and fits the model (eqs. (10)-(16)); a roll model's LTR
+/// read-out is then calibrated on the spec's plant ([`calibrate::calibrate`]).
 pub fn train(spec: &TrainSpec, params: &Params) -> Result<KoopmanModel, FitError> {
-    fit_spec(spec, &spec.snapshots(params), &mut |_| {})
+    let mut model = fit_spec(spec, &spec.snapshots(params), &mut |_| {})?;
+    calibrate::calibrate(&mut model, &spec.plant(params));
+    Ok(model)
 }
 
 /// The control ranges CR [%] (eq. (18)) of the shipped LHS models, ascending: the family the

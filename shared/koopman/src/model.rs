@@ -99,6 +99,10 @@ pub struct TrainingMeta {
 /// 5 m/s^2 of acceleration either way ([`LtrReadout::check_load_sensitivity`]).
 pub const MAX_LOAD_SENSITIVITY: f64 = 0.2;
 
+/// The largest multi-step calibration gain a model file may carry ([`LtrReadout::calibration`]):
+/// a read-out that underpredicts its plant's transfer more than tenfold is no model of it.
+pub const MAX_CALIBRATION: f64 = 10.0;
+
 /// The load transfer read off a roll model's lifted state and control, fitted on the
 /// regressors of eq. (16): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
 /// ratio scaled to the axle's load at the commanded acceleration,
@@ -121,6 +125,11 @@ pub struct LtrReadout {
     /// ([`kmpc_vehicle::params::VehicleParams::axle_load_sensitivity`]); zero in a model
     /// whose read-out fits the LTRs themselves (files written before the transfer existed).
     pub load_sensitivity: [f64; 2],
+    /// The multi-step calibration `[g_f, g_r]` (each >= 1) the rows of `C_L`, `D_L` and `E_j`
+    /// were multiplied by after the fit, so that the transfer predicted over the horizon does
+    /// not underpredict the plant's (`kmpc_koopman::calibrate`, docs/rollover.md); `[1, 1]`
+    /// for a model calibrated to nothing (files written before calibration existed).
+    pub calibration: [f64; 2],
 }
 
 impl LtrReadout {
@@ -165,12 +174,45 @@ impl LtrReadout {
         })
     }
 
+    /// Multiplies axle `i`'s rows of `C_L`, `D_L` and every `E_j` by `gain[i]` and records the
+    /// product in [`Self::calibration`]: the read-out's transfer scaled per axle.
+    pub fn scale_rows(&mut self, gain: [f64; 2]) {
+        for (i, g) in gain.iter().enumerate() {
+            self.c.row_mut(i).scale_mut(*g);
+            self.d.row_mut(i).scale_mut(*g);
+            for e in self.e.iter_mut() {
+                e.row_mut(i).scale_mut(*g);
+            }
+            self.calibration[i] *= g;
+        }
+    }
+
+    /// `Err(reason)` unless both calibration gains are finite and in
+    /// `[1, MAX_CALIBRATION]`: a calibration only ever tightens the bound.
+    pub fn check_calibration(&self) -> Result<(), String> {
+        if self
+            .calibration
+            .iter()
+            .all(|g| g.is_finite() && (1.0..=MAX_CALIBRATION).contains(g))
+        {
+            Ok(())
+        } else {
+            Err(format!(
+                "the LTR read-out's calibration {:?} must be finite and within [1, {MAX_CALIBRATION}]",
+                self.calibration
+            ))
+        }
+    }
+
     fn blend(&self, upper: &LtrReadout, w: f64) -> LtrReadout {
         LtrReadout {
             c: mix(&self.c, &upper.c, w),
             d: mix(&self.d, &upper.d, w),
             e: mix_all(&self.e, &upper.e, w),
             load_sensitivity: self.load_sensitivity,
+            calibration: std::array::from_fn(|i| {
+                self.calibration[i] + w * (upper.calibration[i] - self.calibration[i])
+            }),
         }
     }
 }
@@ -325,6 +367,7 @@ impl KoopmanModel {
         }
         if let Some(l) = &self.ltr {
             l.check_load_sensitivity()?;
+            l.check_calibration()?;
             check("C_L", &l.c, 2, nz)?;
             check("D_L", &l.d, 2, NU)?;
             if l.e.len() != nz {

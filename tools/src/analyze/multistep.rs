@@ -9,8 +9,6 @@ use kmpc_vehicle::integrate::rk4_span;
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::tire::TireKind;
 use kmpc_vehicle::vehicle::{Control, State, Vehicle, PSI, R, U, V, X, Y};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -19,25 +17,9 @@ pub const DT: f64 = 0.1;
 /// Steps of the multi-step studies (3 s).
 pub const STEPS: usize = 30;
 
-/// `starts` starting states (U 15-30 m/s, |V| <= 0.5 m/s, |r| <= 0.1 rad/s, |psi| <= 0.1 rad,
-/// upright) with 3 s of OL1-type controls at `cr` (a fraction) on `vehicle`, drawn from `seed`.
+/// The open-loop cases of the multi-step studies: 3 s at [`DT`] ([`data::open_loop_cases`]).
 pub fn cases(vehicle: &Vehicle, cr: f64, starts: usize, seed: u64) -> Vec<(State, Vec<Control>)> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..starts)
-        .map(|_| {
-            let mut xi = State::zeros();
-            xi[U] = rng.random_range(15.0..30.0);
-            xi[V] = rng.random_range(-0.5..0.5);
-            xi[R] = rng.random_range(-0.1..0.1);
-            xi[PSI] = rng.random_range(-0.1..0.1);
-            let w = data::profile(data::OpenLoop::Knots, STEPS, DT, &mut rng);
-            let controls = w
-                .iter()
-                .map(|w| data::control_from_unit(vehicle, cr, xi[U], w[0], w[1]))
-                .collect();
-            (xi, controls)
-        })
-        .collect()
+    data::open_loop_cases(vehicle, cr, starts, STEPS, DT, seed)
 }
 
 /// Multi-step validation: from `starts` held-out starting states, 3 s of smooth random controls

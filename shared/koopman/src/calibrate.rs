@@ -1,0 +1,76 @@
+//! The LTR read-out's multi-step calibration (issue #21, docs/rollover.md).
+//!
+//! The read-out is fitted on the plant's own lifted states, but the KMPC reads it off the lifted
+//! state its linearised model (17) predicts, and over a horizon that prediction shrinks the
+//! transfer: the roll models' multi-step gains are 0.3-0.7. Bounded on such a prediction, the
+//! plant's transfer exceeds the bound, and the worst case's wheels lift. The calibration scales
+//! each axle's read-out rows by the least-squares factor that maps the predicted transfer onto
+//! the plant's over the horizon,
+//!
+//! `g_i = max(1, sum tau_i tau_hat_i / sum tau_hat_i^2)`,
+//!
+//! over every step of [`STARTS`] open-loop predictions of [`HORIZON_STEPS`] steps of [`DT`]
+//! (the KMPC's default horizon, 3 s) from upright starts under smooth random controls at CR
+//! [`CR`] (the scenario's lane-change steering), against the plant of the model's own training
+//! set, taking only the steps with every wheel on the ground (the plant caps |LTR| at 1). A
+//! factor below 1 (a model that overpredicts the transfer) is not applied: the calibration only
+//! ever tightens the bound.
+
+use super::data::open_loop_cases;
+use super::model::KoopmanModel;
+use super::validate::predict_lbk_roll;
+use kmpc_vehicle::plant::PlantModel;
+
+/// Prediction step [s] of the calibration (the KMPC's default `ocp.dt`).
+pub const DT: f64 = 0.1;
+/// Prediction steps of the calibration (the KMPC's default horizon of 3 s).
+pub const HORIZON_STEPS: usize = 30;
+/// Upright starts of the calibration.
+pub const STARTS: usize = 200;
+/// Control range (a fraction, eq. (18)) of the calibration's open-loop controls.
+pub const CR: f64 = 0.05;
+/// Seed of the calibration's starts and controls.
+pub const SEED: u64 = 0xca1b;
+/// Plant substeps per prediction step (RK4 at 1 ms).
+const SUBSTEPS: usize = 100;
+
+/// The least-squares factors `[g_f, g_r]` mapping `model`'s predicted transfer onto `plant`'s
+/// (see the module docs), before the clamp at 1; `None` for a model without a read-out, or
+/// when no predicted step has a transfer.
+pub fn transfer_gain(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
+    let readout = model.ltr.as_ref()?;
+    let (ad, gamma) = model.discretize(DT);
+    let cases = open_loop_cases(plant.vehicle(), CR, STARTS, HORIZON_STEPS, DT, SEED);
+    let (mut cross, mut predicted_sq) = ([0.0; 2], [0.0; 2]);
+    for (xi0, controls) in &cases {
+        let predicted = predict_lbk_roll(model, &ad, &gamma, xi0, [0.0; 2], controls);
+        let (mut xi, mut roll) = (*xi0, [0.0; 2]);
+        for (u, p) in controls.iter().zip(&predicted) {
+            for _ in 0..SUBSTEPS {
+                (xi, roll) = plant.rk4_step(&xi, roll, u, DT / SUBSTEPS as f64);
+            }
+            let actual = plant.roll_reading(&xi, roll, u)?.0.ltr;
+            if actual.iter().any(|l| l.abs() >= 1.0) {
+                continue;
+            }
+            let predicted = p.ltr?;
+            for i in 0..2 {
+                let load = 1.0 + readout.load_sensitivity[i] * u[0];
+                let (tau, tau_hat) = (actual[i] * load, predicted[i] * load);
+                cross[i] += tau * tau_hat;
+                predicted_sq[i] += tau_hat * tau_hat;
+            }
+        }
+    }
+    (predicted_sq.iter().all(|s| *s > 0.0))
+        .then(|| std::array::from_fn(|i| cross[i] / predicted_sq[i]))
+}
+
+/// Calibrates `model`'s LTR read-out against `plant` (see the module docs): scales each axle's
+/// rows by `max(1, g_i)` of [`transfer_gain`]. Returns the factors applied; a model without a
+/// read-out is left as it is (`None`).
+pub fn calibrate(model: &mut KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
+    let gain = transfer_gain(model, plant)?.map(|g| g.max(1.0));
+    model.ltr.as_mut()?.scale_rows(gain);
+    Some(gain)
+}
