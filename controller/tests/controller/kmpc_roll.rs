@@ -366,9 +366,19 @@ fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
     }
 }
 
+/// The fitted read-out: `model`'s with its multi-step calibration undone.
+fn fitted(model: &kmpc_koopman::KoopmanModel) -> kmpc_koopman::KoopmanModel {
+    let mut raw = model.clone();
+    let l = raw.ltr.as_mut().unwrap();
+    let g = l.calibration;
+    l.scale_rows([1.0 / g[0], 1.0 / g[1]]);
+    raw
+}
+
 /// The bound relative to the axle loads at the commanded acceleration keeps the wheels down
 /// where the same bound on the transfer alone lifts one: `lhs-cr40` on the worst-case set with
-/// its shipped read-out (`|tau| <= 0.8 (1 + kappa a_x)`) passes at (20 m, 24 m/s) and
+/// its fitted read-out, the multi-step calibration undone to isolate the load term
+/// (`|tau| <= 0.8 (1 + kappa a_x)`), passes at (20 m, 24 m/s) and
 /// (25 m, 30 m/s) and misses the first gate at (20 m, 30 m/s) with every wheel down, while the
 /// same model with the sensitivity zeroed (`|tau| <= 0.8`: the braking that unloads the rear
 /// axle unseen) lifts a rear wheel at all three, with its first plan.
@@ -377,7 +387,7 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
     let params = Params::hmmwv_roll_worst();
     let plant = PlantKind::Roll.model(&params).unwrap();
     let config = MpcConfig::default();
-    let shipped = standard_model("lhs-cr40-roll-worst").unwrap();
+    let shipped = fitted(&standard_model("lhs-cr40-roll-worst").unwrap());
     let mut unseen = shipped.clone();
     unseen.ltr.as_mut().unwrap().load_sensitivity = [0.0; 2];
     for (l, u0, passes) in [(20.0, 24.0, true), (25.0, 30.0, true), (20.0, 30.0, false)] {
@@ -405,5 +415,44 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
             lifts_rear_at_once(&without),
             "({l}, {u0}) without: {without:?}"
         );
+    }
+}
+
+/// The multi-step calibration keeps the wheels down where the fitted read-out lifts one:
+/// `lhs-cr70` on the worst-case set, bounded at 0.8, lifts a rear wheel with its fitted
+/// read-out (which underpredicts the transfer over the horizon about 2.6-fold) at
+/// (20 m, 30 m/s) of the paper grid (with its first plan) and at (15 m, 15 m/s) and
+/// (35 m, 35 m/s) of the frontier (in the second lane change), and keeps every wheel down with
+/// the shipped, calibrated one.
+#[test]
+fn the_calibrated_read_out_keeps_the_wheels_down_where_the_fitted_one_lifts() {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let config = MpcConfig::default();
+    let calibrated = standard_model("lhs-cr70-roll-worst").unwrap();
+    assert!(calibrated.ltr.as_ref().unwrap().calibration[1] > 2.0);
+    let raw = fitted(&calibrated);
+    for (l, u0) in [(20.0, 30.0), (15.0, 15.0), (35.0, 35.0)] {
+        let scenario = DoubleLaneChange::new(l, u0);
+        let run = |model: &kmpc_koopman::KoopmanModel| {
+            let predictor =
+                KoopmanPredictor::new("lhs-cr70", model.clone(), config.ocp.dt, config.steps());
+            let mut mpc = LinearMpc::new(predictor, &config, &scenario, params.actuator);
+            fly(&plant, &mut mpc, &scenario, &config)
+        };
+        let lifts = |v: &Verdict| matches!(v, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
+        let (with, without) = (run(&calibrated), run(&raw));
+        assert!(
+            lifts(&without.verdict),
+            "({l}, {u0}) fitted: {:?}",
+            without.verdict
+        );
+        assert!(
+            !lifts(&with.verdict),
+            "({l}, {u0}) calibrated: {:?}",
+            with.verdict
+        );
+        let peak = with.roll_peaks.expect("roll plant").ltr;
+        assert!(peak.iter().all(|p| *p < 1.0), "({l}, {u0}): {peak:?}");
     }
 }

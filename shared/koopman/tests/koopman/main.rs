@@ -4,6 +4,7 @@
 //! One test binary for the crate (each binary is linked with thin LTO in the release test
 //! build): one module per former test file.
 
+mod koopman_calibrate;
 mod koopman_discretize;
 mod koopman_edmd;
 mod koopman_file;
