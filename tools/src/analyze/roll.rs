@@ -17,7 +17,7 @@ use std::path::Path;
 const SUBSTEPS: usize = 100;
 
 /// Header of `roll_multistep.csv`.
-pub const HEADER: &str = "model,plant,cr,starts,ltr_rms_front_median,ltr_rms_rear_median,ltr_rms_rear_p95,ltr_err_0.1s_rear_median,ltr_gain_front,ltr_gain_rear,ltr_max_plant_median,phi_err_1s_median,phi_err_3s_median";
+pub const HEADER: &str = "model,plant,cr,starts,ltr_rms_front_median,ltr_rms_rear_median,ltr_rms_rear_p95,ltr_err_0.1s_rear_median,ltr_gain_front,ltr_gain_rear,ltr_max_plant_median,phi_err_1s_median,phi_err_3s_median,ltr_calibration_front,ltr_calibration_rear";
 
 /// The shipped roll models, from `dir` when given (as `<name>.kmodel`), else the standard ones.
 pub fn load(dir: Option<&Path>) -> Result<Vec<(String, KoopmanModel, PlantModel)>> {
@@ -41,8 +41,9 @@ pub fn load(dir: Option<&Path>) -> Result<Vec<(String, KoopmanModel, PlantModel)
 /// each step's end under its control against the plant's), its median and 95th percentile over
 /// the starts, the error after the first step, the least-squares gain of the predicted on the
 /// plant's LTR (1 is unbiased, below 1 the model underpredicts the transfer), the plant's
-/// largest |LTR| and the roll angle error at 1 s and 3 s (0 on the quasi-static plant). Writes
-/// `path` and prints one line per row.
+/// largest |LTR|, the roll angle error at 1 s and 3 s (0 on the quasi-static plant) and the
+/// read-out's multi-step calibration (the errors and gains are of the calibrated read-out the
+/// KMPC uses; `kmpc_koopman::calibrate`). Writes `path` and prints one line per row.
 pub fn multistep(
     models: &[(String, KoopmanModel, PlantModel)],
     starts: usize,
@@ -120,6 +121,7 @@ fn errors(
         v[((v.len() - 1) as f64 * f).round() as usize]
     };
     let [mut front, mut rear] = rms;
+    let calibration = model.ltr.as_ref().map_or([1.0; 2], |l| l.calibration);
     [
         q(&mut front, 0.5),
         q(&mut rear, 0.5),
@@ -130,6 +132,8 @@ fn errors(
         q(&mut peak, 0.5),
         q(&mut phi_1s, 0.5),
         q(&mut phi_3s, 0.5),
+        calibration[0],
+        calibration[1],
     ]
     .iter()
     .map(|v| format!("{v:.4}"))

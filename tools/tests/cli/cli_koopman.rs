@@ -221,6 +221,13 @@ fn analyze_roll_only_writes_the_roll_models_ltr_and_roll_errors() {
         assert_eq!(row.len(), header.len());
         let v = |name: &str| row[col(name)].parse::<f64>().unwrap();
         let model = row[col("model")];
+        // The read-out's calibration only ever tightens: at least 1, above 1.5 for the LHS
+        // models, which underpredict the transfer over the horizon (docs/rollover.md).
+        let calibration = v("ltr_calibration_rear");
+        assert!((1.0..10.0).contains(&calibration), "{row:?}");
+        if model.starts_with("lhs-") {
+            assert!(calibration > 1.5, "{row:?}");
+        }
         if diverging
             .iter()
             .any(|d| model.starts_with(&format!("{d}-roll")))
