@@ -88,8 +88,8 @@ fn scaling_the_rows_scales_each_axles_transfer_and_records_the_factor() {
         let mut scaled = model.ltr.clone().unwrap();
         scaled.scale_rows(g);
         let before = model.ltr.as_ref().unwrap();
-        for i in 0..2 {
-            assert!((scaled.calibration[i] - before.calibration[i] * g[i]).abs() < 1e-12);
+        for ((after, was), g) in scaled.calibration.iter().zip(before.calibration).zip(g) {
+            assert!((after - was * g).abs() < 1e-12);
         }
         let z: Vec<f64> = (0..model.nz())
             .map(|_| rng.random_range(-1.0..1.0))
