@@ -369,9 +369,7 @@ fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
 /// The fitted read-out: `model`'s with its multi-step calibration undone.
 fn fitted(model: &kmpc_koopman::KoopmanModel) -> kmpc_koopman::KoopmanModel {
     let mut raw = model.clone();
-    let l = raw.ltr.as_mut().unwrap();
-    let g = l.calibration;
-    l.scale_rows([1.0 / g[0], 1.0 / g[1]]);
+    raw.ltr = raw.ltr.map(|l| l.uncalibrated());
     raw
 }
 
@@ -421,9 +419,9 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
 /// The multi-step calibration keeps the wheels down where the fitted read-out lifts one:
 /// `lhs-cr70` on the worst-case set, bounded at 0.8, lifts a rear wheel with its fitted
 /// read-out (which underpredicts the transfer over the horizon about 2.6-fold) at
-/// (20 m, 30 m/s) of the paper grid (with its first plan) and at (15 m, 15 m/s) and
-/// (35 m, 35 m/s) of the frontier (in the second lane change), and keeps every wheel down with
-/// the shipped, calibrated one.
+/// (20 m, 30 m/s) of the paper grid and at (15 m, 15 m/s) and (35 m, 35 m/s) of the frontier
+/// (recorded at `ca24758`: the first at 0.1 s, the others in the second lane change), and keeps
+/// every wheel down with the shipped, calibrated one.
 #[test]
 fn the_calibrated_read_out_keeps_the_wheels_down_where_the_fitted_one_lifts() {
     let params = Params::hmmwv_roll_worst();

@@ -2,7 +2,7 @@
 //!
 //! The read-out is fitted on the plant's own lifted states, but the KMPC reads it off the lifted
 //! state its linearised model (17) predicts, and over a horizon that prediction shrinks the
-//! transfer: the roll models' multi-step gains are 0.3-0.7. Bounded on such a prediction, the
+//! transfer: the LHS and OL2 models' multi-step gains are 0.25-0.7. Bounded on such a prediction, the
 //! plant's transfer exceeds the bound, and the worst case's wheels lift. The calibration scales
 //! each axle's read-out rows by the least-squares factor that maps the predicted transfer onto
 //! the plant's over the horizon,
@@ -14,10 +14,11 @@
 //! [`CR`] (the scenario's lane-change steering), against the plant of the model's own training
 //! set, taking only the steps with every wheel on the ground (the plant caps |LTR| at 1). A
 //! factor below 1 (a model that overpredicts the transfer) is not applied: the calibration only
-//! ever tightens the bound.
+//! ever tightens the bound. One above the model file's limit (`MAX_CALIBRATION`, 10) is
+//! clamped to it.
 
 use super::data::open_loop_cases;
-use super::model::KoopmanModel;
+use super::model::{KoopmanModel, MAX_CALIBRATION};
 use super::validate::predict_lbk_roll;
 use kmpc_vehicle::plant::PlantModel;
 
@@ -35,9 +36,9 @@ pub const SEED: u64 = 0xca1b;
 const SUBSTEPS: usize = 100;
 
 /// The least-squares factors `[g_f, g_r]` mapping `model`'s predicted transfer onto `plant`'s
-/// (see the module docs), before the clamp at 1; `None` for a model without a read-out, or
-/// when no predicted step has a transfer.
-pub fn transfer_gain(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
+/// (see the module docs; above 1 the model underpredicts), before the clamps; `None` for a
+/// model without a read-out, a planar plant, or when no predicted step has a transfer.
+pub fn transfer_factor(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
     let readout = model.ltr.as_ref()?;
     let (ad, gamma) = model.discretize(DT);
     let cases = open_loop_cases(plant.vehicle(), CR, STARTS, HORIZON_STEPS, DT, SEED);
@@ -62,15 +63,16 @@ pub fn transfer_gain(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64; 2
             }
         }
     }
-    (predicted_sq.iter().all(|s| *s > 0.0))
+    (predicted_sq.iter().all(|s| *s > 0.0) && cross.iter().all(|c| c.is_finite()))
         .then(|| std::array::from_fn(|i| cross[i] / predicted_sq[i]))
 }
 
 /// Calibrates `model`'s LTR read-out against `plant` (see the module docs): scales each axle's
-/// rows by `max(1, g_i)` of [`transfer_gain`]. Returns the factors applied; a model without a
-/// read-out is left as it is (`None`).
+/// rows by `g_i` of [`transfer_factor`], clamped to `[1, MAX_CALIBRATION]` (a factor above
+/// the model file's limit is no calibration of a model, but the file stays loadable). Returns
+/// the factors applied; a model without a read-out is left as it is (`None`).
 pub fn calibrate(model: &mut KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
-    let gain = transfer_gain(model, plant)?.map(|g| g.max(1.0));
-    model.ltr.as_mut()?.scale_rows(gain);
-    Some(gain)
+    let factor = transfer_factor(model, plant)?.map(|g| g.clamp(1.0, MAX_CALIBRATION));
+    model.ltr.as_mut()?.scale_rows(factor);
+    Some(factor)
 }

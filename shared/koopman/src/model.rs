@@ -89,8 +89,8 @@ pub struct TrainingMeta {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub roll_plant: Option<String>,
     /// Relative RMS fit residual of the roll rates (phi', p'; 0 without roll coordinates) and of
-    /// the front and rear LTR read-outs (their transfers, [`LtrReadout`]), as `fit_residual`;
-    /// `None` for the planar plant.
+    /// the front and rear LTR read-outs (their transfers, [`LtrReadout`]; of the fitted
+    /// read-out, before its calibration), as `fit_residual`; `None` for the planar plant.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub roll_fit_residual: Option<[f64; 4]>,
 }
@@ -125,10 +125,12 @@ pub struct LtrReadout {
     /// ([`kmpc_vehicle::params::VehicleParams::axle_load_sensitivity`]); zero in a model
     /// whose read-out fits the LTRs themselves (files written before the transfer existed).
     pub load_sensitivity: [f64; 2],
-    /// The multi-step calibration `[g_f, g_r]` (each >= 1) the rows of `C_L`, `D_L` and `E_j`
-    /// were multiplied by after the fit, so that the transfer predicted over the horizon does
-    /// not underpredict the plant's (`kmpc_koopman::calibrate`, docs/rollover.md); `[1, 1]`
-    /// for a model calibrated to nothing (files written before calibration existed).
+    /// The multi-step calibration factors `[g_f, g_r]` (each >= 1) the rows of `C_L`, `D_L`
+    /// and `E_j` were multiplied by after the fit, so that the transfer predicted over the
+    /// horizon does not underpredict the plant's (`kmpc_koopman::calibrate`,
+    /// docs/rollover.md); `[1, 1]` for a read-out left as fitted (a model that overpredicts,
+    /// or a file written before calibration existed). In an eq. (29) blend it is the blend of
+    /// the members' factors, a nominal value: the rows are the blend of the calibrated rows.
     pub calibration: [f64; 2],
 }
 
@@ -187,7 +189,16 @@ impl LtrReadout {
         }
     }
 
-    /// `Err(reason)` unless both calibration gains are finite and in
+    /// The fitted read-out: the rows divided by [`Self::calibration`], which becomes exactly
+    /// `[1, 1]`.
+    pub fn uncalibrated(&self) -> LtrReadout {
+        let mut fitted = self.clone();
+        fitted.scale_rows(self.calibration.map(|g| 1.0 / g));
+        fitted.calibration = [1.0; 2];
+        fitted
+    }
+
+    /// `Err(reason)` unless both calibration factors are finite and in
     /// `[1, MAX_CALIBRATION]`: a calibration only ever tightens the bound.
     pub fn check_calibration(&self) -> Result<(), String> {
         if self

@@ -193,6 +193,32 @@ fn train_on_the_roll_plant_writes_roll_models_from_lhs_and_open_loop_data() {
     let model = kmpc_koopman::file::load(&ol2).unwrap();
     assert!(model.basis.has_roll() && model.ltr.is_some());
     assert_eq!(model.meta.roll_plant.as_deref(), Some("dynamic"));
+    // `kmpc train` calibrates the read-out: with the standard spec of `lhs-cr70` on the nominal
+    // roll plant it writes the shipped model's read-out, factors (about 2.4) and all.
+    let lhs = dir.path().join("lhs-cr70-roll.kmodel");
+    let o = kmpc(&[
+        "train",
+        "--method",
+        "lhs",
+        "--cr",
+        "70",
+        "--plant",
+        "roll",
+        "--out",
+        lhs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let trained = kmpc_koopman::file::load(&lhs).unwrap().ltr.unwrap();
+    let shipped = kmpc_koopman::standard_model("lhs-cr70-roll")
+        .unwrap()
+        .ltr
+        .unwrap();
+    assert!(
+        trained.calibration.iter().all(|g| *g > 2.0),
+        "{:?}",
+        trained.calibration
+    );
+    assert_eq!(trained, shipped);
 }
 
 #[test]
@@ -223,10 +249,12 @@ fn analyze_roll_only_writes_the_roll_models_ltr_and_roll_errors() {
         let model = row[col("model")];
         // The read-out's calibration only ever tightens: at least 1, above 1.5 for the LHS
         // models, which underpredict the transfer over the horizon (docs/rollover.md).
-        let calibration = v("ltr_calibration_rear");
-        assert!((1.0..10.0).contains(&calibration), "{row:?}");
-        if model.starts_with("lhs-") {
-            assert!(calibration > 1.5, "{row:?}");
+        for axle in ["ltr_calibration_front", "ltr_calibration_rear"] {
+            let calibration = v(axle);
+            assert!((1.0..=10.0).contains(&calibration), "{row:?}");
+            if model.starts_with("lhs-") {
+                assert!(calibration > 1.5, "{row:?}");
+            }
         }
         if diverging
             .iter()

@@ -21,9 +21,8 @@ fn shipped(name: &str) -> (KoopmanModel, PlantModel) {
 /// `model` with its calibration undone (the rows divided by the recorded factors).
 fn uncalibrated(model: &KoopmanModel) -> KoopmanModel {
     let mut raw = model.clone();
-    let l = raw.ltr.as_mut().unwrap();
-    let g = l.calibration;
-    l.scale_rows([1.0 / g[0], 1.0 / g[1]]);
+    raw.ltr = raw.ltr.map(|l| l.uncalibrated());
+    assert_eq!(raw.ltr.as_ref().unwrap().calibration, [1.0; 2]);
     raw
 }
 
@@ -132,6 +131,10 @@ fn a_calibrated_read_out_predicts_the_plants_transfer_without_shrinking_it() {
     }
     let (a, b) = (again.ltr.unwrap(), model.ltr.unwrap());
     assert!((&a.c - &b.c).abs().max() < 1e-9 * b.c.abs().max());
+    assert!((&a.d - &b.d).abs().max() < 1e-9 * b.d.abs().max());
+    for (ea, eb) in a.e.iter().zip(&b.e) {
+        assert!((ea - eb).abs().max() <= 1e-9 * eb.abs().max());
+    }
 }
 
 #[test]
@@ -140,13 +143,20 @@ fn a_read_out_that_overpredicts_is_not_loosened() {
     // stays as fitted.
     let (model, plant) = shipped("ltf-roll-worst");
     let raw = uncalibrated(&model);
-    let gain = calibrate::transfer_gain(&raw, &plant).unwrap();
-    assert!(gain[1] < 1.0, "{gain:?}");
+    let factor = calibrate::transfer_factor(&raw, &plant).unwrap();
+    assert!(factor[1] < 1.0, "{factor:?}");
     assert_eq!(model.ltr.as_ref().unwrap().calibration[1], 1.0);
-    let mut again = raw;
+    let mut again = raw.clone();
     let applied = calibrate::calibrate(&mut again, &plant).unwrap();
     assert_eq!(applied[1], 1.0);
-    assert_eq!(applied[0], gain[0].max(1.0));
+    let (fitted, kept) = (raw.ltr.unwrap(), again.ltr.unwrap());
+    assert_eq!(kept.c.row(1), fitted.c.row(1));
+    assert_eq!(kept.d.row(1), fitted.d.row(1));
+    assert!(kept
+        .e
+        .iter()
+        .zip(&fitted.e)
+        .all(|(k, f)| k.row(1) == f.row(1)));
 }
 
 #[test]
