@@ -19,7 +19,7 @@
 
 use super::data::open_loop_cases;
 use super::model::{KoopmanModel, MAX_CALIBRATION};
-use super::validate::predict_lbk_roll;
+use super::validate::{plant_roll_rollout, predict_lbk_roll};
 use kmpc_vehicle::plant::PlantModel;
 
 /// Prediction step [s] of the calibration (the KMPC's default `ocp.dt`).
@@ -33,7 +33,7 @@ pub const CR: f64 = 0.05;
 /// Seed of the calibration's starts and controls.
 pub const SEED: u64 = 0xca1b;
 /// Plant substeps per prediction step (RK4 at 1 ms).
-const SUBSTEPS: usize = 100;
+pub const SUBSTEPS: usize = 100;
 
 /// The least-squares factors `[g_f, g_r]` mapping `model`'s predicted transfer onto `plant`'s
 /// (see the module docs; above 1 the model underpredicts), before the clamps; `None` for a
@@ -45,12 +45,8 @@ pub fn transfer_factor(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64;
     let (mut cross, mut predicted_sq) = ([0.0; 2], [0.0; 2]);
     for (xi0, controls) in &cases {
         let predicted = predict_lbk_roll(model, &ad, &gamma, xi0, [0.0; 2], controls);
-        let (mut xi, mut roll) = (*xi0, [0.0; 2]);
-        for (u, p) in controls.iter().zip(&predicted) {
-            for _ in 0..SUBSTEPS {
-                (xi, roll) = plant.rk4_step(&xi, roll, u, DT / SUBSTEPS as f64);
-            }
-            let actual = plant.roll_reading(&xi, roll, u)?.0.ltr;
+        let plant_steps = plant_roll_rollout(plant, xi0, controls, DT, SUBSTEPS)?;
+        for ((u, p), (_, actual)) in controls.iter().zip(&predicted).zip(plant_steps) {
             if actual.iter().any(|l| l.abs() >= 1.0) {
                 continue;
             }

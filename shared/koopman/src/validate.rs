@@ -4,6 +4,7 @@
 use super::basis::{NROLL, NS, NZ_ROLL};
 use super::edmd::Snapshot;
 use super::model::KoopmanModel;
+use kmpc_vehicle::plant::PlantModel;
 use kmpc_vehicle::vehicle::{Control, State, NX};
 use nalgebra::DMatrix;
 
@@ -196,6 +197,29 @@ pub fn predict_lbk_roll(
                 roll: model.basis.roll_from_lifted(z.as_slice()),
                 ltr,
             }
+        })
+        .collect()
+}
+
+/// The roll plant's side of an open-loop roll study: from upright at `xi0`, each of `controls`
+/// held for `dt` (RK4 in `substeps` substeps), the plant's roll states `[phi, p]` and LTRs
+/// `[front, rear]` at each step's end under its control; `None` for a planar plant. The
+/// counterpart of [`predict_lbk_roll`] for the LTR calibration and `kmpc analyze`.
+pub fn plant_roll_rollout(
+    plant: &PlantModel,
+    xi0: &State,
+    controls: &[Control],
+    dt: f64,
+    substeps: usize,
+) -> Option<Vec<([f64; NROLL], [f64; 2])>> {
+    let (mut xi, mut roll) = (*xi0, [0.0; NROLL]);
+    controls
+        .iter()
+        .map(|u| {
+            for _ in 0..substeps {
+                (xi, roll) = plant.rk4_step(&xi, roll, u, dt / substeps as f64);
+            }
+            Some((roll, plant.roll_reading(&xi, roll, u)?.0.ltr))
         })
         .collect()
 }

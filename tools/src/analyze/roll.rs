@@ -6,15 +6,15 @@
 use super::multistep::{cases, DT, STEPS};
 use crate::output::write_atomically;
 use anyhow::{Context, Result};
-use kmpc_koopman::validate::predict_lbk_roll;
+use kmpc_koopman::validate::{plant_roll_rollout, predict_lbk_roll};
 use kmpc_koopman::{file, standard_model, KoopmanModel, ROLL_MODELS};
 use kmpc_vehicle::plant::{PlantKind, PlantModel};
 use kmpc_vehicle::vehicle::{Control, State};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Plant substeps per prediction step.
-const SUBSTEPS: usize = 100;
+/// Plant substeps per prediction step (the calibration's).
+const SUBSTEPS: usize = kmpc_koopman::calibrate::SUBSTEPS;
 
 /// Header of `roll_multistep.csv`.
 pub const HEADER: &str = "model,plant,cr,starts,ltr_rms_front_median,ltr_rms_rear_median,ltr_rms_rear_p95,ltr_err_0.1s_rear_median,ltr_gain_front,ltr_gain_rear,ltr_max_plant_median,phi_err_1s_median,phi_err_3s_median,ltr_calibration_front,ltr_calibration_rear";
@@ -86,17 +86,9 @@ fn errors(
     let (mut cross, mut plant_sq) = ([0.0; 2], [0.0; 2]);
     for (xi0, controls) in cases {
         let pred = predict_lbk_roll(model, &ad, &gamma, xi0, [0.0; 2], controls);
-        let (mut xi, mut roll) = (*xi0, [0.0; 2]);
+        let steps = plant_roll_rollout(plant, xi0, controls, DT, SUBSTEPS).expect("a roll plant");
         let (mut sq, mut largest) = ([0.0; 2], 0.0f64);
-        for (k, (u, p)) in controls.iter().zip(&pred).enumerate() {
-            for _ in 0..SUBSTEPS {
-                (xi, roll) = plant.rk4_step(&xi, roll, u, DT / SUBSTEPS as f64);
-            }
-            let actual = plant
-                .roll_reading(&xi, roll, u)
-                .expect("a roll plant")
-                .0
-                .ltr;
+        for (k, (p, (roll, actual))) in pred.iter().zip(&steps).enumerate() {
             let predicted = p.ltr.expect("a roll model has the read-out");
             for a in 0..2 {
                 sq[a] += (predicted[a] - actual[a]).powi(2);
@@ -110,7 +102,8 @@ fn errors(
                 _ => {}
             }
         }
-        phi_3s.push((pred[STEPS - 1].roll[0] - roll[0]).abs());
+        let (roll_3s, _) = steps[STEPS - 1];
+        phi_3s.push((pred[STEPS - 1].roll[0] - roll_3s[0]).abs());
         peak.push(largest);
         for a in 0..2 {
             rms[a].push((sq[a] / STEPS as f64).sqrt());
