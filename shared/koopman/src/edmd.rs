@@ -7,10 +7,14 @@
 //!
 //! On the roll plant (issue #21) the observables after [x, y] are Phi and, for a basis with roll
 //! coordinates, (s_phi, s_p): the regressors are built from all of them the same way (216 with
-//! roll coordinates). A second least squares over the same regressors, with the snapshots'
-//! front and rear LTR as targets, gives the LTR read-out ([`super::model::LtrReadout`]); it
-//! takes only the snapshots with every wheel on the ground (|LTR| < 1), since the plant caps the
-//! LTR at +-1 past a lift.
+//! roll coordinates). A second least squares, with the snapshots' front and rear transfer as
+//! targets, gives the LTR read-out ([`super::model::LtrReadout`]); it takes only the snapshots
+//! with every wheel on the ground (|LTR| < 1), since the plant caps the LTR at +-1 past a lift,
+//! and only the regressors without the acceleration ([`readout_columns`]): the transfer relative
+//! to the static axle loads is the lateral one, and the acceleration's share of the LTR is the
+//! axle-load term `1 + kappa a_x` the bound carries exactly. Fitted with them, the read-out's
+//! acceleration terms, extrapolated past the data's acceleration range, promise that braking
+//! lowers the transfer, and the KMPC brakes into a wheel lift (docs/rollover.md).
 //!
 //! The normal equations G k = c with G = P^T P, c = P^T Q are accumulated chunk by chunk in a
 //! fixed order on one thread, so the same snapshots give the same bits on every run on the same
@@ -30,6 +34,16 @@ pub const NP: usize = regressor_count(NPHI);
 pub const fn regressor_count(observables: usize) -> usize {
     observables + 2 * (observables - 1) + NU
 }
+/// The regressors of the LTR read-out among [`regressors_into`]'s for `observables`
+/// observables: `[w, w[1..] delta_f, delta_f]`, every one without the acceleration (its
+/// coefficients in the read-out are zero).
+pub fn readout_columns(observables: usize) -> impl Iterator<Item = usize> + Clone {
+    let nw = observables;
+    (0..nw)
+        .chain(2 * nw - 1..3 * nw - 2)
+        .chain(std::iter::once(regressor_count(nw) - 1))
+}
+
 /// Snapshots folded into G per matrix product.
 const CHUNK: usize = 512;
 
@@ -221,7 +235,8 @@ pub fn fit(
     let kappa = snapshots[0].roll.map_or([0.0; 2], |r| r.load_sensitivity);
     let (nz, np) = (basis.nz(), regressor_count(basis.observables()));
     let mut dynamics = Accumulator::new(np, nz);
-    let mut readout = Accumulator::new(np, if ltr { 2 } else { 0 });
+    let readout_cols = readout_columns(basis.observables());
+    let mut readout = Accumulator::new(readout_cols.clone().count(), if ltr { 2 } else { 0 });
     for (index, s) in snapshots.iter().enumerate() {
         if !s.values().all(|v| v.is_finite()) {
             return Err(FitError::NonFinite { index });
@@ -241,7 +256,9 @@ pub fn fit(
         });
         if let Some(r) = s.roll.filter(on_the_ground) {
             readout.push(|p, q| {
-                p.copy_from_slice(&regressors[..np]);
+                for (p, col) in p.iter_mut().zip(readout_cols.clone()) {
+                    *p = regressors[col];
+                }
                 q.copy_from_slice(&transfer(&r.ltr, r.load_sensitivity, s.u[0]));
             });
         }
@@ -263,7 +280,11 @@ pub fn fit(
                 reason: "no snapshot keeps every wheel on the ground: the LTR read-out has no data",
             });
         }
-        let (k_ltr, _, ltr_residual) = solve(&mut readout, ridge)?;
+        let (k_steer, _, ltr_residual) = solve(&mut readout, ridge)?;
+        let mut k_ltr = DMatrix::zeros(np, 2);
+        for (row, col) in readout_cols.enumerate() {
+            k_ltr.row_mut(col).copy_from(&k_steer.row(row));
+        }
         let roll_rate = |c: usize| basis.roll_index(c).map_or(0.0, |i| residual[i]);
         meta.roll_fit_residual =
             Some([roll_rate(0), roll_rate(1), ltr_residual[0], ltr_residual[1]]);
