@@ -377,9 +377,9 @@ fn fitted(model: &kmpc_koopman::KoopmanModel) -> kmpc_koopman::KoopmanModel {
 /// where the same bound on the transfer alone lifts one: `lhs-cr40` on the worst-case set with
 /// its fitted read-out, the multi-step calibration undone to isolate the load term
 /// (`|tau| <= 0.8 (1 + kappa a_x)`), passes at (20 m, 24 m/s) and
-/// (25 m, 30 m/s) and misses the first gate at (20 m, 30 m/s) with every wheel down, while the
+/// (30 m, 30 m/s) and misses the first gate at (20 m, 30 m/s) with every wheel down, while the
 /// same model with the sensitivity zeroed (`|tau| <= 0.8`: the braking that unloads the rear
-/// axle unseen) lifts a rear wheel at all three, with its first plan.
+/// axle unseen) lifts a rear wheel at all three (at 0.33 s, 2.23 s and with its first plan).
 #[test]
 fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alone_lifts() {
     let params = Params::hmmwv_roll_worst();
@@ -388,7 +388,7 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
     let shipped = fitted(&standard_model("lhs-cr40-roll-worst").unwrap());
     let mut unseen = shipped.clone();
     unseen.ltr.as_mut().unwrap().load_sensitivity = [0.0; 2];
-    for (l, u0, passes) in [(20.0, 24.0, true), (25.0, 30.0, true), (20.0, 30.0, false)] {
+    for (l, u0, passes) in [(20.0, 24.0, true), (30.0, 30.0, true), (20.0, 30.0, false)] {
         let scenario = DoubleLaneChange::new(l, u0);
         let run = |model: &kmpc_koopman::KoopmanModel| {
             let predictor =
@@ -397,10 +397,9 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
             fly(&plant, &mut mpc, &scenario, &config).verdict
         };
         let lifts = |v: &Verdict| matches!(v, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. }));
-        // The rear axle, within the first plan's step.
-        let lifts_rear_at_once = |v: &Verdict| {
-            matches!(v, Verdict::Fail(f) if f.t < config.ocp.t_update
-                && matches!(f.kind, FailureKind::WheelLift { axle: Axle::Rear, .. }))
+        let lifts_rear = |v: &Verdict| {
+            matches!(v, Verdict::Fail(f)
+                if matches!(f.kind, FailureKind::WheelLift { axle: Axle::Rear, .. }))
         };
         let (with, without) = (run(&shipped), run(&unseen));
         let misses_gate_1 = matches!(&with, Verdict::Fail(f)
@@ -409,10 +408,7 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
             !lifts(&with) && if passes { with.passed() } else { misses_gate_1 },
             "({l}, {u0}) with the load term: {with:?}"
         );
-        assert!(
-            lifts_rear_at_once(&without),
-            "({l}, {u0}) without: {without:?}"
-        );
+        assert!(lifts_rear(&without), "({l}, {u0}) without: {without:?}");
     }
 }
 
@@ -453,4 +449,33 @@ fn the_calibrated_read_out_keeps_the_wheels_down_where_the_fitted_one_lifts() {
         let peak = with.roll_peaks.expect("roll plant").ltr;
         assert!(peak.iter().all(|p| *p < 1.0), "({l}, {u0}): {peak:?}");
     }
+}
+
+/// Braking is no way out of the bound: `lhs-cr40` on the worst-case set at (35 m, 40 m/s) of the
+/// frontier, whose read-out was fitted with acceleration terms until `04a8324`, braked fully
+/// while steering hard at t = 1.7 s on their promise of a lower transfer and lifted a rear wheel
+/// at 1.77 s (recorded at `9f21dcd`). With the read-out's transfer independent of the
+/// acceleration it keeps every wheel down, its largest |LTR| below 0.95.
+#[test]
+fn the_kmpc_does_not_brake_into_a_wheel_lift() {
+    let params = Params::hmmwv_roll_worst();
+    let plant = PlantKind::Roll.model(&params).unwrap();
+    let config = MpcConfig::default();
+    let scenario = DoubleLaneChange::new(35.0, 40.0);
+    let prepared = "lhs-cr40"
+        .parse::<Formulation>()
+        .unwrap()
+        .prepare()
+        .unwrap();
+    let mut c = prepared
+        .build_on(PlantKind::Roll, &config, &scenario, &params)
+        .unwrap();
+    let run = fly(&plant, c.as_mut(), &scenario, &config);
+    assert!(
+        !matches!(&run.verdict, Verdict::Fail(f) if matches!(f.kind, FailureKind::WheelLift { .. })),
+        "{:?}",
+        run.verdict
+    );
+    let peak = run.roll_peaks.expect("roll plant").ltr;
+    assert!(peak.iter().all(|p| *p < 0.95), "{peak:?}");
 }

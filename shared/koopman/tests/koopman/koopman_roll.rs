@@ -10,7 +10,7 @@ use kmpc_koopman::{
 };
 use kmpc_vehicle::params::Params;
 use kmpc_vehicle::plant::PlantKind;
-use kmpc_vehicle::vehicle::{Control, State};
+use kmpc_vehicle::vehicle::{Control, State, PSI, R, U, V};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -61,9 +61,10 @@ fn the_roll_coordinates_lift_and_differentiate_linearly() {
     assert!(!planar.has_roll() && planar.roll_index(0).is_none());
 }
 
-/// A system exactly in the span of the roll basis's regressors: the roll coordinates' rates and
-/// both LTRs are `g . w + (h_a . w) a_x + (h_d . w) delta` over the observables w (the constant,
-/// the monomials and the roll coordinates), with random coefficients.
+/// A system exactly in the span of the roll basis's regressors: its outputs are
+/// `g . w + (h_a . w) a_x + (h_d . w) delta` over the observables w (the constant, the monomials
+/// and the roll coordinates), with random coefficients (`h_a` zero for the outputs
+/// [`Self::without_acceleration`] names).
 struct LinearInRegressors {
     rows: Vec<[Vec<f64>; 3]>,
 }
@@ -78,6 +79,14 @@ impl LinearInRegressors {
         Self {
             rows: (0..outputs).map(|_| [vec(), vec(), vec()]).collect(),
         }
+    }
+
+    /// The same system with output `o`'s acceleration terms `h_a` zero.
+    fn without_acceleration(mut self, outputs: std::ops::Range<usize>) -> Self {
+        for o in outputs {
+            self.rows[o][1].fill(0.0);
+        }
+        self
     }
 
     fn eval(&self, w: &[f64], u: &Control) -> Vec<f64> {
@@ -99,8 +108,9 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
     let bx = TrainingBox::standard_roll();
     let basis = MonomialBasis::new(bx);
     let (nz, nw) = (basis.nz(), basis.observables());
-    // Planar rates zero, roll rates (scaled) and LTRs from the linear system.
-    let sys = LinearInRegressors::random(nw, 2 + 2, &mut rng);
+    // Planar rates zero, roll rates (scaled) and transfers from the linear system; the
+    // transfers without the acceleration (the read-out's regressors, `edmd::readout_columns`).
+    let sys = LinearInRegressors::random(nw, 2 + 2, &mut rng).without_acceleration(2..4);
     let half = |c: usize| 0.5 * (bx.roll.unwrap().hi[c] - bx.roll.unwrap().lo[c]);
     let sample = |rng: &mut ChaCha8Rng| {
         let (xi, roll, u) = draw(&bx, rng);
@@ -165,6 +175,11 @@ fn edmd_recovers_roll_rates_and_the_ltr_read_out_of_an_exactly_representable_sys
     // x and y are not regressors; the constant's E is zero (its product duplicates u).
     for j in [0, 1, PHI0] {
         assert!(readout.e[j].iter().all(|v| *v == 0.0), "E[{j}]");
+    }
+    // The read-out has no acceleration terms.
+    assert!(readout.d.column(0).iter().all(|v| *v == 0.0), "D_L");
+    for (j, e) in readout.e.iter().enumerate() {
+        assert!(e.column(0).iter().all(|v| *v == 0.0), "E[{j}]'s a_x column");
     }
     for j in [0, 1] {
         assert!(
@@ -441,9 +456,8 @@ fn open_loop_roll_data_are_the_roll_plants_trajectories() {
 /// set's `axle_load_sensitivity`), and so follows braking: steering at 20 m/s straight ahead,
 /// the plant's rear LTR grows by about 1.7 times under `a_x = -4` m/s^2 (the rear axle loses
 /// a quarter of its load); the read-outs of the worst-case LHS CR 40 %, OL1 CR 40 % and LTF
-/// models grow by at least 1.25 times (measured 1.33-1.39, nearly all of it the division by
-/// the axle load: a read-out without it, linear in the control at a fixed state, grew by 1.0
-/// times) and stay within 0.25 of the plant. That the fit's target is the transfer is pinned
+/// models grow by at least 1.25 times (1.34: the read-out's transfer has no acceleration
+/// terms, so all of it is the division by the axle load) and stay within 0.25 of the plant. That the fit's target is the transfer is pinned
 /// by the exactly representable system above and by the byte-for-byte retraining of these
 /// files (`koopman_standard.rs`).
 #[test]
@@ -487,5 +501,49 @@ fn the_roll_models_read_out_follows_the_axle_loads_under_braking() {
         for (p, a) in [coasting, braking] {
             assert!((p - a).abs() < 0.25, "{name}: {p} vs the plant's {a}");
         }
+    }
+}
+
+/// The read-outs have no acceleration terms (`edmd::readout_columns`): the acceleration's share
+/// of the LTR is the axle-load term of the bound. Fitted with them, `lhs-cr40`'s worst-case
+/// read-out extrapolated a braking that lowered the transfer: on the worst-case frontier at
+/// (35 m, 40 m/s) (recorded at `9f21dcd`) its KMPC commanded full braking and steering at
+/// t = 1.7 s and predicted a rear transfer of -0.35 where the plant's was -0.52, and the rear
+/// wheel lifted: there the plant's transfer grows with braking (-0.23 coasting, -0.52 under full
+/// braking: the front axle gains load and grip), the read-out's fell. At that state and steering
+/// the shipped read-out predicts at least the plant's rear transfer under every acceleration
+/// from coasting to full braking (-0.64).
+#[test]
+fn the_read_outs_have_no_acceleration_terms_and_braking_promises_no_lower_transfer() {
+    for m in ROLL_MODELS {
+        let readout = standard_model(m.name).unwrap().ltr.unwrap();
+        assert!(readout.d.column(0).iter().all(|v| *v == 0.0), "{}", m.name);
+        assert!(
+            readout
+                .e
+                .iter()
+                .all(|e| e.column(0).iter().all(|v| *v == 0.0)),
+            "{}",
+            m.name
+        );
+    }
+    let model = standard_model("lhs-cr40-roll-worst").unwrap();
+    let readout = model.ltr.as_ref().unwrap();
+    let plant = PlantKind::Roll.model(&Params::hmmwv_roll_worst()).unwrap();
+    let mut xi = State::zeros();
+    (xi[R], xi[V], xi[PSI], xi[U]) = (0.102, -2.507, 0.151, 39.148);
+    let mut z = vec![0.0; model.nz()];
+    model.basis.lift_with_roll_into(&xi, [0.0; 2], &mut z);
+    for a_x in [0.0, -2.5, -6.09] {
+        let u = Control::new(a_x, -0.204);
+        let predicted = readout.transfer(&z, &[a_x, -0.204])[1];
+        let ltr = plant.roll_reading(&xi, [0.0; 2], &u).unwrap().0.ltr[1];
+        let actual = ltr * (1.0 + readout.load_sensitivity[1] * a_x);
+        println!("a_x {a_x}: predicted rear transfer {predicted:.3}, the plant's {actual:.3}");
+        assert!(actual < -0.2, "the plant turns right: {actual}");
+        assert!(
+            predicted <= actual,
+            "a_x {a_x}: {predicted} vs the plant's {actual}"
+        );
     }
 }
