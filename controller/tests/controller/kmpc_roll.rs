@@ -414,7 +414,7 @@ fn the_axle_load_term_keeps_the_wheels_down_where_the_bound_on_the_transfer_alon
 
 /// The multi-step calibration keeps the wheels down where the fitted read-out lifts one:
 /// `lhs-cr70` on the worst-case set, bounded at 0.8, lifts a rear wheel with its fitted
-/// read-out (which underpredicts the transfer over the horizon about 2.6-fold) at
+/// read-out (which underpredicts the transfer over the horizon about 2.7-fold) at
 /// (20 m, 30 m/s) of the paper grid and at (15 m, 15 m/s) and (35 m, 35 m/s) of the frontier
 /// (recorded at `ca24758`: the first at 0.1 s, the others in the second lane change), and keeps
 /// every wheel down with the shipped, calibrated one.

@@ -39,14 +39,58 @@ pub const SUBSTEPS: usize = 100;
 /// (see the module docs; above 1 the model underpredicts), before the clamps; `None` for a
 /// model without a read-out, a planar plant, or when no predicted step has a transfer.
 pub fn transfer_factor(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64; 2]> {
+    step_sums(model, plant)?.0.factor()
+}
+
+/// [`transfer_factor`] step by step: the factor of each of the [`HORIZON_STEPS`] prediction
+/// steps on its own (`None` for a step without a predicted transfer), to show how the
+/// prediction's shrinkage grows along the horizon (`kmpc_tools`'s `step_factors` example).
+pub fn transfer_factor_by_step(
+    model: &KoopmanModel,
+    plant: &PlantModel,
+) -> Option<Vec<Option<[f64; 2]>>> {
+    Some(
+        step_sums(model, plant)?
+            .1
+            .iter()
+            .map(StepSums::factor)
+            .collect(),
+    )
+}
+
+/// Per axle, `sum tau tau_hat` and `sum tau_hat^2` over some predicted steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepSums {
+    cross: [f64; 2],
+    predicted_sq: [f64; 2],
+}
+
+impl StepSums {
+    fn add(&mut self, tau: f64, tau_hat: f64, i: usize) {
+        self.cross[i] += tau * tau_hat;
+        self.predicted_sq[i] += tau_hat * tau_hat;
+    }
+
+    fn factor(&self) -> Option<[f64; 2]> {
+        (self.predicted_sq.iter().all(|s| *s > 0.0) && self.cross.iter().all(|c| c.is_finite()))
+            .then(|| std::array::from_fn(|i| self.cross[i] / self.predicted_sq[i]))
+    }
+}
+
+/// The sums over every step of the calibration's cases with every wheel on the ground (added
+/// case by case, step by step: the order fixes the factor's bits, and so the model files'), and
+/// the sums of each prediction step on its own (index k: the step's end after k + 1 controls).
+fn step_sums(model: &KoopmanModel, plant: &PlantModel) -> Option<(StepSums, Vec<StepSums>)> {
     let readout = model.ltr.as_ref()?;
     let (ad, gamma) = model.discretize(DT);
     let cases = open_loop_cases(plant.vehicle(), CR, STARTS, HORIZON_STEPS, DT, SEED);
-    let (mut cross, mut predicted_sq) = ([0.0; 2], [0.0; 2]);
+    let mut total = StepSums::default();
+    let mut sums = vec![StepSums::default(); HORIZON_STEPS];
     for (xi0, controls) in &cases {
         let predicted = predict_lbk_roll(model, &ad, &gamma, xi0, [0.0; 2], controls);
         let plant_steps = plant_roll_rollout(plant, xi0, controls, DT, SUBSTEPS)?;
-        for ((u, p), (_, actual)) in controls.iter().zip(&predicted).zip(plant_steps) {
+        let steps = controls.iter().zip(&predicted).zip(plant_steps);
+        for (sum, ((u, p), (_, actual))) in sums.iter_mut().zip(steps) {
             if actual.iter().any(|l| l.abs() >= 1.0) {
                 continue;
             }
@@ -54,13 +98,12 @@ pub fn transfer_factor(model: &KoopmanModel, plant: &PlantModel) -> Option<[f64;
             for i in 0..2 {
                 let load = 1.0 + readout.load_sensitivity[i] * u[0];
                 let (tau, tau_hat) = (actual[i] * load, predicted[i] * load);
-                cross[i] += tau * tau_hat;
-                predicted_sq[i] += tau_hat * tau_hat;
+                total.add(tau, tau_hat, i);
+                sum.add(tau, tau_hat, i);
             }
         }
     }
-    (predicted_sq.iter().all(|s| *s > 0.0) && cross.iter().all(|c| c.is_finite()))
-        .then(|| std::array::from_fn(|i| cross[i] / predicted_sq[i]))
+    Some((total, sums))
 }
 
 /// Calibrates `model`'s LTR read-out against `plant` (see the module docs): scales each axle's

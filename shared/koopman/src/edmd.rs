@@ -116,6 +116,13 @@ pub enum FitError {
         /// Column index in the regressor layout.
         index: usize,
     },
+    /// A regressor of the LTR read-out ([`readout_columns`]) is identically zero over the
+    /// snapshots with every wheel on the ground, the only ones the read-out is fitted on.
+    #[error("regressor {index} is zero in every snapshot with every wheel on the ground; the LTR read-out's data do not excite it")]
+    DeadReadoutRegressor {
+        /// Column index in the regressor layout (of [`regressors_into`]).
+        index: usize,
+    },
     /// The snapshots do not fit the basis: roll data and roll coordinates must come together.
     #[error("snapshot {index}: {reason}")]
     RollMismatch {
@@ -280,7 +287,12 @@ pub fn fit(
                 reason: "no snapshot keeps every wheel on the ground: the LTR read-out has no data",
             });
         }
-        let (k_steer, _, ltr_residual) = solve(&mut readout, ridge)?;
+        let (k_steer, _, ltr_residual) = solve(&mut readout, ridge).map_err(|e| match e {
+            FitError::DeadRegressor { index } => FitError::DeadReadoutRegressor {
+                index: readout_cols.clone().nth(index).unwrap_or(index),
+            },
+            e => e,
+        })?;
         let mut k_ltr = DMatrix::zeros(np, 2);
         for (row, col) in readout_cols.enumerate() {
             k_ltr.row_mut(col).copy_from(&k_steer.row(row));

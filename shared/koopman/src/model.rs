@@ -10,9 +10,10 @@
 //! B carries the control-affine part and `n[PHI0]` (the constant's N) is identically zero, as are
 //! `n[0]` and `n[1]` (x and y are outputs, not regressors), and the columns 0 and 1 of A.
 //!
-//! A model of the roll plant (issue #21) also reads the load transfer ratios off the lifted
-//! state and the control, with the same regressors ([`LtrReadout`]):
-//! `LTR = C_L z + (D_L + sum_j z_j E_j) u`, linear in z for a fixed control.
+//! A model of the roll plant (issue #21) also reads the load transfer off the lifted state and
+//! the steer, on the regressors without the acceleration ([`LtrReadout`]):
+//! `tau = C_L z + (D_L + sum_j z_j E_j) u`, linear in z for a fixed control, with zero
+//! acceleration columns in `D_L` and every `E_j`.
 
 use super::basis::{MonomialBasis, TrainingBox, NZ, NZ_ROLL};
 use kmpc_vehicle::tire::TireKind;
@@ -104,7 +105,8 @@ pub const MAX_LOAD_SENSITIVITY: f64 = 0.2;
 pub const MAX_CALIBRATION: f64 = 10.0;
 
 /// The load transfer read off a roll model's lifted state and control, fitted on the
-/// regressors of eq. (16): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
+/// regressors of eq. (16) without the acceleration ([`crate::edmd::readout_columns`]: `D_L`
+/// and every `E_j` have zero acceleration columns): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
 /// ratio scaled to the axle's load at the commanded acceleration,
 /// `tau_i = LTR_i (1 + kappa_i a_x)` (`kappa` the [`Self::load_sensitivity`]).
 ///

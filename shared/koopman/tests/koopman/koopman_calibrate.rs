@@ -106,7 +106,7 @@ fn scaling_the_rows_scales_each_axles_transfer_and_records_the_factor() {
 
 #[test]
 fn a_calibrated_read_out_predicts_the_plants_transfer_without_shrinking_it() {
-    // LHS CR 70 % on the worst case: the raw read-out underpredicts about 2.6-fold.
+    // LHS CR 70 % on the worst case: the raw read-out underpredicts about 2.7-fold.
     let (model, plant) = shipped("lhs-cr70-roll-worst");
     let recorded = model.ltr.as_ref().unwrap().calibration;
     assert!(
@@ -181,4 +181,38 @@ fn the_calibration_round_trips_defaults_to_one_and_is_refused_out_of_range() {
         assert!(err.starts_with("edited.kmodel: "), "{err}");
         assert!(err.contains("calibration") || err.contains("null"), "{err}");
     }
+}
+
+/// The factor step by step: one per prediction step; the horizon's factor is their mean
+/// weighted by the predicted transfers' squares, so it lies within their range; and the
+/// shrinkage grows along the horizon: on the worst-case `lhs-cr70`'s fitted read-out the first
+/// step's factor is below three quarters of the horizon's (measured 1.65 against 2.70).
+#[test]
+fn the_factor_by_step_brackets_the_horizons_and_grows_from_the_first_step() {
+    let (model, plant) = shipped("lhs-cr70-roll-worst");
+    let fitted = uncalibrated(&model);
+    let overall = calibrate::transfer_factor(&fitted, &plant).unwrap();
+    let by_step = calibrate::transfer_factor_by_step(&fitted, &plant).unwrap();
+    assert_eq!(by_step.len(), HORIZON_STEPS);
+    let by_step: Vec<[f64; 2]> = by_step.into_iter().map(Option::unwrap).collect();
+    for i in 0..2 {
+        let (lo, hi) = by_step.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), f| {
+            (lo.min(f[i]), hi.max(f[i]))
+        });
+        assert!(
+            lo <= overall[i] && overall[i] <= hi,
+            "axle {i}: {lo} {} {hi}",
+            overall[i]
+        );
+        assert!(
+            by_step[0][i] < 0.75 * overall[i],
+            "axle {i}: {:?}",
+            by_step[0]
+        );
+    }
+    assert_eq!(
+        calibrate::transfer_factor(&model, &plant).map(|g| g.map(|g| (g - 1.0).abs() < 1e-6)),
+        Some([true; 2]),
+        "the shipped read-out is calibrated"
+    );
 }

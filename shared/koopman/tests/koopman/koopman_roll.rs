@@ -81,7 +81,7 @@ impl LinearInRegressors {
         }
     }
 
-    /// The same system with output `o`'s acceleration terms `h_a` zero.
+    /// The same system with the acceleration terms `h_a` of the `outputs` zero.
     fn without_acceleration(mut self, outputs: std::ops::Range<usize>) -> Self {
         for o in outputs {
             self.rows[o][1].fill(0.0);
@@ -511,8 +511,8 @@ fn the_roll_models_read_out_follows_the_axle_loads_under_braking() {
 /// t = 1.7 s and predicted a rear transfer of -0.35 where the plant's was -0.52, and the rear
 /// wheel lifted: there the plant's transfer grows with braking (-0.23 coasting, -0.52 under full
 /// braking: the front axle gains load and grip), the read-out's fell. At that state and steering
-/// the shipped read-out predicts at least the plant's rear transfer under every acceleration
-/// from coasting to full braking (-0.64).
+/// the shipped read-out predicts a rear transfer of -0.64, at least the plant's, coasting, at
+/// -2.5 m/s^2 and under full braking.
 #[test]
 fn the_read_outs_have_no_acceleration_terms_and_braking_promises_no_lower_transfer() {
     for m in ROLL_MODELS {
