@@ -266,6 +266,53 @@ fn data_that_do_not_fit_the_basis_are_refused_with_the_reason() {
     assert!(matches!(err, FitError::NonFinite { index: 2 }), "{err:?}");
 }
 
+/// The read-out is fitted on the snapshots with every wheel on the ground only, so a regressor
+/// can be dead there and alive in the dynamics: when every steered snapshot has a lifted wheel,
+/// the fit is refused naming the read-out, with the first steer regressor's column in the full
+/// layout (`w[1] delta_f`, column `2 nw - 1`).
+#[test]
+fn a_read_out_regressor_without_data_on_the_ground_is_refused_naming_its_column() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let bx = TrainingBox::standard_roll();
+    let basis = MonomialBasis::new(bx);
+    let spec = TrainSpec::standard("lhs-cr100").unwrap();
+    let snapshots: Vec<Snapshot> = (0..1000)
+        .map(|i| {
+            let (xi, state, mut u) = draw(&bx, &mut rng);
+            let on_the_ground = i % 2 == 0;
+            if on_the_ground {
+                u[1] = 0.0;
+            }
+            let ltr = if on_the_ground {
+                [0.2, -0.3]
+            } else {
+                [1.0, 0.4]
+            };
+            Snapshot {
+                xi,
+                u,
+                xi_dot: State::zeros(),
+                roll: Some(RollSnapshot {
+                    state,
+                    rate: [0.0; 2],
+                    ltr,
+                    load_sensitivity: KAPPA,
+                }),
+            }
+        })
+        .collect();
+    let err = edmd::fit(&basis, &snapshots, 1e-6, spec.meta(), &mut |_| {}).unwrap_err();
+    let nw = basis.observables();
+    assert_eq!(err, FitError::DeadReadoutRegressor { index: 2 * nw - 1 });
+    assert!(
+        err.to_string().starts_with(&format!(
+            "regressor {} is zero in every snapshot with every wheel on the ground",
+            2 * nw - 1
+        )),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_roll_spec_is_checked_and_names_its_command() {
     let nominal = TrainSpec::standard("lhs-cr100-roll").unwrap();
