@@ -106,9 +106,10 @@ pub const MAX_CALIBRATION: f64 = 10.0;
 
 /// The load transfer read off a roll model's lifted state and control, fitted on the
 /// regressors of eq. (16) without the acceleration ([`crate::edmd::readout_columns`]: `D_L`
-/// and every `E_j` have zero acceleration columns): each axle's transfer `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the
-/// ratio scaled to the axle's load at the commanded acceleration,
-/// `tau_i = LTR_i (1 + kappa_i a_x)` (`kappa` the [`Self::load_sensitivity`]).
+/// and every `E_j` have zero acceleration columns): each axle's transfer
+/// `tau_i = C_L z + (D_L + sum_j z_j E_j) u`, the ratio scaled to the axle's load at the
+/// commanded acceleration, `tau_i = LTR_i (1 + kappa_i a_x)` (`kappa` the
+/// [`Self::load_sensitivity`]).
 ///
 /// The ratio `LTR_i = (Fz_iR - Fz_iL) / Fz_i` divides by the axle load, which braking moves
 /// from the rear to the front in proportion to `a_x`: a product of the two controls (steering
