@@ -18,8 +18,9 @@ fn main() {
         let plant = PlantKind::Roll
             .model(&(spec.params)())
             .expect("the shipped roll sets are valid");
-        let mut model = standard_model(&name).expect("the shipped models load");
-        model.ltr = model.ltr.map(|l| l.uncalibrated());
+        let model = standard_model(&name)
+            .expect("the shipped models load")
+            .with_fitted_readout();
         let overall = transfer_factor(&model, &plant).expect("a roll model");
         println!(
             "{name}: the factor over the horizon {:.2} / {:.2} (front / rear)",

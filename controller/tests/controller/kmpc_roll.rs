@@ -368,9 +368,7 @@ fn the_scheduled_kmpc_interpolates_the_roll_models_ltr() {
 
 /// The fitted read-out: `model`'s with its multi-step calibration undone.
 fn fitted(model: &kmpc_koopman::KoopmanModel) -> kmpc_koopman::KoopmanModel {
-    let mut raw = model.clone();
-    raw.ltr = raw.ltr.map(|l| l.uncalibrated());
-    raw
+    model.with_fitted_readout()
 }
 
 /// The bound relative to the axle loads at the commanded acceleration keeps the wheels down

@@ -320,6 +320,14 @@ impl KoopmanModel {
         discretize(&self.a, dt)
     }
 
+    /// The model with its LTR read-out as fitted ([`LtrReadout::uncalibrated`]); the same
+    /// model without a read-out.
+    pub fn with_fitted_readout(&self) -> KoopmanModel {
+        let mut fitted = self.clone();
+        fitted.ltr = fitted.ltr.map(|l| l.uncalibrated());
+        fitted
+    }
+
     /// The linear interpolation of eq. (29) between `self` (K_L) and `upper` (K_U) with weight
     /// `w` = (alpha_f - alpha_f,L,min) / (alpha_f,U,min - alpha_f,L,min): K_L + w (K_U - K_L).
     /// `None` when the two models do not share the basis, only one has an LTR read-out or

@@ -20,8 +20,7 @@ fn shipped(name: &str) -> (KoopmanModel, PlantModel) {
 
 /// `model` with its calibration undone (the rows divided by the recorded factors).
 fn uncalibrated(model: &KoopmanModel) -> KoopmanModel {
-    let mut raw = model.clone();
-    raw.ltr = raw.ltr.map(|l| l.uncalibrated());
+    let raw = model.with_fitted_readout();
     assert_eq!(raw.ltr.as_ref().unwrap().calibration, [1.0; 2]);
     raw
 }
